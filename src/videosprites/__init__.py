@@ -1,0 +1,19 @@
+"""videosprites: video sprites after Schödl & Essa, "Machine Learning for
+Video-Based Rendering" (NIPS 2000)."""
+
+__version__ = "0.1.0"
+
+from .errors import (ExtractionError, FormatError, InputError, ParameterError, StaleError,
+                     VideoSpritesError)
+from .library import SpriteLibrary
+
+__all__ = [
+    "__version__",
+    "ExtractionError",
+    "FormatError",
+    "InputError",
+    "ParameterError",
+    "SpriteLibrary",
+    "StaleError",
+    "VideoSpritesError",
+]

@@ -1,0 +1,136 @@
+"""The sprite library: alpha-matted samples of one object with position and
+velocity, and its HDF5 file ``sprites.h5`` (DESIGN.md, "The stage contract").
+
+Positions are screen coordinates (x, y) with y down, in source-video pixels.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from . import _store
+from .errors import FormatError
+
+FORMAT_VERSION = 1
+_PER_SAMPLE = ("crop_offsets", "crop_shapes", "crop_origin", "frame", "position",
+               "velocity", "area", "run")
+
+
+@dataclass
+class SpriteLibrary:
+    """Samples of one object extracted from a video.
+
+    Attributes
+    ----------
+    crops : (P,) uint8 ndarray
+        All RGBA crops (straight alpha), flattened and concatenated.
+    crop_offsets : (N + 1,) int64 ndarray
+        Sample i's crop is ``crops[crop_offsets[i]:crop_offsets[i + 1]]``.
+    crop_shapes : (N, 2) int32 ndarray
+        (height, width) of each crop.
+    crop_origin : (N, 2) int32 ndarray
+        (x, y) of each crop's top-left pixel in the source frame (y down).
+    frame : (N,) int32 ndarray
+        Source frame index of each sample.
+    position : (N, 2) float64 ndarray
+        Alpha-weighted centroid (x, y) in source pixels, y down.
+    velocity : (N, 2) float64 ndarray
+        Smoothed centroid displacement in px/frame.
+    area : (N,) float64 ndarray
+        Sum of alpha (in [0, 1] units) of each crop, px.
+    run : (N,) int32 ndarray
+        Run id; a run is a stretch of consecutive frames with the object found.
+    background : (H, W, 3) uint8 ndarray
+        Background plate.
+    stack : (N, S, S, 4) uint8 ndarray
+        Every sprite aligned with its centroid at the canvas centre, scaled by
+        ``stack_scale`` (same for all samples), straight-alpha RGBA.
+    stack_scale : float
+        Analysis-canvas pixels per source pixel.
+    fps : float
+        Source frame rate.
+    source : dict
+        ``{"path", "sha256", "width", "height", "frames"}``.
+    params : dict
+        Extraction parameters.
+    """
+
+    crops: np.ndarray
+    crop_offsets: np.ndarray
+    crop_shapes: np.ndarray
+    crop_origin: np.ndarray
+    frame: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    area: np.ndarray
+    run: np.ndarray
+    background: np.ndarray
+    stack: np.ndarray
+    stack_scale: float
+    fps: float
+    source: dict = field(default_factory=dict)
+    params: dict = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        """Number of samples N."""
+        return int(self.frame.shape[0])
+
+    def crop(self, i: int) -> np.ndarray:
+        """Sample ``i``'s RGBA crop, (h, w, 4) uint8."""
+        h, w = (int(v) for v in self.crop_shapes[i])
+        return self.crops[self.crop_offsets[i]:self.crop_offsets[i + 1]].reshape(h, w, 4)
+
+    def has_next(self) -> np.ndarray:
+        """(N,) bool: sample i's natural successor i+1 exists (same run, next frame)."""
+        nxt = np.zeros(self.n, dtype=bool)
+        nxt[:-1] = (self.run[1:] == self.run[:-1]) & (self.frame[1:] == self.frame[:-1] + 1)
+        return nxt
+
+    def centroid_in_crop(self, i: int) -> np.ndarray:
+        """(2,) float64: sample i's centroid (x, y) relative to its crop's top-left."""
+        return self.position[i] - self.crop_origin[i]
+
+    def save(self, path: str | Path) -> None:
+        """Write ``sprites.h5`` atomically (temp file, fsync, rename)."""
+        with _store.atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+            _store.stamp(f, kind="sprites", format_version=FORMAT_VERSION, params=self.params,
+                         inputs={"video": self.source.get("sha256", "")})
+            f.create_dataset("crops", data=self.crops, chunks=True)
+            for name in _PER_SAMPLE:
+                f.create_dataset(name, data=getattr(self, name))
+            f.create_dataset("background", data=self.background)
+            f.create_dataset("stack", data=self.stack,
+                             chunks=(min(max(self.n, 1), 64), *self.stack.shape[1:]))
+            f.attrs["stack_scale"] = float(self.stack_scale)
+            f.attrs["fps"] = float(self.fps)
+            f.attrs["source"] = json.dumps(self.source)
+
+    @classmethod
+    def load(cls, path: str | Path, *, stack: bool = True) -> "SpriteLibrary":
+        """Read ``sprites.h5``. With ``stack=False`` the analysis stack is left out
+        (an empty (0, S, S, 4) array) to save memory; see :func:`read_stack`."""
+        required = ("crops", "background", "stack") + _PER_SAMPLE
+        with _store.open_checked(path, kind="sprites", format_version=FORMAT_VERSION,
+                                 datasets=required) as f:
+            arrays = {name: f[name][()] for name in ("crops", "background") + _PER_SAMPLE}
+            ds = f["stack"]
+            arrays["stack"] = ds[()] if stack else np.zeros((0, *ds.shape[1:]), np.uint8)
+            n = arrays["frame"].shape[0]
+            bad = [k for k in _PER_SAMPLE[1:] if arrays[k].shape[0] != n]
+            if arrays["crop_offsets"].shape[0] != n + 1 or bad:
+                raise FormatError(f"{path} has inconsistent sample arrays; rerun `vsprite extract`")
+            return cls(**arrays, stack_scale=float(f.attrs["stack_scale"]), fps=float(f.attrs["fps"]),
+                       source=json.loads(f.attrs.get("source", "{}")), params=_store.params_of(f))
+
+
+def read_stack(path: str | Path, start: int, stop: int) -> np.ndarray:
+    """Rows ``start:stop`` of the analysis stack, (stop-start, S, S, 4) uint8, read
+    without loading the rest (for out-of-core feature blocks)."""
+    with _store.open_checked(path, kind="sprites", format_version=FORMAT_VERSION,
+                             datasets=("stack",)) as f:
+        return f["stack"][start:stop]

@@ -1,0 +1,52 @@
+"""Shared fixtures: the sample videos in ../shared/data and a CLI runner."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+DATA = ROOT.parent / "shared" / "data"
+
+
+def data_file(name: str) -> Path:
+    """Path of a shared sample video, skipping the test when it is absent."""
+    path = DATA / name
+    if not path.is_file():
+        pytest.skip(f"{path} is not here (CI always has ../shared/data)")
+    return path
+
+
+@pytest.fixture
+def cstart() -> Path:
+    return data_file("zebrafish_larva_cstart.mkv")
+
+
+@pytest.fixture
+def stytra() -> Path:
+    return data_file("zebrafish_larva_stytra.mkv")
+
+
+@pytest.fixture
+def mouse() -> Path:
+    return data_file("mouse_openfield_dlc.mp4")
+
+
+def run_cli(*args: str, cwd: Path | None = None, timeout: float = 600) -> subprocess.CompletedProcess:
+    """Run ``python -m videosprites ARGS`` and return the completed process."""
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    return subprocess.run([sys.executable, "-m", "videosprites", *map(str, args)], cwd=cwd,
+                          capture_output=True, text=True, timeout=timeout, env=env)
+
+
+def assert_clean_error(proc: subprocess.CompletedProcess, *words: str) -> None:
+    """Exit code 2, a single line on stderr containing ``words``, no traceback."""
+    assert proc.returncode == 2, (proc.returncode, proc.stderr)
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, proc.stderr
+    assert "Traceback" not in proc.stderr
+    for w in words:
+        assert w.lower() in lines[0].lower(), (w, lines[0])
