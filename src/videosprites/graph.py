@@ -1,0 +1,123 @@
+"""The transition graph: sparse transition costs T_ij (§2 of the paper) as CSR,
+its file ``transitions.h5``, and dead-end removal.
+
+Row i lists the samples j that may be shown after sample i, with cost
+T_ij = ½·D_i,j−1 + ½·D_i+1,j (T_i,i+1 = 0 for a natural successor).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import h5py
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from . import _store
+
+FORMAT_VERSION = 1
+
+
+@dataclass
+class TransitionGraph:
+    """Sparse transitions between N samples.
+
+    Attributes
+    ----------
+    indptr : (N + 1,) int64 ndarray
+    indices : (E,) int32 ndarray
+        Successor sample j of each edge, sorted within each row.
+    cost : (E,) float32 ndarray
+        T_ij ≥ 0 of each edge.
+    alive : (N,) bool ndarray
+        Samples kept in the graph; rows and columns of the others are empty.
+    info : dict
+        Report of how the graph was built (counts removed, parameters).
+    """
+
+    indptr: np.ndarray
+    indices: np.ndarray
+    cost: np.ndarray
+    alive: np.ndarray
+    info: dict = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        return int(self.indptr.shape[0] - 1)
+
+    @property
+    def n_edges(self) -> int:
+        return int(self.indices.shape[0])
+
+    def successors(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """(indices, costs) of the transitions out of sample ``i``."""
+        lo, hi = self.indptr[i], self.indptr[i + 1]
+        return self.indices[lo:hi], self.cost[lo:hi]
+
+    def to_csr(self) -> sp.csr_matrix:
+        """(N, N) scipy CSR of T (absent transitions are structural zeros)."""
+        return sp.csr_matrix((self.cost, self.indices, self.indptr), shape=(self.n, self.n))
+
+    @classmethod
+    def from_dense(cls, cost: np.ndarray, **info) -> "TransitionGraph":
+        """From an (N, N) array with ``np.inf`` where a transition is not offered."""
+        cost = np.asarray(cost, dtype=np.float64)
+        rows, cols = np.nonzero(np.isfinite(cost))
+        return cls.from_edges(rows, cols, cost[rows, cols], n=cost.shape[0], **info)
+
+    @classmethod
+    def from_edges(cls, rows: np.ndarray, cols: np.ndarray, cost: np.ndarray, *, n: int,
+                   **info) -> "TransitionGraph":
+        """From edge lists (duplicates keep their minimum cost)."""
+        rows, cols = np.asarray(rows, np.int64), np.asarray(cols, np.int64)
+        cost = np.asarray(cost, np.float64)
+        order = np.lexsort((cost, cols, rows))
+        rows, cols, cost = rows[order], cols[order], cost[order]
+        first = np.ones(rows.shape[0], dtype=bool)
+        first[1:] = (rows[1:] != rows[:-1]) | (cols[1:] != cols[:-1])
+        rows, cols, cost = rows[first], cols[first], cost[first]
+        indptr = np.zeros(n + 1, np.int64)
+        np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
+        return cls(indptr, cols.astype(np.int32), cost.astype(np.float32), np.ones(n, dtype=bool),
+                   dict(info))
+
+    def save(self, path: str | Path, *, params: dict | None = None,
+             inputs: dict[str, str] | None = None) -> None:
+        """Write ``transitions.h5`` atomically."""
+        import json
+
+        with _store.atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+            _store.stamp(f, kind="transitions", format_version=FORMAT_VERSION,
+                         params=params or {}, inputs=inputs or {})
+            for name in ("indptr", "indices", "cost", "alive"):
+                f.create_dataset(name, data=getattr(self, name))
+            f.attrs["info"] = json.dumps(self.info)
+
+    @classmethod
+    def load(cls, path: str | Path) -> "TransitionGraph":
+        import json
+
+        with _store.open_checked(path, kind="transitions", format_version=FORMAT_VERSION,
+                                 datasets=("indptr", "indices", "cost", "alive")) as f:
+            return cls(f["indptr"][()], f["indices"][()], f["cost"][()], f["alive"][()],
+                       json.loads(f.attrs.get("info", "{}")))
+
+
+def remove_dead_ends(graph: TransitionGraph) -> TransitionGraph:
+    """Keep the largest strongly connected component, so every kept sample can be
+    continued forever (no dead ends); edges into removed samples are dropped.
+    ``info["dead_ends_removed"]`` counts the samples removed."""
+    m = graph.to_csr()
+    m.data = np.ones_like(m.data)  # structure only; zero costs must stay edges
+    _, label = connected_components(m, directed=True, connection="strong")
+    candidates = graph.alive & (np.diff(graph.indptr) > 0)
+    counts = np.bincount(label[candidates], minlength=label.max() + 1)
+    keep = label == int(np.argmax(counts))
+    rows = np.repeat(np.arange(graph.n), np.diff(graph.indptr))
+    ok = keep[rows] & keep[graph.indices]
+    out = TransitionGraph.from_edges(rows[ok], graph.indices[ok], graph.cost[ok], n=graph.n,
+                                     **graph.info)
+    out.alive = keep
+    out.info["dead_ends_removed"] = int(graph.alive.sum() - keep.sum())
+    return out
