@@ -110,11 +110,14 @@ def remove_dead_ends(graph: TransitionGraph) -> TransitionGraph:
     ``info["dead_ends_removed"]`` counts the samples removed."""
     m = graph.to_csr()
     m.data = np.ones_like(m.data)  # structure only; zero costs must stay edges
-    _, label = connected_components(m, directed=True, connection="strong")
-    candidates = graph.alive & (np.diff(graph.indptr) > 0)
-    counts = np.bincount(label[candidates], minlength=label.max() + 1)
-    keep = label == int(np.argmax(counts))
+    n_comp, label = connected_components(m, directed=True, connection="strong")
     rows = np.repeat(np.arange(graph.n), np.diff(graph.indptr))
+    # A component can be walked forever only if it has an edge inside it (a lone
+    # sample needs a self-loop).
+    internal = label[rows] == label[graph.indices]
+    cyclic = np.bincount(label[rows[internal]], minlength=n_comp) > 0
+    sizes = np.where(cyclic, np.bincount(label[graph.alive], minlength=n_comp), 0)
+    keep = (label == int(np.argmax(sizes))) & bool(sizes.max() > 0)
     ok = keep[rows] & keep[graph.indices]
     out = TransitionGraph.from_edges(rows[ok], graph.indices[ok], graph.cost[ok], n=graph.n,
                                      **graph.info)
