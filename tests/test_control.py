@@ -1,0 +1,219 @@
+"""Value tables (eq. 2), lead-in vectors (§4.1), the Controller and the
+control/steer/export/play commands."""
+from __future__ import annotations
+
+import itertools
+import json
+import math
+
+import numpy as np
+import pytest
+
+from conftest import assert_clean_error, run_cli
+from videosprites.control import (ControlTables, Controller, angle_cost, build_tables, compass,
+                                  lead_in, parse_commands, random_commands, run_commands, sweep,
+                                  sweep_numpy, unit_vector, value_iteration, wrap)
+from videosprites.errors import InputError, ParameterError
+from videosprites.graph import TransitionGraph, remove_dead_ends
+from videosprites.library import SpriteLibrary
+
+
+# ---------------------------------------------------------------- a hand-built project
+
+def _disc_crop(vx: float, vy: float, hue: float, size: int = 14) -> np.ndarray:
+    """(size, size, 4) uint8: an ellipse elongated along (vx, vy), straight alpha."""
+    yy, xx = np.mgrid[:size, :size] - (size - 1) / 2
+    a = math.atan2(vy, vx)
+    u, w = xx * math.cos(a) + yy * math.sin(a), -xx * math.sin(a) + yy * math.cos(a)
+    alpha = np.clip(1.5 - np.hypot(u / 6, w / 3) * 1.5, 0, 1)
+    rgb = np.array([255 * hue, 60, 255 * (1 - hue)])
+    img = np.zeros((size, size, 4), np.uint8)
+    img[..., :3] = rgb.astype(np.uint8)
+    img[..., 3] = (alpha * 255).astype(np.uint8)
+    return img
+
+
+def toy_library(n: int = 48, *, speed: float = 2.0, size=(320, 240)) -> SpriteLibrary:
+    """A creature walking a circle: sample i moves at heading 2πi/n (y down), one run."""
+    theta = 2 * np.pi * np.arange(n) / n
+    vel = speed * np.stack([np.cos(theta), -np.sin(theta)], 1)
+    pos = np.array([size[0] / 2, size[1] / 2]) + np.cumsum(vel, 0)
+    crops = [_disc_crop(vx, vy, i / n) for i, (vx, vy) in enumerate(vel)]
+    shapes = np.array([c.shape[:2] for c in crops], np.int32)
+    offsets = np.concatenate([[0], np.cumsum([c.size for c in crops])]).astype(np.int64)
+    bg = np.zeros((size[1], size[0], 3), np.uint8)
+    bg[..., 1] = np.linspace(40, 120, size[0]).astype(np.uint8)[None, :]
+    return SpriteLibrary(
+        crops=np.concatenate([c.ravel() for c in crops]), crop_offsets=offsets, crop_shapes=shapes,
+        crop_origin=np.floor(pos - 6.5).astype(np.int32), frame=np.arange(n, dtype=np.int32),
+        position=pos, velocity=vel, area=np.array([c[..., 3].sum() / 255 for c in crops]),
+        run=np.zeros(n, np.int32), background=bg, stack=np.zeros((n, 8, 8, 4), np.uint8),
+        stack_scale=1.0, fps=30.0, source={"width": size[0], "height": size[1]})
+
+
+def toy_graph(n: int = 48, reach: int = 6) -> TransitionGraph:
+    """Natural successors (cost 0, including n−1 → 0) plus jumps to headings within
+    ``reach`` steps at cost 0.2 + 0.05·distance."""
+    T = np.full((n, n), np.inf)
+    for i in range(n):
+        for k in range(-reach, reach + 1):
+            j = (i + 1 + k) % n
+            T[i, j] = 0.0 if k == 0 else 0.2 + 0.05 * abs(k)
+    return remove_dead_ends(TransitionGraph.from_dense(T))
+
+
+@pytest.fixture(scope="module")
+def toy():
+    lib, graph = toy_library(), toy_graph()
+    return lib, graph, build_tables(graph, lib.velocity, w1=1.0, alpha=0.9)
+
+
+def toy_project(folder):
+    """Write sprites.h5 and transitions.h5 of the toy into ``folder``."""
+    lib, graph = toy_library(), toy_graph()
+    lib.save(folder / "sprites.h5")
+    graph.save(folder / "transitions.h5")
+    return folder
+
+
+# ---------------------------------------------------------------- value iteration
+
+def _random_graph(rng, n, p=0.3) -> TransitionGraph:
+    T = np.where(rng.random((n, n)) < p, rng.random((n, n)), np.inf)
+    T[np.arange(n), rng.integers(n, size=n)] = rng.random(n)  # every row has an edge
+    return TransitionGraph.from_dense(T)
+
+
+def _brute_force_values(graph, bias, alpha):
+    """Oracle: the elementwise minimum of V_π = (I − αP_π)⁻¹ r_π over every
+    deterministic policy π (one successor per sample)."""
+    n = graph.n
+    rows = [list(zip(*graph.successors(i))) for i in range(n)]
+    best = np.full(n, np.inf)
+    for policy in itertools.product(*rows):
+        P = np.zeros((n, n))
+        r = np.zeros(n)
+        for i, (j, c) in enumerate(policy):
+            P[i, j], r[i] = 1.0, float(c) + bias[j]
+        best = np.minimum(best, np.linalg.solve(np.eye(n) - alpha * P, r))
+    return best
+
+
+def test_value_iteration_equals_brute_force_on_5_samples():
+    rng = np.random.default_rng(0)
+    for trial in range(6):
+        graph = _random_graph(rng, 5, p=0.4)
+        bias = rng.random(5) * 2
+        alpha = [0.5, 0.8, 0.95][trial % 3]
+        v, sweeps, change = value_iteration(graph, bias, alpha=alpha, tol=1e-13)
+        assert change < 1e-13 and sweeps > 1
+        np.testing.assert_allclose(v, _brute_force_values(graph, bias, alpha), rtol=1e-10, atol=1e-11)
+
+
+def test_sweep_kernel_matches_numpy_twin_on_random_graphs():
+    rng = np.random.default_rng(1)
+    for n in (1, 7, 60):
+        graph = _random_graph(rng, n, p=0.2)
+        c = rng.normal(size=n)
+        np.testing.assert_array_equal(sweep(graph, c), sweep_numpy(graph, c))
+    # rows without successors give inf in both
+    g = TransitionGraph.from_dense(np.array([[np.inf, 1.0], [np.inf, np.inf]]))
+    assert sweep(g, np.zeros(2)).tolist() == sweep_numpy(g, np.zeros(2)).tolist() == [1.0, np.inf]
+
+
+def test_lead_in_vectors_follow_the_recursion():
+    rng = np.random.default_rng(2)
+    graph = _random_graph(rng, 9)
+    v0 = rng.random(9)
+    out = lead_in(graph, v0, alpha=0.7, steps=4)
+    assert out.shape == (5, 9)
+    np.testing.assert_array_equal(out[0], v0)
+    for n in range(1, 5):
+        for j in range(9):
+            idx, cost = graph.successors(j)
+            assert out[n, j] == pytest.approx(min(float(c) + 0.7 * out[n - 1, k] for k, c in zip(idx, cost)))
+
+
+def test_tables_are_fixed_points_and_choice_vectors_reproduce_the_values(toy):
+    lib, graph, tables = toy
+    assert tables.value.shape == (8, 6, graph.n) and tables.directions == compass(8)
+    constrained, free = tables.choice_vectors()
+    for d in range(8):
+        # V_d = min_k [T + w1·A + α·V_d] and V^(n) = min_k [T + α·V^(n−1)]
+        np.testing.assert_allclose(sweep(graph, constrained[d, 0]), tables.value[d, 0], rtol=1e-8)
+        for n in range(1, 6):
+            np.testing.assert_allclose(sweep(graph, constrained[d, n]), tables.value[d, n], rtol=1e-12)
+    np.testing.assert_allclose(sweep(graph, free), tables.free, rtol=1e-8, atol=1e-12)
+    assert set(tables.info["sweeps"]) == {"free", *compass(8)}
+
+
+def test_angle_cost_and_compass():
+    assert compass(4) == ("E", "N", "W", "S") and len(compass(16)) == 16
+    np.testing.assert_allclose(unit_vector("N"), [0, -1], atol=1e-15)
+    np.testing.assert_allclose(unit_vector("SW"), [-math.sqrt(0.5), math.sqrt(0.5)])
+    v = np.array([[1.0, 0.0], [0.0, -3.0], [-2.0, 0.0], [0.01, 0.0]])
+    np.testing.assert_allclose(angle_cost(v, unit_vector("E"), min_speed=0.1),
+                               [0, math.pi / 2, math.pi, math.pi / 2], atol=1e-12)
+
+
+def test_bad_parameters_raise_one_line_errors(toy):
+    lib, graph, tables = toy
+    for kw in ({"alpha": 1.0}, {"alpha": 0.0}, {"w1": -1.0}, {"lead_steps": -1}, {"directions": 6}):
+        with pytest.raises(ParameterError):
+            build_tables(graph, lib.velocity, **kw)
+    with pytest.raises(ParameterError, match="did not converge"):
+        build_tables(graph, lib.velocity, alpha=0.99, max_sweeps=5)
+    for text in ("", "  ", "E:", "E90", "E:0", "Q:10", "NNE:5", "E:10,,N:5"):
+        with pytest.raises(ParameterError):
+            parse_commands(text, tables)
+    assert parse_commands("e:3, N : 2,-:4", tables) == [(0, 3), (2, 2), (-1, 4)]
+
+
+# ---------------------------------------------------------------- controller
+
+def test_controller_steers_the_toy_in_every_direction(toy):
+    lib, graph, tables = toy
+    for d, name in enumerate(tables.directions):
+        ctl = Controller(lib, graph, tables)
+        session = run_commands(ctl, [(d, 80)])
+        mean = lib.velocity[session.sample[10:]].mean(0)
+        cos = mean @ unit_vector(name) / np.linalg.norm(mean)
+        assert cos > math.cos(math.pi / 4), (name, mean)
+
+
+def test_controller_lead_in_uses_free_choices_first(toy):
+    lib, graph, tables = toy
+    constrained, free = tables.choice_vectors()
+    ctl = Controller(lib, graph, tables)
+    for _ in range(5):
+        ctl.step(None)
+    used = []
+    for _ in range(8):
+        before = ctl.free_left if ctl.direction == 4 else tables.lead_in
+        used.append(before)
+        ctl.step("W")
+    assert used == [5, 4, 3, 2, 1, 0, 0, 0]  # K free choices, then the constrained table
+
+
+def test_controller_wraps_and_never_dead_ends(toy):
+    lib, graph, tables = toy
+    ctl = Controller(lib, graph, tables, sampling="softmax", temperature=0.5, seed=3)
+    session = run_commands(ctl, random_commands(600, 8, seed=1))
+    assert (np.diff(graph.indptr)[session.sample] > 0).all()
+    w, h = lib.background.shape[1], lib.background.shape[0]
+    assert (session.position >= 0).all() and (session.position[:, 0] < w).all()
+    assert (session.position[:, 1] < h).all()
+    again = run_commands(Controller(lib, graph, tables, sampling="softmax", temperature=0.5, seed=3),
+                         random_commands(600, 8, seed=1))
+    np.testing.assert_array_equal(session.sample, again.sample)
+    assert wrap(-1.0, 10.0) == 9.0 and wrap(10.5, 10.0) == 0.5
+
+
+def test_tables_round_trip_through_control_h5(toy, tmp_path):
+    lib, graph, tables = toy
+    tables.save(tmp_path / "control.h5", inputs={"transitions.h5": "x"})
+    back = ControlTables.load(tmp_path / "control.h5")
+    assert back.directions == tables.directions and back.params == tables.params
+    np.testing.assert_array_equal(back.value, tables.value)
+    with pytest.raises(InputError, match="vsprite control"):
+        ControlTables.load(tmp_path / "missing" / "control.h5")
