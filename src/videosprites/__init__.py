@@ -6,6 +6,7 @@ __version__ = "0.1.0"
 from .errors import (ExtractionError, FormatError, InputError, ParameterError, StaleError,
                      VideoSpritesError)
 from .library import SpriteLibrary
+from .synth import load_pose, synthesize, true_alpha
 
 __all__ = [
     "__version__",
@@ -16,4 +17,7 @@ __all__ = [
     "SpriteLibrary",
     "StaleError",
     "VideoSpritesError",
+    "load_pose",
+    "synthesize",
+    "true_alpha",
 ]

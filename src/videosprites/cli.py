@@ -46,6 +46,33 @@ def _say(args, message: str) -> None:
 # ``@command``-decorated ``_x(args) -> int`` of at most ~30 lines. Keep them in
 # pipeline order.
 
+def parse_size(text: str, *, name: str = "--size") -> tuple[int, int]:
+    """'WxH' → (W, H); raises ParameterError naming the option."""
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ParameterError(f"{name} must be WxH (two whole numbers), got {text!r}") from None
+    return w, h
+
+
+def _synth_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("-o", "--output", required=True, help="video to write (.mp4, .webm, .gif or folder)")
+    p.add_argument("--frames", type=int, default=600, help="number of frames (default 600)")
+    p.add_argument("--size", default="320x240", help="WxH in pixels (default 320x240)")
+    p.add_argument("--fps", type=float, default=30.0, help="frame rate (default 30)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+
+
+@command("synth", "write the synthetic fish video and its ground-truth pose CSV", _synth_args)
+def _synth(args) -> int:
+    from .synth import synthesize
+
+    csv = synthesize(args.output, frames=args.frames, size=parse_size(args.size), fps=args.fps,
+                     seed=args.seed, quiet=args.quiet)
+    _say(args, f"wrote {args.output} and {csv}")
+    return 0
+
+
 
 # ---------------------------------------------------------------- end of subcommands
 
