@@ -1,0 +1,187 @@
+/* videosprites web player: steer a video sprite with the value tables of
+ * Schödl & Essa (NIPS 2000), §4. Data come from vsprite-data.js (window.VSPRITE_DATA).
+ *
+ * The controller mirrors videosprites.control.Controller exactly: the choice
+ * from sample i is the first successor j (CSR row order) minimising
+ * cost[e] + c[j] in float64, where c is the constrained vector of the command
+ * (c[d][n] with n free lead-in choices left, n = K … 1, then n = 0) or the
+ * unconstrained vector when no key is held. Positions wrap at the canvas edges:
+ * x = fmod(x + vx, W), plus W when negative.
+ *
+ * Test hooks on window.vsprite: state fields (x, y, dx, dy, sample, direction,
+ * frame, freeLeft, mode, ready) and pause(), resume(), reset(), step(name|null),
+ * run([[name|null, frames], ...]) -> samples.
+ */
+(function () {
+  "use strict";
+  const DATA = window.VSPRITE_DATA;
+  const M = DATA.meta, N = M.n, K = M.lead_in, W = M.canvas[0], H = M.canvas[1];
+  const TYPES = { f8: Float64Array, f4: Float32Array, i4: Int32Array };
+
+  function decode(a) {
+    const bin = atob(a.b64), bytes = new Uint8Array(bin.length);
+    for (let i = 0; i < bin.length; i++) bytes[i] = bin.charCodeAt(i);
+    return new TYPES[a.dtype](bytes.buffer);
+  }
+  const A = {};
+  for (const name in DATA.arrays) A[name] = decode(DATA.arrays[name]);
+
+  function wrap(v, size) {
+    v = v % size;  // fmod, like math.fmod in Python
+    return v < 0 ? v + size : v;
+  }
+
+  function directionIndex(name) {
+    if (name === null || name === undefined) return -1;
+    const d = M.directions.indexOf(String(name).toUpperCase());
+    if (d < 0) throw new Error("unknown direction " + name);
+    return d;
+  }
+
+  /* Index of the compass direction closest in angle to (vx, vy); -1 for a zero vector. */
+  function nearestDirection(vx, vy) {
+    if (vx === 0 && vy === 0) return -1;
+    let best = -1, bestDot = -Infinity;
+    for (let d = 0; d < M.unit.length; d++) {
+      const dot = M.unit[d][0] * vx + M.unit[d][1] * vy;
+      if (dot > bestDot) { bestDot = dot; best = d; }
+    }
+    return best;
+  }
+
+  const state = {
+    x: 0, y: 0, dx: 0, dy: 0, sample: M.start, direction: null, frame: 0, freeLeft: 0,
+    mode: "keys", ready: false, paused: false, _d: -1,
+  };
+
+  function reset() {
+    state.sample = M.start;
+    state.x = M.start_position[0]; state.y = M.start_position[1];
+    state.dx = 0; state.dy = 0; state.frame = 0;
+    state._d = -1; state.direction = null; state.freeLeft = 0;
+  }
+
+  function choose(d) {
+    if (d !== state._d) {
+      state._d = d;
+      state.direction = d < 0 ? null : M.directions[d];
+      state.freeLeft = d < 0 ? 0 : K;
+    }
+    const c = d < 0 ? A.free : A.choice;
+    const off = d < 0 ? 0 : (d * (K + 1) + state.freeLeft) * N;
+    const lo = A.indptr[state.sample], hi = A.indptr[state.sample + 1];
+    if (hi <= lo) throw new Error("dead end at sample " + state.sample);
+    let best = Infinity, pick = A.indices[lo];
+    for (let e = lo; e < hi; e++) {
+      const s = A.cost[e] + c[off + A.indices[e]];
+      if (s < best) { best = s; pick = A.indices[e]; }
+    }
+    return pick;
+  }
+
+  function stepIndex(d) {
+    const j = choose(d);
+    state.freeLeft = Math.max(state.freeLeft - 1, 0);
+    const vx = A.velocity[2 * j], vy = A.velocity[2 * j + 1];
+    state.x = wrap(state.x + vx, W); state.y = wrap(state.y + vy, H);
+    state.dx += vx; state.dy += vy;
+    state.sample = j; state.frame += 1;
+    return j;
+  }
+
+  // ------------------------------------------------------------ input
+  const KEYS = {
+    ArrowUp: [0, -1], KeyW: [0, -1], ArrowDown: [0, 1], KeyS: [0, 1],
+    ArrowLeft: [-1, 0], KeyA: [-1, 0], ArrowRight: [1, 0], KeyD: [1, 0],
+  };
+  const held = new Set();
+  const pointer = { x: null, y: null };
+  const DEAD_ZONE = 12;  // px: closer than this to the pointer means no command
+
+  function commanded() {
+    if (state.mode === "pointer") {
+      if (pointer.x === null) return -1;
+      const vx = pointer.x - state.x, vy = pointer.y - state.y;
+      return Math.hypot(vx, vy) < DEAD_ZONE ? -1 : nearestDirection(vx, vy);
+    }
+    let vx = 0, vy = 0;
+    for (const code of held) { vx += KEYS[code][0]; vy += KEYS[code][1]; }
+    return nearestDirection(vx, vy);
+  }
+
+  const canvas = document.getElementById("stage");
+  const g = canvas.getContext("2d");
+  canvas.width = W; canvas.height = H;
+  const hud = document.getElementById("dir");
+  const modeButton = document.getElementById("mode");
+
+  function toggleMode() {
+    state.mode = state.mode === "keys" ? "pointer" : "keys";
+    modeButton.textContent = "follow the pointer: " + (state.mode === "pointer" ? "on" : "off");
+  }
+  window.addEventListener("keydown", (ev) => {
+    if (KEYS[ev.code]) { held.add(ev.code); ev.preventDefault(); }
+    else if (ev.code === "KeyP") toggleMode();
+  });
+  window.addEventListener("keyup", (ev) => held.delete(ev.code));
+  window.addEventListener("blur", () => held.clear());
+  modeButton.addEventListener("click", (ev) => { toggleMode(); ev.currentTarget.blur(); });
+  canvas.addEventListener("pointermove", (ev) => {
+    const r = canvas.getBoundingClientRect();
+    pointer.x = (ev.clientX - r.left) * W / r.width;
+    pointer.y = (ev.clientY - r.top) * H / r.height;
+  });
+  canvas.addEventListener("pointerdown", (ev) => {
+    if (ev.pointerType !== "mouse" && state.mode !== "pointer") toggleMode();  // touch follows the finger
+  });
+
+  // ------------------------------------------------------------ drawing
+  const plate = new Image(), atlas = new Image();
+  let loaded = 0;
+  function onLoad() { if (++loaded === 2) { state.ready = true; requestAnimationFrame(tick); } }
+  plate.onload = onLoad; atlas.onload = onLoad;
+  plate.src = M.plate; atlas.src = M.atlas;
+
+  function draw() {
+    g.drawImage(plate, 0, 0, W, H);
+    const i = state.sample, rx = A.rect[4 * i], ry = A.rect[4 * i + 1];
+    const rw = A.rect[4 * i + 2], rh = A.rect[4 * i + 3];
+    const left = state.x - A.anchor[2 * i], top = state.y - A.anchor[2 * i + 1];
+    for (const ox of [0, -W, W]) {       // wrapped copies across the seams
+      for (const oy of [0, -H, H]) {
+        const px = left + ox, py = top + oy;
+        if (px < W && py < H && px + rw > 0 && py + rh > 0) g.drawImage(atlas, rx, ry, rw, rh, px, py, rw, rh);
+      }
+    }
+    hud.textContent = (state.direction || "none") + (state.freeLeft > 0 ? " (lead-in " + state.freeLeft + ")" : "");
+  }
+
+  let t0 = null;
+  function tick(t) {
+    if (!state.paused) {
+      if (t0 === null) t0 = t - state.frame * 1000 / M.fps;
+      let due = Math.floor((t - t0) * M.fps / 1000) - state.frame;
+      if (due > 4) { t0 = t - state.frame * 1000 / M.fps; due = 1; }  // tab was hidden: no catch-up burst
+      for (; due > 0; due--) stepIndex(commanded());
+    }
+    draw();
+    requestAnimationFrame(tick);
+  }
+
+  reset();
+  window.vsprite = Object.assign(state, {
+    pause() { state.paused = true; },
+    resume() { state.paused = false; t0 = null; },
+    reset() { reset(); t0 = null; },
+    step(name) { stepIndex(directionIndex(name)); return { sample: state.sample, x: state.x, y: state.y }; },
+    run(script) {
+      const out = [];
+      for (const [name, frames] of script) {
+        const d = directionIndex(name);
+        for (let k = 0; k < frames; k++) out.push(stepIndex(d));
+      }
+      return out;
+    },
+    nearestDirection,
+  });
+})();

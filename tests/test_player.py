@@ -1,0 +1,115 @@
+"""The exported web player: bundle contents, and in real headless Chromium
+(file:// URL) steering by keys, drawing over the plate, and the same choices as
+the Python controller."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from test_control import toy_graph, toy_library
+from videosprites.control import Controller, build_tables, run_commands
+from videosprites.errors import ParameterError
+from videosprites.video import read_image_rgba
+from videosprites.web.player import export_player, pack_atlas
+
+SCRIPT = [("E", 40), ("N", 30), (None, 20), ("SW", 45), ("SE", 25), ("W", 7), ("NE", 33)]
+
+
+@pytest.fixture(scope="module")
+def bundle(tmp_path_factory):
+    lib, graph = toy_library(), toy_graph()
+    tables = build_tables(graph, lib.velocity, w1=1.0, alpha=0.9)
+    index = export_player(lib, graph, tables, tmp_path_factory.mktemp("p") / "player")
+    return lib, graph, tables, index
+
+
+def test_bundle_is_complete_and_atlas_holds_every_crop(bundle):
+    lib, graph, tables, index = bundle
+    names = sorted(p.name for p in index.parent.iterdir())
+    assert names == ["atlas.png", "index.html", "plate.png", "player.js", "vsprite-data.js"]
+    atlas, rects = pack_atlas(lib)
+    back = read_image_rgba(index.parent / "atlas.png")
+    np.testing.assert_array_equal(back, atlas)
+    for i in range(lib.n):
+        x, y, w, h = rects[i]
+        crop = lib.crop(i)
+        np.testing.assert_array_equal(back[y:y + h, x:x + w], crop * (crop[..., 3:] > 0))
+    boxes = [(x, y, x + w, y + h) for x, y, w, h in rects]
+    for a in range(len(boxes)):  # no two crops overlap
+        for b in range(a):
+            A, B = boxes[a], boxes[b]
+            assert A[2] <= B[0] or B[2] <= A[0] or A[3] <= B[1] or B[3] <= A[1]
+    np.testing.assert_array_equal(read_image_rgba(index.parent / "plate.png")[..., :3], lib.background)
+    text = (index.parent / "player.js").read_text() + index.read_text()
+    assert "http://" not in text and "https://" not in text and "fetch(" not in text
+
+
+def test_export_refuses_a_folder_that_is_not_a_bundle(bundle, tmp_path):
+    lib, graph, tables, _ = bundle
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "notes.txt").write_text("keep me")
+    with pytest.raises(ParameterError, match="not a player bundle"):
+        export_player(lib, graph, tables, tmp_path / "mine")
+    assert (tmp_path / "mine" / "notes.txt").read_text() == "keep me"
+
+
+def _open(page, index):
+    requests = []
+    page.on("request", lambda r: requests.append(r.url))
+    page.goto(index.as_uri())
+    page.wait_for_function("window.vsprite && window.vsprite.ready === true")
+    return requests
+
+
+@pytest.mark.browser
+def test_arrow_keys_move_the_sprite_right_then_up(page, bundle):
+    requests = _open(page, bundle[3])
+    page.locator("#stage").click()
+    state = lambda: page.evaluate("({dx: vsprite.dx, dy: vsprite.dy, d: vsprite.direction})")
+    s0 = state()
+    page.keyboard.down("ArrowRight")
+    page.wait_for_timeout(1500)
+    s1 = state()
+    page.keyboard.up("ArrowRight")
+    page.keyboard.down("ArrowUp")
+    page.wait_for_timeout(1500)
+    s2 = state()
+    page.keyboard.up("ArrowUp")
+    right, up = (s1["dx"] - s0["dx"], s1["dy"] - s0["dy"]), (s2["dx"] - s1["dx"], s2["dy"] - s1["dy"])
+    assert s1["d"] == "E" and s2["d"] == "N"
+    assert right[0] > 20 and right[0] > 2 * abs(right[1]), right
+    assert -up[1] > 20 and -up[1] > 2 * abs(up[0]), up  # y down: up is negative
+    assert all(u.startswith("file://") for u in requests), requests
+    page.keyboard.down("ArrowRight")
+    page.keyboard.down("ArrowUp")
+    page.wait_for_timeout(100)
+    assert page.evaluate("vsprite.direction") == "NE"  # two keys give the diagonal
+
+
+@pytest.mark.browser
+def test_screenshot_shows_the_sprite_over_the_plate(page, bundle, tmp_path):
+    lib = bundle[0]
+    _open(page, bundle[3])
+    page.evaluate("vsprite.pause()")
+    page.wait_for_timeout(100)
+    x, y = page.evaluate("[vsprite.x, vsprite.y]")
+    shot = tmp_path / "shot.png"
+    page.locator("#stage").screenshot(path=str(shot))
+    img = read_image_rgba(shot)[..., :3].astype(int)
+    assert img.shape[:2] == lib.background.shape[:2]
+    diff = np.abs(img - lib.background.astype(int)).max(-1) > 40
+    ys, xs = np.nonzero(diff)
+    assert len(xs) > 30  # sprite pixels are drawn
+    assert np.hypot(xs - x, ys - y).max() < 12  # ...only around the sprite; elsewhere the plate
+
+
+@pytest.mark.browser
+def test_js_controller_makes_the_same_choices_as_python(page, bundle):
+    lib, graph, tables, index = bundle
+    _open(page, index)
+    js = page.evaluate("(s) => { vsprite.pause(); vsprite.reset(); const out = vsprite.run(s);"
+                       " return {samples: out, x: vsprite.x, y: vsprite.y}; }",
+                       [[d, n] for d, n in SCRIPT])
+    py = run_commands(Controller(lib, graph, tables), [(tables.index(d), n) for d, n in SCRIPT])
+    assert js["samples"] == py.sample.tolist()
+    assert (js["x"], js["y"]) == tuple(py.position[-1])
