@@ -1,0 +1,493 @@
+"""Labels of candidate transitions i→j (§2 of the paper): the append-only store
+``labels.jsonl``, the rough estimator that proposes labels, and the ground-truth
+labeller for the synthetic creature.
+
+A label says whether showing sample j after sample i looks smooth: the paper
+judges transition i→j by comparing sample i with j−1 and sample i+1 with j, so a
+transition is a *candidate* only where i has a natural successor, j has a natural
+predecessor, and j ≠ i+1 (the natural successor itself needs no label).
+
+Each line of ``labels.jsonl`` is ``{"i", "j", "label": 0|1, "source":
+"human"|"estimate"|"truth", "time"}``; an ``{"undo": true, ...}`` line withdraws
+the latest human label not yet withdrawn. Reading replays the file: undo records
+apply, then the last label of each (i, j) wins.
+"""
+from __future__ import annotations
+
+import json
+import os
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ParameterError
+
+SOURCES = ("human", "estimate", "truth")
+#: Index of the velocity-angle difference in the (6, N, N) feature array.
+ANGLE_FEATURE = 1
+
+
+@dataclass
+class Labels:
+    """Labelled transitions after replaying ``labels.jsonl``.
+
+    Attributes
+    ----------
+    i, j : (M,) int64 ndarray
+        Transition i→j.
+    label : (M,) int8 ndarray
+        1 = acceptable, 0 = not.
+    source : (M,) str ndarray
+        ``"human"``, ``"estimate"`` or ``"truth"``.
+    time : (M,) float64 ndarray
+        Unix time each label was written.
+    skipped : int
+        Lines skipped as garbage or out of range (a torn last line included).
+    torn : bool
+        The last line was cut off (a process died while writing it).
+    """
+
+    i: np.ndarray
+    j: np.ndarray
+    label: np.ndarray
+    source: np.ndarray
+    time: np.ndarray
+    skipped: int = 0
+    torn: bool = False
+
+    def __len__(self) -> int:
+        return int(self.i.shape[0])
+
+    @classmethod
+    def from_arrays(cls, i, j, label, source: str) -> "Labels":
+        """Labels of one source from (M,) arrays, stamped with the current time."""
+        i = np.asarray(i, np.int64)
+        return cls(i, np.asarray(j, np.int64), np.asarray(label, np.int8),
+                   np.full(i.shape[0], source, dtype="<U8"), np.full(i.shape[0], time.time()))
+
+    def counts(self) -> dict[str, dict[str, int]]:
+        """``{source: {"0": count, "1": count}}`` for the sources present."""
+        return {s: {str(c): int(np.sum((self.source == s) & (self.label == c))) for c in (0, 1)}
+                for s in SOURCES if np.any(self.source == s)}
+
+    def pair_keys(self, n: int) -> np.ndarray:
+        """(M,) int64 keys ``i·n + j`` for set operations on pairs."""
+        return self.i * n + self.j
+
+
+class LabelStore:
+    """The append-only label file ``labels.jsonl``.
+
+    Every :meth:`append` is flushed and fsynced before it returns, so a killed
+    process loses at most the line being written; :meth:`read` skips that torn
+    line with a warning, and skips (and counts) garbage or out-of-range lines.
+
+    Parameters
+    ----------
+    path : path-like
+        The ``labels.jsonl`` file (created on the first append).
+    n : int, optional
+        Number of samples N; labels with i or j outside [0, N) are refused on
+        append and skipped on read.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> store = LabelStore(pathlib.Path(tempfile.mkdtemp()) / "labels.jsonl", n=10)
+    >>> _ = store.append(3, 7, 1)
+    >>> _ = store.append(4, 2, 0)
+    >>> store.undo()
+    (4, 2)
+    >>> store.read().label.tolist()
+    [1]
+    """
+
+    def __init__(self, path: str | os.PathLike, *, n: int | None = None):
+        self.path = Path(path)
+        self.n = n
+
+    def append(self, i: int, j: int, label: int, source: str = "human") -> dict:
+        """Append one label; it is on disk when this returns. Returns the record."""
+        record = _check_record({"i": i, "j": j, "label": label, "source": source}, self.n)
+        record["time"] = time.time()
+        self._write([record])
+        return record
+
+    def extend(self, labels: Labels, *, only_new: bool = True) -> int:
+        """Append many labels with one fsync at the end (for machine-made labels,
+        which can be made again). With ``only_new``, pairs that already have a
+        label of any source are left alone, so re-running an estimator never
+        overrides a person. Returns the number of lines written."""
+        keep = np.ones(len(labels), dtype=bool)
+        if only_new and self.path.exists():
+            old = self.read()
+            n = 1 + max(int(a.max(initial=0)) for a in (labels.i, labels.j, old.i, old.j))
+            keep = ~np.isin(labels.pair_keys(n), old.pair_keys(n))
+        records = [_check_record({"i": int(a), "j": int(b), "label": int(c), "source": str(s),
+                                  "time": float(t)}, self.n)
+                   for a, b, c, s, t in zip(labels.i[keep], labels.j[keep], labels.label[keep],
+                                            labels.source[keep], labels.time[keep])]
+        self._write(records)
+        return len(records)
+
+    def undo(self) -> tuple[int, int] | None:
+        """Withdraw the latest human label still in force; returns its (i, j), or
+        None when there is nothing to undo."""
+        entries, _, _ = self._replay()
+        human = [e for e in entries if e["source"] == "human"]
+        if not human:
+            return None
+        last = human[-1]
+        self._write([{"undo": True, "i": last["i"], "j": last["j"], "time": time.time()}])
+        return last["i"], last["j"]
+
+    def read(self, n: int | None = None) -> Labels:
+        """Replay the file into :class:`Labels` (undo applied, last label per pair
+        wins). ``n`` overrides the store's sample count for the range check."""
+        entries, skipped, torn = self._replay(self.n if n is None else n)
+        last: dict[tuple[int, int], dict] = {}
+        for e in entries:  # re-insert so the order is that of each pair's last label
+            last.pop((e["i"], e["j"]), None)
+            last[(e["i"], e["j"])] = e
+        rows = list(last.values())
+        return Labels(np.array([e["i"] for e in rows], np.int64),
+                      np.array([e["j"] for e in rows], np.int64),
+                      np.array([e["label"] for e in rows], np.int8),
+                      np.array([e["source"] for e in rows], dtype="<U8"),
+                      np.array([e["time"] for e in rows], np.float64), skipped, torn)
+
+    def _replay(self, n: int | None = None) -> tuple[list[dict], int, bool]:
+        """(entries in force in file order, lines skipped, last line torn)."""
+        lines, torn = _lines(self.path)
+        entries: list[dict] = []
+        skipped = int(torn)
+        for line in lines:
+            record = _parse(line, n)
+            if record is None:
+                skipped += bool(line.strip())
+            elif record.get("undo"):
+                _withdraw_last_human(entries)
+            else:
+                entries.append(record)
+        return entries, skipped, torn
+
+    def _write(self, records: list[dict]) -> None:
+        if not records:
+            return
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        with open(self.path, "ab") as f:
+            if f.tell() and not _ends_with_newline(self.path):
+                f.write(b"\n")  # close a torn line so it stays a single skipped line
+            f.write("".join(json.dumps(r) + "\n" for r in records).encode())
+            f.flush()
+            os.fsync(f.fileno())
+
+
+def _ends_with_newline(path: Path) -> bool:
+    with open(path, "rb") as f:
+        f.seek(-1, os.SEEK_END)
+        return f.read(1) == b"\n"
+
+
+def _lines(path: Path) -> tuple[list[str], bool]:
+    """Complete lines of the file and whether a torn (unparseable, unterminated)
+    last line was dropped, with a warning."""
+    if not path.exists():
+        return [], False
+    text = path.read_bytes().decode("utf-8", errors="replace")
+    lines = text.split("\n")
+    tail = lines.pop()  # "" when the file ends with a newline
+    if tail.strip() and _parse(tail, None) is None:
+        warnings.warn(f"{path}: the last line is cut off (a labeller was killed while "
+                      "writing it); it is skipped", stacklevel=3)
+        return lines, True
+    return lines + [tail], False
+
+
+def _parse(line: str, n: int | None) -> dict | None:
+    """The record on one line, or None when the line is not a valid record."""
+    try:
+        record = json.loads(line)
+        if not isinstance(record, dict):
+            return None
+        if record.get("undo") is True:
+            return record
+        return _check_record(record, n)
+    except (ValueError, ParameterError):
+        return None
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+
+
+def _check_record(record: dict, n: int | None) -> dict:
+    """Validated copy of a label record; ParameterError names what is wrong."""
+    i, j, label, source = (record.get(k) for k in ("i", "j", "label", "source"))
+    if not (_is_int(i) and _is_int(j) and 0 <= i and 0 <= j and (n is None or (i < n and j < n))):
+        raise ParameterError(f"label pair (i, j) must be integers in [0, {n or 'N'}), got ({i!r}, {j!r})")
+    if not _is_int(label) or label not in (0, 1):
+        raise ParameterError(f"label must be 0 or 1, got {label!r}")
+    if source not in SOURCES:
+        raise ParameterError(f"label source must be one of {', '.join(SOURCES)}, got {source!r}")
+    t = record.get("time", 0.0)
+    if not isinstance(t, (int, float)) or isinstance(t, bool):
+        raise ParameterError(f"label time must be a number, got {t!r}")
+    return {"i": int(i), "j": int(j), "label": int(label), "source": source, "time": float(t)}
+
+
+def _withdraw_last_human(entries: list[dict]) -> None:
+    for k in range(len(entries) - 1, -1, -1):
+        if entries[k]["source"] == "human":
+            del entries[k]
+            return
+
+
+# ---------------------------------------------------------------- candidate transitions
+
+def candidate_pairs(has_next: np.ndarray, *, rng: np.random.Generator,
+                    limit: int = 200_000) -> tuple[np.ndarray, np.ndarray]:
+    """Candidate transitions i→j: i has a natural successor, j a natural
+    predecessor, j ≠ i+1. All of them when there are at most ``limit``, else a
+    uniform random subset of about ``limit`` distinct pairs.
+
+    Parameters
+    ----------
+    has_next : (N,) bool ndarray
+        ``SpriteLibrary.has_next()``.
+    rng : numpy Generator
+    limit : int
+
+    Returns
+    -------
+    i, j : (M,) int64 ndarrays, sorted by (i, j).
+    """
+    rows = np.flatnonzero(has_next[:-1])
+    cols = rows + 1  # j has a natural predecessor j−1
+    if rows.size * cols.size <= limit:
+        i, j = (a.ravel() for a in np.meshgrid(rows, cols, indexing="ij"))
+    else:
+        i, j = rows[rng.integers(rows.size, size=limit)], cols[rng.integers(cols.size, size=limit)]
+        key = np.unique(i * has_next.size + j)
+        i, j = key // has_next.size, key % has_next.size
+    keep = j != i + 1
+    return i[keep].astype(np.int64), j[keep].astype(np.int64)
+
+
+def pair_values(arrays: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """The two sample pairs that judge transition i→j (§2): (2, F, M) array of
+    ``arrays[:, i, j−1]`` and ``arrays[:, i+1, j]`` for an (F, N, N) array."""
+    return np.stack([arrays[:, i, j - 1], arrays[:, i + 1, j]])
+
+
+def transition_features(features: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """(M, F) float64 features of transitions i→j: the mean of the pair features
+    of (i, j−1) and (i+1, j). A linear classifier on them scores a transition by
+    ½·D_i,j−1 + ½·D_i+1,j, the paper's T_ij.
+
+    Parameters
+    ----------
+    features : (F, N, N) float ndarray
+        Pair features (``features.h5``; pass ``l2[None]`` for the L2 baseline).
+    i, j : (M,) int ndarrays
+        Candidate transitions (see :func:`candidate_pairs`).
+    """
+    return pair_values(features, i, j).mean(axis=0, dtype=np.float64).T
+
+
+# ---------------------------------------------------------------- rough estimator
+
+@dataclass(frozen=True)
+class RoughEstimator:
+    """The paper's "rough estimator" of transition quality: thresholds on the L2
+    distance and the velocity-angle difference of both pairs of a transition.
+
+    A transition's score is s = max(L2 / l2_accept, angle / angle_accept) over its
+    two pairs: s ≤ 1 is accepted, s ≥ ``reject`` rejected, anything between is
+    left for a person.
+
+    Attributes
+    ----------
+    l2_accept : float
+        L2 below which a pair looks alike (default: a percentile of natural
+        consecutive-frame L2, see :meth:`fit`).
+    angle_accept : float
+        Velocity-angle difference (rad) below which a pair moves alike (25°).
+    reject : float
+        Score from which a transition is clearly bad.
+    """
+
+    l2_accept: float
+    angle_accept: float = np.deg2rad(25.0)
+    reject: float = 3.0
+
+    @classmethod
+    def fit(cls, has_next: np.ndarray, l2: np.ndarray, *, percentile: float = 50.0,
+            **kwargs) -> "RoughEstimator":
+        """Set ``l2_accept`` to the ``percentile`` of natural step L2, l2[i, i+1]."""
+        i = np.flatnonzero(has_next)
+        if i.size == 0:
+            raise ParameterError("the sprite library has no consecutive samples; "
+                                 "rerun `vsprite extract` on a longer video")
+        return cls(float(np.percentile(l2[i, i + 1], percentile)) or 1e-12, **kwargs)
+
+    def score(self, features: np.ndarray, l2: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+        """(M,) float64 score s of transitions i→j (features (6, N, N), l2 (N, N))."""
+        d = pair_values(l2[None], i, j)[:, 0].max(axis=0) / self.l2_accept
+        a = pair_values(features[ANGLE_FEATURE:ANGLE_FEATURE + 1], i, j)[:, 0].max(axis=0)
+        return np.maximum(d, a / self.angle_accept).astype(np.float64)
+
+
+def rough_estimate(lib, features: np.ndarray, l2: np.ndarray, *, n_pairs: int = 2000,
+                   seed: int = 0, estimator: RoughEstimator | None = None) -> Labels:
+    """Labels proposed by the rough estimator (source ``"estimate"``).
+
+    Parameters
+    ----------
+    lib : SpriteLibrary
+    features : (6, N, N) float32 ndarray
+    l2 : (N, N) float32 ndarray
+    n_pairs : int
+        At most this many labels: up to half acceptable, the rest unacceptable,
+        drawn at random among the clear cases.
+    seed : int
+    estimator : RoughEstimator, optional
+        Default :meth:`RoughEstimator.fit` on ``lib`` and ``l2``.
+
+    Returns
+    -------
+    Labels
+    """
+    rng = np.random.default_rng(seed)
+    has_next = lib.has_next()
+    est = estimator or RoughEstimator.fit(has_next, l2)
+    i, j = candidate_pairs(has_next, rng=rng)
+    s = est.score(features, l2, i, j)
+    good, bad = np.flatnonzero(s <= 1.0), np.flatnonzero(s >= est.reject)
+    return _balanced(i, j, good, bad, n_pairs, rng, "estimate")
+
+
+def _balanced(i, j, good, bad, n_pairs: int, rng: np.random.Generator, source: str) -> Labels:
+    """Up to n_pairs/2 of ``good`` (label 1) and the rest from ``bad`` (label 0)."""
+    good = rng.permutation(good)[:n_pairs // 2]
+    bad = rng.permutation(bad)[:n_pairs - good.size]
+    pick = np.concatenate([good, bad])
+    label = np.concatenate([np.ones(good.size, np.int8), np.zeros(bad.size, np.int8)])
+    order = np.argsort(pick, kind="stable")
+    return Labels.from_arrays(i[pick[order]], j[pick[order]], label[order], source)
+
+
+# ---------------------------------------------------------------- ground truth
+
+@dataclass(frozen=True)
+class PoseTolerance:
+    """How close two ground-truth poses must be to look alike.
+
+    Attributes
+    ----------
+    heading : float
+        Circular heading difference, rad (default 0.3 ≈ 17°).
+    speed : float
+        Speed difference, px/frame.
+    phase : float
+        Circular body-wave phase difference, rad (about one to two frames of
+        tail beat).
+    """
+
+    heading: float = 0.3
+    speed: float = 0.25
+    phase: float = 0.7
+
+
+def _circular(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """|a − b| on the circle, in [0, π]."""
+    return np.abs(np.angle(np.exp(1j * (a - b))))
+
+
+def pose_close(pose: dict, a: np.ndarray, b: np.ndarray, tol: PoseTolerance) -> np.ndarray:
+    """(M,) bool: pose rows a and b agree in heading, speed and phase within ``tol``."""
+    return ((_circular(pose["heading"][a], pose["heading"][b]) <= tol.heading)
+            & (np.abs(pose["speed"][a] - pose["speed"][b]) <= tol.speed)
+            & (_circular(pose["phase"][a], pose["phase"][b]) <= tol.phase))
+
+
+def truth_labels(lib, pose: dict, *, n_pairs: int = 4000, seed: int = 0,
+                 tol: PoseTolerance = PoseTolerance()) -> Labels:
+    """Ground-truth labels for the synthetic creature (source ``"truth"``).
+
+    Transition i→j is acceptable when the true poses of (i, j−1) and of (i+1, j)
+    are both close (:func:`pose_close`): the jump then looks like a natural step.
+
+    Parameters
+    ----------
+    lib : SpriteLibrary
+        Extracted from the synthetic video; ``lib.frame`` maps samples to pose rows.
+    pose : dict of (F,) ndarrays
+        ``synth.load_pose(csv)``: at least ``frame, heading, speed, phase``.
+    n_pairs : int
+        At most this many labels, up to half of them acceptable, drawn at random
+        from the candidate transitions (all of them for short clips).
+    seed : int
+    tol : PoseTolerance
+
+    Returns
+    -------
+    Labels
+    """
+    row = _pose_rows(lib.frame, pose["frame"])
+    rng = np.random.default_rng(seed)
+    i, j = candidate_pairs(lib.has_next(), rng=rng)
+    ok = pose_close(pose, row[i], row[j - 1], tol) & pose_close(pose, row[i + 1], row[j], tol)
+    return _balanced(i, j, np.flatnonzero(ok), np.flatnonzero(~ok), n_pairs, rng, "truth")
+
+
+def _pose_rows(frames: np.ndarray, pose_frames: np.ndarray) -> np.ndarray:
+    """(N,) int64 pose row of each sample's source frame."""
+    order = np.argsort(pose_frames)
+    pos = np.clip(np.searchsorted(pose_frames[order], frames), 0, order.size - 1)
+    row = order[pos]
+    if not np.array_equal(pose_frames[row], frames):
+        missing = int(np.setdiff1d(frames, pose_frames)[0])
+        raise ParameterError(f"the pose CSV has no row for source frame {missing}; "
+                             "pass the CSV written with this video by `vsprite synth`")
+    return row
+
+
+# ---------------------------------------------------------------- active learning
+
+def propose_pairs(lib, features: np.ndarray, l2: np.ndarray, labels: Labels, clf=None, *,
+                  k: int = 10, rng: np.random.Generator, pool: int = 20_000) -> np.ndarray:
+    """The unlabelled candidate transitions to ask a person about next: those the
+    current classifier is least sure of (|decision − threshold| smallest), or,
+    before any classifier exists, those nearest the rough estimator's boundary.
+
+    Parameters
+    ----------
+    lib : SpriteLibrary
+    features : (6, N, N) float32 ndarray
+    l2 : (N, N) float32 ndarray
+    labels : Labels
+        Labels so far (their pairs are never proposed).
+    clf : TransitionClassifier, optional
+        A fitted classifier (``decision_function``, ``threshold``).
+    k : int
+    rng : numpy Generator
+        Draws the pool of ``pool`` random candidates that are ranked.
+
+    Returns
+    -------
+    (k', 2) int64 ndarray of (i, j), most uncertain first; k' ≤ k.
+    """
+    i, j = candidate_pairs(lib.has_next(), rng=rng, limit=pool)
+    n = lib.n
+    fresh = ~np.isin(i * n + j, labels.pair_keys(n))
+    i, j = i[fresh], j[fresh]
+    if clf is None:
+        margin = np.abs(np.log(RoughEstimator.fit(lib.has_next(), l2).score(features, l2, i, j)))
+    else:
+        margin = np.abs(clf.decision_function(transition_features(features, i, j)) - clf.threshold)
+    best = np.argsort(margin, kind="stable")[:k]
+    return np.stack([i[best], j[best]], axis=1)

@@ -1,0 +1,361 @@
+"""The learned similarity of §2 of the paper: a linear classifier on the six pair
+features that penalises false positives 10×, the distance D it defines, and the
+transition costs T_ij = ½·D_i,j−1 + ½·D_i+1,j.
+
+The classifier is trained on labelled transitions (label 1 = acceptable) whose
+features are the mean of the features of the pairs (i, j−1) and (i+1, j), so its
+decision on a transition is exactly ½·(decision on one pair + on the other).
+With badness h(x) = −decision_function(x), D_ij = max(0, h(x_ij) − h(0)): the
+badness relative to a perfect match (all six features 0), so D_ii = 0.
+"""
+from __future__ import annotations
+
+import numpy as np
+from sklearn.linear_model import LogisticRegression
+from sklearn.preprocessing import StandardScaler
+
+from .errors import FormatError, ParameterError
+from .graph import TransitionGraph, remove_dead_ends
+
+#: A false positive (accepting a bad transition) costs 10× a false negative.
+FP_COST = {0: 10, 1: 1}
+
+
+class TransitionClassifier:
+    """Linear classifier of transitions, shaped like scikit-learn's.
+
+    Standardised features, then logistic regression with ``class_weight``; the
+    learned weights are folded back to raw feature units, so
+    ``decision_function(X) = X @ coef_.T + intercept_``.
+
+    Parameters
+    ----------
+    C : float
+        Inverse L2 regularisation strength (> 0).
+    class_weight : dict
+        Weight of each class; the default makes a false positive cost 10×.
+    threshold : float
+        Operating point: X is accepted when ``decision_function(X) >= threshold``.
+
+    Attributes
+    ----------
+    coef_ : (1, F) float64 ndarray
+        Weights in raw feature units.
+    intercept_ : (1,) float64 ndarray
+    classes_ : (2,) int64 ndarray, ``[0, 1]``
+    mean_, scale_ : (F,) float64 ndarray
+        The standardisation learned in ``fit``.
+
+    Examples
+    --------
+    >>> X = np.array([[0.0], [0.1], [0.2], [2.0], [2.2], [2.4]])
+    >>> clf = TransitionClassifier().fit(X, np.array([1, 1, 1, 0, 0, 0]))
+    >>> clf.predict(np.array([[0.05], [2.3]])).tolist()
+    [1, 0]
+    """
+
+    def __init__(self, *, C: float = 1.0, class_weight: dict | None = None, threshold: float = 0.0):
+        self.C = C
+        self.class_weight = class_weight
+        self.threshold = threshold
+
+    def fit(self, X: np.ndarray, y: np.ndarray, sample_weight: np.ndarray | None = None):
+        """Fit on (M, F) features and (M,) labels in {0, 1}; returns self."""
+        X, y = _check_xy(X, y)
+        if not (isinstance(self.C, (int, float)) and self.C > 0):
+            raise ParameterError(f"C must be a positive number, got {self.C!r}")
+        scaler = StandardScaler().fit(X)
+        model = LogisticRegression(C=float(self.C), class_weight=dict(self.class_weight or FP_COST))
+        model.fit(scaler.transform(X), y, sample_weight=sample_weight)
+        self.mean_, self.scale_ = scaler.mean_.astype(np.float64), scaler.scale_.astype(np.float64)
+        self._set_weights(model.coef_[0], float(model.intercept_[0]))
+        return self
+
+    def _set_weights(self, w_std: np.ndarray, b_std: float) -> None:
+        """Fold standardisation into raw-unit weights: w·(x − μ)/σ + b."""
+        self.coef_std_ = np.asarray(w_std, np.float64).reshape(1, -1)
+        self.intercept_std_ = np.array([b_std], np.float64)
+        self.coef_ = self.coef_std_ / self.scale_
+        self.intercept_ = self.intercept_std_ - self.coef_ @ self.mean_
+        self.classes_ = np.array([0, 1], np.int64)
+
+    def decision_function(self, X: np.ndarray) -> np.ndarray:
+        """(M,) float64 signed score; larger = more acceptable."""
+        X = self._check_x(X)
+        return X @ self.coef_[0] + self.intercept_[0]
+
+    def predict(self, X: np.ndarray) -> np.ndarray:
+        """(M,) int64: 1 where ``decision_function >= threshold``."""
+        return (self.decision_function(X) >= self.threshold).astype(np.int64)
+
+    def _check_x(self, X: np.ndarray) -> np.ndarray:
+        if not hasattr(self, "coef_"):
+            raise ParameterError("the TransitionClassifier is not fitted: call fit(X, y) first")
+        X = np.asarray(X, np.float64)
+        if X.ndim != 2 or X.shape[1] != self.coef_.shape[1]:
+            raise ParameterError(f"X must be (M, {self.coef_.shape[1]}), got shape {X.shape}")
+        return X
+
+    def to_json(self) -> dict:
+        """The parameters and learned weights as a JSON-ready dict."""
+        self._check_x(np.zeros((0, self.coef_.shape[1])))
+        return {"C": self.C, "class_weight": {str(k): v for k, v in (self.class_weight or FP_COST).items()},
+                "threshold": self.threshold, "scaler": {"mean": self.mean_.tolist(),
+                                                        "scale": self.scale_.tolist()},
+                "coef_standardised": self.coef_std_[0].tolist(),
+                "intercept_standardised": float(self.intercept_std_[0]),
+                "coef": self.coef_[0].tolist(), "intercept": float(self.intercept_[0])}
+
+    @classmethod
+    def from_json(cls, doc: dict) -> "TransitionClassifier":
+        """Inverse of :meth:`to_json`; FormatError when a key is missing."""
+        try:
+            clf = cls(C=doc["C"], class_weight={int(k): v for k, v in doc["class_weight"].items()},
+                      threshold=float(doc["threshold"]))
+            clf.mean_ = np.asarray(doc["scaler"]["mean"], np.float64)
+            clf.scale_ = np.asarray(doc["scaler"]["scale"], np.float64)
+            clf._set_weights(np.asarray(doc["coef_standardised"]), float(doc["intercept_standardised"]))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise FormatError(f"classifier JSON lacks or mangles {exc}; rerun `vsprite train DIR`") from None
+        return clf
+
+
+def _check_xy(X, y) -> tuple[np.ndarray, np.ndarray]:
+    X, y = np.asarray(X, np.float64), np.asarray(y)
+    if X.ndim != 2 or y.shape != (X.shape[0],):
+        raise ParameterError(f"X must be (M, F) and y (M,), got shapes {X.shape} and {y.shape}")
+    if not np.all(np.isin(y, (0, 1))) or np.unique(y).size != 2:
+        raise ParameterError("y must hold labels 0 and 1, both present; label more pairs")
+    if not np.all(np.isfinite(X)):
+        raise ParameterError("X has NaN or infinite features; rerun `vsprite features DIR`")
+    return X, y.astype(np.int64)
+
+
+# ---------------------------------------------------------------- D and T
+
+def distance(clf: TransitionClassifier, features: np.ndarray, *,
+             block: int = 256) -> tuple[np.ndarray, np.ndarray]:
+    """Distance D between all sample pairs and which pairs are accepted.
+
+    D_ij = max(0, h(x_ij) − h(0)) with h = −decision_function, i.e.
+    max(0, −coef·x_ij); pair (i, j) is accepted when decision ≥ threshold.
+
+    Parameters
+    ----------
+    clf : TransitionClassifier (fitted, 6 features)
+    features : (6, N, N) float32 ndarray (or an h5py dataset: read in row blocks)
+    block : int
+        Rows per block (bounds the float32 temporaries to 6·block·N).
+
+    Returns
+    -------
+    D : (N, N) float32 ndarray, ≥ 0, D_ii = 0 (rejected pairs hold their value
+        too, but are never used).
+    accepted : (N, N) bool ndarray
+    """
+    n = features.shape[1]
+    if features.ndim != 3 or features.shape[2] != n or features.shape[0] != clf.coef_.shape[1]:
+        raise ParameterError(f"features must be ({clf.coef_.shape[1]}, N, N), got {features.shape}")
+    w = clf.coef_[0].astype(np.float32)
+    margin = np.float32(clf.intercept_[0] - clf.threshold)
+    D = np.empty((n, n), np.float32)
+    accepted = np.empty((n, n), bool)
+    for r0 in range(0, n, block):
+        score = np.tensordot(w, np.asarray(features[:, r0:r0 + block], np.float32), axes=1)
+        np.greater_equal(score, -margin, out=accepted[r0:r0 + block])
+        np.maximum(-score, 0.0, out=D[r0:r0 + block])
+    np.fill_diagonal(D, 0.0)
+    return D, accepted
+
+
+def transition_graph(lib, D: np.ndarray, accepted: np.ndarray, *, k_best: int | None = None,
+                     block: int = 256) -> TransitionGraph:
+    """Transition costs T_ij = ½·D_i,j−1 + ½·D_i+1,j as a sparse graph without
+    dead ends (§2 of the paper).
+
+    Transition i→j is offered where i has a natural successor, j a natural
+    predecessor and both (i, j−1) and (i+1, j) are accepted; natural successors
+    i→i+1 are always kept with T = 0. With ``k_best``, each row keeps its
+    ``k_best`` cheapest other transitions (ties broken by j) plus the natural
+    successor. Finally :func:`graph.remove_dead_ends` keeps the largest strongly
+    connected part; ``info["dead_ends_removed"]`` counts the samples it removed.
+
+    Parameters
+    ----------
+    lib : SpriteLibrary (or anything with ``has_next() -> (N,) bool``)
+    D : (N, N) float ndarray, ≥ 0
+    accepted : (N, N) bool ndarray
+    k_best : int, optional
+    block : int
+        Rows per block; memory stays O(block·N).
+
+    Returns
+    -------
+    TransitionGraph
+    """
+    has_next = np.asarray(lib.has_next(), bool)
+    n = has_next.size
+    if D.shape != (n, n) or accepted.shape != (n, n):
+        raise ParameterError(f"D and accepted must be ({n}, {n}) like the library, got "
+                             f"{D.shape} and {accepted.shape}")
+    if k_best is not None and (not isinstance(k_best, int) or k_best < 1):
+        raise ParameterError(f"k_best must be a positive integer or None, got {k_best!r}")
+    parts = [_t_block(D, accepted, has_next, r0, min(r0 + block, n), k_best)
+             for r0 in range(0, n, block)]
+    counts = np.concatenate([p[0] for p in parts])
+    indptr = np.zeros(n + 1, np.int64)
+    np.cumsum(counts, out=indptr[1:])
+    graph = TransitionGraph(indptr, np.concatenate([p[1] for p in parts]).astype(np.int32),
+                            np.concatenate([p[2] for p in parts]).astype(np.float32),
+                            np.ones(n, bool), {"k_best": k_best, "edges_before_pruning": int(indptr[-1])})
+    return remove_dead_ends(graph)
+
+
+def _t_block(D, accepted, has_next, r0: int, r1: int, k_best: int | None):
+    """(row counts, column indices, costs) of rows r0:r1 of T, row-major sorted."""
+    n = has_next.size
+    rows = np.arange(r0, r1)
+    cost = np.full((r1 - r0, n), np.inf, np.float32)
+    inner = rows[rows < n - 1]  # i+1 must exist
+    if inner.size:
+        ok = accepted[inner, :-1] & accepted[inner + 1, 1:] & has_next[:-1]  # j−1 → j natural
+        ok &= has_next[inner, None]
+        t = 0.5 * (D[inner, :-1] + D[inner + 1, 1:])
+        cost[:inner.size, 1:] = np.where(ok, t, np.inf)
+        nat = has_next[inner]
+        cost[np.flatnonzero(nat), inner[nat] + 1] = np.inf  # re-added below, never capped
+        if k_best is not None and k_best < n:
+            cut = np.partition(cost, k_best - 1, axis=1)[:, k_best - 1:k_best]
+            cost = _keep_k(cost, cut, k_best)
+        cost[np.flatnonzero(nat), inner[nat] + 1] = 0.0
+    r, c = np.nonzero(np.isfinite(cost))
+    return np.bincount(r, minlength=r1 - r0), c, cost[r, c]
+
+
+def _keep_k(cost: np.ndarray, cut: np.ndarray, k: int) -> np.ndarray:
+    """Keep per row the k cheapest finite entries; among ties at the cut, the
+    smallest j."""
+    below = cost < cut
+    tie = (cost == cut) & np.isfinite(cost)
+    room = k - below.sum(axis=1, keepdims=True)
+    tie &= np.cumsum(tie, axis=1) <= room
+    return np.where(below | tie, cost, np.inf)
+
+
+# ---------------------------------------------------------------- training (vsprite train)
+
+#: Fewest labels of each class that training accepts (a quarter is held out).
+MIN_PER_CLASS = 10
+
+
+def usable_labels(lib, labels) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(i, j, label) of the labels that are candidate transitions of ``lib``
+    (i has a natural successor, j a natural predecessor, j ≠ i+1)."""
+    has_next = lib.has_next()
+    ok = (labels.j >= 1) & (labels.j != labels.i + 1)
+    ok[ok] = has_next[labels.i[ok]] & has_next[labels.j[ok] - 1]
+    return labels.i[ok], labels.j[ok], labels.label[ok].astype(np.int64)
+
+
+def check_label_counts(y: np.ndarray, *, folder="DIR") -> None:
+    """InputError unless both classes have at least MIN_PER_CLASS labels."""
+    from .errors import InputError
+
+    good, bad = int(np.sum(y == 1)), int(np.sum(y == 0))
+    if min(good, bad) < MIN_PER_CLASS:
+        raise InputError(
+            f"training needs at least {MIN_PER_CLASS} acceptable and {MIN_PER_CLASS} unacceptable "
+            f"labelled transitions, found {good} and {bad}: label more with `vsprite label {folder}` "
+            f"(or `vsprite label {folder} --estimate`)")
+
+
+def evaluate(clf: TransitionClassifier, X: np.ndarray, y: np.ndarray) -> dict:
+    """Held-out quality: ROC AUC, false-positive and false-negative rates at the
+    operating point, and the ROC curve (``fpr``, ``tpr`` lists)."""
+    from sklearn.metrics import roc_auc_score, roc_curve
+
+    score = clf.decision_function(X)
+    pred = score >= clf.threshold
+    fpr, tpr, _ = roc_curve(y, score)
+    return {"auc": float(roc_auc_score(y, score)),
+            "fp_rate": float(np.mean(pred[y == 0])), "fn_rate": float(np.mean(~pred[y == 1])),
+            "fpr": fpr.tolist(), "tpr": tpr.tolist()}
+
+
+def held_out_report(X: np.ndarray, X_l2: np.ndarray, y: np.ndarray, *, C: float, threshold: float,
+                    test_size: float, seed: int) -> dict:
+    """Fit the learned metric and the L2-only baseline on a stratified split and
+    evaluate both on the held-out part."""
+    from sklearn.model_selection import train_test_split
+
+    fit_idx, test_idx = train_test_split(np.arange(y.size), test_size=test_size, stratify=y,
+                                         random_state=seed)
+    out = {"fraction": test_size, "n": {str(c): int(np.sum(y[test_idx] == c)) for c in (0, 1)}}
+    for name, feats in (("learned", X), ("l2", X_l2)):
+        clf = TransitionClassifier(C=C, threshold=threshold).fit(feats[fit_idx], y[fit_idx])
+        out[name] = evaluate(clf, feats[test_idx], y[test_idx])
+    return out
+
+
+def train(folder, *, C: float = 1.0, threshold: float = 0.0, k_best: int | None = None,
+          test_size: float = 0.25, seed: int = 0, quiet: bool = True) -> dict:
+    """``vsprite train DIR``: fit the transition classifier on ``labels.jsonl`` and
+    write ``metric.json``, ``transitions.h5`` and ``out/roc.png``.
+
+    Reads ``sprites.h5``, ``features.h5`` and ``labels.jsonl``. The held-out
+    report (FP and FN rates, ROC AUC, the same for L2 alone) comes from a
+    stratified split with ``test_size``; the saved classifier is then refit on
+    all labels.
+
+    Returns
+    -------
+    dict
+        The training report also stored in ``metric.json``.
+    """
+    from pathlib import Path
+
+    from . import _store, plots
+    from ._progress import bar
+    from .features import load_features
+    from .labels import LabelStore, transition_features
+    from .library import SpriteLibrary
+
+    folder = Path(folder)
+    paths = {name: _store.require(folder / name) for name in ("sprites.h5", "features.h5", "labels.jsonl")}
+    with bar(total=4, desc="train", quiet=quiet) as progress:
+        lib = SpriteLibrary.load(paths["sprites.h5"], stack=False)
+        features, l2 = load_features(folder)
+        labels = LabelStore(paths["labels.jsonl"], n=lib.n).read()
+        i, j, y = usable_labels(lib, labels)
+        check_label_counts(y, folder=folder)
+        X, X_l2 = transition_features(features, i, j), transition_features(l2[None], i, j)
+        progress.update()
+        held = held_out_report(X, X_l2, y, C=C, threshold=threshold, test_size=test_size, seed=seed)
+        clf = TransitionClassifier(C=C, threshold=threshold).fit(X, y)
+        progress.update()
+        D, accepted = distance(clf, features)
+        graph = transition_graph(lib, D, accepted, k_best=k_best)
+        progress.update()
+        report = _report(labels, y, held, graph, accepted)
+        inputs = {name: _store.sha256_file(paths[name]) for name in ("features.h5", "labels.jsonl")}
+        params = {"C": C, "threshold": threshold, "k_best": k_best, "test_size": test_size, "seed": seed}
+        _store.write_json(folder / "metric.json", {**clf.to_json(), "params": params,
+                                                   "inputs": inputs, "report": report})
+        graph.save(folder / "transitions.h5", params=params, inputs=inputs)
+        plots.roc_figure({"learned metric": held["learned"], "L2 alone": held["l2"]},
+                         folder / "out" / "roc.png")
+        progress.update()
+    return report
+
+
+def _report(labels, y: np.ndarray, held: dict, graph: TransitionGraph, accepted: np.ndarray) -> dict:
+    """The training report of ``metric.json`` (ROC curves left out)."""
+    strip = {name: {k: v for k, v in held[name].items() if k not in ("fpr", "tpr")}
+             for name in ("learned", "l2")}
+    return {"labels": labels.counts(), "skipped_lines": labels.skipped,
+            "used": {"0": int(np.sum(y == 0)), "1": int(np.sum(y == 1))},
+            "unusable": int(len(labels) - y.size),
+            "held_out": {"fraction": held["fraction"], "n": held["n"], **strip},
+            "accepted_pair_fraction": float(accepted.mean()),
+            "graph": {"samples": graph.n, "samples_kept": int(graph.alive.sum()),
+                      "dead_ends_removed": graph.info["dead_ends_removed"], "edges": graph.n_edges}}

@@ -1,0 +1,165 @@
+"""labels.jsonl store, candidate transitions, rough estimator, truth labels,
+active-learning proposals."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from videosprites.errors import ParameterError
+from videosprites.labels import (LabelStore, Labels, PoseTolerance, RoughEstimator, candidate_pairs,
+                                 propose_pairs, rough_estimate, transition_features, truth_labels)
+from videosprites.metric import TransitionClassifier
+
+
+class ToyLib:
+    """The two things labelling needs from a SpriteLibrary: frames and runs."""
+
+    def __init__(self, frame, run):
+        self.frame, self.run = np.asarray(frame), np.asarray(run)
+        self.n = self.frame.size
+
+    def has_next(self):
+        nxt = np.zeros(self.n, bool)
+        nxt[:-1] = (self.run[1:] == self.run[:-1]) & (self.frame[1:] == self.frame[:-1] + 1)
+        return nxt
+
+
+# ---------------------------------------------------------------- store
+
+def test_store_last_label_wins_and_undo_restores_the_previous_one(tmp_path):
+    store = LabelStore(tmp_path / "labels.jsonl", n=10)
+    store.append(1, 2, 1)
+    store.append(3, 4, 0, "estimate")
+    store.append(1, 2, 0)
+    assert store.read().label.tolist() == [0, 0]          # (3,4) then (1,2): last wins
+    assert store.undo() == (1, 2)                         # withdraws the human 0 …
+    got = store.read()
+    assert dict(zip(zip(got.i.tolist(), got.j.tolist()), got.label.tolist())) == {(1, 2): 1, (3, 4): 0}
+    assert store.undo() == (1, 2)                         # … then the human 1; estimates stay
+    assert store.undo() is None
+    got = store.read()
+    assert (got.i.tolist(), got.source.tolist()) == ([3], ["estimate"])
+    assert got.counts() == {"estimate": {"0": 1, "1": 0}}
+
+
+def test_store_skips_and_counts_garbage_and_out_of_range_lines(tmp_path):
+    path = tmp_path / "labels.jsonl"
+    good = {"i": 1, "j": 2, "label": 1, "source": "human", "time": 1.0}
+    bad = ["not json", "[1, 2]", json.dumps({**good, "i": 10}), json.dumps({**good, "j": -1}),
+           json.dumps({**good, "label": 2}), json.dumps({**good, "label": True}),
+           json.dumps({**good, "source": "robot"}), json.dumps({**good, "i": "1"}),
+           json.dumps({"i": 1}), json.dumps({**good, "time": "noon"})]
+    path.write_text("\n".join([json.dumps(good), *bad, "", json.dumps({**good, "i": 5})]) + "\n")
+    got = LabelStore(path, n=10).read()
+    assert got.skipped == len(bad) and not got.torn
+    assert got.i.tolist() == [1, 5]
+    assert LabelStore(path).read().skipped == len(bad) - 1  # without N, i = 10 is fine
+
+
+def test_store_torn_last_line_is_skipped_with_a_warning_and_then_closed(tmp_path):
+    path = tmp_path / "labels.jsonl"
+    store = LabelStore(path, n=10)
+    store.append(1, 2, 1)
+    with open(path, "a") as f:
+        f.write('{"i": 3, "j": 4, "lab')                 # killed while writing
+    with pytest.warns(UserWarning, match="cut off"):
+        got = store.read()
+    assert got.torn and got.skipped == 1 and got.i.tolist() == [1]
+    store.append(5, 6, 0)                                 # the next append starts a new line
+    got = store.read()
+    assert not got.torn and got.skipped == 1 and got.i.tolist() == [1, 5]
+
+
+def test_store_refuses_bad_appends(tmp_path):
+    store = LabelStore(tmp_path / "labels.jsonl", n=4)
+    for args in [(4, 1, 1), (1, 1, 3), (-1, 0, 0)]:
+        with pytest.raises(ParameterError):
+            store.append(*args)
+    with pytest.raises(ParameterError, match="source"):
+        store.append(1, 2, 1, "guess")
+    assert not store.path.exists()
+
+
+def test_extend_never_overrides_existing_labels(tmp_path):
+    store = LabelStore(tmp_path / "labels.jsonl", n=10)
+    store.append(1, 2, 0)
+    est = Labels.from_arrays([1, 3], [2, 4], [1, 1], "estimate")
+    assert store.extend(est) == 1
+    assert store.extend(est) == 0                         # idempotent
+    got = store.read()
+    assert dict(zip(got.i.tolist(), got.label.tolist())) == {1: 0, 3: 1}
+
+
+# ---------------------------------------------------------------- candidates
+
+def test_candidate_pairs_need_both_neighbours_and_skip_natural_successors():
+    lib = ToyLib([0, 1, 2, 7, 8], [0, 0, 0, 1, 1])       # runs 0-2 and 3-4
+    i, j = candidate_pairs(lib.has_next(), rng=np.random.default_rng(0))
+    assert sorted(zip(i.tolist(), j.tolist())) == [(0, 2), (0, 4), (1, 1), (1, 4), (3, 1), (3, 2)]
+    i, j = candidate_pairs(np.ones(400, bool), rng=np.random.default_rng(0), limit=1000)
+    assert 900 < i.size <= 1000 and np.all(j != i + 1) and np.all(j >= 1) and np.all(i < 399)
+    assert np.unique(i * 400 + j).size == i.size
+
+
+def test_transition_features_average_the_two_pairs():
+    f = np.arange(2 * 4 * 4, dtype=np.float32).reshape(2, 4, 4)
+    x = transition_features(f, np.array([0]), np.array([2]))
+    np.testing.assert_allclose(x, [[(f[0, 0, 1] + f[0, 1, 2]) / 2, (f[1, 0, 1] + f[1, 1, 2]) / 2]])
+
+
+# ---------------------------------------------------------------- estimators
+
+def _toy_features(n=60, seed=0):
+    """A library of one looping motion: sample k has phase 2πk/15, so samples a
+    period apart look alike; L2 and angle grow with the phase difference."""
+    phase = 2 * np.pi * np.arange(n) / 15
+    d = np.abs(np.angle(np.exp(1j * (phase[:, None] - phase[None, :]))))
+    rng = np.random.default_rng(seed)
+    f = np.stack([d * 0.1, d, d * 3, d, d * 0.2, d * 0.5]).astype(np.float32)
+    f += rng.uniform(0, 0.01, f.shape).astype(np.float32)
+    return ToyLib(np.arange(n), np.zeros(n)), f, (2 * d).astype(np.float32), phase
+
+
+def test_rough_estimate_labels_both_classes_by_its_thresholds():
+    lib, f, l2, _ = _toy_features()
+    est = RoughEstimator.fit(lib.has_next(), l2)
+    got = rough_estimate(lib, f, l2, n_pairs=200, seed=1)
+    assert set(got.source) == {"estimate"} and len(got) == 200
+    assert 0 < got.label.sum() <= 100
+    s = est.score(f, l2, got.i, got.j)
+    assert np.all(s[got.label == 1] <= 1) and np.all(s[got.label == 0] >= est.reject)
+    again = rough_estimate(lib, f, l2, n_pairs=200, seed=1)
+    assert np.array_equal(again.i, got.i) and np.array_equal(again.label, got.label)
+
+
+def test_truth_labels_follow_pose_closeness():
+    lib, _, _, phase = _toy_features(n=61)
+    lib.frame = lib.frame + 100                            # samples start at source frame 100
+    pose = {"frame": np.arange(300), "heading": np.zeros(300), "speed": np.ones(300),
+            "phase": np.concatenate([np.zeros(100), np.mod(phase, 2 * np.pi), np.zeros(139)])}
+    got = truth_labels(lib, pose, n_pairs=400, seed=0, tol=PoseTolerance(phase=0.2))
+    step = (got.j - 1 - got.i) % 15                        # same phase ⇔ a whole number of periods
+    assert np.array_equal(got.label == 1, step == 0)
+    assert 0 < got.label.sum() <= 200 and len(got) == 400
+    with pytest.raises(ParameterError, match="no row for source frame"):
+        truth_labels(lib, {k: v[:120] for k, v in pose.items()})
+
+
+def test_propose_pairs_picks_uncertain_unlabelled_candidates():
+    lib, f, l2, _ = _toy_features()
+    labels = rough_estimate(lib, f, l2, n_pairs=100)
+    rng = np.random.default_rng(0)
+    first = propose_pairs(lib, f, l2, labels, None, k=5, rng=rng)
+    assert first.shape == (5, 2)
+    keys = set(zip(labels.i.tolist(), labels.j.tolist()))
+    assert not keys & set(map(tuple, first.tolist()))
+    X = transition_features(f, labels.i, labels.j)
+    clf = TransitionClassifier().fit(X, labels.label)
+    picked = propose_pairs(lib, f, l2, labels, clf, k=5, rng=np.random.default_rng(0))
+    i, j = candidate_pairs(lib.has_next(), rng=np.random.default_rng(0))
+    margin = np.abs(clf.decision_function(transition_features(f, i, j)))
+    worst_picked = np.abs(clf.decision_function(transition_features(f, *picked.T))).max()
+    fresh = ~np.isin(i * lib.n + j, labels.pair_keys(lib.n))
+    assert worst_picked <= np.sort(margin[fresh])[4] + 1e-12

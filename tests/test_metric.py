@@ -1,0 +1,167 @@
+"""TransitionClassifier, distance D, transition costs T (known answers and a
+brute-force oracle), and training on the synthetic creature."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from videosprites.errors import ParameterError
+from videosprites.graph import TransitionGraph, remove_dead_ends
+from videosprites.metric import TransitionClassifier, distance, transition_graph
+
+
+class Chain:
+    """Stands in for a SpriteLibrary: only ``has_next`` matters for T."""
+
+    def __init__(self, has_next):
+        self._has_next = np.asarray(has_next, bool)
+
+    def has_next(self):
+        return self._has_next
+
+
+def _rows(graph: TransitionGraph) -> dict[int, dict[int, float]]:
+    return {i: dict(zip(*(a.tolist() for a in graph.successors(i))))
+            for i in range(graph.n) if graph.alive[i]}
+
+
+# ---------------------------------------------------------------- classifier
+
+def _blobs(seed=0, m=400):
+    rng = np.random.default_rng(seed)
+    y = (rng.random(m) < 0.4).astype(int)
+    X = np.abs(rng.normal(0, 1, (m, 6))) * np.where(y[:, None] == 1, 0.5, 2.0)
+    return X * np.array([1, 0.1, 1000, 50, 3, 200]), y
+
+
+def test_classifier_matches_a_standardised_sklearn_pipeline():
+    from sklearn.linear_model import LogisticRegression
+    from sklearn.pipeline import make_pipeline
+    from sklearn.preprocessing import StandardScaler
+
+    X, y = _blobs()
+    clf = TransitionClassifier().fit(X, y)
+    ref = make_pipeline(StandardScaler(), LogisticRegression(class_weight={0: 10, 1: 1})).fit(X, y)
+    np.testing.assert_allclose(clf.decision_function(X), ref.decision_function(X), rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(clf.decision_function(X), X @ clf.coef_[0] + clf.intercept_[0])
+    assert clf.classes_.tolist() == [0, 1] and clf.coef_.shape == (1, 6)
+    assert np.all(clf.coef_ < 0)                          # bigger differences are worse
+
+
+def test_false_positives_cost_ten_times_false_negatives():
+    X, y = _blobs(seed=3)
+    weighted = TransitionClassifier().fit(X, y).predict(X)
+    plain = TransitionClassifier(class_weight={0: 1, 1: 1}).fit(X, y).predict(X)
+    fp = lambda p: np.sum((p == 1) & (y == 0))           # noqa: E731
+    assert fp(weighted) < fp(plain)
+    assert np.sum(weighted) < np.sum(plain)
+
+
+def test_classifier_json_round_trip_and_validation():
+    X, y = _blobs()
+    clf = TransitionClassifier(C=0.5, threshold=0.3).fit(X, y)
+    back = TransitionClassifier.from_json(json.loads(json.dumps(clf.to_json())))
+    np.testing.assert_allclose(back.decision_function(X), clf.decision_function(X))
+    assert back.threshold == 0.3 and back.C == 0.5
+    with pytest.raises(ParameterError, match="not fitted"):
+        TransitionClassifier().decision_function(X)
+    with pytest.raises(ParameterError, match="both present"):
+        TransitionClassifier().fit(X, np.ones(len(y)))
+    with pytest.raises(ParameterError, match="C must be"):
+        TransitionClassifier(C=0).fit(X, y)
+    with pytest.raises(ParameterError, match=r"\(M, 6\)"):
+        clf.decision_function(X[:, :3])
+
+
+def test_distance_is_badness_relative_to_a_perfect_match():
+    X, y = _blobs()
+    clf = TransitionClassifier().fit(X, y)
+    rng = np.random.default_rng(1)
+    f = np.abs(rng.normal(0, 1, (6, 7, 7))).astype(np.float32) * np.float32([1, .1, 1e3, 50, 3, 200])[:, None, None]
+    for k in range(6):
+        np.fill_diagonal(f[k], 0)
+    D, acc = distance(clf, f, block=3)
+    x = f.reshape(6, -1).T
+    h = -clf.decision_function(x)
+    h0 = -clf.decision_function(np.zeros((1, 6)))[0]
+    np.testing.assert_allclose(D.ravel(), np.maximum(0, h - h0), rtol=1e-4, atol=1e-4)
+    assert np.array_equal(acc.ravel(), clf.decision_function(x) >= clf.threshold)
+    assert np.all(np.diag(D) == 0) and np.all(np.diag(acc))
+
+
+# ---------------------------------------------------------------- T
+
+def test_transition_costs_known_answer_and_dead_ends():
+    # One run of 4 samples; D = squared time distance. Sample 3 has no successor
+    # (dead end) and sample 0 no way in, so only {1, 2} can loop forever.
+    t = np.arange(4.0)
+    D = (t[:, None] - t[None, :]) ** 2
+    g = transition_graph(Chain([1, 1, 1, 0]), D, np.ones((4, 4), bool))
+    assert g.info["dead_ends_removed"] == 2 and g.alive.tolist() == [False, True, True, False]
+    # T_ij = ½·D_i,j−1 + ½·D_i+1,j: T_11 = ½·1 + ½·1, T_21 = ½·D_20 + ½·D_31 = ½·4 + ½·4
+    assert _rows(g) == {1: {1: 1.0, 2: 0.0}, 2: {1: 4.0, 2: 1.0}}
+
+
+def test_natural_successors_survive_rejected_pairs():
+    D = np.full((4, 4), 5.0)
+    accepted = np.zeros((4, 4), bool)
+    accepted[2, 0] = accepted[3, 1] = True                # only 2→1 is judged smooth
+    g = transition_graph(Chain([1, 1, 1, 0]), D, accepted)
+    assert _rows(g) == {1: {2: 0.0}, 2: {1: 5.0}}         # natural 1→2 kept at T = 0
+
+
+def test_k_best_cap_keeps_the_cheapest_and_the_natural_successor():
+    n = 6
+    D = np.zeros((n, n))
+    D[0] = [0, 9, 3, 1, 3, 7]                             # row 0 picks by D_0,j−1 (D_1,j = 0)
+    g = transition_graph(Chain([1, 1, 1, 1, 1, 0]), D, np.ones((n, n), bool), k_best=2)
+    # Row 0 candidates j=2..5 cost ½·D_0,j−1 = 4.5, 1.5, 0.5, 1.5 (+ j=1 natural);
+    # the two cheapest are j=4 (0.5) and j=3 (1.5, tie with j=5 broken by smaller j).
+    # Nothing enters sample 0, so it is pruned; check the graph before pruning.
+    full = _brute_force(D, np.ones((n, n), bool), np.array([1, 1, 1, 1, 1, 0], bool), 2)
+    assert full[0] == {1: 0.0, 3: 1.5, 4: 0.5}
+    assert all(len(r) <= 3 for r in _rows(g).values())
+
+
+def _brute_force(D, accepted, has_next, k_best=None):
+    """The definition, one entry at a time: {i: {j: T_ij}} before pruning."""
+    n = len(has_next)
+    rows = {}
+    for i in range(n):
+        row = {}
+        for j in range(1, n):
+            if i + 1 < n and has_next[i] and has_next[j - 1] and j != i + 1 \
+                    and accepted[i, j - 1] and accepted[i + 1, j]:
+                row[j] = 0.5 * D[i, j - 1] + 0.5 * D[i + 1, j]
+        if k_best is not None:
+            row = dict(sorted(row.items(), key=lambda kv: (kv[1], kv[0]))[:k_best])
+        if has_next[i]:
+            row[i + 1] = 0.0
+        rows[i] = row
+    return rows
+
+
+@pytest.mark.parametrize("k_best", [None, 1, 4])
+def test_transition_graph_matches_brute_force_on_random_data(k_best):
+    rng = np.random.default_rng(7)
+    n = 40
+    D = rng.integers(0, 6, (n, n)).astype(np.float32)     # integers: ties happen
+    accepted = rng.random((n, n)) < 0.5
+    has_next = rng.random(n) < 0.85
+    has_next[-1] = False
+    rows = _brute_force(D, accepted, has_next, k_best)
+    e = [(i, j, c) for i, r in rows.items() for j, c in r.items()]
+    ref = remove_dead_ends(TransitionGraph.from_edges(*map(np.array, zip(*e)), n=n))
+    got = transition_graph(Chain(has_next), D, accepted, k_best=k_best, block=7)
+    assert got.info["dead_ends_removed"] == ref.info["dead_ends_removed"]
+    for name in ("indptr", "indices", "cost", "alive"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(ref, name))
+
+
+def test_transition_graph_rejects_bad_shapes():
+    with pytest.raises(ParameterError, match="k_best"):
+        transition_graph(Chain([1, 0]), np.zeros((2, 2)), np.ones((2, 2), bool), k_best=0)
+    with pytest.raises(ParameterError, match=r"\(3, 3\)"):
+        transition_graph(Chain([1, 1, 0]), np.zeros((2, 2)), np.ones((2, 2), bool))
