@@ -72,6 +72,33 @@ def _synth(args) -> int:
     _say(args, f"wrote {args.output} and {csv}")
     return 0
 
+# (other stages' subcommands go between synth and render, in pipeline order)
+
+
+def _render_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("folder", help="project folder holding sprites.h5")
+    which = p.add_mutually_exclusive_group(required=True)
+    which.add_argument("--sequence", help="Sequence JSON from `vsprite path` or `vsprite steer`")
+    which.add_argument("--original", action="store_true", help="replay the samples at their recorded positions")
+    p.add_argument("-o", "--output", required=True, help=".mp4, .webm (alpha), .gif, or a folder of PNGs")
+    p.add_argument("--background", default="plate", help="plate (default), none, #rrggbb or an image file")
+    p.add_argument("--size", help="canvas WxH (default: the sequence's canvas or the source size)")
+    p.add_argument("--overlay", action="store_true", help="draw the path and the achieved trajectory")
+    p.add_argument("--fps", type=float, help="frame rate (default: the sequence's or the source's)")
+
+
+@command("render", "composite sprites on a background to a video, GIF or PNG folder", _render_args)
+def _render(args) -> int:
+    from .render import render_project
+
+    if args.fps is not None and not args.fps > 0:
+        raise ParameterError(f"--fps must be a positive number, got {args.fps}")
+    size = parse_size(args.size) if args.size else None
+    out = render_project(args.folder, args.output, sequence=args.sequence, background=args.background,
+                         size=size, fps=args.fps, overlay=args.overlay, quiet=args.quiet)
+    _say(args, f"wrote {out}")
+    return 0
+
 
 
 # ---------------------------------------------------------------- end of subcommands
