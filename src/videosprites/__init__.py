@@ -6,10 +6,21 @@ __version__ = "0.1.0"
 from .errors import (ExtractionError, FormatError, InputError, ParameterError, StaleError,
                      VideoSpritesError)
 from .library import SpriteLibrary
+from .labels import LabelStore, Labels, propose_pairs, rough_estimate, truth_labels
+from .metric import TransitionClassifier, distance, train, transition_graph
 from .synth import load_pose, synthesize, true_alpha
 
 __all__ = [
     "__version__",
+    "LabelStore",
+    "Labels",
+    "TransitionClassifier",
+    "distance",
+    "propose_pairs",
+    "rough_estimate",
+    "train",
+    "transition_graph",
+    "truth_labels",
     "ExtractionError",
     "FormatError",
     "InputError",

@@ -74,6 +74,70 @@ def _synth(args) -> int:
 
 # (other stages' subcommands go between synth and render, in pipeline order)
 
+# -- label (machine labels: --truth / --estimate; the web app's server mode is added below)
+
+def _label_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("folder", help="project folder holding sprites.h5 (and features.h5)")
+    how = p.add_mutually_exclusive_group()
+    how.add_argument("--truth", metavar="POSE.csv", help="label from the ground-truth pose CSV "
+                     "of `vsprite synth` instead of a person")
+    how.add_argument("--estimate", action="store_true", help="label with the rough estimator "
+                     "(thresholds on L2 and velocity angle) instead of a person")
+    p.add_argument("--pairs", type=int, default=4000, help="labels to write with --truth or "
+                   "--estimate, up to half acceptable (default 4000)")
+    p.add_argument("--seed", type=int, default=0, help="random seed for choosing pairs (default 0)")
+    # (web labeller: its server options, e.g. --port, go here)
+
+
+def _say_counts(args, counts: dict, skipped: int) -> None:
+    for source, c in counts.items():
+        _say(args, f"  {source}: {c['1']} acceptable, {c['0']} unacceptable")
+    if skipped:
+        _say(args, f"  {skipped} bad line(s) in labels.jsonl skipped")
+
+
+@command("label", "label candidate transitions (web app, or --truth / --estimate)", _label_args)
+def _label(args) -> int:
+    if args.truth or args.estimate:
+        from .labels import label_folder
+
+        r = label_folder(args.folder, truth=args.truth, n_pairs=args.pairs, seed=args.seed)
+        _say(args, f"wrote {r['written']} {r['source']} labels to {Path(args.folder) / 'labels.jsonl'}")
+        _say_counts(args, r["labels"], r["skipped"])
+        return 0
+    # (web labeller: the server mode `vsprite label DIR` goes here)
+    raise ParameterError("the labelling web app is not in this build: pass --truth POSE.csv or --estimate")
+
+
+# -- train
+
+def _train_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("folder", help="project folder holding sprites.h5, features.h5, labels.jsonl")
+    p.add_argument("--k-best", type=int, help="keep at most K cheapest transitions per sample "
+                   "(plus its natural successor; default: all accepted)")
+    p.add_argument("--threshold", type=float, default=0.0, help="decision threshold of the "
+                   "operating point (default 0; higher accepts fewer transitions)")
+    p.add_argument("--C", type=float, default=1.0, help="inverse regularisation (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the held-out split (default 0)")
+
+
+@command("train", "fit the transition classifier and write metric.json, transitions.h5", _train_args)
+def _train(args) -> int:
+    from .metric import train
+
+    r = train(args.folder, C=args.C, threshold=args.threshold, k_best=args.k_best, seed=args.seed,
+              quiet=args.quiet)
+    _say_counts(args, r["labels"], r["skipped_lines"])
+    held, g = r["held_out"], r["graph"]
+    for name in ("learned", "l2"):
+        _say(args, f"  {name:>7}: ROC AUC {held[name]['auc']:.3f}, FP {100 * held[name]['fp_rate']:.1f} %, "
+             f"FN {100 * held[name]['fn_rate']:.1f} % (held out: {held['n']['1']} + {held['n']['0']})")
+    _say(args, f"graph: {g['samples_kept']} of {g['samples']} samples, {g['edges']} transitions, "
+         f"{g['dead_ends_removed']} removed as dead ends")
+    _say(args, f"wrote {Path(args.folder) / 'metric.json'}, transitions.h5, out/roc.png")
+    return 0
+
+
 
 def _render_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("folder", help="project folder holding sprites.h5")
@@ -99,6 +163,104 @@ def _render(args) -> int:
     _say(args, f"wrote {out}")
     return 0
 
+
+
+def _control_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("project", help="project folder with sprites.h5 and transitions.h5")
+    p.add_argument("--directions", type=int, default=8, choices=(4, 8, 16),
+                   help="compass directions (default 8)")
+    p.add_argument("--w1", type=float, default=2.0, help="weight of the angle cost (default 2)")
+    p.add_argument("--alpha", type=float, default=0.9, help="discount α in (0, 1) (default 0.9)")
+    p.add_argument("--lead-in", type=int, default=5,
+                   help="response delay K: free transitions after a change of direction (default 5)")
+    p.add_argument("--tol", type=float, default=1e-9, help="relative change that ends value iteration")
+    p.add_argument("--max-sweeps", type=int, default=10_000, help="sweep limit (default 10000)")
+
+
+@command("control", "value tables for steering: compass directions with response delay (eq. 2, §4.1)",
+         _control_args)
+def _control(args) -> int:
+    from .control import make_tables
+
+    tables = make_tables(args.project, directions=args.directions, w1=args.w1, alpha=args.alpha,
+                         lead_steps=args.lead_in, tol=args.tol, max_sweeps=args.max_sweeps,
+                         quiet=args.quiet)
+    sweeps = tables.info["sweeps"].values()
+    _say(args, f"wrote {Path(args.project) / 'control.h5'}: {len(tables.directions)} directions × "
+               f"{tables.lead_in + 1} vectors + the unconstrained table; value iteration converged "
+               f"in {min(sweeps)}–{max(sweeps)} sweeps")
+    return 0
+
+
+def _steer_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("project", help="project folder with control.h5")
+    p.add_argument("--commands", required=True,
+                   help="script DIRECTION:FRAMES,… e.g. 'E:90,N:60,SW:120' ('-:30' = no command)")
+    p.add_argument("-o", "--output", help="video to render (default DIR/out/steer.mp4); the sequence "
+                   "JSON and measures go beside it as .json and .measures.json")
+    p.add_argument("--sampling", choices=("greedy", "softmax"), default="greedy")
+    p.add_argument("--temperature", type=float, default=1.0, help="softmax temperature")
+    p.add_argument("--seed", type=int, default=0, help="random seed for softmax sampling")
+    p.add_argument("--start", type=int, help="first sample (default: the cheapest)")
+
+
+@command("steer", "render a scripted steering session and print its measures", _steer_args)
+def _steer(args) -> int:
+    import json
+
+    from . import _store
+    from .control import render_session, steer
+
+    out = Path(args.output) if args.output else Path(args.project) / "out" / "steer.mp4"
+    seq, measures = steer(args.project, args.commands, sampling=args.sampling,
+                          temperature=args.temperature, seed=args.seed, start=args.start)
+    render_session(args.project, seq, out, quiet=args.quiet)
+    _store.write_json(out.with_suffix(".json"), seq)
+    _store.write_json(out.with_suffix(".measures.json"), measures)
+    _say(args, f"wrote {out}, {out.with_suffix('.json')}\n{json.dumps(measures, indent=2)}")
+    return 0
+
+
+def _export_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("project", help="project folder with control.h5")
+    p.add_argument("-o", "--output", help="bundle folder (default DIR/out/player)")
+
+
+@command("export", "write the self-contained web player (open its index.html)", _export_args)
+def _export(args) -> int:
+    from .web.player import export_project
+
+    index = export_project(args.project, args.output)
+    _say(args, f"wrote {index.parent}/: open {index.resolve().as_uri()} in a browser "
+               "(arrow keys / WASD steer, P follows the pointer)")
+    return 0
+
+
+def _play_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("project", help="project folder with control.h5")
+    p.add_argument("--port", type=int, default=0, help="port on 127.0.0.1 (default: any free one)")
+    p.add_argument("--no-browser", action="store_true", help="only print the URL")
+
+
+@command("play", "export the web player to DIR/out/player and serve it on 127.0.0.1", _play_args)
+def _play(args) -> int:
+    import time
+    import webbrowser
+
+    from .web.player import export_project, serve
+
+    index = export_project(args.project, None)
+    server = serve(index.parent, port=args.port)
+    url = f"http://127.0.0.1:{server.server_address[1]}/index.html"
+    print(f"serving {index.parent} at {url} (Ctrl-C stops)", flush=True)
+    if not args.no_browser:
+        webbrowser.open(url)
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        server.shutdown()
+    return 0
 
 
 # ---------------------------------------------------------------- end of subcommands

@@ -491,3 +491,33 @@ def propose_pairs(lib, features: np.ndarray, l2: np.ndarray, labels: Labels, clf
         margin = np.abs(clf.decision_function(transition_features(features, i, j)) - clf.threshold)
     best = np.argsort(margin, kind="stable")[:k]
     return np.stack([i[best], j[best]], axis=1)
+
+
+# ---------------------------------------------------------------- vsprite label --truth / --estimate
+
+def label_folder(folder: str | os.PathLike, *, truth: str | os.PathLike | None = None,
+                 n_pairs: int = 4000, seed: int = 0) -> dict:
+    """Append machine-made labels to ``DIR/labels.jsonl`` without a person:
+    ground truth from a synthetic pose CSV (``truth``), else the rough
+    estimator (needs ``features.h5``). Pairs that already have a label are left
+    alone. Returns ``{"source", "written", "labels": counts, "skipped"}``."""
+    from . import _store
+    from .library import SpriteLibrary
+
+    folder = Path(folder)
+    if not (isinstance(n_pairs, int) and n_pairs >= 2):
+        raise ParameterError(f"--pairs must be a whole number ≥ 2, got {n_pairs!r}")
+    lib = SpriteLibrary.load(_store.require(folder / "sprites.h5"), stack=False)
+    if truth is not None:
+        from .synth import load_pose
+
+        new = truth_labels(lib, load_pose(truth), n_pairs=n_pairs, seed=seed)
+    else:
+        from .features import load_features
+
+        new = rough_estimate(lib, *load_features(folder), n_pairs=n_pairs, seed=seed)
+    store = LabelStore(folder / "labels.jsonl", n=lib.n)
+    written = store.extend(new)
+    now = store.read()
+    return {"source": "truth" if truth is not None else "estimate", "written": written,
+            "labels": now.counts(), "skipped": now.skipped}
