@@ -1,0 +1,393 @@
+"""The labelling web app behind ``vsprite label DIR`` (§2 of the paper: a person
+corrects the transitions a rough estimator, later the classifier, is least sure of).
+
+A stdlib :class:`http.server.ThreadingHTTPServer` bound to 127.0.0.1 only serves
+the page in ``static/`` and a small JSON API:
+
+========================  ==============================================================
+``GET  /api/state``       label counts by class and source, current pair, ``can_undo``
+``GET  /api/next``        the pair to label now (chosen by active learning)
+``POST /api/label``       ``{"i", "j", "label"}``: appended and fsynced before the reply
+``POST /api/undo``        undo the last human label; its pair is shown again
+``POST /api/skip``        leave the current pair unlabelled for this session
+``POST /api/train``       retrain the classifier; reply with its report
+``GET  /sprite/<i>.png``  sample i's RGBA crop
+``GET  /plate.png``       the background plate
+``GET  /out/roc.png``     the ROC curve written by training
+========================  ==============================================================
+
+Malformed requests get 400 and ``{"error": message}``; unknown paths 404. State
+lives in ``labels.jsonl``, so restarting the app resumes where it stopped.
+Positions are screen coordinates (x, y), y down, in source pixels.
+"""
+from __future__ import annotations
+
+import functools
+import json
+import logging
+import threading
+from http import HTTPStatus
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from pathlib import Path
+from urllib.parse import unquote, urlsplit
+
+import av
+import numpy as np
+
+from .. import _store
+from ..errors import ParameterError, VideoSpritesError
+from ..labels import SOURCES, LabelStore, propose_pairs
+from ..metric import TransitionClassifier, train
+from ..library import SpriteLibrary
+
+HOST = "127.0.0.1"
+STATIC = Path(__file__).resolve().parent / "static"
+#: The only files served from ``static/``, with their content types.
+STATIC_FILES = {"label.html": "text/html; charset=utf-8", "label.js": "text/javascript; charset=utf-8",
+                "label.css": "text/css; charset=utf-8"}
+MAX_BODY = 1 << 16
+PREVIEW_CONTEXT = 8
+#: Pairs proposed per round of active learning.
+PROPOSALS = 10
+_log = logging.getLogger(__name__)
+
+
+class RequestError(Exception):
+    """A request the server refuses; becomes ``status`` with ``{"error": message}``."""
+
+    def __init__(self, message: str, status: HTTPStatus = HTTPStatus.BAD_REQUEST):
+        super().__init__(message)
+        self.status = status
+
+
+def png_bytes(image: np.ndarray) -> bytes:
+    """Encode an (H, W, 3) RGB or (H, W, 4) RGBA uint8 image as PNG with PyAV."""
+    fmt = {3: "rgb24", 4: "rgba"}[image.shape[2]]
+    ctx = av.CodecContext.create("png", "w")
+    ctx.width, ctx.height, ctx.pix_fmt = image.shape[1], image.shape[0], fmt
+    frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(image), format=fmt)
+    return b"".join(bytes(p) for p in [*ctx.encode(frame), *ctx.encode(None)])
+
+
+def preview_samples(has_next: np.ndarray, i: int, j: int, *, context: int = PREVIEW_CONTEXT) -> list[int]:
+    """The looping preview of transition i→j: up to ``context`` natural predecessors
+    of i, then i, then j and up to ``context`` natural successors of j.
+
+    Parameters
+    ----------
+    has_next : (N,) bool ndarray
+        ``SpriteLibrary.has_next()``: sample k+1 naturally follows sample k.
+    """
+    start = i
+    while start > 0 and has_next[start - 1] and i - start < context:
+        start -= 1
+    stop = j
+    while has_next[stop] and stop - j < context:
+        stop += 1
+    return [*range(start, i + 1), *range(j, stop + 1)]
+
+
+def preview_track(position: np.ndarray, velocity: np.ndarray, samples: list[int]) -> np.ndarray:
+    """(K, 2) float64 centroids (x, y) of the preview frames, y down: the first at its
+    recorded position, then p_k = p_{k−1} + v(s_k), so the motion continues across the jump.
+
+    Parameters
+    ----------
+    position, velocity : (N, 2) float64 ndarrays (source px, px/frame).
+    samples : the K sample indices shown.
+    """
+    steps = velocity[samples].copy()
+    steps[0] = position[samples[0]]
+    return np.cumsum(steps, axis=0)
+
+
+def view_box(tops: np.ndarray, sizes: np.ndarray, plate: tuple[int, int], *, margin: float = 0.5,
+             minimum: int = 96) -> list[int]:
+    """Rectangle [x, y, w, h] of the plate that holds every preview sprite plus a
+    margin (a fraction of the largest crop), at least ``minimum`` px a side, clipped.
+
+    Parameters
+    ----------
+    tops : (K, 2) float64 top-left corners (x, y) of the drawn crops.
+    sizes : (K, 2) int (w, h) of the crops.
+    plate : (W, H) of the background plate.
+    """
+    pad = margin * sizes.max()
+    lo = np.floor(tops.min(0) - pad)
+    hi = np.ceil((tops + sizes).max(0) + pad)
+    centre, half = (lo + hi) / 2, np.maximum((hi - lo) / 2, minimum / 2)
+    size = np.minimum(2 * half, plate)
+    corner = np.clip(centre - size / 2, 0, np.asarray(plate) - size)
+    return [int(v) for v in (*corner, *size)]
+
+
+def parse_pair(body: dict, n: int, *, with_label: bool) -> tuple[int, ...]:
+    """Validate ``{"i", "j"[, "label"]}`` against N samples; RequestError on any fault."""
+    names = ("i", "j", "label") if with_label else ("i", "j")
+    missing = [k for k in names if k not in body]
+    if missing:
+        raise RequestError(f"missing field(s) {', '.join(missing)}: send JSON {{{', '.join(names)}}}")
+    values = tuple(body[k] for k in names)
+    if any(type(v) is not int for v in values):
+        raise RequestError(f"{', '.join(names)} must be integers, got {body!r}")
+    for name, v in zip(("i", "j"), values):
+        if not 0 <= v < n:
+            raise RequestError(f"{name}={v} is out of range: samples are 0..{n - 1}")
+    if with_label and values[2] not in (0, 1):
+        raise RequestError(f"label must be 0 (unacceptable) or 1 (acceptable), got {values[2]}")
+    return values
+
+
+class _Handler(BaseHTTPRequestHandler):
+    """Routes requests to the :class:`LabelSession` held by the server."""
+
+    protocol_version = "HTTP/1.1"
+    server_version = "vsprite-label"
+    server: "LabelServer"
+
+    def do_GET(self) -> None:
+        self._dispatch("GET")
+
+    def do_POST(self) -> None:
+        self._dispatch("POST")
+
+    def _dispatch(self, method: str) -> None:
+        path = unquote(urlsplit(self.path).path)
+        try:
+            status, ctype, body = self._route(method, path)
+        except RequestError as exc:
+            status, ctype, body = exc.status, "application/json", _json_bytes({"error": str(exc)})
+        except VideoSpritesError as exc:  # e.g. too few labels to train: the user can fix it
+            status, ctype, body = HTTPStatus.CONFLICT, "application/json", _json_bytes({"error": str(exc)})
+        self.send_response(status)
+        self.send_header("Content-Type", ctype)
+        self.send_header("Content-Length", str(len(body)))
+        self.send_header("Cache-Control", "no-store")
+        self.end_headers()
+        self.wfile.write(body)
+
+    def _route(self, method: str, path: str) -> tuple[HTTPStatus, str, bytes]:
+        session = self.server.session
+        if method == "POST":
+            return _ok_json(self._post(session, path))
+        if path.startswith("/api/"):
+            gets = {"/api/state": session.state, "/api/next": session.next_pair}
+            if path not in gets:
+                raise self._unknown(path)
+            return _ok_json(gets[path]())
+        return HTTPStatus.OK, *self._file(session, path)
+
+    def _post(self, session: "LabelSession", path: str) -> dict:
+        actions = {"/api/label": lambda b: session.label(*parse_pair(b, session.n, with_label=True)),
+                   "/api/undo": lambda b: session.undo(), "/api/skip": lambda b: session.skip(),
+                   "/api/train": lambda b: session.train()}
+        if path not in actions:
+            raise self._unknown(path)
+        return actions[path](self._body())
+
+    def _file(self, session: "LabelSession", path: str) -> tuple[str, bytes]:
+        name = "label.html" if path in ("/", "/index.html") else path.removeprefix("/static/")
+        if name in STATIC_FILES:
+            return STATIC_FILES[name], (STATIC / name).read_bytes()
+        if path == "/plate.png":
+            return "image/png", session.plate_png
+        if path == "/out/roc.png" and session.roc_path.is_file():
+            return "image/png", session.roc_path.read_bytes()
+        index = path.removeprefix("/sprite/").removesuffix(".png")
+        if path.startswith("/sprite/") and path.endswith(".png") and index.isdigit() \
+                and int(index) < session.n:
+            return "image/png", session.sprite_png(int(index))
+        raise self._unknown(path)
+
+    def _unknown(self, path: str) -> RequestError:
+        return RequestError(f"no such resource {path!r}", HTTPStatus.NOT_FOUND)
+
+    def _body(self) -> dict:
+        """The request's JSON object ({} for an empty body)."""
+        try:
+            length = int(self.headers.get("Content-Length") or 0)
+        except ValueError:
+            raise RequestError("Content-Length is not a number") from None
+        if not 0 <= length <= MAX_BODY:
+            raise RequestError(f"request body must be 0..{MAX_BODY} bytes, got {length}")
+        raw = self.rfile.read(length)
+        if not raw.strip():
+            return {}
+        try:
+            body = json.loads(raw)
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise RequestError(f"request body is not valid JSON ({exc})") from None
+        if not isinstance(body, dict):
+            raise RequestError("request body must be a JSON object")
+        return body
+
+    def log_message(self, format: str, *args) -> None:  # the library never prints
+        _log.debug("%s " + format, self.address_string(), *args)
+
+
+def _json_bytes(obj) -> bytes:
+    return json.dumps(obj).encode()
+
+
+def _ok_json(obj) -> tuple[HTTPStatus, str, bytes]:
+    return HTTPStatus.OK, "application/json", _json_bytes(obj)
+
+
+class LabelServer(ThreadingHTTPServer):
+    """The labelling server for one project folder, on 127.0.0.1 only.
+
+    Examples
+    --------
+    >>> server = LabelServer("demo", port=0)  # doctest: +SKIP
+    >>> server.url, server.serve_forever()  # doctest: +SKIP
+    """
+
+    daemon_threads = True
+
+    def __init__(self, folder: str | Path, *, port: int = 8765):
+        if not 0 <= port <= 65535:
+            raise ParameterError(f"--port must be 0..65535 (0 = any free port), got {port}")
+        self.session = LabelSession(folder)
+        try:
+            super().__init__((HOST, port), _Handler)
+        except OSError as exc:
+            raise ParameterError(f"cannot listen on {HOST}:{port} ({exc.strerror}); "
+                                 "pick another --port or 0 for any free one") from None
+
+    @property
+    def url(self) -> str:
+        return f"http://{HOST}:{self.server_address[1]}/"
+
+
+class LabelSession:
+    """What the labelling app knows: the library, the label file, the queue of
+    proposed pairs and the pair on screen. Every method holds one lock, so the
+    threaded server sees a consistent state; every label is on disk (fsynced)
+    before the method returns."""
+
+    def __init__(self, folder: str | Path, *, seed: int = 0):
+        from ..features import load_features
+
+        self.folder = Path(folder)
+        self.lib = SpriteLibrary.load(_store.require(self.folder / "sprites.h5"), stack=False)
+        self.features, self.l2 = load_features(self.folder)
+        self.store = LabelStore(self.folder / "labels.jsonl", n=self.lib.n)
+        self.roc_path = self.folder / "out" / "roc.png"
+        self.plate_png = png_bytes(self.lib.background)
+        self.sprite_png = functools.lru_cache(maxsize=4096)(lambda i: png_bytes(self.lib.crop(i)))
+        self._has_next = self.lib.has_next()
+        self._rng = np.random.default_rng(seed)
+        self._lock = threading.RLock()
+        self._queue: list[tuple[int, int]] = []
+        self._skipped: set[tuple[int, int]] = set()
+        self._current: tuple[int, int] | None = None
+        self._clf, self._report = _load_metric(self.folder / "metric.json")
+
+    @property
+    def n(self) -> int:
+        return self.lib.n
+
+    def state(self) -> dict:
+        """Counts ``{source: {"0", "1"}}``, the pair on screen, ``can_undo``, last report."""
+        with self._lock:
+            labels = self.store.read()
+            counts = {s: {"0": 0, "1": 0} for s in SOURCES} | labels.counts()
+            return {"n": self.n, "fps": self.lib.fps, "counts": counts,
+                    "pair": None if self._current is None else self.pair_view(*self._current),
+                    "can_undo": bool(np.any(labels.source == "human")), "report": self._report}
+
+    def next_pair(self) -> dict:
+        """The state with a pair to label chosen when none is on screen."""
+        with self._lock:
+            if self._current is None:
+                self._current = self._pick()
+            return self.state()
+
+    def label(self, i: int, j: int, label: int) -> dict:
+        """Store a human label (fsynced before returning), then move on."""
+        with self._lock:
+            self.store.append(i, j, label, "human")
+            if self._current == (i, j):
+                self._current = None
+            return self.next_pair()
+
+    def undo(self) -> dict:
+        """Withdraw the last human label and show its pair again."""
+        with self._lock:
+            pair = self.store.undo()
+            if pair is not None:
+                if self._current is not None:
+                    self._queue.insert(0, self._current)
+                self._current = pair
+            return self.next_pair()
+
+    def skip(self) -> dict:
+        """Leave the pair on screen unlabelled (until the app restarts)."""
+        with self._lock:
+            if self._current is not None:
+                self._skipped.add(self._current)
+                self._current = None
+            return self.next_pair()
+
+    def train(self) -> dict:
+        """Retrain the classifier on all labels; new proposals come from it."""
+        with self._lock:
+            train(self.folder, quiet=True)
+            self._clf, self._report = _load_metric(self.folder / "metric.json")
+            self._queue.clear()
+            return self.next_pair()
+
+    def pair_view(self, i: int, j: int) -> dict:
+        """What the page draws for transition i→j: the tiles (i, j−1) over (i+1, j)
+        and the preview frames with each crop's top-left (x, y) on the plate."""
+        lib = self.lib
+        tiles = [[self._tile(name, s) for name, s in row] for row in
+                 ((("i", i), ("j−1", j - 1)), (("i+1", i + 1), ("j", j)))]
+        samples = preview_samples(self._has_next, i, j)
+        track = preview_track(lib.position, lib.velocity, samples)
+        tops = track - (lib.position[samples] - lib.crop_origin[samples])
+        sizes = lib.crop_shapes[samples][:, ::-1]
+        plate = (lib.background.shape[1], lib.background.shape[0])
+        frames = [{"sample": s, "x": float(x), "y": float(y), "left": float(lx), "top": float(ty)}
+                  for s, (x, y), (lx, ty) in zip(samples, track, tops)]
+        return {"i": i, "j": j, "tiles": tiles,
+                "preview": {"fps": lib.fps, "frames": frames, "jump": i - samples[0] + 1,
+                            "view": view_box(tops, sizes, plate)}}
+
+    def _tile(self, name: str, sample: int) -> dict:
+        h, w = (int(v) for v in self.lib.crop_shapes[sample])
+        return {"name": name, "sample": sample, "frame": int(self.lib.frame[sample]), "w": w, "h": h}
+
+    def _pick(self) -> tuple[int, int] | None:
+        """The next proposed pair nobody labelled or skipped; refills the queue once."""
+        labels = self.store.read()
+        done = set(zip(labels.i.tolist(), labels.j.tolist())) | self._skipped
+        for refill in (False, True):
+            if refill:
+                self._queue = self._propose(labels)
+            while self._queue:
+                pair = self._queue.pop(0)
+                if pair not in done:
+                    return pair
+        return None
+
+    def _propose(self, labels) -> list[tuple[int, int]]:
+        """Active learning (§2): the candidates the classifier (before any, the
+        rough estimator) is least sure of, skipped ones left out."""
+        pairs = propose_pairs(self.lib, self.features, self.l2, labels, self._clf,
+                              k=PROPOSALS + len(self._skipped), rng=self._rng)
+        return [p for p in map(tuple, pairs.tolist()) if p not in self._skipped]
+
+
+def _load_metric(path: Path) -> tuple[object | None, dict | None]:
+    """(classifier, training report) from ``metric.json``, or (None, None) before
+    training. A damaged file only means no classifier: labelling goes on and the
+    next training rewrites it."""
+    if not path.is_file():
+        return None, None
+    try:
+        doc = _store.read_json(path)
+        return TransitionClassifier.from_json(doc), doc.get("report")
+    except (VideoSpritesError, AttributeError):
+        _log.warning("%s is unreadable; proposing from the rough estimator until retrained", path)
+        return None, None

@@ -1,0 +1,164 @@
+// The labelling page of `vsprite label DIR`: shows a candidate transition i→j as
+// the pairs (i, j−1) and (i+1, j), loops a preview … i−1, i, j, j+1 … on the plate,
+// and sends the verdict. The next pair appears only after the server has the
+// label on disk (its reply carries the next pair).
+"use strict";
+
+const $ = (id) => document.getElementById(id);
+const SOURCES = ["human", "estimate", "truth"];
+const ui = { busy: false, pair: null, start: 0, sprites: new Map(), plate: new Image() };
+window.labeller = ui;  // for tests and curious users
+
+async function api(path, body) {
+  const init = body === undefined ? {} : {
+    method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body),
+  };
+  const reply = await fetch(path, init);
+  const data = await reply.json();
+  if (!reply.ok) throw new Error(data.error || reply.statusText);
+  return data;
+}
+
+function setStatus(text, isError = false) {
+  $("status").textContent = text;
+  $("status").classList.toggle("error", isError);
+}
+
+async function act(path, body, busyText) {
+  if (ui.busy) return;
+  ui.busy = true;
+  refreshButtons();
+  if (busyText) setStatus(busyText);
+  try {
+    show(await api(path, body));
+  } catch (err) {
+    setStatus(err.message, true);
+  } finally {
+    ui.busy = false;
+    refreshButtons();
+  }
+}
+
+function verdict(label) {
+  if (ui.pair) act("/api/label", { i: ui.pair.i, j: ui.pair.j, label: label });
+}
+
+function show(state) {
+  ui.state = state;
+  showCounts(state.counts);
+  showPair(state.pair);
+  showReport(state.report);
+  const human = state.counts.human;
+  setStatus(state.pair ? `${human[1] + human[0]} human labels so far`
+                       : "No more pairs to propose: train, or stop here.");
+  refreshButtons();
+}
+
+function refreshButtons() {
+  const s = ui.state;
+  $("btn-yes").disabled = $("btn-no").disabled = $("btn-skip").disabled = ui.busy || !ui.pair;
+  $("btn-undo").disabled = ui.busy || !(s && s.can_undo);
+  $("btn-train").disabled = ui.busy;
+}
+
+function showCounts(counts) {
+  const body = $("counts").tBodies[0];
+  body.replaceChildren();
+  for (const source of SOURCES) {
+    const row = body.insertRow();
+    row.insertCell().textContent = source;
+    for (const label of [1, 0]) {
+      const cell = row.insertCell();
+      cell.id = `count-${source}-${label}`;
+      cell.textContent = counts[source][label];
+    }
+  }
+}
+
+function showPair(pair) {
+  ui.pair = pair;
+  document.body.dataset.pair = pair ? `${pair.i},${pair.j}` : "";
+  if (!pair) return;
+  $("pair-title").textContent = `transition ${pair.i} → ${pair.j}`;
+  const tiles = pair.tiles.flat();
+  const scale = Math.min(4, 140 / Math.max(...tiles.map((t) => Math.max(t.w, t.h))));
+  pair.tiles.forEach((row, r) => row.forEach((tile, c) => {
+    const img = $(`tile-${r}-${c}`);
+    img.src = `/sprite/${tile.sample}.png`;
+    img.width = Math.round(tile.w * scale);
+    img.height = Math.round(tile.h * scale);
+    $(`cap-${r}-${c}`).textContent = `${tile.name} = ${tile.sample} (frame ${tile.frame})`;
+  }));
+  for (const f of pair.preview.frames) spriteImage(f.sample);
+  const after = document.createElement("div");
+  after.className = "after";
+  after.style.width = `${100 * (1 - pair.preview.jump / pair.preview.frames.length)}%`;
+  $("timeline").replaceChildren(after, $("playhead"));
+  ui.start = performance.now();
+}
+
+function spriteImage(sample) {
+  if (!ui.sprites.has(sample)) {
+    const img = new Image();
+    img.src = `/sprite/${sample}.png`;
+    ui.sprites.set(sample, img);
+  }
+  return ui.sprites.get(sample);
+}
+
+function showReport(report) {
+  if (!report) return;
+  const held = report.held_out, learned = held.learned;
+  const pct = (v) => `${(100 * v).toFixed(1)} %`;
+  $("report").textContent = `FP rate ${pct(learned.fp_rate)}, FN rate ${pct(learned.fn_rate)}, ` +
+    `ROC AUC ${learned.auc.toFixed(3)} (L2 alone ${held.l2.auc.toFixed(3)}) on ` +
+    `${held.n[0] + held.n[1]} held-out transitions; trained on ${report.used[0]} unacceptable ` +
+    `and ${report.used[1]} acceptable.`;
+  const key = JSON.stringify(report);
+  if (ui.reportShown !== key) {  // a new training: reload the curve past the cache
+    $("roc").src = `/out/roc.png?v=${Date.now()}`;
+    $("roc").hidden = false;
+    ui.reportShown = key;
+  }
+}
+
+// One preview frame per source frame (p_k = p_{k−1} + v(s_k) is precomputed by
+// the server), then a short hold so the loop's restart is visible.
+function drawPreview(now) {
+  requestAnimationFrame(drawPreview);
+  const pair = ui.pair, canvas = $("preview"), g = canvas.getContext("2d");
+  if (!pair || !ui.plate.complete || !ui.plate.naturalWidth) return;
+  const pv = pair.preview, n = pv.frames.length, hold = Math.max(1, Math.round(pv.fps * 0.4));
+  const k = Math.floor((Math.max(0, now - ui.start) * pv.fps) / 1000) % (n + hold);
+  const frame = pv.frames[Math.min(k, n - 1)];
+  const [vx, vy, vw, vh] = pv.view;
+  const scale = Math.min(canvas.width / vw, canvas.height / vh);
+  g.setTransform(1, 0, 0, 1, 0, 0);
+  g.fillStyle = "#000";
+  g.fillRect(0, 0, canvas.width, canvas.height);
+  g.setTransform(scale, 0, 0, scale, (canvas.width - vw * scale) / 2 - vx * scale,
+                 (canvas.height - vh * scale) / 2 - vy * scale);
+  g.drawImage(ui.plate, 0, 0);
+  const sprite = spriteImage(frame.sample);
+  if (sprite.complete && sprite.naturalWidth) g.drawImage(sprite, frame.left, frame.top);
+  $("playhead").style.left = `${(100 * Math.min(k, n - 1)) / n}%`;
+  ui.drawn = (ui.drawn || 0) + 1;
+}
+
+const KEYS = { y: () => verdict(1), n: () => verdict(0), u: () => act("/api/undo", {}),
+               s: () => act("/api/skip", {}) };
+
+document.addEventListener("keydown", (ev) => {
+  if (ev.ctrlKey || ev.metaKey || ev.altKey || ev.repeat) return;
+  const action = KEYS[ev.key.toLowerCase()];
+  if (action) { ev.preventDefault(); action(); }
+});
+$("btn-yes").onclick = () => verdict(1);
+$("btn-no").onclick = () => verdict(0);
+$("btn-undo").onclick = KEYS.u;
+$("btn-skip").onclick = KEYS.s;
+$("btn-train").onclick = () => act("/api/train", {}, "training…");
+
+ui.plate.src = "/plate.png";
+act("/api/next");
+requestAnimationFrame(drawPreview);

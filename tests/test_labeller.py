@@ -1,0 +1,388 @@
+"""The labelling web app (``vsprite label DIR``): helpers, the JSON API over HTTP,
+bad requests, crash safety (kill -9) and the page in headless chromium."""
+from __future__ import annotations
+
+import http.client
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import av
+import h5py
+import numpy as np
+import pytest
+
+from videosprites import _store
+
+import videosprites.features  # noqa: E402
+
+if not hasattr(videosprites.features, "load_features"):  # TEMPORARY stand-in until it lands
+    def _load_features(folder):
+        with h5py.File(Path(folder) / "features.h5", "r") as f:
+            return f["features"][()], f["l2"][()]
+
+    videosprites.features.load_features = _load_features
+from videosprites.labels import LabelStore, rough_estimate
+from videosprites.library import SpriteLibrary
+from videosprites.web import labeller
+from videosprites.web.labeller import LabelServer, RequestError
+
+RUN = 24  # samples per run of the toy library; two runs
+
+
+def _toy_library(rng: np.random.Generator) -> SpriteLibrary:
+    """Two runs of an ellipse turning while it moves right on a 160×120 plate."""
+    n, h, w = 2 * RUN, 19, 27
+    yy, xx = np.mgrid[:h, :w] - np.array([h // 2, w // 2])[:, None, None]
+    crops, origins, position = [], [], []
+    for k in range(n):
+        a = k * 0.25
+        u, v = xx * np.cos(a) + yy * np.sin(a), -xx * np.sin(a) + yy * np.cos(a)
+        alpha = np.clip(1.5 - np.hypot(u / 11, v / 5) * 1.5, 0, 1)
+        rgba = np.dstack([np.full((h, w, 3), (200, 80 + 3 * k, 40)), 255 * alpha]).astype(np.uint8)
+        origin = np.array([20 + 2 * (k % RUN), 30 + 40 * (k // RUN)], np.int32)
+        weights = rgba[..., 3] / 255.0
+        centroid = [(xx + w // 2)[weights > 0].dot(weights[weights > 0]), (yy + h // 2)[weights > 0].dot(weights[weights > 0])]
+        crops.append(rgba)
+        origins.append(origin)
+        position.append(origin + np.array(centroid) / weights.sum())
+    position = np.array(position)
+    velocity = np.concatenate([np.gradient(position[r * RUN:(r + 1) * RUN], axis=0) for r in (0, 1)])
+    flat = np.concatenate([c.ravel() for c in crops])
+    return SpriteLibrary(
+        crops=flat, crop_offsets=np.arange(n + 1, dtype=np.int64) * h * w * 4,
+        crop_shapes=np.full((n, 2), (h, w), np.int32), crop_origin=np.array(origins, np.int32),
+        frame=np.r_[np.arange(RUN), 40 + np.arange(RUN)].astype(np.int32), position=position,
+        velocity=velocity, area=np.array([c[..., 3].sum() / 255.0 for c in crops]),
+        run=np.repeat([0, 1], RUN).astype(np.int32),
+        background=rng.integers(0, 255, (120, 160, 3), dtype=np.uint8),
+        stack=np.zeros((n, 8, 8, 4), np.uint8), stack_scale=1.0, fps=25.0,
+        source={"path": "toy", "sha256": "0", "width": 160, "height": 120, "frames": 64})
+
+
+def _toy_features(path: Path, lib: SpriteLibrary, rng: np.random.Generator) -> None:
+    """features.h5 in its documented format, from the toy's real velocities plus noise."""
+    n = lib.n
+    speed = np.hypot(*lib.velocity.T)
+    angle = np.arctan2(lib.velocity[:, 1], lib.velocity[:, 0]) + np.arange(n) * 0.25
+    diff = np.abs(angle[:, None] - angle[None, :]) % (2 * np.pi)
+    feats = np.stack([np.abs(speed[:, None] - speed), np.minimum(diff, 2 * np.pi - diff)]
+                     + [rng.random((n, n)) * (1 + np.minimum(diff, 2 * np.pi - diff)) for _ in range(4)])
+    feats = (feats + feats.transpose(0, 2, 1)) / 2
+    with _store.atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+        _store.stamp(f, kind="features", format_version=1, params={}, inputs={})
+        f.create_dataset("features", data=feats.astype(np.float32))
+        f.create_dataset("l2", data=feats[2].astype(np.float32))
+
+
+@pytest.fixture(scope="module")
+def project(tmp_path_factory) -> Path:
+    folder = tmp_path_factory.mktemp("toy")
+    rng = np.random.default_rng(7)
+    lib = _toy_library(rng)
+    lib.save(folder / "sprites.h5")
+    _toy_features(folder / "features.h5", lib, rng)
+    with h5py.File(folder / "features.h5", "r") as f:
+        estimates = rough_estimate(lib, f["features"][()], f["l2"][()], n_pairs=200)
+    LabelStore(folder / "labels.jsonl").extend(estimates)  # as `vsprite label DIR --estimate` does
+    return folder
+
+
+@pytest.fixture
+def folder(project, tmp_path) -> Path:
+    """A fresh copy of the toy project (labels are written into it)."""
+    copy = tmp_path / "project"
+    shutil.copytree(project, copy)
+    return copy
+
+
+# ----------------------------------------------------------------- helpers
+
+def test_preview_samples_stop_at_run_ends():
+    has_next = np.ones(20, bool)
+    has_next[[9, 19]] = False  # runs 0..9 and 10..19
+    assert labeller.preview_samples(has_next, 2, 15, context=4) == [0, 1, 2, 15, 16, 17, 18, 19]
+    assert labeller.preview_samples(has_next, 12, 3, context=2) == [10, 11, 12, 3, 4, 5]
+
+
+def test_preview_track_continues_the_motion_across_the_jump():
+    position = np.array([[10.0, 5.0], [11.0, 5.0], [50.0, 50.0], [52.0, 50.0]])
+    velocity = np.array([[1.0, 0.0], [1.0, 0.0], [2.0, 1.0], [2.0, 1.0]])
+    track = labeller.preview_track(position, velocity, [0, 1, 2, 3])
+    np.testing.assert_allclose(track, [[10, 5], [11, 5], [13, 6], [15, 7]])
+
+
+def test_view_box_holds_every_sprite_inside_the_plate():
+    tops = np.array([[30.0, 40.0], [60.0, 45.0]])
+    sizes = np.array([[20, 10], [20, 10]])
+    x, y, w, h = labeller.view_box(tops, sizes, (160, 120), margin=0.5, minimum=10)
+    assert (x, y) <= (20, 30) and x + w >= 90 and y + h >= 65
+    assert labeller.view_box(tops, sizes, (160, 120), minimum=500) == [0, 0, 160, 120]
+
+
+@pytest.mark.parametrize("body, words", [
+    ({"i": 1}, "missing field(s) j, label"),
+    ({"i": 1, "j": 2, "label": 2}, "label must be 0"),
+    ({"i": 1, "j": 2, "label": True}, "integers"),
+    ({"i": 1.0, "j": 2, "label": 1}, "integers"),
+    ({"i": 1, "j": 48, "label": 1}, "j=48 is out of range"),
+    ({"i": -1, "j": 2, "label": 0}, "i=-1 is out of range"),
+])
+def test_parse_pair_refuses_bad_fields(body, words):
+    with pytest.raises(RequestError, match=words.replace("(", r"\(").replace(")", r"\)")):
+        labeller.parse_pair(body, 48, with_label=True)
+    assert labeller.parse_pair({"i": 0, "j": 47, "label": 0}, 48, with_label=True) == (0, 47, 0)
+
+
+def test_png_bytes_round_trips_rgba(tmp_path):
+    img = np.random.default_rng(1).integers(0, 256, (7, 5, 4), dtype=np.uint8)
+    (tmp_path / "x.png").write_bytes(labeller.png_bytes(img))
+    with av.open(str(tmp_path / "x.png")) as c:
+        back = next(c.decode(video=0)).to_ndarray(format="rgba")
+    np.testing.assert_array_equal(back, img)
+
+
+# ----------------------------------------------------------------- the JSON API
+
+class Serving:
+    """A LabelServer on a free port in a thread, with a tiny HTTP client."""
+
+    def __init__(self, folder: Path):
+        self.server = LabelServer(folder, port=0)
+        self.port = self.server.server_address[1]
+        self.thread = threading.Thread(target=self.server.serve_forever, args=(0.05,), daemon=True)
+        self.thread.start()
+
+    def request(self, method: str, path: str, body=None, headers=None) -> tuple[int, str, bytes]:
+        """(status, content type, body bytes); ``path`` goes out exactly as given."""
+        data = body if isinstance(body, bytes) or body is None else json.dumps(body).encode()
+        conn = http.client.HTTPConnection("127.0.0.1", self.port, timeout=30)
+        try:
+            conn.request(method, path, body=data, headers=headers or {})
+            reply = conn.getresponse()
+            return reply.status, reply.getheader("Content-Type"), reply.read()
+        finally:
+            conn.close()
+
+    def json(self, method: str, path: str, body=None) -> dict:
+        status, ctype, data = self.request(method, path, body)
+        assert status == 200 and ctype == "application/json", (status, data)
+        return json.loads(data)
+
+    def close(self) -> None:
+        self.server.shutdown()
+        self.server.server_close()
+        self.thread.join(5)
+
+
+@pytest.fixture
+def serving(folder):
+    s = Serving(folder)
+    yield s
+    s.close()
+
+
+@pytest.fixture(scope="module")
+def unlabelled(project, tmp_path_factory):
+    """One server for the tests that must not change any label."""
+    copy = tmp_path_factory.mktemp("shared") / "project"
+    shutil.copytree(project, copy)
+    s = Serving(copy)
+    yield s
+    s.close()
+
+
+def _is_candidate(lib: SpriteLibrary, i: int, j: int) -> bool:
+    has_next = lib.has_next()
+    return bool(has_next[i] and j > 0 and has_next[j - 1] and j != i + 1)
+
+
+def test_label_undo_skip_round_trip(serving, folder):
+    lib = SpriteLibrary.load(folder / "sprites.h5", stack=False)
+    first = serving.json("GET", "/api/next")["pair"]
+    assert _is_candidate(lib, first["i"], first["j"])
+    assert serving.json("GET", "/api/state")["pair"]["i"] == first["i"]
+    reply = serving.json("POST", "/api/label", {"i": first["i"], "j": first["j"], "label": 1})
+    on_disk = LabelStore(folder / "labels.jsonl").read()  # already there when the reply came
+    human = on_disk.source == "human"
+    assert list(zip(on_disk.i[human], on_disk.j[human], on_disk.label[human])) == [(first["i"], first["j"], 1)]
+    assert reply["counts"]["human"] == {"0": 0, "1": 1} and reply["can_undo"]
+    second = reply["pair"]
+    assert (second["i"], second["j"]) != (first["i"], first["j"])
+    reply = serving.json("POST", "/api/undo")
+    assert (reply["pair"]["i"], reply["pair"]["j"]) == (first["i"], first["j"])
+    assert reply["counts"]["human"] == {"0": 0, "1": 0} and not reply["can_undo"]
+    skipped = serving.json("POST", "/api/skip")["pair"]
+    assert (skipped["i"], skipped["j"]) == (second["i"], second["j"])
+    after = serving.json("POST", "/api/skip")["pair"]
+    assert {(after["i"], after["j"])}.isdisjoint({(first["i"], first["j"]), (second["i"], second["j"])})
+
+
+def test_pair_view_places_the_preview_on_the_plate(serving, folder):
+    lib = SpriteLibrary.load(folder / "sprites.h5", stack=False)
+    pair = serving.json("GET", "/api/next")["pair"]
+    i, j = pair["i"], pair["j"]
+    assert [[t["sample"] for t in row] for row in pair["tiles"]] == [[i, j - 1], [i + 1, j]]
+    frames = pair["preview"]["frames"]
+    samples = [f["sample"] for f in frames]
+    k = pair["preview"]["jump"]
+    assert samples[k - 1] == i and samples[k] == j and pair["preview"]["fps"] == lib.fps
+    first = frames[0]
+    np.testing.assert_allclose([first["x"], first["y"]], lib.position[samples[0]])
+    np.testing.assert_allclose([first["left"], first["top"]], lib.crop_origin[samples[0]], atol=1e-9)
+    step = np.array([frames[k]["x"] - frames[k - 1]["x"], frames[k]["y"] - frames[k - 1]["y"]])
+    np.testing.assert_allclose(step, lib.velocity[j])  # p_k = p_{k-1} + v(j) across the jump
+    x, y, w, h = pair["preview"]["view"]
+    assert 0 <= x and 0 <= y and x + w <= 160 and y + h <= 120
+
+
+def test_sprite_and_plate_are_served_as_png(serving, folder, tmp_path):
+    lib = SpriteLibrary.load(folder / "sprites.h5", stack=False)
+    for path, want in (("/sprite/5.png", lib.crop(5)), ("/plate.png", lib.background)):
+        status, ctype, data = serving.request("GET", path)
+        assert (status, ctype) == (200, "image/png")
+        (tmp_path / "x.png").write_bytes(data)
+        with av.open(str(tmp_path / "x.png")) as c:
+            got = next(c.decode(video=0)).to_ndarray(format="rgba" if want.shape[2] == 4 else "rgb24")
+        np.testing.assert_array_equal(got, want)
+    status, ctype, data = serving.request("GET", "/")
+    assert status == 200 and ctype.startswith("text/html") and b"label.js" in data
+
+
+BAD_BODIES = [b"{not json", b"[1, 2]", b'"text"', b"\xff\xfe", b'{"i": 0}', b'{"i": 0, "j": 3, "label": 2}',
+              b'{"i": 0, "j": 3, "label": "1"}', b'{"i": 0, "j": 3, "label": true}',
+              b'{"i": 1000000, "j": 3, "label": 1}', b'{"i": 0, "j": -3, "label": 0}',
+              b'{"i": 0.5, "j": 3, "label": 0}']
+
+
+@pytest.mark.parametrize("body", BAD_BODIES)
+def test_malformed_label_requests_get_400_json(unlabelled, body):
+    status, ctype, data = unlabelled.request("POST", "/api/label", body)
+    assert (status, ctype) == (400, "application/json")
+    assert json.loads(data)["error"]
+    assert unlabelled.json("GET", "/api/state")["counts"]["human"] == {"0": 0, "1": 0}
+
+
+def test_bad_lengths_get_400_and_unknown_paths_404(unlabelled):
+    serving = unlabelled
+    for headers in ({"Content-Length": "abc"}, {"Content-Length": str(10 ** 9)}, {"Content-Length": "-1"}):
+        conn = http.client.HTTPConnection("127.0.0.1", serving.port, timeout=10)
+        conn.putrequest("POST", "/api/undo")
+        for k, v in headers.items():
+            conn.putheader(k, v)
+        conn.endheaders()
+        reply = conn.getresponse()
+        assert reply.status == 400 and json.loads(reply.read())["error"]
+        conn.close()
+    for method, path in (("GET", "/api/nope"), ("POST", "/api/state"), ("GET", "/sprite/48.png"),
+                         ("GET", "/sprite/x.png"), ("GET", "/out/roc.png"), ("GET", "/labels.jsonl")):
+        status, ctype, data = serving.request(method, path, b"" if method == "POST" else None)
+        assert (status, ctype) == (404, "application/json"), (method, path)
+        assert json.loads(data)["error"]
+
+
+TRAVERSALS = ["/static/../../etc/passwd", "/static/%2e%2e/%2e%2e/etc/passwd", "/static/..%2f..%2fetc%2fpasswd",
+              "/static/%2e%2e%2f%2e%2e%2f%2e%2e%2fetc%2fpasswd", "/static/....//....//etc/passwd",
+              "/static//etc/passwd", "/../../../../etc/passwd", "/static/%252e%252e/etc/passwd",
+              "/static/label.js/../../labeller.py", "/sprite/../../sprites.h5", "/static/..\\..\\labeller.py",
+              "/static/../labeller.py", "/static/%2E%2E/labeller.py", "/out/../sprites.h5"]
+
+
+@pytest.mark.parametrize("path", TRAVERSALS)
+def test_path_traversal_is_refused(unlabelled, path):
+    status, ctype, data = unlabelled.request("GET", path)
+    assert (status, ctype) == (404, "application/json")
+    assert b"root:" not in data and b"import" not in data
+
+
+def _outside_address() -> str | None:
+    """This machine's address on a non-loopback interface, if it has one."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.connect(("10.254.254.254", 1))  # UDP connect sends nothing; it picks the route
+            address = s.getsockname()[0]
+        except OSError:
+            return None
+    return None if address.startswith("127.") else address
+
+
+def test_server_listens_only_on_loopback(serving):
+    assert serving.server.server_address[0] == "127.0.0.1"
+    assert serving.server.url == f"http://127.0.0.1:{serving.port}/"
+    address = _outside_address()
+    if address is None:
+        pytest.skip("no non-loopback interface to try")
+    with pytest.raises(ConnectionRefusedError):
+        socket.create_connection((address, serving.port), timeout=5).close()
+
+
+# ----------------------------------------------------------------- the page in chromium
+
+HUMAN_TOTAL = ("+document.getElementById('count-human-0').textContent"
+               " + +document.getElementById('count-human-1').textContent")
+
+
+def _wait_ready(page, total: int) -> str:
+    """Wait until the page shows ``total`` human labels and a pair; return "i,j"."""
+    page.wait_for_function(f"window.labeller && !window.labeller.busy && document.body.dataset.pair"
+                           f" && ({HUMAN_TOTAL}) === {total}")
+    return page.evaluate("document.body.dataset.pair")
+
+
+@pytest.mark.browser
+def test_page_labels_by_keyboard_undoes_resumes_after_restart_and_trains(page, folder):
+    requests: list[str] = []
+    page.on("request", lambda r: requests.append(r.url))
+    s = Serving(folder)
+    try:
+        page.goto(s.server.url)
+        shown = [_wait_ready(page, 0)]
+        for k in range(10):
+            page.keyboard.press("yn"[k % 2])
+            shown.append(_wait_ready(page, k + 1))
+        assert len(set(shown)) == 11  # a new pair after every label
+        _check_preview(page)
+        page.keyboard.press("u")
+        assert _wait_ready(page, 9) == shown[9]  # the undone pair is back on screen
+        human = _human(folder)
+        assert human == [(*map(int, p.split(",")), 1 - k % 2) for k, p in enumerate(shown[:9])]
+    finally:
+        s.close()
+    s = Serving(folder)  # restart: the state comes from labels.jsonl
+    try:
+        page.goto(s.server.url)
+        _wait_ready(page, 9)
+        page.click("#btn-train")
+        page.wait_for_function("!document.getElementById('roc').hidden"
+                               " && document.getElementById('roc').naturalWidth > 0")
+        report = page.text_content("#report")
+        assert "FP rate" in report and "ROC AUC" in report
+        assert "?v=" in page.get_attribute("#roc", "src")
+        assert (folder / "metric.json").is_file() and (folder / "out" / "roc.png").is_file()
+        page.keyboard.press("y")
+        _wait_ready(page, 10)  # labelling goes on with proposals from the new classifier
+    finally:
+        s.close()
+    assert all(u.startswith("http://127.0.0.1:") for u in requests), requests
+
+
+def _human(folder: Path) -> list[tuple[int, int, int]]:
+    labels = LabelStore(folder / "labels.jsonl").read()
+    h = labels.source == "human"
+    return list(zip(labels.i[h].tolist(), labels.j[h].tolist(), labels.label[h].tolist()))
+
+
+def _check_preview(page) -> None:
+    """The preview loop runs and draws the plate and sprites; the tiles loaded."""
+    page.wait_for_function("window.labeller.drawn > 5")
+    assert page.evaluate("[...document.querySelectorAll('.tiles img')].every(i => i.naturalWidth > 0)")
+    pixels = page.evaluate("Array.from(document.getElementById('preview').getContext('2d')"
+                           ".getImageData(0, 0, 400, 300).data)")
+    rgb = np.array(pixels, np.uint8).reshape(300, 400, 4)[..., :3]
+    assert rgb.std() > 20  # the random plate, not a blank canvas
