@@ -86,7 +86,9 @@ def _label_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--pairs", type=int, default=4000, help="labels to write with --truth or "
                    "--estimate, up to half acceptable (default 4000)")
     p.add_argument("--seed", type=int, default=0, help="random seed for choosing pairs (default 0)")
-    # (web labeller: its server options, e.g. --port, go here)
+    p.add_argument("--port", type=int, default=8765, help="web app port on 127.0.0.1 "
+                   "(default 8765; 0 = any free port)")
+    p.add_argument("--no-browser", action="store_true", help="do not open the web app in a browser")
 
 
 def _say_counts(args, counts: dict, skipped: int) -> None:
@@ -105,8 +107,17 @@ def _label(args) -> int:
         _say(args, f"wrote {r['written']} {r['source']} labels to {Path(args.folder) / 'labels.jsonl'}")
         _say_counts(args, r["labels"], r["skipped"])
         return 0
-    # (web labeller: the server mode `vsprite label DIR` goes here)
-    raise ParameterError("the labelling web app is not in this build: pass --truth POSE.csv or --estimate")
+    from .web.labeller import LabelServer  # the web app: a person labels in the browser
+
+    with LabelServer(args.folder, port=args.port) as server:
+        _say(args, f"labelling {args.folder} at {server.url} (keys y/n/u/s; Ctrl-C to stop)")
+        sys.stdout.flush()
+        if not args.no_browser:
+            import webbrowser
+
+            webbrowser.open(server.url)
+        server.serve_forever()
+    return 0
 
 
 # -- train
