@@ -5,6 +5,7 @@ from __future__ import annotations
 import http.client
 import json
 import os
+import re
 import shutil
 import signal
 import socket
@@ -18,6 +19,7 @@ import h5py
 import numpy as np
 import pytest
 
+from conftest import assert_clean_error, run_cli
 from videosprites import _store
 
 import videosprites.features  # noqa: E402
@@ -128,16 +130,21 @@ def test_view_box_holds_every_sprite_inside_the_plate():
 
 @pytest.mark.parametrize("body, words", [
     ({"i": 1}, "missing field(s) j, label"),
-    ({"i": 1, "j": 2, "label": 2}, "label must be 0"),
-    ({"i": 1, "j": 2, "label": True}, "integers"),
-    ({"i": 1.0, "j": 2, "label": 1}, "integers"),
-    ({"i": 1, "j": 48, "label": 1}, "j=48 is out of range"),
-    ({"i": -1, "j": 2, "label": 0}, "i=-1 is out of range"),
+    ({"i": 1, "j": 5, "label": 2}, "label must be 0"),
+    ({"i": 1, "j": 5, "label": True}, "integers"),
+    ({"i": 1.0, "j": 5, "label": 1}, "integers"),
+    ({"i": 1, "j": 20, "label": 1}, "j=20 is out of range"),
+    ({"i": -1, "j": 5, "label": 0}, "i=-1 is out of range"),
+    ({"i": 1, "j": 2, "label": 0}, "1→2 is not a candidate"),  # the natural successor
+    ({"i": 9, "j": 5, "label": 0}, "9→5 is not a candidate"),  # 9 ends a run
+    ({"i": 1, "j": 10, "label": 0}, "1→10 is not a candidate"),  # 10 starts one
 ])
-def test_parse_pair_refuses_bad_fields(body, words):
-    with pytest.raises(RequestError, match=words.replace("(", r"\(").replace(")", r"\)")):
-        labeller.parse_pair(body, 48, with_label=True)
-    assert labeller.parse_pair({"i": 0, "j": 47, "label": 0}, 48, with_label=True) == (0, 47, 0)
+def test_parse_label_refuses_bad_fields_and_non_candidates(body, words):
+    has_next = np.ones(20, bool)
+    has_next[[9, 19]] = False
+    with pytest.raises(RequestError, match=re.escape(words)):
+        labeller.parse_label(body, has_next)
+    assert labeller.parse_label({"i": 0, "j": 19, "label": 0}, has_next) == (0, 19, 0)
 
 
 def test_png_bytes_round_trips_rgba(tmp_path):
@@ -258,7 +265,7 @@ def test_sprite_and_plate_are_served_as_png(serving, folder, tmp_path):
 BAD_BODIES = [b"{not json", b"[1, 2]", b'"text"', b"\xff\xfe", b'{"i": 0}', b'{"i": 0, "j": 3, "label": 2}',
               b'{"i": 0, "j": 3, "label": "1"}', b'{"i": 0, "j": 3, "label": true}',
               b'{"i": 1000000, "j": 3, "label": 1}', b'{"i": 0, "j": -3, "label": 0}',
-              b'{"i": 0.5, "j": 3, "label": 0}']
+              b'{"i": 0.5, "j": 3, "label": 0}', b'{"i": 0, "j": 24, "label": 0}', b""]
 
 
 @pytest.mark.parametrize("body", BAD_BODIES)
@@ -386,3 +393,76 @@ def _check_preview(page) -> None:
                            ".getImageData(0, 0, 400, 300).data)")
     rgb = np.array(pixels, np.uint8).reshape(300, 400, 4)[..., :3]
     assert rgb.std() > 20  # the random plate, not a blank canvas
+
+
+# ----------------------------------------------------------------- the command and kill -9
+
+def _start_cli(folder: Path) -> tuple[subprocess.Popen, int]:
+    """``vsprite label DIR --port 0 --no-browser`` in a subprocess; (process, port)."""
+    proc = subprocess.Popen([sys.executable, "-m", "videosprites", "label", str(folder), "--port", "0",
+                             "--no-browser"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    line = proc.stdout.readline()
+    match = re.search(r"http://127\.0\.0\.1:(\d+)/", line)
+    if not match:
+        proc.kill()
+        pytest.fail(f"no URL printed: {line!r} {proc.stderr.read()!r}")
+    return proc, int(match.group(1))
+
+
+def _post(conn: http.client.HTTPConnection, path: str, body: dict) -> dict:
+    conn.request("POST", path, body=json.dumps(body), headers={"Content-Type": "application/json"})
+    reply = conn.getresponse()
+    data = json.loads(reply.read())
+    assert reply.status == 200, data
+    return data
+
+
+def test_kill_9_right_after_acknowledged_labels_loses_none(folder):
+    proc, port = _start_cli(folder)
+    acked: list[tuple[int, int, int]] = []
+    stop, enough = threading.Event(), threading.Event()
+
+    def label_fast() -> None:  # a person pressing keys as fast as the server answers
+        conn = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+        conn.request("GET", "/api/next")
+        pair = json.loads(conn.getresponse().read())["pair"]
+        while pair and not stop.is_set():
+            y = len(acked) % 2
+            try:
+                reply = _post(conn, "/api/label", {"i": pair["i"], "j": pair["j"], "label": y})
+            except (OSError, http.client.HTTPException):
+                return  # the server died under us: this label was never acknowledged
+            acked.append((pair["i"], pair["j"], y))
+            if len(acked) == 25:
+                enough.set()
+            pair = reply["pair"]
+
+    worker = threading.Thread(target=label_fast, daemon=True)
+    worker.start()
+    try:
+        enough.wait(60)
+        os.kill(proc.pid, signal.SIGKILL)  # right after the 25th acknowledgement, mid-stream
+    finally:
+        stop.set()
+        proc.wait(10)
+        worker.join(10)
+    assert proc.returncode == -signal.SIGKILL and len(acked) >= 25
+    stored = set(_human(folder))
+    assert set(acked) <= stored, set(acked) - stored
+    proc, port = _start_cli(folder)  # and the app resumes from the file
+    try:
+        conn = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+        conn.request("GET", "/api/state")
+        counts = json.loads(conn.getresponse().read())["counts"]["human"]
+        assert counts["0"] + counts["1"] == len(stored)
+    finally:
+        proc.kill()
+        proc.wait(10)
+
+
+def test_cli_refuses_a_folder_without_sprites_and_a_busy_port(tmp_path, unlabelled):
+    assert_clean_error(run_cli("label", tmp_path, "--no-browser"), "sprites.h5", "vsprite extract")
+    proc = run_cli("label", unlabelled.server.session.folder, "--port", unlabelled.port, "--no-browser")
+    assert_clean_error(proc, f"127.0.0.1:{unlabelled.port}", "--port")
+    assert_clean_error(run_cli("label", tmp_path, "--port", "70000", "--no-browser"), "--port")

@@ -121,21 +121,33 @@ def view_box(tops: np.ndarray, sizes: np.ndarray, plate: tuple[int, int], *, mar
     return [int(v) for v in (*corner, *size)]
 
 
-def parse_pair(body: dict, n: int, *, with_label: bool) -> tuple[int, ...]:
-    """Validate ``{"i", "j"[, "label"]}`` against N samples; RequestError on any fault."""
-    names = ("i", "j", "label") if with_label else ("i", "j")
+def parse_label(body: dict, has_next: np.ndarray) -> tuple[int, int, int]:
+    """Validate a label request ``{"i", "j", "label"}``; RequestError on any fault.
+
+    Parameters
+    ----------
+    body : the request's JSON object.
+    has_next : (N,) bool ndarray
+        ``SpriteLibrary.has_next()``; i→j must be a candidate transition (i has a
+        natural successor, j a natural predecessor, j ≠ i+1).
+    """
+    names = ("i", "j", "label")
     missing = [k for k in names if k not in body]
     if missing:
-        raise RequestError(f"missing field(s) {', '.join(missing)}: send JSON {{{', '.join(names)}}}")
-    values = tuple(body[k] for k in names)
-    if any(type(v) is not int for v in values):
-        raise RequestError(f"{', '.join(names)} must be integers, got {body!r}")
-    for name, v in zip(("i", "j"), values):
+        raise RequestError(f"missing field(s) {', '.join(missing)}: send JSON {{\"i\", \"j\", \"label\"}}")
+    i, j, label = (body[k] for k in names)
+    if any(type(v) is not int for v in (i, j, label)):
+        raise RequestError(f"i, j and label must be integers, got {body!r}")
+    n = has_next.size
+    for name, v in (("i", i), ("j", j)):
         if not 0 <= v < n:
             raise RequestError(f"{name}={v} is out of range: samples are 0..{n - 1}")
-    if with_label and values[2] not in (0, 1):
-        raise RequestError(f"label must be 0 (unacceptable) or 1 (acceptable), got {values[2]}")
-    return values
+    if label not in (0, 1):
+        raise RequestError(f"label must be 0 (unacceptable) or 1 (acceptable), got {label}")
+    if not (has_next[i] and j > 0 and has_next[j - 1] and j != i + 1):
+        raise RequestError(f"{i}→{j} is not a candidate transition: i needs a natural successor, "
+                           "j a natural predecessor, and j ≠ i+1")
+    return i, j, label
 
 
 class _Handler(BaseHTTPRequestHandler):
@@ -178,7 +190,7 @@ class _Handler(BaseHTTPRequestHandler):
         return HTTPStatus.OK, *self._file(session, path)
 
     def _post(self, session: "LabelSession", path: str) -> dict:
-        actions = {"/api/label": lambda b: session.label(*parse_pair(b, session.n, with_label=True)),
+        actions = {"/api/label": lambda b: session.label(*parse_label(b, session.has_next)),
                    "/api/undo": lambda b: session.undo(), "/api/skip": lambda b: session.skip(),
                    "/api/train": lambda b: session.train()}
         if path not in actions:
@@ -275,7 +287,7 @@ class LabelSession:
         self.roc_path = self.folder / "out" / "roc.png"
         self.plate_png = png_bytes(self.lib.background)
         self.sprite_png = functools.lru_cache(maxsize=4096)(lambda i: png_bytes(self.lib.crop(i)))
-        self._has_next = self.lib.has_next()
+        self.has_next = self.lib.has_next()
         self._rng = np.random.default_rng(seed)
         self._lock = threading.RLock()
         self._queue: list[tuple[int, int]] = []
@@ -343,7 +355,7 @@ class LabelSession:
         lib = self.lib
         tiles = [[self._tile(name, s) for name, s in row] for row in
                  ((("i", i), ("j−1", j - 1)), (("i+1", i + 1), ("j", j)))]
-        samples = preview_samples(self._has_next, i, j)
+        samples = preview_samples(self.has_next, i, j)
         track = preview_track(lib.position, lib.velocity, samples)
         tops = track - (lib.position[samples] - lib.crop_origin[samples])
         sizes = lib.crop_shapes[samples][:, ::-1]
