@@ -6,6 +6,7 @@ __version__ = "0.1.0"
 from .errors import (ExtractionError, FormatError, InputError, ParameterError, StaleError,
                      VideoSpritesError)
 from .library import SpriteLibrary
+from .extract import extract
 from .labels import LabelStore, Labels, propose_pairs, rough_estimate, truth_labels
 from .metric import TransitionClassifier, distance, train, transition_graph
 from .synth import load_pose, synthesize, true_alpha
@@ -22,6 +23,7 @@ __all__ = [
     "transition_graph",
     "truth_labels",
     "ExtractionError",
+    "extract",
     "FormatError",
     "InputError",
     "ParameterError",

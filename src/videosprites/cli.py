@@ -72,6 +72,47 @@ def _synth(args) -> int:
     _say(args, f"wrote {args.output} and {csv}")
     return 0
 
+# -- extract
+
+def _numbers(text: str | None, *, name: str, count: int, form: str) -> tuple | None:
+    """'a,b,...' → tuple of ``count`` floats (None stays None); ParameterError naming the option."""
+    if text is None:
+        return None
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != count:
+        raise ParameterError(f"{name} must be {form} ({count} numbers), got {text!r}")
+    return values
+
+
+def _extract_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("video", help="video file (anything FFmpeg reads)")
+    p.add_argument("-o", "--output", required=True, help="project folder to write sprites.h5 into")
+    p.add_argument("--background", help="'median' (default: temporal median) or a plate image file")
+    p.add_argument("--key", help="chroma key instead of a plate: blue, green or #rrggbb")
+    p.add_argument("--threshold", type=float, help="foreground difference in grey levels "
+                   "(default: from the noise and the object's contrast)")
+    p.add_argument("--pick", help="X,Y: follow the object nearest this point instead of the largest")
+    p.add_argument("--ignore", help="x0,y0,x1,y1: region never taken as foreground")
+    p.add_argument("--canvas", type=int, default=64, help="analysis canvas side in px (default 64)")
+
+
+@command("extract", "cut the moving object out of a video into sprites.h5 (soft alpha, "
+         "position, velocity)", _extract_args)
+def _extract(args) -> int:
+    from .extract import extract
+
+    pick = _numbers(args.pick, name="--pick", count=2, form="X,Y")
+    ignore = _numbers(args.ignore, name="--ignore", count=4, form="x0,y0,x1,y1")
+    lib = extract(args.video, args.output, background=args.background, key=args.key,
+                  threshold=args.threshold, pick=pick, ignore=ignore, canvas=args.canvas,
+                  quiet=args.quiet)
+    _say(args, f"{lib.n} sprites from {lib.source['frames']} frames in {len(set(lib.run.tolist()))} "
+         f"run(s); wrote {Path(args.output) / 'sprites.h5'} and {Path(args.output) / 'out' / 'extract.png'}")
+    return 0
+
 # (other stages' subcommands go between synth and render, in pipeline order)
 
 # -- label (machine labels: --truth / --estimate; the web app's server mode is added below)

@@ -1,0 +1,529 @@
+"""Sprite extraction: background plate, soft alpha matte, object tracking, crops,
+centroids and velocities → :class:`~videosprites.library.SpriteLibrary`
+(Schödl & Essa 2000, §2: "the sprites are extracted from the video by background
+subtraction", kept with alpha, position and velocity).
+
+Positions are screen coordinates (x, y) with y down, in source-video pixels; a
+pixel's centre is at integer coordinates.
+
+The video is streamed twice at most: a few frames (key frames when the codec has
+them) for the plate, then every frame once, decoded on a reader thread while the
+previous one is matted. After the object is found, each frame is searched only
+in a region of interest around its last position.
+"""
+from __future__ import annotations
+
+import os
+import queue
+import re
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Iterator
+
+import av
+import numpy as np
+
+from . import _matte, _store
+from ._progress import bar
+from .errors import ExtractionError, InputError, ParameterError
+from .library import SpriteLibrary
+from .video import VideoInfo, iter_frames, probe, read_image
+
+#: Nominal chroma-key colours (RGB); the screen's actual colour is estimated near them.
+KEYS = {"blue": (0, 71, 187), "green": (0, 177, 64)}
+MIN_AREA = 10          # px; smaller components are noise
+STACK_MARGIN = 0.05    # fraction of the canvas kept free on each side
+STACK_PERCENTILE = 95  # sprite extent that must fit the canvas
+VELOCITY_HALF = 2      # half-width of the derivative window, frames
+ROI_MARGIN = 16        # px searched around the last crop, plus 3 × the last displacement
+
+
+@dataclass(frozen=True)
+class Options:
+    """Validated extraction options (see :func:`extract`)."""
+
+    background: str | None
+    key: tuple[int, int, int] | None
+    threshold: float | None
+    pick: tuple[float, float] | None
+    ignore: tuple[int, int, int, int] | None
+    canvas: int
+    feather: int
+    plate_frames: int
+
+
+def _check_key(key: str | None) -> tuple[int, int, int] | None:
+    if key is None:
+        return None
+    if key in KEYS:
+        return KEYS[key]
+    if re.fullmatch(r"#[0-9a-fA-F]{6}", str(key)):
+        return tuple(int(key[i:i + 2], 16) for i in (1, 3, 5))
+    raise ParameterError(f"--key must be blue, green or #rrggbb, got {key!r}")
+
+
+def _check_ignore(ignore, info: VideoInfo) -> tuple[int, int, int, int] | None:
+    if ignore is None:
+        return None
+    try:
+        x0, y0, x1, y1 = (int(v) for v in ignore)
+    except (TypeError, ValueError):
+        raise ParameterError(f"--ignore must be x0,y0,x1,y1 (four integers), got {ignore!r}") from None
+    w, h = info.width, info.height
+    if not (0 <= x0 < x1 <= w and 0 <= y0 < y1 <= h):
+        raise ParameterError(f"--ignore {x0},{y0},{x1},{y1} must satisfy 0 ≤ x0 < x1 ≤ {w} and "
+                             f"0 ≤ y0 < y1 ≤ {h} (the frame is {w}×{h})")
+    if (x1 - x0) * (y1 - y0) == w * h:
+        raise ParameterError("--ignore covers the whole frame: give a smaller region")
+    return x0, y0, x1, y1
+
+
+def _check_pick(pick, info: VideoInfo, ignore) -> tuple[float, float] | None:
+    if pick is None:
+        return None
+    try:
+        x, y = (float(v) for v in pick)
+    except (TypeError, ValueError):
+        raise ParameterError(f"--pick must be X,Y (two numbers), got {pick!r}") from None
+    if not (0 <= x < info.width and 0 <= y < info.height):
+        raise ParameterError(f"--pick {x:g},{y:g} is outside the {info.width}×{info.height} frame")
+    if ignore and ignore[0] <= x < ignore[2] and ignore[1] <= y < ignore[3]:
+        raise ParameterError(f"--pick {x:g},{y:g} lies inside the --ignore region")
+    return x, y
+
+
+def check_options(info: VideoInfo, *, background=None, key=None, threshold=None, pick=None,
+                  ignore=None, canvas=64, feather=3, plate_frames=60) -> Options:
+    """Validate the options of :func:`extract` against the video; raise
+    ParameterError / InputError naming the option, the rule and the fix."""
+    if background is not None and key is not None:
+        raise ParameterError("give either --background or --key, not both")
+    if background not in (None, "median") and not Path(background).is_file():
+        raise InputError(f"background plate {background} does not exist: give an image file or 'median'")
+    if threshold is not None and not (isinstance(threshold, (int, float)) and 0 < threshold < 255):
+        raise ParameterError(f"--threshold must be a number between 0 and 255, got {threshold!r}")
+    if not (isinstance(canvas, int) and 8 <= canvas <= 1024):
+        raise ParameterError(f"--canvas must be an integer from 8 to 1024, got {canvas!r}")
+    if not (isinstance(feather, int) and 1 <= feather <= 32):
+        raise ParameterError(f"feather must be an integer from 1 to 32 px, got {feather!r}")
+    if not (isinstance(plate_frames, int) and plate_frames >= 3):
+        raise ParameterError(f"plate_frames must be an integer ≥ 3, got {plate_frames!r}")
+    ignore = _check_ignore(ignore, info)
+    return Options(background=background, key=_check_key(key), threshold=threshold,
+                   pick=_check_pick(pick, info, ignore), ignore=ignore, canvas=canvas,
+                   feather=feather, plate_frames=plate_frames)
+
+
+# ------------------------------------------------------------------ the plate
+
+def _keyframe_times(path) -> tuple[list[int], int]:
+    """Presentation times of the key frames and the number of video packets."""
+    with av.open(str(path)) as container:
+        stream = container.streams.video[0]
+        keys, count = [], 0
+        for packet in container.demux(stream):
+            if packet.size:
+                count += 1
+                if packet.is_keyframe and packet.pts is not None:
+                    keys.append(packet.pts)
+    return keys, count
+
+
+def _decode_at(path, times: list[int]) -> list[np.ndarray]:
+    """(H, W, 3) uint8 RGB of the first frame at or after each time (seek + decode)."""
+    out = []
+    with av.open(str(path)) as container:
+        stream = container.streams.video[0]
+        for pts in times:
+            container.seek(pts, stream=stream)
+            frame = next((f for f in container.decode(stream) if f.pts is None or f.pts >= pts), None)
+            if frame is not None:
+                out.append(frame.to_ndarray(format="rgb24"))
+    return out
+
+
+def sample_frames(path: str | os.PathLike, count: int) -> np.ndarray:
+    """Up to ``count`` frames spread evenly over the video, cheaply.
+
+    When the video has at least 8 key frames they are seeked to and decoded
+    alone; otherwise every ``n // count``-th frame of one decoding pass is kept.
+
+    Returns
+    -------
+    (K, H, W, 3) uint8 ndarray, RGB.
+    """
+    try:
+        keys, packets = _keyframe_times(path)
+        if len(keys) >= 8:
+            pick = np.unique(np.linspace(0, len(keys) - 1, min(count, len(keys))).round().astype(int))
+            frames = _decode_at(path, [keys[i] for i in pick])
+            if len(frames) >= 3:
+                return np.stack(frames)
+    except av.error.FFmpegError:
+        pass  # fall through: the streaming reader names the problem
+    step = max(1, packets // count) if "packets" in locals() and packets else 1
+    frames = [f for _, f in iter_frames(path, step=step)]
+    return np.stack(frames[:count] if step > 1 else frames[:: max(1, len(frames) // count)])
+
+
+def key_plate(frames: np.ndarray, key: tuple[int, int, int]) -> np.ndarray:
+    """A uniform plate of the screen colour: the median of the pixels within
+    RGB distance 120 of the nominal ``key`` colour (or ``key`` itself if none).
+
+    frames : (K, H, W, 3) uint8 → (H, W, 3) uint8.
+    """
+    px = frames.reshape(-1, 3)[:: max(1, frames[..., 0].size // 200_000)].astype(np.int32)
+    near = px[((px - np.array(key)) ** 2).sum(1) < 120 ** 2]
+    colour = np.median(near, axis=0).round() if len(near) else np.array(key)
+    return np.broadcast_to(colour.astype(np.uint8), frames.shape[1:]).copy()
+
+
+def background_plate(path, info: VideoInfo, opts: Options) -> tuple[np.ndarray, np.ndarray]:
+    """The background plate and the frames it was judged on.
+
+    Temporal median of sampled frames (default), a uniform chroma-key colour, or
+    a given image of the video's size.
+
+    Returns
+    -------
+    plate : (H, W, 3) uint8 ndarray
+    samples : (K, H, W, 3) uint8 ndarray, the sampled frames.
+    """
+    samples = sample_frames(path, opts.plate_frames)
+    if opts.key is not None:
+        return key_plate(samples, opts.key), samples
+    if opts.background not in (None, "median"):
+        plate = read_image(opts.background)
+        if plate.shape[:2] != (info.height, info.width):
+            raise InputError(f"background plate {opts.background} is {plate.shape[1]}×{plate.shape[0]} "
+                             f"but the video is {info.width}×{info.height}: give a plate of the same size")
+        return plate, samples
+    return np.median(samples, axis=0).round().astype(np.uint8), samples
+
+
+def is_gray(*images: np.ndarray) -> bool:
+    """True when every (..., 3) uint8 image has equal R, G and B."""
+    return all(np.array_equal(im[..., 0], im[..., 1]) and np.array_equal(im[..., 0], im[..., 2])
+               for im in images)
+
+
+def auto_threshold(samples: np.ndarray, plate: np.ndarray) -> float:
+    """Mask threshold when none is given.
+
+    The largest of 20 grey levels, 3σ (σ = 1.4826 × the median absolute
+    difference of the sampled frames to the plate, a robust noise level) and a
+    quarter of the object's contrast (the 90th percentile of the differences
+    above the first two).
+
+    samples : (K, H, W[, 3]) uint8; plate : (H, W[, 3]) uint8 → float.
+    """
+    d = np.stack([_matte.difference(f, plate.astype(np.int16)) for f in samples])
+    floor = max(20.0, 3.0 * 1.4826 * float(np.median(d)))
+    fg = d[d > floor]
+    return max(floor, 0.25 * float(np.percentile(fg, 90))) if fg.size else floor
+
+
+# --------------------------------------------------------------- the tracker
+
+class Tracker:
+    """Find the object frame after frame.
+
+    The first frame (and any frame after the object was lost) is searched whole;
+    later frames only in a box around the last crop, widened by the last
+    displacement. The object is the largest component, or with ``pick`` the one
+    nearest the pick point and then nearest its last centroid.
+
+    Parameters
+    ----------
+    plate : (H, W) or (H, W, 3) uint8 ndarray.
+    threshold : mask threshold on the difference; the soft matte ramps from
+        threshold/2 (alpha 0) to 3·threshold/2 (alpha 1).
+    feather : dilation of the mask, px, within which alpha may be soft.
+    ignore : (x0, y0, x1, y1) region whose difference is set to zero, or None.
+    pick : (x, y) start point, or None for the largest component.
+    """
+
+    def __init__(self, plate: np.ndarray, *, threshold: float, feather: int, ignore=None, pick=None):
+        self.plate = plate.astype(np.int16)
+        self.height, self.width = plate.shape[:2]
+        self.threshold, self.feather = threshold, feather
+        self.lo, self.hi = 0.5 * threshold, 1.5 * threshold
+        self.keep = None
+        if ignore is not None:
+            self.keep = np.ones((self.height, self.width), np.int16)
+            self.keep[ignore[1]:ignore[3], ignore[0]:ignore[2]] = 0
+        self.near = pick
+        self.pick = pick is not None
+        self.last: _matte.Cutout | None = None
+        self.shift = (0.0, 0.0)
+
+    def _box(self) -> tuple[int, int, int, int]:
+        full = (0, 0, self.width, self.height)
+        if self.last is None:
+            return full
+        h, w = self.last.rgba.shape[:2]
+        m = ROI_MARGIN + 3.0 * np.hypot(*self.shift)
+        x0, y0 = self.last.origin[0] + self.shift[0] - m, self.last.origin[1] + self.shift[1] - m
+        return (max(0, int(x0)), max(0, int(y0)), min(self.width, int(x0 + w + 2 * m) + 1),
+                min(self.height, int(y0 + h + 2 * m) + 1))
+
+    def _find(self, image: np.ndarray, box) -> _matte.Cutout | None:
+        x0, y0, x1, y1 = box
+        region, plate = image[y0:y1, x0:x1], self.plate[y0:y1, x0:x1]
+        d = _matte.difference(region, plate)
+        if self.keep is not None:
+            d *= self.keep[y0:y1, x0:x1]
+        labels, ids, sizes, boxes = _matte.components(_matte.clean(d >= self.threshold), MIN_AREA)
+        if len(ids) == 0:
+            return None
+        near = None if not self.pick else (self.near[0] - x0, self.near[1] - y0)
+        j = _matte.choose(labels, ids, sizes, near)
+        pad = self.feather + 1
+        sl = tuple(slice(max(0, s.start - pad), min(n, s.stop + pad)) for s, n in zip(boxes[j], d.shape))
+        core = _matte.fill_holes(labels[sl] == ids[j])
+        alpha = _matte.soft_alpha(d[sl], core, self.lo, self.hi, self.feather)
+        return _matte.cutout(region[sl], plate[sl], alpha, (x0 + sl[1].start, y0 + sl[0].start))
+
+    def touches(self, cut: _matte.Cutout, box) -> bool:
+        """True when the crop reaches an edge of ``box`` = (x0, y0, x1, y1)."""
+        h, w = cut.rgba.shape[:2]
+        return (cut.origin[0] <= box[0] or cut.origin[1] <= box[1] or
+                cut.origin[0] + w >= box[2] or cut.origin[1] + h >= box[3])
+
+    def step(self, image: np.ndarray) -> tuple[_matte.Cutout | None, bool]:
+        """Matte one (H, W[, 3]) uint8 frame → (cutout or None, touches the frame border)."""
+        box, full = self._box(), (0, 0, self.width, self.height)
+        cut = self._find(image, box)
+        if box != full and (cut is None or self.touches(cut, box)):
+            cut = self._find(image, full)
+        if cut is None:
+            self.last, self.shift = None, (0.0, 0.0)
+            return None, False
+        if self.last is not None:
+            self.shift = (cut.centroid[0] - self.last.centroid[0], cut.centroid[1] - self.last.centroid[1])
+        self.last, self.near = cut, cut.centroid
+        return cut, self.touches(cut, full)
+
+
+def prefetch(items: Iterable, depth: int = 8) -> Iterator:
+    """Iterate ``items`` on a background thread, ``depth`` items ahead (PyAV
+    decodes without the GIL, so decoding overlaps the matting). Exceptions in the
+    thread are re-raised here."""
+    q: queue.Queue = queue.Queue(maxsize=depth)
+    done, stop = object(), threading.Event()
+
+    def work():
+        try:
+            for item in items:
+                if stop.is_set():
+                    return
+                q.put(item)
+            q.put(done)
+        except BaseException as exc:  # handed to the consumer
+            q.put(exc)
+
+    thread = threading.Thread(target=work, daemon=True)
+    thread.start()
+    try:
+        while (item := q.get()) is not done:
+            if isinstance(item, BaseException):
+                raise item
+            yield item
+    finally:
+        stop.set()
+        while thread.is_alive():
+            try:
+                q.get(timeout=0.05)
+            except queue.Empty:
+                pass
+
+
+# ----------------------------------------------------------- samples → library
+
+def velocity(position: np.ndarray, run: np.ndarray, half: int = VELOCITY_HALF) -> np.ndarray:
+    """Smoothed centroid velocity within each run, px/frame.
+
+    The least-squares slope over a centred window of ±h frames,
+    v_i = Σ_{k=1..h} k (p_{i+k} − p_{i−k}) / Σ_{k=1..h} 2k², where h = ``half``
+    shrinks near a run's ends; the first and last sample of a run take a
+    one-sided difference, a one-frame run has velocity 0.
+
+    Parameters
+    ----------
+    position : (N, 2) float64 ndarray, (x, y) per sample, consecutive frames within a run.
+    run : (N,) int ndarray, run id per sample (each run contiguous).
+
+    Returns
+    -------
+    (N, 2) float64 ndarray.
+    """
+    n = len(position)
+    idx = np.arange(n)
+    starts = np.r_[0, np.flatnonzero(np.diff(run)) + 1] if n else np.zeros(0, int)
+    lengths = np.diff(np.r_[starts, n])
+    start, stop = np.repeat(starts, lengths), np.repeat(starts + lengths, lengths)
+    h = np.minimum(half, np.minimum(idx - start, stop - 1 - idx))
+    num, den = np.zeros((n, 2)), np.zeros(n)
+    for k in range(1, half + 1):
+        use = h >= k
+        num += (use * k)[:, None] * (position[np.where(use, idx + k, idx)] - position[np.where(use, idx - k, idx)])
+        den += use * 2.0 * k * k
+    first, last = (h == 0) & (idx + 1 < stop), (h == 0) & (idx > start)
+    num[first] = position[idx[first] + 1] - position[first]
+    num[last] = position[last] - position[idx[last] - 1]
+    den[first | last] = 1.0
+    return num / np.maximum(den, 1.0)[:, None]
+
+
+def runs(frames: np.ndarray) -> np.ndarray:
+    """Run id per sample: a new run starts wherever the frame indices skip
+    (the object was missing or touched the frame border there).
+
+    frames : (N,) int ndarray, increasing → (N,) int32 ndarray.
+    """
+    return np.r_[0, np.cumsum(np.diff(frames) != 1)].astype(np.int32)[: len(frames)]
+
+
+def stack_scale(shapes: np.ndarray, centres: np.ndarray, canvas: int) -> float:
+    """One scale (canvas px per source px) for every sample: the
+    ``STACK_PERCENTILE``-th percentile extent about the centroid fits the canvas
+    with a margin of ``STACK_MARGIN`` on each side.
+
+    shapes : (N, 2) int (h, w) of the crops; centres : (N, 2) centroid (x, y) in each crop.
+    """
+    reach = np.max(np.abs(np.stack([centres[:, 0], shapes[:, 1] - 1 - centres[:, 0], centres[:, 1],
+                                    shapes[:, 0] - 1 - centres[:, 1]], 1)), axis=1)
+    extent = 2.0 * np.percentile(reach, STACK_PERCENTILE) + 1.0
+    return float(canvas * (1.0 - 2.0 * STACK_MARGIN) / extent)
+
+
+@dataclass
+class _Samples:
+    """What the streaming pass collects."""
+
+    cuts: list
+    frames: list
+    total: int = 0
+    border: int = 0
+
+
+def _stream(path, tracker: Tracker, *, gray: bool, total: int, quiet: bool) -> _Samples:
+    out = _Samples(cuts=[], frames=[])
+    with bar(total=total or None, desc="extract", unit="frame", quiet=quiet) as progress:
+        for index, image in prefetch(iter_frames(path, gray=gray)):
+            cut, border = tracker.step(image)
+            out.total = index + 1
+            out.border += border
+            if cut is not None and not border:
+                out.cuts.append(cut)
+                out.frames.append(index)
+            progress.update()
+    return out
+
+
+def _check_found(got: _Samples, path) -> None:
+    n, total = len(got.cuts), got.total
+    if n == 0 and got.border == 0:
+        raise ExtractionError(f"no foreground found in any frame of {path}: the video looks static; "
+                              "try a lower --threshold, --key or --background")
+    if n < 0.5 * total:
+        extra = f" ({got.border} more touch the frame border)" if got.border else ""
+        raise ExtractionError(f"the object was found in only {n} of {total} frames of {path}{extra}: "
+                              "try --threshold, --pick, --ignore or --background")
+
+
+def _library(got: _Samples, plate: np.ndarray, info: VideoInfo, opts: Options, params: dict,
+             source: dict) -> SpriteLibrary:
+    cuts = got.cuts
+    shapes = np.array([c.rgba.shape[:2] for c in cuts], np.int32)
+    origin = np.array([c.origin for c in cuts], np.int32)
+    position = np.array([c.centroid for c in cuts], np.float64)
+    offsets = np.r_[0, np.cumsum([c.rgba.size for c in cuts])].astype(np.int64)
+    crops = np.concatenate([c.rgba.ravel() for c in cuts])
+    frame = np.array(got.frames, np.int32)
+    run = runs(frame)
+    centres = position - origin
+    scale = stack_scale(shapes, centres, opts.canvas)
+    stack = _matte.resample_stack(crops, offsets, shapes, centres, scale, opts.canvas)
+    return SpriteLibrary(crops=crops, crop_offsets=offsets, crop_shapes=shapes, crop_origin=origin,
+                         frame=frame, position=position, velocity=velocity(position, run),
+                         area=np.array([c.area for c in cuts], np.float64), run=run,
+                         background=plate, stack=stack, stack_scale=scale, fps=info.fps,
+                         source=source, params=params)
+
+
+def extract(video: str | os.PathLike, out_dir: str | os.PathLike, *, background: str | None = None,
+            key: str | None = None, threshold: float | None = None, pick=None, ignore=None,
+            canvas: int = 64, feather: int = 3, plate_frames: int = 60,
+            quiet: bool = True) -> SpriteLibrary:
+    """Extract the moving object of ``video`` into a sprite library.
+
+    Writes ``out_dir/sprites.h5`` and the check picture ``out_dir/out/extract.png``
+    (plate, contact sheet, trajectory), each atomically; nothing is written when
+    extraction fails.
+
+    Parameters
+    ----------
+    video : path of any video FFmpeg reads.
+    out_dir : project folder.
+    background : None or "median" (temporal median of up to ``plate_frames``
+        sampled frames) or the path of a plate image of the video's size.
+    key : "blue", "green" or "#rrggbb": chroma key instead of a median plate.
+    threshold : difference (grey levels, largest channel) at which a pixel is
+        foreground; None picks 3 × the noise level, at least 20.
+    pick : (x, y) screen point (y down): follow the component nearest it instead
+        of the largest.
+    ignore : (x0, y0, x1, y1) region never taken as foreground.
+    canvas : side S of the analysis stack.
+    feather : px around the mask within which alpha is soft.
+    quiet : no progress bar.
+
+    Returns
+    -------
+    SpriteLibrary
+
+    Raises
+    ------
+    InputError, ParameterError, ExtractionError
+
+    References
+    ----------
+    Schödl & Essa, "Machine Learning for Video-Based Rendering", NIPS 2000, §2.
+
+    Examples
+    --------
+    >>> lib = extract("../shared/data/zebrafish_larva_cstart.mkv", "fish")  # doctest: +SKIP
+    >>> lib.stack.shape  # doctest: +SKIP
+    (98, 64, 64, 4)
+    """
+    info = probe(video)
+    opts = check_options(info, background=background, key=key, threshold=threshold, pick=pick,
+                         ignore=ignore, canvas=canvas, feather=feather, plate_frames=plate_frames)
+    plate, samples = background_plate(video, info, opts)
+    gray = opts.key is None and is_gray(plate, samples)
+    work = (plate[..., 0], samples[..., 0]) if gray else (plate, samples)
+    thr = opts.threshold or auto_threshold(work[1], work[0])
+    tracker = Tracker(work[0], threshold=thr, feather=opts.feather, ignore=opts.ignore, pick=opts.pick)
+    got = _stream(video, tracker, gray=gray, total=info.frames, quiet=quiet)
+    _check_found(got, video)
+    params = dict(background=opts.background or ("key" if opts.key else "median"),
+                  key=opts.key, threshold=thr, pick=opts.pick, ignore=opts.ignore, canvas=opts.canvas,
+                  feather=opts.feather, plate_frames=len(samples), gray=gray, min_area=MIN_AREA,
+                  velocity_half=VELOCITY_HALF, stack_margin=STACK_MARGIN,
+                  stack_percentile=STACK_PERCENTILE)
+    source = {"path": str(video), "sha256": _store.sha256_file(video), "width": info.width,
+              "height": info.height, "frames": got.total}
+    lib = _library(got, plate, info, opts, params, source)
+    _write(lib, Path(out_dir))
+    return lib
+
+
+def _write(lib: SpriteLibrary, out_dir: Path) -> None:
+    """Picture first (to a temp file), then sprites.h5; the picture is renamed
+    into place only after sprites.h5 was written."""
+    from .plots import extract_figure
+
+    with _store.atomic_path(out_dir / "out" / "extract.png") as tmp:
+        extract_figure(lib, tmp)
+        lib.save(out_dir / "sprites.h5")

@@ -1,0 +1,95 @@
+"""Matplotlib figures that let a user check each stage at a glance.
+
+Every function takes the data first and an output path, writes a PNG and returns
+nothing; the Agg backend is used so no display is needed.
+"""
+from __future__ import annotations
+
+import os
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def checkerboard(height: int, width: int, *, cell: int = 4) -> np.ndarray:
+    """(height, width, 3) float64 light/dark grey checkerboard for showing alpha."""
+    yy, xx = np.mgrid[0:height, 0:width]
+    light = ((yy // cell + xx // cell) % 2).astype(np.float64)
+    return np.repeat((0.6 + 0.25 * light)[..., None], 3, axis=2)
+
+
+def contact_sheet(stack: np.ndarray, *, columns: int = 8, rows: int = 4) -> np.ndarray:
+    """Up to ``columns × rows`` evenly spaced sprites of an (N, S, S, 4) uint8
+    straight-alpha stack composited over a checkerboard, as one
+    (rows·S, columns·S, 3) float64 image in [0, 1]."""
+    n, s = stack.shape[0], stack.shape[1]
+    pick = np.unique(np.linspace(0, n - 1, min(n, columns * rows)).round().astype(int))
+    sheet = checkerboard(rows * s, columns * s)
+    for k, i in enumerate(pick):
+        r, c = divmod(k, columns)
+        a = stack[i, ..., 3:] / 255.0
+        cell = sheet[r * s:(r + 1) * s, c * s:(c + 1) * s]
+        cell[:] = a * stack[i, ..., :3] / 255.0 + (1 - a) * cell
+    return sheet
+
+
+def extract_figure(lib, path: str | os.PathLike) -> None:
+    """The extraction check picture: background plate, contact sheet of sprites
+    on a checkerboard, and the centroid trajectory coloured by frame (y down).
+
+    Parameters
+    ----------
+    lib : SpriteLibrary
+    path : output PNG path (written as PNG whatever its suffix).
+    """
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.6), gridspec_kw={"width_ratios": [1, 1.6, 1]})
+    axes[0].imshow(lib.background)
+    axes[0].set_title("background plate")
+    axes[1].imshow(contact_sheet(lib.stack))
+    axes[1].set_title(f"{lib.n} sprites (sample every ~{max(1, lib.n // 32)}), "
+                      f"canvas {lib.stack.shape[1]} px, scale {lib.stack_scale:.2f}")
+    ax = axes[2]
+    ax.imshow(lib.background, alpha=0.35)
+    for r in np.unique(lib.run):
+        sel = lib.run == r
+        ax.plot(lib.position[sel, 0], lib.position[sel, 1], lw=0.8, color="0.3")
+    sc = ax.scatter(lib.position[:, 0], lib.position[:, 1], c=lib.frame, s=4, cmap="viridis")
+    fig.colorbar(sc, ax=ax, label="frame", fraction=0.046)
+    ax.set_title(f"centroid trajectory ({len(np.unique(lib.run))} runs)")
+    for a in axes:
+        a.set_xticks([]) if a is axes[1] else a.set_xlabel("x (px)")
+        a.set_yticks([]) if a is axes[1] else a.set_ylabel("y (px, down)")
+    fig.tight_layout()
+    fig.savefig(path, format="png", dpi=100)
+    plt.close(fig)
+
+
+def roc_figure(curves: dict, path: str | os.PathLike) -> None:
+    """ROC curves of transition classifiers on held-out labels, each with its
+    operating point (§2 of the paper: the learned metric against L2 alone).
+
+    Parameters
+    ----------
+    curves : dict
+        name → ``{"fpr": list, "tpr": list, "auc": float, "fp_rate": float,
+        "fn_rate": float}`` (``metric.evaluate``'s output).
+    path : output PNG path, written atomically.
+    """
+    from ._store import atomic_path
+
+    fig, ax = plt.subplots(figsize=(5, 5))
+    for name, c in curves.items():
+        line, = ax.plot(c["fpr"], c["tpr"], lw=1.5, label=f"{name} (AUC {c['auc']:.3f})")
+        ax.plot([c["fp_rate"]], [1 - c["fn_rate"]], "o", color=line.get_color(),
+                label=f"{name}: FP {100 * c['fp_rate']:.1f} %, FN {100 * c['fn_rate']:.1f} %")
+    ax.plot([0, 1], [0, 1], ":", color="0.6", lw=1)
+    ax.set(xlim=(0, 1), ylim=(0, 1.01), xlabel="false-positive rate (bad transitions accepted)",
+           ylabel="true-positive rate (good transitions accepted)", title="held-out transitions")
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=100)
+    plt.close(fig)
