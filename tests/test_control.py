@@ -217,3 +217,66 @@ def test_tables_round_trip_through_control_h5(toy, tmp_path):
     np.testing.assert_array_equal(back.value, tables.value)
     with pytest.raises(InputError, match="vsprite control"):
         ControlTables.load(tmp_path / "missing" / "control.h5")
+
+
+# ---------------------------------------------------------------- commands
+
+@pytest.fixture(scope="module")
+def project(tmp_path_factory):
+    folder = toy_project(tmp_path_factory.mktemp("toy"))
+    proc = run_cli("control", folder, "--w1", "1", "-q")
+    assert proc.returncode == 0, proc.stderr
+    return folder
+
+
+def test_cli_control_steer_export(project, tmp_path):
+    from videosprites.video import read_video_rgba
+
+    proc = run_cli("steer", project, "--commands", "E:30,N:20,-:5", "-o", tmp_path / "s.mp4")
+    assert proc.returncode == 0, proc.stderr
+    seq = json.loads((tmp_path / "s.json").read_text())
+    assert len(seq["frames"]) == 55 and seq["canvas"] == [320, 240]
+    assert [f["command"] for f in seq["frames"][28:32]] == ["E", "E", "N", "N"]
+    measures = json.loads((tmp_path / "s.measures.json").read_text())
+    assert measures["dead_ends"] == 0 and measures["segments"] == 2
+    assert '"mean_cosine_after_delay"' in proc.stdout
+    assert sum(1 for _ in read_video_rgba(tmp_path / "s.mp4")) == 55
+    proc = run_cli("export", project, "-o", tmp_path / "player")
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "player" / "index.html").is_file() and "file://" in proc.stdout
+
+
+def test_cli_bad_input_gives_one_line_errors(project, tmp_path):
+    assert_clean_error(run_cli("control", tmp_path), "transitions.h5", "vsprite train")
+    assert_clean_error(run_cli("control", project, "--alpha", "1.5"), "alpha", "(0, 1)")
+    assert_clean_error(run_cli("control", project, "--alpha", "0.999", "--max-sweeps", "3"),
+                       "did not converge")
+    for script, words in (("Q:10", ("unknown direction",)), ("", ("empty",)),
+                          ("E:x,N:3", ("bad command",)), ("E:10;N:3", ("bad command",))):
+        assert_clean_error(run_cli("steer", project, "--commands", script, "-o", tmp_path / "x.mp4"),
+                           *words)
+    assert not list(tmp_path.glob("x*"))
+    toy_project(tmp_path)
+    assert_clean_error(run_cli("steer", tmp_path, "--commands", "E:5"), "control.h5", "vsprite control")
+    assert_clean_error(run_cli("export", tmp_path), "control.h5", "vsprite control")
+
+
+def test_cli_play_serves_the_bundle_on_localhost(project):
+    import subprocess
+    import sys
+    import urllib.request
+
+    proc = subprocess.Popen([sys.executable, "-m", "videosprites", "play", str(project), "--no-browser"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stdout.readline()
+        url = line.split(" at ")[1].split()[0]
+        assert url.startswith("http://127.0.0.1:")
+        page = urllib.request.urlopen(url, timeout=10).read().decode()
+        assert "player.js" in page
+        data = urllib.request.urlopen(url.replace("index.html", "vsprite-data.js"), timeout=10).read()
+        assert data.startswith(b"window.VSPRITE_DATA")
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+    assert (project / "out" / "player" / "atlas.png").is_file()

@@ -90,8 +90,8 @@ def test_arrow_keys_move_the_sprite_right_then_up(page, bundle):
 def test_screenshot_shows_the_sprite_over_the_plate(page, bundle, tmp_path):
     lib = bundle[0]
     _open(page, bundle[3])
-    page.evaluate("vsprite.pause()")
-    page.wait_for_timeout(100)
+    page.evaluate(f"vsprite.pause(); document.getElementById('stage').style.width = '{lib.background.shape[1]}px'")
+    page.wait_for_timeout(100)  # one source pixel per screen pixel for the comparison
     x, y = page.evaluate("[vsprite.x, vsprite.y]")
     shot = tmp_path / "shot.png"
     page.locator("#stage").screenshot(path=str(shot))

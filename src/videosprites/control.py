@@ -486,3 +486,44 @@ def load_tables(folder: str | Path) -> ControlTables:
         recorded = _store.inputs_of(f)
     _store.check_fresh(path, recorded, folder)
     return ControlTables.load(path)
+
+
+# ---------------------------------------------------------------- project-level entry points
+
+def make_tables(folder: str | Path, *, quiet: bool = True, **options) -> ControlTables:
+    """Build the tables of a project (``build_tables`` options) and write ``DIR/control.h5``."""
+    folder = Path(folder)
+    lib, graph = load_project(folder)
+    tables = build_tables(graph, lib.velocity, quiet=quiet, **options)
+    tables.save(folder / "control.h5", inputs=control_inputs(folder))
+    return tables
+
+
+def steer(folder: str | Path, commands: str, *, sampling: str = "greedy", temperature: float = 1.0,
+          seed: int | None = 0, start: int | None = None) -> tuple[dict, dict]:
+    """Run a scripted session on a project: returns (sequence JSON with a
+    ``"measures"`` entry, measures). Nothing is written."""
+    from .quality import steering_measures
+
+    lib, graph = load_project(folder)
+    tables = load_tables(folder)
+    script = parse_commands(commands, tables)
+    ctl = Controller(lib, graph, tables, start=start, sampling=sampling, temperature=temperature,
+                     seed=seed)
+    session = run_commands(ctl, script)
+    measures = steering_measures(lib, graph, session.sample, session.command, tables.unit)
+    seq = sequence_json(session, tables, canvas=ctl.canvas, fps=lib.fps)
+    seq.update(commands=commands, start=ctl.start, measures=measures)
+    return seq, measures
+
+
+def render_session(folder: str | Path, seq: dict, out: str | Path, *, quiet: bool = True) -> Path:
+    """Render a session's sequence JSON over the plate with :mod:`render`."""
+    from .library import SpriteLibrary
+    from .render import render_sequence
+
+    lib = SpriteLibrary.load(Path(folder) / "sprites.h5", stack=False)
+    samples = np.array([f["sample"] for f in seq["frames"]], np.int64)
+    positions = np.array([[f["x"], f["y"]] for f in seq["frames"]], np.float64)
+    render_sequence(lib, samples, positions, out, quiet=quiet)
+    return Path(out)

@@ -104,6 +104,7 @@ def export_player(lib, graph: TransitionGraph, tables: ControlTables, out_dir: s
     _check_target(out_dir)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    tmp.chmod(0o755)  # mkdtemp makes it private; a bundle is for sharing
     try:
         atlas, rects = pack_atlas(lib)
         _save_png(tmp / "atlas.png", atlas)
@@ -133,3 +134,15 @@ def serve(folder: str | Path, *, port: int = 0) -> http.server.ThreadingHTTPServ
 class _QuietHandler(http.server.SimpleHTTPRequestHandler):
     def log_message(self, format, *args):  # the CLI prints the URL; no request log
         pass
+
+
+def export_project(folder: str | Path, out_dir: str | Path | None = None, *,
+                   start: int | None = None) -> Path:
+    """Export the player of a project folder (default ``DIR/out/player``); returns its index.html."""
+    from ..control import load_project, load_tables
+
+    folder = Path(folder)
+    lib, graph = load_project(folder)
+    tables = load_tables(folder)
+    return export_player(lib, graph, tables, Path(out_dir) if out_dir else folder / "out" / "player",
+                         start=start)

@@ -112,6 +112,12 @@
   const canvas = document.getElementById("stage");
   const g = canvas.getContext("2d");
   canvas.width = W; canvas.height = H;
+  function fit() {  // largest size that fits the window, aspect kept
+    const scale = Math.min(window.innerWidth / W, (window.innerHeight - 48) / H);
+    canvas.style.width = Math.max(1, Math.floor(W * scale)) + "px";
+  }
+  window.addEventListener("resize", fit);
+  fit();
   const hud = document.getElementById("dir");
   const modeButton = document.getElementById("mode");
 

@@ -1,0 +1,104 @@
+"""Interactive control (§4): value tables on the mouse library (≈2330 samples)
+against a plain dense-numpy value iteration, and steering over a 10,000-frame
+random command script with and without the response delay.
+
+The mouse project is built once with ``vsprite make`` into
+``/tmp/vsprites-bench/mouse`` (shared with the path benchmark)."""
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ._harness import DATA, in_child, median_time, row
+
+CACHE = Path("/tmp/vsprites-bench/mouse")
+VIDEO = DATA / "mouse_openfield_dlc.mp4"
+
+
+def mouse_project() -> Path | None:
+    """The cached mouse project folder, built by ``vsprite make`` when missing."""
+    if (CACHE / "transitions.h5").is_file():
+        return CACHE
+    if not VIDEO.is_file():
+        return None
+    proc = subprocess.run([sys.executable, "-m", "videosprites", "make", str(VIDEO), "-o", str(CACHE), "-q"],
+                          capture_output=True, text=True)
+    return CACHE if proc.returncode == 0 and (CACHE / "transitions.h5").is_file() else None
+
+
+def dense_tables(graph, velocity, *, w1, alpha, lead_steps, tol, min_speed):
+    """Reference: the same tables by value iteration on a dense (N, N) matrix."""
+    from videosprites.control import angle_cost, compass, unit_vector
+
+    T = np.full((graph.n, graph.n), np.inf)
+    T[np.repeat(np.arange(graph.n), np.diff(graph.indptr)), graph.indices] = graph.cost
+
+    def solve(bias):
+        v = np.zeros(graph.n)
+        while True:
+            new = (T + (bias + alpha * v)[None, :]).min(1)
+            ok = np.isfinite(new)
+            done = np.abs(new[ok] - v[ok]).max() / max(np.abs(new[ok]).max(), 1e-12) < tol
+            v = new
+            if done:
+                return v
+
+    out = [solve(np.zeros(graph.n))]
+    for name in compass(8):
+        vs = [solve(w1 * angle_cost(velocity, unit_vector(name), min_speed=min_speed))]
+        for _ in range(lead_steps):
+            vs.append((T + alpha * vs[-1][None, :]).min(1))
+        out.append(np.stack(vs))
+    return out
+
+
+def _tables_job(folder: str) -> float:
+    from videosprites.control import build_tables, load_project
+
+    lib, graph = load_project(folder)
+    t0 = time.perf_counter()
+    build_tables(graph, lib.velocity)
+    return time.perf_counter() - t0
+
+
+def _steering(lib, graph, frames: int, lead_steps: int) -> dict:
+    from videosprites.control import Controller, build_tables, random_commands, run_commands
+    from videosprites.quality import steering_measures
+
+    tables = build_tables(graph, lib.velocity, lead_steps=lead_steps)
+    session = run_commands(Controller(lib, graph, tables), random_commands(frames, 8, seed=0))
+    return steering_measures(lib, graph, session.sample, session.command, tables.unit,
+                             names=tables.directions)
+
+
+def run(quick: bool) -> list[dict]:
+    from videosprites.control import build_tables, load_project
+
+    folder = mouse_project()
+    if folder is None:
+        print("bench_control: skipped, the mouse project could not be built (`vsprite make` missing "
+              "or failed, or ../shared/data absent)")
+        return []
+    lib, graph = load_project(folder)
+    build_tables(graph, lib.velocity)  # numba compile outside the timing
+    ours, _ = median_time(lambda: build_tables(graph, lib.velocity), repeat=1 if quick else 3)
+    _, _, peak = in_child("benchmarks.bench_control:_tables_job", folder=str(folder))
+    p = build_tables(graph, lib.velocity).params
+    opts = dict(w1=p["w1"], alpha=p["alpha"], lead_steps=p["lead_in"], tol=p["tol"], min_speed=p["min_speed"])
+    ref, _ = median_time(lambda: dense_tables(graph, lib.velocity, **opts), repeat=1)
+    rows = [row("control", f"mouse {lib.n} samples, {graph.n_edges} edges: 8 dirs × (1+5) vectors + free",
+                f"{ours:.3f} s", f"{ref:.3f} s dense numpy", f"{ref / ours:.1f}×", peak,
+                "target ≤ 5 s")]
+    frames = 2000 if quick else 10_000
+    for k in (5, 0):
+        m = _steering(lib, graph, frames, k)
+        rows.append(row("control", f"steer {frames} random frames, K={k}",
+                        f"cos {m['mean_cosine_after_delay']:.3f}, delay median {m['response_delay_median']:.0f}",
+                        notes=f"dead ends {m['dead_ends']}, non-natural {m['non_natural_share']:.2f}, "
+                              f"never responding {m['segments_never_responding']}/{m['segments']}; "
+                              "target cos ≥ 0.8, delay ≤ 15"))
+    return rows
