@@ -15,90 +15,37 @@ import threading
 from pathlib import Path
 
 import av
-import h5py
 import numpy as np
 import pytest
 
 from conftest import assert_clean_error, run_cli
-from videosprites import _store
-
-import videosprites.features  # noqa: E402
-
-if not hasattr(videosprites.features, "load_features"):  # TEMPORARY stand-in until it lands
-    def _load_features(folder):
-        with h5py.File(Path(folder) / "features.h5", "r") as f:
-            return f["features"][()], f["l2"][()]
-
-    videosprites.features.load_features = _load_features
-from videosprites.labels import LabelStore, rough_estimate
+from videosprites.errors import ParameterError
+from videosprites.extract import extract
+from videosprites.features import compute_features
+from videosprites.labels import LabelStore, label_folder
 from videosprites.library import SpriteLibrary
+from videosprites.synth import synthesize
 from videosprites.web import labeller
 from videosprites.web.labeller import LabelServer, RequestError
 
-RUN = 24  # samples per run of the toy library; two runs
-
-
-def _toy_library(rng: np.random.Generator) -> SpriteLibrary:
-    """Two runs of an ellipse turning while it moves right on a 160×120 plate."""
-    n, h, w = 2 * RUN, 19, 27
-    yy, xx = np.mgrid[:h, :w] - np.array([h // 2, w // 2])[:, None, None]
-    crops, origins, position = [], [], []
-    for k in range(n):
-        a = k * 0.25
-        u, v = xx * np.cos(a) + yy * np.sin(a), -xx * np.sin(a) + yy * np.cos(a)
-        alpha = np.clip(1.5 - np.hypot(u / 11, v / 5) * 1.5, 0, 1)
-        rgba = np.dstack([np.full((h, w, 3), (200, 80 + 3 * k, 40)), 255 * alpha]).astype(np.uint8)
-        origin = np.array([20 + 2 * (k % RUN), 30 + 40 * (k // RUN)], np.int32)
-        weights = rgba[..., 3] / 255.0
-        centroid = [(xx + w // 2)[weights > 0].dot(weights[weights > 0]), (yy + h // 2)[weights > 0].dot(weights[weights > 0])]
-        crops.append(rgba)
-        origins.append(origin)
-        position.append(origin + np.array(centroid) / weights.sum())
-    position = np.array(position)
-    velocity = np.concatenate([np.gradient(position[r * RUN:(r + 1) * RUN], axis=0) for r in (0, 1)])
-    flat = np.concatenate([c.ravel() for c in crops])
-    return SpriteLibrary(
-        crops=flat, crop_offsets=np.arange(n + 1, dtype=np.int64) * h * w * 4,
-        crop_shapes=np.full((n, 2), (h, w), np.int32), crop_origin=np.array(origins, np.int32),
-        frame=np.r_[np.arange(RUN), 40 + np.arange(RUN)].astype(np.int32), position=position,
-        velocity=velocity, area=np.array([c[..., 3].sum() / 255.0 for c in crops]),
-        run=np.repeat([0, 1], RUN).astype(np.int32),
-        background=rng.integers(0, 255, (120, 160, 3), dtype=np.uint8),
-        stack=np.zeros((n, 8, 8, 4), np.uint8), stack_scale=1.0, fps=25.0,
-        source={"path": "toy", "sha256": "0", "width": 160, "height": 120, "frames": 64})
-
-
-def _toy_features(path: Path, lib: SpriteLibrary, rng: np.random.Generator) -> None:
-    """features.h5 in its documented format, from the toy's real velocities plus noise."""
-    n = lib.n
-    speed = np.hypot(*lib.velocity.T)
-    angle = np.arctan2(lib.velocity[:, 1], lib.velocity[:, 0]) + np.arange(n) * 0.25
-    diff = np.abs(angle[:, None] - angle[None, :]) % (2 * np.pi)
-    feats = np.stack([np.abs(speed[:, None] - speed), np.minimum(diff, 2 * np.pi - diff)]
-                     + [rng.random((n, n)) * (1 + np.minimum(diff, 2 * np.pi - diff)) for _ in range(4)])
-    feats = (feats + feats.transpose(0, 2, 1)) / 2
-    with _store.atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
-        _store.stamp(f, kind="features", format_version=1, params={}, inputs={})
-        f.create_dataset("features", data=feats.astype(np.float32))
-        f.create_dataset("l2", data=feats[2].astype(np.float32))
+ESTIMATES = 200  # rough-estimator labels the project starts with
 
 
 @pytest.fixture(scope="module")
 def project(tmp_path_factory) -> Path:
-    folder = tmp_path_factory.mktemp("toy")
-    rng = np.random.default_rng(7)
-    lib = _toy_library(rng)
-    lib.save(folder / "sprites.h5")
-    _toy_features(folder / "features.h5", lib, rng)
-    with h5py.File(folder / "features.h5", "r") as f:
-        estimates = rough_estimate(lib, f["features"][()], f["l2"][()], n_pairs=200)
-    LabelStore(folder / "labels.jsonl").extend(estimates)  # as `vsprite label DIR --estimate` does
-    return folder
+    """The real pipeline on a short synthetic clip: synth → extract → features →
+    rough-estimator labels (as `vsprite label DIR --estimate` writes them)."""
+    root = tmp_path_factory.mktemp("toy")
+    synthesize(root / "fish.mp4", frames=60, size=(160, 120), seed=3)
+    extract(root / "fish.mp4", root / "project")
+    compute_features(root / "project")
+    assert label_folder(root / "project", n_pairs=ESTIMATES)["written"] == ESTIMATES
+    return root / "project"
 
 
 @pytest.fixture
 def folder(project, tmp_path) -> Path:
-    """A fresh copy of the toy project (labels are written into it)."""
+    """A fresh copy of the project (labels are written into it)."""
     copy = tmp_path / "project"
     shutil.copytree(project, copy)
     return copy
@@ -220,6 +167,8 @@ def test_label_undo_skip_round_trip(serving, folder):
     human = on_disk.source == "human"
     assert list(zip(on_disk.i[human], on_disk.j[human], on_disk.label[human])) == [(first["i"], first["j"], 1)]
     assert reply["counts"]["human"] == {"0": 0, "1": 1} and reply["can_undo"]
+    est = reply["counts"]["estimate"]
+    assert reply["by_class"] == {"0": est["0"], "1": est["1"] + 1} and est["0"] + est["1"] == ESTIMATES
     second = reply["pair"]
     assert (second["i"], second["j"]) != (first["i"], first["j"])
     reply = serving.json("POST", "/api/undo")
@@ -265,7 +214,7 @@ def test_sprite_and_plate_are_served_as_png(serving, folder, tmp_path):
 BAD_BODIES = [b"{not json", b"[1, 2]", b'"text"', b"\xff\xfe", b'{"i": 0}', b'{"i": 0, "j": 3, "label": 2}',
               b'{"i": 0, "j": 3, "label": "1"}', b'{"i": 0, "j": 3, "label": true}',
               b'{"i": 1000000, "j": 3, "label": 1}', b'{"i": 0, "j": -3, "label": 0}',
-              b'{"i": 0.5, "j": 3, "label": 0}', b'{"i": 0, "j": 24, "label": 0}', b""]
+              b'{"i": 0.5, "j": 3, "label": 0}', b'{"i": 3, "j": 0, "label": 0}', b""]
 
 
 @pytest.mark.parametrize("body", BAD_BODIES)
@@ -287,7 +236,7 @@ def test_bad_lengths_get_400_and_unknown_paths_404(unlabelled):
         reply = conn.getresponse()
         assert reply.status == 400 and json.loads(reply.read())["error"]
         conn.close()
-    for method, path in (("GET", "/api/nope"), ("POST", "/api/state"), ("GET", "/sprite/48.png"),
+    for method, path in (("GET", "/api/nope"), ("POST", "/api/state"), ("GET", "/sprite/60.png"),
                          ("GET", "/sprite/x.png"), ("GET", "/out/roc.png"), ("GET", "/labels.jsonl")):
         status, ctype, data = serving.request(method, path, b"" if method == "POST" else None)
         assert (status, ctype) == (404, "application/json"), (method, path)
@@ -465,4 +414,5 @@ def test_cli_refuses_a_folder_without_sprites_and_a_busy_port(tmp_path, unlabell
     assert_clean_error(run_cli("label", tmp_path, "--no-browser"), "sprites.h5", "vsprite extract")
     proc = run_cli("label", unlabelled.server.session.folder, "--port", unlabelled.port, "--no-browser")
     assert_clean_error(proc, f"127.0.0.1:{unlabelled.port}", "--port")
-    assert_clean_error(run_cli("label", tmp_path, "--port", "70000", "--no-browser"), "--port")
+    with pytest.raises(ParameterError, match="--port must be 0..65535"):
+        LabelServer(tmp_path, port=70000)

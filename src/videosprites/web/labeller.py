@@ -300,11 +300,13 @@ class LabelSession:
         return self.lib.n
 
     def state(self) -> dict:
-        """Counts ``{source: {"0", "1"}}``, the pair on screen, ``can_undo``, last report."""
+        """Label counts ``{source: {"0", "1"}}`` and ``by_class``, the pair on screen,
+        ``can_undo`` and the last training report."""
         with self._lock:
             labels = self.store.read()
             counts = {s: {"0": 0, "1": 0} for s in SOURCES} | labels.counts()
-            return {"n": self.n, "fps": self.lib.fps, "counts": counts,
+            by_class = {str(c): int(np.sum(labels.label == c)) for c in (0, 1)}
+            return {"n": self.n, "fps": self.lib.fps, "counts": counts, "by_class": by_class,
                     "pair": None if self._current is None else self.pair_view(*self._current),
                     "can_undo": bool(np.any(labels.source == "human")), "report": self._report}
 

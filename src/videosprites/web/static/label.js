@@ -45,7 +45,7 @@ function verdict(label) {
 
 function show(state) {
   ui.state = state;
-  showCounts(state.counts);
+  showCounts(state.counts, state.by_class);
   showPair(state.pair);
   showReport(state.report);
   const human = state.counts.human;
@@ -61,16 +61,16 @@ function refreshButtons() {
   $("btn-train").disabled = ui.busy;
 }
 
-function showCounts(counts) {
+function showCounts(counts, byClass) {
   const body = $("counts").tBodies[0];
   body.replaceChildren();
-  for (const source of SOURCES) {
-    const row = body.insertRow();
-    row.insertCell().textContent = source;
+  for (const [source, row] of [...SOURCES.map((s) => [s, counts[s]]), ["all", byClass]]) {
+    const tr = body.insertRow();
+    tr.insertCell().textContent = source;
     for (const label of [1, 0]) {
-      const cell = row.insertCell();
+      const cell = tr.insertCell();
       cell.id = `count-${source}-${label}`;
-      cell.textContent = counts[source][label];
+      cell.textContent = row[label];
     }
   }
 }
