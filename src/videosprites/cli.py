@@ -115,6 +115,26 @@ def _extract(args) -> int:
 
 # (other stages' subcommands go between synth and render, in pipeline order)
 
+# -- features
+
+def _features_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("folder", help="project folder holding sprites.h5")
+    p.add_argument("--block", type=int, default=256, help="rows of the pair matrices per "
+                   "resumable block (default 256)")
+    p.add_argument("--l2-filter", type=int, default=0, metavar="M", help="dynamics filter "
+                   "half-width of the L2 baseline, binomial weights (default 0: none)")
+
+
+@command("features", "compute the six pair features and the L2 baseline into features.h5 "
+         "(resumes an interrupted run)", _features_args)
+def _features(args) -> int:
+    from .features import compute_features
+
+    path = compute_features(args.folder, block=args.block, l2_filter=args.l2_filter,
+                            quiet=args.quiet)
+    _say(args, f"wrote {path}")
+    return 0
+
 # -- label (machine labels: --truth / --estimate; the web app's server mode is added below)
 
 def _label_args(p: argparse.ArgumentParser) -> None:
