@@ -7,11 +7,18 @@ from .errors import (ExtractionError, FormatError, InputError, ParameterError, S
                      VideoSpritesError)
 from .library import SpriteLibrary
 from .extract import extract
+from .features import (compute_features, l2_distance, load_features, pair_features,
+                       pair_features_block)
 from .labels import LabelStore, Labels, propose_pairs, rough_estimate, truth_labels
 from .metric import TransitionClassifier, distance, train, transition_graph
 from .synth import load_pose, synthesize, true_alpha
 
 __all__ = [
+    "compute_features",
+    "l2_distance",
+    "load_features",
+    "pair_features",
+    "pair_features_block",
     "__version__",
     "LabelStore",
     "Labels",
