@@ -1,0 +1,404 @@
+"""Beam search along a path (§3 of the paper, eq. (1)).
+
+A sequence of samples i_0, i_1, … is drawn at positions p_0 = the path's start,
+p_k = p_{k−1} + v(i_k) (screen px, y down). Output frame k costs
+
+    C(k) = T_{i_{k−1}, i_k} + w1·|angle(v(i_k), l_k)| + w2·d(p_k, l_k)²
+
+(T = 0 and d = 0 for frame 0), where l_k is the current segment: it switches
+to the next one as soon as the orthogonal projection of p_k reaches or passes
+its end (t ≥ 1, so a sprite that lands exactly on a corner turns), and
+the sequence is complete when that happens on the last segment. d is the
+distance to the segment (see :mod:`videosprites.path`), |angle| ∈ [0, π], with
+π/2 for samples slower than ``path.STILL_SPEED``.
+
+Every step expands all out-edges of all kept partial sequences, scores them in
+numba and keeps the ``beam`` cheapest with a histogram threshold-select (no
+sort); only int32 back-pointers and sample ids are stored per step. Ties are
+broken by candidate order (beam order, then edge order), so results are
+deterministic and equal to the numpy ``argpartition`` reference selection.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+from numba import njit, prange
+
+from . import _progress
+from .errors import ParameterError
+from .graph import TransitionGraph
+from .path import Path, evaluate, heading_error
+
+#: Default weight of the heading term, cost per radian of |angle(v, l)|.
+W1 = 1.0
+#: Default weight of the distance term per squared body length; ``default_w2``
+#: turns it into the per-px² weight of eq. (1): a deviation of half a body
+#: length costs 1 per frame, like one radian of heading error or a typical
+#: non-natural transition (T of a few tenths to a few units).
+W2_PER_BODY = 4.0
+_SAMPLE = 16384  # candidates sampled to bracket the k-th cost
+
+
+def default_w2(body_length: float) -> float:
+    """w2 in cost per px² for a sprite ``body_length`` px long: ``W2_PER_BODY / L²``."""
+    return W2_PER_BODY / max(float(body_length), 1.0) ** 2
+
+
+def default_max_steps(velocity: np.ndarray, alive: np.ndarray, path: Path) -> int:
+    """Step limit: 4 × path length / median speed of the alive samples + 100
+    (speed floored at 0.1 px/frame)."""
+    speed = np.hypot(*velocity[alive].T) if alive.any() else np.zeros(1)
+    return int(4 * path.length / max(float(np.median(speed)), 0.1)) + 100
+
+
+@dataclass
+class Result:
+    """Outcome of :func:`beam_search`.
+
+    Attributes
+    ----------
+    samples : (L,) int32 ndarray
+        Sample shown at each output frame.
+    cost : float
+        Total cost Σ_k C(k).
+    finished : bool
+        The sequence reached the end of the last segment; when False it is the
+        cheapest partial sequence at the step limit and should be treated as a warning.
+    steps : int
+        Search steps run.
+    stopped : str
+        ``"bound"`` (no partial sequence could beat the best finished one),
+        ``"step limit"`` or ``"no candidates"``.
+    frames : dict of (L,) ndarrays
+        Per-frame ``x``, ``y`` (centroid, screen px), ``segment``, and cost terms
+        ``T``, ``angle`` (radians), ``distance`` (px), ``cost`` (C(k)); see :func:`evaluate`.
+    """
+
+    samples: np.ndarray
+    cost: float
+    finished: bool
+    steps: int
+    stopped: str
+    frames: dict = field(default_factory=dict)
+
+
+# ---------------------------------------------------------------- numba kernels
+
+@njit(cache=True, inline="always")
+def _advance(x, y, seg, vx, vy, sx, sy, ex, ey):
+    """Move by (vx, vy) and switch segments by projection; return
+    (x, y, segment, finished, d²) with d the distance to the current segment."""
+    x += vx
+    y += vy
+    while True:
+        dx, dy = ex[seg] - sx[seg], ey[seg] - sy[seg]
+        t = ((x - sx[seg]) * dx + (y - sy[seg]) * dy) / (dx * dx + dy * dy)
+        if t < 1.0:
+            break
+        if seg == sx.shape[0] - 1:
+            return x, y, seg, True, (x - ex[seg]) ** 2 + (y - ey[seg]) ** 2
+        seg += 1
+    t = max(t, 0.0)
+    return x, y, seg, False, (x - sx[seg] - t * dx) ** 2 + (y - sy[seg] - t * dy) ** 2
+
+
+@njit(cache=True, parallel=True)
+def _score(bs, bx, by, bseg, bcost, offs, indptr, indices, tcost, vel, acost, geom, w1, w2,
+           out, done, done_at):
+    """Total cost of every candidate (beam b, edge e) into ``out`` (+inf for
+    those that finish the path); per beam, the least finishing cost in ``done``
+    and its candidate index in ``done_at``."""
+    sx, sy, ex, ey = geom[0], geom[1], geom[2], geom[3]
+    for b in prange(bs.shape[0]):
+        o, best, at = offs[b], np.inf, -1
+        for e in range(indptr[bs[b]], indptr[bs[b] + 1]):
+            j = indices[e]
+            _, _, seg, fin, d2 = _advance(bx[b], by[b], bseg[b], vel[j, 0], vel[j, 1], sx, sy, ex, ey)
+            c = bcost[b] + tcost[e] + w1 * acost[j, seg] + w2 * d2
+            out[o] = np.inf if fin else c
+            if fin and c < best:
+                best, at = c, o
+            o += 1
+        done[b], done_at[b] = best, at
+
+
+@njit(cache=True, parallel=True)
+def _expand(pick, beam_of, edge_of, bx, by, bseg, indices, vel, geom):
+    """New (sample, x, y, segment) of the picked candidates."""
+    n = pick.shape[0]
+    ns, nx, ny, nseg = (np.empty(n, np.int32), np.empty(n), np.empty(n), np.empty(n, np.int32))
+    for q in prange(n):
+        b, j = beam_of[q], indices[edge_of[q]]
+        x, y, seg, _, _ = _advance(bx[b], by[b], bseg[b], vel[j, 0], vel[j, 1],
+                                   geom[0], geom[1], geom[2], geom[3])
+        ns[q], nx[q], ny[q], nseg[q] = j, x, y, seg
+    return ns, nx, ny, nseg
+
+
+@njit(cache=True, parallel=True)
+def _bracket(c, lo, hi, nchunks):
+    """Per chunk: counts of values below ``lo``, of finite values in [lo, hi],
+    and of finite values."""
+    n = c.shape[0]
+    below, inside, finite = (np.zeros(nchunks, np.int64), np.zeros(nchunks, np.int64),
+                             np.zeros(nchunks, np.int64))
+    for ch in prange(nchunks):
+        nb, ni, nf = 0, 0, 0
+        for i in range(ch * n // nchunks, (ch + 1) * n // nchunks):
+            v = c[i]
+            nb += v < lo
+            ni += (v >= lo) & (v <= hi) & (v < np.inf)
+            nf += v < np.inf
+        below[ch], inside[ch], finite[ch] = nb, ni, nf
+    return below, inside, finite
+
+
+@njit(cache=True, parallel=True)
+def _gather(c, lo, hi, start, nchunks):
+    """Finite values in [lo, hi] in index order; chunk ch's begin at ``start[ch]``."""
+    n = c.shape[0]
+    vals = np.empty(start[-1], c.dtype)
+    for ch in prange(nchunks):
+        q = start[ch]
+        for i in range(ch * n // nchunks, (ch + 1) * n // nchunks):
+            if c[i] >= lo and c[i] <= hi and c[i] < np.inf:
+                vals[q] = c[i]
+                q += 1
+    return vals
+
+
+@njit(cache=True, parallel=True)
+def _write(c, thr, take, start, nchunks):
+    """Indices of values < thr plus the first ``take[ch]`` ties of each chunk."""
+    n = c.shape[0]
+    out = np.empty(start[-1], np.int64)
+    for ch in prange(nchunks):
+        q, t = start[ch], take[ch]
+        for i in range(ch * n // nchunks, (ch + 1) * n // nchunks):
+            if c[i] < thr or (c[i] == thr and t > 0):
+                t -= c[i] == thr
+                out[q] = i
+                q += 1
+    return out
+
+
+@njit(cache=True)
+def _select(c, k, lo, hi, nchunks):
+    """k smallest finite values of c given a bracket [lo, hi] expected to hold the
+    k-th (widened to ±inf when it does not): count, gather the bracket, find the
+    threshold there, write the indices — three passes over c, no sort of c."""
+    below, inside, finite = _bracket(c, lo, hi, nchunks)
+    if finite.sum() <= k:
+        out_start = np.zeros(nchunks + 1, np.int64)
+        out_start[1:] = np.cumsum(finite)
+        return _write(c, np.inf, np.zeros(nchunks, np.int64), out_start, nchunks)
+    if below.sum() >= k:
+        lo, hi = -np.inf, lo
+    elif below.sum() + inside.sum() < k:
+        lo, hi = hi, np.inf
+    if not np.isfinite(lo + hi):
+        below, inside, finite = _bracket(c, lo, hi, nchunks)
+    start = np.zeros(nchunks + 1, np.int64)
+    start[1:] = np.cumsum(inside)
+    vals = _gather(c, lo, hi, start, nchunks)
+    thr = np.partition(vals, k - below.sum() - 1)[k - below.sum() - 1]
+    ties_left = k - below.sum()
+    take, out_start = np.zeros(nchunks, np.int64), np.zeros(nchunks + 1, np.int64)
+    for ch in range(nchunks):
+        seg = vals[start[ch]:start[ch + 1]]
+        less = np.sum(seg < thr)
+        ties_left -= less
+        out_start[ch + 1] = out_start[ch] + below[ch] + less
+    for ch in range(nchunks):
+        seg = vals[start[ch]:start[ch + 1]]
+        take[ch] = min(np.sum(seg == thr), ties_left)
+        ties_left -= take[ch]
+        out_start[ch + 1:] += take[ch]
+    return _write(c, thr, take, out_start, nchunks)
+
+
+def select_threshold(cost: np.ndarray, k: int) -> np.ndarray:
+    """Indices (sorted, int64) of the k smallest finite entries of ``cost``
+    ((E,) float64), ties broken by lower index; numba histogram threshold-select."""
+    stride = max(1, cost.shape[0] // _SAMPLE)
+    sample = np.sort(cost[::stride])
+    r = k / stride
+    margin = 4 * np.sqrt(r) + 8
+    lo = sample[int(r - margin)] if 0 <= r - margin < sample.shape[0] else -np.inf
+    hi = sample[int(r + margin)] if r + margin < sample.shape[0] else np.inf
+    return _select(cost, k, lo, hi, 4 * numba.get_num_threads())
+
+
+def select_argpartition(cost: np.ndarray, k: int) -> np.ndarray:
+    """Reference for :func:`select_threshold` with ``np.argpartition``."""
+    finite = np.isfinite(cost)
+    if np.count_nonzero(finite) <= k:
+        return np.flatnonzero(finite)
+    thr = cost[np.argpartition(cost, k - 1)[k - 1]]
+    less = np.flatnonzero(cost < thr)
+    ties = np.flatnonzero(cost == thr)[:k - less.shape[0]]
+    return np.sort(np.concatenate([less, ties]))
+
+
+_SELECT = {"threshold": select_threshold, "argpartition": select_argpartition}
+
+
+# ---------------------------------------------------------------- the search
+
+def _check(graph: TransitionGraph, velocity: np.ndarray, beam: int, w1: float, w2: float,
+           max_steps: int | None, selection: str) -> None:
+    for name, value in (("w1", w1), ("w2", w2)):
+        if not (np.isfinite(value) and value >= 0):
+            raise ParameterError(f"{name} must be a finite number ≥ 0, got {value!r}")
+    if int(beam) != beam or beam < 1:
+        raise ParameterError(f"beam must be a whole number ≥ 1, got {beam!r}")
+    if max_steps is not None and (int(max_steps) != max_steps or max_steps < 1):
+        raise ParameterError(f"max_steps must be a whole number ≥ 1, got {max_steps!r}")
+    if velocity.shape != (graph.n, 2):
+        raise ParameterError(f"velocity must be ({graph.n}, 2) for this graph, got {velocity.shape}")
+    if selection not in _SELECT:
+        raise ParameterError(f"selection must be one of {sorted(_SELECT)}, got {selection!r}")
+    if not graph.alive.any():
+        raise ParameterError("the transition graph has no alive samples; rerun `vsprite train`")
+
+
+@dataclass
+class _Beams:
+    """The kept partial sequences of one step, each an (N_b,) array."""
+
+    sample: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    seg: np.ndarray
+    cost: np.ndarray
+
+
+def _seeds(graph: TransitionGraph, acost: np.ndarray, path: Path, w1: float, beam: int,
+           select) -> tuple[_Beams, np.ndarray]:
+    """Frame 0: every alive sample at the path's start (only the angle term)."""
+    start = np.flatnonzero(graph.alive)
+    cost = w1 * acost[start, 0]
+    pick = select(cost, beam)
+    n = pick.shape[0]
+    beams = _Beams(start[pick].astype(np.int32), np.full(n, path.points[0, 0]),
+                   np.full(n, path.points[0, 1]), np.zeros(n, np.int32), cost[pick])
+    return beams, np.full(n, -1, np.int32)
+
+
+def beam_search(graph: TransitionGraph, velocity: np.ndarray, path: Path, *, w1: float,
+                w2: float, beam: int = 50_000, max_steps: int | None = None,
+                start: int | None = None, selection: str = "threshold",
+                quiet: bool = True) -> Result:
+    """Cheapest sample sequence following ``path`` under eq. (1) (§3 of the paper).
+
+    Parameters
+    ----------
+    graph : TransitionGraph over N samples (T ≥ 0).
+    velocity : (N, 2) float64, px/frame (x, y; y down).
+    path : Path in screen pixels.
+    w1 : cost per radian of heading error (default for users: ``W1``).
+    w2 : cost per px² of squared distance to the current segment
+        (default for users: ``default_w2(body_length)``).
+    beam : partial sequences kept per step (the paper: 50,000).
+    max_steps : step limit; default :func:`default_max_steps`.
+    start : only seed from this sample (default: every alive sample).
+    selection : ``"threshold"`` (numba) or ``"argpartition"`` (numpy reference).
+    quiet : hide the progress bar.
+
+    Returns
+    -------
+    Result
+        The finished sequence of least total cost, or with ``finished=False``
+        the cheapest partial one when nothing finished within the step limit.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from videosprites.graph import TransitionGraph
+    >>> from videosprites.path import make_path
+    >>> g = TransitionGraph.from_dense(np.array([[0.0]]))
+    >>> r = beam_search(g, np.array([[5.0, 0.0]]), make_path([[0, 0], [20, 0]], (64, 64)),
+    ...                 w1=1.0, w2=0.01)
+    >>> r.samples.tolist(), r.finished, r.cost
+    ([0, 0, 0, 0, 0], True, 0.0)
+    """
+    velocity = np.ascontiguousarray(velocity, np.float64)
+    _check(graph, velocity, beam, w1, w2, max_steps, selection)
+    if start is not None:
+        if not (0 <= start < graph.n and graph.alive[start]):
+            raise ParameterError(f"start must be an alive sample in 0..{graph.n - 1}, got {start!r}")
+        graph = TransitionGraph(graph.indptr, graph.indices, graph.cost,
+                                np.arange(graph.n) == start, graph.info)
+    limit = max_steps or default_max_steps(velocity, graph.alive, path)
+    acost = np.ascontiguousarray(heading_error(velocity[:, None, :], path.angles()[None, :]))
+    geom = np.ascontiguousarray(np.concatenate([path.starts.T, path.ends.T]))
+    result = _search(graph, velocity, acost, geom, path, float(w1), float(w2), int(beam), limit,
+                     _SELECT[selection], quiet)
+    result.frames = evaluate(graph, velocity, path, result.samples, w1=w1, w2=w2)
+    return result
+
+
+def _search(graph, velocity, acost, geom, path, w1, w2, beam, limit, select, quiet) -> Result:
+    beams, parent = _seeds(graph, acost, path, w1, beam, select)
+    buffer = np.empty(0)  # candidate costs, reused: fresh pages every step cost page faults
+    trail = [(parent, beams.sample)]
+    best = (np.inf, -1, -1, -1)  # (cost, step, parent beam, sample) of the best finished
+    stopped = "step limit"
+    tcost = graph.cost.astype(np.float64)
+    with _progress.bar(total=limit, desc="beam search", unit="step", quiet=quiet) as bar:
+        for step in range(1, limit + 1):
+            deg = (graph.indptr[beams.sample + 1] - graph.indptr[beams.sample])
+            offs = np.zeros(deg.shape[0] + 1, np.int64)
+            np.cumsum(deg, out=offs[1:])
+            if buffer.shape[0] < offs[-1]:
+                buffer = np.empty(int(offs[-1] * 1.25))
+            cand = buffer[:offs[-1]]
+            done, done_at = np.empty(deg.shape[0]), np.empty(deg.shape[0], np.int64)
+            _score(beams.sample, beams.x, beams.y, beams.seg, beams.cost, offs, graph.indptr,
+                   graph.indices, tcost, velocity, acost, geom, w1, w2, cand, done, done_at)
+            best = _best_finished(done, done_at, offs, beams, graph, step, best)
+            pick = select(cand, beam)
+            bar.update(1)
+            if pick.shape[0] == 0 or cand[pick].min() >= best[0]:
+                stopped = "bound" if best[1] >= 0 else "no candidates"
+                break
+            beams, parent = _next_beams(pick, cand, offs, beams, graph, velocity, geom)
+            trail.append((parent, beams.sample))
+    return _finish(trail, best, beams, step, stopped)
+
+
+def _best_finished(done, done_at, offs, beams, graph, step, best):
+    """Update (cost, step, beam, sample) of the best finished sequence; ties keep
+    the earlier step and then the lower candidate index."""
+    b = int(np.argmin(done)) if done.shape[0] else 0
+    if done.shape[0] == 0 or not done[b] < best[0]:
+        return best
+    edge = graph.indptr[beams.sample[b]] + done_at[b] - offs[b]
+    return float(done[b]), step, b, int(graph.indices[edge])
+
+
+def _next_beams(pick, cand, offs, beams, graph, velocity, geom):
+    beam_of = (np.searchsorted(offs, pick, side="right") - 1).astype(np.int32)
+    edge_of = graph.indptr[beams.sample[beam_of]] + pick - offs[beam_of]
+    s, x, y, seg = _expand(pick, beam_of, edge_of, beams.x, beams.y, beams.seg, graph.indices,
+                           velocity, geom)
+    return _Beams(s, x, y, seg, cand[pick]), beam_of
+
+
+def _finish(trail, best, beams, step, stopped) -> Result:
+    """Follow back-pointers from the best finished (or cheapest partial) sequence."""
+    finished = best[1] >= 0
+    if finished:
+        cost, last, b, sample = best
+        out = [sample]
+        last -= 1
+    else:
+        b = int(np.argmin(beams.cost))
+        cost, last, out = float(beams.cost[b]), len(trail) - 1, []
+    for k in range(last, -1, -1):
+        parent, samples = trail[k]
+        out.append(int(samples[b]))
+        b = int(parent[b])
+    return Result(np.array(out[::-1], np.int32), cost, finished, step, stopped)

@@ -1,0 +1,195 @@
+"""Beam search of eq. (1): known answers on a hand-built graph, greedy with one
+beam, numba selection and scoring against their numpy references."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from videosprites.beam import (_score, beam_search, default_max_steps, select_argpartition,
+                               select_threshold)
+from videosprites.errors import ParameterError
+from videosprites.graph import TransitionGraph
+from videosprites.path import advance, evaluate, heading_error, make_path
+
+R, D = (10.0, 0.0), (0.0, 10.0)
+W1, W2 = 1.0, 0.01
+
+
+def corner_toy():
+    """Two right-moving runs (0-2, 6-10) and one down-moving run (3-5, 11).
+    Run 6-10 turns down cheaply (10→3, T = 0.1); run 0-2 only dearly (2→3, T = 3)."""
+    velocity = np.array([R, R, R, D, D, D, R, R, R, R, R, D])
+    edges = {(0, 1): 0, (1, 2): 0, (2, 0): 0.5, (2, 3): 3.0, (3, 4): 0, (4, 5): 0, (5, 11): 0,
+             (11, 3): 0.5, (6, 7): 0, (7, 8): 0, (8, 9): 0, (9, 10): 0, (10, 3): 0.1, (10, 6): 0.5,
+             (11, 0): 0.5}
+    rows, cols = np.array(list(edges)).T
+    graph = TransitionGraph.from_edges(rows, cols, np.array(list(edges.values()), float), n=12)
+    return graph, velocity, make_path([[0, 0], [40, 0], [40, 40]], (64, 64))
+
+
+def exhaustive_best(graph, velocity, path, *, depth=14):
+    """Cheapest finished sequence by depth-first search over all sequences
+    (pruned by cost, all costs ≥ 0), scored by the numpy replay."""
+    best = [np.inf, None]
+
+    def visit(seq):
+        ev = evaluate(graph, velocity, path, seq, w1=W1, w2=W2)
+        total = ev["cost"].sum()
+        if total >= best[0]:
+            return
+        if ev["finished"]:
+            best[:] = [total, list(seq)]
+            return
+        if len(seq) < depth:
+            for j in graph.successors(seq[-1])[0]:
+                visit(seq + [int(j)])
+
+    for i in range(graph.n):
+        visit([i])
+    return best
+
+
+def greedy(graph, velocity, path):
+    """Beam width 1 by hand: keep the cheapest unfinished candidate, remember
+    the cheapest finished one, stop when the kept one cannot beat it."""
+    seq = [int(np.argmin(W1 * heading_error(velocity, path.angles()[0])))]
+    best_done = (np.inf, None)
+    for _ in range(200):
+        ev = evaluate(graph, velocity, path, seq, w1=W1, w2=W2)
+        succ = graph.successors(seq[-1])[0]
+        options = [(evaluate(graph, velocity, path, seq + [int(j)], w1=W1, w2=W2), int(j)) for j in succ]
+        for e, j in options:
+            if e["finished"] and e["cost"].sum() < best_done[0]:
+                best_done = (e["cost"].sum(), seq + [j])
+        open_ = [(e["cost"].sum(), j) for e, j in options if not e["finished"]]
+        if not open_ or min(open_)[0] >= best_done[0]:
+            return best_done
+        seq.append(min(open_)[1])
+    raise AssertionError("greedy did not finish")
+
+
+def test_known_best_sequence():
+    graph, velocity, path = corner_toy()
+    r = beam_search(graph, velocity, path, w1=W1, w2=W2, beam=1000)
+    assert r.samples.tolist() == [6, 7, 8, 9, 10, 3, 4, 5, 11]
+    assert r.finished and r.stopped == "bound"
+    assert r.cost == pytest.approx(np.pi / 2 + 0.1)  # turning frame at the corner + T(10→3)
+    cost, seq = exhaustive_best(graph, velocity, path)
+    assert seq == r.samples.tolist() and cost == pytest.approx(r.cost)
+    assert r.frames["cost"].sum() == pytest.approx(r.cost)
+    assert r.frames["segment"].tolist() == [0, 0, 0, 0, 1, 1, 1, 1, 1]
+
+
+def test_beam_one_is_greedy():
+    graph, velocity, path = corner_toy()
+    cost, seq = greedy(graph, velocity, path)
+    r = beam_search(graph, velocity, path, w1=W1, w2=W2, beam=1)
+    assert r.samples.tolist() == seq and r.cost == pytest.approx(cost)
+    assert seq[0] == 0 and cost > np.pi / 2 + 0.1  # greedy starts on the dear run
+
+
+def compass_toy(speed=5.0):
+    """Eight samples moving in the compass directions, any change T = 0.2, repeats T = 0."""
+    ang = np.arange(8) * np.pi / 4
+    velocity = speed * np.stack([np.cos(ang), np.sin(ang)], 1)
+    cost = np.full((8, 8), 0.2)
+    np.fill_diagonal(cost, 0.0)
+    return TransitionGraph.from_dense(cost), velocity
+
+
+def test_cross_follows_segment_order():
+    graph, velocity = compass_toy()
+    # the third segment crosses the first at (200, 200)
+    path = make_path([[100, 100], [300, 300], [300, 100], [100, 300]], (400, 400))
+    r = beam_search(graph, velocity, path, w1=W1, w2=W2, beam=200)
+    seg = r.frames["segment"]
+    assert r.finished and seg[0] == 0 and seg[-1] == 2
+    assert np.all(np.diff(seg) >= 0) and set(seg.tolist()) == {0, 1, 2}
+    p = np.stack([r.frames["x"], r.frames["y"]], 1)
+    at_cross = np.linalg.norm(p - [200, 200], axis=1) < 10
+    assert set(seg[at_cross].tolist()) == {0, 2}  # passed twice, once per segment
+    assert r.frames["distance"].max() < 5.0
+
+
+def test_threshold_select_matches_argpartition():
+    rng = np.random.default_rng(3)
+    for n, k in [(0, 5), (7, 3), (7, 10), (50_000, 1), (200_000, 5_000), (200_000, 199_000)]:
+        c = rng.random(n)
+        c[rng.random(n) < 0.1] = np.inf
+        ties = np.round(c * 50) / 50  # many equal costs: ties go to lower indices
+        for arr in (c, ties, np.sort(c)):
+            got = select_threshold(arr, k)
+            assert np.array_equal(got, select_argpartition(arr, k)), (n, k)
+            finite = np.isfinite(arr)
+            assert got.shape[0] == min(k, finite.sum())
+
+
+def test_numba_scoring_matches_numpy_twin():
+    rng = np.random.default_rng(5)
+    n, nb = 40, 300
+    dense = np.where(rng.random((n, n)) < 0.3, rng.random((n, n)), np.inf)
+    graph = TransitionGraph.from_dense(dense)
+    velocity = rng.normal(0, 4, (n, 2))
+    velocity[0] = 0.0  # still sample: neutral angle
+    path = make_path(rng.uniform(0, 200, (6, 2)), (200, 200))
+    bs = rng.integers(0, n, nb).astype(np.int32)
+    bx, by = rng.uniform(0, 200, nb), rng.uniform(0, 200, nb)
+    bseg = rng.integers(0, path.n_segments, nb).astype(np.int32)
+    bcost = rng.random(nb)
+    deg = np.diff(graph.indptr)[bs]
+    offs = np.concatenate([[0], np.cumsum(deg)])
+    acost = heading_error(velocity[:, None], path.angles()[None])
+    geom = np.ascontiguousarray(np.concatenate([path.starts.T, path.ends.T]))
+    out, done, at = np.empty(offs[-1]), np.empty(nb), np.empty(nb, np.int64)
+    _score(bs, bx, by, bseg, bcost, offs, graph.indptr, graph.indices, graph.cost.astype(float),
+           velocity, acost, geom, W1, W2, out, done, at)
+    b = np.repeat(np.arange(nb), deg)
+    e = np.concatenate([np.arange(graph.indptr[s], graph.indptr[s + 1]) for s in bs])
+    j = graph.indices[e]
+    _, _, seg, fin, d = advance(bx[b], by[b], bseg[b], velocity[j], path)
+    want = bcost[b] + graph.cost[e] + W1 * acost[j, seg] + W2 * d ** 2
+    np.testing.assert_allclose(np.where(fin, np.inf, want), out, rtol=1e-9, atol=1e-9)
+    assert fin.any() and (~fin).any()
+    for q in range(nb):
+        mine = np.where(fin & (b == q), want, np.inf)
+        assert done[q] == pytest.approx(mine.min()) if np.isfinite(mine.min()) else done[q] == np.inf
+
+
+def test_search_selections_agree_on_random_graph():
+    rng = np.random.default_rng(11)
+    n = 300
+    rows = np.repeat(np.arange(n), 8)
+    graph = TransitionGraph.from_edges(np.r_[rows, np.arange(n)], np.r_[rng.integers(0, n, rows.size),
+                                       (np.arange(n) + 1) % n], np.r_[rng.random(rows.size), np.zeros(n)], n=n)
+    ang = np.cumsum(rng.normal(0, 0.3, n))
+    velocity = 3 * np.stack([np.cos(ang), np.sin(ang)], 1)
+    path = make_path([[20, 20], [180, 20], [180, 150], [60, 150]], (200, 200))
+    a = beam_search(graph, velocity, path, w1=W1, w2=W2, beam=500)
+    b = beam_search(graph, velocity, path, w1=W1, w2=W2, beam=500, selection="argpartition")
+    assert np.array_equal(a.samples, b.samples) and a.cost == b.cost and a.finished
+    again = beam_search(graph, velocity, path, w1=W1, w2=W2, beam=500)
+    assert np.array_equal(a.samples, again.samples)  # deterministic
+    wide = beam_search(graph, velocity, path, w1=W1, w2=W2, beam=2000)
+    assert wide.cost <= a.cost + 1e-9  # a wider beam never does worse here
+
+
+def test_step_limit_returns_partial_with_flag():
+    graph, velocity = compass_toy(speed=0.01)  # far too slow to finish
+    path = make_path([[10, 10], [390, 10]], (400, 400))
+    assert default_max_steps(velocity, graph.alive, path) == int(4 * 380 / 0.1) + 100
+    r = beam_search(graph, velocity, path, w1=W1, w2=W2, beam=50, max_steps=30)
+    assert not r.finished and r.stopped == "step limit" and len(r.samples) == 31
+    assert r.frames["cost"].sum() == pytest.approx(r.cost)
+
+
+def test_start_sample_and_bad_parameters():
+    graph, velocity, path = corner_toy()
+    r = beam_search(graph, velocity, path, w1=W1, w2=W2, start=0)
+    assert r.samples[0] == 0 and r.finished
+    for bad in (dict(beam=0), dict(beam=2.5), dict(w1=-1.0), dict(w2=np.nan), dict(max_steps=0),
+                dict(start=99), dict(selection="sort")):
+        kw = dict(w1=W1, w2=W2) | bad
+        with pytest.raises(ParameterError):
+            beam_search(graph, velocity, path, **kw)
+    with pytest.raises(ParameterError, match="velocity"):
+        beam_search(graph, velocity[:3], path, w1=W1, w2=W2)
