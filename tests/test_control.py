@@ -246,19 +246,34 @@ def test_cli_control_steer_export(project, tmp_path):
     assert (tmp_path / "player" / "index.html").is_file() and "file://" in proc.stdout
 
 
-def test_cli_bad_input_gives_one_line_errors(project, tmp_path):
+def _main_error(capsys, *args, words=()):
+    """In-process ``vsprite ARGS``: exit code 2 and one stderr line containing ``words``."""
+    from videosprites.cli import main
+
+    capsys.readouterr()
+    try:
+        rc = main([str(a) for a in args])
+    except SystemExit as exc:  # argparse errors
+        rc = exc.code
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert rc == 2 and len(err) == 1, (rc, err)
+    assert all(w.lower() in err[0].lower() for w in words), err
+
+
+def test_cli_bad_input_gives_one_line_errors(project, tmp_path, capsys):
     assert_clean_error(run_cli("control", tmp_path), "transitions.h5", "vsprite train")
-    assert_clean_error(run_cli("control", project, "--alpha", "1.5"), "alpha", "(0, 1)")
-    assert_clean_error(run_cli("control", project, "--alpha", "0.999", "--max-sweeps", "3"),
-                       "did not converge")
-    for script, words in (("Q:10", ("unknown direction",)), ("", ("empty",)),
-                          ("E:x,N:3", ("bad command",)), ("E:10;N:3", ("bad command",))):
-        assert_clean_error(run_cli("steer", project, "--commands", script, "-o", tmp_path / "x.mp4"),
-                           *words)
+    _main_error(capsys, "control", project, "--alpha", "1.5", words=("alpha", "(0, 1)"))
+    _main_error(capsys, "control", project, "--directions", "6", words=("directions",))
+    _main_error(capsys, "control", project, "--alpha", "0.999", "--max-sweeps", "3",
+                words=("did not converge",))
+    for script, word in (("Q:10", "unknown direction"), ("", "empty"), ("E:x,N:3", "bad command"),
+                         ("E:10;N:3", "bad command")):
+        _main_error(capsys, "steer", project, "--commands", script, "-o", tmp_path / "x.mp4",
+                    words=(word,))
     assert not list(tmp_path.glob("x*"))
     toy_project(tmp_path)
-    assert_clean_error(run_cli("steer", tmp_path, "--commands", "E:5"), "control.h5", "vsprite control")
-    assert_clean_error(run_cli("export", tmp_path), "control.h5", "vsprite control")
+    _main_error(capsys, "steer", tmp_path, "--commands", "E:5", words=("control.h5", "vsprite control"))
+    _main_error(capsys, "export", tmp_path, words=("control.h5", "vsprite control"))
 
 
 def test_cli_play_serves_the_bundle_on_localhost(project):

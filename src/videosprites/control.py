@@ -461,13 +461,14 @@ def sequence_json(session: Session, tables: ControlTables, *, canvas, fps: float
             "edges": "wrap"}
 
 
-def load_project(folder: str | Path):
-    """(SpriteLibrary, TransitionGraph) of a project folder, with clear errors."""
+def load_project(folder: str | Path, *, stack: bool = False):
+    """(SpriteLibrary, TransitionGraph) of a project folder, with clear errors
+    (the analysis stack only with ``stack=True``)."""
     from .library import SpriteLibrary
 
     folder = Path(folder)
     graph = TransitionGraph.load(folder / "transitions.h5")
-    lib = SpriteLibrary.load(folder / "sprites.h5", stack=False)
+    lib = SpriteLibrary.load(folder / "sprites.h5", stack=stack)
     if lib.n != graph.n:
         raise InputError(f"{folder}/transitions.h5 has {graph.n} samples but sprites.h5 has {lib.n}: "
                          f"rerun `vsprite train {folder}`")
@@ -505,13 +506,14 @@ def steer(folder: str | Path, commands: str, *, sampling: str = "greedy", temper
     ``"measures"`` entry, measures). Nothing is written."""
     from .quality import steering_measures
 
-    lib, graph = load_project(folder)
     tables = load_tables(folder)
     script = parse_commands(commands, tables)
+    lib, graph = load_project(folder, stack=True)  # jump visibility compares aligned sprites
     ctl = Controller(lib, graph, tables, start=start, sampling=sampling, temperature=temperature,
                      seed=seed)
     session = run_commands(ctl, script)
-    measures = steering_measures(lib, graph, session.sample, session.command, tables.unit)
+    measures = steering_measures(lib, graph, session.sample, session.command, tables.unit,
+                                 names=tables.directions)
     seq = sequence_json(session, tables, canvas=ctl.canvas, fps=lib.fps)
     seq.update(commands=commands, start=ctl.start, measures=measures)
     return seq, measures
