@@ -116,9 +116,11 @@ class Serving:
     def request(self, method: str, path: str, body=None, headers=None) -> tuple[int, str, bytes]:
         """(status, content type, body bytes); ``path`` goes out exactly as given."""
         data = body if isinstance(body, bytes) or body is None else json.dumps(body).encode()
+        if headers is None:
+            headers = {"Content-Type": "application/json"} if method == "POST" else {}
         conn = http.client.HTTPConnection("127.0.0.1", self.port, timeout=30)
         try:
-            conn.request(method, path, body=data, headers=headers or {})
+            conn.request(method, path, body=data, headers=headers)
             reply = conn.getresponse()
             return reply.status, reply.getheader("Content-Type"), reply.read()
         finally:
@@ -230,7 +232,7 @@ def test_bad_lengths_get_400_and_unknown_paths_404(unlabelled):
     for headers in ({"Content-Length": "abc"}, {"Content-Length": str(10 ** 9)}, {"Content-Length": "-1"}):
         conn = http.client.HTTPConnection("127.0.0.1", serving.port, timeout=10)
         conn.putrequest("POST", "/api/undo")
-        for k, v in headers.items():
+        for k, v in {**headers, "Content-Type": "application/json"}.items():
             conn.putheader(k, v)
         conn.endheaders()
         reply = conn.getresponse()
@@ -241,6 +243,36 @@ def test_bad_lengths_get_400_and_unknown_paths_404(unlabelled):
         status, ctype, data = serving.request(method, path, b"" if method == "POST" else None)
         assert (status, ctype) == (404, "application/json"), (method, path)
         assert json.loads(data)["error"]
+
+
+def test_foreign_hosts_forms_and_methods_are_refused(unlabelled):
+    port = unlabelled.port
+    for method, path, body, headers, status in [
+            ("GET", "/api/state", None, {"Host": f"evil.example:{port}"}, 403),  # DNS rebinding
+            ("POST", "/api/label", b"i=1&j=5&label=1", {"Content-Type": "application/x-www-form-urlencoded"}, 415),
+            ("POST", "/api/undo", b"{}", {"Content-Type": "text/plain"}, 415),  # a cross-site simple request
+            ("PUT", "/api/label", b"{}", {"Content-Type": "application/json"}, 405),
+            ("DELETE", "/api/state", None, {}, 405)]:
+        got, ctype, data = unlabelled.request(method, path, body, headers)
+        assert (got, ctype) == (status, "application/json"), (method, path, data)
+        assert json.loads(data)["error"]
+    assert unlabelled.json("GET", "/api/state")["counts"]["human"] == {"0": 0, "1": 0}
+
+
+def test_training_with_too_few_labels_is_refused_with_409(folder):
+    (folder / "labels.jsonl").unlink()  # only the person's labels, no estimates
+    s = Serving(folder)
+    try:
+        for y in (1, 0, 1):
+            pair = s.json("GET", "/api/next")["pair"]
+            s.json("POST", "/api/label", {"i": pair["i"], "j": pair["j"], "label": y})
+        status, ctype, data = s.request("POST", "/api/train", {})
+        assert (status, ctype) == (409, "application/json")
+        assert "at least 10 acceptable" in json.loads(data)["error"]
+        assert not (folder / "metric.json").exists()
+        assert s.json("GET", "/api/state")["counts"]["human"] == {"0": 1, "1": 2}
+    finally:
+        s.close()
 
 
 TRAVERSALS = ["/static/../../etc/passwd", "/static/%2e%2e/%2e%2e/etc/passwd", "/static/..%2f..%2fetc%2fpasswd",

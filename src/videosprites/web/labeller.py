@@ -158,23 +158,51 @@ class _Handler(BaseHTTPRequestHandler):
     server: "LabelServer"
 
     def do_GET(self) -> None:
-        self._dispatch("GET")
+        self._reply(*self._outcome("GET"))
 
     def do_POST(self) -> None:
-        self._dispatch("POST")
+        self._reply(*self._outcome("POST"))
 
-    def _dispatch(self, method: str) -> None:
-        path = unquote(urlsplit(self.path).path)
+    def do_PUT(self) -> None:
+        self._reply(*self._outcome("PUT"))
+
+    do_DELETE = do_PATCH = do_PUT
+
+    def _outcome(self, method: str) -> tuple[HTTPStatus, str, bytes]:
+        """(status, content type, body) of this request; every refusal is JSON."""
         try:
-            status, ctype, body = self._route(method, path)
+            self._check_request(method)
+            return self._route(method, unquote(urlsplit(self.path).path))
         except RequestError as exc:
-            status, ctype, body = exc.status, "application/json", _json_bytes({"error": str(exc)})
+            return _error(exc.status, str(exc))
         except VideoSpritesError as exc:  # e.g. too few labels to train: the user can fix it
-            status, ctype, body = HTTPStatus.CONFLICT, "application/json", _json_bytes({"error": str(exc)})
+            return _error(HTTPStatus.CONFLICT, str(exc))
+        except OSError as exc:  # e.g. the disk is full: the label was NOT stored
+            _log.exception("request %s failed", self.path)
+            return _error(HTTPStatus.INTERNAL_SERVER_ERROR, f"{exc.strerror or exc}: nothing was stored")
+
+    def _check_request(self, method: str) -> None:
+        """Refuse other methods, other Host names (a DNS-rebinding guard) and
+        non-JSON POSTs (so no cross-site form can post without a CORS preflight)."""
+        if method not in ("GET", "POST"):
+            raise RequestError(f"method {method} is not allowed: use GET or POST",
+                               HTTPStatus.METHOD_NOT_ALLOWED)
+        port = self.server.server_address[1]
+        if self.headers.get("Host") not in (f"{HOST}:{port}", f"localhost:{port}"):
+            raise RequestError(f"Host must be {HOST}:{port} or localhost:{port}", HTTPStatus.FORBIDDEN)
+        ctype = (self.headers.get("Content-Type") or "").split(";")[0].strip()
+        if method == "POST" and ctype != "application/json":
+            raise RequestError("POST bodies must be sent as Content-Type: application/json",
+                               HTTPStatus.UNSUPPORTED_MEDIA_TYPE)
+
+    def _reply(self, status: HTTPStatus, ctype: str, body: bytes) -> None:
         self.send_response(status)
         self.send_header("Content-Type", ctype)
         self.send_header("Content-Length", str(len(body)))
         self.send_header("Cache-Control", "no-store")
+        if status >= 400:  # a refused request's body may be unread: do not reuse the connection
+            self.send_header("Connection", "close")
+            self.close_connection = True
         self.end_headers()
         self.wfile.write(body)
 
@@ -243,6 +271,10 @@ def _json_bytes(obj) -> bytes:
 
 def _ok_json(obj) -> tuple[HTTPStatus, str, bytes]:
     return HTTPStatus.OK, "application/json", _json_bytes(obj)
+
+
+def _error(status: HTTPStatus, message: str) -> tuple[HTTPStatus, str, bytes]:
+    return status, "application/json", _json_bytes({"error": message})
 
 
 class LabelServer(ThreadingHTTPServer):
