@@ -12,6 +12,8 @@ from .features import (compute_features, l2_distance, load_features, pair_featur
 from .labels import LabelStore, Labels, propose_pairs, rough_estimate, truth_labels
 from .metric import TransitionClassifier, distance, train, transition_graph
 from .synth import load_pose, synthesize, true_alpha
+from .control import ControlTables, Controller, build_tables
+from .web.player import export_player
 
 __all__ = [
     "compute_features",
@@ -40,4 +42,8 @@ __all__ = [
     "load_pose",
     "synthesize",
     "true_alpha",
+    "ControlTables",
+    "Controller",
+    "build_tables",
+    "export_player",
 ]
