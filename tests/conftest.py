@@ -42,6 +42,22 @@ def run_cli(*args: str, cwd: Path | None = None, timeout: float = 600) -> subpro
                           capture_output=True, text=True, timeout=timeout, env=env)
 
 
+@pytest.fixture
+def cli(capsys):
+    """In-process ``vsprite ARGS`` (no interpreter start-up) → CompletedProcess
+    with the exit code and the captured stdout/stderr, for :func:`assert_clean_error`."""
+    from videosprites.cli import main
+
+    def run(*args) -> subprocess.CompletedProcess:
+        try:
+            rc = main([str(a) for a in args])
+        except SystemExit as exc:  # argparse errors
+            rc = exc.code
+        out, err = capsys.readouterr()
+        return subprocess.CompletedProcess(args, rc, out, err)
+    return run
+
+
 def assert_clean_error(proc: subprocess.CompletedProcess, *words: str) -> None:
     """Exit code 2, a single line on stderr containing ``words``, no traceback."""
     assert proc.returncode == 2, (proc.returncode, proc.stderr)

@@ -217,7 +217,7 @@ def test_cli_render_original_and_sequence(project):
 
 @pytest.mark.parametrize("case", ["bad_json", "no_frames", "out_of_range", "extension", "no_library",
                                   "missing_sequence", "bad_colour", "bad_size"])
-def test_cli_render_errors(project, case):
+def test_cli_render_errors(project, cli, case):
     folder, lib = project
     seq = folder / "seq.json"
     good = {"canvas": [W, H], "fps": 10, "frames": [{"sample": 0, "x": 10, "y": 10}]}
@@ -229,8 +229,57 @@ def test_cli_render_errors(project, case):
             "missing_sequence": [folder, "--sequence", folder / "absent.json"],
             "bad_colour": [folder, "--sequence", seq, "--background", "#12"],
             "bad_size": [folder, "--sequence", seq, "--size", "big"]}.get(case, [folder, "--sequence", seq])
-    proc = run_cli("render", *args, "-o", out)
+    proc = cli("render", *args, "-o", out)
     words = {"no_library": ["vsprite extract"], "out_of_range": ["out of range"],
              "extension": [".avi"], "bad_json": ["vsprite path"]}.get(case, [])
     assert_clean_error(proc, *words)
     assert not out.exists() and not list(folder.glob(".v.*"))
+
+
+# ---------------------------------------------------------------- on the synthetic fish
+
+@pytest.fixture(scope="module")
+def fish(tmp_path_factory):
+    """A 90-frame synthetic clip, its extracted library and the pose CSV."""
+    from videosprites.extract import extract
+    from videosprites.synth import synthesize
+
+    folder = tmp_path_factory.mktemp("fish")
+    csv = synthesize(folder / "fish.mp4", frames=90, seed=2)
+    return folder, extract(folder / "fish.mp4", folder), csv
+
+
+def object_psnr(out, lib, video, csv) -> tuple[float, float]:
+    """Pooled and 10th-percentile per-frame PSNR (dB) of rendered frames against
+    the source frames they replay, over the true object region (alpha > 0)."""
+    from videosprites.synth import true_alpha
+    from videosprites.video import iter_frames
+
+    source = dict(iter_frames(video))
+    errors, per_frame = [], []
+    for k, frame in enumerate(read_video_rgba(out)):
+        mask = true_alpha(csv, int(lib.frame[k])) > 0
+        err = (frame[..., :3][mask].astype(np.float64) - source[int(lib.frame[k])][mask]) ** 2
+        errors.append(err)
+        per_frame.append(10 * np.log10(255**2 / err.mean()))
+    assert len(per_frame) == lib.n
+    return 10 * np.log10(255**2 / np.concatenate(errors).mean()), float(np.percentile(per_frame, 10))
+
+
+@pytest.mark.parametrize("name, pooled, low", [("original.mp4", 30, 28), ("original", 36, 33)])
+def test_original_replay_matches_the_source_in_the_object_region(fish, cli, name, pooled, low):
+    folder, lib, csv = fish
+    proc = cli("render", folder, "--original", "-o", folder / "out" / name, "-q")
+    assert proc.returncode == 0, proc.stderr
+    got = object_psnr(folder / "out" / name, lib, folder / "fish.mp4", csv)
+    assert got[0] >= pooled and got[1] >= low, got
+
+
+def test_demo_makes_every_output(tmp_path, monkeypatch):
+    from videosprites import pipeline
+
+    monkeypatch.setattr(pipeline, "DEMO_FRAMES", 40)
+    outputs = pipeline.demo(tmp_path / "demo")
+    assert {"video", "pose", "sprites", "replay"} <= set(outputs)
+    assert all(p.exists() for p in outputs.values())
+    assert len(list(read_video_rgba(outputs["replay"]))) == SpriteLibrary.load(outputs["sprites"]).n

@@ -98,12 +98,15 @@ def test_mp4_output_is_close_to_lossless(tmp_path, clip):
     assert 10 * np.log10(255**2 / err) > 38
 
 
-def test_cli_synth_and_bad_options(tmp_path):
+def test_cli_synth(tmp_path):
     proc = run_cli("synth", "-o", tmp_path / "f.mp4", "--frames", "8", "--size", "96x80", "-q")
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "f.mp4").is_file() and (tmp_path / "f.pose.csv").is_file()
-    for bad in (["--size", "96"], ["--size", "30x30"], ["--frames", "1"], ["--fps", "0"]):
-        proc = run_cli("synth", "-o", tmp_path / "bad.mp4", *bad)
+
+
+def test_cli_synth_bad_options(tmp_path, cli):
+    for bad in (["--size", "96"], ["--size", "30x30"], ["--frames", "1"], ["--fps", "0"], ["--seed", "x"]):
+        proc = cli("synth", "-o", tmp_path / "bad.mp4", *bad)
         assert_clean_error(proc)
         assert not list(tmp_path.glob("bad*"))
 

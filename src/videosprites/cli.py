@@ -335,6 +335,23 @@ def _play(args) -> int:
     return 0
 
 
+# -- demo (last: it runs the stages above on the synthetic fish)
+
+def _demo_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("-o", "--output", default="demo", help="project folder to make (default ./demo)")
+
+
+@command("demo", "run the whole pipeline on the built-in synthetic fish", _demo_args)
+def _demo(args) -> int:
+    from .pipeline import demo
+
+    outputs = demo(args.output, quiet=args.quiet)
+    _say(args, f"demo outputs in {args.output}:")
+    for name, path in outputs.items():
+        _say(args, f"  {name:>16}: {path}")
+    return 0
+
+
 # ---------------------------------------------------------------- end of subcommands
 
 def build_parser() -> argparse.ArgumentParser:

@@ -30,6 +30,9 @@ from .video import WRITERS, VideoWriter, read_image
 PATH_COLOUR = np.array([0.15, 0.45, 1.0], np.float32)
 TRAIL_COLOUR = np.array([0.95, 0.15, 0.1], np.float32)
 LINE_WIDTH = 1.5
+#: H.264 quality of MP4 output: near-lossless, so that a replay (``--original``)
+#: still matches its 4:2:0 source at ≥ 30 dB in the object region.
+MP4_CRF = 10
 _SNAP = 1e-6
 
 
@@ -331,7 +334,7 @@ def render_sequence(lib: SpriteLibrary, samples, positions, out_path: str | os.P
     path = None if overlay_path is None else np.asarray(overlay_path, np.float64).reshape(-1, 2)
     stage = _Stage(make_background(background, lib, size), path)
     corner = positions - (lib.position[samples] - lib.crop_origin[samples])
-    with VideoWriter(out_path, fps=fps or lib.fps, width=size[0], height=size[1]) as out:
+    with VideoWriter(out_path, fps=fps or lib.fps, width=size[0], height=size[1], crf=MP4_CRF) as out:
         for k in bar(range(len(samples)), desc="render", unit="frame", quiet=quiet):
             if path is not None:
                 stage.extend_trail(positions[max(k - 1, 0)], positions[k])

@@ -158,10 +158,11 @@ def _centreline(u: np.ndarray, length: float, phase: float, amplitude: float, be
 
 def _half_width(t: np.ndarray, length: float) -> np.ndarray:
     """Half-width (px) of body and tail fin at axial coordinate ``t``: a rounded
-    body peaking at t ≈ 0.7 and a fan-shaped fin over t ∈ [-0.16, 0.12]."""
+    body peaking at t ≈ 0.7 and a fan-shaped fin over t ∈ [-0.16, 0.14] on a
+    caudal peduncle ≥ 0.09·L wide (thick enough to survive morphological cleaning)."""
     tb = np.clip(t, 0.0, 1.0)
     body = 0.28 * length * tb ** 0.9 * (1.0 - tb) ** 0.45 * ((t >= 0) & (t <= 1))
-    fin = 0.09 * length * np.clip((0.12 - t) / 0.28, 0, 1) * (t >= -0.16)
+    fin = length * (0.045 + 0.06 * np.clip((0.1 - t) / 0.26, 0, 1)) * ((t >= -0.16) & (t <= 0.14))
     return np.maximum(body, fin)
 
 
