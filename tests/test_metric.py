@@ -165,3 +165,97 @@ def test_transition_graph_rejects_bad_shapes():
         transition_graph(Chain([1, 0]), np.zeros((2, 2)), np.ones((2, 2), bool), k_best=0)
     with pytest.raises(ParameterError, match=r"\(3, 3\)"):
         transition_graph(Chain([1, 1, 0]), np.zeros((2, 2)), np.ones((2, 2), bool))
+
+
+# ---------------------------------------------------------------- the synthetic creature
+
+@pytest.fixture(scope="module")
+def fish(tmp_path_factory):
+    """A short synthetic clip → sprites → features → truth labels → train, once."""
+    from videosprites.extract import extract
+    from videosprites.features import compute_features
+    from videosprites.labels import label_folder
+    from videosprites.metric import train
+    from videosprites.synth import synthesize
+
+    folder = tmp_path_factory.mktemp("fish")
+    csv = synthesize(folder / "fish.mp4", frames=300, size=(160, 120), seed=0)
+    extract(folder / "fish.mp4", folder)
+    compute_features(folder)
+    label_folder(folder, truth=csv, n_pairs=4000, seed=0)
+    return folder, train(folder)
+
+
+def test_learned_metric_beats_l2_on_held_out_truth(fish):
+    _, report = fish
+    held = report["held_out"]
+    assert min(held["n"].values()) >= 400
+    assert held["learned"]["auc"] >= 0.95
+    assert held["learned"]["auc"] > held["l2"]["auc"]
+    assert held["learned"]["fp_rate"] <= 0.02
+
+
+def test_trained_graph_has_no_dead_end_and_natural_steps_are_cheapest(fish):
+    from scipy.sparse.csgraph import connected_components
+
+    from videosprites.library import SpriteLibrary
+
+    folder, report = fish
+    g = TransitionGraph.load(folder / "transitions.h5")
+    lib = SpriteLibrary.load(folder / "sprites.h5", stack=False)
+    alive = np.flatnonzero(g.alive)
+    assert alive.size == report["graph"]["samples_kept"] > lib.n // 2
+    sub = g.to_csr()[alive][:, alive]
+    sub.data[:] = 1
+    assert connected_components(sub, directed=True, connection="strong")[0] == 1
+    assert np.all(np.diff(g.indptr)[alive] >= 1) and np.all(g.alive[g.indices])
+    nxt = lib.has_next()
+    strict = []
+    for i in alive[nxt[alive] & g.alive[np.minimum(alive + 1, lib.n - 1)]]:
+        j, t = g.successors(i)
+        assert t[j == i + 1].tolist() == [0.0]                      # natural successor kept at T = 0
+        strict.append(t[j != i + 1].min(initial=np.inf) > 0)
+    assert np.mean(strict) >= 0.9                                    # and strictly cheapest
+
+
+def test_metric_json_and_roc_figure_read_back(fish):
+    import matplotlib.image
+
+    folder, report = fish
+    doc = json.loads((folder / "metric.json").read_text())
+    clf = TransitionClassifier.from_json(doc)
+    assert clf.coef_.shape == (1, 6) and doc["report"] == report
+    assert doc["report"]["labels"] == {"truth": {"0": report["used"]["0"], "1": report["used"]["1"]}}
+    img = matplotlib.image.imread(folder / "out" / "roc.png")
+    assert img.shape[0] > 200 and img.shape[1] > 200 and img[..., :3].std() > 0.05
+
+
+def test_cli_label_truth_then_train(fish, tmp_path):
+    import shutil
+
+    from conftest import assert_clean_error, run_cli
+
+    folder, _ = fish
+    for name in ("sprites.h5", "features.h5", "fish.pose.csv"):
+        shutil.copy(folder / name, tmp_path / name)
+    assert_clean_error(run_cli("train", tmp_path), "labels.jsonl", "vsprite label")
+    (tmp_path / "labels.jsonl").write_text("".join(
+        json.dumps({"i": 3, "j": j, "label": 1, "source": "human", "time": 0}) + "\n"
+        for j in range(10, 15)) + "garbage\n")
+    assert_clean_error(run_cli("train", tmp_path), "at least 10 acceptable", "found 5 and 0")
+    assert not (tmp_path / "metric.json").exists()
+    proc = run_cli("label", tmp_path, "--truth", tmp_path / "fish.pose.csv", "--pairs", "600")
+    assert proc.returncode == 0, proc.stderr
+    assert "wrote 600 truth labels" in proc.stdout and "1 bad line(s)" in proc.stdout
+    proc = run_cli("train", tmp_path, "--k-best", "5")
+    assert proc.returncode == 0, proc.stderr
+    assert "ROC AUC" in proc.stdout and "dead ends" in proc.stdout
+    g = TransitionGraph.load(tmp_path / "transitions.h5")
+    assert np.diff(g.indptr).max() <= 6
+
+
+def test_cli_train_on_an_empty_folder_names_the_first_stage(tmp_path):
+    from conftest import assert_clean_error, run_cli
+
+    assert_clean_error(run_cli("train", tmp_path), "sprites.h5", "vsprite extract")
+    assert_clean_error(run_cli("label", tmp_path, "--estimate"), "sprites.h5", "vsprite extract")

@@ -401,6 +401,9 @@ class PoseTolerance:
     speed: float = 0.25
     phase: float = 0.7
 
+    def scaled(self, factor: float) -> "PoseTolerance":
+        return PoseTolerance(self.heading * factor, self.speed * factor, self.phase * factor)
+
 
 def _circular(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """|a − b| on the circle, in [0, π]."""
@@ -415,11 +418,15 @@ def pose_close(pose: dict, a: np.ndarray, b: np.ndarray, tol: PoseTolerance) -> 
 
 
 def truth_labels(lib, pose: dict, *, n_pairs: int = 4000, seed: int = 0,
-                 tol: PoseTolerance = PoseTolerance()) -> Labels:
+                 tol: PoseTolerance = PoseTolerance(), margin: float = 1.5) -> Labels:
     """Ground-truth labels for the synthetic creature (source ``"truth"``).
 
     Transition i→j is acceptable when the true poses of (i, j−1) and of (i+1, j)
     are both close (:func:`pose_close`): the jump then looks like a natural step.
+    It is unacceptable when one of the two pairs is not close even within
+    ``margin`` × ``tol``; transitions in between are borderline and left
+    unlabelled (no image difference can tell a pose just inside a tolerance
+    from one just outside).
 
     Parameters
     ----------
@@ -432,16 +439,23 @@ def truth_labels(lib, pose: dict, *, n_pairs: int = 4000, seed: int = 0,
         from the candidate transitions (all of them for short clips).
     seed : int
     tol : PoseTolerance
+    margin : float
+        ≥ 1; width of the unlabelled band between the classes.
 
     Returns
     -------
     Labels
     """
+    if not margin >= 1:
+        raise ParameterError(f"margin must be ≥ 1, got {margin!r}")
     row = _pose_rows(lib.frame, pose["frame"])
     rng = np.random.default_rng(seed)
     i, j = candidate_pairs(lib.has_next(), rng=rng)
-    ok = pose_close(pose, row[i], row[j - 1], tol) & pose_close(pose, row[i + 1], row[j], tol)
-    return _balanced(i, j, np.flatnonzero(ok), np.flatnonzero(~ok), n_pairs, rng, "truth")
+    def both(t: PoseTolerance) -> np.ndarray:
+        return pose_close(pose, row[i], row[j - 1], t) & pose_close(pose, row[i + 1], row[j], t)
+
+    good, near = both(tol), both(tol.scaled(margin))
+    return _balanced(i, j, np.flatnonzero(good), np.flatnonzero(~near), n_pairs, rng, "truth")
 
 
 def _pose_rows(frames: np.ndarray, pose_frames: np.ndarray) -> np.ndarray:

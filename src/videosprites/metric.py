@@ -11,8 +11,6 @@ badness relative to a perfect match (all six features 0), so D_ii = 0.
 from __future__ import annotations
 
 import numpy as np
-from sklearn.linear_model import LogisticRegression
-from sklearn.preprocessing import StandardScaler
 
 from .errors import FormatError, ParameterError
 from .graph import TransitionGraph, remove_dead_ends
@@ -61,6 +59,9 @@ class TransitionClassifier:
 
     def fit(self, X: np.ndarray, y: np.ndarray, sample_weight: np.ndarray | None = None):
         """Fit on (M, F) features and (M,) labels in {0, 1}; returns self."""
+        from sklearn.linear_model import LogisticRegression  # lazy: sklearn takes seconds to import
+        from sklearn.preprocessing import StandardScaler
+
         X, y = _check_xy(X, y)
         if not (isinstance(self.C, (int, float)) and self.C > 0):
             raise ParameterError(f"C must be a positive number, got {self.C!r}")
