@@ -10,15 +10,19 @@ the page in ``static/`` and a small JSON API:
 ``POST /api/label``       ``{"i", "j", "label"}``: appended and fsynced before the reply
 ``POST /api/undo``        undo the last human label; its pair is shown again
 ``POST /api/skip``        leave the current pair unlabelled for this session
-``POST /api/train``       retrain the classifier; reply with its report
+``POST /api/train``       retrain the classifier (``metric.train``); the state gains its report
 ``GET  /sprite/<i>.png``  sample i's RGBA crop
 ``GET  /plate.png``       the background plate
 ``GET  /out/roc.png``     the ROC curve written by training
 ========================  ==============================================================
 
-Malformed requests get 400 and ``{"error": message}``; unknown paths 404. State
-lives in ``labels.jsonl``, so restarting the app resumes where it stopped.
-Positions are screen coordinates (x, y), y down, in source pixels.
+Every POST replies with the new state (as ``/api/state``, with the next pair).
+Refusals are JSON ``{"error": message}``: 400 malformed request, 404 unknown path
+(static files come from a whitelist only), 403 a Host other than 127.0.0.1 or
+localhost (DNS rebinding), 415 a POST not sent as JSON (cross-site forms), 405
+other methods, 409 training refused (too few labels), 500 a label that could not
+be written. State lives in ``labels.jsonl``, so restarting the app resumes where
+it stopped. Positions are screen coordinates (x, y), y down, in source pixels.
 """
 from __future__ import annotations
 
@@ -313,7 +317,7 @@ class LabelSession:
         from ..features import load_features
 
         self.folder = Path(folder)
-        self.lib = SpriteLibrary.load(_store.require(self.folder / "sprites.h5"), stack=False)
+        self.lib = SpriteLibrary.load(self.folder / "sprites.h5", stack=False)
         self.features, self.l2 = load_features(self.folder)
         self.store = LabelStore(self.folder / "labels.jsonl", n=self.lib.n)
         self.roc_path = self.folder / "out" / "roc.png"
@@ -325,6 +329,7 @@ class LabelSession:
         self._queue: list[tuple[int, int]] = []
         self._skipped: set[tuple[int, int]] = set()
         self._current: tuple[int, int] | None = None
+        self._labels_key: tuple[int, int] | None = None
         self._clf, self._report = _load_metric(self.folder / "metric.json")
 
     @property
@@ -335,7 +340,7 @@ class LabelSession:
         """Label counts ``{source: {"0", "1"}}`` and ``by_class``, the pair on screen,
         ``can_undo`` and the last training report."""
         with self._lock:
-            labels = self.store.read()
+            labels = self._labels()
             counts = {s: {"0": 0, "1": 0} for s in SOURCES} | labels.counts()
             by_class = {str(c): int(np.sum(labels.label == c)) for c in (0, 1)}
             return {"n": self.n, "fps": self.lib.fps, "counts": counts, "by_class": by_class,
@@ -400,13 +405,24 @@ class LabelSession:
                 "preview": {"fps": lib.fps, "frames": frames, "jump": i - samples[0] + 1,
                             "view": view_box(tops, sizes, plate)}}
 
+    def _labels(self):
+        """``store.read()``, parsed again only when the file changed (size or mtime)."""
+        try:
+            st = self.store.path.stat()
+            key = (st.st_size, st.st_mtime_ns)
+        except FileNotFoundError:
+            key = None
+        if key is None or key != self._labels_key:
+            self._labels_key, self._labels_cache = key, self.store.read()
+        return self._labels_cache
+
     def _tile(self, name: str, sample: int) -> dict:
         h, w = (int(v) for v in self.lib.crop_shapes[sample])
         return {"name": name, "sample": sample, "frame": int(self.lib.frame[sample]), "w": w, "h": h}
 
     def _pick(self) -> tuple[int, int] | None:
         """The next proposed pair nobody labelled or skipped; refills the queue once."""
-        labels = self.store.read()
+        labels = self._labels()
         done = set(zip(labels.i.tolist(), labels.j.tolist())) | self._skipped
         for refill in (False, True):
             if refill:
