@@ -170,7 +170,7 @@ def _label(args) -> int:
         return 0
     from .web.labeller import LabelServer  # the web app: a person labels in the browser
 
-    with LabelServer(args.folder, port=args.port) as server:
+    with LabelServer(args.folder, port=args.port, seed=args.seed) as server:
         _say(args, f"labelling {args.folder} at {server.url} (keys y/n/u/s; Ctrl-C to stop)")
         sys.stdout.flush()
         if not args.no_browser:
