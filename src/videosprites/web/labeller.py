@@ -292,10 +292,10 @@ class LabelServer(ThreadingHTTPServer):
 
     daemon_threads = True
 
-    def __init__(self, folder: str | Path, *, port: int = 8765):
+    def __init__(self, folder: str | Path, *, port: int = 8765, seed: int = 0):
         if not 0 <= port <= 65535:
             raise ParameterError(f"--port must be 0..65535 (0 = any free port), got {port}")
-        self.session = LabelSession(folder)
+        self.session = LabelSession(folder, seed=seed)
         try:
             super().__init__((HOST, port), _Handler)
         except OSError as exc:
