@@ -335,6 +335,24 @@ def _play(args) -> int:
     return 0
 
 
+# -- make (every stage with defaults on a user's video)
+
+def _make_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("video", help="input video (anything FFmpeg reads)")
+    p.add_argument("-o", "--output", required=True, help="project folder to make")
+
+
+@command("make", "run the stages with defaults on a video: extract, features, labels "
+         "(rough estimator unless labels exist), train", _make_args)
+def _make(args) -> int:
+    from .pipeline import make
+
+    outputs = make(args.video, args.output, quiet=args.quiet)
+    made = ", ".join(str(p) for name, p in outputs.items() if name != "video")
+    _say(args, f"made {made}")
+    return 0
+
+
 # -- demo (last: it runs the stages above on the synthetic fish)
 
 def _demo_args(p: argparse.ArgumentParser) -> None:

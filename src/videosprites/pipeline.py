@@ -37,10 +37,45 @@ def _demo_original(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
     return {"replay": render_project(folder, folder / "out" / "original.mp4", quiet=quiet)}
 
 
+def _step_features(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
+    from .features import compute_features
+
+    return {"features": compute_features(folder, quiet=quiet)}
+
+
+def _demo_truth(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
+    """Labels from the synthetic fish's true pose instead of a person."""
+    from .labels import label_folder
+
+    label_folder(folder, truth=done["pose"])
+    return {"labels": folder / "labels.jsonl"}
+
+
+def _make_estimate(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
+    """Rough-estimator labels, unless the folder has labels (a person's) already."""
+    from .labels import label_folder
+
+    path = folder / "labels.jsonl"
+    if not path.exists():
+        label_folder(folder)
+    return {"labels": path}
+
+
+def _step_train(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
+    from .metric import train
+
+    train(folder, quiet=quiet)
+    return {"metric": folder / "metric.json", "transitions": folder / "transitions.h5",
+            "ROC figure": folder / "out" / "roc.png"}
+
+
 DEMO_STEPS: list[Callable[..., Outputs]] = [
     _demo_synth,
     _demo_extract,
     _demo_original,
+    _step_features,
+    _demo_truth,
+    _step_train,
 ]
 
 
@@ -55,5 +90,25 @@ def demo(out_dir: str | os.PathLike = "demo", *, quiet: bool = True) -> Outputs:
     folder = Path(out_dir)
     done: Outputs = {}
     for step in DEMO_STEPS:
+        done.update(step(folder, done, quiet=quiet))
+    return done
+
+
+# ---------------------------------------------------------------- make
+
+MAKE_STEPS: list[Callable[..., Outputs]] = [_demo_extract, _step_features, _make_estimate, _step_train]
+
+
+def make(video: str | os.PathLike, out_dir: str | os.PathLike, *, quiet: bool = True) -> Outputs:
+    """Run every stage with defaults on a user's video into ``out_dir``: extract →
+    features → rough-estimator labels (unless ``labels.jsonl`` exists) → train.
+
+    Returns
+    -------
+    {name: Path} of every output, in the order made.
+    """
+    folder = Path(out_dir)
+    done: Outputs = {"video": Path(video)}
+    for step in MAKE_STEPS:
         done.update(step(folder, done, quiet=quiet))
     return done
