@@ -162,7 +162,7 @@ def test_original_places_crops_exactly_at_their_origin(tmp_path):
         assert (frame[..., 3] == 255).all()
 
 
-@pytest.mark.parametrize("name", ["v.mp4", "v.webm", "v.gif", "pngs"])
+@pytest.mark.parametrize("name", ["v.mp4", "v.webm", "v.gif", "v.mkv", "pngs"])
 def test_every_format_has_the_expected_frame_count(tmp_path, name):
     lib = toy_library()
     samples = np.arange(7) % lib.n

@@ -88,10 +88,13 @@ def test_true_alpha_matches_the_written_pixels(clip):
         assert (ys * alpha).sum() / alpha.sum() == pytest.approx(pose["cy"][k], abs=1e-6)
 
 
-def test_mp4_output_is_close_to_lossless(tmp_path, clip):
+def test_mkv_is_lossless_and_mp4_close(tmp_path, clip):
     out, _ = clip
     synth.synthesize(tmp_path / "fish.mp4", frames=40, size=SIZE, seed=3)
+    synth.synthesize(tmp_path / "fish.mkv", frames=40, size=SIZE, seed=3)
     png = [f[..., :3] for f in read_video_rgba(out)]
+    mkv = [f for _, f in iter_frames(tmp_path / "fish.mkv")]
+    assert len(mkv) == 40 and all((a == b).all() for a, b in zip(png, mkv))
     mp4 = [f for _, f in iter_frames(tmp_path / "fish.mp4")]
     assert len(mp4) == 40
     err = np.mean([(a.astype(float) - b) ** 2 for a, b in zip(png, mp4)])

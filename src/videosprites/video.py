@@ -21,7 +21,7 @@ from ._store import atomic_path, fsync_dir
 from .errors import InputError, ParameterError
 
 #: Output kinds by file extension; a path without one of these is a PNG folder.
-WRITERS = {".mp4": "libx264", ".webm": "libvpx-vp9", ".gif": "gif"}
+WRITERS = {".mp4": "libx264", ".webm": "libvpx-vp9", ".gif": "gif", ".mkv": "ffv1"}
 
 
 @dataclass(frozen=True)
@@ -132,7 +132,7 @@ def quantize_gif(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 class VideoWriter:
     """Write RGBA frames to ``.mp4`` (H.264, alpha dropped), ``.webm`` (VP9 with
-    alpha), ``.gif`` or, for any other path, a folder of ``frame_%05d.png``
+    alpha), ``.gif``, ``.mkv`` (FFV1, lossless RGB, alpha dropped) or, for any other path, a folder of ``frame_%05d.png``
     RGBA images. The output appears only when :meth:`close` succeeds
     (temp file + rename); on an exception nothing is left behind.
 
@@ -163,13 +163,14 @@ class VideoWriter:
         self._atomic = atomic_path(self.path)
         tmp = self._atomic.__enter__()
         self._container = av.open(str(tmp), "w", format={".mp4": "mp4", ".webm": "webm",
-                                                          ".gif": "gif"}[self.kind])
+                                                          ".gif": "gif", ".mkv": "matroska"}[self.kind])
         self._stream = self._container.add_stream(WRITERS[self.kind], rate=self._rate)
         # H.264 4:2:0 needs even sizes; the frame is padded by one pixel if odd.
         even = self.kind == ".mp4"
         self._stream.width = self.width + (self.width % 2 if even else 0)
         self._stream.height = self.height + (self.height % 2 if even else 0)
-        self._stream.pix_fmt = {".mp4": "yuv420p", ".webm": "yuva420p", ".gif": "pal8"}[self.kind]
+        self._stream.pix_fmt = {".mp4": "yuv420p", ".webm": "yuva420p", ".gif": "pal8",
+                                ".mkv": "bgr0"}[self.kind]  # .mkv: FFV1, lossless RGB
         if self.kind == ".mp4":
             self._stream.options = {"crf": str(self._crf), "preset": "veryfast"}
         elif self.kind == ".webm":
