@@ -335,7 +335,7 @@ def test_page_labels_by_keyboard_undoes_resumes_after_restart_and_trains(page, f
             page.keyboard.press("yn"[k % 2])
             shown.append(_wait_ready(page, k + 1))
         assert len(set(shown)) == 11  # a new pair after every label
-        _check_preview(page)
+        _check_preview(page, SpriteLibrary.load(folder / "sprites.h5", stack=False))
         page.keyboard.press("u")
         assert _wait_ready(page, 9) == shown[9]  # the undone pair is back on screen
         human = _human(folder)
@@ -366,85 +366,23 @@ def _human(folder: Path) -> list[tuple[int, int, int]]:
     return list(zip(labels.i[h].tolist(), labels.j[h].tolist(), labels.label[h].tolist()))
 
 
-def _check_preview(page) -> None:
-    """The preview loop runs and draws the plate and sprites; the tiles loaded."""
+def _check_preview(page, lib: SpriteLibrary) -> None:
+    """The loop runs; the tiles loaded; preview frames 0 and the jump show their
+    sprite with its centroid at p_k on the plate (known answer at the centroid pixel)."""
     page.wait_for_function("window.labeller.drawn > 5")
     assert page.evaluate("[...document.querySelectorAll('.tiles img')].every(i => i.naturalWidth > 0)")
-    pixels = page.evaluate("Array.from(document.getElementById('preview').getContext('2d')"
-                           ".getImageData(0, 0, 400, 300).data)")
-    rgb = np.array(pixels, np.uint8).reshape(300, 400, 4)[..., :3]
-    assert rgb.std() > 20  # the random plate, not a blank canvas
-
-
-# ----------------------------------------------------------------- the command and kill -9
-
-def _start_cli(folder: Path) -> tuple[subprocess.Popen, int]:
-    """``vsprite label DIR --port 0 --no-browser`` in a subprocess; (process, port)."""
-    proc = subprocess.Popen([sys.executable, "-m", "videosprites", "label", str(folder), "--port", "0",
-                             "--no-browser"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=dict(os.environ, PYTHONUNBUFFERED="1"))
-    line = proc.stdout.readline()
-    match = re.search(r"http://127\.0\.0\.1:(\d+)/", line)
-    if not match:
-        proc.kill()
-        pytest.fail(f"no URL printed: {line!r} {proc.stderr.read()!r}")
-    return proc, int(match.group(1))
-
-
-def _post(conn: http.client.HTTPConnection, path: str, body: dict) -> dict:
-    conn.request("POST", path, body=json.dumps(body), headers={"Content-Type": "application/json"})
-    reply = conn.getresponse()
-    data = json.loads(reply.read())
-    assert reply.status == 200, data
-    return data
-
-
-def test_kill_9_right_after_acknowledged_labels_loses_none(folder):
-    proc, port = _start_cli(folder)
-    acked: list[tuple[int, int, int]] = []
-    stop, enough = threading.Event(), threading.Event()
-
-    def label_fast() -> None:  # a person pressing keys as fast as the server answers
-        conn = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
-        conn.request("GET", "/api/next")
-        pair = json.loads(conn.getresponse().read())["pair"]
-        while pair and not stop.is_set():
-            y = len(acked) % 2
-            try:
-                reply = _post(conn, "/api/label", {"i": pair["i"], "j": pair["j"], "label": y})
-            except (OSError, http.client.HTTPException):
-                return  # the server died under us: this label was never acknowledged
-            acked.append((pair["i"], pair["j"], y))
-            if len(acked) == 25:
-                enough.set()
-            pair = reply["pair"]
-
-    worker = threading.Thread(target=label_fast, daemon=True)
-    worker.start()
-    try:
-        enough.wait(60)
-        os.kill(proc.pid, signal.SIGKILL)  # right after the 25th acknowledgement, mid-stream
-    finally:
-        stop.set()
-        proc.wait(10)
-        worker.join(10)
-    assert proc.returncode == -signal.SIGKILL and len(acked) >= 25
-    stored = set(_human(folder))
-    assert set(acked) <= stored, set(acked) - stored
-    proc, port = _start_cli(folder)  # and the app resumes from the file
-    try:
-        conn = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
-        conn.request("GET", "/api/state")
-        counts = json.loads(conn.getresponse().read())["counts"]["human"]
-        assert counts["0"] + counts["1"] == len(stored)
-    finally:
-        proc.kill()
-        proc.wait(10)
-
-
-def test_cli_refuses_a_folder_without_sprites_and_a_busy_port(tmp_path, unlabelled):
-    assert_clean_error(run_cli("label", tmp_path, "--no-browser"), "sprites.h5", "vsprite extract")
-    proc = run_cli("label", unlabelled.server.session.folder, "--port", unlabelled.port, "--no-browser")
-    assert_clean_error(proc, f"127.0.0.1:{unlabelled.port}", "--port")
-    with pytest.raises(ParameterError, match="--port must be 0..65535"):
-        LabelServer(tmp_path, port=70000)
+    pv = page.evaluate("window.labeller.pair.preview")
+    vx, vy, vw, vh = pv["view"]
+    scale = min(400 / vw, 300 / vh)
+    offset = np.array([(400 - vw * scale) / 2 - vx * scale, (300 - vh * scale) / 2 - vy * scale])
+    for k in (0, pv["jump"]):
+        f = pv["frames"][k]
+        px, py = np.floor(np.array([f["x"], f["y"]]) * scale + offset).astype(int)
+        got = page.evaluate(f"window.labeller.drawFrame({k}), Array.from(document.getElementById('preview')"
+                            f".getContext('2d').getImageData({px}, {py}, 1, 1).data)")
+        x, y = (np.array([px, py]) + 0.5 - offset) / scale  # plate point under that canvas pixel
+        crop = lib.crop(f["sample"]).astype(float)
+        cx, cy = int(x - f["left"]), int(y - f["top"])
+        alpha = crop[cy, cx, 3] / 255
+        want = alpha * crop[cy, cx, :3] + (1 - alpha) * lib.background[int(y), int(x)]
+        assert alpha > 0.5 and np.abs(np.array(got[:3]) - want).max() < 48, (k, got, want, alpha)

@@ -126,11 +126,18 @@ function showReport(report) {
 // the server), then a short hold so the loop's restart is visible.
 function drawPreview(now) {
   requestAnimationFrame(drawPreview);
-  const pair = ui.pair, canvas = $("preview"), g = canvas.getContext("2d");
-  if (!pair || !ui.plate.complete || !ui.plate.naturalWidth) return;
-  const pv = pair.preview, n = pv.frames.length, hold = Math.max(1, Math.round(pv.fps * 0.4));
-  const k = Math.floor((Math.max(0, now - ui.start) * pv.fps) / 1000) % (n + hold);
-  const frame = pv.frames[Math.min(k, n - 1)];
+  if (!ui.pair || !ui.plate.complete || !ui.plate.naturalWidth) return;
+  const pv = ui.pair.preview, n = pv.frames.length, hold = Math.max(1, Math.round(pv.fps * 0.4));
+  const k = Math.min(n - 1, Math.floor((Math.max(0, now - ui.start) * pv.fps) / 1000) % (n + hold));
+  drawFrame(k);
+  $("playhead").style.left = `${(100 * k) / n}%`;
+  ui.drawn = (ui.drawn || 0) + 1;
+}
+
+// Preview frame k: the plate's view box fitted into the canvas, the sprite's
+// crop drawn at its top-left so that its centroid lands on p_k.
+function drawFrame(k) {
+  const pv = ui.pair.preview, frame = pv.frames[k], canvas = $("preview"), g = canvas.getContext("2d");
   const [vx, vy, vw, vh] = pv.view;
   const scale = Math.min(canvas.width / vw, canvas.height / vh);
   g.setTransform(1, 0, 0, 1, 0, 0);
@@ -141,9 +148,8 @@ function drawPreview(now) {
   g.drawImage(ui.plate, 0, 0);
   const sprite = spriteImage(frame.sample);
   if (sprite.complete && sprite.naturalWidth) g.drawImage(sprite, frame.left, frame.top);
-  $("playhead").style.left = `${(100 * Math.min(k, n - 1)) / n}%`;
-  ui.drawn = (ui.drawn || 0) + 1;
 }
+ui.drawFrame = drawFrame;
 
 const KEYS = { y: () => verdict(1), n: () => verdict(0), u: () => act("/api/undo", {}),
                s: () => act("/api/skip", {}) };
