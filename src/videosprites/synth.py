@@ -18,6 +18,7 @@ amplitude (px) and ``bend`` the body curvature (1/px) of the frame's shape.
 """
 from __future__ import annotations
 
+import functools
 import json
 import os
 from pathlib import Path
@@ -368,11 +369,17 @@ def load_pose(csv_path: str | os.PathLike) -> dict[str, np.ndarray]:
     return pose
 
 
+@functools.lru_cache(maxsize=4)
+def _pose_and_meta(csv_path: str, mtime_ns: int) -> tuple[dict, dict]:
+    """Pose table and header of a CSV, cached per (path, modification time)."""
+    return load_pose(csv_path), _read_meta(Path(csv_path))
+
+
 def true_alpha(csv_path: str | os.PathLike, k: int) -> np.ndarray:
     """(H, W) float32 exact alpha of frame ``k``, re-rendered from the pose CSV
     (deterministic: the same pixels :func:`synthesize` composited)."""
     csv_path = Path(csv_path)
-    pose, meta = load_pose(csv_path), _read_meta(csv_path)
+    pose, meta = _pose_and_meta(str(csv_path), csv_path.stat().st_mtime_ns if csv_path.is_file() else 0)
     size = tuple(meta["size"])
     if not 0 <= k < len(pose["frame"]):
         raise ParameterError(f"frame {k} is out of range 0..{len(pose['frame']) - 1}")
