@@ -295,3 +295,76 @@ def test_cli_play_serves_the_bundle_on_localhost(project):
         proc.terminate()
         proc.wait(timeout=10)
     assert (project / "out" / "player" / "atlas.png").is_file()
+
+
+# ---------------------------------------------------------------- measures
+
+def test_steering_measures_known_answer():
+    from videosprites.quality import steering_measures
+
+    lib, graph = toy_library(), toy_graph()
+    unit = np.stack([unit_vector(n) for n in compass(8)])
+    samples = [12, 8, 4, 0, 1, 2, 3, 4, 5, 6] + [36] * 5 + [37, 38]
+    command = [0] * 10 + [2] * 5 + [-1] * 2  # E, then N (never reached: heading S), then none
+    m = steering_measures(lib, graph, samples, command, unit, names=compass(8))
+    heading = np.radians(7.5) * np.array([4, 0, 1, 2, 3, 4, 5, 6])  # sample i heads 7.5°·i
+    assert m["segments"] == 2 and m["segments_never_responding"] == 1
+    assert m["response_delay_max"] == 5 and m["response_delay_median"] == 3.5  # delays 2 and 5
+    assert m["mean_cosine_after_delay"] == pytest.approx((np.cos(heading).sum() - 5) / 13)
+    assert m["non_natural_share"] == pytest.approx(8 / 16) and m["dead_ends"] == 0
+    assert m["heading_error_deg"]["E"] < 30 and m["heading_error_deg"]["N"] == pytest.approx(180)
+
+
+def test_self_transitions_are_dropped_for_control():
+    from videosprites.control import steerable
+
+    T = np.full((3, 3), np.inf)
+    T[0, 0] = T[0, 1] = T[1, 2] = T[2, 0] = T[2, 2] = 0.0
+    g = steerable(TransitionGraph.from_dense(T))
+    assert g.indices.tolist() == [1, 2, 0] and g.info["self_transitions_removed"] == 2
+    assert steerable(toy_graph()).n_edges == toy_graph().n_edges - 48  # the toy has i→i for every i
+
+
+# ---------------------------------------------------------------- the synthetic creature
+
+@pytest.fixture(scope="module")
+def creature(tmp_path_factory):
+    """A short synthetic fish clip through the whole chain: synth → extract →
+    features → truth labels → train → control tables."""
+    from videosprites.control import load_project, make_tables
+    from videosprites.extract import extract
+    from videosprites.features import compute_features
+    from videosprites.labels import label_folder
+    from videosprites.metric import train
+    from videosprites.synth import synthesize
+
+    folder = tmp_path_factory.mktemp("fish")
+    pose = synthesize(folder / "fish.mp4", frames=400)
+    extract(folder / "fish.mp4", folder)
+    compute_features(folder)
+    label_folder(folder, truth=pose)
+    train(folder)
+    tables = make_tables(folder)
+    return (*load_project(folder, stack=True), tables)
+
+
+def test_creature_goes_where_it_is_steered_in_all_8_directions(creature):
+    from videosprites.quality import steering_measures
+
+    lib, graph, tables = creature
+    for d, name in enumerate(tables.directions):
+        session = run_commands(Controller(lib, graph, tables), [(d, 150)])
+        m = steering_measures(lib, graph, session.sample, session.command, tables.unit,
+                              names=tables.directions)
+        assert m["dead_ends"] == 0 and m["segments_never_responding"] == 0, (name, m)
+        assert m["heading_error_deg"][name] < 45, (name, m["heading_error_deg"])
+
+
+def test_creature_random_session_meets_the_steering_targets(creature):
+    from videosprites.quality import steering_measures
+
+    lib, graph, tables = creature
+    session = run_commands(Controller(lib, graph, tables), random_commands(2000, 8, seed=4))
+    m = steering_measures(lib, graph, session.sample, session.command, tables.unit)
+    assert m["dead_ends"] == 0
+    assert m["mean_cosine_after_delay"] >= 0.8 and m["response_delay_median"] <= 15, m

@@ -19,6 +19,10 @@ choices left (n = K, K−1, …, 1) is the argmin of T_ij + α·V_d^(n−1)(j), 
 minimum is V_d^(n)(i); so the first choice after a change realises V_d^(K), the
 K-th realises V_d^(1) (it aims at V_d^(0) = V_d), and then F_d is used.
 
+Self-transitions i→i are dropped before control (:func:`steerable`): repeating
+a frame freezes the sprite, and a greedy controller would otherwise stall on one
+sample whose heading is close enough to the command.
+
 Edges of the canvas wrap (torus): after p_k = p_{k−1} + v(i_k) the position is
 reduced modulo the canvas size, x ← fmod(x, W), plus W when negative (the web
 player uses the same rule and draws the sprite across the seam).
@@ -38,7 +42,7 @@ from numba import njit
 from . import _store
 from ._progress import bar
 from .errors import InputError, ParameterError
-from .graph import TransitionGraph
+from .graph import TransitionGraph, remove_dead_ends
 
 FORMAT_VERSION = 1
 #: Compass names counter-clockwise on screen from east, 22.5° apart.
@@ -283,7 +287,7 @@ def _solved(graph, bias, name, *, alpha, tol, max_sweeps, info):
 
 
 def build_tables(graph: TransitionGraph, velocity: np.ndarray, *, directions: int = 8,
-                 w1: float = 2.0, alpha: float = 0.9, lead_steps: int = 5, tol: float = 1e-9,
+                 w1: float = 2.0, alpha: float = 0.97, lead_steps: int = 5, tol: float = 1e-9,
                  max_sweeps: int = 10_000, min_speed: float = 0.25,
                  quiet: bool = True) -> ControlTables:
     """Value tables for each compass direction, their lead-in vectors and the
@@ -461,9 +465,22 @@ def sequence_json(session: Session, tables: ControlTables, *, canvas, fps: float
             "edges": "wrap"}
 
 
+def steerable(graph: TransitionGraph) -> TransitionGraph:
+    """``graph`` without self-transitions i→i, dead ends removed again."""
+    rows = np.repeat(np.arange(graph.n), np.diff(graph.indptr))
+    keep = graph.indices != rows
+    if keep.all():
+        return graph
+    out = remove_dead_ends(TransitionGraph.from_edges(rows[keep], graph.indices[keep], graph.cost[keep],
+                                                      n=graph.n, **graph.info))
+    out.alive &= graph.alive
+    out.info["self_transitions_removed"] = int((~keep).sum())
+    return out
+
+
 def load_project(folder: str | Path, *, stack: bool = False):
-    """(SpriteLibrary, TransitionGraph) of a project folder, with clear errors
-    (the analysis stack only with ``stack=True``)."""
+    """(SpriteLibrary, steerable TransitionGraph) of a project folder, with clear
+    errors (the analysis stack only with ``stack=True``)."""
     from .library import SpriteLibrary
 
     folder = Path(folder)
@@ -472,7 +489,7 @@ def load_project(folder: str | Path, *, stack: bool = False):
     if lib.n != graph.n:
         raise InputError(f"{folder}/transitions.h5 has {graph.n} samples but sprites.h5 has {lib.n}: "
                          f"rerun `vsprite train {folder}`")
-    return lib, graph
+    return lib, steerable(graph)
 
 
 def control_inputs(folder: Path) -> dict[str, str]:
