@@ -17,58 +17,67 @@ from scipy import ndimage
 _SQUARE = np.ones((3, 3), bool)
 
 
-def difference(image: np.ndarray, plate: np.ndarray) -> np.ndarray:
-    """Largest absolute channel difference to the plate.
+@numba.njit(cache=True)
+def _difference_kernel(image, plate, keep):  # pragma: no cover - numba
+    h, w, nc = image.shape
+    out = np.zeros((h, w), np.uint8)
+    for y in range(h):
+        for x in range(w):
+            if keep[y, x]:
+                m = 0
+                for c in range(nc):
+                    m = max(m, abs(np.int16(image[y, x, c]) - plate[y, x, c]))
+                out[y, x] = m
+    return out
+
+
+def difference(image: np.ndarray, plate: np.ndarray, keep: np.ndarray | None = None) -> np.ndarray:
+    """Largest absolute channel difference to the plate, 0 where ``keep`` is False.
 
     Parameters
     ----------
     image : (h, w) or (h, w, 3) uint8 ndarray
     plate : (h, w) or (h, w, 3) int16 ndarray, same shape as ``image``.
+    keep : (h, w) bool ndarray or None (keep all).
 
     Returns
     -------
-    (h, w) int16 ndarray, values in [0, 255].
+    (h, w) uint8 ndarray.
     """
+    as3 = (lambda a: a[..., None]) if image.ndim == 2 else (lambda a: a)
+    if keep is None:
+        keep = np.ones(image.shape[:2], bool)
+    return _difference_kernel(as3(image), as3(plate), keep)
+
+
+def difference_reference(image: np.ndarray, plate: np.ndarray, keep: np.ndarray | None = None) -> np.ndarray:
+    """numpy twin of :func:`difference` (the test oracle)."""
     d = np.abs(image.astype(np.int16) - plate)
-    return d.max(axis=2) if d.ndim == 3 else d
+    d = d.max(axis=2) if d.ndim == 3 else d
+    return (d if keep is None else d * keep).astype(np.uint8)
 
 
-@numba.njit(cache=True)
-def _square_kernel(src, radius, need):  # pragma: no cover - numba
-    """(h, w) uint8 0/1 → 1 where at least ``need`` of the (2r+1)² square around
-    a pixel are 1, pixels outside counting as 0 (running sums, rows then columns)."""
-    h, w = src.shape
-    rows = np.zeros((h, w), np.int32)
-    for y in range(h):
-        count = 0
-        for x in range(min(radius, w)):
-            count += src[y, x]
-        for x in range(w):
-            if x + radius < w:
-                count += src[y, x + radius]
-            if x > radius:
-                count -= src[y, x - radius - 1]
-            rows[y, x] = count
-    out = np.empty((h, w), np.uint8)
-    acc = np.zeros(w, np.int32)
-    for y in range(min(radius, h)):
-        acc += rows[y]
-    for y in range(h):
-        if y + radius < h:
-            acc += rows[y + radius]
-        if y > radius:
-            acc -= rows[y - radius - 1]
-        for x in range(w):
-            out[y, x] = acc[x] >= need
+def _step(mask: np.ndarray, axis: int, dilate: bool) -> np.ndarray:
+    """One 3-wide max (dilate) or min (erode) along ``axis`` (0 or 1), outside pixels 0."""
+    op = np.logical_or if dilate else np.logical_and
+    out = mask.copy()
+    lo, hi = (np.s_[:-1], np.s_[1:]) if axis == 0 else (np.s_[:, :-1], np.s_[:, 1:])
+    op(out[hi], mask[lo], out=out[hi])
+    op(out[lo], mask[hi], out=out[lo])
+    if not dilate:
+        edge = (np.s_[0], np.s_[-1]) if axis == 0 else (np.s_[:, 0], np.s_[:, -1])
+        out[edge[0]] = out[edge[1]] = False
     return out
 
 
 def square_filter(mask: np.ndarray, radius: int, *, dilate: bool) -> np.ndarray:
     """Binary dilation or erosion with a (2r+1)² square, outside pixels 0 (as
-    ``scipy.ndimage.binary_dilation/erosion(mask, np.ones((2r+1,)*2))``).
+    ``scipy.ndimage.binary_dilation/erosion(mask, np.ones((2r+1,)*2))``), by
+    separable shifted logical ops, several times faster than ndimage here.
     (h, w) bool → (h, w) bool."""
-    m = np.ascontiguousarray(mask, dtype=np.uint8)
-    return _square_kernel(m, radius, 1 if dilate else (2 * radius + 1) ** 2).view(bool)
+    for _ in range(radius):
+        mask = _step(_step(mask, 1, dilate), 0, dilate)
+    return mask
 
 
 def clean(mask: np.ndarray) -> np.ndarray:
@@ -85,20 +94,57 @@ def clean_reference(mask: np.ndarray) -> np.ndarray:
     return ndimage.binary_closing(opened, _SQUARE) | opened
 
 
-def fill_holes(mask: np.ndarray) -> np.ndarray:
-    """Fill background regions not connected to the image border.
+@numba.njit(cache=True)
+def _fill_holes_kernel(mask):  # pragma: no cover - numba
+    """Flood the 4-connected background from the border of an (h, w) uint8 0/1
+    mask; what the flood does not reach is object or hole → 1."""
+    h, w = mask.shape
+    out = np.ones((h, w), np.uint8)
+    stack = np.empty(h * w + 1, np.int64)
+    top = 0
+    for y in range(h):
+        for x in range(w):
+            if (y == 0 or x == 0 or y == h - 1 or x == w - 1) and mask[y, x] == 0:
+                out[y, x] = 0
+                stack[top] = y * w + x
+                top += 1
+    flat_m, flat_o = mask.ravel(), out.ravel()
+    while top:
+        top -= 1
+        p = stack[top]
+        x = p % w
+        for q, ok in ((p - w, p >= w), (p + w, p < (h - 1) * w), (p - 1, x > 0), (p + 1, x < w - 1)):
+            if ok and flat_o[q] == 1 and flat_m[q] == 0:
+                flat_o[q] = 0
+                stack[top] = q
+                top += 1
+    return out
 
-    Same result as ``scipy.ndimage.binary_fill_holes`` but with one labelling
-    pass instead of iterated dilations. (h, w) bool → (h, w) bool.
-    """
-    lab, n = ndimage.label(~mask)
-    if n == 0:
-        return mask
-    edge = np.unique(np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]]))
-    outside = np.zeros(n + 1, bool)
-    outside[edge] = True
-    outside[0] = True  # label 0 is the mask itself
-    return mask | ~outside[lab]
+
+def fill_holes(mask: np.ndarray) -> np.ndarray:
+    """Fill background regions not connected to the image border, as
+    ``scipy.ndimage.binary_fill_holes`` (4-connected background) but with one
+    flood fill instead of iterated dilations. (h, w) bool → (h, w) bool."""
+    return _fill_holes_kernel(np.ascontiguousarray(mask, dtype=np.uint8)).view(bool)
+
+
+@numba.njit(cache=True)
+def _label_stats(labels, n):  # pragma: no cover - numba
+    """Pixel count and bounding box (y0, x0, y1, x1) of labels 0..n in one pass."""
+    sizes = np.zeros(n + 1, np.int64)
+    boxes = np.empty((n + 1, 4), np.int64)
+    boxes[:, 0:2] = 1 << 40
+    boxes[:, 2:4] = -1
+    h, w = labels.shape
+    for y in range(h):
+        for x in range(w):
+            k = labels[y, x]
+            if k == 0:
+                continue
+            sizes[k] += 1
+            boxes[k, 0], boxes[k, 1] = min(boxes[k, 0], y), min(boxes[k, 1], x)
+            boxes[k, 2], boxes[k, 3] = max(boxes[k, 2], y), max(boxes[k, 3], x)
+    return sizes, boxes
 
 
 def components(mask: np.ndarray, min_area: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
@@ -114,10 +160,9 @@ def components(mask: np.ndarray, min_area: int) -> tuple[np.ndarray, np.ndarray,
     labels, n = ndimage.label(mask, _SQUARE)
     if n == 0:
         return labels, np.zeros(0, np.int64), np.zeros(0, np.int64), []
-    sizes = np.bincount(labels.ravel(), minlength=n + 1)
+    sizes, boxes = _label_stats(labels, n)
     ids = np.flatnonzero(sizes[1:] >= min_area) + 1
-    boxes = ndimage.find_objects(labels)
-    return labels, ids, sizes[ids], [boxes[i - 1] for i in ids]
+    return labels, ids, sizes[ids], [np.s_[b[0]:b[2] + 1, b[1]:b[3] + 1] for b in boxes[ids]]
 
 
 def choose(labels: np.ndarray, ids: np.ndarray, sizes: np.ndarray, near: tuple[float, float] | None) -> int:
@@ -146,7 +191,7 @@ def soft_alpha(d: np.ndarray, core: np.ndarray, lo: float, hi: float, feather: i
 
     Parameters
     ----------
-    d : (h, w) int16 ndarray, difference to the plate.
+    d : (h, w) uint8 ndarray, difference to the plate.
     core : (h, w) bool ndarray, the cleaned, hole-filled mask of the object.
 
     Returns
@@ -216,86 +261,59 @@ def cutout(image: np.ndarray, plate: np.ndarray, alpha: np.ndarray, origin: tupl
     return Cutout(rgba=rgba, origin=(x0, y0), centroid=(cx, cy), area=area)
 
 
-# ------------------------------------------------------------- analysis canvas
-
-@numba.njit(cache=True, parallel=True)
-def _resample_kernel(crops, offsets, shapes, centres, scale, size, k, out):  # pragma: no cover - numba
-    for i in numba.prange(shapes.shape[0]):
-        h, w = shapes[i, 0], shapes[i, 1]
-        img = crops[offsets[i]:offsets[i + 1]].reshape(h, w, 4)
-        half = (size - 1) / 2.0
-        for v in range(size):
-            for u in range(size):
-                acc = np.zeros(4)
-                for sj in range(k):
-                    for si in range(k):
-                        x = centres[i, 0] + (u - half + (si + 0.5) / k - 0.5) / scale
-                        y = centres[i, 1] + (v - half + (sj + 0.5) / k - 0.5) / scale
-                        x0, y0 = int(np.floor(x)), int(np.floor(y))
-                        fx, fy = x - x0, y - y0
-                        for dy in range(2):
-                            for dx in range(2):
-                                yy, xx = y0 + dy, x0 + dx
-                                if 0 <= yy < h and 0 <= xx < w:
-                                    wgt = (fx if dx else 1 - fx) * (fy if dy else 1 - fy)
-                                    a = img[yy, xx, 3] / 255.0
-                                    for c in range(3):
-                                        acc[c] += wgt * a * img[yy, xx, c]
-                                    acc[3] += wgt * a
-                a_mean = acc[3] / (k * k)
-                out[i, v, u, 3] = min(255, int(a_mean * 255 + 0.5))
-                if acc[3] > 1e-9:
-                    for c in range(3):
-                        out[i, v, u, c] = min(255, int(acc[c] / acc[3] + 0.5))
-
-
-def supersampling(scale: float) -> int:
-    """Samples per output pixel and axis so that downscaling averages every source pixel."""
-    return max(1, int(np.ceil(1.0 / scale)))
+@numba.njit(cache=True)
+def _cutout_kernel(image, plate, d, band, interior, lo, hi):  # pragma: no cover - numba
+    """Fused soft alpha + un-mixing + moments over an (h, w, C) region; see
+    :func:`matte` (its numpy twin is ``cutout(..., soft_alpha(...))``)."""
+    h, w, nc = image.shape
+    rgba = np.zeros((h, w, 4), np.uint8)
+    moments = np.zeros(3)
+    box = np.array([w, h, -1, -1])
+    inv = np.float32(1.0) / np.float32(hi - lo)
+    for y in range(h):
+        for x in range(w):
+            a = np.float32(0.0)
+            if interior[y, x]:
+                a = np.float32(1.0)
+            elif band[y, x]:
+                t = min(max((np.float32(d[y, x]) - np.float32(lo)) * inv, np.float32(0.0)), np.float32(1.0))
+                a = t * t * (np.float32(3.0) - np.float32(2.0) * t)
+            if a <= 0:  # transparent: keep the image colour, as unmix does
+                for c in range(3):
+                    rgba[y, x, c] = image[y, x, c if nc == 3 else 0]
+                continue
+            safe = max(a, np.float32(1.0 / 255.0))
+            for c in range(3):
+                k = c if nc == 3 else 0
+                f = (np.float32(image[y, x, k]) - (np.float32(1.0) - a) * np.float32(plate[y, x, k])) / safe
+                rgba[y, x, c] = np.uint8(min(max(np.rint(f), 0.0), 255.0))
+            rgba[y, x, 3] = np.uint8(np.rint(a * np.float32(255.0)))
+            moments[0] += a
+            moments[1] += a * x
+            moments[2] += a * y
+            box[0], box[1] = min(box[0], x), min(box[1], y)
+            box[2], box[3] = max(box[2], x), max(box[3], y)
+    return rgba, moments, box
 
 
-def resample_stack(crops: np.ndarray, offsets: np.ndarray, shapes: np.ndarray, centres: np.ndarray,
-                   scale: float, size: int) -> np.ndarray:
-    """Place every crop on a ``size``×``size`` canvas with its centroid at the
-    canvas centre, scaled by ``scale`` (canvas px per source px).
-
-    Bilinear interpolation of premultiplied RGBA with k×k supersampling,
-    k = ceil(1/scale), so a reduced sprite is an area average, not aliased.
+def matte(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.ndarray, lo: float, hi: float,
+          feather: int, origin: tuple[int, int]) -> Cutout:
+    """Soft-matte one object and cut it out: :func:`soft_alpha`, :func:`unmix`
+    and :func:`cutout` fused in one numba pass.
 
     Parameters
     ----------
-    crops : (P,) uint8 ndarray, concatenated (h, w, 4) straight-alpha crops.
-    offsets : (N + 1,) int64 ndarray, crop i is ``crops[offsets[i]:offsets[i+1]]``.
-    shapes : (N, 2) int ndarray, (h, w) of each crop.
-    centres : (N, 2) float64 ndarray, centroid (x, y) relative to each crop's top-left.
-    scale : float > 0.
-    size : int, canvas side S.
-
-    Returns
-    -------
-    (N, S, S, 4) uint8 ndarray, straight alpha.
+    image : (h, w) or (h, w, 3) uint8 ndarray, the frame region.
+    plate : same shape int16 ndarray.
+    d : (h, w) uint8 ndarray, difference to the plate.
+    core : (h, w) bool ndarray, hole-filled object mask (not empty).
+    origin : (x, y) of the region's top-left in the frame.
     """
-    out = np.zeros((len(shapes), size, size, 4), np.uint8)
-    if len(shapes):
-        _resample_kernel(crops, offsets.astype(np.int64), shapes.astype(np.int64),
-                         centres.astype(np.float64), float(scale), int(size), supersampling(scale), out)
-    return out
-
-
-def resample_reference(crop: np.ndarray, centre: np.ndarray, scale: float, size: int) -> np.ndarray:
-    """Plain numpy/scipy twin of :func:`resample_stack` for one (h, w, 4) uint8
-    crop (the test oracle). Returns (S, S, 4) uint8."""
-    k = supersampling(scale)
-    sub = ((np.arange(k) + 0.5) / k - 0.5)
-    grid = (np.arange(size)[:, None] - (size - 1) / 2.0 + sub[None, :]).ravel() / scale
-    ys, xs = np.meshgrid(centre[1] + grid, centre[0] + grid, indexing="ij")
-    a = crop[..., 3] / 255.0
-    pre = [ndimage.map_coordinates(np.pad(p, 1), [ys + 1, xs + 1], order=1, mode="constant")
-           for p in [a * crop[..., c] for c in range(3)] + [a]]
-    pre = [p.reshape(size, k, size, k).sum(axis=(1, 3)) for p in pre]
-    out = np.zeros((size, size, 4), np.uint8)
-    out[..., 3] = np.minimum(255, np.floor(pre[3] / (k * k) * 255 + 0.5))
-    ok = pre[3] > 1e-9
-    for c in range(3):
-        out[..., c][ok] = np.minimum(255, np.floor(pre[c][ok] / pre[3][ok] + 0.5))
-    return out
+    as3 = (lambda a: a[..., None]) if image.ndim == 2 else (lambda a: a)
+    band = square_filter(core, feather, dilate=True)
+    interior = square_filter(core, 1, dilate=False)
+    rgba, (area, mx, my), (x0, y0, x1, y1) = _cutout_kernel(
+        np.ascontiguousarray(as3(image)), np.ascontiguousarray(as3(plate)), d, band, interior,
+        float(lo), float(hi))
+    return Cutout(rgba=rgba[y0:y1 + 1, x0:x1 + 1], origin=(origin[0] + int(x0), origin[1] + int(y0)),
+                  centroid=(origin[0] + mx / area, origin[1] + my / area), area=float(area))

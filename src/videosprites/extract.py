@@ -24,7 +24,7 @@ from typing import Iterable, Iterator
 import av
 import numpy as np
 
-from . import _matte, _store
+from . import _canvas, _matte, _store
 from ._progress import bar
 from .errors import ExtractionError, InputError, ParameterError
 from .library import SpriteLibrary
@@ -208,7 +208,16 @@ def is_gray(*images: np.ndarray) -> bool:
                for im in images)
 
 
-def auto_threshold(samples: np.ndarray, plate: np.ndarray) -> float:
+def keep_mask(ignore, height: int, width: int) -> np.ndarray | None:
+    """(H, W) bool, False inside the ``ignore`` box (x0, y0, x1, y1); None without one."""
+    if ignore is None:
+        return None
+    keep = np.ones((height, width), bool)
+    keep[ignore[1]:ignore[3], ignore[0]:ignore[2]] = False
+    return keep
+
+
+def auto_threshold(samples: np.ndarray, plate: np.ndarray, keep: np.ndarray | None = None) -> float:
     """Mask threshold when none is given.
 
     The largest of 20 grey levels, 3σ (σ = 1.4826 × the median absolute
@@ -216,9 +225,11 @@ def auto_threshold(samples: np.ndarray, plate: np.ndarray) -> float:
     quarter of the object's contrast (the 90th percentile of the differences
     above the first two).
 
-    samples : (K, H, W[, 3]) uint8; plate : (H, W[, 3]) uint8 → float.
+    samples : (K, H, W[, 3]) uint8; plate : (H, W[, 3]) uint8; keep : (H, W)
+    bool or None, pixels to use → float.
     """
-    d = np.stack([_matte.difference(f, plate.astype(np.int16)) for f in samples])
+    d = np.stack([_matte.difference(f, plate.astype(np.int16), keep) for f in samples])
+    d = d if keep is None else d[:, keep]
     floor = max(20.0, 3.0 * 1.4826 * float(np.median(d)))
     fg = d[d > floor]
     return max(floor, 0.25 * float(np.percentile(fg, 90))) if fg.size else floor
@@ -247,23 +258,22 @@ class Tracker:
     def __init__(self, plate: np.ndarray, *, threshold: float, feather: int, ignore=None, pick=None):
         self.plate = plate.astype(np.int16)
         self.height, self.width = plate.shape[:2]
+        self.full = (0, 0, self.width, self.height)
         self.threshold, self.feather = threshold, feather
         self.lo, self.hi = 0.5 * threshold, 1.5 * threshold
-        self.keep = None
-        if ignore is not None:
-            self.keep = np.ones((self.height, self.width), np.int16)
-            self.keep[ignore[1]:ignore[3], ignore[0]:ignore[2]] = 0
+        self.keep = keep_mask(ignore, self.height, self.width)
         self.near = pick
         self.pick = pick is not None
         self.last: _matte.Cutout | None = None
         self.shift = (0.0, 0.0)
 
-    def _box(self) -> tuple[int, int, int, int]:
-        full = (0, 0, self.width, self.height)
+    def _box(self, grow: float) -> tuple[int, int, int, int]:
+        """Search box (x0, y0, x1, y1): the last crop moved by the last
+        displacement, widened by ``grow`` × the margin; the frame when lost."""
         if self.last is None:
-            return full
+            return self.full
         h, w = self.last.rgba.shape[:2]
-        m = ROI_MARGIN + 3.0 * np.hypot(*self.shift)
+        m = grow * (ROI_MARGIN + 3.0 * np.hypot(*self.shift))
         x0, y0 = self.last.origin[0] + self.shift[0] - m, self.last.origin[1] + self.shift[1] - m
         return (max(0, int(x0)), max(0, int(y0)), min(self.width, int(x0 + w + 2 * m) + 1),
                 min(self.height, int(y0 + h + 2 * m) + 1))
@@ -271,9 +281,7 @@ class Tracker:
     def _find(self, image: np.ndarray, box) -> _matte.Cutout | None:
         x0, y0, x1, y1 = box
         region, plate = image[y0:y1, x0:x1], self.plate[y0:y1, x0:x1]
-        d = _matte.difference(region, plate)
-        if self.keep is not None:
-            d *= self.keep[y0:y1, x0:x1]
+        d = _matte.difference(region, plate, None if self.keep is None else self.keep[y0:y1, x0:x1])
         labels, ids, sizes, boxes = _matte.components(_matte.clean(d >= self.threshold), MIN_AREA)
         if len(ids) == 0:
             return None
@@ -282,28 +290,37 @@ class Tracker:
         pad = self.feather + 1
         sl = tuple(slice(max(0, s.start - pad), min(n, s.stop + pad)) for s, n in zip(boxes[j], d.shape))
         core = _matte.fill_holes(labels[sl] == ids[j])
-        alpha = _matte.soft_alpha(d[sl], core, self.lo, self.hi, self.feather)
-        return _matte.cutout(region[sl], plate[sl], alpha, (x0 + sl[1].start, y0 + sl[0].start))
+        return _matte.matte(region[sl], plate[sl], d[sl], core, self.lo, self.hi, self.feather,
+                            (x0 + sl[1].start, y0 + sl[0].start))
 
-    def touches(self, cut: _matte.Cutout, box) -> bool:
-        """True when the crop reaches an edge of ``box`` = (x0, y0, x1, y1)."""
+    def touches(self, cut: _matte.Cutout, box, *, inner: bool) -> bool:
+        """True when the crop reaches an edge of ``box`` = (x0, y0, x1, y1); with
+        ``inner`` only edges of the box that are not the frame's count."""
         h, w = cut.rgba.shape[:2]
-        return (cut.origin[0] <= box[0] or cut.origin[1] <= box[1] or
-                cut.origin[0] + w >= box[2] or cut.origin[1] + h >= box[3])
+        hit = np.array([cut.origin[0] <= box[0], cut.origin[1] <= box[1],
+                        cut.origin[0] + w >= box[2], cut.origin[1] + h >= box[3]])
+        if inner:
+            hit &= np.array(box) != np.array(self.full)
+        return bool(hit.any())
 
     def step(self, image: np.ndarray) -> tuple[_matte.Cutout | None, bool]:
-        """Matte one (H, W[, 3]) uint8 frame → (cutout or None, touches the frame border)."""
-        box, full = self._box(), (0, 0, self.width, self.height)
-        cut = self._find(image, box)
-        if box != full and (cut is None or self.touches(cut, box)):
-            cut = self._find(image, full)
+        """Matte one (H, W[, 3]) uint8 frame → (cutout or None, touches the frame border).
+
+        The box around the last position is tried, then one four times wider,
+        then the whole frame, until the object lies inside the box.
+        """
+        for grow in (1.0, 4.0, None):
+            box = self.full if grow is None else self._box(grow)
+            cut = self._find(image, box)
+            if box == self.full or (cut is not None and not self.touches(cut, box, inner=True)):
+                break
         if cut is None:
             self.last, self.shift = None, (0.0, 0.0)
             return None, False
         if self.last is not None:
             self.shift = (cut.centroid[0] - self.last.centroid[0], cut.centroid[1] - self.last.centroid[1])
         self.last, self.near = cut, cut.centroid
-        return cut, self.touches(cut, full)
+        return cut, self.touches(cut, self.full, inner=False)
 
 
 def prefetch(items: Iterable, depth: int = 8) -> Iterator:
@@ -385,45 +402,50 @@ def runs(frames: np.ndarray) -> np.ndarray:
     return np.r_[0, np.cumsum(np.diff(frames) != 1)].astype(np.int32)[: len(frames)]
 
 
-def stack_scale(shapes: np.ndarray, centres: np.ndarray, canvas: int) -> float:
-    """One scale (canvas px per source px) for every sample: the
-    ``STACK_PERCENTILE``-th percentile extent about the centroid fits the canvas
-    with a margin of ``STACK_MARGIN`` on each side.
-
-    shapes : (N, 2) int (h, w) of the crops; centres : (N, 2) centroid (x, y) in each crop.
-    """
-    reach = np.max(np.abs(np.stack([centres[:, 0], shapes[:, 1] - 1 - centres[:, 0], centres[:, 1],
-                                    shapes[:, 0] - 1 - centres[:, 1]], 1)), axis=1)
-    extent = 2.0 * np.percentile(reach, STACK_PERCENTILE) + 1.0
-    return float(canvas * (1.0 - 2.0 * STACK_MARGIN) / extent)
-
-
-@dataclass
 class _Samples:
-    """What the streaming pass collects."""
+    """What the streaming pass collects: crops appended to one growing byte
+    buffer (capacity doubles), so no second copy is made at the end."""
 
-    cuts: list
-    frames: list
-    total: int = 0
-    border: int = 0
+    def __init__(self):
+        self.buffer = np.zeros(1 << 20, np.uint8)
+        self.offsets, self.shapes, self.origins, self.centroids, self.areas, self.frames = \
+            [0], [], [], [], [], []
+        self.total = self.border = 0
+
+    def add(self, index: int, cut: _matte.Cutout) -> None:
+        end = self.offsets[-1] + cut.rgba.size
+        if end > self.buffer.size:
+            grown = np.zeros(max(end, 2 * self.buffer.size), np.uint8)
+            grown[:self.offsets[-1]] = self.buffer[:self.offsets[-1]]
+            self.buffer = grown
+        self.buffer[self.offsets[-1]:end] = cut.rgba.ravel()
+        self.offsets.append(end)
+        self.shapes.append(cut.rgba.shape[:2])
+        self.origins.append(cut.origin)
+        self.centroids.append(cut.centroid)
+        self.areas.append(cut.area)
+        self.frames.append(index)
+
+    @property
+    def n(self) -> int:
+        return len(self.frames)
 
 
 def _stream(path, tracker: Tracker, *, gray: bool, total: int, quiet: bool) -> _Samples:
-    out = _Samples(cuts=[], frames=[])
+    out = _Samples()
     with bar(total=total or None, desc="extract", unit="frame", quiet=quiet) as progress:
         for index, image in prefetch(iter_frames(path, gray=gray)):
             cut, border = tracker.step(image)
             out.total = index + 1
             out.border += border
             if cut is not None and not border:
-                out.cuts.append(cut)
-                out.frames.append(index)
+                out.add(index, cut)
             progress.update()
     return out
 
 
 def _check_found(got: _Samples, path) -> None:
-    n, total = len(got.cuts), got.total
+    n, total = got.n, got.total
     if n == 0 and got.border == 0:
         raise ExtractionError(f"no foreground found in any frame of {path}: the video looks static; "
                               "try a lower --threshold, --key or --background")
@@ -435,20 +457,20 @@ def _check_found(got: _Samples, path) -> None:
 
 def _library(got: _Samples, plate: np.ndarray, info: VideoInfo, opts: Options, params: dict,
              source: dict) -> SpriteLibrary:
-    cuts = got.cuts
-    shapes = np.array([c.rgba.shape[:2] for c in cuts], np.int32)
-    origin = np.array([c.origin for c in cuts], np.int32)
-    position = np.array([c.centroid for c in cuts], np.float64)
-    offsets = np.r_[0, np.cumsum([c.rgba.size for c in cuts])].astype(np.int64)
-    crops = np.concatenate([c.rgba.ravel() for c in cuts])
+    shapes = np.array(got.shapes, np.int32).reshape(-1, 2)
+    origin = np.array(got.origins, np.int32).reshape(-1, 2)
+    position = np.array(got.centroids, np.float64).reshape(-1, 2)
+    offsets = np.array(got.offsets, np.int64)
+    crops = got.buffer[:offsets[-1]]
     frame = np.array(got.frames, np.int32)
     run = runs(frame)
     centres = position - origin
-    scale = stack_scale(shapes, centres, opts.canvas)
-    stack = _matte.resample_stack(crops, offsets, shapes, centres, scale, opts.canvas)
+    scale = _canvas.stack_scale(shapes, centres, opts.canvas, percentile=STACK_PERCENTILE,
+                                margin=STACK_MARGIN)
+    stack = _canvas.resample_stack(crops, offsets, shapes, centres, scale, opts.canvas)
     return SpriteLibrary(crops=crops, crop_offsets=offsets, crop_shapes=shapes, crop_origin=origin,
                          frame=frame, position=position, velocity=velocity(position, run),
-                         area=np.array([c.area for c in cuts], np.float64), run=run,
+                         area=np.array(got.areas, np.float64), run=run,
                          background=plate, stack=stack, stack_scale=scale, fps=info.fps,
                          source=source, params=params)
 
@@ -503,7 +525,7 @@ def extract(video: str | os.PathLike, out_dir: str | os.PathLike, *, background:
     plate, samples = background_plate(video, info, opts)
     gray = opts.key is None and is_gray(plate, samples)
     work = (plate[..., 0], samples[..., 0]) if gray else (plate, samples)
-    thr = opts.threshold or auto_threshold(work[1], work[0])
+    thr = opts.threshold or auto_threshold(work[1], work[0], keep_mask(opts.ignore, info.height, info.width))
     tracker = Tracker(work[0], threshold=thr, feather=opts.feather, ignore=opts.ignore, pick=opts.pick)
     got = _stream(video, tracker, gray=gray, total=info.frames, quiet=quiet)
     _check_found(got, video)

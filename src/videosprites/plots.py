@@ -1,17 +1,15 @@
 """Matplotlib figures that let a user check each stage at a glance.
 
 Every function takes the data first and an output path, writes a PNG and returns
-nothing; the Agg backend is used so no display is needed.
+nothing. Figures are made with ``matplotlib.figure.Figure`` (no pyplot, no
+display, no global state).
 """
 from __future__ import annotations
 
 import os
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import numpy as np
+from matplotlib.figure import Figure
 
 
 def checkerboard(height: int, width: int, *, cell: int = 4) -> np.ndarray:
@@ -45,7 +43,8 @@ def extract_figure(lib, path: str | os.PathLike) -> None:
     lib : SpriteLibrary
     path : output PNG path (written as PNG whatever its suffix).
     """
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.6), gridspec_kw={"width_ratios": [1, 1.6, 1]})
+    fig = Figure(figsize=(15, 4.6))
+    axes = fig.subplots(1, 3, gridspec_kw={"width_ratios": [1, 1.6, 1]})
     axes[0].imshow(lib.background)
     axes[0].set_title("background plate")
     axes[1].imshow(contact_sheet(lib.stack))
@@ -64,7 +63,6 @@ def extract_figure(lib, path: str | os.PathLike) -> None:
         a.set_yticks([]) if a is axes[1] else a.set_ylabel("y (px, down)")
     fig.tight_layout()
     fig.savefig(path, format="png", dpi=100)
-    plt.close(fig)
 
 
 def roc_figure(curves: dict, path: str | os.PathLike) -> None:
@@ -89,6 +87,44 @@ def roc_figure(curves: dict, path: str | os.PathLike) -> None:
     ax.set(xlim=(0, 1), ylim=(0, 1.01), xlabel="false-positive rate (bad transitions accepted)",
            ylabel="true-positive rate (good transitions accepted)", title="held-out transitions")
     ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=100)
+    plt.close(fig)
+
+
+def path_figure(points: np.ndarray, canvas: tuple[int, int], frames: dict, path: str | os.PathLike, *,
+                w1: float, w2: float) -> None:
+    """Path scripting check picture (§3 of the paper): the path and the achieved
+    trajectory on the canvas, and the cost of eq. (1) per output frame split into
+    its terms T, w1·|angle| and w2·d².
+
+    Parameters
+    ----------
+    points : (M, 2) float path vertices (x, y), screen px, y down.
+    canvas : (W, H) px.
+    frames : ``beam.evaluate`` output: (L,) arrays ``x``, ``y``, ``T``, ``angle``, ``distance``.
+    path : output PNG path, written atomically.
+    w1, w2 : the weights the sequence was found with.
+    """
+    from ._store import atomic_path
+
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.5), gridspec_kw={"width_ratios": [1, 1.2]})
+    ax.plot(points[:, 0], points[:, 1], "-", color="0.6", lw=4, alpha=0.6, label="path")
+    sc = ax.scatter(frames["x"], frames["y"], c=np.arange(len(frames["x"])), s=6, cmap="viridis",
+                    label="trajectory")
+    ax.plot(*points[0], "o", color="k", ms=6, label="start")
+    ax.set(xlim=(0, canvas[0]), ylim=(canvas[1], 0), aspect="equal", xlabel="x (px)",
+           ylabel="y (px, down)", title="path vs trajectory")
+    fig.colorbar(sc, ax=ax, label="frame", fraction=0.046)
+    ax.legend(loc="best", fontsize=8)
+    k = np.arange(len(frames["x"]))
+    terms = {"T": frames["T"], "w1·|angle|": w1 * np.asarray(frames["angle"]),
+             "w2·d²": w2 * np.asarray(frames["distance"]) ** 2}
+    bx.stackplot(k, *terms.values(), labels=list(terms), alpha=0.8)
+    bx.set(xlabel="output frame k", ylabel="C(k)", xlim=(0, max(len(k) - 1, 1)),
+           title=f"cost per frame (total {sum(np.sum(v) for v in terms.values()):.2f})")
+    bx.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=100)

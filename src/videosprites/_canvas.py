@@ -1,0 +1,127 @@
+"""The analysis canvas: every sprite on one fixed S×S canvas with its centroid at
+the centre, at one scale for all samples, so the pair features of Schödl & Essa
+(2000, §2.1) compare aligned images.
+
+Resampling is separable with a triangle filter whose radius is max(1, 1/scale)
+source pixels (bilinear when enlarging, an area-like average when reducing), on
+premultiplied RGBA, and pixels outside a crop count as transparent.
+"""
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+
+def stack_scale(shapes: np.ndarray, centres: np.ndarray, canvas: int, *, percentile: float = 95,
+                margin: float = 0.05) -> float:
+    """One scale (canvas px per source px) for every sample: the
+    ``percentile``-th percentile extent about the centroid fits the canvas with
+    ``margin`` × S free on each side; aspect is kept (one scale for x and y).
+
+    Parameters
+    ----------
+    shapes : (N, 2) int ndarray, (h, w) of the crops.
+    centres : (N, 2) float ndarray, centroid (x, y) relative to each crop's top-left.
+    canvas : int, the side S.
+    """
+    reach = np.max(np.abs(np.stack([centres[:, 0], shapes[:, 1] - 1 - centres[:, 0], centres[:, 1],
+                                    shapes[:, 0] - 1 - centres[:, 1]], 1)), axis=1)
+    extent = 2.0 * np.percentile(reach, percentile) + 1.0
+    return float(canvas * (1.0 - 2.0 * margin) / extent)
+
+
+@numba.njit(cache=True)
+def _taps(centre, radius, n):  # pragma: no cover - numba
+    """First source index and normalised triangle weights around ``centre``."""
+    first = int(np.floor(centre - radius)) + 1
+    count = int(np.ceil(centre + radius)) - first
+    wts = np.empty(max(count, 0))
+    for t in range(count):
+        wts[t] = max(0.0, 1.0 - abs(first + t - centre) / radius)
+    total = wts.sum()
+    if total > 0:
+        wts /= total
+    return first, wts
+
+
+@numba.njit(cache=True, parallel=True)
+def _resample_kernel(crops, offsets, shapes, centres, scale, size, out):  # pragma: no cover - numba
+    radius = max(1.0, 1.0 / scale)
+    half = (size - 1) / 2.0
+    for i in numba.prange(shapes.shape[0]):
+        h, w = shapes[i, 0], shapes[i, 1]
+        img = crops[offsets[i]:offsets[i + 1]].reshape(h, w, 4)
+        tmp = np.zeros((h, size, 4))
+        for u in range(size):
+            first, wts = _taps(centres[i, 0] + (u - half) / scale, radius, w)
+            for t in range(len(wts)):
+                x = first + t
+                if 0 <= x < w:
+                    for y in range(h):
+                        a = img[y, x, 3] / 255.0
+                        for c in range(3):
+                            tmp[y, u, c] += wts[t] * a * img[y, x, c]
+                        tmp[y, u, 3] += wts[t] * a
+        for v in range(size):
+            first, wts = _taps(centres[i, 1] + (v - half) / scale, radius, h)
+            acc = np.zeros((size, 4))
+            for t in range(len(wts)):
+                y = first + t
+                if 0 <= y < h:
+                    acc += wts[t] * tmp[y]
+            for u in range(size):
+                out[i, v, u, 3] = min(255, int(acc[u, 3] * 255.0 + 0.5))
+                if acc[u, 3] > 1e-9:
+                    for c in range(3):
+                        out[i, v, u, c] = min(255, int(acc[u, c] / acc[u, 3] + 0.5))
+
+
+def resample_stack(crops: np.ndarray, offsets: np.ndarray, shapes: np.ndarray, centres: np.ndarray,
+                   scale: float, size: int) -> np.ndarray:
+    """Place every crop on a ``size``×``size`` canvas with its centroid at the
+    canvas centre ((S−1)/2, (S−1)/2), scaled by ``scale`` (canvas px per source px).
+
+    Parameters
+    ----------
+    crops : (P,) uint8 ndarray, concatenated (h, w, 4) straight-alpha crops.
+    offsets : (N + 1,) int ndarray, crop i is ``crops[offsets[i]:offsets[i+1]]``.
+    shapes : (N, 2) int ndarray, (h, w) of each crop.
+    centres : (N, 2) float ndarray, centroid (x, y) relative to each crop's top-left.
+    scale : float > 0.
+    size : int, canvas side S.
+
+    Returns
+    -------
+    (N, S, S, 4) uint8 ndarray, straight alpha.
+    """
+    out = np.zeros((len(shapes), size, size, 4), np.uint8)
+    if len(shapes):
+        _resample_kernel(crops, offsets.astype(np.int64), shapes.astype(np.int64),
+                         centres.astype(np.float64), float(scale), int(size), out)
+    return out
+
+
+def _weights(centres: np.ndarray, scale: float, n: int) -> np.ndarray:
+    """(S, n) dense triangle-filter matrix for output coordinates ``centres``."""
+    radius = max(1.0, 1.0 / scale)
+    x = np.arange(np.floor(centres.min() - radius) + 1, np.ceil(centres.max() + radius))
+    wts = np.maximum(0.0, 1.0 - np.abs(x[None, :] - centres[:, None]) / radius)
+    wts /= wts.sum(axis=1, keepdims=True)
+    inside = (x >= 0) & (x < n)
+    dense = np.zeros((len(centres), n))
+    dense[:, x[inside].astype(int)] = wts[:, inside]
+    return dense
+
+
+def resample_reference(crop: np.ndarray, centre: np.ndarray, scale: float, size: int) -> np.ndarray:
+    """Dense-matrix numpy twin of :func:`resample_stack` for one (h, w, 4) uint8
+    crop (the test oracle). Returns (S, S, 4) uint8."""
+    grid = (np.arange(size) - (size - 1) / 2.0) / scale
+    wx, wy = _weights(centre[0] + grid, scale, crop.shape[1]), _weights(centre[1] + grid, scale, crop.shape[0])
+    a = crop[..., 3:] / 255.0
+    pre = np.einsum("vy,yxc,ux->vuc", wy, np.concatenate([a * crop[..., :3], a], axis=2), wx)
+    out = np.zeros((size, size, 4), np.uint8)
+    out[..., 3] = np.minimum(255, np.floor(pre[..., 3] * 255 + 0.5))
+    ok = pre[..., 3] > 1e-9
+    out[..., :3][ok] = np.minimum(255, np.floor(pre[..., :3][ok] / pre[..., 3][ok][:, None] + 0.5))
+    return out
