@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -76,27 +75,26 @@ def naive_frames(lib, size) -> int:
     return len(samples)
 
 
-def ours_video(frames: int, size: tuple[int, int]) -> float:
-    """Seconds to render the sequence to MP4 (library loaded beforehand)."""
-    lib = fish_library(frames)
-    with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        render_sequence(lib, *_sequence(lib, size), Path(tmp) / "out.mp4", size=size)
-        return time.perf_counter() - t0
+def _ours_video(lib, size, out: Path) -> None:
+    render_sequence(lib, *_sequence(lib, size), out, size=size)
 
 
-def naive_video(frames: int, size: tuple[int, int]) -> float:
-    """Seconds for the reference composite + the same encoder."""
-    lib = fish_library(frames)
+def _naive_video(lib, size, out: Path) -> None:
     samples, positions = _sequence(lib, size)
     plate = make_background("plate", lib, size)[..., :3].astype(np.float64)
     corner = positions - (lib.position - lib.crop_origin)
+    with VideoWriter(out, fps=lib.fps, width=size[0], height=size[1], crf=MP4_CRF) as video:
+        for i in samples:
+            video.write(naive_frame(plate, lib.crop(int(i)), *corner[i]))
+
+
+def video_seconds(frames: int, size: tuple[int, int], which: str, repeat: int) -> float:
+    """Median seconds of ``repeat`` renders to MP4 by ``which`` ("ours" or
+    "naive"), the library loaded beforehand (run in a fresh process)."""
+    lib = fish_library(frames)
+    job = {"ours": _ours_video, "naive": _naive_video}[which]
     with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        with VideoWriter(Path(tmp) / "out.mp4", fps=lib.fps, width=size[0], height=size[1], crf=MP4_CRF) as out:
-            for i in samples:
-                out.write(naive_frame(plate, lib.crop(int(i)), *corner[i]))
-        return time.perf_counter() - t0
+        return median_time(lambda: job(lib, size, Path(tmp) / "out.mp4"), repeat=repeat)[0]
 
 
 def _rate(n: int, seconds: float) -> str:
@@ -115,9 +113,11 @@ def run(quick: bool) -> list[dict]:
         rows.append(row("render", f"composite only, {label}", _rate(lib.n, t_ours),
                         _rate(lib.n, t_ref), f"{t_ref / t_ours:.1f}×",
                         notes="sub-pixel positions; reference: full-frame float64 layers"))
-        t_vid, _, peak = in_child("benchmarks.bench_render:ours_video", frames=frames, size=size)
-        t_nvid, _, _ = in_child("benchmarks.bench_render:naive_video", frames=frames, size=size)
+        t_vid, _, peak = in_child("benchmarks.bench_render:video_seconds", frames=frames, size=size,
+                                  which="ours", repeat=repeat)
+        t_nvid, _, _ = in_child("benchmarks.bench_render:video_seconds", frames=frames, size=size,
+                                which="naive", repeat=repeat)
         rows.append(row("render", f"composite + H.264 (CRF 10) to .mp4, {label}", _rate(lib.n, t_vid),
                         _rate(lib.n, t_nvid), f"{t_nvid / t_vid:.1f}×", peak_mem=peak,
-                        notes="one fresh process each; peak RSS includes the loaded library"))
+                        notes="median of repeats in a fresh process each; peak RSS includes the loaded library"))
     return rows
