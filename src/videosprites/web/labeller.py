@@ -159,6 +159,7 @@ class _Handler(BaseHTTPRequestHandler):
 
     protocol_version = "HTTP/1.1"
     server_version = "vsprite-label"
+    disable_nagle_algorithm = True  # headers and body go out at once, not 40 ms apart
     server: "LabelServer"
 
     def do_GET(self) -> None:

@@ -1,0 +1,117 @@
+"""The labelling web app (issue 3, §2 of the paper) on the mouse clip (N = 2330)
+with 2000 rough-estimator labels in ``labels.jsonl``: how fast it answers a
+person.
+
+Ours: HTTP round trips to :class:`videosprites.web.labeller.LabelServer` (a
+key press: POST /api/label → append + fsync → next proposed pair and its
+preview; a sprite tile: GET /sprite/<i>.png encoded with PyAV; "Train now").
+References: the floor under each — ``LabelStore.append`` alone (write +
+fsync), matplotlib's ``imsave`` of the same crop to memory, ``metric.train``
+called directly.
+"""
+from __future__ import annotations
+
+import http.client
+import io
+import json
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+from ._harness import median_time, row
+from .bench_train import prepare
+
+STAGE = "label"
+
+
+class _Client:
+    """Requests to a LabelServer running in a thread of this process."""
+
+    def __init__(self, folder: str):
+        from videosprites.web.labeller import LabelServer
+
+        t0 = time.perf_counter()
+        self.server = LabelServer(folder, port=0)
+        self.startup = time.perf_counter() - t0
+        threading.Thread(target=self.server.serve_forever, args=(0.05,), daemon=True).start()
+        self.conn = http.client.HTTPConnection("127.0.0.1", self.server.server_address[1], timeout=600)
+
+    def call(self, method: str, path: str, body: dict | None = None):
+        self.conn.request(method, path, body=None if body is None else json.dumps(body),
+                          headers={"Content-Type": "application/json"})
+        reply = self.conn.getresponse()
+        data = reply.read()
+        assert reply.status == 200, data
+        return json.loads(data) if reply.getheader("Content-Type") == "application/json" else data
+
+    def close(self) -> None:
+        self.conn.close()
+        self.server.shutdown()
+        self.server.server_close()
+
+
+def _label_round_trips(client: _Client, count: int) -> list[float]:
+    pair, times = client.call("GET", "/api/next")["pair"], []
+    for k in range(count):
+        t0 = time.perf_counter()
+        pair = client.call("POST", "/api/label", {"i": pair["i"], "j": pair["j"], "label": k % 2})["pair"]
+        times.append(time.perf_counter() - t0)
+    return times
+
+
+def _first_sprite_requests(client: _Client, samples: range) -> list[float]:
+    """Wall time of GET /sprite/<i>.png for samples not requested before (uncached)."""
+    times = []
+    for i in samples:
+        t0 = time.perf_counter()
+        client.call("GET", f"/sprite/{i}.png")
+        times.append(time.perf_counter() - t0)
+    return times
+
+
+def _median(values: list[float]) -> float:
+    return sorted(values)[len(values) // 2]
+
+
+def _imsave_png(image) -> bytes:
+    import matplotlib.image
+
+    buf = io.BytesIO()
+    matplotlib.image.imsave(buf, image, format="png")
+    return buf.getvalue()
+
+
+def run(quick: bool) -> list[dict]:
+    from videosprites.labels import LabelStore
+    from videosprites.metric import train
+
+    with tempfile.TemporaryDirectory() as folder:
+        prepare(folder, quick)
+        client = _Client(folder)
+        try:
+            lib = client.server.session.lib
+            t_label = _median(_label_round_trips(client, 30))
+            t_sprite = _median(_first_sprite_requests(client, range(lib.n - 30, lib.n)))
+            t_train, _ = median_time(lambda: client.call("POST", "/api/train", {}), repeat=3)
+        finally:
+            client.close()
+        scratch = LabelStore(Path(folder) / "scratch.jsonl", n=lib.n)
+        t_append, _ = median_time(lambda: scratch.append(1, 3, 1), repeat=30)
+        t_imsave, _ = median_time(lambda: _imsave_png(lib.crop(0)), repeat=30)
+        t_direct, _ = median_time(lambda: train(folder, quiet=True), repeat=3)
+        lines = sum(1 for _ in open(Path(folder) / "labels.jsonl"))
+    what = f"N={lib.n} ({'synthetic fish' if quick else 'mouse'}), {lines} lines in labels.jsonl"
+    return [
+        row(STAGE, f"key press: POST /api/label → fsync → next pair + preview; {what}",
+            f"{1e3 * t_label:.1f} ms", f"{1e3 * t_append:.1f} ms (LabelStore.append: write + fsync)",
+            f"{t_label / t_append:.1f}× the floor", notes=f"median of 30; startup {client.startup:.2f} s "
+            "(library, features.h5, plate PNG)"),
+        row(STAGE, f"sprite tile GET /sprite/<i>.png, first request (PyAV PNG encode); {what}",
+            f"{1e3 * t_sprite:.2f} ms", f"{1e3 * t_imsave:.2f} ms (matplotlib imsave to memory, no HTTP)",
+            f"{t_imsave / t_sprite:.1f}×", notes="median of 30 distinct samples"),
+        row(STAGE, f"Train now: POST /api/train; {what}", f"{t_train:.2f} s",
+            f"{t_direct:.2f} s (metric.train called directly)", f"{t_train / t_direct:.2f}× the floor",
+            notes="median of 3; includes re-proposing pairs from the new classifier"),
+    ]
+
