@@ -30,9 +30,9 @@ def test_motion_covers_all_headings_turns_and_speeds(seed):
     assert pose["speed"].min() == pytest.approx(0.3) and pose["speed"].max() == pytest.approx(0.06 * length)
 
 
-@pytest.mark.parametrize("seed", range(6))
-def test_fish_never_touches_the_frame_border(seed):
-    size = (320, 240)
+@pytest.mark.parametrize("size, seed", [((320, 240), s) for s in range(6)]
+                         + [(size, s) for size in ((640, 480), (96, 80), (400, 100), (100, 400)) for s in (0, 1)])
+def test_fish_never_touches_the_frame_border(size, seed):
     pose, length = synth._pose(600, size, seed)
     for k in range(0, 600, 3):
         x0, y0, x1, y1 = synth._box(synth._frame_pose(pose, k), length, (10**6, 10**6))

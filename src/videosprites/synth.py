@@ -83,18 +83,19 @@ def _wrap(a):
 
 
 def _wall_push(pos: np.ndarray, size: tuple[int, int], margin: float) -> np.ndarray:
-    """(2,) inward steering vector, growing quadratically within ``margin`` of a wall."""
+    """(2,) inward steering vector, growing quadratically within ``margin`` of a wall
+    (up to 8 × the unit pull of the waypoint)."""
     lo = np.clip((margin - pos) / margin, 0, None)
     hi = np.clip((margin - (np.asarray(size) - pos)) / margin, 0, None)
-    return 10.0 * (lo ** 2 - hi ** 2)
+    return 8.0 * (lo ** 2 - hi ** 2)
 
 
 def _swim(frames: int, size: tuple[int, int], length: float, rng: np.random.Generator) -> dict:
     """Seeded smooth swimming path that stays inside the canvas.
 
     Speed varies smoothly over [0.3, 0.06·length] px/frame; the heading steers
-    towards waypoints in the inner part of the canvas (chosen to fill the least
-    visited heading sector) and away from near walls, with a low-passed turn rate
+    towards waypoints at least 1.25·length from the walls (chosen to fill the
+    least visited heading sector) and away from walls closer than 2·length, with a low-passed turn rate
     bounded by 0.14 rad/frame, so headings sweep the full circle, turns have both
     signs, and the turning radius (≤ 0.42·length) keeps the fish off the walls.
 
@@ -119,7 +120,7 @@ def _swim(frames: int, size: tuple[int, int], length: float, rng: np.random.Gene
         visits[_sector(heading)] += 1
         if np.hypot(*(target - pos)) < 0.6 * length:
             target = _waypoint(rng, box, pos, visits)
-        aim = (target - pos) / max(np.hypot(*(target - pos)), 1e-9) + _wall_push(pos, size, margin)
+        aim = (target - pos) / max(np.hypot(*(target - pos)), 1e-9) + _wall_push(pos, size, 2.0 * length)
         err = _wrap(np.arctan2(aim[1], aim[0]) - heading)
         turn += 0.3 * (float(np.clip(0.6 * err, -0.14, 0.14)) - turn)
         heading = _wrap(heading + turn)
