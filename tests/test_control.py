@@ -313,6 +313,10 @@ def test_steering_measures_known_answer():
     assert m["mean_cosine_after_delay"] == pytest.approx((np.cos(heading).sum() - 5) / 13)
     assert m["non_natural_share"] == pytest.approx(8 / 16) and m["dead_ends"] == 0
     assert m["heading_error_deg"]["E"] < 30 and m["heading_error_deg"]["N"] == pytest.approx(180)
+    # toy T: 0 natural, 0.2 + 0.05·|k| for k steps off the natural successor; 6→36 is not offered
+    T = [0.45, 0.45, 0.45, 0, 0, 0, 0, 0, 0] + [np.nan, 0.25, 0.25, 0.25, 0.25] + [0, 0]
+    assert m["mean_T"] == pytest.approx(np.nanmean([0.0] + T))
+    assert m["mean_T_after_change"] == pytest.approx(np.nanmean(T[9:]))  # frames 10.. follow a change
 
 
 def test_self_transitions_are_dropped_for_control():

@@ -52,6 +52,9 @@ COMPASS16 = ("E", "ENE", "NE", "NNE", "N", "NNW", "NW", "WNW",
 FREE_NAMES = ("-", "NONE", "FREE")
 #: Angle cost of a sample slower than ``min_speed``: as if moving at right angles.
 NEUTRAL_ANGLE = math.pi / 2
+#: Default w1, in median non-zero transition costs per radian (T's scale is the
+#: learned classifier's, so a fixed w1 would mean different things per video).
+W1_PER_MEDIAN_T = 3.0
 
 
 def compass(count: int = 8) -> tuple[str, ...]:
@@ -264,6 +267,12 @@ class ControlTables:
                        params=_store.params_of(f), info=json.loads(f.attrs.get("info", "{}")))
 
 
+def auto_w1(graph: TransitionGraph) -> float:
+    """W1_PER_MEDIAN_T × the median non-zero T of ``graph`` (1 when all T are 0)."""
+    nonzero = graph.cost[graph.cost > 0]
+    return float(W1_PER_MEDIAN_T * np.median(nonzero)) if nonzero.size else 1.0
+
+
 def _check_params(alpha: float, w1: float, lead_steps: int, tol: float, max_sweeps: int) -> None:
     if not 0.0 < alpha < 1.0:
         raise ParameterError(f"alpha must be in (0, 1) (the discount of eq. 2), got {alpha!r}")
@@ -287,7 +296,7 @@ def _solved(graph, bias, name, *, alpha, tol, max_sweeps, info):
 
 
 def build_tables(graph: TransitionGraph, velocity: np.ndarray, *, directions: int = 8,
-                 w1: float = 2.0, alpha: float = 0.97, lead_steps: int = 5, tol: float = 1e-9,
+                 w1: float | None = None, alpha: float = 0.97, lead_steps: int = 5, tol: float = 1e-9,
                  max_sweeps: int = 10_000, min_speed: float = 0.25,
                  quiet: bool = True) -> ControlTables:
     """Value tables for each compass direction, their lead-in vectors and the
@@ -298,7 +307,7 @@ def build_tables(graph: TransitionGraph, velocity: np.ndarray, *, directions: in
     graph : transitions T (no dead ends).
     velocity : (N, 2) float64 ndarray, px/frame, y down.
     directions : 4, 8 or 16.
-    w1 : weight of the angle cost (radians) against T.
+    w1 : weight of the angle cost per radian against T; None: :func:`auto_w1`.
     alpha : discount α in (0, 1).
     lead_steps : K, the response delay in free transitions.
     tol, max_sweeps : convergence of value iteration; not converging raises ParameterError.
@@ -308,6 +317,7 @@ def build_tables(graph: TransitionGraph, velocity: np.ndarray, *, directions: in
     ----------
     Schödl & Essa (2000), §4 eq. (2) and §4.1.
     """
+    w1 = auto_w1(graph) if w1 is None else float(w1)
     _check_params(alpha, w1, lead_steps, tol, max_sweeps)
     names = compass(directions)
     unit = np.stack([unit_vector(n) for n in names])

@@ -69,6 +69,20 @@ def _step_train(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
             "ROC figure": folder / "out" / "roc.png"}
 
 
+def _step_control(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
+    from .control import make_tables
+
+    make_tables(folder, quiet=quiet)
+    return {"control tables": folder / "control.h5"}
+
+
+def _demo_player(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
+    """The web player: open its index.html from disk, or run ``vsprite play DIR``."""
+    from .web.player import export_project
+
+    return {"web player (open in a browser, or `vsprite play DIR`)": export_project(folder)}
+
+
 DEMO_STEPS: list[Callable[..., Outputs]] = [
     _demo_synth,
     _demo_extract,
@@ -76,6 +90,8 @@ DEMO_STEPS: list[Callable[..., Outputs]] = [
     _step_features,
     _demo_truth,
     _step_train,
+    _step_control,
+    _demo_player,
 ]
 
 
@@ -96,7 +112,8 @@ def demo(out_dir: str | os.PathLike = "demo", *, quiet: bool = True) -> Outputs:
 
 # ---------------------------------------------------------------- make
 
-MAKE_STEPS: list[Callable[..., Outputs]] = [_demo_extract, _step_features, _make_estimate, _step_train]
+MAKE_STEPS: list[Callable[..., Outputs]] = [_demo_extract, _step_features, _make_estimate, _step_train,
+                                           _step_control]
 
 
 def make(video: str | os.PathLike, out_dir: str | os.PathLike, *, quiet: bool = True) -> Outputs:

@@ -154,6 +154,21 @@ def path_measures(lib: SpriteLibrary, path: Path, frames: dict, *, finished: boo
 
 #: A heading within this angle of the command counts as responding.
 RESPONSE_CONE = np.pi / 4
+#: Frames after a change of command over which the switching cost is averaged.
+SWITCH_WINDOW = 10
+
+
+def transition_costs(graph, samples: np.ndarray) -> np.ndarray:
+    """(F − 1,) float64 T of each step samples[k] → samples[k+1]; ``nan`` where
+    the graph does not offer it. CSR rows are sorted, so edge keys i·N + j are too."""
+    samples = np.asarray(samples, np.int64)
+    rows = np.repeat(np.arange(graph.n, dtype=np.int64), np.diff(graph.indptr))
+    keys = rows * graph.n + graph.indices
+    want = samples[:-1] * graph.n + samples[1:]
+    if keys.size == 0:
+        return np.full(want.shape, np.nan)
+    at = np.minimum(np.searchsorted(keys, want), keys.size - 1)
+    return np.where(keys[at] == want, graph.cost[at], np.nan).astype(np.float64)
 
 
 def frame_cosine(velocity: np.ndarray, command: np.ndarray, unit: np.ndarray) -> np.ndarray:
@@ -220,7 +235,8 @@ def steering_measures(lib, graph, samples: np.ndarray, command: np.ndarray, unit
     the end of each segment; a segment that never responds counts whole),
     per-direction angle (degrees) of the mean displacement after the delay,
     dead ends (frames on a sample without successors: must be 0), share of
-    non-natural transitions, :func:`jump_visibility` (share of visible jumps).
+    non-natural transitions, :func:`jump_visibility` (share of visible jumps),
+    mean T per frame overall and in the SWITCH_WINDOW frames after each change.
     ``lib`` needs its analysis stack.
     """
     samples, command = np.asarray(samples, np.int64), np.asarray(command, np.int64)
@@ -233,6 +249,10 @@ def steering_measures(lib, graph, samples: np.ndarray, command: np.ndarray, unit
         after[s + d * ok:e] = True
     natural = natural_steps(lib, samples)
     vis = jump_visibility(lib, samples)
+    cost = np.r_[0.0, transition_costs(graph, samples)]
+    switching = np.zeros(samples.shape[0], bool)
+    for s in np.flatnonzero(np.r_[False, command[1:] != command[:-1]]):
+        switching[s:s + SWITCH_WINDOW] = True
     out = {"frames": int(samples.shape[0]), "segments": int(starts.shape[0]),
            "response_delay_median": float(np.median(delay)) if delay.size else None,
            "response_delay_mean": float(delay.mean()) if delay.size else None,
@@ -242,7 +262,9 @@ def steering_measures(lib, graph, samples: np.ndarray, command: np.ndarray, unit
            "heading_error_deg": _heading_errors(v, command, after, unit, names),
            "dead_ends": int((np.diff(graph.indptr)[samples] == 0).sum()),
            "non_natural_share": float(1.0 - natural.mean()) if natural.size else 0.0,
-           "jump_visibility": vis["share"], "visible_jumps": vis["visible"]}
+           "jump_visibility": vis["share"], "visible_jumps": vis["visible"],
+           "mean_T": float(np.nanmean(cost)),
+           "mean_T_after_change": float(np.nanmean(cost[switching])) if switching.any() else None}
     return out
 
 
