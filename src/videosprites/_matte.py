@@ -176,31 +176,54 @@ def choose(labels: np.ndarray, ids: np.ndarray, sizes: np.ndarray, near: tuple[f
 
 
 def smoothstep(d: np.ndarray, lo: float, hi: float) -> np.ndarray:
-    """Soft alpha from the difference: 0 below ``lo``, 1 above ``hi``, the cubic
-    3t² − 2t³ in between. Any shape → float32 of the same shape."""
+    """0 below ``lo``, 1 above ``hi``, the cubic 3t² − 2t³ in between.
+    Any shape → float32 of the same shape."""
     t = np.clip((d.astype(np.float32) - lo) / (hi - lo), 0.0, 1.0)
     return t * t * (3.0 - 2.0 * t)
 
 
-def soft_alpha(d: np.ndarray, core: np.ndarray, lo: float, hi: float, feather: int) -> np.ndarray:
-    """The soft matte of one object.
+def local_contrast(d: np.ndarray, interior: np.ndarray, radius: int) -> np.ndarray:
+    """|F − B| near each pixel: the mean difference over the object's interior
+    pixels within a (2r+1)² window; where there are none (thin parts), the
+    median interior difference of the whole object.
 
-    Alpha is the smoothstep of the difference between ``lo`` and ``hi``,
-    restricted to the core dilated by ``feather`` pixels; the core's interior
-    (the core eroded by one pixel, filled holes included) is opaque.
+    d : (h, w) uint8; interior : (h, w) bool → (h, w) float32, ≥ 1.
+    """
+    size = 2 * radius + 1
+    inside = interior.astype(np.float32)
+    total = ndimage.uniform_filter(d * inside, size, mode="constant")
+    count = ndimage.uniform_filter(inside, size, mode="constant")
+    inner = d[interior] if interior.any() else d[d > 0]
+    fallback = float(np.median(inner)) if inner.size else 1.0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        c = np.where(count > 0.5 / size ** 2, total / count, fallback)
+    return np.maximum(c, 1.0).astype(np.float32)
+
+
+def soft_alpha(d: np.ndarray, core: np.ndarray, lo: float, hi: float, feather: int) -> np.ndarray:
+    """The soft matte of one object by difference matting.
+
+    With I = αF + (1 − α)B, |I − B| = α|F − B|, so at the object's edge
+    α = d / C with C the local contrast (:func:`local_contrast`), gated by the
+    smoothstep from ``lo`` to ``hi`` so that noise stays transparent. Alpha is
+    restricted to the core dilated by ``feather`` px; the interior (the core
+    eroded by one pixel, filled holes included) is opaque.
 
     Parameters
     ----------
     d : (h, w) uint8 ndarray, difference to the plate.
     core : (h, w) bool ndarray, the cleaned, hole-filled mask of the object.
+    lo, hi : gate, difference levels (hi is the mask threshold).
 
     Returns
     -------
     (h, w) float32 ndarray in [0, 1].
     """
-    alpha = smoothstep(d, lo, hi) * square_filter(core, feather, dilate=True)
-    alpha[square_filter(core, 1, dilate=False)] = 1.0
-    return alpha
+    interior = square_filter(core, 1, dilate=False)
+    c = local_contrast(d, interior, feather + 1)
+    alpha = np.minimum(1.0, d / c) * smoothstep(d, lo, hi) * square_filter(core, feather, dilate=True)
+    alpha[interior] = 1.0
+    return alpha.astype(np.float32)
 
 
 def unmix(image: np.ndarray, plate: np.ndarray, alpha: np.ndarray) -> np.ndarray:
@@ -262,7 +285,7 @@ def cutout(image: np.ndarray, plate: np.ndarray, alpha: np.ndarray, origin: tupl
 
 
 @numba.njit(cache=True)
-def _cutout_kernel(image, plate, d, band, interior, lo, hi):  # pragma: no cover - numba
+def _cutout_kernel(image, plate, d, contrast, band, interior, lo, hi):  # pragma: no cover - numba
     """Fused soft alpha + un-mixing + moments over an (h, w, C) region; see
     :func:`matte` (its numpy twin is ``cutout(..., soft_alpha(...))``)."""
     h, w, nc = image.shape
@@ -277,7 +300,8 @@ def _cutout_kernel(image, plate, d, band, interior, lo, hi):  # pragma: no cover
                 a = np.float32(1.0)
             elif band[y, x]:
                 t = min(max((np.float32(d[y, x]) - np.float32(lo)) * inv, np.float32(0.0)), np.float32(1.0))
-                a = t * t * (np.float32(3.0) - np.float32(2.0) * t)
+                ratio = min(np.float32(1.0), np.float32(d[y, x]) / contrast[y, x])
+                a = ratio * (t * t * (np.float32(3.0) - np.float32(2.0) * t))
             if a <= 0:  # transparent: keep the image colour, as unmix does
                 for c in range(3):
                     rgba[y, x, c] = image[y, x, c if nc == 3 else 0]
@@ -312,8 +336,9 @@ def matte(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.ndarray,
     as3 = (lambda a: a[..., None]) if image.ndim == 2 else (lambda a: a)
     band = square_filter(core, feather, dilate=True)
     interior = square_filter(core, 1, dilate=False)
+    contrast = local_contrast(d, interior, feather + 1)
     rgba, (area, mx, my), (x0, y0, x1, y1) = _cutout_kernel(
-        np.ascontiguousarray(as3(image)), np.ascontiguousarray(as3(plate)), d, band, interior,
+        np.ascontiguousarray(as3(image)), np.ascontiguousarray(as3(plate)), d, contrast, band, interior,
         float(lo), float(hi))
     return Cutout(rgba=rgba[y0:y1 + 1, x0:x1 + 1], origin=(origin[0] + int(x0), origin[1] + int(y0)),
                   centroid=(origin[0] + mx / area, origin[1] + my / area), area=float(area))

@@ -248,8 +248,8 @@ class Tracker:
     Parameters
     ----------
     plate : (H, W) or (H, W, 3) uint8 ndarray.
-    threshold : mask threshold on the difference; the soft matte ramps from
-        threshold/2 (alpha 0) to 3·threshold/2 (alpha 1).
+    threshold : mask threshold on the difference; alpha at the edge is gated
+        from threshold/2 (0) to threshold (1), see :func:`_matte.soft_alpha`.
     feather : dilation of the mask, px, within which alpha may be soft.
     ignore : (x0, y0, x1, y1) region whose difference is set to zero, or None.
     pick : (x, y) start point, or None for the largest component.
@@ -260,7 +260,7 @@ class Tracker:
         self.height, self.width = plate.shape[:2]
         self.full = (0, 0, self.width, self.height)
         self.threshold, self.feather = threshold, feather
-        self.lo, self.hi = 0.5 * threshold, 1.5 * threshold
+        self.lo, self.hi = 0.5 * threshold, threshold
         self.keep = keep_mask(ignore, self.height, self.width)
         self.near = pick
         self.pick = pick is not None

@@ -100,8 +100,22 @@ def iter_frames(path: str | os.PathLike, *, gray: bool = False, step: int = 1,
         except av.error.FFmpegError as exc:
             raise InputError(f"{path} is truncated or corrupt after frame {count} ({exc}); "
                              "re-encode or re-download it") from None
+        expected = _expected_frames(container, stream)
     if count == 0:
         raise InputError(f"{path} has no decodable frames: give a video with at least one frame")
+    if stop is None and count < 0.98 * expected - 1:
+        raise InputError(f"{path} is truncated: it ends after frame {count} of the {expected} its "
+                         "header announces; re-encode or re-download it")
+
+
+def _expected_frames(container, stream) -> int:
+    """Frames the header announces: the stream's count, else duration × rate (0 if unknown)."""
+    if stream.frames:
+        return int(stream.frames)
+    rate = stream.average_rate or stream.guessed_rate
+    if container.duration and rate:
+        return int(round(container.duration / 1e6 * float(rate)))
+    return 0
 
 
 def read_image(path: str | os.PathLike) -> np.ndarray:

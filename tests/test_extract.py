@@ -1,0 +1,384 @@
+"""Extraction: kernels against numpy/scipy twins, known answers on tiny
+synthetic data, the real sample videos, the synthetic creature's ground truth,
+sprites.h5 round trips and the CLI's error cases."""
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+
+import av
+import h5py
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from conftest import assert_clean_error, run_cli
+from videosprites import _canvas, _matte
+from videosprites.errors import ExtractionError, FormatError, ParameterError
+from videosprites.library import SpriteLibrary
+from videosprites.video import VideoWriter, iter_frames
+
+E = sys.modules["videosprites.extract"]  # the package exports the function under the same name
+
+
+# ------------------------------------------------------------ kernels vs twins
+
+def _masks(seed: int, count: int = 150):
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        yield rng.random((rng.integers(1, 40), rng.integers(1, 40))) < rng.random(), int(rng.integers(1, 4))
+
+
+def test_square_filter_matches_scipy():
+    for mask, r in _masks(0):
+        square = np.ones((2 * r + 1,) * 2, bool)
+        assert np.array_equal(_matte.square_filter(mask, r, dilate=True), ndimage.binary_dilation(mask, square))
+        assert np.array_equal(_matte.square_filter(mask, r, dilate=False), ndimage.binary_erosion(mask, square))
+        assert np.array_equal(_matte.clean(mask), _matte.clean_reference(mask))
+
+
+def test_fill_holes_and_components_match_scipy():
+    for mask, min_area in _masks(1):
+        assert np.array_equal(_matte.fill_holes(mask), ndimage.binary_fill_holes(mask))
+        labels, ids, sizes, boxes = _matte.components(mask, min_area)
+        ref, n = ndimage.label(mask, np.ones((3, 3)))
+        count = np.bincount(ref.ravel(), minlength=n + 1)
+        keep = np.flatnonzero(count[1:] >= min_area) + 1
+        found = ndimage.find_objects(ref)
+        assert np.array_equal(labels, ref) and np.array_equal(ids, keep)
+        assert np.array_equal(sizes, count[keep]) and boxes == [found[i - 1] for i in keep]
+
+
+def test_difference_and_fused_matte_match_numpy_twins():
+    rng = np.random.default_rng(2)
+    tested = 0
+    for t in range(40):
+        h, w = rng.integers(5, 40, 2)
+        shape = (h, w) if t % 2 else (h, w, 3)
+        image = rng.integers(0, 256, shape).astype(np.uint8)
+        plate = rng.integers(0, 256, shape).astype(np.int16)
+        keep = rng.random((h, w)) < 0.9
+        d = _matte.difference(image, plate, keep)
+        assert np.array_equal(d, _matte.difference_reference(image, plate, keep))
+        core = _matte.fill_holes(_matte.clean(d >= 90))
+        if not core.any():
+            continue
+        tested += 1
+        got = _matte.matte(image, plate, d, core, 45, 90, 2, (3, 4))
+        ref = _matte.cutout(image, plate, _matte.soft_alpha(d, core, 45, 90, 2), (3, 4))
+        assert got.origin == ref.origin and got.rgba.shape == ref.rgba.shape
+        assert np.abs(got.rgba.astype(int) - ref.rgba).max() <= 1
+        assert np.allclose(got.centroid, ref.centroid) and np.isclose(got.area, ref.area, rtol=1e-5)
+    assert tested > 10
+
+
+def test_resample_stack_matches_dense_twin():
+    rng = np.random.default_rng(3)
+    for _ in range(25):
+        shapes = rng.integers(1, 50, (3, 2))
+        crops = [rng.integers(0, 256, (h, w, 4)).astype(np.uint8) for h, w in shapes]
+        offsets = np.r_[0, np.cumsum([c.size for c in crops])]
+        centres = rng.random((3, 2)) * shapes[:, ::-1]
+        scale, size = float(rng.choice([0.15, 0.4, 1.0, 2.5])), int(rng.integers(4, 40))
+        out = _canvas.resample_stack(np.concatenate([c.ravel() for c in crops]), offsets, shapes,
+                                     centres, scale, size)
+        for i, crop in enumerate(crops):
+            ref = _canvas.resample_reference(crop, centres[i], scale, size)
+            diff = np.abs(out[i].astype(int) - ref)
+            assert diff[..., 3].max() <= 1
+            assert diff[..., :3][ref[..., 3] > 0].max(initial=0) <= 1
+
+
+# ---------------------------------------------------------------- known answers
+
+def test_unmix_recovers_foreground_colour():
+    plate = np.full((2, 2, 3), 200, np.int16)
+    fg = np.array([10, 60, 120])
+    alpha = np.array([[1.0, 0.5], [0.25, 0.0]], np.float32)
+    image = np.rint(alpha[..., None] * fg + (1 - alpha[..., None]) * plate).astype(np.uint8)
+    f = _matte.unmix(image, plate, alpha)
+    assert np.abs(f[alpha > 0].astype(int) - fg).max() <= 4
+    assert np.array_equal(f[1, 1], image[1, 1])  # α = 0 keeps the image colour
+
+
+def test_soft_alpha_is_the_coverage_of_a_half_covered_edge():
+    # a dark square on white, with one column half covered: d = 100 inside, 50 there
+    d = np.zeros((12, 12), np.uint8)
+    d[3:9, 3:8] = 100
+    d[3:9, 8] = 50
+    core = d >= 40
+    alpha = _matte.soft_alpha(d, core, 20, 40, 2)
+    assert np.all(alpha[4:8, 4:7] == 1.0)
+    assert np.allclose(alpha[4:8, 8], 0.5, atol=0.01)
+    assert alpha[:, 10:].max() == 0 and alpha[0].max() == 0
+
+
+def test_velocity_is_exact_for_uniform_motion_and_respects_runs():
+    pos = np.stack([np.arange(10) * 1.5, 20 - np.arange(10) * 0.5], 1)
+    run = np.array([0] * 6 + [1] * 3 + [2])
+    v = E.velocity(pos, run)
+    assert np.allclose(v[:9], [1.5, -0.5])
+    assert np.array_equal(v[9], [0.0, 0.0])  # one-frame run
+    quad = np.stack([np.arange(7.0) ** 2, np.zeros(7)], 1)
+    assert np.allclose(E.velocity(quad, np.zeros(7, int))[3, 0], 6.0)  # centred slope of t² at t=3
+
+
+def test_runs_break_at_gaps():
+    assert E.runs(np.array([5, 6, 7, 9, 10, 14])).tolist() == [0, 0, 0, 1, 1, 2]
+    assert E.runs(np.array([], int)).tolist() == []
+
+
+def test_stack_scale_fits_the_percentile_extent():
+    shapes = np.array([[21, 41]] * 19 + [[201, 201]])  # one outlier
+    centres = np.array([[20.0, 10.0]] * 19 + [[100.0, 100.0]])
+    scale = _canvas.stack_scale(shapes, centres, 64, percentile=95, margin=0.05)
+    assert scale * 41 == pytest.approx(64 * 0.9, rel=0.2)
+
+
+def _blob_frame(size=(96, 64), at=((30, 30), (70, 20)), radii=(8, 5), value=40, bg=200):
+    w, h = size
+    yy, xx = np.mgrid[0:h, 0:w]
+    img = np.full((h, w), bg, np.uint8)
+    for (cx, cy), r in zip(at, radii):
+        img[(xx - cx) ** 2 + (yy - cy) ** 2 <= r * r] = value
+    return img
+
+
+def test_tracker_takes_largest_or_picked_and_follows_it():
+    plate = np.full((64, 96), 200, np.uint8)
+    largest = E.Tracker(plate, threshold=40, feather=2)
+    cut, border = largest.step(_blob_frame())
+    assert not border and np.allclose(cut.centroid, (30, 30), atol=0.3)
+    picked = E.Tracker(plate, threshold=40, feather=2, pick=(75, 15))
+    for k in range(5):
+        cut, _ = picked.step(_blob_frame(at=((30, 30), (70 - 2 * k, 20 + k))))
+        assert np.allclose(cut.centroid, (70 - 2 * k, 20 + k), atol=0.3)
+    ignoring = E.Tracker(plate, threshold=40, feather=2, ignore=(0, 0, 50, 64))
+    assert np.allclose(ignoring.step(_blob_frame())[0].centroid, (70, 20), atol=0.3)
+    cut, border = largest.step(_blob_frame(at=((3, 30), (70, 20)), radii=(8, 2)))
+    assert border
+
+
+def test_check_options_rejects_bad_values():
+    info = E.probe.__globals__["VideoInfo"]("x", 100, 80, 25.0, 10, "ffv1")
+    for kwargs, words in [({"key": "red"}, "--key"), ({"threshold": 0}, "--threshold"),
+                          ({"threshold": 300}, "--threshold"), ({"pick": (100, 5)}, "--pick"),
+                          ({"ignore": (10, 10, 5, 20)}, "--ignore"), ({"ignore": (0, 0, 100, 80)}, "whole"),
+                          ({"pick": (5, 5), "ignore": (0, 0, 10, 10)}, "inside"),
+                          ({"canvas": 4}, "--canvas"), ({"key": "green", "background": "median"}, "not both")]:
+        with pytest.raises(ParameterError, match=words):
+            E.check_options(info, **kwargs)
+    assert E.check_options(info, key="#00ff80").key == (0, 255, 128)
+
+
+# ------------------------------------------------------------- synthetic clips
+
+def _write(path, frames, fps=25.0):
+    h, w = frames[0].shape[:2]
+    with VideoWriter(path, fps=fps, width=w, height=h) as out:
+        for f in frames:
+            out.write(f if f.ndim == 3 else np.repeat(f[..., None], 3, 2))
+    return path
+
+
+def test_chroma_key_and_given_plate(tmp_path):
+    green = np.zeros((64, 96, 3), np.uint8)
+    green[:] = (20, 180, 60)
+    frames = []
+    for k in range(12):
+        f = green.copy()
+        yy, xx = np.mgrid[0:64, 0:96]
+        f[(xx - 20 - 4 * k) ** 2 + (yy - 32) ** 2 <= 64] = (200, 40, 40)
+        frames.append(f)
+    video = _write(tmp_path / "key.mp4", frames)
+    lib = E.extract(video, tmp_path / "k", key="green")
+    assert lib.n == 12 and not lib.params["gray"]
+    assert np.allclose(lib.velocity[:, 0], 4, atol=0.3) and np.allclose(lib.velocity[:, 1], 0, atol=0.3)
+    core = lib.crop(5)[lib.crop(5)[..., 3] == 255][:, :3].astype(int)
+    assert np.abs(np.median(core, 0) - (200, 40, 40)).max() < 30  # sprite colour, not the screen's
+    plate_file = _write(tmp_path / "plate.mp4", [green])
+    again = E.extract(video, tmp_path / "p", background=str(plate_file))
+    assert np.allclose(again.position, lib.position, atol=0.5)
+
+
+def test_synthetic_creature_matches_ground_truth(tmp_path):
+    synth = pytest.importorskip("videosprites.synth")
+    csv = synth.synthesize(tmp_path / "fish.mp4", frames=150, size=(240, 180), fps=30, seed=0)
+    lib = E.extract(tmp_path / "fish.mp4", tmp_path / "p")
+    truth = synth.load_pose(csv)
+    f = lib.frame
+    assert lib.n >= 0.95 * 150
+    err = np.hypot(*(lib.position - np.stack([truth["cx"][f], truth["cy"][f]], 1)).T)
+    verr = np.hypot(*(lib.velocity - np.stack([truth["vx"][f], truth["vy"][f]], 1)).T)
+    assert np.median(err) <= 1.5 and np.median(verr) <= 0.5
+    ious = []
+    for i in range(0, lib.n, 6):
+        true = synth.true_alpha(csv, int(f[i]))
+        ours = np.zeros_like(true)
+        crop, (x0, y0) = lib.crop(i), lib.crop_origin[i]
+        ours[y0:y0 + crop.shape[0], x0:x0 + crop.shape[1]] = crop[..., 3] / 255.0
+        t, o = true > 0.5, ours > 0.5
+        ious.append((t & o).sum() / (t | o).sum())
+    assert np.median(ious) >= 0.9 and min(ious) >= 0.8
+
+
+# --------------------------------------------------------------- sample videos
+
+def _reference(path, threshold, lib):
+    """Plain reference: median plate of every 4th frame, |frame − plate| >
+    threshold, opened, largest 8-connected blob. Returns per sample of ``lib``
+    the distance from our centroid to the blob's centroid and whether our
+    centroid lies on the blob (dilated by 2 px)."""
+    plate = np.median(np.stack([f for _, f in iter_frames(path, gray=True, step=4)]), 0)
+    where = {int(f): i for i, f in enumerate(lib.frame)}
+    gap, on = np.full(lib.n, np.nan), np.zeros(lib.n, bool)
+    for k, f in iter_frames(path, gray=True):
+        if k not in where:
+            continue
+        lab, n = ndimage.label(ndimage.binary_opening(np.abs(f - plate) > threshold), np.ones((3, 3)))
+        if n:
+            blob = lab == np.argmax(np.bincount(lab.ravel())[1:]) + 1
+            i = where[k]
+            y, x = np.nonzero(blob)
+            gap[i] = np.hypot(x.mean() - lib.position[i, 0], y.mean() - lib.position[i, 1])
+            cx, cy = np.rint(lib.position[i]).astype(int)
+            on[i] = ndimage.binary_dilation(blob, iterations=2)[cy, cx]
+    return gap, on
+
+
+def _check_real(lib: SpriteLibrary, visible: np.ndarray, gap: np.ndarray, on: np.ndarray):
+    assert np.isin(visible, lib.frame).mean() >= 0.95
+    alpha = lib.crops.reshape(-1, 4)[:, 3]
+    assert ((alpha > 0) & (alpha < 255)).sum() >= 0.05 * (alpha > 0).sum()
+    for i in range(0, lib.n, max(1, lib.n // 20)):
+        a = lib.crop(i)[..., 3]
+        assert ((a > 0) & (a < 255)).any()  # a soft edge in every sprite
+        lab, n = ndimage.label(a > 127, np.ones((3, 3)))
+        sizes = np.bincount(lab.ravel())[1:]
+        assert sizes.max() >= 0.9 * sizes.sum()  # one object
+    assert np.isfinite(lib.velocity).all() and np.isfinite(lib.position).all()
+    # the centroid sits on the fish; it may differ from a hard-threshold blob's
+    # by a few px because the soft matte keeps more (or less) of the faint tail
+    assert on.mean() >= 0.95 and np.nanmedian(gap) < 8.0
+    med = np.median(lib.area)
+    assert ((lib.area > 0.5 * med) & (lib.area < 2 * med)).mean() > 0.95
+
+
+def test_cstart_fish(cstart, tmp_path):
+    lib = E.extract(cstart, tmp_path / "p")
+    _check_real(lib, np.arange(98), *_reference(cstart, 40, lib))
+    assert lib.stack.shape == (lib.n, 64, 64, 4) and lib.stack[..., 3].max() == 255
+    c = (64 - 1) / 2
+    cy, cx = ndimage.center_of_mass(lib.stack[..., 3].astype(float).sum(0))
+    assert abs(cx - c) < 1.5 and abs(cy - c) < 1.5  # aligned at the centroid
+    assert (tmp_path / "p" / "out" / "extract.png").stat().st_size > 10_000
+    with av.open(str(tmp_path / "p" / "out" / "extract.png")) as png:
+        assert next(png.decode(video=0)).width > 600
+
+
+def test_stytra_fish(stytra, tmp_path):
+    lib = E.extract(stytra, tmp_path / "p")
+    assert lib.frame.min() >= 5  # frames 0-4 are empty background
+    _check_real(lib, np.arange(5, 385), *_reference(stytra, 25, lib))
+    assert lib.position[:, 0][-20:].mean() > lib.position[:, 0][:20].mean() + 20  # drifts right
+
+
+@pytest.mark.slow
+def test_mouse_found_in_99_percent(mouse, tmp_path):
+    lib = E.extract(mouse, tmp_path / "p", ignore=(0, 0, 640, 45))
+    assert lib.n >= 0.99 * 2330 and lib.params["gray"]
+    assert lib.position[:, 1].min() > 45
+
+
+# ------------------------------------------------------------------- sprites.h5
+
+def test_hdf5_round_trip_and_format_errors(cstart, tmp_path):
+    lib = E.extract(cstart, tmp_path / "p")
+    path = tmp_path / "p" / "sprites.h5"
+    back = SpriteLibrary.load(path)
+    for name in ("crops", "crop_offsets", "crop_shapes", "crop_origin", "frame", "position", "velocity",
+                 "area", "run", "background", "stack"):
+        a, b = getattr(lib, name), getattr(back, name)
+        assert a.dtype == b.dtype and np.array_equal(a, b), name
+    assert back.stack_scale == lib.stack_scale and back.fps == lib.fps and back.source == lib.source
+    assert back.params["threshold"] == lib.params["threshold"]
+    with h5py.File(path, "r") as f:
+        assert json.loads(f.attrs["inputs"])["video"] == lib.source["sha256"]
+    newer, missing = tmp_path / "newer.h5", tmp_path / "missing.h5"
+    shutil.copy(path, newer)
+    shutil.copy(path, missing)
+    with h5py.File(newer, "a") as f:
+        f.attrs["format_version"] = 99
+    with h5py.File(missing, "a") as f:
+        del f["velocity"]
+    with pytest.raises(FormatError, match="newer"):
+        SpriteLibrary.load(newer)
+    with pytest.raises(FormatError, match="velocity"):
+        SpriteLibrary.load(missing)
+
+
+def test_extraction_errors_in_the_library(tmp_path):
+    flat = [np.full((48, 64), 128, np.uint8)] * 8
+    with pytest.raises(ExtractionError, match="no foreground"):
+        E.extract(_write(tmp_path / "flat.mp4", flat), tmp_path / "a")
+    rare = [_blob_frame() if k < 3 else _blob_frame(at=(), radii=()) for k in range(10)]
+    with pytest.raises(ExtractionError, match="only 3 of 10"):
+        E.extract(_write(tmp_path / "rare.mkv", rare), tmp_path / "b", background=str(
+            _write(tmp_path / "plate.mkv", [_blob_frame(at=(), radii=())])))
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+# --------------------------------------------------------------------- the CLI
+
+def _zero_frame_video(path):
+    """An AVI/MPEG-4 file with a header and no frames."""
+    with av.open(str(path), "w") as out:
+        stream = out.add_stream("mpeg4", rate=25)
+        stream.width, stream.height, stream.pix_fmt = 32, 32, "yuv420p"
+        out.start_encoding()
+    return path
+
+
+@pytest.fixture
+def bad_inputs(tmp_path, cstart):
+    text = tmp_path / "notes.mp4"
+    text.write_text("not a video\n")
+    truncated = tmp_path / "cut.mkv"
+    truncated.write_bytes(cstart.read_bytes()[:2_000_000])
+    return {"missing": (tmp_path / "nope.mp4", "does not exist"), "text": (text, "cannot be read"),
+            "zero": (_zero_frame_video(tmp_path / "zero.avi"), "no decodable frames"),
+            "truncated": (truncated, "truncated")}
+
+
+def test_cli_extract_writes_project(cstart, tmp_path):
+    proc = run_cli("extract", cstart, "-o", tmp_path / "p", "--pick", "105,80", "--canvas", "48")
+    assert proc.returncode == 0, proc.stderr
+    assert "98 sprites" in proc.stdout and "Traceback" not in proc.stderr
+    lib = SpriteLibrary.load(tmp_path / "p" / "sprites.h5", stack=False)
+    assert lib.params["pick"] == [105.0, 80.0] and lib.params["canvas"] == 48
+
+
+def test_cli_bad_files_fail_cleanly(bad_inputs, tmp_path):
+    for name, (path, words) in bad_inputs.items():
+        out = tmp_path / f"out_{name}"
+        assert_clean_error(run_cli("extract", path, "-o", out), words)
+        assert not out.exists(), name
+
+
+@pytest.mark.parametrize("option, words", [
+    (["--pick", "1,2,3"], "--pick"), (["--pick", "9999,5"], "outside"),
+    (["--ignore", "a,b,c,d"], "--ignore"), (["--ignore", "50,0,10,10"], "--ignore"),
+    (["--key", "purple"], "--key"), (["--threshold", "-3"], "--threshold"),
+    (["--background", "nope.png"], "does not exist"),
+])
+def test_cli_bad_options_fail_cleanly(cstart, tmp_path, option, words):
+    out = tmp_path / "p"
+    assert_clean_error(run_cli("extract", cstart, "-o", out, *option), words)
+    assert not out.exists()
+
+
+def test_cli_no_foreground_fails_cleanly(tmp_path):
+    video = _write(tmp_path / "flat.mp4", [np.full((48, 64), 128, np.uint8)] * 6)
+    assert_clean_error(run_cli("extract", video, "-o", tmp_path / "p"), "no foreground")
+    assert not (tmp_path / "p").exists()
