@@ -368,8 +368,9 @@ def _human(folder: Path) -> list[tuple[int, int, int]]:
 
 def _check_preview(page, lib: SpriteLibrary) -> None:
     """The loop runs; the tiles loaded; preview frames 0 and the jump show their
-    sprite with its centroid at p_k on the plate (known answer at the centroid pixel)."""
-    page.wait_for_function("window.labeller.drawn > 5")
+    sprite's crop at (left, top) on the plate (known answer at an opaque pixel)."""
+    page.wait_for_function("window.labeller.drawn > 5 && window.labeller.pair.preview.frames.every("
+                           "f => window.labeller.sprites.get(f.sample).naturalWidth > 0)")
     assert page.evaluate("[...document.querySelectorAll('.tiles img')].every(i => i.naturalWidth > 0)")
     pv = page.evaluate("window.labeller.pair.preview")
     vx, vy, vw, vh = pv["view"]
@@ -377,12 +378,24 @@ def _check_preview(page, lib: SpriteLibrary) -> None:
     offset = np.array([(400 - vw * scale) / 2 - vx * scale, (300 - vh * scale) / 2 - vy * scale])
     for k in (0, pv["jump"]):
         f = pv["frames"][k]
-        px, py = np.floor(np.array([f["x"], f["y"]]) * scale + offset).astype(int)
+        crop = lib.crop(f["sample"]).astype(float)
+        top_left = np.array([f["left"], f["top"]])
+        cy, cx = _opaque_pixel(crop[..., 3], lib.centroid_in_crop(f["sample"]))
+        px, py = np.floor((top_left + (cx + 0.5, cy + 0.5)) * scale + offset).astype(int)
         got = page.evaluate(f"window.labeller.drawFrame({k}), Array.from(document.getElementById('preview')"
                             f".getContext('2d').getImageData({px}, {py}, 1, 1).data)")
         x, y = (np.array([px, py]) + 0.5 - offset) / scale  # plate point under that canvas pixel
-        crop = lib.crop(f["sample"]).astype(float)
         cx, cy = int(x - f["left"]), int(y - f["top"])
         alpha = crop[cy, cx, 3] / 255
         want = alpha * crop[cy, cx, :3] + (1 - alpha) * lib.background[int(y), int(x)]
         assert alpha > 0.5 and np.abs(np.array(got[:3]) - want).max() < 48, (k, got, want, alpha)
+
+
+def _opaque_pixel(alpha: np.ndarray, centroid: np.ndarray) -> tuple[int, int]:
+    """(row, col) of the pixel nearest the centroid among those whose 3×3
+    neighbourhood is fully opaque (so canvas resampling cannot blur it)."""
+    from scipy.ndimage import minimum_filter
+
+    rows, cols = np.nonzero(minimum_filter(alpha, size=3, mode="constant") >= 250)
+    k = np.argmin(np.hypot(cols + 0.5 - centroid[0], rows + 0.5 - centroid[1]))
+    return int(rows[k]), int(cols[k])
