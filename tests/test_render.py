@@ -199,11 +199,21 @@ def test_overlay_draws_path_and_trajectory(tmp_path, project):
 
 
 def test_background_image_is_cropped_or_padded_not_scaled(tmp_path):
+    from videosprites.video import VideoWriter
+
     lib = toy_library()
     bg = render.make_background("plate", lib, (W + 5, H - 3))
     assert bg.shape == (H - 3, W + 5, 4)
     np.testing.assert_allclose(bg[:, :W, :3] * 255, lib.background[:H - 3], atol=1e-3)
     np.testing.assert_allclose(bg[:, W:, :3], bg[:, W - 1:W - 6:-1, :3])
+    image = np.random.default_rng(4).integers(0, 256, (30, 20, 3)).astype(np.uint8)
+    with VideoWriter(tmp_path / "img", fps=1, width=20, height=30) as out:
+        out.write(image)
+    bg = render.make_background(str(tmp_path / "img" / "frame_00000.png"), lib, (16, 34))
+    np.testing.assert_allclose(bg[:30, :, :3] * 255, image[:, :16], atol=1e-3)
+    np.testing.assert_array_equal(bg[..., 3], 1)
+    with pytest.raises(render.ParameterError, match="#rrggbb"):
+        render.make_background(str(tmp_path / "no.png"), lib, (16, 34))
 
 
 # ---------------------------------------------------------------- CLI and errors

@@ -382,7 +382,9 @@ def render_project(folder: str | os.PathLike, out_path: str | os.PathLike, *, se
         if not Path(sequence).is_file():
             raise InputError(f"{sequence} does not exist: make a sequence with `vsprite path`")
         seq = read_sequence(sequence)
-    track = (seq["path"] if seq["path"] is not None else np.empty((0, 2))) if overlay else None
+    track = None
+    if overlay:  # the path when the sequence has one; the trajectory always
+        track = seq["path"] if seq["path"] is not None else np.empty((0, 2))
     return render_sequence(lib, seq["samples"], seq["positions"], out_path, background=background,
                            size=size or seq["canvas"], fps=fps or seq["fps"], overlay_path=track,
                            quiet=quiet)
