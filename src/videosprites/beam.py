@@ -20,6 +20,7 @@ deterministic and equal to the numpy ``argpartition`` reference selection.
 """
 from __future__ import annotations
 
+import pathlib
 from dataclasses import dataclass, field
 
 import numba
@@ -29,21 +30,29 @@ from numba import njit, prange
 from . import _progress
 from .errors import ParameterError
 from .graph import TransitionGraph
-from .path import Path, evaluate, heading_error
+from .path import Path, evaluate, heading_error, load_path
 
-#: Default weight of the heading term, cost per radian of |angle(v, l)|.
-W1 = 1.0
-#: Default weight of the distance term per squared body length; ``default_w2``
-#: turns it into the per-px² weight of eq. (1): a deviation of half a body
-#: length costs 1 per frame, like one radian of heading error or a typical
-#: non-natural transition (T of a few tenths to a few units).
-W2_PER_BODY = 4.0
+#: Default weights in units of τ, the median positive transition cost T of the
+#: graph (T is in the classifier's decision-function units, which vary with the
+#: labels): w1 = W1_TAU·τ per radian and w2 = W2_TAU·τ / L² per px² for body
+#: length L. So one radian of heading error costs a typical jump per frame, and
+#: half a body length off the path costs 4 jumps per frame. A w1 much below
+#: this makes walking backwards cheaper than rounding a corner (the search then
+#: dithers and never finishes); tuned on the synthetic creature and the mouse.
+W1_TAU = 1.0
+W2_TAU = 16.0
+#: Steps with fewer candidates than this run on one thread: waking a second
+#: thread costs more than it saves on small steps, and far more on a busy machine.
+PARALLEL_MIN = 1 << 20
 _SAMPLE = 16384  # candidates sampled to bracket the k-th cost
 
 
-def default_w2(body_length: float) -> float:
-    """w2 in cost per px² for a sprite ``body_length`` px long: ``W2_PER_BODY / L²``."""
-    return W2_PER_BODY / max(float(body_length), 1.0) ** 2
+def default_weights(graph: TransitionGraph, body_length: float) -> tuple[float, float]:
+    """(w1 per radian, w2 per px²) for a graph and a sprite ``body_length`` px
+    long: ``W1_TAU·τ`` and ``W2_TAU·τ / L²`` with τ the median positive T (1 if none)."""
+    positive = graph.cost[graph.cost > 0]
+    tau = float(np.median(positive)) if positive.size else 1.0
+    return W1_TAU * tau, W2_TAU * tau / max(float(body_length), 1.0) ** 2
 
 
 def default_max_steps(velocity: np.ndarray, alive: np.ndarray, path: Path) -> int:
@@ -298,9 +307,8 @@ def beam_search(graph: TransitionGraph, velocity: np.ndarray, path: Path, *, w1:
     graph : TransitionGraph over N samples (T ≥ 0).
     velocity : (N, 2) float64, px/frame (x, y; y down).
     path : Path in screen pixels.
-    w1 : cost per radian of heading error (default for users: ``W1``).
-    w2 : cost per px² of squared distance to the current segment
-        (default for users: ``default_w2(body_length)``).
+    w1 : cost per radian of heading error; w2 : cost per px² of squared
+        distance to the current segment (for users: :func:`default_weights`).
     beam : partial sequences kept per step (the paper: 50,000).
     max_steps : step limit; default :func:`default_max_steps`.
     start : only seed from this sample (default: every alive sample).
@@ -341,6 +349,14 @@ def beam_search(graph: TransitionGraph, velocity: np.ndarray, path: Path, *, w1:
 
 
 def _search(graph, velocity, acost, geom, path, w1, w2, beam, limit, select, quiet) -> Result:
+    threads = numba.get_num_threads()
+    try:
+        return _steps(graph, velocity, acost, geom, path, w1, w2, beam, limit, select, quiet, threads)
+    finally:
+        numba.set_num_threads(threads)
+
+
+def _steps(graph, velocity, acost, geom, path, w1, w2, beam, limit, select, quiet, threads) -> Result:
     beams, parent = _seeds(graph, acost, path, w1, beam, select)
     buffer = np.empty(0)  # candidate costs, reused: fresh pages every step cost page faults
     trail = [(parent, beams.sample)]
@@ -352,6 +368,7 @@ def _search(graph, velocity, acost, geom, path, w1, w2, beam, limit, select, qui
             deg = (graph.indptr[beams.sample + 1] - graph.indptr[beams.sample])
             offs = np.zeros(deg.shape[0] + 1, np.int64)
             np.cumsum(deg, out=offs[1:])
+            numba.set_num_threads(threads if offs[-1] >= PARALLEL_MIN else 1)
             if buffer.shape[0] < offs[-1]:
                 buffer = np.empty(int(offs[-1] * 1.25))
             cand = buffer[:offs[-1]]
@@ -402,3 +419,97 @@ def _finish(trail, best, beams, step, stopped) -> Result:
         out.append(int(samples[b]))
         b = int(parent[b])
     return Result(np.array(out[::-1], np.int32), cost, finished, step, stopped)
+
+
+# ---------------------------------------------------------------- project level
+
+#: Warn when the trajectory strays farther than this from the path (the paper's maze).
+WARN_DEVIATION_BL = 0.5
+
+
+def load_scripting_project(folder: str | pathlib.Path):
+    """(SpriteLibrary with its analysis stack, TransitionGraph as trained) of a
+    project folder; raises when transitions.h5 is missing, stale or of another library."""
+    from . import _store
+    from .errors import InputError
+    from .library import SpriteLibrary
+
+    folder = pathlib.Path(folder)
+    tpath = _store.require(folder / "transitions.h5")
+    graph = TransitionGraph.load(tpath)
+    with _store.open_checked(tpath, kind="transitions", format_version=1, datasets=()) as f:
+        _store.check_fresh(tpath, _store.inputs_of(f), folder)
+    lib = SpriteLibrary.load(folder / "sprites.h5")
+    if lib.n != graph.n:
+        raise InputError(f"{tpath} has {graph.n} samples but sprites.h5 has {lib.n}: "
+                         f"rerun `vsprite train {folder}`")
+    return lib, graph
+
+
+def sequence_json(lib, path: Path, result: Result, measures: dict, params: dict) -> dict:
+    """The Sequence JSON document (RULES.md) of a path-following result."""
+    fr = result.frames
+    frames = [{"sample": int(s), "x": round(float(x), 4), "y": round(float(y), 4),
+               "segment": int(g), "T": round(float(t), 6), "angle": round(float(a), 6),
+               "distance": round(float(d), 4), "cost": round(float(c), 6)}
+              for s, x, y, g, t, a, d, c in zip(result.samples, fr["x"], fr["y"], fr["segment"],
+                                                 fr["T"], fr["angle"], fr["distance"], fr["cost"])]
+    search = {"cost": result.cost, "finished": result.finished, "stopped": result.stopped,
+              "steps": result.steps}
+    return {"canvas": list(path.canvas), "fps": float(lib.fps), "frames": frames,
+            "path": path.to_json(), "measures": measures, "params": params, "search": search,
+            "warnings": path_warnings(result, measures)}
+
+
+def path_warnings(result: Result, measures: dict) -> list[str]:
+    """Sentences telling the user the path was followed poorly (empty when fine)."""
+    out = []
+    if not result.finished:
+        out.append(f"the path was not completed within the step limit ({result.steps} steps); "
+                   "the best partial sequence is returned — raise --max-steps or check the path")
+    if measures["max_deviation_bl"] > WARN_DEVIATION_BL:
+        out.append(f"the path is followed poorly: max deviation {measures['max_deviation_bl']:.2f} "
+                   f"body lengths (> {WARN_DEVIATION_BL}); the library may lack samples moving in "
+                   "some of its directions, or try a larger --w2")
+    return out
+
+
+def script_path(folder: str | pathlib.Path, spec: str, out: str | pathlib.Path, *,
+                beam: int = 50_000, w1: float | None = None, w2: float | None = None,
+                max_steps: int | None = None, quiet: bool = True) -> dict:
+    """``vsprite path``: follow a path with the project's sprites (§3 of the paper).
+
+    Parameters
+    ----------
+    folder : project folder with ``sprites.h5`` and ``transitions.h5``.
+    spec : path file (.json / .svg) or inline points ``"x,y x,y ..."`` (screen px,
+        y down; canvas: the source video's size unless the file gives one).
+    out : Sequence JSON to write (atomically).
+    beam, max_steps : see :func:`beam_search`.
+    w1 : cost per radian; w2 : cost per px² (defaults: :func:`default_weights`).
+
+    Returns
+    -------
+    The Sequence JSON document written to ``out``; ``DIR/out/path.png`` is written too.
+    """
+    from . import _store
+    from .plots import path_figure
+    from .quality import body_length, path_measures
+    from .render import source_size
+
+    folder = pathlib.Path(folder)
+    lib, graph = load_scripting_project(folder)
+    path = load_path(spec, canvas=source_size(lib))
+    body = body_length(lib)
+    d1, d2 = default_weights(graph, body)
+    w1, w2 = (d1 if w1 is None else w1), (d2 if w2 is None else w2)
+    result = beam_search(graph, lib.velocity, path, w1=w1, w2=w2, beam=beam, max_steps=max_steps,
+                         quiet=quiet)
+    measures = path_measures(lib, path, dict(result.frames, sample=result.samples),
+                             finished=result.finished, body=body)
+    params = {"beam": beam, "w1": w1, "w2": w2, "w2_body_length2": w2 * body ** 2,
+              "max_steps": max_steps or default_max_steps(lib.velocity, graph.alive, path)}
+    doc = sequence_json(lib, path, result, measures, params)
+    _store.write_json(out, doc)
+    path_figure(path.points, path.canvas, result.frames, folder / "out" / "path.png", w1=w1, w2=w2)
+    return doc

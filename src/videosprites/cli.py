@@ -236,13 +236,49 @@ def _render(args) -> int:
     return 0
 
 
+# -- path
+
+def _path_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("folder", help="project folder with sprites.h5 and transitions.h5")
+    p.add_argument("--path", required=True, help='a .json ({"canvas": [W, H], "points": [[x, y], '
+                   '...]}) or .svg file, or inline points "100,100 500,100 500,400" '
+                   "(screen px, y down)")
+    p.add_argument("-o", "--output", required=True, help="Sequence JSON to write")
+    p.add_argument("--beam", type=int, default=50_000, help="partial sequences kept per step "
+                   "(default 50000, as in the paper)")
+    p.add_argument("--w1", type=float, help="cost per radian of heading error (default τ, the "
+                   "median positive transition cost T)")
+    p.add_argument("--w2", type=float, help="cost per px² of squared distance to the path "
+                   "(default 16·τ / body length²: half a body length off costs 4τ a frame)")
+    p.add_argument("--max-steps", type=int, help="step limit (default 4 × path length / "
+                   "median speed + 100)")
+
+
+@command("path", "follow a path of line segments by beam search (eq. 1, §3)", _path_args)
+def _path(args) -> int:
+    from .beam import script_path
+
+    doc = script_path(args.folder, args.path, args.output, beam=args.beam, w1=args.w1, w2=args.w2,
+                      max_steps=args.max_steps, quiet=args.quiet)
+    m = doc["measures"]
+    _say(args, f"wrote {args.output}: {m['frames']} frames, cost {doc['search']['cost']:.3f}; "
+               f"{Path(args.folder) / 'out' / 'path.png'}")
+    _say(args, f"  deviation from the path: max {m['max_deviation_bl']:.3f}, mean "
+               f"{m['mean_deviation_bl']:.3f} body lengths (body {m['body_length_px']:.1f} px)")
+    _say(args, f"  heading error {m['heading_error_deg']:.1f}°; {m['non_natural']} non-natural "
+               f"transitions, {100 * m['jump_visibility']:.0f} % of them visible")
+    for warning in doc["warnings"]:
+        print(f"vsprite path: warning: {warning}", file=sys.stderr)
+    return 0
+
 
 def _control_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("project", help="project folder with sprites.h5 and transitions.h5")
     p.add_argument("--directions", type=int, default=8, choices=(4, 8, 16),
                    help="compass directions (default 8)")
-    p.add_argument("--w1", type=float, default=2.0, help="weight of the angle cost (default 2)")
-    p.add_argument("--alpha", type=float, default=0.9, help="discount α in (0, 1) (default 0.9)")
+    p.add_argument("--w1", type=float, help="weight of the angle cost per radian (default: 6 × the "
+                   "median non-zero transition cost)")
+    p.add_argument("--alpha", type=float, default=0.97, help="discount α in (0, 1) (default 0.97)")
     p.add_argument("--lead-in", type=int, default=5,
                    help="response delay K: free transitions after a change of direction (default 5)")
     p.add_argument("--tol", type=float, default=1e-9, help="relative change that ends value iteration")

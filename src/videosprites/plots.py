@@ -78,7 +78,8 @@ def roc_figure(curves: dict, path: str | os.PathLike) -> None:
     """
     from ._store import atomic_path
 
-    fig, ax = plt.subplots(figsize=(5, 5))
+    fig = Figure(figsize=(5, 5))
+    ax = fig.subplots()
     for name, c in curves.items():
         line, = ax.plot(c["fpr"], c["tpr"], lw=1.5, label=f"{name} (AUC {c['auc']:.3f})")
         ax.plot([c["fp_rate"]], [1 - c["fn_rate"]], "o", color=line.get_color(),
@@ -90,7 +91,6 @@ def roc_figure(curves: dict, path: str | os.PathLike) -> None:
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=100)
-    plt.close(fig)
 
 
 def path_figure(points: np.ndarray, canvas: tuple[int, int], frames: dict, path: str | os.PathLike, *,
@@ -109,7 +109,8 @@ def path_figure(points: np.ndarray, canvas: tuple[int, int], frames: dict, path:
     """
     from ._store import atomic_path
 
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.5), gridspec_kw={"width_ratios": [1, 1.2]})
+    fig = Figure(figsize=(11, 4.5))
+    ax, bx = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1, 1.2]})
     ax.plot(points[:, 0], points[:, 1], "-", color="0.6", lw=4, alpha=0.6, label="path")
     sc = ax.scatter(frames["x"], frames["y"], c=np.arange(len(frames["x"])), s=6, cmap="viridis",
                     label="trajectory")
@@ -128,4 +129,3 @@ def path_figure(points: np.ndarray, canvas: tuple[int, int], frames: dict, path:
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=100)
-    plt.close(fig)
