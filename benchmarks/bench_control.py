@@ -30,9 +30,10 @@ def mouse_project() -> Path | None:
     return CACHE if proc.returncode == 0 and (CACHE / "transitions.h5").is_file() else None
 
 
-def dense_tables(graph, velocity, *, w1, alpha, lead_steps, tol, min_speed):
-    """Reference: the same tables by value iteration on a dense (N, N) matrix."""
-    from videosprites.control import angle_cost, compass, unit_vector
+def dense_tables(graph, velocity, names, *, w1, alpha, lead_steps, tol, min_speed):
+    """Reference: the unconstrained table and those of ``names`` (with lead-ins)
+    by value iteration on a dense (N, N) matrix."""
+    from videosprites.control import angle_cost, unit_vector
 
     T = np.full((graph.n, graph.n), np.inf)
     T[np.repeat(np.arange(graph.n), np.diff(graph.indptr)), graph.indices] = graph.cost
@@ -48,7 +49,7 @@ def dense_tables(graph, velocity, *, w1, alpha, lead_steps, tol, min_speed):
                 return v
 
     out = [solve(np.zeros(graph.n))]
-    for name in compass(8):
+    for name in names:
         vs = [solve(w1 * angle_cost(velocity, unit_vector(name), min_speed=min_speed))]
         for _ in range(lead_steps):
             vs.append((T + alpha * vs[-1][None, :]).min(1))
@@ -83,22 +84,29 @@ def run(quick: bool) -> list[dict]:
         print("bench_control: skipped, the mouse project could not be built (`vsprite make` missing "
               "or failed, or ../shared/data absent)")
         return []
-    lib, graph = load_project(folder)
-    build_tables(graph, lib.velocity)  # numba compile outside the timing
+    lib, graph = load_project(folder, stack=True)
+    tables = build_tables(graph, lib.velocity)  # also compiles the numba kernel
     ours, _ = median_time(lambda: build_tables(graph, lib.velocity), repeat=1 if quick else 3)
     _, _, peak = in_child("benchmarks.bench_control:_tables_job", folder=str(folder))
-    p = build_tables(graph, lib.velocity).params
-    opts = dict(w1=p["w1"], alpha=p["alpha"], lead_steps=p["lead_in"], tol=p["tol"], min_speed=p["min_speed"])
-    ref, _ = median_time(lambda: dense_tables(graph, lib.velocity, **opts), repeat=1)
+    p = tables.params
+    t0 = time.perf_counter()  # dense is ~0.08 s a sweep: time 2 of the 9 tables and scale
+    dense = dense_tables(graph, lib.velocity, ("E",), w1=p["w1"], alpha=p["alpha"],
+                         lead_steps=p["lead_in"], tol=p["tol"], min_speed=p["min_speed"])
+    ref = (time.perf_counter() - t0) * 9 / 2
+    ok = np.isfinite(tables.free)
+    diff = max(np.abs(dense[0][ok] - tables.free[ok]).max(), np.abs(dense[1][:, ok] - tables.value[0][:, ok]).max())
     rows = [row("control", f"mouse {lib.n} samples, {graph.n_edges} edges: 8 dirs × (1+5) vectors + free",
-                f"{ours:.3f} s", f"{ref:.3f} s dense numpy", f"{ref / ours:.1f}×", peak,
-                "target ≤ 5 s")]
+                f"{ours:.3f} s", f"{ref:.0f} s dense numpy (2 of 9 tables timed, ×4.5)", f"{ref / ours:.0f}×", peak,
+                f"target ≤ 5 s; {max(tables.info['sweeps'].values())} sweeps, α={p['alpha']}, "
+                f"w1={p['w1']:.2f} (auto); max |ours − dense| {diff:.1e} (free, E)")]
     frames = 2000 if quick else 10_000
     for k in (5, 0):
         m = _steering(lib, graph, frames, k)
         rows.append(row("control", f"steer {frames} random frames, K={k}",
                         f"cos {m['mean_cosine_after_delay']:.3f}, delay median {m['response_delay_median']:.0f}",
                         notes=f"dead ends {m['dead_ends']}, non-natural {m['non_natural_share']:.2f}, "
+                              f"visible jumps {m['jump_visibility']:.2f}, mean T {m['mean_T']:.2f} "
+                              f"({m['mean_T_after_change']:.2f} in the 10 frames after a change), "
                               f"never responding {m['segments_never_responding']}/{m['segments']}; "
                               "target cos ≥ 0.8, delay ≤ 15"))
     return rows

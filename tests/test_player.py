@@ -113,3 +113,22 @@ def test_js_controller_makes_the_same_choices_as_python(page, bundle):
     py = run_commands(Controller(lib, graph, tables), [(tables.index(d), n) for d, n in SCRIPT])
     assert js["samples"] == py.sample.tolist()
     assert (js["x"], js["y"]) == tuple(py.position[-1])
+
+
+@pytest.mark.browser
+def test_pointer_mode_follows_the_pointer(page, bundle):
+    _open(page, bundle[3])
+    page.keyboard.press("p")
+    assert page.evaluate("vsprite.mode") == "pointer"
+    box = page.locator("#stage").bounding_box()
+    w, h = bundle[0].background.shape[1], bundle[0].background.shape[0]
+    page.evaluate("vsprite.pause(); vsprite.reset(); vsprite.resume()")
+    x, y = page.evaluate("[vsprite.x, vsprite.y]")
+    side = 1 if x + 90 < w else -1  # toward whichever side has room on the canvas
+    target = (x + 90 * side, y)
+    page.mouse.move(box["x"] + target[0] * box["width"] / w, box["y"] + target[1] * box["height"] / h)
+    page.wait_for_timeout(300)
+    dx0 = page.evaluate("vsprite.dx")
+    assert page.evaluate("vsprite.direction") == ("E" if side > 0 else "W")
+    page.wait_for_timeout(800)
+    assert (page.evaluate("vsprite.dx") - dx0) * side > 15

@@ -54,7 +54,7 @@ FREE_NAMES = ("-", "NONE", "FREE")
 NEUTRAL_ANGLE = math.pi / 2
 #: Default w1, in median non-zero transition costs per radian (T's scale is the
 #: learned classifier's, so a fixed w1 would mean different things per video).
-W1_PER_MEDIAN_T = 3.0
+W1_PER_MEDIAN_T = 6.0
 
 
 def compass(count: int = 8) -> tuple[str, ...]:
