@@ -21,6 +21,18 @@ def random_stack(rng, n: int, size: int = 12) -> np.ndarray:
     return stack
 
 
+def blob_stack(rng, n: int, size: int = 32) -> np.ndarray:
+    """(n, size, size, 4) uint8 RGBA sprites: soft discs of random radius and
+    offset (alpha 0 outside), so tiles overlap on a small part of the canvas."""
+    stack = rng.integers(0, 256, (n, size, size, 4), dtype=np.uint8)
+    yy, xx = np.mgrid[:size, :size]
+    centre = size / 2 + rng.normal(scale=size / 10, size=(n, 2))
+    radius = rng.uniform(1, size / 6, n)
+    dist = np.hypot(xx - centre[:, 0, None, None], yy - centre[:, 1, None, None])
+    stack[..., 3] = np.clip((radius[:, None, None] - dist) * 128, 0, 255).astype(np.uint8)
+    return stack
+
+
 def make_library(n: int, *, size: int = 12, seed: int = 0, runs: int = 3) -> SpriteLibrary:
     """A small library of random sprites in ``runs`` runs of consecutive frames."""
     rng = np.random.default_rng(seed)
@@ -64,6 +76,26 @@ def test_pixel_kernel_matches_numpy_oracle(rows, cols, upper):
     got = _kernels.pixel_terms(x, y, upper=upper, tile=4)
     assert got.shape == (2, rows, cols) and got.dtype == np.float32
     assert max_rel_err(got, _kernels.pixel_terms_numpy(x, y)) <= 1e-5
+
+
+@pytest.mark.parametrize("rows,cols,upper", [(40, 40, True), (13, 40, True), (21, 30, False)])
+def test_pixel_kernel_on_sparse_blobs_matches_numpy_oracle(rows, cols, upper):
+    rng = np.random.default_rng(rows + cols)
+    y = features.planes(blob_stack(rng, cols))
+    x = y[:rows] if upper else features.planes(blob_stack(rng, rows))
+    spans = _kernels.alpha_spans(x[:, 3], tile=8)
+    assert (spans[:, 1] - spans[:, 0]).clip(0).sum(axis=1).max() < 0.5 * 32 * 32   # gathered
+    got = _kernels.pixel_terms(x, y, upper=upper, tile=8)
+    assert max_rel_err(got, _kernels.pixel_terms_numpy(x, y)) <= 1e-5
+
+
+def test_disjoint_supports_share_nothing():
+    stack = np.zeros((2, 16, 16, 4), np.uint8)
+    stack[0, :4, :4] = (255, 0, 0, 255)
+    stack[1, 10:, 10:] = (0, 0, 255, 100)
+    got = _kernels.pixel_terms(features.planes(stack), features.planes(stack), upper=True)
+    assert got[0, 0, 1] == 0
+    assert got[1, 0, 1] == pytest.approx((16 * 255 + 36 * 100) / 255, rel=1e-7)
 
 
 @pytest.mark.parametrize("n", [1, 2, 9, 31])

@@ -4,98 +4,167 @@ oracle: the pixel terms ("sum of colour L2 differences weighted by the minimum
 of the two pixel alphas", "sum of absolute alpha differences"), the per-sample
 terms (speed, angle, mean colour, area differences) and the mean colour.
 
-Both terms are computed on *planes*: an (N, 4, P) float32 array holding, for
-each sample, its straight red, green, blue and alpha channels in [0, 1] over the
-P = S·S pixels of the aligned analysis canvas (one contiguous row of P values per
-channel, so the pixel loop is unit-stride and vectorises). For samples a and b:
+The pixel terms are computed on *planes*: an (N, 4, P) float32 array holding, for
+each sample, its straight red, green and blue in [0, 1] and its alpha in 0…255
+(integer-valued) over the P = S·S pixels of the aligned analysis canvas, one
+contiguous run of P values per channel so that the pixel loop is unit-stride and
+vectorises. For samples a and b (α in [0, 1] below):
 
-    colour[a, b] = Σ_p min(α_a[p], α_b[p]) · ‖rgb_a[p] − rgb_b[p]‖₂
-    alpha[a, b]  = Σ_p |α_a[p] − α_b[p]|
+    colour[a, b] = Σ_p min(α_a, α_b) · ‖rgb_a − rgb_b‖₂
+    alpha[a, b]  = Σ_p |α_a − α_b| = Σ_p α_a + Σ_p α_b − 2 Σ_p min(α_a, α_b)
 
-Both are symmetric, so the dense kernel computes every unordered pair once, in
-2×2 register blocks (four pairs share the loads of four samples) inside square
-tiles; the tiles of the upper triangle form one flat list that the threads take
-in small chunks, which keeps them balanced on a shared machine.
+The identity |u − v| = u + v − 2·min(u, v) makes both terms sums of products with
+min(α_a, α_b), which is 0 outside the overlap of the two alpha supports, and the
+alpha sums are sums of integers below 2**24, hence exact in float32 in any order
+(canvases up to 256 × 256). So the kernel visits only pixels where both samples
+of a tile may have alpha: a sprite covers a small part of its canvas (the mouse
+≈ 8 %), and a tile of consecutive samples shares most of its support.
+
+Both terms are symmetric, so the dense kernel computes each unordered pair once,
+in 2×2 register blocks (four pairs share the loads of four samples) inside
+square tiles. For each tile pair it intersects the tiles' per-row alpha spans;
+if the overlap is small it gathers those pixels of the tiles' samples into
+contiguous buffers first. The tiles of the upper triangle form one flat list that
+the threads take in small chunks, which keeps them balanced on a shared machine.
 """
 from __future__ import annotations
+
+import math
 
 import numba
 import numpy as np
 from numba import njit, prange
 
-#: Side of the square (i, j) tiles of the dense kernel, in samples: 8 + 8
-#: samples × 4 channels × 4096 px float32 = 1 MiB, half the per-core L2 cache.
-TILE = 8
+#: Side of the square (i, j) tiles, in samples; the threads take tiles, and a
+#: tile's overlap of alpha support is gathered once for its TILE² pairs.
+TILE = 32
+#: Side of the sub-tiles looped over in place when a tile is not gathered:
+#: 8 + 8 samples × 4 channels × 4096 px float32 = 1 MiB, half the per-core L2.
+_SUB = 8
 #: Tiles a thread takes at a time from the flat tile list.
 _CHUNK = 4
+#: Gather a tile pair's overlap into buffers when it covers less than this
+#: fraction of the canvas; otherwise loop over the whole canvas in place.
+_GATHER_BELOW = 0.5
 
 
 @njit(fastmath=True, inline="always")
 def _terms(ra, ga, ba, aa, rb, gb, bb, ab):
-    """Colour and alpha term of one pixel pair (min-alpha-weighted RGB L2, |Δα|)."""
+    """min(α_a, α_b)·‖rgb_a − rgb_b‖₂ and min(α_a, α_b) of one pixel pair."""
     dr = ra - rb
     dg = ga - gb
     db = ba - bb
-    return min(aa, ab) * np.sqrt(dr * dr + dg * dg + db * db), abs(aa - ab)
+    m = min(aa, ab)
+    return m * np.sqrt(dr * dr + dg * dg + db * db), m
 
 
 @njit(fastmath=True, inline="always")
 def _quad(x, i0, i1, y, j0, j1):
-    """Pixel terms of the four pairs (i0|i1) × (j0|j1) in one pass over the pixels.
-
-    Returns (colour of i0j0, i0j1, i1j0, i1j1, alpha of i0j0, i0j1, i1j0, i1j1), float32.
-    """
-    c00 = c01 = c10 = c11 = a00 = a01 = a10 = a11 = np.float32(0.0)
+    """Sums over all pixels of :func:`_terms` for the four pairs (i0|i1) × (j0|j1)
+    in one pass: (colour of i0j0, i0j1, i1j0, i1j1, min-alpha of the same), float32."""
+    c00 = c01 = c10 = c11 = m00 = m01 = m10 = m11 = np.float32(0.0)
     for p in range(x.shape[2]):
         r0, g0, b0, q0 = x[i0, 0, p], x[i0, 1, p], x[i0, 2, p], x[i0, 3, p]
         r1, g1, b1, q1 = x[i1, 0, p], x[i1, 1, p], x[i1, 2, p], x[i1, 3, p]
         r2, g2, b2, q2 = y[j0, 0, p], y[j0, 1, p], y[j0, 2, p], y[j0, 3, p]
         r3, g3, b3, q3 = y[j1, 0, p], y[j1, 1, p], y[j1, 2, p], y[j1, 3, p]
-        c, a = _terms(r0, g0, b0, q0, r2, g2, b2, q2)
+        c, m = _terms(r0, g0, b0, q0, r2, g2, b2, q2)
         c00 += c
-        a00 += a
-        c, a = _terms(r0, g0, b0, q0, r3, g3, b3, q3)
+        m00 += m
+        c, m = _terms(r0, g0, b0, q0, r3, g3, b3, q3)
         c01 += c
-        a01 += a
-        c, a = _terms(r1, g1, b1, q1, r2, g2, b2, q2)
+        m01 += m
+        c, m = _terms(r1, g1, b1, q1, r2, g2, b2, q2)
         c10 += c
-        a10 += a
-        c, a = _terms(r1, g1, b1, q1, r3, g3, b3, q3)
+        m10 += m
+        c, m = _terms(r1, g1, b1, q1, r3, g3, b3, q3)
         c11 += c
-        a11 += a
-    return c00, c01, c10, c11, a00, a01, a10, a11
+        m11 += m
+    return c00, c01, c10, c11, m00, m01, m10, m11
 
 
 @njit(fastmath=True, inline="always")
-def _put(out, i, j, colour, alpha, mirror):
-    out[0, i, j] = colour
-    out[1, i, j] = alpha
+def _put(out, i, j, colour, shared, sums, mirror):
+    """Write pair (i, j) (and (j, i)) from its colour sum and Σ min α; ``sums`` is
+    (Σα_i, Σα_j). Alpha is 0…255 in the planes, so both are divided by 255."""
+    c = colour / np.float32(255)
+    a = (sums[0] + sums[1] - 2 * shared) / np.float32(255)
+    out[0, i, j] = c
+    out[1, i, j] = a
     if mirror and j < out.shape[1]:
-        out[0, j, i] = colour
-        out[1, j, i] = alpha
+        out[0, j, i] = c
+        out[1, j, i] = a
 
 
 @njit(fastmath=True)
-def _tile(x, y, i_lo, j_lo, tile, out, mirror):
-    """All pairs of rows i_lo:i_lo+tile × columns j_lo:j_lo+tile, in 2×2 blocks
-    (an odd edge repeats its last sample; the repeat writes the same value)."""
-    i_hi = min(i_lo + tile, x.shape[0])
-    j_hi = min(j_lo + tile, y.shape[0])
-    for i0 in range(i_lo, i_hi, 2):
-        i1 = min(i0 + 1, i_hi - 1)
-        for j0 in range(j_lo, j_hi, 2):
-            j1 = min(j0 + 1, j_hi - 1)
-            c00, c01, c10, c11, a00, a01, a10, a11 = _quad(x, i0, i1, y, j0, j1)
-            _put(out, i0, j0, c00, a00, mirror)
-            _put(out, i0, j1, c01, a01, mirror)
-            _put(out, i1, j0, c10, a10, mirror)
-            _put(out, i1, j1, c11, a11, mirror)
+def _tile(xb, yb, rows, cols, offsets, sx, sy, out, mirror):
+    """All pairs of rows[0]:rows[1] × cols[0]:cols[1] in 2×2 blocks (an odd edge
+    repeats its last sample; the repeat writes the same value). Sample i's
+    pixels are row i − offsets[0] of ``xb``, sample j's row j − offsets[1] of ``yb``."""
+    for i0 in range(rows[0], rows[1], 2):
+        i1 = min(i0 + 1, rows[1] - 1)
+        for j0 in range(cols[0], cols[1], 2):
+            j1 = min(j0 + 1, cols[1] - 1)
+            c00, c01, c10, c11, m00, m01, m10, m11 = _quad(
+                xb, i0 - offsets[0], i1 - offsets[0], yb, j0 - offsets[1], j1 - offsets[1])
+            _put(out, i0, j0, c00, m00, (sx[i0], sy[j0]), mirror)
+            _put(out, i0, j1, c01, m01, (sx[i0], sy[j1]), mirror)
+            _put(out, i1, j0, c10, m10, (sx[i1], sy[j0]), mirror)
+            _put(out, i1, j1, c11, m11, (sx[i1], sy[j1]), mirror)
+
+
+@njit(fastmath=True)
+def _pixel_index(spans):
+    """(K,) int64 canvas indices of the columns [spans[0, r], spans[1, r]) of each
+    row r of an S × S canvas (``spans`` is (2, S)), in order."""
+    side = spans.shape[1]
+    idx = np.empty(side * side, np.int64)
+    k = 0
+    for r in range(side):
+        for col in range(spans[0, r], spans[1, r]):
+            idx[k] = r * side + col
+            k += 1
+    return idx[:k]
+
+
+@njit(fastmath=True)
+def _gather(x, lo, hi, idx):
+    """(hi−lo, 4, K rounded up to 8) float32: pixels ``idx`` of samples lo:hi,
+    packed, then zeros (alpha 0 adds nothing) to a whole number of vectors."""
+    k = idx.shape[0]
+    buf = np.empty((hi - lo, 4, -(-k // 8) * 8), np.float32)
+    buf[:, :, k:] = 0
+    for s in range(lo, hi):
+        for c in range(4):
+            for q in range(k):
+                buf[s - lo, c, q] = x[s, c, idx[q]]
+    return buf
+
+
+@njit(fastmath=True)
+def _in_place(x, y, rows, cols, sx, sy, out, mirror):
+    """:func:`_tile` over the whole canvas, sub-tile by sub-tile (cache-sized)."""
+    for i in range(rows[0], rows[1], _SUB):
+        for j in range(cols[0], cols[1], _SUB):
+            _tile(x, y, (i, min(i + _SUB, rows[1])), (j, min(j + _SUB, cols[1])), (0, 0), sx, sy,
+                  out, mirror)
 
 
 @njit(parallel=True, fastmath=True, cache=True)
-def _pixel_tiles(x, y, starts, tile, out, mirror):
+def _pixel_tiles(x, y, sx, sy, spans_x, spans_y, starts, tile, out, mirror):
     for t in prange(starts.shape[0]):
-        _tile(x, y, starts[t, 0], starts[t, 1], tile, out, mirror)
+        rows = (starts[t, 0], min(starts[t, 0] + tile, x.shape[0]))
+        cols = (starts[t, 1], min(starts[t, 1] + tile, y.shape[0]))
+        a, b = spans_x[rows[0] // tile], spans_y[cols[0] // tile]
+        spans = np.empty_like(a)
+        spans[0] = np.maximum(a[0], b[0])
+        spans[1] = np.minimum(a[1], b[1])
+        idx = _pixel_index(spans)
+        if idx.shape[0] >= _GATHER_BELOW * x.shape[2]:
+            _in_place(x, y, rows, cols, sx, sy, out, mirror)
+        else:
+            _tile(_gather(x, rows[0], rows[1], idx), _gather(y, cols[0], cols[1], idx),
+                  rows, cols, (rows[0], cols[0]), sx, sy, out, mirror)
 
 
 def tile_starts(rows: int, cols: int, *, upper: bool, tile: int = TILE) -> np.ndarray:
@@ -106,15 +175,41 @@ def tile_starts(rows: int, cols: int, *, upper: bool, tile: int = TILE) -> np.nd
     return np.stack([ti[keep], tj[keep]], axis=1).astype(np.int64)
 
 
+def alpha_spans(alpha: np.ndarray, *, tile: int = TILE) -> np.ndarray:
+    """Per tile of ``tile`` consecutive samples, the columns of each canvas row
+    where any of them has alpha > 0.
+
+    Parameters
+    ----------
+    alpha : (N, S·S) ndarray
+        Alpha plane of each sample.
+
+    Returns
+    -------
+    (⌈N / tile⌉, 2, S) int64 ndarray
+        ``[t, 0, r]`` first and ``[t, 1, r]`` one past the last such column of row
+        r (S and 0 for an empty row).
+    """
+    n, side = alpha.shape[0], math.isqrt(alpha.shape[1])
+    support = np.zeros((-(-n // tile) * tile, side, side), bool)
+    support[:n] = (alpha > 0).reshape(n, side, side)
+    support = support.reshape(-1, tile, side, side).any(axis=1)
+    found = support.any(axis=2)
+    first = np.where(found, support.argmax(axis=2), side)
+    last = np.where(found, side - support[..., ::-1].argmax(axis=2), 0)
+    return np.stack([first, last], axis=1).astype(np.int64)
+
+
 def pixel_terms(x: np.ndarray, y: np.ndarray, *, upper: bool = False, tile: int = TILE,
                 out: np.ndarray | None = None) -> np.ndarray:
     """Colour and alpha terms of every pair (rows of ``x``) × (rows of ``y``).
 
     Parameters
     ----------
-    x : (R, 4, P) float32 ndarray
-        Planes (straight RGB and alpha in [0, 1]) of the row samples, C-contiguous.
-    y : (C, 4, P) float32 ndarray
+    x : (R, 4, S·S) float32 ndarray
+        Planes of the row samples: straight RGB in [0, 1], alpha in 0…255 with
+        integer values (``features.planes``).
+    y : (C, 4, S·S) float32 ndarray
         Planes of the column samples.
     upper : bool
         ``x`` and ``y`` start at the same sample (``x`` is a prefix of ``y``): compute
@@ -127,23 +222,27 @@ def pixel_terms(x: np.ndarray, y: np.ndarray, *, upper: bool = False, tile: int 
     Returns
     -------
     (2, R, C) float32 ndarray
-        ``[0]`` Σ_p min(α_i, α_j)·‖rgb_i − rgb_j‖₂, ``[1]`` Σ_p |α_i − α_j|.
+        With α = alpha / 255: ``[0]`` Σ_p min(α_i, α_j)·‖rgb_i − rgb_j‖₂,
+        ``[1]`` Σ_p |α_i − α_j|.
     """
     x = np.ascontiguousarray(x, dtype=np.float32)
     y = np.ascontiguousarray(y, dtype=np.float32)
     if out is None:
         out = np.empty((2, x.shape[0], y.shape[0]), np.float32)
+    sums = [p[:, 3].sum(axis=1, dtype=np.float64).astype(np.float32) for p in (x, y)]
+    spans = [alpha_spans(p[:, 3], tile=tile) for p in (x, y)]
     starts = tile_starts(x.shape[0], y.shape[0], upper=upper, tile=tile)
     previous = numba.set_parallel_chunksize(_CHUNK)
     try:
-        _pixel_tiles(x, y, starts, tile, out, upper)
+        _pixel_tiles(x, y, *sums, *spans, starts, tile, out, upper)
     finally:
         numba.set_parallel_chunksize(previous)
     return out
 
 
 def pixel_terms_numpy(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Plain-numpy twin of :func:`pixel_terms` (the test oracle), in float64.
+    """Plain-numpy twin of :func:`pixel_terms` (the test oracle), in float64,
+    straight from the definition (no support skipping, no alpha identity).
 
     Parameters
     ----------
@@ -154,8 +253,9 @@ def pixel_terms_numpy(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     -------
     (2, R, C) float64 ndarray
     """
-    x = np.asarray(x, np.float64)
-    y = np.asarray(y, np.float64)
+    scale = np.array([1, 1, 1, 1 / 255])[:, None]
+    x = np.asarray(x, np.float64) * scale
+    y = np.asarray(y, np.float64) * scale
     out = np.empty((2, x.shape[0], y.shape[0]))
     for i, xi in enumerate(x):
         dist = np.sqrt(((xi[None, :3] - y[:, :3]) ** 2).sum(axis=1))     # (C, P)

@@ -56,7 +56,7 @@ class _Side(NamedTuple):
 
 
 def planes(stack: np.ndarray) -> np.ndarray:
-    """Channel planes of an analysis stack.
+    """Channel planes of an analysis stack, the input of the pixel kernel.
 
     Parameters
     ----------
@@ -66,10 +66,13 @@ def planes(stack: np.ndarray) -> np.ndarray:
     Returns
     -------
     (N, 4, S·S) float32 ndarray
-        R, G, B and alpha in [0, 1], one contiguous row of pixels per channel.
+        R, G, B in [0, 1] and alpha in 0…255 (integer-valued, so that sums of
+        alpha are exact), one contiguous run of pixels per channel.
     """
     flat = stack.reshape(stack.shape[0], -1, 4).transpose(0, 2, 1)
-    return np.multiply(flat, np.float32(1 / 255), dtype=np.float32)
+    out = np.ascontiguousarray(flat, dtype=np.float32)
+    out[:, :3] *= np.float32(1 / 255)
+    return out
 
 
 def _side(stack: np.ndarray, velocity: np.ndarray, area: np.ndarray, name: str) -> _Side:
