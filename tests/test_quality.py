@@ -1,0 +1,86 @@
+"""Path measures, body length from alpha moments and jump visibility on
+hand-built libraries with known answers."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from videosprites.library import SpriteLibrary
+from videosprites.path import make_path
+from videosprites.quality import (aligned_l2, body_length, jump_visibility, major_axis_lengths,
+                                  natural_steps, path_measures)
+
+S = 32  # analysis canvas
+SCALE = 0.5  # analysis px per source px
+
+
+def ellipse(angle: float, a: float = 8.0, b: float = 3.0, colour=(200, 80, 40)) -> np.ndarray:
+    """(S, S, 4) uint8 hard-alpha ellipse with semi-axes a, b (analysis px) at ``angle``."""
+    yy, xx = np.mgrid[0:S, 0:S] - (S - 1) / 2
+    u = xx * np.cos(angle) + yy * np.sin(angle)
+    v = -xx * np.sin(angle) + yy * np.cos(angle)
+    img = np.zeros((S, S, 4), np.uint8)
+    inside = (u / a) ** 2 + (v / b) ** 2 <= 1
+    img[inside] = (*colour, 255)
+    return img
+
+
+def toy_library(velocity: np.ndarray, run: np.ndarray, *, size=(200, 200)) -> SpriteLibrary:
+    """Samples whose sprite is an ellipse along their velocity; ``run`` ids make
+    consecutive samples of a run natural successors. Body length 2a / SCALE = 32 px."""
+    velocity = np.asarray(velocity, np.float64)
+    n = velocity.shape[0]
+    stack = np.stack([ellipse(np.arctan2(v[1], v[0])) for v in velocity])
+    frame = np.arange(n, dtype=np.int32)
+    position = np.tile(np.array(size, float) / 2, (n, 1))
+    return SpriteLibrary(
+        crops=stack.reshape(-1).copy(), crop_offsets=np.arange(n + 1, dtype=np.int64) * S * S * 4,
+        crop_shapes=np.full((n, 2), S, np.int32), crop_origin=(position - S / 2).astype(np.int32),
+        frame=frame, position=position, velocity=velocity,
+        area=stack[..., 3].sum(axis=(1, 2)) / 255.0, run=np.asarray(run, np.int32),
+        background=np.full((size[1], size[0], 3), 90, np.uint8), stack=stack, stack_scale=SCALE,
+        fps=30.0, source={"width": size[0], "height": size[1], "frames": n})
+
+
+def test_major_axis_is_full_ellipse_length():
+    stack = np.stack([ellipse(0.0), ellipse(np.pi / 3, a=10, b=4), np.zeros((S, S, 4), np.uint8)])
+    got = major_axis_lengths(stack, 1.0)
+    assert got[0] == pytest.approx(16.0, rel=0.03) and got[1] == pytest.approx(20.0, rel=0.03)
+    assert got[2] == 0.0
+    lib = toy_library(np.array([[1.0, 0], [0, 1.0], [1.0, 1.0]]), [0, 0, 0])
+    assert body_length(lib) == pytest.approx(2 * 8 / SCALE, rel=0.03)
+
+
+def test_jump_visibility_known_share():
+    ang = np.r_[np.linspace(0, 0.3, 5), np.linspace(2.0, 2.3, 5)]  # two runs, small steps inside
+    lib = toy_library(np.stack([np.cos(ang), np.sin(ang)], 1), [0] * 5 + [1] * 5)
+    seq = np.array([0, 1, 2, 1, 2, 3, 7, 8])  # jumps 2→1 (similar) and 3→7 (very different)
+    assert natural_steps(lib, seq).tolist() == [True, True, False, True, True, False, True]
+    v = jump_visibility(lib, seq)
+    assert v["jumps"] == 2 and v["visible"] == 1 and v["share"] == 0.5
+    natural = aligned_l2(lib.stack, np.r_[0:4, 5:9], np.r_[1:5, 6:10])
+    assert v["threshold"] == pytest.approx(np.percentile(natural, 95))
+    assert v["l2"][0] <= v["threshold"] < v["l2"][1]
+    assert jump_visibility(lib, np.arange(5))["share"] == 0.0  # no jumps
+
+
+def test_aligned_l2_matches_direct_formula():
+    rng = np.random.default_rng(0)
+    stack = rng.integers(0, 256, (6, 8, 8, 4), dtype=np.uint8)
+    f = stack.astype(np.float64) / 255
+    pre = np.concatenate([f[..., :3] * f[..., 3:], f[..., 3:]], axis=-1)
+    want = np.sqrt(((pre[[0, 2]] - pre[[5, 1]]) ** 2).mean(axis=(1, 2, 3)))
+    np.testing.assert_allclose(aligned_l2(stack, [0, 2], [5, 1]), want, rtol=1e-5)
+
+
+def test_path_measures_in_body_lengths():
+    lib = toy_library(np.array([[4.0, 0], [4.0, 0], [0.0, 0.0]]), [0, 0, 0])
+    path = make_path([[0, 100], [100, 100]], (200, 200))
+    frames = {"sample": np.array([0, 1, 2, 0]), "distance": np.array([0.0, 8.0, 16.0, 4.0]),
+              "angle": np.array([0.0, 0.5, np.pi / 2, 0.1]), "T": np.array([0.0, 0.0, 0.0, 2.5])}
+    m = path_measures(lib, path, frames, finished=True)
+    assert m["max_deviation_bl"] == pytest.approx(16 / 32, rel=0.03)
+    assert m["mean_deviation_bl"] == pytest.approx(7 / 32, rel=0.03)
+    assert m["heading_error_deg"] == pytest.approx(np.degrees(0.6 / 3), abs=1e-3)  # still sample 2 left out
+    assert m["non_natural"] == 1 and m["non_natural_T"] == [2.5]
+    assert m["frames"] == 4 and m["finished"] and m["path_length_px"] == 100
