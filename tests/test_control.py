@@ -343,7 +343,7 @@ def creature(tmp_path_factory):
     from videosprites.synth import synthesize
 
     folder = tmp_path_factory.mktemp("fish")
-    pose = synthesize(folder / "fish.mp4", frames=400)
+    pose = synthesize(folder / "fish.mp4", frames=600)  # the demo clip: every heading is covered
     extract(folder / "fish.mp4", folder)
     compute_features(folder)
     label_folder(folder, truth=pose)
