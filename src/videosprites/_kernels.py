@@ -49,18 +49,19 @@ _GATHER_BELOW = 0.5
 
 
 @njit(fastmath=True, inline="always")
-def _terms(ra, ga, ba, aa, rb, gb, bb, ab):
-    """min(α_a, α_b)·‖rgb_a − rgb_b‖₂ and min(α_a, α_b) of one pixel pair."""
+def _acc(colour, shared, ra, ga, ba, aa, rb, gb, bb, ab):
+    """Add one pixel pair's min(α_a, α_b)·‖rgb_a − rgb_b‖₂ to ``colour`` and its
+    min(α_a, α_b) to ``shared``."""
     dr = ra - rb
     dg = ga - gb
     db = ba - bb
     m = min(aa, ab)
-    return m * np.sqrt(dr * dr + dg * dg + db * db), m
+    return colour + m * np.sqrt(dr * dr + dg * dg + db * db), shared + m
 
 
 @njit(fastmath=True, inline="always")
 def _quad(x, i0, i1, y, j0, j1):
-    """Sums over all pixels of :func:`_terms` for the four pairs (i0|i1) × (j0|j1)
+    """Sums over all pixels of :func:`_acc`'s terms for the four pairs (i0|i1) × (j0|j1)
     in one pass: (colour of i0j0, i0j1, i1j0, i1j1, min-alpha of the same), float32."""
     c00 = c01 = c10 = c11 = m00 = m01 = m10 = m11 = np.float32(0.0)
     for p in range(x.shape[2]):
@@ -68,18 +69,10 @@ def _quad(x, i0, i1, y, j0, j1):
         r1, g1, b1, q1 = x[i1, 0, p], x[i1, 1, p], x[i1, 2, p], x[i1, 3, p]
         r2, g2, b2, q2 = y[j0, 0, p], y[j0, 1, p], y[j0, 2, p], y[j0, 3, p]
         r3, g3, b3, q3 = y[j1, 0, p], y[j1, 1, p], y[j1, 2, p], y[j1, 3, p]
-        c, m = _terms(r0, g0, b0, q0, r2, g2, b2, q2)
-        c00 += c
-        m00 += m
-        c, m = _terms(r0, g0, b0, q0, r3, g3, b3, q3)
-        c01 += c
-        m01 += m
-        c, m = _terms(r1, g1, b1, q1, r2, g2, b2, q2)
-        c10 += c
-        m10 += m
-        c, m = _terms(r1, g1, b1, q1, r3, g3, b3, q3)
-        c11 += c
-        m11 += m
+        c00, m00 = _acc(c00, m00, r0, g0, b0, q0, r2, g2, b2, q2)
+        c01, m01 = _acc(c01, m01, r0, g0, b0, q0, r3, g3, b3, q3)
+        c10, m10 = _acc(c10, m10, r1, g1, b1, q1, r2, g2, b2, q2)
+        c11, m11 = _acc(c11, m11, r1, g1, b1, q1, r3, g3, b3, q3)
     return c00, c01, c10, c11, m00, m01, m10, m11
 
 
@@ -279,18 +272,9 @@ def _mean_colour(px, out):
 
 
 def mean_colour(stack: np.ndarray) -> np.ndarray:
-    """Alpha-weighted mean colour c̄ = Σ_p α·rgb / Σ_p α of each sample.
-
-    Parameters
-    ----------
-    stack : (N, S, S, 4) uint8 ndarray
-        Straight-alpha RGBA.
-
-    Returns
-    -------
-    (N, 3) float64 ndarray
-        Mean RGB in [0, 1] from exact integer sums; 0 where alpha is 0 everywhere.
-    """
+    """Alpha-weighted mean colour c̄ = Σ_p α·rgb / Σ_p α of each sample of an
+    (N, S, S, 4) uint8 straight-alpha stack, as (N, 3) float64 RGB in [0, 1], from
+    exact integer sums; 0 for a sample whose alpha is 0 everywhere."""
     out = np.empty((stack.shape[0], 3))
     _mean_colour(np.ascontiguousarray(stack).reshape(stack.shape[0], -1, 4), out)
     return out

@@ -158,19 +158,9 @@ def pair_features(stack: np.ndarray, velocity: np.ndarray, area: np.ndarray, *,
 
 
 def premultiplied(stack: np.ndarray) -> np.ndarray:
-    """Flattened premultiplied RGBA of each sample, the vectors of the L2 baseline.
-
-    Parameters
-    ----------
-    stack : (N, S, S, 4) uint8 ndarray
-        Straight-alpha RGBA.
-
-    Returns
-    -------
-    (N, 4·S·S) float32 ndarray
-        (α·r, α·g, α·b, α) per pixel in [0, 1], so fully transparent pixels are 0
-        whatever their stored colour.
-    """
+    """The vectors of the L2 baseline: an (N, S, S, 4) uint8 straight-alpha stack
+    as (N, 4·S·S) float32 premultiplied (α·r, α·g, α·b, α) per pixel in [0, 1], so
+    fully transparent pixels are 0 whatever their stored colour."""
     px = stack.reshape(stack.shape[0], -1, 4).astype(np.float32) * np.float32(1 / 255)
     px[..., :3] *= px[..., 3:]
     return px.reshape(stack.shape[0], -1)
