@@ -58,7 +58,8 @@ def dense_tables(graph, velocity, names, *, w1, alpha, lead_steps, tol, min_spee
 
 
 def _tables_job(folder: str) -> float:
-    from videosprites.control import build_tables, load_project
+    from videosprites.control import build_tables
+    from videosprites.session import load_project
 
     lib, graph = load_project(folder)
     t0 = time.perf_counter()
@@ -67,7 +68,8 @@ def _tables_job(folder: str) -> float:
 
 
 def _steering(lib, graph, frames: int, lead_steps: int) -> dict:
-    from videosprites.control import Controller, build_tables, random_commands, run_commands
+    from videosprites.control import Controller, build_tables
+    from videosprites.session import random_commands, run_commands
     from videosprites.quality import steering_measures
 
     tables = build_tables(graph, lib.velocity, lead_steps=lead_steps)
@@ -77,7 +79,8 @@ def _steering(lib, graph, frames: int, lead_steps: int) -> dict:
 
 
 def run(quick: bool) -> list[dict]:
-    from videosprites.control import build_tables, load_project
+    from videosprites.control import build_tables
+    from videosprites.session import load_project
 
     folder = mouse_project()
     if folder is None:

@@ -11,8 +11,9 @@ import pytest
 
 from conftest import assert_clean_error, run_cli
 from videosprites.control import (ControlTables, Controller, angle_cost, build_tables, compass,
-                                  lead_in, parse_commands, random_commands, run_commands, sweep,
-                                  sweep_numpy, unit_vector, value_iteration, wrap)
+                                  lead_in, steerable, sweep, sweep_numpy, unit_vector,
+                                  value_iteration, wrap)
+from videosprites.session import parse_commands, random_commands, run_commands
 from videosprites.errors import InputError, ParameterError
 from videosprites.graph import TransitionGraph, remove_dead_ends
 from videosprites.library import SpriteLibrary
@@ -320,8 +321,6 @@ def test_steering_measures_known_answer():
 
 
 def test_self_transitions_are_dropped_for_control():
-    from videosprites.control import steerable
-
     T = np.full((3, 3), np.inf)
     T[0, 0] = T[0, 1] = T[1, 2] = T[2, 0] = T[2, 2] = 0.0
     g = steerable(TransitionGraph.from_dense(T))
@@ -335,7 +334,7 @@ def test_self_transitions_are_dropped_for_control():
 def creature(tmp_path_factory):
     """A short synthetic fish clip through the whole chain: synth → extract →
     features → truth labels → train → control tables."""
-    from videosprites.control import load_project, make_tables
+    from videosprites.session import load_project, make_tables
     from videosprites.extract import extract
     from videosprites.features import compute_features
     from videosprites.labels import label_folder

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from test_control import toy_graph, toy_library
-from videosprites.control import Controller, build_tables, run_commands
+from videosprites.control import Controller, build_tables
+from videosprites.session import run_commands
 from videosprites.errors import ParameterError
 from videosprites.video import read_image_rgba
 from videosprites.web.player import export_player, pack_atlas

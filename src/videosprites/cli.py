@@ -288,7 +288,7 @@ def _control_args(p: argparse.ArgumentParser) -> None:
 @command("control", "value tables for steering: compass directions with response delay (eq. 2, §4.1)",
          _control_args)
 def _control(args) -> int:
-    from .control import make_tables
+    from .session import make_tables
 
     tables = make_tables(args.project, directions=args.directions, w1=args.w1, alpha=args.alpha,
                          lead_steps=args.lead_in, tol=args.tol, max_sweeps=args.max_sweeps,
@@ -317,7 +317,7 @@ def _steer(args) -> int:
     import json
 
     from . import _store
-    from .control import render_session, steer
+    from .session import render_session, steer
 
     out = Path(args.output) if args.output else Path(args.project) / "out" / "steer.mp4"
     seq, measures = steer(args.project, args.commands, sampling=args.sampling,

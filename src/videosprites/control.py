@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import json
 import math
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -414,67 +413,6 @@ def default_start(graph: TransitionGraph, tables: ControlTables) -> int:
     return int(np.argmin(v))
 
 
-# ---------------------------------------------------------------- scripted sessions
-
-_COMMAND = re.compile(r"^\s*([A-Za-z-]+)\s*:\s*(\d+)\s*$")
-
-
-def parse_commands(text: str, tables: ControlTables) -> list[tuple[int, int]]:
-    """Parse ``"E:90,N:60,SW:120"`` into [(direction index or −1, frames), …]."""
-    if not text or not text.strip():
-        raise ParameterError("the command script is empty: give e.g. --commands 'E:90,N:60'")
-    out = []
-    for part in text.split(","):
-        m = _COMMAND.match(part)
-        if not m or int(m.group(2)) < 1:
-            raise ParameterError(f"bad command {part.strip()!r}: write DIRECTION:FRAMES with "
-                                 "FRAMES ≥ 1, e.g. 'E:90,N:60' ('-:30' for no command)")
-        out.append((tables.index(m.group(1)), int(m.group(2))))
-    return out
-
-
-@dataclass
-class Session:
-    """A scripted control session: per output frame the sample, where it is drawn
-    (x, y, y down, wrapped onto the canvas) and the command (−1 = none)."""
-
-    sample: np.ndarray
-    position: np.ndarray
-    command: np.ndarray
-
-
-def run_commands(controller: Controller, commands: list[tuple[int, int]]) -> Session:
-    """Step ``controller`` through a parsed command script."""
-    frames = [(controller.step(d), d) for d, count in commands for _ in range(count)]
-    return Session(np.array([f[0][0] for f in frames], np.int64),
-                   np.array([f[0][1] for f in frames], np.float64).reshape(-1, 2),
-                   np.array([f[1] for f in frames], np.int64))
-
-
-def random_commands(frames: int, directions: int, *, seed: int, hold: tuple[int, int] = (30, 120)):
-    """A random command script of ``frames`` frames: segments of a uniform length in
-    ``hold`` frames, each a direction different from the one before."""
-    rng = np.random.default_rng(seed)
-    out, total, last = [], 0, -1
-    while total < frames:
-        d = int(rng.integers(directions - 1))
-        d = d + (d >= last) if last >= 0 else int(rng.integers(directions))
-        count = min(int(rng.integers(hold[0], hold[1] + 1)), frames - total)
-        out.append((d, count))
-        total, last = total + count, d
-    return out
-
-
-def sequence_json(session: Session, tables: ControlTables, *, canvas, fps: float) -> dict:
-    """The agreed sequence JSON (RULES.md) of a session, with the command per frame."""
-    names = tables.directions
-    frames = [{"sample": int(s), "x": float(p[0]), "y": float(p[1]),
-               "command": names[c] if c >= 0 else None}
-              for s, p, c in zip(session.sample, session.position, session.command)]
-    return {"canvas": [int(canvas[0]), int(canvas[1])], "fps": float(fps), "frames": frames,
-            "edges": "wrap"}
-
-
 def steerable(graph: TransitionGraph) -> TransitionGraph:
     """``graph`` without self-transitions i→i, dead ends removed again."""
     rows = np.repeat(np.arange(graph.n), np.diff(graph.indptr))
@@ -486,73 +424,3 @@ def steerable(graph: TransitionGraph) -> TransitionGraph:
     out.alive &= graph.alive
     out.info["self_transitions_removed"] = int((~keep).sum())
     return out
-
-
-def load_project(folder: str | Path, *, stack: bool = False):
-    """(SpriteLibrary, steerable TransitionGraph) of a project folder, with clear
-    errors (the analysis stack only with ``stack=True``)."""
-    from .library import SpriteLibrary
-
-    folder = Path(folder)
-    graph = TransitionGraph.load(folder / "transitions.h5")
-    lib = SpriteLibrary.load(folder / "sprites.h5", stack=stack)
-    if lib.n != graph.n:
-        raise InputError(f"{folder}/transitions.h5 has {graph.n} samples but sprites.h5 has {lib.n}: "
-                         f"rerun `vsprite train {folder}`")
-    return lib, steerable(graph)
-
-
-def control_inputs(folder: Path) -> dict[str, str]:
-    return {name: _store.sha256_file(folder / name) for name in ("sprites.h5", "transitions.h5")}
-
-
-def load_tables(folder: str | Path) -> ControlTables:
-    """Read ``DIR/control.h5``, checking it is newer than its inputs."""
-    folder = Path(folder)
-    path = folder / "control.h5"
-    with _store.open_checked(path, kind="control", format_version=FORMAT_VERSION, datasets=()) as f:
-        recorded = _store.inputs_of(f)
-    _store.check_fresh(path, recorded, folder)
-    return ControlTables.load(path)
-
-
-# ---------------------------------------------------------------- project-level entry points
-
-def make_tables(folder: str | Path, *, quiet: bool = True, **options) -> ControlTables:
-    """Build the tables of a project (``build_tables`` options) and write ``DIR/control.h5``."""
-    folder = Path(folder)
-    lib, graph = load_project(folder)
-    tables = build_tables(graph, lib.velocity, quiet=quiet, **options)
-    tables.save(folder / "control.h5", inputs=control_inputs(folder))
-    return tables
-
-
-def steer(folder: str | Path, commands: str, *, sampling: str = "greedy", temperature: float = 1.0,
-          seed: int | None = 0, start: int | None = None) -> tuple[dict, dict]:
-    """Run a scripted session on a project: returns (sequence JSON with a
-    ``"measures"`` entry, measures). Nothing is written."""
-    from .quality import steering_measures
-
-    tables = load_tables(folder)
-    script = parse_commands(commands, tables)
-    lib, graph = load_project(folder, stack=True)  # jump visibility compares aligned sprites
-    ctl = Controller(lib, graph, tables, start=start, sampling=sampling, temperature=temperature,
-                     seed=seed)
-    session = run_commands(ctl, script)
-    measures = steering_measures(lib, graph, session.sample, session.command, tables.unit,
-                                 names=tables.directions)
-    seq = sequence_json(session, tables, canvas=ctl.canvas, fps=lib.fps)
-    seq.update(commands=commands, start=ctl.start, measures=measures)
-    return seq, measures
-
-
-def render_session(folder: str | Path, seq: dict, out: str | Path, *, quiet: bool = True) -> Path:
-    """Render a session's sequence JSON over the plate with :mod:`render`."""
-    from .library import SpriteLibrary
-    from .render import render_sequence
-
-    lib = SpriteLibrary.load(Path(folder) / "sprites.h5", stack=False)
-    samples = np.array([f["sample"] for f in seq["frames"]], np.int64)
-    positions = np.array([[f["x"], f["y"]] for f in seq["frames"]], np.float64)
-    render_sequence(lib, samples, positions, out, quiet=quiet)
-    return Path(out)

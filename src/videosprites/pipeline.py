@@ -70,7 +70,7 @@ def _step_train(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
 
 
 def _step_control(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
-    from .control import make_tables
+    from .session import make_tables
 
     make_tables(folder, quiet=quiet)
     return {"control tables": folder / "control.h5"}

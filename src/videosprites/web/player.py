@@ -139,7 +139,7 @@ class _QuietHandler(http.server.SimpleHTTPRequestHandler):
 def export_project(folder: str | Path, out_dir: str | Path | None = None, *,
                    start: int | None = None) -> Path:
     """Export the player of a project folder (default ``DIR/out/player``); returns its index.html."""
-    from ..control import load_project, load_tables
+    from ..session import load_project, load_tables
 
     folder = Path(folder)
     lib, graph = load_project(folder)
