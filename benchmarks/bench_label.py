@@ -85,6 +85,7 @@ def _imsave_png(image) -> bytes:
 def run(quick: bool) -> list[dict]:
     from videosprites.labels import LabelStore
     from videosprites.metric import train
+    from videosprites.web.labeller import png_bytes
 
     with tempfile.TemporaryDirectory() as folder:
         prepare(folder, quick)
@@ -93,13 +94,17 @@ def run(quick: bool) -> list[dict]:
             lib = client.server.session.lib
             t_label = _median(_label_round_trips(client, 30))
             t_sprite = _median(_first_sprite_requests(client, range(lib.n - 30, lib.n)))
-            t_train, _ = median_time(lambda: client.call("POST", "/api/train", {}), repeat=3)
+            # interleaved, so the shared machine's load drifts over both alike
+            pairs = [(median_time(lambda: client.call("POST", "/api/train", {}), repeat=1)[0],
+                      median_time(lambda: train(folder, quiet=True), repeat=1)[0]) for _ in range(3)]
+            t_train, t_direct = (_median(list(t)) for t in zip(*pairs))
         finally:
             client.close()
         scratch = LabelStore(Path(folder) / "scratch.jsonl", n=lib.n)
         t_append, _ = median_time(lambda: scratch.append(1, 3, 1), repeat=30)
-        t_imsave, _ = median_time(lambda: _imsave_png(lib.crop(0)), repeat=30)
-        t_direct, _ = median_time(lambda: train(folder, quiet=True), repeat=3)
+        crop = lib.crop(lib.n // 2)
+        t_encode, _ = median_time(lambda: png_bytes(crop), repeat=30)
+        t_imsave, _ = median_time(lambda: _imsave_png(crop), repeat=30)
         lines = sum(1 for _ in open(Path(folder) / "labels.jsonl"))
     what = f"N={lib.n} ({'synthetic fish' if quick else 'mouse'}), {lines} lines in labels.jsonl"
     return [
@@ -107,11 +112,12 @@ def run(quick: bool) -> list[dict]:
             f"{1e3 * t_label:.1f} ms", f"{1e3 * t_append:.1f} ms (LabelStore.append: write + fsync)",
             f"{t_label / t_append:.1f}× the floor", notes=f"median of 30; startup {client.startup:.2f} s "
             "(library, features.h5, plate PNG)"),
-        row(STAGE, f"sprite tile GET /sprite/<i>.png, first request (PyAV PNG encode); {what}",
-            f"{1e3 * t_sprite:.2f} ms", f"{1e3 * t_imsave:.2f} ms (matplotlib imsave to memory, no HTTP)",
-            f"{t_imsave / t_sprite:.1f}×", notes="median of 30 distinct samples"),
+        row(STAGE, f"sprite tile PNG encode (PyAV), {crop.shape[1]}×{crop.shape[0]} RGBA crop; {what}",
+            f"{1e3 * t_encode:.2f} ms", f"{1e3 * t_imsave:.2f} ms (matplotlib imsave to memory)",
+            f"{t_imsave / t_encode:.1f}×", notes=f"median of 30; a first GET /sprite/<i>.png round trip "
+            f"(encode + HTTP) takes {1e3 * t_sprite:.2f} ms, median of 30 distinct samples"),
         row(STAGE, f"Train now: POST /api/train; {what}", f"{t_train:.2f} s",
             f"{t_direct:.2f} s (metric.train called directly)", f"{t_train / t_direct:.2f}× the floor",
-            notes="median of 3; includes re-proposing pairs from the new classifier"),
+            notes="median of 3, interleaved with the direct calls"),
     ]
 
