@@ -275,6 +275,13 @@ def test_cli_bad_input_gives_one_line_errors(project, tmp_path, capsys):
     toy_project(tmp_path)
     _main_error(capsys, "steer", tmp_path, "--commands", "E:5", words=("control.h5", "vsprite control"))
     _main_error(capsys, "export", tmp_path, words=("control.h5", "vsprite control"))
+    from videosprites.cli import main
+
+    assert main(["control", str(tmp_path), "-q"]) == 0
+    changed = toy_graph()
+    changed.cost[changed.cost > 0] += 1.0
+    changed.save(tmp_path / "transitions.h5")  # retrained after the tables were made
+    _main_error(capsys, "steer", tmp_path, "--commands", "E:5", words=("changed", "vsprite control"))
 
 
 def test_cli_play_serves_the_bundle_on_localhost(project):
