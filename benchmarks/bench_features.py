@@ -61,7 +61,8 @@ def _overlap(stack: np.ndarray) -> float:
     """Mean fraction of the canvas in the alpha-support overlap of the kernel's tile pairs."""
     from videosprites import _kernels
 
-    spans = _kernels.alpha_spans(stack[..., 3].reshape(len(stack), -1))
+    spans = _kernels.tile_spans(_kernels.alpha_spans(stack[..., 3].reshape(len(stack), -1)),
+                                _kernels.TILE)
     t = _kernels.tile_starts(len(stack), len(stack), upper=True) // _kernels.TILE
     a, b = spans[t[:, 0]], spans[t[:, 1]]
     width = np.minimum(a[:, 1], b[:, 1]) - np.maximum(a[:, 0], b[:, 0])

@@ -83,7 +83,7 @@ def test_pixel_kernel_on_sparse_blobs_matches_numpy_oracle(rows, cols, upper):
     rng = np.random.default_rng(rows + cols)
     y = features.planes(blob_stack(rng, cols))
     x = y[:rows] if upper else features.planes(blob_stack(rng, rows))
-    spans = _kernels.alpha_spans(x[:, 3], tile=8)
+    spans = _kernels.tile_spans(_kernels.alpha_spans(x[:, 3]), 8)
     assert (spans[:, 1] - spans[:, 0]).clip(0).sum(axis=1).max() < 0.5 * 32 * 32   # gathered
     got = _kernels.pixel_terms(x, y, upper=upper, tile=8)
     assert max_rel_err(got, _kernels.pixel_terms_numpy(x, y)) <= 1e-5

@@ -30,6 +30,7 @@ the threads take in small chunks, which keeps them balanced on a shared machine.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -90,16 +91,17 @@ def _put(out, i, j, colour, shared, sums, mirror):
 
 
 @njit(fastmath=True)
-def _tile(xb, yb, rows, cols, offsets, sx, sy, out, mirror):
-    """All pairs of rows[0]:rows[1] × cols[0]:cols[1] in 2×2 blocks (an odd edge
-    repeats its last sample; the repeat writes the same value). Sample i's
-    pixels are row i − offsets[0] of ``xb``, sample j's row j − offsets[1] of ``yb``."""
+def _tile(xb, xmap, yb, ymap, rows, cols, sx, sy, out, mirror):
+    """All output pairs rows[0]:rows[1] × cols[0]:cols[1] in 2×2 blocks (an odd
+    edge repeats its last sample; the repeat writes the same value). Output row i
+    has the pixels of row xmap[i − rows[0]] of ``xb``, column j those of row
+    ymap[j − cols[0]] of ``yb``; ``sx``, ``sy`` are their alpha sums."""
     for i0 in range(rows[0], rows[1], 2):
         i1 = min(i0 + 1, rows[1] - 1)
         for j0 in range(cols[0], cols[1], 2):
             j1 = min(j0 + 1, cols[1] - 1)
             c00, c01, c10, c11, m00, m01, m10, m11 = _quad(
-                xb, i0 - offsets[0], i1 - offsets[0], yb, j0 - offsets[1], j1 - offsets[1])
+                xb, xmap[i0 - rows[0]], xmap[i1 - rows[0]], yb, ymap[j0 - cols[0]], ymap[j1 - cols[0]])
             _put(out, i0, j0, c00, m00, (sx[i0], sy[j0]), mirror)
             _put(out, i0, j1, c01, m01, (sx[i0], sy[j1]), mirror)
             _put(out, i1, j0, c10, m10, (sx[i1], sy[j0]), mirror)
@@ -121,43 +123,44 @@ def _pixel_index(spans):
 
 
 @njit(fastmath=True)
-def _gather(x, lo, hi, idx):
-    """(hi−lo, 4, K rounded up to 8) float32: pixels ``idx`` of samples lo:hi,
-    packed, then zeros (alpha 0 adds nothing) to a whole number of vectors."""
+def _gather(x, samples, idx):
+    """(len(samples), 4, K rounded up to 8) float32: pixels ``idx`` of the given
+    samples, packed, then zeros (alpha 0 adds nothing) to a whole number of vectors."""
     k = idx.shape[0]
-    buf = np.empty((hi - lo, 4, -(-k // 8) * 8), np.float32)
+    buf = np.empty((samples.shape[0], 4, -(-k // 8) * 8), np.float32)
     buf[:, :, k:] = 0
-    for s in range(lo, hi):
+    for s in range(samples.shape[0]):
         for c in range(4):
             for q in range(k):
-                buf[s - lo, c, q] = x[s, c, idx[q]]
+                buf[s, c, q] = x[samples[s], c, idx[q]]
     return buf
 
 
 @njit(fastmath=True)
-def _in_place(x, y, rows, cols, sx, sy, out, mirror):
+def _in_place(x, xi, y, yj, rows, cols, sx, sy, out, mirror):
     """:func:`_tile` over the whole canvas, sub-tile by sub-tile (cache-sized)."""
     for i in range(rows[0], rows[1], _SUB):
         for j in range(cols[0], cols[1], _SUB):
-            _tile(x, y, (i, min(i + _SUB, rows[1])), (j, min(j + _SUB, cols[1])), (0, 0), sx, sy,
-                  out, mirror)
+            r, c = (i, min(i + _SUB, rows[1])), (j, min(j + _SUB, cols[1]))
+            _tile(x, xi[r[0]:r[1]], y, yj[c[0]:c[1]], r, c, sx, sy, out, mirror)
 
 
 @njit(parallel=True, fastmath=True, cache=True)
-def _pixel_tiles(x, y, sx, sy, spans_x, spans_y, starts, tile, out, mirror):
+def _pixel_tiles(x, xi, y, yj, sx, sy, spans_x, spans_y, starts, tile, out, mirror):
     for t in prange(starts.shape[0]):
-        rows = (starts[t, 0], min(starts[t, 0] + tile, x.shape[0]))
-        cols = (starts[t, 1], min(starts[t, 1] + tile, y.shape[0]))
+        rows = (starts[t, 0], min(starts[t, 0] + tile, xi.shape[0]))
+        cols = (starts[t, 1], min(starts[t, 1] + tile, yj.shape[0]))
         a, b = spans_x[rows[0] // tile], spans_y[cols[0] // tile]
         spans = np.empty_like(a)
         spans[0] = np.maximum(a[0], b[0])
         spans[1] = np.minimum(a[1], b[1])
         idx = _pixel_index(spans)
         if idx.shape[0] >= _GATHER_BELOW * x.shape[2]:
-            _in_place(x, y, rows, cols, sx, sy, out, mirror)
+            _in_place(x, xi, y, yj, rows, cols, sx, sy, out, mirror)
         else:
-            _tile(_gather(x, rows[0], rows[1], idx), _gather(y, cols[0], cols[1], idx),
-                  rows, cols, (rows[0], cols[0]), sx, sy, out, mirror)
+            xs, ys = xi[rows[0]:rows[1]], yj[cols[0]:cols[1]]
+            _tile(_gather(x, xs, idx), np.arange(xs.shape[0]), _gather(y, ys, idx),
+                  np.arange(ys.shape[0]), rows, cols, sx, sy, out, mirror)
 
 
 def tile_starts(rows: int, cols: int, *, upper: bool, tile: int = TILE) -> np.ndarray:
@@ -168,9 +171,16 @@ def tile_starts(rows: int, cols: int, *, upper: bool, tile: int = TILE) -> np.nd
     return np.stack([ti[keep], tj[keep]], axis=1).astype(np.int64)
 
 
-def alpha_spans(alpha: np.ndarray, *, tile: int = TILE) -> np.ndarray:
-    """Per tile of ``tile`` consecutive samples, the columns of each canvas row
-    where any of them has alpha > 0.
+class Planes(NamedTuple):
+    """Planes of N samples with the per-sample data the pixel kernel uses."""
+
+    data: np.ndarray    #: (N, 4, S·S) float32: RGB in [0, 1], alpha 0…255 (integers)
+    sums: np.ndarray    #: (N,) float32 Σ alpha (0…255 units), exact
+    spans: np.ndarray   #: (N, 2, S) int64 alpha spans, see :func:`alpha_spans`
+
+
+def alpha_spans(alpha: np.ndarray) -> np.ndarray:
+    """The columns of each canvas row where a sample has alpha > 0.
 
     Parameters
     ----------
@@ -179,34 +189,51 @@ def alpha_spans(alpha: np.ndarray, *, tile: int = TILE) -> np.ndarray:
 
     Returns
     -------
-    (⌈N / tile⌉, 2, S) int64 ndarray
-        ``[t, 0, r]`` first and ``[t, 1, r]`` one past the last such column of row
+    (N, 2, S) int64 ndarray
+        ``[n, 0, r]`` first and ``[n, 1, r]`` one past the last such column of row
         r (S and 0 for an empty row).
     """
     n, side = alpha.shape[0], math.isqrt(alpha.shape[1])
-    support = np.zeros((-(-n // tile) * tile, side, side), bool)
-    support[:n] = (alpha > 0).reshape(n, side, side)
-    support = support.reshape(-1, tile, side, side).any(axis=1)
+    support = (alpha > 0).reshape(n, side, side)
     found = support.any(axis=2)
     first = np.where(found, support.argmax(axis=2), side)
     last = np.where(found, side - support[..., ::-1].argmax(axis=2), 0)
     return np.stack([first, last], axis=1).astype(np.int64)
 
 
-def pixel_terms(x: np.ndarray, y: np.ndarray, *, upper: bool = False, tile: int = TILE,
-                out: np.ndarray | None = None) -> np.ndarray:
-    """Colour and alpha terms of every pair (rows of ``x``) × (rows of ``y``).
+def tile_spans(spans: np.ndarray, tile: int) -> np.ndarray:
+    """(⌈n / tile⌉, 2, S) int64: per tile of ``tile`` consecutive samples of
+    ``spans`` (n, 2, S), the union span of each row (a cover of their alpha)."""
+    n, _, side = spans.shape
+    padded = np.empty((-(-n // tile) * tile, 2, side), np.int64)
+    padded[:, 0], padded[:, 1] = side, 0
+    padded[:n] = spans
+    padded = padded.reshape(-1, tile, 2, side)
+    return np.stack([padded[:, :, 0].min(axis=1), padded[:, :, 1].max(axis=1)], axis=1)
+
+
+def prepare(planes: np.ndarray) -> Planes:
+    """:class:`Planes` of an (N, 4, S·S) array of planes (``features.planes``)."""
+    data = np.ascontiguousarray(planes, dtype=np.float32)
+    sums = data[:, 3].sum(axis=1, dtype=np.float64).astype(np.float32)
+    return Planes(data, sums, alpha_spans(data[:, 3]))
+
+
+def pixel_terms(x, y, *, rows: np.ndarray | None = None, cols: np.ndarray | None = None,
+                upper: bool = False, tile: int = TILE, out: np.ndarray | None = None) -> np.ndarray:
+    """Colour and alpha terms of every pair (row sample) × (column sample).
 
     Parameters
     ----------
-    x : (R, 4, S·S) float32 ndarray
-        Planes of the row samples: straight RGB in [0, 1], alpha in 0…255 with
-        integer values (``features.planes``).
-    y : (C, 4, S·S) float32 ndarray
-        Planes of the column samples.
+    x, y : Planes, or (N, 4, S·S) float32 ndarray
+        Planes of the row and column samples: straight RGB in [0, 1], alpha in
+        0…255 with integer values (``features.planes``); see :func:`prepare`.
+    rows, cols : (R,) and (C,) int ndarray, optional
+        Which samples of ``x`` and ``y`` (default all), ascending for speed: tiles
+        of neighbouring samples share their alpha support.
     upper : bool
-        ``x`` and ``y`` start at the same sample (``x`` is a prefix of ``y``): compute
-        only pairs j ≥ i (each unordered pair once) and mirror them into j < i.
+        Rows and columns are the same samples, or the rows a prefix of the columns:
+        compute only pairs j ≥ i (each unordered pair once) and mirror them into j < i.
     tile : int
         Tile side in samples.
     out : (2, R, C) float32 C-contiguous ndarray, optional
@@ -218,16 +245,16 @@ def pixel_terms(x: np.ndarray, y: np.ndarray, *, upper: bool = False, tile: int 
         With α = alpha / 255: ``[0]`` Σ_p min(α_i, α_j)·‖rgb_i − rgb_j‖₂,
         ``[1]`` Σ_p |α_i − α_j|.
     """
-    x = np.ascontiguousarray(x, dtype=np.float32)
-    y = np.ascontiguousarray(y, dtype=np.float32)
+    x, y = (p if isinstance(p, Planes) else prepare(p) for p in (x, y))
+    xi = np.arange(x.sums.shape[0]) if rows is None else np.asarray(rows, np.int64)
+    yj = np.arange(y.sums.shape[0]) if cols is None else np.asarray(cols, np.int64)
     if out is None:
-        out = np.empty((2, x.shape[0], y.shape[0]), np.float32)
-    sums = [p[:, 3].sum(axis=1, dtype=np.float64).astype(np.float32) for p in (x, y)]
-    spans = [alpha_spans(p[:, 3], tile=tile) for p in (x, y)]
-    starts = tile_starts(x.shape[0], y.shape[0], upper=upper, tile=tile)
+        out = np.empty((2, xi.shape[0], yj.shape[0]), np.float32)
+    starts = tile_starts(xi.shape[0], yj.shape[0], upper=upper, tile=tile)
     previous = numba.set_parallel_chunksize(_CHUNK)
     try:
-        _pixel_tiles(x, y, *sums, *spans, starts, tile, out, upper)
+        _pixel_tiles(x.data, xi, y.data, yj, x.sums[xi], y.sums[yj], tile_spans(x.spans[xi], tile),
+                     tile_spans(y.spans[yj], tile), starts, tile, out, upper)
     finally:
         numba.set_parallel_chunksize(previous)
     return out

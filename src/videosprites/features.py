@@ -49,7 +49,7 @@ BLOCK = 256
 class _Side(NamedTuple):
     """Per-sample inputs of one side (rows or columns) of a pair block."""
 
-    planes: np.ndarray     # (n, 4, P) float32
+    planes: _kernels.Planes
     velocity: np.ndarray   # (n, 2) float64
     mean_rgb: np.ndarray   # (n, 3) float64
     area: np.ndarray       # (n,) float64
@@ -84,18 +84,25 @@ def _side(stack: np.ndarray, velocity: np.ndarray, area: np.ndarray, name: str) 
     if velocity.shape != (n, 2) or area.shape != (n,):
         raise ParameterError(f"velocity_{name} must be ({n}, 2) and area_{name} ({n},), got "
                              f"{velocity.shape} and {area.shape}; pass the same samples as the stack")
-    return _Side(planes(stack), velocity, _kernels.mean_colour(stack), area)
+    return _Side(_kernels.prepare(planes(stack)), velocity, _kernels.mean_colour(stack), area)
 
 
-def _block(rows: _Side, cols: _Side, *, min_speed: float, upper: bool) -> np.ndarray:
-    """(6, R, C) float32 features of rows × cols; ``upper``: see ``_kernels.pixel_terms``."""
-    if rows.planes.shape[2] != cols.planes.shape[2]:
+def _block(x: _Side, y: _Side, rows: np.ndarray, cols: np.ndarray, *, min_speed: float,
+           upper: bool) -> np.ndarray:
+    """(6, R, C) float32 features of samples ``rows`` of ``x`` × ``cols`` of ``y``
+    (ascending index arrays); ``upper``: see ``_kernels.pixel_terms``."""
+    if x.planes.data.shape[2] != y.planes.data.shape[2]:
         raise ParameterError(f"row and column stacks must have the same canvas, got "
-                             f"{rows.planes.shape[2]} and {cols.planes.shape[2]} pixels")
-    out = np.empty((6, rows.area.shape[0], cols.area.shape[0]), np.float32)
-    _kernels.sample_terms(rows[1:], cols[1:], min_speed=min_speed, neutral=NEUTRAL_ANGLE, out=out)
-    _kernels.pixel_terms(rows.planes, cols.planes, upper=upper, out=out[2:4])
+                             f"{x.planes.data.shape[2]} and {y.planes.data.shape[2]} pixels")
+    out = np.empty((6, rows.shape[0], cols.shape[0]), np.float32)
+    _kernels.sample_terms(tuple(a[rows] for a in x[1:]), tuple(a[cols] for a in y[1:]),
+                          min_speed=min_speed, neutral=NEUTRAL_ANGLE, out=out)
+    _kernels.pixel_terms(x.planes, y.planes, rows=rows, cols=cols, upper=upper, out=out[2:4])
     return out
+
+
+def _all(side: _Side) -> np.ndarray:
+    return np.arange(side.area.shape[0])
 
 
 def pair_features_block(stack_rows: np.ndarray, stack_cols: np.ndarray, velocity_rows: np.ndarray,
@@ -125,7 +132,7 @@ def pair_features_block(stack_rows: np.ndarray, stack_cols: np.ndarray, velocity
     """
     rows = _side(stack_rows, velocity_rows, area_rows, "rows")
     cols = _side(stack_cols, velocity_cols, area_cols, "cols")
-    return _block(rows, cols, min_speed=min_speed, upper=False)
+    return _block(rows, cols, _all(rows), _all(cols), min_speed=min_speed, upper=False)
 
 
 def pair_features(stack: np.ndarray, velocity: np.ndarray, area: np.ndarray, *,
@@ -154,7 +161,7 @@ def pair_features(stack: np.ndarray, velocity: np.ndarray, area: np.ndarray, *,
     ((6, 3, 3), True, 0.0)
     """
     side = _side(stack, velocity, area, "rows")
-    return _block(side, side, min_speed=min_speed, upper=True)
+    return _block(side, side, _all(side), _all(side), min_speed=min_speed, upper=True)
 
 
 def premultiplied(stack: np.ndarray) -> np.ndarray:
@@ -274,10 +281,6 @@ def l2_distance(stack: np.ndarray, *, has_next: np.ndarray | None = None, m: int
     return _l2_rows(x, x.mean(axis=0), 0, n, chain_extent(has_next if m else np.zeros(n, bool)), m)
 
 
-def _rows(side: _Side, lo: int, hi: int | None = None) -> _Side:
-    return _Side(*(a[lo:hi] for a in side))
-
-
 def _write_upper(ds: h5py.Dataset, lo: int, hi: int, upper: np.ndarray) -> None:
     """Write rows lo:hi of a symmetric (..., N, N) dataset from their columns lo:N;
     columns 0:lo are the transpose of the blocks above, already in the file."""
@@ -320,8 +323,8 @@ def _fill(f: h5py.File, lib: SpriteLibrary, params: dict, quiet: bool) -> None:
         for k, finished in enumerate(done[()]):
             lo, hi = k * b, min(n, (k + 1) * b)
             if not finished:
-                feats = _block(_rows(side, lo, hi), _rows(side, lo), min_speed=params["min_speed"],
-                               upper=True)
+                feats = _block(side, side, np.arange(lo, hi), np.arange(lo, n),
+                               min_speed=params["min_speed"], upper=True)
                 _write_upper(f["features"], lo, hi, feats)
                 _write_upper(f["l2"], lo, hi, _l2_rows(x, centre, lo, hi, extent, m))
                 done[k] = True
