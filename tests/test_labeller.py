@@ -399,3 +399,77 @@ def _opaque_pixel(alpha: np.ndarray, centroid: np.ndarray) -> tuple[int, int]:
     rows, cols = np.nonzero(minimum_filter(alpha, size=3, mode="constant") >= 250)
     k = np.argmin(np.hypot(cols + 0.5 - centroid[0], rows + 0.5 - centroid[1]))
     return int(rows[k]), int(cols[k])
+
+
+# ----------------------------------------------------------------- the command and kill -9
+
+def _start_cli(folder: Path) -> tuple[subprocess.Popen, int]:
+    """``vsprite label DIR --port 0 --no-browser`` in a subprocess; (process, port)."""
+    proc = subprocess.Popen([sys.executable, "-m", "videosprites", "label", str(folder), "--port", "0",
+                             "--no-browser"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    line = proc.stdout.readline()
+    match = re.search(r"http://127\.0\.0\.1:(\d+)/", line)
+    if not match:
+        proc.kill()
+        pytest.fail(f"no URL printed: {line!r} {proc.stderr.read()!r}")
+    return proc, int(match.group(1))
+
+
+def _post(conn: http.client.HTTPConnection, path: str, body: dict) -> dict:
+    conn.request("POST", path, body=json.dumps(body), headers={"Content-Type": "application/json"})
+    reply = conn.getresponse()
+    data = json.loads(reply.read())
+    assert reply.status == 200, data
+    return data
+
+
+def test_kill_9_right_after_acknowledged_labels_loses_none(folder):
+    proc, port = _start_cli(folder)
+    acked: list[tuple[int, int, int]] = []
+    stop, enough = threading.Event(), threading.Event()
+
+    def label_fast() -> None:  # a person pressing keys as fast as the server answers
+        conn = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+        conn.request("GET", "/api/next")
+        pair = json.loads(conn.getresponse().read())["pair"]
+        while pair and not stop.is_set():
+            y = len(acked) % 2
+            try:
+                reply = _post(conn, "/api/label", {"i": pair["i"], "j": pair["j"], "label": y})
+            except (OSError, http.client.HTTPException):
+                return  # the server died under us: this label was never acknowledged
+            acked.append((pair["i"], pair["j"], y))
+            if len(acked) == 25:
+                enough.set()
+            pair = reply["pair"]
+
+    worker = threading.Thread(target=label_fast, daemon=True)
+    worker.start()
+    try:
+        enough.wait(60)
+        os.kill(proc.pid, signal.SIGKILL)  # right after the 25th acknowledgement, mid-stream
+    finally:
+        stop.set()
+        proc.wait(10)
+        worker.join(10)
+    assert proc.returncode == -signal.SIGKILL and len(acked) >= 25
+    stored = set(_human(folder))
+    assert set(acked) <= stored, set(acked) - stored
+    proc, port = _start_cli(folder)  # and the app resumes from the file
+    try:
+        conn = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+        conn.request("GET", "/api/state")
+        counts = json.loads(conn.getresponse().read())["counts"]["human"]
+        assert counts["0"] + counts["1"] == len(stored)
+    finally:
+        proc.kill()
+        proc.wait(10)
+
+
+def test_cli_refuses_a_folder_without_sprites_and_a_busy_port(tmp_path, unlabelled):
+    assert_clean_error(run_cli("label", tmp_path, "--no-browser"), "sprites.h5", "vsprite extract")
+    proc = run_cli("label", unlabelled.server.session.folder, "--port", unlabelled.port, "--no-browser")
+    assert_clean_error(proc, f"127.0.0.1:{unlabelled.port}", "--port")
+    with pytest.raises(ParameterError, match="--port must be 0..65535"):
+        LabelServer(tmp_path, port=70000)
