@@ -321,3 +321,17 @@ def test_cli_bad_block_is_a_clean_error(project):
     folder, _ = project
     assert_clean_error(run_cli("features", folder, "--block", "0"), "block")
     assert not (folder / "features.h5").exists() and not (folder / "features.h5.partial").exists()
+
+
+def test_pair_list_equals_the_dense_entries():
+    lib = make_library(45, seed=11)
+    lib.stack = blob_stack(np.random.default_rng(11), 45)
+    dense = pair_features(lib.stack, lib.velocity, lib.area)
+    rng = np.random.default_rng(12)
+    i, j = rng.integers(0, 45, 300), rng.integers(0, 45, 300)
+    i[:5], j[:5] = j[5:10], i[5:10]            # both orders of some pairs
+    got = features.pair_features_pairs(lib.stack, lib.velocity, lib.area, i, j, block=8)
+    assert got.shape == (6, 300)
+    np.testing.assert_allclose(got, dense[:, i, j], rtol=1e-6, atol=1e-6)
+    with pytest.raises(ParameterError, match="sample indices"):
+        features.pair_features_pairs(lib.stack, lib.velocity, lib.area, [0, 45], [1, 2])

@@ -164,6 +164,56 @@ def pair_features(stack: np.ndarray, velocity: np.ndarray, area: np.ndarray, *,
     return _block(side, side, _all(side), _all(side), min_speed=min_speed, upper=True)
 
 
+def pair_features_pairs(stack: np.ndarray, velocity: np.ndarray, area: np.ndarray, i: np.ndarray,
+                        j: np.ndarray, *, min_speed: float = MIN_SPEED,
+                        block: int = _kernels.TILE) -> np.ndarray:
+    """The six features of the given pairs (i_k, j_k) only (candidate pairs).
+
+    Each unordered pair is computed once. The pairs are taken in row blocks of
+    ``block`` consecutive samples: a block's rows against the union of its
+    candidate columns form one dense sub-block for the tiled kernel, from which
+    the wanted pairs are picked (neighbouring samples share most candidates).
+
+    Parameters
+    ----------
+    stack : (N, S, S, 4) uint8 ndarray
+    velocity : (N, 2) float ndarray
+    area : (N,) float ndarray
+    i, j : (K,) int ndarray
+        Sample indices in [0, N).
+    min_speed : float
+    block : int
+        Rows per sub-block.
+
+    Returns
+    -------
+    (6, K) float32 ndarray
+        Equal to ``pair_features(stack, velocity, area)[:, i, j]``.
+    """
+    side = _side(stack, velocity, area, "rows")
+    n = side.area.shape[0]
+    i, j = _pair_indices(i, j, n)
+    keys, back = np.unique(np.minimum(i, j) * n + np.maximum(i, j), return_inverse=True)
+    a, b = np.divmod(keys, n)                   # a ascending
+    values = np.empty((6, keys.shape[0]), np.float32)
+    bounds = np.searchsorted(a, np.arange(0, n + block, block))
+    for lo, hi in zip(bounds[:-1], bounds[1:]):
+        if hi > lo:
+            rows, cols = np.unique(a[lo:hi]), np.unique(b[lo:hi])
+            sub = _block(side, side, rows, cols, min_speed=min_speed, upper=False)
+            values[:, lo:hi] = sub[:, np.searchsorted(rows, a[lo:hi]), np.searchsorted(cols, b[lo:hi])]
+    return values[:, back.reshape(-1)]
+
+
+def _pair_indices(i, j, n: int) -> tuple[np.ndarray, np.ndarray]:
+    i, j = np.asarray(i, np.int64), np.asarray(j, np.int64)
+    inside = i.size == 0 or (min(i.min(), j.min()) >= 0 and max(i.max(), j.max()) < n)
+    if i.shape != j.shape or i.ndim != 1 or not inside:
+        raise ParameterError(f"i and j must be (K,) sample indices in [0, {n}) of equal length, "
+                             f"got shapes {i.shape} and {j.shape}; pass candidate pair lists")
+    return i, j
+
+
 def premultiplied(stack: np.ndarray) -> np.ndarray:
     """The vectors of the L2 baseline: an (N, S, S, 4) uint8 straight-alpha stack
     as (N, 4·S·S) float32 premultiplied (α·r, α·g, α·b, α) per pixel in [0, 1], so
