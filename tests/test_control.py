@@ -208,6 +208,10 @@ def test_controller_wraps_and_never_dead_ends(toy):
                          random_commands(600, 8, seed=1))
     np.testing.assert_array_equal(session.sample, again.sample)
     assert wrap(-1.0, 10.0) == 9.0 and wrap(10.5, 10.0) == 0.5
+    T = np.full((48, 48), np.inf)
+    T[np.arange(47), np.arange(1, 48)] = 0.0  # 47 has no successor
+    with pytest.raises(InputError, match="dead ends"):
+        Controller(lib, TransitionGraph.from_dense(T), tables)
 
 
 def test_tables_round_trip_through_control_h5(toy, tmp_path):

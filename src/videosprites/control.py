@@ -345,7 +345,8 @@ class Controller:
     Parameters
     ----------
     lib : the SpriteLibrary (velocity, start position, canvas size).
-    graph : transitions T; every reachable sample must have a successor.
+    graph : transitions T; every edge must lead to a sample with a successor
+        (InputError otherwise), so stepping never reaches a dead end.
     tables : the value tables of ``graph``.
     start : first sample (default: the alive sample with the smallest free value,
         ties to the lowest index); drawn at its source position.
@@ -366,6 +367,9 @@ class Controller:
         if tables.free.shape[0] != graph.n or lib.n != graph.n:
             raise InputError("control tables, transitions and sprites have different sample counts: "
                              "rerun `vsprite control DIR`")
+        if not (np.diff(graph.indptr)[graph.indices] > 0).all():
+            raise InputError("the transition graph leads into samples without successors (dead ends): "
+                             "build it with graph.remove_dead_ends (`vsprite train` does)")
         self.graph, self.tables, self.velocity = graph, tables, np.asarray(lib.velocity, np.float64)
         self.canvas = (float(lib.background.shape[1]), float(lib.background.shape[0]))
         self._constrained, self._free = tables.choice_vectors()
