@@ -61,6 +61,9 @@ def test_difference_and_fused_matte_match_numpy_twins():
         keep = rng.random((h, w)) < 0.9
         d = _matte.difference(image, plate, keep)
         assert np.array_equal(d, _matte.difference_reference(image, plate, keep))
+        lut = rng.integers(0, 256, 256).astype(np.uint8)
+        assert np.array_equal(_matte.difference(image, plate, None, lut),
+                              _matte.difference_reference(image, plate, None, lut))
         core = _matte.fill_holes(_matte.clean(d >= 90))
         if not core.any():
             continue

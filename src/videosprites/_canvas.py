@@ -31,44 +31,45 @@ def stack_scale(shapes: np.ndarray, centres: np.ndarray, canvas: int, *, percent
 
 
 @numba.njit(cache=True)
-def _taps(centre, radius, n):  # pragma: no cover - numba
-    """First source index and normalised triangle weights around ``centre``."""
-    first = int(np.floor(centre - radius)) + 1
-    count = int(np.ceil(centre + radius)) - first
-    wts = np.empty(max(count, 0))
-    for t in range(count):
-        wts[t] = max(0.0, 1.0 - abs(first + t - centre) / radius)
-    total = wts.sum()
-    if total > 0:
-        wts /= total
+def _taps(centres, radius):  # pragma: no cover - numba
+    """Per output coordinate: first source index and normalised triangle weights
+    (row u of ``wts``, zero-padded), for the source coordinates ``centres``."""
+    width = int(np.ceil(2 * radius)) + 1
+    first = np.empty(len(centres), np.int64)
+    wts = np.zeros((len(centres), width))
+    for u in range(len(centres)):
+        first[u] = int(np.floor(centres[u] - radius)) + 1
+        for t in range(width):
+            wts[u, t] = max(0.0, 1.0 - abs(first[u] + t - centres[u]) / radius)
+        wts[u] /= wts[u].sum()
     return first, wts
 
 
 @numba.njit(cache=True, parallel=True)
 def _resample_kernel(crops, offsets, shapes, centres, scale, size, out):  # pragma: no cover - numba
     radius = max(1.0, 1.0 / scale)
-    half = (size - 1) / 2.0
+    grid = (np.arange(size) - (size - 1) / 2.0) / scale
     for i in numba.prange(shapes.shape[0]):
         h, w = shapes[i, 0], shapes[i, 1]
         img = crops[offsets[i]:offsets[i + 1]].reshape(h, w, 4)
+        fx, wx = _taps(centres[i, 0] + grid, radius)
+        fy, wy = _taps(centres[i, 1] + grid, radius)
         tmp = np.zeros((h, size, 4))
-        for u in range(size):
-            first, wts = _taps(centres[i, 0] + (u - half) / scale, radius, w)
-            for t in range(len(wts)):
-                x = first + t
-                if 0 <= x < w:
-                    for y in range(h):
-                        a = img[y, x, 3] / 255.0
+        for y in range(h):  # horizontal pass on premultiplied RGBA, row by row
+            for u in range(size):
+                for t in range(wx.shape[1]):
+                    x = fx[u] + t
+                    if 0 <= x < w and wx[u, t] > 0 and img[y, x, 3] > 0:
+                        a = wx[u, t] * img[y, x, 3] / 255.0
                         for c in range(3):
-                            tmp[y, u, c] += wts[t] * a * img[y, x, c]
-                        tmp[y, u, 3] += wts[t] * a
-        for v in range(size):
-            first, wts = _taps(centres[i, 1] + (v - half) / scale, radius, h)
+                            tmp[y, u, c] += a * img[y, x, c]
+                        tmp[y, u, 3] += a
+        for v in range(size):  # vertical pass, then un-premultiply
             acc = np.zeros((size, 4))
-            for t in range(len(wts)):
-                y = first + t
-                if 0 <= y < h:
-                    acc += wts[t] * tmp[y]
+            for t in range(wy.shape[1]):
+                y = fy[v] + t
+                if 0 <= y < h and wy[v, t] > 0:
+                    acc += wy[v, t] * tmp[y]
             for u in range(size):
                 out[i, v, u, 3] = min(255, int(acc[u, 3] * 255.0 + 0.5))
                 if acc[u, 3] > 1e-9:

@@ -18,7 +18,7 @@ _SQUARE = np.ones((3, 3), bool)
 
 
 @numba.njit(cache=True)
-def _difference_kernel(image, plate, keep):  # pragma: no cover - numba
+def _difference_kernel(image, plate, keep, lut):  # pragma: no cover - numba
     h, w, nc = image.shape
     out = np.zeros((h, w), np.uint8)
     for y in range(h):
@@ -26,12 +26,16 @@ def _difference_kernel(image, plate, keep):  # pragma: no cover - numba
             if keep[y, x]:
                 m = 0
                 for c in range(nc):
-                    m = max(m, abs(np.int16(image[y, x, c]) - plate[y, x, c]))
+                    m = max(m, abs(np.int16(lut[image[y, x, c]]) - plate[y, x, c]))
                 out[y, x] = m
     return out
 
 
-def difference(image: np.ndarray, plate: np.ndarray, keep: np.ndarray | None = None) -> np.ndarray:
+_IDENTITY = np.arange(256, dtype=np.uint8)
+
+
+def difference(image: np.ndarray, plate: np.ndarray, keep: np.ndarray | None = None,
+               lut: np.ndarray | None = None) -> np.ndarray:
     """Largest absolute channel difference to the plate, 0 where ``keep`` is False.
 
     Parameters
@@ -39,6 +43,7 @@ def difference(image: np.ndarray, plate: np.ndarray, keep: np.ndarray | None = N
     image : (h, w) or (h, w, 3) uint8 ndarray
     plate : (h, w) or (h, w, 3) int16 ndarray, same shape as ``image``.
     keep : (h, w) bool ndarray or None (keep all).
+    lut : (256,) uint8 table applied to ``image`` first, or None.
 
     Returns
     -------
@@ -47,12 +52,13 @@ def difference(image: np.ndarray, plate: np.ndarray, keep: np.ndarray | None = N
     as3 = (lambda a: a[..., None]) if image.ndim == 2 else (lambda a: a)
     if keep is None:
         keep = np.ones(image.shape[:2], bool)
-    return _difference_kernel(as3(image), as3(plate), keep)
+    return _difference_kernel(as3(image), as3(plate), keep, _IDENTITY if lut is None else lut)
 
 
-def difference_reference(image: np.ndarray, plate: np.ndarray, keep: np.ndarray | None = None) -> np.ndarray:
+def difference_reference(image: np.ndarray, plate: np.ndarray, keep: np.ndarray | None = None,
+                         lut: np.ndarray | None = None) -> np.ndarray:
     """numpy twin of :func:`difference` (the test oracle)."""
-    d = np.abs(image.astype(np.int16) - plate)
+    d = np.abs((image if lut is None else lut[image]).astype(np.int16) - plate)
     d = d.max(axis=2) if d.ndim == 3 else d
     return (d if keep is None else d * keep).astype(np.uint8)
 
@@ -177,27 +183,25 @@ def choose(labels: np.ndarray, ids: np.ndarray, sizes: np.ndarray, near: tuple[f
 
 def smoothstep(d: np.ndarray, lo: float, hi: float) -> np.ndarray:
     """0 below ``lo``, 1 above ``hi``, the cubic 3t² − 2t³ in between.
-    Any shape → float32 of the same shape."""
-    t = np.clip((d.astype(np.float32) - lo) / (hi - lo), 0.0, 1.0)
+    Any shape → float64 of the same shape."""
+    t = np.clip((d.astype(np.float64) - lo) / (hi - lo), 0.0, 1.0)
     return t * t * (3.0 - 2.0 * t)
 
 
 def local_contrast(d: np.ndarray, interior: np.ndarray, radius: int) -> np.ndarray:
     """|F − B| near each pixel: the mean difference over the object's interior
-    pixels within a (2r+1)² window; where there are none (thin parts), the
-    median interior difference of the whole object.
+    pixels within a (2r+1)² window; where there are none (thin parts), the mean
+    over the whole interior.
 
-    d : (h, w) uint8; interior : (h, w) bool → (h, w) float32, ≥ 1.
+    d : (h, w) uint8; interior : (h, w) bool → (h, w) float64, ≥ 1.
     """
     size = 2 * radius + 1
-    inside = interior.astype(np.float32)
-    total = ndimage.uniform_filter(d * inside, size, mode="constant")
-    count = ndimage.uniform_filter(inside, size, mode="constant")
-    inner = d[interior] if interior.any() else d[d > 0]
-    fallback = float(np.median(inner)) if inner.size else 1.0
-    with np.errstate(invalid="ignore", divide="ignore"):
-        c = np.where(count > 0.5 / size ** 2, total / count, fallback)
-    return np.maximum(c, 1.0).astype(np.float32)
+    inside = interior.astype(np.float64)
+    total = ndimage.uniform_filter(d * inside, size, mode="constant") * size ** 2
+    count = np.rint(ndimage.uniform_filter(inside, size, mode="constant") * size ** 2)
+    fallback = float(d[interior].mean()) if interior.any() else 1.0
+    c = np.where(count > 0, total / np.maximum(count, 1), fallback)
+    return np.maximum(c, 1.0)
 
 
 def soft_alpha(d: np.ndarray, core: np.ndarray, lo: float, hi: float, feather: int) -> np.ndarray:
@@ -217,13 +221,13 @@ def soft_alpha(d: np.ndarray, core: np.ndarray, lo: float, hi: float, feather: i
 
     Returns
     -------
-    (h, w) float32 ndarray in [0, 1].
+    (h, w) float64 ndarray in [0, 1].
     """
     interior = square_filter(core, 1, dilate=False)
     c = local_contrast(d, interior, feather + 1)
     alpha = np.minimum(1.0, d / c) * smoothstep(d, lo, hi) * square_filter(core, feather, dilate=True)
     alpha[interior] = 1.0
-    return alpha.astype(np.float32)
+    return alpha
 
 
 def unmix(image: np.ndarray, plate: np.ndarray, alpha: np.ndarray) -> np.ndarray:
@@ -233,7 +237,7 @@ def unmix(image: np.ndarray, plate: np.ndarray, alpha: np.ndarray) -> np.ndarray
     Parameters
     ----------
     image, plate : (h, w) or (h, w, 3) uint8 / int16 ndarrays.
-    alpha : (h, w) float32 ndarray in [0, 1].
+    alpha : (h, w) float64 ndarray in [0, 1].
 
     Returns
     -------
@@ -267,7 +271,7 @@ def cutout(image: np.ndarray, plate: np.ndarray, alpha: np.ndarray, origin: tupl
     ----------
     image : (h, w) or (h, w, 3) uint8 ndarray, the frame region.
     plate : same shape int16 ndarray, the plate region.
-    alpha : (h, w) float32 ndarray, not all zero.
+    alpha : (h, w) float64 ndarray, not all zero.
     origin : (x, y) of the region's top-left in the frame.
     """
     ys, xs = np.nonzero(alpha.any(axis=1))[0], np.nonzero(alpha.any(axis=0))[0]
@@ -285,33 +289,57 @@ def cutout(image: np.ndarray, plate: np.ndarray, alpha: np.ndarray, origin: tupl
 
 
 @numba.njit(cache=True)
-def _cutout_kernel(image, plate, d, contrast, band, interior, lo, hi):  # pragma: no cover - numba
+def _integral(values, interior):  # pragma: no cover - numba
+    """Summed-area tables (h+1, w+1) of values·interior and of interior."""
+    h, w = values.shape
+    total = np.zeros((h + 1, w + 1))
+    count = np.zeros((h + 1, w + 1))
+    for y in range(h):
+        for x in range(w):
+            v, c = (float(values[y, x]), 1.0) if interior[y, x] else (0.0, 0.0)
+            total[y + 1, x + 1] = v + total[y, x + 1] + total[y + 1, x] - total[y, x]
+            count[y + 1, x + 1] = c + count[y, x + 1] + count[y + 1, x] - count[y, x]
+    return total, count
+
+
+@numba.njit(cache=True)
+def _contrast_at(total, count, y, x, radius, fallback):  # pragma: no cover - numba
+    h, w = total.shape[0] - 1, total.shape[1] - 1
+    y0, y1, x0, x1 = max(0, y - radius), min(h, y + radius + 1), max(0, x - radius), min(w, x + radius + 1)
+    n = count[y1, x1] - count[y0, x1] - count[y1, x0] + count[y0, x0]
+    if n < 0.5:
+        return max(fallback, 1.0)
+    return max((total[y1, x1] - total[y0, x1] - total[y1, x0] + total[y0, x0]) / n, 1.0)
+
+
+@numba.njit(cache=True)
+def _cutout_kernel(image, plate, d, band, interior, lo, hi, radius):  # pragma: no cover - numba
     """Fused soft alpha + un-mixing + moments over an (h, w, C) region; see
     :func:`matte` (its numpy twin is ``cutout(..., soft_alpha(...))``)."""
     h, w, nc = image.shape
+    total, count = _integral(d, interior)
+    fallback = total[h, w] / count[h, w] if count[h, w] > 0 else 1.0
     rgba = np.zeros((h, w, 4), np.uint8)
     moments = np.zeros(3)
     box = np.array([w, h, -1, -1])
-    inv = np.float32(1.0) / np.float32(hi - lo)
     for y in range(h):
         for x in range(w):
-            a = np.float32(0.0)
+            a = 0.0
             if interior[y, x]:
-                a = np.float32(1.0)
-            elif band[y, x]:
-                t = min(max((np.float32(d[y, x]) - np.float32(lo)) * inv, np.float32(0.0)), np.float32(1.0))
-                ratio = min(np.float32(1.0), np.float32(d[y, x]) / contrast[y, x])
-                a = ratio * (t * t * (np.float32(3.0) - np.float32(2.0) * t))
+                a = 1.0
+            elif band[y, x] and d[y, x] > lo:
+                t = min((d[y, x] - lo) / (hi - lo), 1.0)
+                a = min(1.0, d[y, x] / _contrast_at(total, count, y, x, radius, fallback)) * (t * t * (3.0 - 2.0 * t))
             if a <= 0:  # transparent: keep the image colour, as unmix does
                 for c in range(3):
                     rgba[y, x, c] = image[y, x, c if nc == 3 else 0]
                 continue
-            safe = max(a, np.float32(1.0 / 255.0))
+            safe = max(a, 1.0 / 255.0)
             for c in range(3):
                 k = c if nc == 3 else 0
-                f = (np.float32(image[y, x, k]) - (np.float32(1.0) - a) * np.float32(plate[y, x, k])) / safe
+                f = (image[y, x, k] - (1.0 - a) * plate[y, x, k]) / safe
                 rgba[y, x, c] = np.uint8(min(max(np.rint(f), 0.0), 255.0))
-            rgba[y, x, 3] = np.uint8(np.rint(a * np.float32(255.0)))
+            rgba[y, x, 3] = np.uint8(np.rint(a * 255.0))
             moments[0] += a
             moments[1] += a * x
             moments[2] += a * y
@@ -336,9 +364,8 @@ def matte(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.ndarray,
     as3 = (lambda a: a[..., None]) if image.ndim == 2 else (lambda a: a)
     band = square_filter(core, feather, dilate=True)
     interior = square_filter(core, 1, dilate=False)
-    contrast = local_contrast(d, interior, feather + 1)
     rgba, (area, mx, my), (x0, y0, x1, y1) = _cutout_kernel(
-        np.ascontiguousarray(as3(image)), np.ascontiguousarray(as3(plate)), d, contrast, band, interior,
-        float(lo), float(hi))
+        np.ascontiguousarray(as3(image)), np.ascontiguousarray(as3(plate)), d, band, interior,
+        float(lo), float(hi), feather + 1)
     return Cutout(rgba=rgba[y0:y1 + 1, x0:x1 + 1], origin=(origin[0] + int(x0), origin[1] + int(y0)),
                   centroid=(origin[0] + mx / area, origin[1] + my / area), area=float(area))

@@ -28,7 +28,7 @@ from . import _canvas, _matte, _store
 from ._progress import bar
 from .errors import ExtractionError, InputError, ParameterError
 from .library import SpriteLibrary
-from .video import VideoInfo, iter_frames, probe, read_image
+from .video import VideoInfo, iter_frames, luma_lut, probe, read_image
 
 #: Nominal chroma-key colours (RGB); the screen's actual colour is estimated near them.
 KEYS = {"blue": (0, 71, 187), "green": (0, 177, 64)}
@@ -36,7 +36,7 @@ MIN_AREA = 10          # px; smaller components are noise
 STACK_MARGIN = 0.05    # fraction of the canvas kept free on each side
 STACK_PERCENTILE = 95  # sprite extent that must fit the canvas
 VELOCITY_HALF = 2      # half-width of the derivative window, frames
-ROI_MARGIN = 16        # px searched around the last crop, plus 3 × the last displacement
+ROI_MARGIN = 8         # px searched around the last crop, plus 3 × the last displacement
 
 
 @dataclass(frozen=True)
@@ -228,7 +228,9 @@ def auto_threshold(samples: np.ndarray, plate: np.ndarray, keep: np.ndarray | No
     samples : (K, H, W[, 3]) uint8; plate : (H, W[, 3]) uint8; keep : (H, W)
     bool or None, pixels to use → float.
     """
-    d = np.stack([_matte.difference(f, plate.astype(np.int16), keep) for f in samples])
+    sub = np.s_[::2, ::2]  # every 4th pixel is plenty for two percentiles
+    keep = None if keep is None else np.ascontiguousarray(keep[sub])
+    d = np.stack([_matte.difference(f[sub], plate[sub].astype(np.int16), keep) for f in samples])
     d = d if keep is None else d[:, keep]
     floor = max(20.0, 3.0 * 1.4826 * float(np.median(d)))
     fg = d[d > floor]
@@ -253,9 +255,13 @@ class Tracker:
     feather : dilation of the mask, px, within which alpha may be soft.
     ignore : (x0, y0, x1, y1) region whose difference is set to zero, or None.
     pick : (x, y) start point, or None for the largest component.
+    lut : (256,) uint8 table applied to each searched region first (raw luma
+        planes, see :func:`videosprites.video.luma_lut`), or None.
     """
 
-    def __init__(self, plate: np.ndarray, *, threshold: float, feather: int, ignore=None, pick=None):
+    def __init__(self, plate: np.ndarray, *, threshold: float, feather: int, ignore=None, pick=None,
+                 lut: np.ndarray | None = None):
+        self.lut = lut
         self.plate = plate.astype(np.int16)
         self.height, self.width = plate.shape[:2]
         self.full = (0, 0, self.width, self.height)
@@ -281,7 +287,7 @@ class Tracker:
     def _find(self, image: np.ndarray, box) -> _matte.Cutout | None:
         x0, y0, x1, y1 = box
         region, plate = image[y0:y1, x0:x1], self.plate[y0:y1, x0:x1]
-        d = _matte.difference(region, plate, None if self.keep is None else self.keep[y0:y1, x0:x1])
+        d = _matte.difference(region, plate, None if self.keep is None else self.keep[y0:y1, x0:x1], self.lut)
         labels, ids, sizes, boxes = _matte.components(_matte.clean(d >= self.threshold), MIN_AREA)
         if len(ids) == 0:
             return None
@@ -290,7 +296,8 @@ class Tracker:
         pad = self.feather + 1
         sl = tuple(slice(max(0, s.start - pad), min(n, s.stop + pad)) for s, n in zip(boxes[j], d.shape))
         core = _matte.fill_holes(labels[sl] == ids[j])
-        return _matte.matte(region[sl], plate[sl], d[sl], core, self.lo, self.hi, self.feather,
+        pixels = region[sl] if self.lut is None else self.lut[region[sl]]
+        return _matte.matte(pixels, plate[sl], d[sl], core, self.lo, self.hi, self.feather,
                             (x0 + sl[1].start, y0 + sl[0].start))
 
     def touches(self, cut: _matte.Cutout, box, *, inner: bool) -> bool:
@@ -406,19 +413,21 @@ class _Samples:
     """What the streaming pass collects: crops appended to one growing byte
     buffer (capacity doubles), so no second copy is made at the end."""
 
-    def __init__(self):
-        self.buffer = np.zeros(1 << 20, np.uint8)
+    def __init__(self, expected: int = 0):
+        self.buffer = np.empty(1 << 20, np.uint8)
+        self.expected = expected
         self.offsets, self.shapes, self.origins, self.centroids, self.areas, self.frames = \
             [0], [], [], [], [], []
         self.total = self.border = 0
 
     def add(self, index: int, cut: _matte.Cutout) -> None:
-        end = self.offsets[-1] + cut.rgba.size
-        if end > self.buffer.size:
-            grown = np.zeros(max(end, 2 * self.buffer.size), np.uint8)
-            grown[:self.offsets[-1]] = self.buffer[:self.offsets[-1]]
+        start, end = self.offsets[-1], self.offsets[-1] + cut.rgba.size
+        if end > self.buffer.size:  # first crop: room for the expected frames; then double
+            room = int(1.25 * cut.rgba.size * self.expected) if self.n == 0 else 2 * self.buffer.size
+            grown = np.empty(max(end, room), np.uint8)
+            grown[:start] = self.buffer[:start]
             self.buffer = grown
-        self.buffer[self.offsets[-1]:end] = cut.rgba.ravel()
+        self.buffer[start:end].reshape(cut.rgba.shape)[...] = cut.rgba
         self.offsets.append(end)
         self.shapes.append(cut.rgba.shape[:2])
         self.origins.append(cut.origin)
@@ -432,9 +441,13 @@ class _Samples:
 
 
 def _stream(path, tracker: Tracker, *, gray: bool, total: int, quiet: bool) -> _Samples:
-    out = _Samples()
+    """Track the object through every frame. Gray video is read as raw luma
+    planes, mapped to gray only inside the search box."""
+    out = _Samples(total)
+    tracker.lut = luma_lut(path) if gray else None
+    frames = iter_frames(path, gray=gray, raw=tracker.lut is not None)
     with bar(total=total or None, desc="extract", unit="frame", quiet=quiet) as progress:
-        for index, image in prefetch(iter_frames(path, gray=gray)):
+        for index, image in prefetch(frames):
             cut, border = tracker.step(image)
             out.total = index + 1
             out.border += border

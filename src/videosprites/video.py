@@ -68,8 +68,31 @@ def probe(path: str | os.PathLike) -> VideoInfo:
                          frames=int(stream.frames or 0), codec=stream.codec_context.name)
 
 
+def _luma_plane(frame: av.VideoFrame) -> np.ndarray:
+    """(H, W) uint8 read-only view of a decoded frame's first plane (no copy, no conversion)."""
+    plane = frame.planes[0]
+    return np.frombuffer(plane, np.uint8).reshape(plane.height, plane.line_size)[:, :plane.width]
+
+
+def luma_lut(path: str | os.PathLike) -> np.ndarray | None:
+    """(256,) uint8 table that maps the raw first plane of ``path``'s frames
+    (``iter_frames(..., raw=True)``) to what ``gray=True`` yields: identity for
+    gray or full-range video, (Y − 16)·255/219 for limited-range YUV. None when
+    neither matches the first frame (e.g. RGB pixel formats)."""
+    with _open(path) as container:
+        frame = next(container.decode(video=0), None)
+        if frame is None or frame.format.name.startswith(("rgb", "bgr", "gbr", "pal")):
+            return None
+        raw, gray = _luma_plane(frame), frame.to_ndarray(format="gray")
+    v = np.arange(256)
+    for lut in (v, np.clip(np.rint((v - 16) * 255 / 219), 0, 255)):
+        if np.abs(lut[raw].astype(int) - gray).max() <= 1:
+            return lut.astype(np.uint8)
+    return None
+
+
 def iter_frames(path: str | os.PathLike, *, gray: bool = False, step: int = 1,
-                stop: int | None = None) -> Iterator[tuple[int, np.ndarray]]:
+                stop: int | None = None, raw: bool = False) -> Iterator[tuple[int, np.ndarray]]:
     """Yield ``(index, frame)`` for every ``step``-th decoded frame, streaming.
 
     Parameters
@@ -79,6 +102,9 @@ def iter_frames(path: str | os.PathLike, *, gray: bool = False, step: int = 1,
     step : yield only frames whose index is a multiple of ``step`` (the others
         are decoded but not converted).
     stop : stop before this frame index.
+    raw : yield the decoder's first plane as a read-only (H, W) uint8 view,
+        unconverted (map it with :func:`luma_lut`); saves a full-frame
+        conversion when only part of each frame is looked at.
 
     Raises
     ------
@@ -96,7 +122,7 @@ def iter_frames(path: str | os.PathLike, *, gray: bool = False, step: int = 1,
                     break
                 count += 1
                 if index % step == 0:
-                    yield index, frame.to_ndarray(format=fmt)
+                    yield index, _luma_plane(frame) if raw else frame.to_ndarray(format=fmt)
         except av.error.FFmpegError as exc:
             raise InputError(f"{path} is truncated or corrupt after frame {count} ({exc}); "
                              "re-encode or re-download it") from None
