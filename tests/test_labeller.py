@@ -21,8 +21,8 @@ import pytest
 from conftest import assert_clean_error, run_cli
 from videosprites.errors import ParameterError
 from videosprites.extract import extract
-from videosprites.features import compute_features
-from videosprites.labels import LabelStore, label_folder
+from videosprites.features import compute_features, load_features
+from videosprites.labels import LabelStore, RoughEstimator, label_folder
 from videosprites.library import SpriteLibrary
 from videosprites.synth import synthesize
 from videosprites.web import labeller
@@ -198,6 +198,10 @@ def test_pair_view_places_the_preview_on_the_plate(serving, folder):
     np.testing.assert_allclose(step, lib.velocity[j])  # p_k = p_{k-1} + v(j) across the jump
     x, y, w, h = pair["preview"]["view"]
     assert 0 <= x and 0 <= y and x + w <= 160 and y + h <= 120
+    features, l2 = load_features(folder)
+    score = RoughEstimator.fit(lib.has_next(), l2).score(features, l2, np.array([i]), np.array([j]))[0]
+    want = 1 if score <= 1 else 0 if score >= 3 else None
+    assert pair["guess"] == {"by": "rough estimator", "label": want}
 
 
 def test_sprite_and_plate_are_served_as_png(serving, folder, tmp_path):
@@ -331,6 +335,7 @@ def test_page_labels_by_keyboard_undoes_resumes_after_restart_and_trains(page, f
     try:
         page.goto(s.server.url)
         shown = [_wait_ready(page, 0)]
+        assert page.text_content("#guess").startswith("The rough estimator says: ")
         for k in range(10):
             page.keyboard.press("yn"[k % 2])
             shown.append(_wait_ready(page, k + 1))
@@ -355,6 +360,7 @@ def test_page_labels_by_keyboard_undoes_resumes_after_restart_and_trains(page, f
         assert (folder / "metric.json").is_file() and (folder / "out" / "roc.png").is_file()
         page.keyboard.press("y")
         _wait_ready(page, 10)  # labelling goes on with proposals from the new classifier
+        assert page.text_content("#guess").startswith("The classifier says: ")
     finally:
         s.close()
     assert all(u.startswith("http://127.0.0.1:") for u in requests), requests

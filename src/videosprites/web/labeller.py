@@ -40,7 +40,7 @@ import numpy as np
 
 from .. import _store
 from ..errors import ParameterError, VideoSpritesError
-from ..labels import SOURCES, LabelStore, propose_pairs
+from ..labels import SOURCES, LabelStore, RoughEstimator, propose_pairs, transition_features
 from ..metric import TransitionClassifier, train
 from ..library import SpriteLibrary
 
@@ -331,6 +331,7 @@ class LabelSession:
         self._skipped: set[tuple[int, int]] = set()
         self._current: tuple[int, int] | None = None
         self._labels_key: tuple[int, int] | None = None
+        self._rough: RoughEstimator | None = None
         self._clf, self._report = _load_metric(self.folder / "metric.json")
 
     @property
@@ -402,9 +403,21 @@ class LabelSession:
         plate = (lib.background.shape[1], lib.background.shape[0])
         frames = [{"sample": s, "x": float(x), "y": float(y), "left": float(lx), "top": float(ty)}
                   for s, (x, y), (lx, ty) in zip(samples, track, tops)]
-        return {"i": i, "j": j, "tiles": tiles,
+        return {"i": i, "j": j, "tiles": tiles, "guess": self.guess(i, j),
                 "preview": {"fps": lib.fps, "frames": frames, "jump": i - samples[0] + 1,
                             "view": view_box(tops, sizes, plate)}}
+
+    def guess(self, i: int, j: int) -> dict:
+        """What the machine thinks of transition i→j, for the person to correct:
+        ``{"by", "label"}`` with label 1, 0 or None (the rough estimator unsure)."""
+        ii, jj = np.array([i]), np.array([j])
+        if self._clf is not None:
+            score = self._clf.decision_function(transition_features(self.features, ii, jj))[0]
+            return {"by": "classifier", "label": int(score >= self._clf.threshold)}
+        if self._rough is None:
+            self._rough = RoughEstimator.fit(self.has_next, self.l2)
+        s = self._rough.score(self.features, self.l2, ii, jj)[0]
+        return {"by": "rough estimator", "label": 1 if s <= 1 else 0 if s >= self._rough.reject else None}
 
     def _labels(self):
         """``store.read()``, parsed again only when the file changed (size or mtime)."""

@@ -80,6 +80,8 @@ function showPair(pair) {
   document.body.dataset.pair = pair ? `${pair.i},${pair.j}` : "";
   if (!pair) return;
   $("pair-title").textContent = `transition ${pair.i} → ${pair.j}`;
+  const verdicts = { 1: "acceptable", 0: "unacceptable", null: "unsure" };
+  $("guess").textContent = `The ${pair.guess.by} says: ${verdicts[pair.guess.label]}.`;
   const tiles = pair.tiles.flat();
   const scale = Math.min(4, 140 / Math.max(...tiles.map((t) => Math.max(t.w, t.h))));
   pair.tiles.forEach((row, r) => row.forEach((tile, c) => {
