@@ -85,7 +85,7 @@ def _imsave_png(image) -> bytes:
 def run(quick: bool) -> list[dict]:
     from videosprites.labels import LabelStore
     from videosprites.metric import train
-    from videosprites.web.labeller import png_bytes
+    from videosprites.web.preview import png_bytes
 
     with tempfile.TemporaryDirectory() as folder:
         prepare(folder, quick)

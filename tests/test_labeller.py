@@ -25,7 +25,7 @@ from videosprites.features import compute_features, load_features
 from videosprites.labels import LabelStore, RoughEstimator, label_folder
 from videosprites.library import SpriteLibrary
 from videosprites.synth import synthesize
-from videosprites.web import labeller
+from videosprites.web import labeller, preview
 from videosprites.web.labeller import LabelServer, RequestError
 
 ESTIMATES = 200  # rough-estimator labels the project starts with
@@ -56,23 +56,23 @@ def folder(project, tmp_path) -> Path:
 def test_preview_samples_stop_at_run_ends():
     has_next = np.ones(20, bool)
     has_next[[9, 19]] = False  # runs 0..9 and 10..19
-    assert labeller.preview_samples(has_next, 2, 15, context=4) == [0, 1, 2, 15, 16, 17, 18, 19]
-    assert labeller.preview_samples(has_next, 12, 3, context=2) == [10, 11, 12, 3, 4, 5]
+    assert preview.preview_samples(has_next, 2, 15, context=4) == [0, 1, 2, 15, 16, 17, 18, 19]
+    assert preview.preview_samples(has_next, 12, 3, context=2) == [10, 11, 12, 3, 4, 5]
 
 
 def test_preview_track_continues_the_motion_across_the_jump():
     position = np.array([[10.0, 5.0], [11.0, 5.0], [50.0, 50.0], [52.0, 50.0]])
     velocity = np.array([[1.0, 0.0], [1.0, 0.0], [2.0, 1.0], [2.0, 1.0]])
-    track = labeller.preview_track(position, velocity, [0, 1, 2, 3])
+    track = preview.preview_track(position, velocity, [0, 1, 2, 3])
     np.testing.assert_allclose(track, [[10, 5], [11, 5], [13, 6], [15, 7]])
 
 
 def test_view_box_holds_every_sprite_inside_the_plate():
     tops = np.array([[30.0, 40.0], [60.0, 45.0]])
     sizes = np.array([[20, 10], [20, 10]])
-    x, y, w, h = labeller.view_box(tops, sizes, (160, 120), margin=0.5, minimum=10)
+    x, y, w, h = preview.view_box(tops, sizes, (160, 120), margin=0.5, minimum=10)
     assert (x, y) <= (20, 30) and x + w >= 90 and y + h >= 65
-    assert labeller.view_box(tops, sizes, (160, 120), minimum=500) == [0, 0, 160, 120]
+    assert preview.view_box(tops, sizes, (160, 120), minimum=500) == [0, 0, 160, 120]
 
 
 @pytest.mark.parametrize("body, words", [
@@ -96,7 +96,7 @@ def test_parse_label_refuses_bad_fields_and_non_candidates(body, words):
 
 def test_png_bytes_round_trips_rgba(tmp_path):
     img = np.random.default_rng(1).integers(0, 256, (7, 5, 4), dtype=np.uint8)
-    (tmp_path / "x.png").write_bytes(labeller.png_bytes(img))
+    (tmp_path / "x.png").write_bytes(preview.png_bytes(img))
     with av.open(str(tmp_path / "x.png")) as c:
         back = next(c.decode(video=0)).to_ndarray(format="rgba")
     np.testing.assert_array_equal(back, img)

@@ -35,7 +35,6 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from urllib.parse import unquote, urlsplit
 
-import av
 import numpy as np
 
 from .. import _store
@@ -43,6 +42,7 @@ from ..errors import ParameterError, VideoSpritesError
 from ..labels import SOURCES, LabelStore, RoughEstimator, propose_pairs, transition_features
 from ..metric import TransitionClassifier, train
 from ..library import SpriteLibrary
+from .preview import png_bytes, preview_loop
 
 HOST = "127.0.0.1"
 STATIC = Path(__file__).resolve().parent / "static"
@@ -50,7 +50,6 @@ STATIC = Path(__file__).resolve().parent / "static"
 STATIC_FILES = {"label.html": "text/html; charset=utf-8", "label.js": "text/javascript; charset=utf-8",
                 "label.css": "text/css; charset=utf-8"}
 MAX_BODY = 1 << 16
-PREVIEW_CONTEXT = 8
 #: Pairs proposed per round of active learning.
 PROPOSALS = 10
 _log = logging.getLogger(__name__)
@@ -62,67 +61,6 @@ class RequestError(Exception):
     def __init__(self, message: str, status: HTTPStatus = HTTPStatus.BAD_REQUEST):
         super().__init__(message)
         self.status = status
-
-
-def png_bytes(image: np.ndarray) -> bytes:
-    """Encode an (H, W, 3) RGB or (H, W, 4) RGBA uint8 image as PNG with PyAV."""
-    fmt = {3: "rgb24", 4: "rgba"}[image.shape[2]]
-    ctx = av.CodecContext.create("png", "w")
-    ctx.width, ctx.height, ctx.pix_fmt = image.shape[1], image.shape[0], fmt
-    frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(image), format=fmt)
-    return b"".join(bytes(p) for p in [*ctx.encode(frame), *ctx.encode(None)])
-
-
-def preview_samples(has_next: np.ndarray, i: int, j: int, *, context: int = PREVIEW_CONTEXT) -> list[int]:
-    """The looping preview of transition i→j: up to ``context`` natural predecessors
-    of i, then i, then j and up to ``context`` natural successors of j.
-
-    Parameters
-    ----------
-    has_next : (N,) bool ndarray
-        ``SpriteLibrary.has_next()``: sample k+1 naturally follows sample k.
-    """
-    start = i
-    while start > 0 and has_next[start - 1] and i - start < context:
-        start -= 1
-    stop = j
-    while has_next[stop] and stop - j < context:
-        stop += 1
-    return [*range(start, i + 1), *range(j, stop + 1)]
-
-
-def preview_track(position: np.ndarray, velocity: np.ndarray, samples: list[int]) -> np.ndarray:
-    """(K, 2) float64 centroids (x, y) of the preview frames, y down: the first at its
-    recorded position, then p_k = p_{k−1} + v(s_k), so the motion continues across the jump.
-
-    Parameters
-    ----------
-    position, velocity : (N, 2) float64 ndarrays (source px, px/frame).
-    samples : the K sample indices shown.
-    """
-    steps = velocity[samples].copy()
-    steps[0] = position[samples[0]]
-    return np.cumsum(steps, axis=0)
-
-
-def view_box(tops: np.ndarray, sizes: np.ndarray, plate: tuple[int, int], *, margin: float = 0.5,
-             minimum: int = 96) -> list[int]:
-    """Rectangle [x, y, w, h] of the plate that holds every preview sprite plus a
-    margin (a fraction of the largest crop), at least ``minimum`` px a side, clipped.
-
-    Parameters
-    ----------
-    tops : (K, 2) float64 top-left corners (x, y) of the drawn crops.
-    sizes : (K, 2) int (w, h) of the crops.
-    plate : (W, H) of the background plate.
-    """
-    pad = margin * sizes.max()
-    lo = np.floor(tops.min(0) - pad)
-    hi = np.ceil((tops + sizes).max(0) + pad)
-    centre, half = (lo + hi) / 2, np.maximum((hi - lo) / 2, minimum / 2)
-    size = np.minimum(2 * half, plate)
-    corner = np.clip(centre - size / 2, 0, np.asarray(plate) - size)
-    return [int(v) for v in (*corner, *size)]
 
 
 def parse_label(body: dict, has_next: np.ndarray) -> tuple[int, int, int]:
@@ -391,21 +329,16 @@ class LabelSession:
             return self.next_pair()
 
     def pair_view(self, i: int, j: int) -> dict:
-        """What the page draws for transition i→j: the tiles (i, j−1) over (i+1, j)
-        and the preview frames with each crop's top-left (x, y) on the plate."""
-        lib = self.lib
+        """What the page draws for transition i→j: the tiles (i, j−1) over (i+1, j),
+        the machine's guess and the preview loop (:func:`preview.preview_loop`)."""
         tiles = [[self._tile(name, s) for name, s in row] for row in
                  ((("i", i), ("j−1", j - 1)), (("i+1", i + 1), ("j", j)))]
-        samples = preview_samples(self.has_next, i, j)
-        track = preview_track(lib.position, lib.velocity, samples)
-        tops = track - (lib.position[samples] - lib.crop_origin[samples])
-        sizes = lib.crop_shapes[samples][:, ::-1]
-        plate = (lib.background.shape[1], lib.background.shape[0])
-        frames = [{"sample": s, "x": float(x), "y": float(y), "left": float(lx), "top": float(ty)}
-                  for s, (x, y), (lx, ty) in zip(samples, track, tops)]
         return {"i": i, "j": j, "tiles": tiles, "guess": self.guess(i, j),
-                "preview": {"fps": lib.fps, "frames": frames, "jump": i - samples[0] + 1,
-                            "view": view_box(tops, sizes, plate)}}
+                "preview": preview_loop(self.lib, self.has_next, i, j)}
+
+    def _tile(self, name: str, sample: int) -> dict:
+        h, w = (int(v) for v in self.lib.crop_shapes[sample])
+        return {"name": name, "sample": sample, "frame": int(self.lib.frame[sample]), "w": w, "h": h}
 
     def guess(self, i: int, j: int) -> dict:
         """What the machine thinks of transition i→j, for the person to correct:
@@ -429,10 +362,6 @@ class LabelSession:
         if key is None or key != self._labels_key:
             self._labels_key, self._labels_cache = key, self.store.read()
         return self._labels_cache
-
-    def _tile(self, name: str, sample: int) -> dict:
-        h, w = (int(v) for v in self.lib.crop_shapes[sample])
-        return {"name": name, "sample": sample, "frame": int(self.lib.frame[sample]), "w": w, "h": h}
 
     def _pick(self) -> tuple[int, int] | None:
         """The next proposed pair nobody labelled or skipped; refills the queue once."""
