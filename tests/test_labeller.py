@@ -260,6 +260,8 @@ def test_foreign_hosts_forms_and_methods_are_refused(unlabelled):
         got, ctype, data = unlabelled.request(method, path, body, headers)
         assert (got, ctype) == (status, "application/json"), (method, path, data)
         assert json.loads(data)["error"]
+        if status == 405:
+            assert method in json.loads(data)["error"]
     assert unlabelled.json("GET", "/api/state")["counts"]["human"] == {"0": 0, "1": 0}
 
 

@@ -100,16 +100,10 @@ class _Handler(BaseHTTPRequestHandler):
     disable_nagle_algorithm = True  # headers and body go out at once, not 40 ms apart
     server: "LabelServer"
 
-    def do_GET(self) -> None:
-        self._reply(*self._outcome("GET"))
+    def _handle(self) -> None:
+        self._reply(*self._outcome(self.command))
 
-    def do_POST(self) -> None:
-        self._reply(*self._outcome("POST"))
-
-    def do_PUT(self) -> None:
-        self._reply(*self._outcome("PUT"))
-
-    do_DELETE = do_PATCH = do_PUT
+    do_GET = do_POST = do_PUT = do_DELETE = do_PATCH = _handle
 
     def _outcome(self, method: str) -> tuple[HTTPStatus, str, bytes]:
         """(status, content type, body) of this request; every refusal is JSON."""
