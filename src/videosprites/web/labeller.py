@@ -39,6 +39,7 @@ import numpy as np
 
 from .. import _store
 from ..errors import ParameterError, VideoSpritesError
+from ..features import load_features
 from ..labels import SOURCES, LabelStore, RoughEstimator, propose_pairs, transition_features
 from ..metric import TransitionClassifier, train
 from ..library import SpriteLibrary
@@ -247,8 +248,6 @@ class LabelSession:
     before the method returns."""
 
     def __init__(self, folder: str | Path, *, seed: int = 0):
-        from ..features import load_features
-
         self.folder = Path(folder)
         self.lib = SpriteLibrary.load(self.folder / "sprites.h5", stack=False)
         self.features, self.l2 = load_features(self.folder)
