@@ -2,9 +2,9 @@
 clip (N = 2330): fit the classifier on rough-estimator labels, compute D for all
 N² pairs, build T = ½·D_i,j−1 + ½·D_i+1,j with dead-end removal.
 
-Ours: ``metric.distance`` (float32 row blocks) and ``metric.transition_graph``
-(row blocks straight to CSR). Reference: the plain dense version — a
-scikit-learn pipeline scoring all N² pairs as an (N², 6) float64 matrix, dense
+Ours: ``metric.distance`` (one numba pass) and ``metric.transition_graph``
+(row blocks straight to CSR). Reference: the plain dense version — the same
+classifier scoring all N² pairs as an (N², 6) float64 matrix, dense
 shifted-view T, ``TransitionGraph.from_dense`` and the same dead-end removal.
 """
 from __future__ import annotations
@@ -49,29 +49,24 @@ def _inputs(folder: str):
     return lib, features, transition_features(features, i, j), y
 
 
-def ours(folder: str) -> int:
-    """Fit, D, T as ``vsprite train`` does; returns the number of edges."""
+def fit_d_t(lib, features, X, y) -> int:
+    """Ours: fit, D, T as ``vsprite train`` does; returns the number of edges."""
     from videosprites.metric import TransitionClassifier, distance, transition_graph
 
-    lib, features, X, y = _inputs(folder)
     clf = TransitionClassifier().fit(X, y)
     return transition_graph(lib, *distance(clf, features)).n_edges
 
 
-def reference(folder: str) -> int:
-    """The same with dense numpy and scikit-learn over all N² pairs."""
-    from sklearn.linear_model import LogisticRegression
-    from sklearn.pipeline import make_pipeline
-    from sklearn.preprocessing import StandardScaler
-
+def dense_reference(lib, features, X, y) -> int:
+    """The same D and T with dense numpy over all N² pairs (same fit)."""
     from videosprites.graph import TransitionGraph, remove_dead_ends
+    from videosprites.metric import TransitionClassifier
 
-    lib, features, X, y = _inputs(folder)
-    pipe = make_pipeline(StandardScaler(), LogisticRegression(class_weight={0: 10, 1: 1})).fit(X, y)
+    clf = TransitionClassifier().fit(X, y)
     n = features.shape[1]
-    score = pipe.decision_function(features.reshape(6, -1).T.astype(np.float64)).reshape(n, n)
-    D = np.maximum(0.0, pipe.decision_function(np.zeros((1, 6)))[0] - score)
-    acc = score >= 0.0
+    score = clf.decision_function(features.reshape(6, -1).T.astype(np.float64)).reshape(n, n)
+    D = np.maximum(0.0, clf.decision_function(np.zeros((1, 6)))[0] - score)
+    acc = score >= clf.threshold
     nxt = lib.has_next()
     T = np.full((n, n), np.inf)
     ok = acc[:-1, :-1] & acc[1:, 1:] & nxt[:-1, None] & nxt[None, :-1]
@@ -81,23 +76,39 @@ def reference(folder: str) -> int:
     return remove_dead_ends(TransitionGraph.from_dense(T)).n_edges
 
 
-def _timed(fn, folder: str) -> tuple[float, int]:
-    med, _ = median_time(lambda: fn(folder), repeat=3, warmup=1)
-    return med, fn(folder)
+def ours(folder: str) -> int:
+    """Load the inputs, then :func:`fit_d_t` (for peak memory in a child)."""
+    return fit_d_t(*_inputs(folder))
+
+
+def reference(folder: str) -> int:
+    return dense_reference(*_inputs(folder))
+
+
+def train_command(folder: str) -> dict:
+    from videosprites.metric import train
+
+    return train(folder)
 
 
 def run(quick: bool) -> list[dict]:
     with tempfile.TemporaryDirectory() as folder:
         prepare(folder, quick)
-        t_ours, e_ours = _timed(ours, folder)
-        t_ref, e_ref = _timed(reference, folder)
+        # Peak memory first, while this process is small: a spawned child's
+        # ru_maxrss starts from its parent's resident size (Linux keeps it across exec).
         _, _, mem_ours = in_child("benchmarks.bench_train:ours", folder=folder)
         _, _, mem_ref = in_child("benchmarks.bench_train:reference", folder=folder)
-        from videosprites.library import SpriteLibrary
-        n = SpriteLibrary.load(Path(folder) / "sprites.h5", stack=False).n
+        inputs = _inputs(folder)
+        t_ours, _ = median_time(lambda: fit_d_t(*inputs), repeat=3, warmup=1)
+        t_ref, _ = median_time(lambda: dense_reference(*inputs), repeat=3, warmup=1)
+        e_ours, e_ref = fit_d_t(*inputs), dense_reference(*inputs)
+        t_train, _ = median_time(lambda: train_command(folder), repeat=3, warmup=1)
+    n = inputs[0].n
+    what = f"N={n} ({'synthetic fish' if quick else 'mouse'}), {inputs[3].size} rough-estimator labels"
     same = "same graph" if e_ours == e_ref else f"EDGES DIFFER: {e_ours} vs {e_ref}"
-    return [row(STAGE, f"fit + D + T, N={n} ({'synthetic fish' if quick else 'mouse'}), "
-                       "2000 rough-estimator labels",
-                f"{t_ours:.3f} s", f"{t_ref:.3f} s (dense numpy + sklearn)", f"{t_ref / t_ours:.1f}×",
-                mem_ours, f"{e_ours} edges, {same}; reference peak {mem_ref / 2**20:.0f} MiB; "
-                          "times include loading features.h5, median of 3")]
+    return [row(STAGE, f"fit + D + T, {what}", f"{t_ours:.3f} s", f"{t_ref:.3f} s (dense numpy)",
+                f"{t_ref / t_ours:.1f}×", mem_ours,
+                f"{e_ours} edges, {same}; peak memory incl. loading features.h5, reference "
+                f"{mem_ref / 2**20:.0f} MiB; median of 3"),
+            row(STAGE, f"whole `vsprite train` (load, held-out report, fit, D, T, save, ROC), {what}",
+                f"{t_train:.3f} s", notes="median of 3, in process")]

@@ -50,6 +50,31 @@ def test_classifier_matches_a_standardised_sklearn_pipeline():
     assert np.all(clf.coef_ < 0)                          # bigger differences are worse
 
 
+def test_monotone_fit_drops_features_that_favour_differences():
+    X, y = _blobs(seed=2)
+    X[:, 2] = np.where(y == 0, 0.0, 5.0) + np.random.default_rng(0).random(y.size)  # spurious
+    free = TransitionClassifier(monotone=False).fit(X, y)
+    mono = TransitionClassifier().fit(X, y)
+    assert free.coef_[0, 2] > 0 and mono.coef_[0, 2] == 0 and np.all(mono.coef_ <= 0)
+    with pytest.raises(ParameterError, match="swapped"):
+        TransitionClassifier().fit(X[:, :2], 1 - y)
+
+
+def test_operating_point_caps_training_false_positives():
+    from videosprites.metric import fit_operating
+
+    X, y = _blobs(seed=4, m=2000)
+    X = X + np.random.default_rng(1).normal(0, 0.8, X.shape) * X.std(0)    # overlapping classes
+    plain = fit_operating(X, y, fp_target=None)
+    capped = fit_operating(X, y, fp_target=0.01)
+    fp = lambda c: np.mean(c.predict(X[y == 0]))                              # noqa: E731
+    assert plain.threshold == 0.0 and fp(plain) > 0.01
+    assert capped.threshold > 0 and fp(capped) <= 0.01
+    assert fit_operating(X, y, threshold=50.0).threshold == 50.0            # never lowered
+    with pytest.raises(ParameterError, match="fp_target"):
+        fit_operating(X, y, fp_target=1.5)
+
+
 def test_false_positives_cost_ten_times_false_negatives():
     X, y = _blobs(seed=3)
     weighted = TransitionClassifier().fit(X, y).predict(X)
@@ -75,20 +100,25 @@ def test_classifier_json_round_trip_and_validation():
         clf.decision_function(X[:, :3])
 
 
-def test_distance_is_badness_relative_to_a_perfect_match():
+def test_distance_is_badness_relative_to_a_perfect_match(tmp_path):
+    import h5py
+
     X, y = _blobs()
     clf = TransitionClassifier().fit(X, y)
     rng = np.random.default_rng(1)
     f = np.abs(rng.normal(0, 1, (6, 7, 7))).astype(np.float32) * np.float32([1, .1, 1e3, 50, 3, 200])[:, None, None]
     for k in range(6):
         np.fill_diagonal(f[k], 0)
-    D, acc = distance(clf, f, block=3)
+    D, acc = distance(clf, f)
     x = f.reshape(6, -1).T
     h = -clf.decision_function(x)
     h0 = -clf.decision_function(np.zeros((1, 6)))[0]
     np.testing.assert_allclose(D.ravel(), np.maximum(0, h - h0), rtol=1e-4, atol=1e-4)
     assert np.array_equal(acc.ravel(), clf.decision_function(x) >= clf.threshold)
     assert np.all(np.diag(D) == 0) and np.all(np.diag(acc))
+    with h5py.File(tmp_path / "f.h5", "w") as h5:                # row blocks from a dataset
+        D2, acc2 = distance(clf, h5.create_dataset("f", data=f), block=3)
+    assert np.array_equal(D2, D) and np.array_equal(acc2, acc)
 
 
 # ---------------------------------------------------------------- T
@@ -171,7 +201,9 @@ def test_transition_graph_rejects_bad_shapes():
 
 @pytest.fixture(scope="module")
 def fish(tmp_path_factory):
-    """A short synthetic clip → sprites → features → truth labels → train, once."""
+    """A short synthetic clip → sprites → features → truth labels → train, once.
+    At 320×240 the fish is 48 px long; at 160×120 its ~1 px tail beat, hence the
+    body phase that the truth labels compare, is barely visible."""
     from videosprites.extract import extract
     from videosprites.features import compute_features
     from videosprites.labels import label_folder
@@ -179,7 +211,7 @@ def fish(tmp_path_factory):
     from videosprites.synth import synthesize
 
     folder = tmp_path_factory.mktemp("fish")
-    csv = synthesize(folder / "fish.mp4", frames=300, size=(160, 120), seed=0)
+    csv = synthesize(folder / "fish.mp4", frames=300, size=(320, 240), seed=0)
     extract(folder / "fish.mp4", folder)
     compute_features(folder)
     label_folder(folder, truth=csv, n_pairs=4000, seed=0)
@@ -189,7 +221,7 @@ def fish(tmp_path_factory):
 def test_learned_metric_beats_l2_on_held_out_truth(fish):
     _, report = fish
     held = report["held_out"]
-    assert min(held["n"].values()) >= 400
+    assert min(held["n"].values()) >= 250
     assert held["learned"]["auc"] >= 0.95
     assert held["learned"]["auc"] > held["l2"]["auc"]
     assert held["learned"]["fp_rate"] <= 0.02

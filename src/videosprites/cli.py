@@ -187,8 +187,10 @@ def _train_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("folder", help="project folder holding sprites.h5, features.h5, labels.jsonl")
     p.add_argument("--k-best", type=int, help="keep at most K cheapest transitions per sample "
                    "(plus its natural successor; default: all accepted)")
-    p.add_argument("--threshold", type=float, default=0.0, help="decision threshold of the "
+    p.add_argument("--threshold", type=float, default=0.0, help="lowest decision threshold of the "
                    "operating point (default 0; higher accepts fewer transitions)")
+    p.add_argument("--fp-target", type=float, default=0.01, help="raise the threshold until at most "
+                   "this share of the bad training transitions is accepted (default 0.01)")
     p.add_argument("--C", type=float, default=1.0, help="inverse regularisation (default 1)")
     p.add_argument("--seed", type=int, default=0, help="seed of the held-out split (default 0)")
 
@@ -197,8 +199,8 @@ def _train_args(p: argparse.ArgumentParser) -> None:
 def _train(args) -> int:
     from .metric import train
 
-    r = train(args.folder, C=args.C, threshold=args.threshold, k_best=args.k_best, seed=args.seed,
-              quiet=args.quiet)
+    r = train(args.folder, C=args.C, threshold=args.threshold, fp_target=args.fp_target,
+              k_best=args.k_best, seed=args.seed, quiet=args.quiet)
     _say_counts(args, r["labels"], r["skipped_lines"])
     held, g = r["held_out"], r["graph"]
     for name in ("learned", "l2"):

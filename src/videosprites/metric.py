@@ -11,6 +11,7 @@ badness relative to a perfect match (all six features 0), so D_ii = 0.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit, prange
 
 from .errors import FormatError, ParameterError
 from .graph import TransitionGraph, remove_dead_ends
@@ -34,6 +35,11 @@ class TransitionClassifier:
         Weight of each class; the default makes a false positive cost 10×.
     threshold : float
         Operating point: X is accepted when ``decision_function(X) >= threshold``.
+    monotone : bool
+        Keep every weight ≤ 0, so a larger difference in any feature never makes
+        a pair more acceptable and D = −coef·x is a proper dissimilarity (a
+        positive weight would give D = 0 to pairs that differ). Features whose
+        weight comes out positive are dropped and the rest refit (active set).
 
     Attributes
     ----------
@@ -52,10 +58,12 @@ class TransitionClassifier:
     [1, 0]
     """
 
-    def __init__(self, *, C: float = 1.0, class_weight: dict | None = None, threshold: float = 0.0):
+    def __init__(self, *, C: float = 1.0, class_weight: dict | None = None, threshold: float = 0.0,
+                 monotone: bool = True):
         self.C = C
         self.class_weight = class_weight
         self.threshold = threshold
+        self.monotone = monotone
 
     def fit(self, X: np.ndarray, y: np.ndarray, sample_weight: np.ndarray | None = None):
         """Fit on (M, F) features and (M,) labels in {0, 1}; returns self."""
@@ -66,10 +74,21 @@ class TransitionClassifier:
         if not (isinstance(self.C, (int, float)) and self.C > 0):
             raise ParameterError(f"C must be a positive number, got {self.C!r}")
         scaler = StandardScaler().fit(X)
-        model = LogisticRegression(C=float(self.C), class_weight=dict(self.class_weight or FP_COST))
-        model.fit(scaler.transform(X), y, sample_weight=sample_weight)
+        Z = scaler.transform(X)
+        active = np.ones(X.shape[1], bool)
+        while True:
+            model = LogisticRegression(C=float(self.C), class_weight=dict(self.class_weight or FP_COST))
+            model.fit(Z[:, active], y, sample_weight=sample_weight)
+            w = np.zeros(X.shape[1])
+            w[active] = model.coef_[0]
+            if not self.monotone or np.all(w <= 0):
+                break
+            active &= w <= 0
+            if not active.any():
+                raise ParameterError("no feature is larger for unacceptable transitions than for "
+                                     "acceptable ones: the labels look swapped; check labels.jsonl")
         self.mean_, self.scale_ = scaler.mean_.astype(np.float64), scaler.scale_.astype(np.float64)
-        self._set_weights(model.coef_[0], float(model.intercept_[0]))
+        self._set_weights(w, float(model.intercept_[0]))
         return self
 
     def _set_weights(self, w_std: np.ndarray, b_std: float) -> None:
@@ -101,7 +120,7 @@ class TransitionClassifier:
         """The parameters and learned weights as a JSON-ready dict."""
         self._check_x(np.zeros((0, self.coef_.shape[1])))
         return {"C": self.C, "class_weight": {str(k): v for k, v in (self.class_weight or FP_COST).items()},
-                "threshold": self.threshold, "scaler": {"mean": self.mean_.tolist(),
+                "threshold": self.threshold, "monotone": self.monotone, "scaler": {"mean": self.mean_.tolist(),
                                                         "scale": self.scale_.tolist()},
                 "coef_standardised": self.coef_std_[0].tolist(),
                 "intercept_standardised": float(self.intercept_std_[0]),
@@ -112,7 +131,7 @@ class TransitionClassifier:
         """Inverse of :meth:`to_json`; FormatError when a key is missing."""
         try:
             clf = cls(C=doc["C"], class_weight={int(k): v for k, v in doc["class_weight"].items()},
-                      threshold=float(doc["threshold"]))
+                      threshold=float(doc["threshold"]), monotone=bool(doc["monotone"]))
             clf.mean_ = np.asarray(doc["scaler"]["mean"], np.float64)
             clf.scale_ = np.asarray(doc["scaler"]["scale"], np.float64)
             clf._set_weights(np.asarray(doc["coef_standardised"]), float(doc["intercept_standardised"]))
@@ -144,9 +163,10 @@ def distance(clf: TransitionClassifier, features: np.ndarray, *,
     Parameters
     ----------
     clf : TransitionClassifier (fitted, 6 features)
-    features : (6, N, N) float32 ndarray (or an h5py dataset: read in row blocks)
+    features : (6, N, N) float32 ndarray, or an h5py dataset (then read in row
+        blocks, so only 6·block·N floats are in memory at a time)
     block : int
-        Rows per block (bounds the float32 temporaries to 6·block·N).
+        Rows per block for a dataset.
 
     Returns
     -------
@@ -161,12 +181,30 @@ def distance(clf: TransitionClassifier, features: np.ndarray, *,
     margin = np.float32(clf.intercept_[0] - clf.threshold)
     D = np.empty((n, n), np.float32)
     accepted = np.empty((n, n), bool)
-    for r0 in range(0, n, block):
-        score = np.tensordot(w, np.asarray(features[:, r0:r0 + block], np.float32), axes=1)
-        np.greater_equal(score, -margin, out=accepted[r0:r0 + block])
-        np.maximum(-score, 0.0, out=D[r0:r0 + block])
+    if isinstance(features, np.ndarray):  # in memory: one contiguous pass
+        _distance_rows(np.ascontiguousarray(features, np.float32), w, margin, D, accepted)
+    else:
+        for r0 in range(0, n, block):
+            rows = np.ascontiguousarray(features[:, r0:r0 + block], np.float32)
+            _distance_rows(rows, w, margin, D[r0:r0 + block], accepted[r0:r0 + block])
     np.fill_diagonal(D, 0.0)
     return D, accepted
+
+
+@njit(parallel=True, fastmath=True, cache=True)
+def _distance_rows(rows, w, margin, D, accepted):
+    """One pass over (F, R, N) features: score = w·x, D = max(0, −score),
+    accepted = score + margin ≥ 0. Rows in parallel; the inner loop runs along
+    contiguous columns so it vectorises (``distance``'s tests compare it with
+    ``decision_function``)."""
+    for r in prange(rows.shape[1]):
+        score = np.zeros(rows.shape[2], np.float32)
+        for k in range(rows.shape[0]):
+            for c in range(rows.shape[2]):
+                score[c] += w[k] * rows[k, r, c]
+        for c in range(rows.shape[2]):
+            D[r, c] = max(np.float32(0.0), -score[c])
+            accepted[r, c] = score[c] + margin >= 0
 
 
 def transition_graph(lib, D: np.ndarray, accepted: np.ndarray, *, k_best: int | None = None,
@@ -283,30 +321,49 @@ def evaluate(clf: TransitionClassifier, X: np.ndarray, y: np.ndarray) -> dict:
             "fpr": fpr.tolist(), "tpr": tpr.tolist()}
 
 
+def fit_operating(X: np.ndarray, y: np.ndarray, *, C: float = 1.0, threshold: float = 0.0,
+                  fp_target: float | None = 0.01) -> TransitionClassifier:
+    """Fit a TransitionClassifier on (M, F) features and (M,) labels and set its
+    operating point: the threshold is raised above ``threshold`` where needed so
+    that at most ``fp_target`` of the unacceptable training transitions are
+    accepted (None: keep ``threshold``)."""
+    if fp_target is not None and not 0 < fp_target < 1:
+        raise ParameterError(f"fp_target must be in (0, 1) or None, got {fp_target!r}")
+    clf = TransitionClassifier(C=C, threshold=threshold).fit(X, y)
+    if fp_target is not None:
+        neg = np.sort(clf.decision_function(X[y == 0]))[::-1]
+        k = int(fp_target * neg.size)  # accept only the negatives scoring above neg[k]
+        clf.threshold = max(float(threshold), float(np.nextafter(neg[k], np.inf)))
+    return clf
+
+
 def held_out_report(X: np.ndarray, X_l2: np.ndarray, y: np.ndarray, *, C: float, threshold: float,
-                    test_size: float, seed: int) -> dict:
-    """Fit the learned metric and the L2-only baseline on a stratified split and
-    evaluate both on the held-out part."""
+                    fp_target: float | None, test_size: float, seed: int) -> dict:
+    """Fit the learned metric and the L2-only baseline (each with its operating
+    point, :func:`fit_operating`) on a stratified split and evaluate both on the
+    held-out part."""
     from sklearn.model_selection import train_test_split
 
     fit_idx, test_idx = train_test_split(np.arange(y.size), test_size=test_size, stratify=y,
                                          random_state=seed)
     out = {"fraction": test_size, "n": {str(c): int(np.sum(y[test_idx] == c)) for c in (0, 1)}}
     for name, feats in (("learned", X), ("l2", X_l2)):
-        clf = TransitionClassifier(C=C, threshold=threshold).fit(feats[fit_idx], y[fit_idx])
-        out[name] = evaluate(clf, feats[test_idx], y[test_idx])
+        clf = fit_operating(feats[fit_idx], y[fit_idx], C=C, threshold=threshold, fp_target=fp_target)
+        out[name] = {**evaluate(clf, feats[test_idx], y[test_idx]), "threshold": clf.threshold}
     return out
 
 
-def train(folder, *, C: float = 1.0, threshold: float = 0.0, k_best: int | None = None,
-          test_size: float = 0.25, seed: int = 0, quiet: bool = True) -> dict:
+def train(folder, *, C: float = 1.0, threshold: float = 0.0, fp_target: float | None = 0.01,
+          k_best: int | None = None, test_size: float = 0.25, seed: int = 0, quiet: bool = True) -> dict:
     """``vsprite train DIR``: fit the transition classifier on ``labels.jsonl`` and
     write ``metric.json``, ``transitions.h5`` and ``out/roc.png``.
 
     Reads ``sprites.h5``, ``features.h5`` and ``labels.jsonl``. The held-out
     report (FP and FN rates, ROC AUC, the same for L2 alone) comes from a
     stratified split with ``test_size``; the saved classifier is then refit on
-    all labels.
+    all labels. The operating point is ``threshold``, raised where needed so
+    that at most ``fp_target`` of the unacceptable training labels are
+    accepted (:func:`fit_operating`); ``k_best`` caps transitions per sample.
 
     Returns
     -------
@@ -331,15 +388,17 @@ def train(folder, *, C: float = 1.0, threshold: float = 0.0, k_best: int | None 
         check_label_counts(y, folder=folder)
         X, X_l2 = transition_features(features, i, j), transition_features(l2[None], i, j)
         progress.update()
-        held = held_out_report(X, X_l2, y, C=C, threshold=threshold, test_size=test_size, seed=seed)
-        clf = TransitionClassifier(C=C, threshold=threshold).fit(X, y)
+        held = held_out_report(X, X_l2, y, C=C, threshold=threshold, fp_target=fp_target,
+                               test_size=test_size, seed=seed)
+        clf = fit_operating(X, y, C=C, threshold=threshold, fp_target=fp_target)
         progress.update()
         D, accepted = distance(clf, features)
         graph = transition_graph(lib, D, accepted, k_best=k_best)
         progress.update()
         report = _report(labels, y, held, graph, accepted)
         inputs = {name: _store.sha256_file(paths[name]) for name in ("features.h5", "labels.jsonl")}
-        params = {"C": C, "threshold": threshold, "k_best": k_best, "test_size": test_size, "seed": seed}
+        params = {"C": C, "threshold": threshold, "fp_target": fp_target, "k_best": k_best,
+                  "test_size": test_size, "seed": seed}
         _store.write_json(folder / "metric.json", {**clf.to_json(), "params": params,
                                                    "inputs": inputs, "report": report})
         graph.save(folder / "transitions.h5", params=params, inputs=inputs)
