@@ -15,10 +15,11 @@ vectorises. For samples a and b (α in [0, 1] below):
 
 The identity |u − v| = u + v − 2·min(u, v) makes both terms sums of products with
 min(α_a, α_b), which is 0 outside the overlap of the two alpha supports, and the
-alpha sums are sums of integers below 2**24, hence exact in float32 in any order
-(canvases up to 256 × 256). So the kernel visits only pixels where both samples
-of a tile may have alpha: a sprite covers a small part of its canvas (the mouse
-≈ 8 %), and a tile of consecutive samples shares most of its support.
+alpha sums are sums of integers, exact in float32 in any order while
+2·255·S² < 2**24 (canvases up to 181 × 181). So the kernel visits only pixels
+where both samples of a tile may have alpha: a sprite covers a small part of its
+canvas (the mouse ≈ 8 %), and a tile of consecutive samples shares most of its
+support.
 
 Both terms are symmetric, so the dense kernel computes each unordered pair once,
 in 2×2 register blocks (four pairs share the loads of four samples) inside

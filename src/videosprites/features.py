@@ -78,7 +78,8 @@ def planes(stack: np.ndarray) -> np.ndarray:
 def _side(stack: np.ndarray, velocity: np.ndarray, area: np.ndarray, name: str) -> _Side:
     stack, velocity, area = np.asarray(stack), np.asarray(velocity, float), np.asarray(area, float)
     n = stack.shape[0] if stack.ndim else -1
-    if stack.dtype != np.uint8 or stack.ndim != 4 or stack.shape[3] != 4:
+    square = stack.ndim == 4 and stack.shape[1] == stack.shape[2]
+    if stack.dtype != np.uint8 or not square or stack.shape[3] != 4:
         raise ParameterError(f"stack_{name} must be an (N, S, S, 4) uint8 RGBA stack, got "
                              f"{stack.dtype} {stack.shape}; use SpriteLibrary.stack")
     if velocity.shape != (n, 2) or area.shape != (n,):
@@ -223,13 +224,18 @@ def premultiplied(stack: np.ndarray) -> np.ndarray:
     return px.reshape(stack.shape[0], -1)
 
 
-def _sq_dist(x_rows: np.ndarray, x_cols: np.ndarray, centre: np.ndarray) -> np.ndarray:
-    """(R, C) float64 ‖a − b‖² by BLAS, ‖a‖² + ‖b‖² − 2a·b on vectors shifted by a
-    common ``centre`` (which leaves distances unchanged and shrinks rounding)."""
-    a, b = x_rows - centre, x_cols - centre
-    na = np.einsum("ij,ij->i", a, a, dtype=np.float64)
-    nb = np.einsum("ij,ij->i", b, b, dtype=np.float64)
-    return np.maximum(na[:, None] + nb[None, :] - 2.0 * (a @ b.T), 0.0)
+def _l2_vectors(stack: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 4·S·S) float32 :func:`premultiplied` vectors less their mean (which
+    leaves distances unchanged and shrinks rounding), and their (N,) float64 ‖x‖²."""
+    x = premultiplied(stack)
+    x -= x.mean(axis=0)
+    return x, np.einsum("ij,ij->i", x, x, dtype=np.float64)
+
+
+def _sq_dist(vectors: tuple[np.ndarray, np.ndarray], rows: slice, cols: slice) -> np.ndarray:
+    """(R, C) float64 ‖a − b‖² by BLAS, ‖a‖² + ‖b‖² − 2a·b, clipped at 0."""
+    x, norms = vectors
+    return np.maximum(norms[rows, None] + norms[None, cols] - 2.0 * (x[rows] @ x[cols].T), 0.0)
 
 
 def chain_extent(has_next: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -285,11 +291,12 @@ def _filtered(d: np.ndarray, origin: tuple[int, int], rows: np.ndarray, cols: np
     return num / den
 
 
-def _l2_rows(x: np.ndarray, centre: np.ndarray, lo: int, hi: int, extent, m: int) -> np.ndarray:
-    """(hi−lo, N−lo) float32 L2 baseline of rows lo:hi × columns lo:N (upper part)."""
-    n = x.shape[0]
+def _l2_rows(vectors: tuple, lo: int, hi: int, extent, m: int) -> np.ndarray:
+    """(hi−lo, N−lo) float32 L2 baseline of rows lo:hi × columns lo:N (upper part),
+    from :func:`_l2_vectors`."""
+    n = vectors[1].shape[0]
     h_lo, h_hi, c_lo = max(lo - m, 0), min(hi + m, n), max(lo - m, 0)
-    d = np.sqrt(_sq_dist(x[h_lo:h_hi], x[c_lo:], centre))
+    d = np.sqrt(_sq_dist(vectors, slice(h_lo, h_hi), slice(c_lo, None)))
     rows, cols = np.arange(lo, hi), np.arange(lo, n)
     if m > 0:
         d = _filtered(d, (h_lo, c_lo), rows, cols, extent, m)
@@ -327,8 +334,7 @@ def l2_distance(stack: np.ndarray, *, has_next: np.ndarray | None = None, m: int
     if m < 0 or (m > 0 and (has_next is None or np.shape(has_next) != (n,))):
         raise ParameterError(f"m must be ≥ 0 and m > 0 needs has_next of shape ({n},), got m={m}; "
                              "pass has_next=library.has_next()")
-    x = premultiplied(stack)
-    return _l2_rows(x, x.mean(axis=0), 0, n, chain_extent(has_next if m else np.zeros(n, bool)), m)
+    return _l2_rows(_l2_vectors(stack), 0, n, chain_extent(has_next if m else np.zeros(n, bool)), m)
 
 
 def _write_upper(ds: h5py.Dataset, lo: int, hi: int, upper: np.ndarray) -> None:
@@ -365,8 +371,7 @@ def _fill(f: h5py.File, lib: SpriteLibrary, params: dict, quiet: bool) -> None:
     """Compute and write every row block not yet marked done, in order."""
     n, b, m = lib.n, params["block"], params["l2_filter"]
     side = _side(lib.stack, lib.velocity, lib.area, "rows")
-    x = premultiplied(lib.stack)
-    centre, extent = x.mean(axis=0), chain_extent(lib.has_next())
+    vectors, extent = _l2_vectors(lib.stack), chain_extent(lib.has_next())
     done = f["done"]
     pairs = [(n - k * b) * min(b, n - k * b) for k in range(done.shape[0])]
     with bar(total=sum(pairs), desc="features", unit="pair", quiet=quiet) as progress:
@@ -376,7 +381,7 @@ def _fill(f: h5py.File, lib: SpriteLibrary, params: dict, quiet: bool) -> None:
                 feats = _block(side, side, np.arange(lo, hi), np.arange(lo, n),
                                min_speed=params["min_speed"], upper=True)
                 _write_upper(f["features"], lo, hi, feats)
-                _write_upper(f["l2"], lo, hi, _l2_rows(x, centre, lo, hi, extent, m))
+                _write_upper(f["l2"], lo, hi, _l2_rows(vectors, lo, hi, extent, m))
                 done[k] = True
                 f.flush()
             progress.update(pairs[k])
