@@ -500,7 +500,8 @@ def propose_pairs(lib, features: np.ndarray, l2: np.ndarray, labels: Labels, clf
     fresh = ~np.isin(i * n + j, labels.pair_keys(n))
     i, j = i[fresh], j[fresh]
     if clf is None:
-        margin = np.abs(np.log(RoughEstimator.fit(lib.has_next(), l2).score(features, l2, i, j)))
+        with np.errstate(divide="ignore"):  # score 0 (identical pairs) is far from the boundary
+            margin = np.abs(np.log(RoughEstimator.fit(lib.has_next(), l2).score(features, l2, i, j)))
     else:
         margin = np.abs(clf.decision_function(transition_features(features, i, j)) - clf.threshold)
     best = np.argsort(margin, kind="stable")[:k]
