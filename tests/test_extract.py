@@ -15,9 +15,10 @@ from scipy import ndimage
 
 from conftest import assert_clean_error, run_cli
 from videosprites import _canvas, _matte
+from videosprites._track import Tracker
 from videosprites.errors import ExtractionError, FormatError, ParameterError
 from videosprites.library import SpriteLibrary
-from videosprites.video import VideoWriter, iter_frames
+from videosprites.video import VideoInfo, VideoWriter, iter_frames
 
 E = sys.modules["videosprites.extract"]  # the package exports the function under the same name
 
@@ -150,21 +151,21 @@ def _blob_frame(size=(96, 64), at=((30, 30), (70, 20)), radii=(8, 5), value=40, 
 
 def test_tracker_takes_largest_or_picked_and_follows_it():
     plate = np.full((64, 96), 200, np.uint8)
-    largest = E.Tracker(plate, threshold=40, feather=2)
+    largest = Tracker(plate, threshold=40, feather=2)
     cut, border = largest.step(_blob_frame())
     assert not border and np.allclose(cut.centroid, (30, 30), atol=0.3)
-    picked = E.Tracker(plate, threshold=40, feather=2, pick=(75, 15))
+    picked = Tracker(plate, threshold=40, feather=2, pick=(75, 15))
     for k in range(5):
         cut, _ = picked.step(_blob_frame(at=((30, 30), (70 - 2 * k, 20 + k))))
         assert np.allclose(cut.centroid, (70 - 2 * k, 20 + k), atol=0.3)
-    ignoring = E.Tracker(plate, threshold=40, feather=2, ignore=(0, 0, 50, 64))
+    ignoring = Tracker(plate, threshold=40, feather=2, ignore=(0, 0, 50, 64))
     assert np.allclose(ignoring.step(_blob_frame())[0].centroid, (70, 20), atol=0.3)
     cut, border = largest.step(_blob_frame(at=((3, 30), (70, 20)), radii=(8, 2)))
     assert border
 
 
 def test_check_options_rejects_bad_values():
-    info = E.probe.__globals__["VideoInfo"]("x", 100, 80, 25.0, 10, "ffv1")
+    info = VideoInfo("x", 100, 80, 25.0, 10, "ffv1")
     for kwargs, words in [({"key": "red"}, "--key"), ({"threshold": 0}, "--threshold"),
                           ({"threshold": 300}, "--threshold"), ({"pick": (100, 5)}, "--pick"),
                           ({"ignore": (10, 10, 5, 20)}, "--ignore"), ({"ignore": (0, 0, 100, 80)}, "whole"),

@@ -1,7 +1,7 @@
 """Sprite extraction: background plate, soft alpha matte, object tracking, crops,
 centroids and velocities → :class:`~videosprites.library.SpriteLibrary`
-(Schödl & Essa 2000, §2: "the sprites are extracted from the video by background
-subtraction", kept with alpha, position and velocity).
+(Schödl & Essa 2000, §2: sprites are cut out of the video by background
+subtraction and kept with alpha, position and velocity).
 
 Positions are screen coordinates (x, y) with y down, in source-video pixels; a
 pixel's centre is at integer coordinates.
@@ -14,29 +14,23 @@ in a region of interest around its last position.
 from __future__ import annotations
 
 import os
-import queue
 import re
-import threading
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Iterator
 
-import av
 import numpy as np
 
 from . import _canvas, _matte, _store
+from ._plate import KEYS, auto_threshold, background_plate, is_gray
 from ._progress import bar
+from ._track import MIN_AREA, Tracker, keep_mask, prefetch
 from .errors import ExtractionError, InputError, ParameterError
 from .library import SpriteLibrary
-from .video import VideoInfo, iter_frames, luma_lut, probe, read_image
+from .video import VideoInfo, iter_frames, luma_lut, probe
 
-#: Nominal chroma-key colours (RGB); the screen's actual colour is estimated near them.
-KEYS = {"blue": (0, 71, 187), "green": (0, 177, 64)}
-MIN_AREA = 10          # px; smaller components are noise
 STACK_MARGIN = 0.05    # fraction of the canvas kept free on each side
 STACK_PERCENTILE = 95  # sprite extent that must fit the canvas
 VELOCITY_HALF = 2      # half-width of the derivative window, frames
-ROI_MARGIN = 8         # px searched around the last crop, plus 3 × the last displacement
 
 
 @dataclass(frozen=True)
@@ -113,254 +107,6 @@ def check_options(info: VideoInfo, *, background=None, key=None, threshold=None,
     return Options(background=background, key=_check_key(key), threshold=threshold,
                    pick=_check_pick(pick, info, ignore), ignore=ignore, canvas=canvas,
                    feather=feather, plate_frames=plate_frames)
-
-
-# ------------------------------------------------------------------ the plate
-
-def _keyframe_times(path) -> tuple[list[int], int]:
-    """Presentation times of the key frames and the number of video packets."""
-    with av.open(str(path)) as container:
-        stream = container.streams.video[0]
-        keys, count = [], 0
-        for packet in container.demux(stream):
-            if packet.size:
-                count += 1
-                if packet.is_keyframe and packet.pts is not None:
-                    keys.append(packet.pts)
-    return keys, count
-
-
-def _decode_at(path, times: list[int]) -> list[np.ndarray]:
-    """(H, W, 3) uint8 RGB of the first frame at or after each time (seek + decode)."""
-    out = []
-    with av.open(str(path)) as container:
-        stream = container.streams.video[0]
-        for pts in times:
-            container.seek(pts, stream=stream)
-            frame = next((f for f in container.decode(stream) if f.pts is None or f.pts >= pts), None)
-            if frame is not None:
-                out.append(frame.to_ndarray(format="rgb24"))
-    return out
-
-
-def sample_frames(path: str | os.PathLike, count: int) -> np.ndarray:
-    """Up to ``count`` frames spread evenly over the video, cheaply.
-
-    When the video has at least 8 key frames they are seeked to and decoded
-    alone; otherwise every ``n // count``-th frame of one decoding pass is kept.
-
-    Returns
-    -------
-    (K, H, W, 3) uint8 ndarray, RGB.
-    """
-    try:
-        keys, packets = _keyframe_times(path)
-        if len(keys) >= 8:
-            pick = np.unique(np.linspace(0, len(keys) - 1, min(count, len(keys))).round().astype(int))
-            frames = _decode_at(path, [keys[i] for i in pick])
-            if len(frames) >= 3:
-                return np.stack(frames)
-    except av.error.FFmpegError:
-        pass  # fall through: the streaming reader names the problem
-    step = max(1, packets // count) if "packets" in locals() and packets else 1
-    frames = [f for _, f in iter_frames(path, step=step)]
-    return np.stack(frames[:count] if step > 1 else frames[:: max(1, len(frames) // count)])
-
-
-def key_plate(frames: np.ndarray, key: tuple[int, int, int]) -> np.ndarray:
-    """A uniform plate of the screen colour: the median of the pixels within
-    RGB distance 120 of the nominal ``key`` colour (or ``key`` itself if none).
-
-    frames : (K, H, W, 3) uint8 → (H, W, 3) uint8.
-    """
-    px = frames.reshape(-1, 3)[:: max(1, frames[..., 0].size // 200_000)].astype(np.int32)
-    near = px[((px - np.array(key)) ** 2).sum(1) < 120 ** 2]
-    colour = np.median(near, axis=0).round() if len(near) else np.array(key)
-    return np.broadcast_to(colour.astype(np.uint8), frames.shape[1:]).copy()
-
-
-def background_plate(path, info: VideoInfo, opts: Options) -> tuple[np.ndarray, np.ndarray]:
-    """The background plate and the frames it was judged on.
-
-    Temporal median of sampled frames (default), a uniform chroma-key colour, or
-    a given image of the video's size.
-
-    Returns
-    -------
-    plate : (H, W, 3) uint8 ndarray
-    samples : (K, H, W, 3) uint8 ndarray, the sampled frames.
-    """
-    samples = sample_frames(path, opts.plate_frames)
-    if opts.key is not None:
-        return key_plate(samples, opts.key), samples
-    if opts.background not in (None, "median"):
-        plate = read_image(opts.background)
-        if plate.shape[:2] != (info.height, info.width):
-            raise InputError(f"background plate {opts.background} is {plate.shape[1]}×{plate.shape[0]} "
-                             f"but the video is {info.width}×{info.height}: give a plate of the same size")
-        return plate, samples
-    return np.median(samples, axis=0).round().astype(np.uint8), samples
-
-
-def is_gray(*images: np.ndarray) -> bool:
-    """True when every (..., 3) uint8 image has equal R, G and B."""
-    return all(np.array_equal(im[..., 0], im[..., 1]) and np.array_equal(im[..., 0], im[..., 2])
-               for im in images)
-
-
-def keep_mask(ignore, height: int, width: int) -> np.ndarray | None:
-    """(H, W) bool, False inside the ``ignore`` box (x0, y0, x1, y1); None without one."""
-    if ignore is None:
-        return None
-    keep = np.ones((height, width), bool)
-    keep[ignore[1]:ignore[3], ignore[0]:ignore[2]] = False
-    return keep
-
-
-def auto_threshold(samples: np.ndarray, plate: np.ndarray, keep: np.ndarray | None = None) -> float:
-    """Mask threshold when none is given.
-
-    The largest of 20 grey levels, 3σ (σ = 1.4826 × the median absolute
-    difference of the sampled frames to the plate, a robust noise level) and a
-    quarter of the object's contrast (the 90th percentile of the differences
-    above the first two).
-
-    samples : (K, H, W[, 3]) uint8; plate : (H, W[, 3]) uint8; keep : (H, W)
-    bool or None, pixels to use → float.
-    """
-    sub = np.s_[::2, ::2]  # every 4th pixel is plenty for two percentiles
-    keep = None if keep is None else np.ascontiguousarray(keep[sub])
-    d = np.stack([_matte.difference(f[sub], plate[sub].astype(np.int16), keep) for f in samples])
-    d = d if keep is None else d[:, keep]
-    floor = max(20.0, 3.0 * 1.4826 * float(np.median(d)))
-    fg = d[d > floor]
-    return max(floor, 0.25 * float(np.percentile(fg, 90))) if fg.size else floor
-
-
-# --------------------------------------------------------------- the tracker
-
-class Tracker:
-    """Find the object frame after frame.
-
-    The first frame (and any frame after the object was lost) is searched whole;
-    later frames only in a box around the last crop, widened by the last
-    displacement. The object is the largest component, or with ``pick`` the one
-    nearest the pick point and then nearest its last centroid.
-
-    Parameters
-    ----------
-    plate : (H, W) or (H, W, 3) uint8 ndarray.
-    threshold : mask threshold on the difference; alpha at the edge is gated
-        from threshold/2 (0) to threshold (1), see :func:`_matte.soft_alpha`.
-    feather : dilation of the mask, px, within which alpha may be soft.
-    ignore : (x0, y0, x1, y1) region whose difference is set to zero, or None.
-    pick : (x, y) start point, or None for the largest component.
-    lut : (256,) uint8 table applied to each searched region first (raw luma
-        planes, see :func:`videosprites.video.luma_lut`), or None.
-    """
-
-    def __init__(self, plate: np.ndarray, *, threshold: float, feather: int, ignore=None, pick=None,
-                 lut: np.ndarray | None = None):
-        self.lut = lut
-        self.plate = plate.astype(np.int16)
-        self.height, self.width = plate.shape[:2]
-        self.full = (0, 0, self.width, self.height)
-        self.threshold, self.feather = threshold, feather
-        self.lo, self.hi = 0.5 * threshold, threshold
-        self.keep = keep_mask(ignore, self.height, self.width)
-        self.near = pick
-        self.pick = pick is not None
-        self.last: _matte.Cutout | None = None
-        self.shift = (0.0, 0.0)
-
-    def _box(self, grow: float) -> tuple[int, int, int, int]:
-        """Search box (x0, y0, x1, y1): the last crop moved by the last
-        displacement, widened by ``grow`` × the margin; the frame when lost."""
-        if self.last is None:
-            return self.full
-        h, w = self.last.rgba.shape[:2]
-        m = grow * (ROI_MARGIN + 3.0 * np.hypot(*self.shift))
-        x0, y0 = self.last.origin[0] + self.shift[0] - m, self.last.origin[1] + self.shift[1] - m
-        return (max(0, int(x0)), max(0, int(y0)), min(self.width, int(x0 + w + 2 * m) + 1),
-                min(self.height, int(y0 + h + 2 * m) + 1))
-
-    def _find(self, image: np.ndarray, box) -> _matte.Cutout | None:
-        x0, y0, x1, y1 = box
-        region, plate = image[y0:y1, x0:x1], self.plate[y0:y1, x0:x1]
-        d = _matte.difference(region, plate, None if self.keep is None else self.keep[y0:y1, x0:x1], self.lut)
-        labels, ids, sizes, boxes = _matte.components(_matte.clean(d >= self.threshold), MIN_AREA)
-        if len(ids) == 0:
-            return None
-        near = None if not self.pick else (self.near[0] - x0, self.near[1] - y0)
-        j = _matte.choose(labels, ids, sizes, near)
-        pad = self.feather + 1
-        sl = tuple(slice(max(0, s.start - pad), min(n, s.stop + pad)) for s, n in zip(boxes[j], d.shape))
-        core = _matte.fill_holes(labels[sl] == ids[j])
-        pixels = region[sl] if self.lut is None else self.lut[region[sl]]
-        return _matte.matte(pixels, plate[sl], d[sl], core, self.lo, self.hi, self.feather,
-                            (x0 + sl[1].start, y0 + sl[0].start))
-
-    def touches(self, cut: _matte.Cutout, box, *, inner: bool) -> bool:
-        """True when the crop reaches an edge of ``box`` = (x0, y0, x1, y1); with
-        ``inner`` only edges of the box that are not the frame's count."""
-        h, w = cut.rgba.shape[:2]
-        hit = np.array([cut.origin[0] <= box[0], cut.origin[1] <= box[1],
-                        cut.origin[0] + w >= box[2], cut.origin[1] + h >= box[3]])
-        if inner:
-            hit &= np.array(box) != np.array(self.full)
-        return bool(hit.any())
-
-    def step(self, image: np.ndarray) -> tuple[_matte.Cutout | None, bool]:
-        """Matte one (H, W[, 3]) uint8 frame → (cutout or None, touches the frame border).
-
-        The box around the last position is tried, then one four times wider,
-        then the whole frame, until the object lies inside the box.
-        """
-        for grow in (1.0, 4.0, None):
-            box = self.full if grow is None else self._box(grow)
-            cut = self._find(image, box)
-            if box == self.full or (cut is not None and not self.touches(cut, box, inner=True)):
-                break
-        if cut is None:
-            self.last, self.shift = None, (0.0, 0.0)
-            return None, False
-        if self.last is not None:
-            self.shift = (cut.centroid[0] - self.last.centroid[0], cut.centroid[1] - self.last.centroid[1])
-        self.last, self.near = cut, cut.centroid
-        return cut, self.touches(cut, self.full, inner=False)
-
-
-def prefetch(items: Iterable, depth: int = 8) -> Iterator:
-    """Iterate ``items`` on a background thread, ``depth`` items ahead (PyAV
-    decodes without the GIL, so decoding overlaps the matting). Exceptions in the
-    thread are re-raised here."""
-    q: queue.Queue = queue.Queue(maxsize=depth)
-    done, stop = object(), threading.Event()
-
-    def work():
-        try:
-            for item in items:
-                if stop.is_set():
-                    return
-                q.put(item)
-            q.put(done)
-        except BaseException as exc:  # handed to the consumer
-            q.put(exc)
-
-    thread = threading.Thread(target=work, daemon=True)
-    thread.start()
-    try:
-        while (item := q.get()) is not done:
-            if isinstance(item, BaseException):
-                raise item
-            yield item
-    finally:
-        stop.set()
-        while thread.is_alive():
-            try:
-                q.get(timeout=0.05)
-            except queue.Empty:
-                pass
 
 
 # ----------------------------------------------------------- samples → library
@@ -506,7 +252,8 @@ def extract(video: str | os.PathLike, out_dir: str | os.PathLike, *, background:
         sampled frames) or the path of a plate image of the video's size.
     key : "blue", "green" or "#rrggbb": chroma key instead of a median plate.
     threshold : difference (grey levels, largest channel) at which a pixel is
-        foreground; None picks 3 × the noise level, at least 20.
+        foreground; None picks it from the noise and the object's contrast
+        (:func:`videosprites._plate.auto_threshold`).
     pick : (x, y) screen point (y down): follow the component nearest it instead
         of the largest.
     ignore : (x0, y0, x1, y1) region never taken as foreground.
@@ -535,7 +282,8 @@ def extract(video: str | os.PathLike, out_dir: str | os.PathLike, *, background:
     info = probe(video)
     opts = check_options(info, background=background, key=key, threshold=threshold, pick=pick,
                          ignore=ignore, canvas=canvas, feather=feather, plate_frames=plate_frames)
-    plate, samples = background_plate(video, info, opts)
+    plate, samples = background_plate(video, info, key=opts.key, background=opts.background,
+                                      count=opts.plate_frames)
     gray = opts.key is None and is_gray(plate, samples)
     work = (plate[..., 0], samples[..., 0]) if gray else (plate, samples)
     thr = opts.threshold or auto_threshold(work[1], work[0], keep_mask(opts.ignore, info.height, info.width))
