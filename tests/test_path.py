@@ -178,3 +178,70 @@ def test_missing_project_clean_error(tmp_path):
     (tmp_path / "empty").mkdir()
     proc = run_cli("path", tmp_path / "empty", "--path", MAZE, "-o", tmp_path / "s.json")
     assert_clean_error(proc, "transitions.h5", "vsprite train")
+
+
+# ---------------------------------------------------------------- real projects (slow)
+
+def build_project(folder, video, *, truth=None):
+    """sprites.h5 → features.h5 → labels.jsonl → transitions.h5 with the stages'
+    defaults, as `vsprite make` does (rough-estimator labels unless ``truth``)."""
+    from videosprites.extract import extract
+    from videosprites.features import compute_features
+    from videosprites.labels import label_folder
+    from videosprites.metric import train
+
+    extract(video, folder)
+    compute_features(folder)
+    label_folder(folder, truth=truth)
+    train(folder)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def fish_project(tmp_path_factory):
+    from videosprites.synth import synthesize
+
+    folder = tmp_path_factory.mktemp("fish")
+    synthesize(folder / "fish.mp4", frames=600)
+    return build_project(folder, folder / "fish.mp4")
+
+
+@pytest.fixture(scope="module")
+def mouse_project(tmp_path_factory):
+    from conftest import data_file
+
+    return build_project(tmp_path_factory.mktemp("mouse"), data_file("mouse_openfield_dlc.mp4"))
+
+
+def follow_maze(folder, maze, tmp_path, *, beam):
+    from videosprites.beam import script_path
+
+    seq = tmp_path / "maze.json"
+    doc = script_path(folder, maze, seq, beam=beam)
+    m = doc["measures"]
+    print(f"{folder.name}: max deviation {m['max_deviation_bl']:.3f} body lengths "
+          f"(body {m['body_length_px']:.0f} px), mean {m['mean_deviation_bl']:.3f}, "
+          f"{m['frames']} frames, {m['non_natural']} jumps, {100 * m['jump_visibility']:.0f} % visible")
+    segments = [f["segment"] for f in doc["frames"]]
+    assert doc["search"]["finished"] and segments[-1] == 5 and np.all(np.diff(segments) >= 0)
+    return doc, seq
+
+
+@pytest.mark.slow
+def test_synthetic_creature_follows_maze(fish_project, tmp_path):
+    from videosprites.render import render_project
+
+    # 6 segments, horizontal and vertical, on the 320×240 canvas (body ≈ 62 px)
+    doc, seq = follow_maze(fish_project, "40,40 280,40 280,200 60,200 60,100 220,100 220,170",
+                           tmp_path, beam=5000)
+    assert doc["measures"]["max_deviation_bl"] <= 0.5  # measured 0.14 (beam 5000)
+    video = render_project(fish_project, tmp_path / "maze.mp4", sequence=seq, overlay=True)
+    assert sum(1 for _ in iter_frames(video)) == len(doc["frames"])
+
+
+@pytest.mark.slow
+def test_mouse_follows_maze(mouse_project, tmp_path):
+    # 6 segments, horizontal and vertical, on the 640×480 canvas (body ≈ 186 px with the tail)
+    doc, _ = follow_maze(mouse_project, "120,120 520,120 520,220 120,220 120,330 520,330 520,420",
+                         tmp_path, beam=20_000)
+    assert doc["measures"]["max_deviation_bl"] <= 0.5  # measured 0.37 (beam 20,000)

@@ -35,16 +35,18 @@ from .path import Path, evaluate, heading_error, load_path
 #: Default weights in units of τ, the median positive transition cost T of the
 #: graph (T is in the classifier's decision-function units, which vary with the
 #: labels): w1 = W1_TAU·τ per radian and w2 = W2_TAU·τ / L² per px² for body
-#: length L. So one radian of heading error costs a typical jump per frame, and
-#: half a body length off the path costs 4 jumps per frame. A w1 much below
+#: length L. So one radian of heading error costs two typical jumps per frame,
+#: and half a body length off the path costs four. A w1 much below
 #: this makes walking backwards cheaper than rounding a corner (the search then
 #: dithers and never finishes); tuned on the synthetic creature and the mouse.
-W1_TAU = 1.0
+W1_TAU = 2.0
 W2_TAU = 16.0
 #: Steps with fewer candidates than this run on one thread: waking a second
 #: thread costs more than it saves on small steps, and far more on a busy machine.
 PARALLEL_MIN = 1 << 20
 _SAMPLE = 16384  # candidates sampled to bracket the k-th cost
+#: Default cell size (px) for merging near-identical partial sequences.
+MERGE_PX = 1.0
 
 
 def default_weights(graph: TransitionGraph, body_length: float) -> tuple[float, float]:
@@ -144,6 +146,32 @@ def _expand(pick, beam_of, edge_of, bx, by, bseg, indices, vel, geom):
                                    geom[0], geom[1], geom[2], geom[3])
         ns[q], nx[q], ny[q], nseg[q] = j, x, y, seg
     return ns, nx, ny, nseg
+
+
+@njit(cache=True)
+def _merge_keep(sample, seg, x, y, cost, q):
+    """(n,) bool: the cheapest state of each (sample, segment, q-px position cell)
+    (ties: the earlier), by open addressing on a packed int64 key."""
+    n = sample.shape[0]
+    size = 1
+    while size < 2 * n:
+        size *= 2
+    table = np.full(size, -1, np.int64)
+    keys = np.empty(n, np.int64)
+    keep = np.zeros(n, np.bool_)
+    for i in range(n):
+        ix = min(max(int(np.floor(x[i] / q)) + 32768, 0), 65535)
+        iy = min(max(int(np.floor(y[i] / q)) + 32768, 0), 65535)
+        keys[i] = ((np.int64(sample[i]) * 1024 + seg[i]) << 32) | (ix << 16) | iy
+        h = ((keys[i] ^ (keys[i] >> 29)) * 0x9E3779B1) & (size - 1)
+        while table[h] != -1 and keys[table[h]] != keys[i]:
+            h = (h + 1) & (size - 1)
+        j = table[h]
+        if j == -1 or cost[i] < cost[j]:
+            table[h], keep[i] = i, True
+            if j != -1:
+                keep[j] = False
+    return keep
 
 
 @njit(cache=True, parallel=True)
@@ -257,8 +285,8 @@ _SELECT = {"threshold": select_threshold, "argpartition": select_argpartition}
 # ---------------------------------------------------------------- the search
 
 def _check(graph: TransitionGraph, velocity: np.ndarray, beam: int, w1: float, w2: float,
-           max_steps: int | None, selection: str) -> None:
-    for name, value in (("w1", w1), ("w2", w2)):
+           max_steps: int | None, selection: str, merge: float) -> None:
+    for name, value in (("w1", w1), ("w2", w2), ("merge", merge)):
         if not (np.isfinite(value) and value >= 0):
             raise ParameterError(f"{name} must be a finite number ≥ 0, got {value!r}")
     if int(beam) != beam or beam < 1:
@@ -298,7 +326,7 @@ def _seeds(graph: TransitionGraph, acost: np.ndarray, path: Path, w1: float, bea
 
 def beam_search(graph: TransitionGraph, velocity: np.ndarray, path: Path, *, w1: float,
                 w2: float, beam: int = 50_000, max_steps: int | None = None,
-                start: int | None = None, selection: str = "threshold",
+                start: int | None = None, merge: float = MERGE_PX, selection: str = "threshold",
                 quiet: bool = True) -> Result:
     """Cheapest sample sequence following ``path`` under eq. (1) (§3 of the paper).
 
@@ -312,6 +340,10 @@ def beam_search(graph: TransitionGraph, velocity: np.ndarray, path: Path, *, w1:
     beam : partial sequences kept per step (the paper: 50,000).
     max_steps : step limit; default :func:`default_max_steps`.
     start : only seed from this sample (default: every alive sample).
+    merge : partial sequences showing the same sample on the same segment within
+        the same ``merge``-px cell are merged, keeping the cheapest (0: off, the
+        paper's plain beam). Their futures differ by less than ``merge`` px, so
+        the beam keeps distinct states instead of near-copies.
     selection : ``"threshold"`` (numba) or ``"argpartition"`` (numpy reference).
     quiet : hide the progress bar.
 
@@ -333,7 +365,7 @@ def beam_search(graph: TransitionGraph, velocity: np.ndarray, path: Path, *, w1:
     ([0, 0, 0, 0, 0], True, 0.0)
     """
     velocity = np.ascontiguousarray(velocity, np.float64)
-    _check(graph, velocity, beam, w1, w2, max_steps, selection)
+    _check(graph, velocity, beam, w1, w2, max_steps, selection, merge)
     if start is not None:
         if not (0 <= start < graph.n and graph.alive[start]):
             raise ParameterError(f"start must be an alive sample in 0..{graph.n - 1}, got {start!r}")
@@ -343,20 +375,22 @@ def beam_search(graph: TransitionGraph, velocity: np.ndarray, path: Path, *, w1:
     acost = np.ascontiguousarray(heading_error(velocity[:, None, :], path.angles()[None, :]))
     geom = np.ascontiguousarray(np.concatenate([path.starts.T, path.ends.T]))
     result = _search(graph, velocity, acost, geom, path, float(w1), float(w2), int(beam), limit,
-                     _SELECT[selection], quiet)
+                     _SELECT[selection], quiet, float(merge))
     result.frames = evaluate(graph, velocity, path, result.samples, w1=w1, w2=w2)
     return result
 
 
-def _search(graph, velocity, acost, geom, path, w1, w2, beam, limit, select, quiet) -> Result:
+def _search(graph, velocity, acost, geom, path, w1, w2, beam, limit, select, quiet, merge) -> Result:
     threads = numba.get_num_threads()
     try:
-        return _steps(graph, velocity, acost, geom, path, w1, w2, beam, limit, select, quiet, threads)
+        return _steps(graph, velocity, acost, geom, path, w1, w2, beam, limit, select, quiet, threads,
+                      merge)
     finally:
         numba.set_num_threads(threads)
 
 
-def _steps(graph, velocity, acost, geom, path, w1, w2, beam, limit, select, quiet, threads) -> Result:
+def _steps(graph, velocity, acost, geom, path, w1, w2, beam, limit, select, quiet, threads,
+           merge) -> Result:
     beams, parent = _seeds(graph, acost, path, w1, beam, select)
     buffer = np.empty(0)  # candidate costs, reused: fresh pages every step cost page faults
     trail = [(parent, beams.sample)]
@@ -376,12 +410,13 @@ def _steps(graph, velocity, acost, geom, path, w1, w2, beam, limit, select, quie
             _score(beams.sample, beams.x, beams.y, beams.seg, beams.cost, offs, graph.indptr,
                    graph.indices, tcost, velocity, acost, geom, w1, w2, cand, done, done_at)
             best = _best_finished(done, done_at, offs, beams, graph, step, best)
-            pick = select(cand, beam)
+            pick = select(cand, 2 * beam if merge > 0 else beam)
             bar.update(1)
             if pick.shape[0] == 0 or cand[pick].min() >= best[0]:
                 stopped = "bound" if best[1] >= 0 else "no candidates"
                 break
-            beams, parent = _next_beams(pick, cand, offs, beams, graph, velocity, geom)
+            beams, parent = _next_beams(pick, cand, offs, beams, graph, velocity, geom, beam, merge,
+                                        select)
             trail.append((parent, beams.sample))
     return _finish(trail, best, beams, step, stopped)
 
@@ -396,12 +431,20 @@ def _best_finished(done, done_at, offs, beams, graph, step, best):
     return float(done[b]), step, b, int(graph.indices[edge])
 
 
-def _next_beams(pick, cand, offs, beams, graph, velocity, geom):
+def _next_beams(pick, cand, offs, beams, graph, velocity, geom, beam, merge, select):
+    """The next step's beams from the picked candidates; with ``merge`` > 0 only
+    the cheapest of each (sample, segment, merge-px cell) is kept, then the
+    ``beam`` cheapest of those."""
     beam_of = (np.searchsorted(offs, pick, side="right") - 1).astype(np.int32)
     edge_of = graph.indptr[beams.sample[beam_of]] + pick - offs[beam_of]
     s, x, y, seg = _expand(pick, beam_of, edge_of, beams.x, beams.y, beams.seg, graph.indices,
                            velocity, geom)
-    return _Beams(s, x, y, seg, cand[pick]), beam_of
+    cost = cand[pick]
+    if merge > 0:
+        keep = _merge_keep(s, seg, x, y, cost, merge)
+        sub = select(np.where(keep, cost, np.inf), beam)
+        s, x, y, seg, cost, beam_of = s[sub], x[sub], y[sub], seg[sub], cost[sub], beam_of[sub]
+    return _Beams(s, x, y, seg, cost), beam_of
 
 
 def _finish(trail, best, beams, step, stopped) -> Result:
@@ -474,9 +517,9 @@ def path_warnings(result: Result, measures: dict) -> list[str]:
     return out
 
 
-def script_path(folder: str | pathlib.Path, spec: str, out: str | pathlib.Path, *,
+def script_path(folder: str | pathlib.Path, spec: str | pathlib.Path, out: str | pathlib.Path, *,
                 beam: int = 50_000, w1: float | None = None, w2: float | None = None,
-                max_steps: int | None = None, quiet: bool = True) -> dict:
+                max_steps: int | None = None, merge: float = MERGE_PX, quiet: bool = True) -> dict:
     """``vsprite path``: follow a path with the project's sprites (§3 of the paper).
 
     Parameters
@@ -485,7 +528,7 @@ def script_path(folder: str | pathlib.Path, spec: str, out: str | pathlib.Path, 
     spec : path file (.json / .svg) or inline points ``"x,y x,y ..."`` (screen px,
         y down; canvas: the source video's size unless the file gives one).
     out : Sequence JSON to write (atomically).
-    beam, max_steps : see :func:`beam_search`.
+    beam, max_steps, merge : see :func:`beam_search`.
     w1 : cost per radian; w2 : cost per px² (defaults: :func:`default_weights`).
 
     Returns
@@ -504,10 +547,10 @@ def script_path(folder: str | pathlib.Path, spec: str, out: str | pathlib.Path, 
     d1, d2 = default_weights(graph, body)
     w1, w2 = (d1 if w1 is None else w1), (d2 if w2 is None else w2)
     result = beam_search(graph, lib.velocity, path, w1=w1, w2=w2, beam=beam, max_steps=max_steps,
-                         quiet=quiet)
+                         merge=merge, quiet=quiet)
     measures = path_measures(lib, path, dict(result.frames, sample=result.samples),
                              finished=result.finished, body=body)
-    params = {"beam": beam, "w1": w1, "w2": w2, "w2_body_length2": w2 * body ** 2,
+    params = {"beam": beam, "merge_px": merge, "w1": w1, "w2": w2, "w2_body_length2": w2 * body ** 2,
               "max_steps": max_steps or default_max_steps(lib.velocity, graph.alive, path)}
     doc = sequence_json(lib, path, result, measures, params)
     _store.write_json(out, doc)

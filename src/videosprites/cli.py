@@ -248,12 +248,14 @@ def _path_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("-o", "--output", required=True, help="Sequence JSON to write")
     p.add_argument("--beam", type=int, default=50_000, help="partial sequences kept per step "
                    "(default 50000, as in the paper)")
-    p.add_argument("--w1", type=float, help="cost per radian of heading error (default τ, the "
-                   "median positive transition cost T)")
+    p.add_argument("--w1", type=float, help="cost per radian of heading error (default 2τ, τ = "
+                   "the median positive transition cost T)")
     p.add_argument("--w2", type=float, help="cost per px² of squared distance to the path "
                    "(default 16·τ / body length²: half a body length off costs 4τ a frame)")
     p.add_argument("--max-steps", type=int, help="step limit (default 4 × path length / "
                    "median speed + 100)")
+    p.add_argument("--merge", type=float, default=1.0, help="merge partial sequences showing the "
+                   "same sample within this many px (default 1; 0 = the paper's plain beam)")
 
 
 @command("path", "follow a path of line segments by beam search (eq. 1, §3)", _path_args)
@@ -261,7 +263,7 @@ def _path(args) -> int:
     from .beam import script_path
 
     doc = script_path(args.folder, args.path, args.output, beam=args.beam, w1=args.w1, w2=args.w2,
-                      max_steps=args.max_steps, quiet=args.quiet)
+                      max_steps=args.max_steps, merge=args.merge, quiet=args.quiet)
     m = doc["measures"]
     _say(args, f"wrote {args.output}: {m['frames']} frames, cost {doc['search']['cost']:.3f}; "
                f"{Path(args.folder) / 'out' / 'path.png'}")

@@ -111,6 +111,25 @@ def make_path(points, canvas: tuple[int, int]) -> Path:
     return Path(pts, (w, h))
 
 
+def figure_eight(canvas: tuple[int, int], *, segments: int = 24, margin: float = 0.2) -> np.ndarray:
+    """(segments + 1, 2) float64 vertices of a figure-eight (lemniscate of
+    Gerono, lying on its side) filling the canvas but ``margin`` of each side,
+    starting and ending at its centre, where it crosses itself; screen px, y down.
+
+    Examples
+    --------
+    >>> figure_eight((320, 240), segments=8)[[0, -1]].tolist()
+    [[160.0, 120.0], [160.0, 120.0]]
+    """
+    t = np.linspace(0.0, 2 * np.pi, segments + 1)
+    w, h = canvas
+    x = w / 2 + (0.5 - margin) * w * np.sin(t)
+    y = h / 2 + (0.5 - margin) * h * np.sin(t) * np.cos(t) * 2
+    pts = np.stack([x, y], 1)
+    pts[-1] = pts[0]
+    return pts.round(6)
+
+
 # ---------------------------------------------------------------- geometry
 
 def segment_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:

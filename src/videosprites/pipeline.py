@@ -69,6 +69,27 @@ def _step_train(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
             "ROC figure": folder / "out" / "roc.png"}
 
 
+#: Beam width of the demo's path (the paper's 50,000 takes minutes on 2 cores).
+DEMO_BEAM = 20_000
+
+
+def _demo_path(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
+    """A figure-eight path followed by beam search (§3), rendered with its overlay."""
+    from ._store import write_json
+    from .beam import script_path
+    from .library import SpriteLibrary
+    from .path import figure_eight
+    from .render import render_project, source_size
+
+    canvas = source_size(SpriteLibrary.load(folder / "sprites.h5", stack=False))
+    spec, seq = folder / "out" / "figure8.json", folder / "out" / "path.json"
+    write_json(spec, {"canvas": list(canvas), "points": figure_eight(canvas).tolist()})
+    script_path(folder, spec, seq, beam=DEMO_BEAM, quiet=quiet)
+    video = render_project(folder, folder / "out" / "path.mp4", sequence=seq, overlay=True, quiet=quiet)
+    return {"path (figure-eight)": spec, "path sequence": seq, "path figure": folder / "out" / "path.png",
+            "path video": video}
+
+
 def _step_control(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
     from .session import make_tables
 
@@ -90,6 +111,7 @@ DEMO_STEPS: list[Callable[..., Outputs]] = [
     _step_features,
     _demo_truth,
     _step_train,
+    _demo_path,
     _step_control,
     _demo_player,
 ]
