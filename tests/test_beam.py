@@ -193,3 +193,29 @@ def test_start_sample_and_bad_parameters():
             beam_search(graph, velocity, path, **kw)
     with pytest.raises(ParameterError, match="velocity"):
         beam_search(graph, velocity[:3], path, w1=W1, w2=W2)
+
+
+def test_merge_keeps_cheapest_per_cell_like_a_dict():
+    from videosprites.beam import _merge_keep
+
+    rng = np.random.default_rng(8)
+    n = 5000
+    sample, seg = rng.integers(0, 20, n).astype(np.int32), rng.integers(0, 3, n).astype(np.int32)
+    x, y = rng.uniform(-5, 5, n), rng.uniform(0, 4, n)
+    cost = np.round(rng.random(n), 2)  # ties: the earlier one is kept
+    best = {}
+    for i in range(n):
+        key = (sample[i], seg[i], np.floor(x[i] / 0.5), np.floor(y[i] / 0.5))
+        if key not in best or cost[i] < cost[best[key]]:
+            best[key] = i
+    want = np.zeros(n, bool)
+    want[list(best.values())] = True
+    assert np.array_equal(_merge_keep(sample, seg, x, y, cost, 0.5), want)
+
+
+def test_plain_beam_without_merging_finds_the_same_known_best():
+    graph, velocity, path = corner_toy()
+    r = beam_search(graph, velocity, path, w1=W1, w2=W2, beam=1000, merge=0.0)
+    assert r.samples.tolist() == [6, 7, 8, 9, 10, 3, 4, 5, 11]
+    with pytest.raises(ParameterError, match="merge"):
+        beam_search(graph, velocity, path, w1=W1, w2=W2, merge=-1.0)
