@@ -225,9 +225,11 @@ def premultiplied(stack: np.ndarray) -> np.ndarray:
 
 
 def _l2_vectors(stack: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(N, 4·S·S) float32 :func:`premultiplied` vectors less their mean (which
-    leaves distances unchanged and shrinks rounding), and their (N,) float64 ‖x‖²."""
+    """(N, D) float32 :func:`premultiplied` vectors less their mean (which leaves
+    distances unchanged and shrinks rounding), and their (N,) float64 ‖x‖²; the
+    D ≤ 4·S·S dimensions are those not 0 in every sample (the others add nothing)."""
     x = premultiplied(stack)
+    x = x[:, x.any(axis=0)]
     x -= x.mean(axis=0)
     return x, np.einsum("ij,ij->i", x, x, dtype=np.float64)
 
@@ -338,11 +340,11 @@ def l2_distance(stack: np.ndarray, *, has_next: np.ndarray | None = None, m: int
 
 
 def _write_upper(ds: h5py.Dataset, lo: int, hi: int, upper: np.ndarray) -> None:
-    """Write rows lo:hi of a symmetric (..., N, N) dataset from their columns lo:N;
-    columns 0:lo are the transpose of the blocks above, already in the file."""
+    """Write the (..., hi−lo, N−lo) block ``upper`` of a symmetric (..., N, N)
+    dataset at rows lo:hi, columns lo:N, and its transpose at rows lo:N, columns
+    lo:hi, so the blocks before and after fill the rest without reading back."""
     ds[..., lo:hi, lo:] = upper
-    if lo:
-        ds[..., lo:hi, :lo] = np.swapaxes(ds[..., :lo, lo:hi], -1, -2)
+    ds[..., lo:, lo:hi] = np.swapaxes(upper, -1, -2)
 
 
 def _open_partial(path: Path, n: int, params: dict, inputs: dict) -> h5py.File:
