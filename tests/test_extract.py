@@ -269,15 +269,23 @@ def _check_real(lib: SpriteLibrary, visible: np.ndarray, gap: np.ndarray, on: np
     assert ((lib.area > 0.5 * med) & (lib.area < 2 * med)).mean() > 0.95
 
 
-def test_cstart_fish(cstart, tmp_path):
-    lib = E.extract(cstart, tmp_path / "p")
+@pytest.fixture(scope="module")
+def cstart_project(tmp_path_factory):
+    from conftest import data_file
+
+    out = tmp_path_factory.mktemp("cstart") / "p"
+    return E.extract(data_file("zebrafish_larva_cstart.mkv"), out), out
+
+
+def test_cstart_fish(cstart, cstart_project):
+    lib, folder = cstart_project
     _check_real(lib, np.arange(98), *_reference(cstart, 40, lib))
     assert lib.stack.shape == (lib.n, 64, 64, 4) and lib.stack[..., 3].max() == 255
     c = (64 - 1) / 2
     cy, cx = ndimage.center_of_mass(lib.stack[..., 3].astype(float).sum(0))
     assert abs(cx - c) < 1.5 and abs(cy - c) < 1.5  # aligned at the centroid
-    assert (tmp_path / "p" / "out" / "extract.png").stat().st_size > 10_000
-    with av.open(str(tmp_path / "p" / "out" / "extract.png")) as png:
+    assert (folder / "out" / "extract.png").stat().st_size > 10_000
+    with av.open(str(folder / "out" / "extract.png")) as png:
         assert next(png.decode(video=0)).width > 600
 
 
@@ -297,9 +305,9 @@ def test_mouse_found_in_99_percent(mouse, tmp_path):
 
 # ------------------------------------------------------------------- sprites.h5
 
-def test_hdf5_round_trip_and_format_errors(cstart, tmp_path):
-    lib = E.extract(cstart, tmp_path / "p")
-    path = tmp_path / "p" / "sprites.h5"
+def test_hdf5_round_trip_and_format_errors(cstart_project, tmp_path):
+    lib, folder = cstart_project
+    path = folder / "sprites.h5"
     back = SpriteLibrary.load(path)
     for name in ("crops", "crop_offsets", "crop_shapes", "crop_origin", "frame", "position", "velocity",
                  "area", "run", "background", "stack"):
