@@ -262,32 +262,50 @@ def test_metric_json_and_roc_figure_read_back(fish):
     assert img.shape[0] > 200 and img.shape[1] > 200 and img[..., :3].std() > 0.05
 
 
-def test_cli_label_truth_then_train(fish, tmp_path):
+def test_cli_label_truth_then_train(fish, tmp_path, cli):
     import shutil
 
-    from conftest import assert_clean_error, run_cli
+    from conftest import assert_clean_error
 
     folder, _ = fish
     for name in ("sprites.h5", "features.h5", "fish.pose.csv"):
         shutil.copy(folder / name, tmp_path / name)
-    assert_clean_error(run_cli("train", tmp_path), "labels.jsonl", "vsprite label")
+    assert_clean_error(cli("train", tmp_path), "labels.jsonl", "vsprite label")
     (tmp_path / "labels.jsonl").write_text("".join(
         json.dumps({"i": 3, "j": j, "label": 1, "source": "human", "time": 0}) + "\n"
         for j in range(10, 15)) + "garbage\n")
-    assert_clean_error(run_cli("train", tmp_path), "at least 10 acceptable", "found 5 and 0")
+    assert_clean_error(cli("train", tmp_path), "at least 10 acceptable", "found 5 and 0")
     assert not (tmp_path / "metric.json").exists()
-    proc = run_cli("label", tmp_path, "--truth", tmp_path / "fish.pose.csv", "--pairs", "600")
+    proc = cli("label", tmp_path, "--truth", tmp_path / "fish.pose.csv", "--pairs", "600")
     assert proc.returncode == 0, proc.stderr
     assert "wrote 600 truth labels" in proc.stdout and "1 bad line(s)" in proc.stdout
-    proc = run_cli("train", tmp_path, "--k-best", "5")
+    proc = cli("train", tmp_path, "--k-best", "5")
     assert proc.returncode == 0, proc.stderr
     assert "ROC AUC" in proc.stdout and "dead ends" in proc.stdout
     g = TransitionGraph.load(tmp_path / "transitions.h5")
     assert np.diff(g.indptr).max() <= 6
+    assert_clean_error(cli("train", tmp_path, "--fp-target", "2"), "fp_target")
 
 
-def test_cli_train_on_an_empty_folder_names_the_first_stage(tmp_path):
+def test_cli_train_on_an_empty_folder_names_the_first_stage(tmp_path, cli):
     from conftest import assert_clean_error, run_cli
 
-    assert_clean_error(run_cli("train", tmp_path), "sprites.h5", "vsprite extract")
-    assert_clean_error(run_cli("label", tmp_path, "--estimate"), "sprites.h5", "vsprite extract")
+    assert_clean_error(run_cli("train", tmp_path), "sprites.h5", "vsprite extract")  # a real process
+    assert_clean_error(cli("label", tmp_path, "--estimate"), "sprites.h5", "vsprite extract")
+
+
+def test_make_runs_every_stage_and_keeps_a_persons_labels(cstart, tmp_path, cli):
+    from videosprites.labels import LabelStore
+
+    proc = cli("make", cstart, "-o", tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    for name in ("sprites.h5", "features.h5", "labels.jsonl", "metric.json", "transitions.h5",
+                 "out/roc.png"):
+        assert (tmp_path / name).is_file(), name
+    made = LabelStore(tmp_path / "labels.jsonl").read()
+    assert set(made.source) == {"estimate"} and set(made.label) == {0, 1}
+    store = LabelStore(tmp_path / "labels.jsonl")   # a person corrects one label …
+    store.append(int(made.i[0]), int(made.j[0]), 1 - int(made.label[0]))
+    assert cli("make", cstart, "-o", tmp_path).returncode == 0
+    again = store.read()                             # … and make adds no estimates over it
+    assert len(again) == len(made) and again.label[-1] == 1 - made.label[0]
