@@ -30,7 +30,7 @@ def stack_scale(shapes: np.ndarray, centres: np.ndarray, canvas: int, *, percent
     return float(canvas * (1.0 - 2.0 * margin) / extent)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _taps(centres, radius):  # pragma: no cover - numba
     """Per output coordinate: first source index and normalised triangle weights
     (row u of ``wts``, zero-padded), for the source coordinates ``centres``."""

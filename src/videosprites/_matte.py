@@ -17,7 +17,7 @@ from scipy import ndimage
 _SQUARE = np.ones((3, 3), bool)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _difference_kernel(image, plate, keep, lut):  # pragma: no cover - numba
     h, w, nc = image.shape
     out = np.zeros((h, w), np.uint8)
@@ -100,7 +100,7 @@ def clean_reference(mask: np.ndarray) -> np.ndarray:
     return ndimage.binary_closing(opened, _SQUARE) | opened
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _fill_holes_kernel(mask):  # pragma: no cover - numba
     """Flood the 4-connected background from the border of an (h, w) uint8 0/1
     mask; what the flood does not reach is object or hole → 1."""
@@ -134,7 +134,7 @@ def fill_holes(mask: np.ndarray) -> np.ndarray:
     return _fill_holes_kernel(np.ascontiguousarray(mask, dtype=np.uint8)).view(bool)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _label_stats(labels, n):  # pragma: no cover - numba
     """Pixel count and bounding box (y0, x0, y1, x1) of labels 0..n in one pass."""
     sizes = np.zeros(n + 1, np.int64)
@@ -288,7 +288,7 @@ def cutout(image: np.ndarray, plate: np.ndarray, alpha: np.ndarray, origin: tupl
     return Cutout(rgba=rgba, origin=(x0, y0), centroid=(cx, cy), area=area)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _integral(values, interior):  # pragma: no cover - numba
     """Summed-area tables (h+1, w+1) of values·interior and of interior."""
     h, w = values.shape
@@ -302,7 +302,7 @@ def _integral(values, interior):  # pragma: no cover - numba
     return total, count
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _contrast_at(total, count, y, x, radius, fallback):  # pragma: no cover - numba
     h, w = total.shape[0] - 1, total.shape[1] - 1
     y0, y1, x0, x1 = max(0, y - radius), min(h, y + radius + 1), max(0, x - radius), min(w, x + radius + 1)
@@ -312,7 +312,7 @@ def _contrast_at(total, count, y, x, radius, fallback):  # pragma: no cover - nu
     return max((total[y1, x1] - total[y0, x1] - total[y1, x0] + total[y0, x0]) / n, 1.0)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _cutout_kernel(image, plate, d, band, interior, lo, hi, radius):  # pragma: no cover - numba
     """Fused soft alpha + un-mixing + moments over an (h, w, C) region; see
     :func:`matte` (its numpy twin is ``cutout(..., soft_alpha(...))``)."""
