@@ -214,7 +214,7 @@ def fish(tmp_path_factory):
     csv = synthesize(folder / "fish.mp4", frames=300, size=(320, 240), seed=0)
     extract(folder / "fish.mp4", folder)
     compute_features(folder)
-    label_folder(folder, truth=csv, n_pairs=4000, seed=0)
+    label_folder(folder, truth=csv, seed=0)
     return folder, train(folder)
 
 

@@ -144,8 +144,8 @@ def _label_args(p: argparse.ArgumentParser) -> None:
                      "of `vsprite synth` instead of a person")
     how.add_argument("--estimate", action="store_true", help="label with the rough estimator "
                      "(thresholds on L2 and velocity angle) instead of a person")
-    p.add_argument("--pairs", type=int, default=4000, help="labels to write with --truth or "
-                   "--estimate, up to half acceptable (default 4000)")
+    p.add_argument("--pairs", type=int, default=6000, help="labels to write with --truth or "
+                   "--estimate, up to half acceptable (default 6000)")
     p.add_argument("--seed", type=int, default=0, help="random seed for choosing pairs (default 0)")
     p.add_argument("--port", type=int, default=8765, help="web app port on 127.0.0.1 "
                    "(default 8765; 0 = any free port)")

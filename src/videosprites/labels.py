@@ -28,6 +28,10 @@ from .errors import ParameterError
 SOURCES = ("human", "estimate", "truth")
 #: Index of the velocity-angle difference in the (6, N, N) feature array.
 ANGLE_FEATURE = 1
+#: Machine-made labels written per run. Both the class balance and the number
+#: matter: on the synthetic fish 6000 truth labels keep the held-out false-positive
+#: rate near 1 % (4000: up to 3 %).
+N_PAIRS = 6000
 
 
 @dataclass
@@ -341,7 +345,7 @@ class RoughEstimator:
         return np.maximum(d, a / self.angle_accept).astype(np.float64)
 
 
-def rough_estimate(lib, features: np.ndarray, l2: np.ndarray, *, n_pairs: int = 2000,
+def rough_estimate(lib, features: np.ndarray, l2: np.ndarray, *, n_pairs: int = N_PAIRS,
                    seed: int = 0, estimator: RoughEstimator | None = None) -> Labels:
     """Labels proposed by the rough estimator (source ``"estimate"``).
 
@@ -417,7 +421,7 @@ def pose_close(pose: dict, a: np.ndarray, b: np.ndarray, tol: PoseTolerance) -> 
             & (_circular(pose["phase"][a], pose["phase"][b]) <= tol.phase))
 
 
-def truth_labels(lib, pose: dict, *, n_pairs: int = 4000, seed: int = 0,
+def truth_labels(lib, pose: dict, *, n_pairs: int = N_PAIRS, seed: int = 0,
                  tol: PoseTolerance = PoseTolerance(), margin: float = 1.5) -> Labels:
     """Ground-truth labels for the synthetic creature (source ``"truth"``).
 
@@ -511,7 +515,7 @@ def propose_pairs(lib, features: np.ndarray, l2: np.ndarray, labels: Labels, clf
 # ---------------------------------------------------------------- vsprite label --truth / --estimate
 
 def label_folder(folder: str | os.PathLike, *, truth: str | os.PathLike | None = None,
-                 n_pairs: int = 4000, seed: int = 0) -> dict:
+                 n_pairs: int = N_PAIRS, seed: int = 0) -> dict:
     """Append machine-made labels to ``DIR/labels.jsonl`` without a person:
     ground truth from a synthetic pose CSV (``truth``), else the rough
     estimator (needs ``features.h5``). Pairs that already have a label are left
