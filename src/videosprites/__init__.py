@@ -14,6 +14,9 @@ from .metric import TransitionClassifier, distance, train, transition_graph
 from .synth import load_pose, synthesize, true_alpha
 from .control import ControlTables, Controller, build_tables
 from .web.player import export_player
+from .path import figure_eight, load_path, make_path
+from .beam import beam_search, script_path
+from .quality import body_length, jump_visibility, path_measures
 
 __all__ = [
     "compute_features",
@@ -46,4 +49,12 @@ __all__ = [
     "Controller",
     "build_tables",
     "export_player",
+    "figure_eight",
+    "load_path",
+    "make_path",
+    "beam_search",
+    "script_path",
+    "body_length",
+    "jump_visibility",
+    "path_measures",
 ]

@@ -151,24 +151,25 @@ def _expand(pick, beam_of, edge_of, bx, by, bseg, indices, vel, geom):
 @njit(cache=True)
 def _merge_keep(sample, seg, x, y, cost, q):
     """(n,) bool: the cheapest state of each (sample, segment, q-px position cell)
-    (ties: the earlier), by open addressing on a packed int64 key."""
+    (ties: the earlier), by open addressing on a packed int64 key with a
+    Fibonacci hash (the high bits of key × 2^64/φ)."""
     n = sample.shape[0]
-    size = 1
+    size, bits = 1, 0
     while size < 2 * n:
-        size *= 2
-    table = np.full(size, -1, np.int64)
-    keys = np.empty(n, np.int64)
+        size, bits = size * 2, bits + 1
+    table = np.full((size, 2), -1, np.int64)  # (key, index) per slot
+    shift = np.uint64(64 - bits)
     keep = np.zeros(n, np.bool_)
     for i in range(n):
         ix = min(max(int(np.floor(x[i] / q)) + 32768, 0), 65535)
         iy = min(max(int(np.floor(y[i] / q)) + 32768, 0), 65535)
-        keys[i] = ((np.int64(sample[i]) * 1024 + seg[i]) << 32) | (ix << 16) | iy
-        h = ((keys[i] ^ (keys[i] >> 29)) * 0x9E3779B1) & (size - 1)
-        while table[h] != -1 and keys[table[h]] != keys[i]:
+        key = ((np.int64(sample[i]) * 1024 + seg[i]) << 32) | (ix << 16) | iy
+        h = np.int64((np.uint64(key) * np.uint64(0x9E3779B97F4A7C15)) >> shift)
+        while table[h, 1] != -1 and table[h, 0] != key:
             h = (h + 1) & (size - 1)
-        j = table[h]
+        j = table[h, 1]
         if j == -1 or cost[i] < cost[j]:
-            table[h], keep[i] = i, True
+            table[h, 0], table[h, 1], keep[i] = key, i, True
             if j != -1:
                 keep[j] = False
     return keep
