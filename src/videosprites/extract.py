@@ -269,6 +269,12 @@ def extract(video: str | os.PathLike, out_dir: str | os.PathLike, *, background:
     ------
     InputError, ParameterError, ExtractionError
 
+    Notes
+    -----
+    A frame whose object touches the frame border gives no sample (the sprite
+    would be cut off); like a frame without the object it ends the run.
+    Velocities are smoothed within runs only (:func:`velocity`).
+
     References
     ----------
     Schödl & Essa, "Machine Learning for Video-Based Rendering", NIPS 2000, §2.
