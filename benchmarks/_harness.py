@@ -41,8 +41,16 @@ def _child(queue, target: str, kwargs: dict) -> None:
     t0 = time.perf_counter()
     result = fn(**kwargs)
     elapsed = time.perf_counter() - t0
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-    queue.put((result, elapsed, peak))
+    queue.put((result, elapsed, peak_rss()))
+
+
+def peak_rss() -> int:
+    """Peak resident memory (bytes) of this process's own address space: VmHWM,
+    which exec resets (ru_maxrss would keep the forking parent's figure)."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) * 1024
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 
 
 def in_child(target: str, **kwargs) -> tuple[Any, float, int]:
