@@ -195,30 +195,36 @@ def _bracket(c, lo, hi, nchunks):
 
 @njit(cache=True, parallel=True)
 def _gather(c, lo, hi, start, nchunks):
-    """Finite values in [lo, hi] in index order; chunk ch's begin at ``start[ch]``."""
+    """Finite values in [lo, hi] in index order; chunk ch's begin at ``start[ch]``.
+    Branch-free: every value is written at the next slot, which only advances
+    when it belongs (the guard keeps a full chunk out of the next one's slots)."""
     n = c.shape[0]
     vals = np.empty(start[-1], c.dtype)
     for ch in prange(nchunks):
-        q = start[ch]
+        q, end = start[ch], start[ch + 1]
         for i in range(ch * n // nchunks, (ch + 1) * n // nchunks):
-            if c[i] >= lo and c[i] <= hi and c[i] < np.inf:
-                vals[q] = c[i]
-                q += 1
+            v = c[i]
+            if q < end:
+                vals[q] = v
+            q += (v >= lo) & (v <= hi) & (v < np.inf)
     return vals
 
 
 @njit(cache=True, parallel=True)
 def _write(c, thr, take, start, nchunks):
-    """Indices of values < thr plus the first ``take[ch]`` ties of each chunk."""
+    """Indices of values < thr plus the first ``take[ch]`` ties of each chunk
+    (branch-free like :func:`_gather`)."""
     n = c.shape[0]
     out = np.empty(start[-1], np.int64)
     for ch in prange(nchunks):
-        q, t = start[ch], take[ch]
+        q, end, t = start[ch], start[ch + 1], take[ch]
         for i in range(ch * n // nchunks, (ch + 1) * n // nchunks):
-            if c[i] < thr or (c[i] == thr and t > 0):
-                t -= c[i] == thr
+            v = c[i]
+            tie = (v == thr) & (t > 0)
+            if q < end:
                 out[q] = i
-                q += 1
+            q += (v < thr) | tie
+            t -= tie
     return out
 
 
@@ -259,13 +265,15 @@ def _select(c, k, lo, hi, nchunks):
 
 def select_threshold(cost: np.ndarray, k: int) -> np.ndarray:
     """Indices (sorted, int64) of the k smallest finite entries of ``cost``
-    ((E,) float64), ties broken by lower index; numba histogram threshold-select."""
-    stride = max(1, cost.shape[0] // _SAMPLE)
-    sample = np.sort(cost[::stride])
-    r = k / stride
+    ((E,) float64), ties broken by lower index: a strided sample brackets the
+    k-th value, then numba counts, gathers the bracket and writes (no sort of cost)."""
+    sample = cost[::max(1, cost.shape[0] // _SAMPLE)]
+    r = k * sample.shape[0] / max(cost.shape[0], 1)
     margin = 4 * np.sqrt(r) + 8
-    lo = sample[int(r - margin)] if 0 <= r - margin < sample.shape[0] else -np.inf
-    hi = sample[int(r + margin)] if r + margin < sample.shape[0] else np.inf
+    ranks = [int(v) for v in (r - margin, r + margin) if 0 <= v < sample.shape[0]]
+    part = np.partition(sample, ranks) if ranks else sample
+    lo = part[int(r - margin)] if 0 <= r - margin < sample.shape[0] else -np.inf
+    hi = part[int(r + margin)] if r + margin < sample.shape[0] else np.inf
     return _select(cost, k, lo, hi, 4 * numba.get_num_threads())
 
 
