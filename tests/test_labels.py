@@ -149,17 +149,23 @@ def test_truth_labels_follow_pose_closeness():
 
 def test_propose_pairs_picks_uncertain_unlabelled_candidates():
     lib, f, l2, _ = _toy_features()
-    labels = rough_estimate(lib, f, l2, n_pairs=100)
+    estimated = rough_estimate(lib, f, l2, n_pairs=100)
+    labels = Labels(estimated.i, estimated.j, estimated.label,
+                    np.where(np.arange(len(estimated)) % 2 == 0, "human", "estimate"),
+                    estimated.time)
     rng = np.random.default_rng(0)
     first = propose_pairs(lib, f, l2, labels, None, k=5, rng=rng)
     assert first.shape == (5, 2)
-    keys = set(zip(labels.i.tolist(), labels.j.tolist()))
-    assert not keys & set(map(tuple, first.tolist()))
+    human = set(zip(labels.i[labels.source == "human"].tolist(),
+                    labels.j[labels.source == "human"].tolist()))
+    assert not human & set(map(tuple, first.tolist()))
     X = transition_features(f, labels.i, labels.j)
     clf = TransitionClassifier().fit(X, labels.label)
     picked = propose_pairs(lib, f, l2, labels, clf, k=5, rng=np.random.default_rng(0))
+    assert not human & set(map(tuple, picked.tolist()))
     i, j = candidate_pairs(lib.has_next(), rng=np.random.default_rng(0))
     margin = np.abs(clf.decision_function(transition_features(f, i, j)))
     worst_picked = np.abs(clf.decision_function(transition_features(f, *picked.T))).max()
-    fresh = ~np.isin(i * lib.n + j, labels.pair_keys(lib.n))
+    settled = labels.pair_keys(lib.n)[labels.source == "human"]
+    fresh = ~np.isin(i * lib.n + j, settled)
     assert worst_picked <= np.sort(margin[fresh])[4] + 1e-12

@@ -271,7 +271,10 @@ def propose_pairs(lib, features: np.ndarray, l2: np.ndarray, labels: Labels, clf
     features : (6, N, N) float32 ndarray
     l2 : (N, N) float32 ndarray
     labels : Labels
-        Labels so far (their pairs are never proposed).
+        Labels so far. Pairs a person (or the ground truth) labelled are never
+        proposed again; pairs labelled only by the rough estimator are, so a
+        person can correct the estimator (§2: "a rough estimator proposes, a
+        person corrects"); the page shows the machine's guess beside them.
     clf : TransitionClassifier, optional
         A fitted classifier (``decision_function``, ``threshold``).
     k : int
@@ -284,7 +287,8 @@ def propose_pairs(lib, features: np.ndarray, l2: np.ndarray, labels: Labels, clf
     """
     i, j = candidate_pairs(lib.has_next(), rng=rng, limit=pool)
     n = lib.n
-    fresh = ~np.isin(i * n + j, labels.pair_keys(n))
+    settled = labels.pair_keys(n)[labels.source != "estimate"]
+    fresh = ~np.isin(i * n + j, settled)
     i, j = i[fresh], j[fresh]
     if clf is None:
         with np.errstate(divide="ignore"):  # score 0 (identical pairs) is far from the boundary
