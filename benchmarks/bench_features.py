@@ -10,7 +10,8 @@ Floor: the pixel kernel spends 13 flops per pixel pair — colour: 3 sub + 3 mul
 + 2 add + sqrt + min + mul + add; alpha: 1 add of that min (Σ|α_i − α_j| =
 Σα_i + Σα_j − 2 Σ min) — on each of the N(N+1)/2 unordered pairs × 4096 pixels;
 floor time = that count / the machine's sgemm rate (numpy float32 2048² matmul,
-2·2048³ flops, best of 3, measured in the same run). Reference: the plain-numpy
+2·2048³ flops, best of 3, measured in the same run just before and after each
+timing, the higher rate kept). Reference: the plain-numpy
 oracle (``_kernels.pixel_terms_numpy`` + ``sample_terms_numpy``) on 16 rows × N
 columns, extrapolated linearly to N rows (it computes every ordered pair).
 Times are best of 3 (the issue's rule) with the median in the notes; the machine's
@@ -114,33 +115,39 @@ def _row(workload: str, child: dict, peak: int, floor: float, oracle: float | No
     best, n = min(child["times"]), child["n"]
     pairs = n * (n + 1) / 2
     ref = f"numpy oracle {oracle:.0f} s (16 rows, extrapolated)" if oracle else ""
-    return row(STAGE, workload, f"{best:.2f} s best of 3 ({pairs / best / 1e6:.2f} M unordered pairs/s)",
+    return row(STAGE, workload, f"{best:.2f} s best of {len(child['times'])} "
+               f"({pairs / best / 1e6:.2f} M unordered pairs/s)",
                ref, f"{oracle / best:.0f}×" if oracle else "", peak,
                f"median {statistics.median(child['times']):.2f} s; arithmetic floor {floor:.2f} s = "
                f"{100 * floor / best:.0f} % of ours; tile overlap {100 * child['overlap']:.0f} % "
                f"of the canvas; {notes}")
 
 
+def _timed(folder: str | None, n: int, repeat: int) -> tuple[dict, int, float, str]:
+    """Child timing of ``pair_features`` with the sgemm rate around it: (child result,
+    peak bytes, floor seconds, note on the rate)."""
+    before = sgemm_rate()
+    child, _, peak = in_child("benchmarks.bench_features:time_pair_features", folder=folder, n=n,
+                              repeat=repeat)
+    rate = max(before, sgemm_rate())
+    floor = child["n"] * (child["n"] + 1) / 2 * SIDE**2 * FLOPS_PER_PIXEL_PAIR / rate
+    return child, peak, floor, f"sgemm {rate / 1e9:.0f} GFLOP/s, {FLOPS_PER_PIXEL_PAIR} flops per pixel pair"
+
+
 def run(quick: bool) -> list[dict]:
     n, repeat = (300, 1) if quick else (N, 3)
-    rate = sgemm_rate()
-    gflops = f"sgemm {rate / 1e9:.0f} GFLOP/s, {FLOPS_PER_PIXEL_PAIR} flops per pixel pair"
-    child, _, peak = in_child("benchmarks.bench_features:time_pair_features", folder=None, n=n,
-                              repeat=repeat)
-    floor = n * (n + 1) / 2 * SIDE**2 * FLOPS_PER_PIXEL_PAIR / rate
+    child, peak, floor, note = _timed(None, n, repeat)
     rows = [_row(f"6 features, random stack N={n} at 64×64", child, peak, floor, oracle_seconds(n),
-                 gflops)]
+                 note)]
     if quick:
         return rows
     with tempfile.TemporaryDirectory() as tmp:
         if extract_mouse(tmp) is None:
             return rows
-        child, _, peak = in_child("benchmarks.bench_features:time_pair_features", folder=tmp, n=0,
-                                  repeat=repeat)
+        child, peak, floor, note = _timed(tmp, 0, repeat)
         m = child["n"]
-        floor = m * (m + 1) / 2 * SIDE**2 * FLOPS_PER_PIXEL_PAIR / rate
         rows.append(_row(f"6 features, mouse library N={m} at 64×64", child, peak, floor, None,
-                         f"floor counts every canvas pixel; {gflops}"))
+                         f"floor counts every canvas pixel; {note}"))
         elapsed, _, peak = in_child("benchmarks.bench_features:time_compute_features", folder=tmp)
         rows.append(row(STAGE, f"vsprite features, mouse N={m}", f"{elapsed:.2f} s", "", "", peak,
                         "compute_features end to end: features + L2 baseline + features.h5 "
