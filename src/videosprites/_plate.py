@@ -85,7 +85,7 @@ def background_plate(path, info: VideoInfo, *, key: tuple[int, int, int] | None 
                      background: str | None = None, count: int = 60) -> tuple[np.ndarray, np.ndarray]:
     """The background plate and the frames it was judged on.
 
-    Temporal median of ``count`` sampled frames (default), a uniform chroma-key
+    Temporal median of up to ``count`` sampled frames (default), a uniform chroma-key
     colour (``key`` RGB), or the image file ``background`` of the video's size.
 
     Returns
@@ -93,7 +93,8 @@ def background_plate(path, info: VideoInfo, *, key: tuple[int, int, int] | None 
     plate : (H, W, 3) uint8 ndarray
     samples : (K, H, W, 3) uint8 ndarray, the sampled frames.
     """
-    samples = sample_frames(path, count)
+    # at most ~400 MB of sampled RGB frames (60 at 640×480, 16 at 3840×2160)
+    samples = sample_frames(path, min(count, max(9, int(4e8 // (3 * info.width * info.height)))))
     if key is not None:
         return key_plate(samples, key), samples
     if background not in (None, "median"):
