@@ -156,11 +156,12 @@ def runs(frames: np.ndarray) -> np.ndarray:
 
 
 class _Samples:
-    """What the streaming pass collects: crops appended to one growing byte
-    buffer (capacity doubles), so no second copy is made at the end."""
+    """What the streaming pass collects: crops appended to one byte buffer, sized
+    after the first crop for ``expected`` frames and doubled when full, so no
+    second copy is made at the end."""
 
     def __init__(self, expected: int = 0):
-        self.buffer = np.empty(1 << 20, np.uint8)
+        self.buffer = np.empty(0, np.uint8)
         self.expected = expected
         self.offsets, self.shapes, self.origins, self.centroids, self.areas, self.frames = \
             [0], [], [], [], [], []
@@ -169,7 +170,7 @@ class _Samples:
     def add(self, index: int, cut: _matte.Cutout) -> None:
         start, end = self.offsets[-1], self.offsets[-1] + cut.rgba.size
         if end > self.buffer.size:  # first crop: room for the expected frames; then double
-            room = int(1.25 * cut.rgba.size * self.expected) if self.n == 0 else 2 * self.buffer.size
+            room = int(1.25 * cut.rgba.size * max(self.expected, 64)) if self.n == 0 else 2 * self.buffer.size
             grown = np.empty(max(end, room), np.uint8)
             grown[:start] = self.buffer[:start]
             self.buffer = grown
