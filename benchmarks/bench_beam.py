@@ -12,9 +12,10 @@ from pathlib import Path
 from ._harness import DATA, fmt_mem, in_child, median_time, row
 
 CACHE = Path("/tmp/vsprites-bench/mouse")
-#: 3 horizontal/vertical segments, 660 px: ≈ 10 s of output for the mouse.
-MAZE = "160,160 460,160 460,260 200,260"
+#: 3 horizontal/vertical segments, 480 px: ≈ 10 s of output for the mouse.
+MAZE = "160,160 400,160 400,260 260,260"
 QUICK_MAZE = "160,160 460,160"
+REPEAT = 3  # timed searches per selection; the median is reported
 
 
 def mouse_project() -> Path | None:
@@ -37,7 +38,7 @@ def mouse_project() -> Path | None:
 
 
 def search(folder: str, maze: str, beam: int, selection: str) -> dict:
-    """One search (run in a child process): compute seconds and the outcome."""
+    """``REPEAT`` searches (run in a child process): median compute seconds and the outcome."""
     import time
 
     import numpy as np
@@ -54,9 +55,12 @@ def search(folder: str, maze: str, beam: int, selection: str) -> dict:
     small = load_path(maze.split()[0] + " " + maze.split()[1], canvas=source_size(lib))
     beam_search(graph, lib.velocity, small, w1=w1, w2=w2, beam=100, max_steps=3,
                 selection=selection)  # compile / load the numba cache
-    t0 = time.perf_counter()
-    r = beam_search(graph, lib.velocity, path, w1=w1, w2=w2, beam=beam, selection=selection)
-    seconds = time.perf_counter() - t0
+    runs = []
+    for _ in range(REPEAT):
+        t0 = time.perf_counter()
+        r = beam_search(graph, lib.velocity, path, w1=w1, w2=w2, beam=beam, selection=selection)
+        runs.append(time.perf_counter() - t0)
+    seconds = float(np.median(runs))
     m = path_measures(lib, path, dict(r.frames, sample=r.samples), finished=r.finished, body=body)
     return {"seconds": seconds, "frames": int(r.samples.size), "finished": r.finished,
             "max_dev": m["max_deviation_bl"], "cost": r.cost, "edges": graph.n_edges,

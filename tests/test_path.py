@@ -234,7 +234,7 @@ def test_synthetic_creature_follows_maze(fish_project, tmp_path):
     # 6 segments, horizontal and vertical, on the 320×240 canvas (body ≈ 62 px)
     doc, seq = follow_maze(fish_project, "40,40 280,40 280,200 60,200 60,100 220,100 220,170",
                            tmp_path, beam=5000)
-    assert doc["measures"]["max_deviation_bl"] <= 0.5  # measured 0.14 (beam 5000)
+    assert doc["measures"]["max_deviation_bl"] <= 0.5  # measured 0.06 (beam 5000)
     video = render_project(fish_project, tmp_path / "maze.mp4", sequence=seq, overlay=True)
     assert sum(1 for _ in iter_frames(video)) == len(doc["frames"])
 
@@ -244,4 +244,4 @@ def test_mouse_follows_maze(mouse_project, tmp_path):
     # 6 segments, horizontal and vertical, on the 640×480 canvas (body ≈ 186 px with the tail)
     doc, _ = follow_maze(mouse_project, "120,120 520,120 520,220 120,220 120,330 520,330 520,420",
                          tmp_path, beam=20_000)
-    assert doc["measures"]["max_deviation_bl"] <= 0.5  # measured 0.37 (beam 20,000)
+    assert doc["measures"]["max_deviation_bl"] <= 0.5  # measured 0.23 (beam 20,000)

@@ -251,11 +251,11 @@ def _path_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--w1", type=float, help="cost per radian of heading error (default 2τ, τ = "
                    "the median positive transition cost T)")
     p.add_argument("--w2", type=float, help="cost per px² of squared distance to the path "
-                   "(default 16·τ / body length²: half a body length off costs 4τ a frame)")
+                   "(default 64·τ / body length²: half a body length off costs 16τ a frame)")
     p.add_argument("--max-steps", type=int, help="step limit (default 4 × path length / "
                    "median speed + 100)")
-    p.add_argument("--merge", type=float, default=1.0, help="merge partial sequences showing the "
-                   "same sample within this many px (default 1; 0 = the paper's plain beam)")
+    p.add_argument("--merge", type=float, default=2.0, help="merge partial sequences showing the "
+                   "same sample within this many px (default 2; 0 = the paper's plain beam)")
 
 
 @command("path", "follow a path of line segments by beam search (eq. 1, §3)", _path_args)
