@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from videosprites.errors import InputError, ParameterError
-from videosprites.video import (VideoWriter, iter_frames, probe, quantize_gif, read_image,
+from videosprites.video import (VideoWriter, iter_frames, luma_lut, probe, quantize_gif, read_image,
                                 read_image_rgba, read_video_rgba)
 
 
@@ -61,6 +61,15 @@ def test_iter_frames_mp4_streams(mouse):
     assert [i for i, _ in got] == list(range(5)) and got[0][1].shape == (480, 640)
     rgb = next(iter_frames(mouse))[1]
     assert np.array_equal(rgb[..., 0], got[0][1])  # gray content: R = G = B = luma
+
+
+def test_raw_luma_planes_map_to_gray(mouse, stytra):
+    for path, identity in ((mouse, False), (stytra, True)):
+        lut = luma_lut(path)
+        assert lut is not None and np.array_equal(lut, np.arange(256)) == identity
+        raw = [lut[f] for _, f in iter_frames(path, raw=True, stop=20)]
+        gray = [f for _, f in iter_frames(path, gray=True, stop=20)]
+        assert all(np.array_equal(r, g) for r, g in zip(raw, gray))
 
 
 def test_avi_mpeg4_reads_back(tmp_path):
