@@ -111,7 +111,7 @@ def make_path(points, canvas: tuple[int, int]) -> Path:
     return Path(pts, (w, h))
 
 
-def figure_eight(canvas: tuple[int, int], *, segments: int = 24, margin: float = 0.2) -> np.ndarray:
+def figure_eight(canvas: tuple[int, int], *, segments: int = 24, margin: float = 0.15) -> np.ndarray:
     """(segments + 1, 2) float64 vertices of a figure-eight (lemniscate of
     Gerono, lying on its side) filling the canvas but ``margin`` of each side,
     starting and ending at its centre, where it crosses itself; screen px, y down.
