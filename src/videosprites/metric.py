@@ -353,12 +353,57 @@ def held_out_report(X: np.ndarray, X_l2: np.ndarray, y: np.ndarray, *, C: float,
     return out
 
 
+class DenseSource:
+    """What :func:`train` needs, from the dense ``features.h5`` (see
+    ``sparse.SparseSource`` for ``candidates.h5``)."""
+
+    name = "features.h5"
+
+    def __init__(self, folder, lib):
+        from .features import load_features
+
+        self.lib = lib
+        self.features, self.l2 = load_features(folder)
+
+    def transition_features(self, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+        from .labels import transition_features
+
+        return transition_features(self.features, i, j)
+
+    def l2_transition(self, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+        from .labels import transition_features
+
+        return transition_features(self.l2[None], i, j)
+
+    def graph(self, clf: TransitionClassifier, k_best: int | None) -> tuple[TransitionGraph, float]:
+        D, accepted = distance(clf, self.features)
+        return transition_graph(self.lib, D, accepted, k_best=k_best), float(accepted.mean())
+
+
+def feature_source(folder, lib):
+    """The features of a project: ``candidates.h5`` when it is there and newer than
+    ``features.h5`` (or that is missing), else ``features.h5``."""
+    from pathlib import Path
+
+    from . import _store
+
+    folder = Path(folder)
+    dense, cand = folder / "features.h5", folder / "candidates.h5"
+    if cand.is_file() and (not dense.is_file() or cand.stat().st_mtime_ns > dense.stat().st_mtime_ns):
+        from .sparse import SparseSource
+
+        return SparseSource(folder, lib)
+    _store.require(dense)
+    return DenseSource(folder, lib)
+
+
 def train(folder, *, C: float = 1.0, threshold: float = 0.0, fp_target: float | None = 0.01,
           k_best: int | None = None, test_size: float = 0.25, seed: int = 0, quiet: bool = True) -> dict:
     """``vsprite train DIR``: fit the transition classifier on ``labels.jsonl`` and
     write ``metric.json``, ``transitions.h5`` and ``out/roc.png``.
 
-    Reads ``sprites.h5``, ``features.h5`` and ``labels.jsonl``. The held-out
+    Reads ``sprites.h5``, ``labels.jsonl`` and the features (:func:`feature_source`:
+    ``features.h5``, or ``candidates.h5`` of ``vsprite features --candidates``). The held-out
     report (FP and FN rates, ROC AUC, the same for L2 alone) comes from a
     stratified split with ``test_size``; the saved classifier is then refit on
     all labels. The operating point is ``threshold``, raised where needed so
@@ -374,29 +419,28 @@ def train(folder, *, C: float = 1.0, threshold: float = 0.0, fp_target: float | 
 
     from . import _store, plots
     from ._progress import bar
-    from .features import load_features
-    from .labels import LabelStore, transition_features
+    from .labels import LabelStore
     from .library import SpriteLibrary
 
     folder = Path(folder)
-    paths = {name: _store.require(folder / name) for name in ("sprites.h5", "features.h5", "labels.jsonl")}
+    paths = {name: _store.require(folder / name) for name in ("sprites.h5", "labels.jsonl")}
     with bar(total=4, desc="train", quiet=quiet) as progress:
         lib = SpriteLibrary.load(paths["sprites.h5"], stack=False)
-        features, l2 = load_features(folder)
+        source = feature_source(folder, lib)
+        paths[source.name] = folder / source.name
         labels = LabelStore(paths["labels.jsonl"], n=lib.n).read()
         i, j, y = usable_labels(lib, labels)
         check_label_counts(y, folder=folder)
-        X, X_l2 = transition_features(features, i, j), transition_features(l2[None], i, j)
+        X, X_l2 = source.transition_features(i, j), source.l2_transition(i, j)
         progress.update()
         held = held_out_report(X, X_l2, y, C=C, threshold=threshold, fp_target=fp_target,
                                test_size=test_size, seed=seed)
         clf = fit_operating(X, y, C=C, threshold=threshold, fp_target=fp_target)
         progress.update()
-        D, accepted = distance(clf, features)
-        graph = transition_graph(lib, D, accepted, k_best=k_best)
+        graph, accepted = source.graph(clf, k_best)
         progress.update()
         report = _report(labels, y, held, graph, accepted)
-        inputs = {name: _store.sha256_file(paths[name]) for name in ("features.h5", "labels.jsonl")}
+        inputs = {name: _store.sha256_file(paths[name]) for name in (source.name, "labels.jsonl")}
         params = {"C": C, "threshold": threshold, "fp_target": fp_target, "k_best": k_best,
                   "test_size": test_size, "seed": seed}
         _store.write_json(folder / "metric.json", {**clf.to_json(), "params": params,
@@ -408,7 +452,7 @@ def train(folder, *, C: float = 1.0, threshold: float = 0.0, fp_target: float | 
     return report
 
 
-def _report(labels, y: np.ndarray, held: dict, graph: TransitionGraph, accepted: np.ndarray) -> dict:
+def _report(labels, y: np.ndarray, held: dict, graph: TransitionGraph, accepted: float) -> dict:
     """The training report of ``metric.json`` (ROC curves left out)."""
     strip = {name: {k: v for k, v in held[name].items() if k not in ("fpr", "tpr")}
              for name in ("learned", "l2")}
@@ -416,6 +460,6 @@ def _report(labels, y: np.ndarray, held: dict, graph: TransitionGraph, accepted:
             "used": {"0": int(np.sum(y == 0)), "1": int(np.sum(y == 1))},
             "unusable": int(len(labels) - y.size),
             "held_out": {"fraction": held["fraction"], "n": held["n"], **strip},
-            "accepted_pair_fraction": float(accepted.mean()),
+            "accepted_pair_fraction": accepted,
             "graph": {"samples": graph.n, "samples_kept": int(graph.alive.sum()),
                       "dead_ends_removed": graph.info["dead_ends_removed"], "edges": graph.n_edges}}

@@ -1,0 +1,77 @@
+"""Row blocks as futures on a Dask cluster (``vsprite features DIR --dask ADDRESS``).
+
+Dask is an optional extra (``pip install videosprites[dask]``). ADDRESS is a
+scheduler (``tcp://HOST:PORT``) or ``local:N`` for a LocalCluster of N
+single-threaded worker processes on 127.0.0.1. Workers read the project's
+``sprites.h5`` themselves, so on a real cluster the folder must be reachable
+at the same path on every worker. A task lost with its worker is rerun by the
+scheduler; a block that fails for good stops the run with a message, and the
+blocks already written stay for the next run to resume from.
+"""
+from __future__ import annotations
+
+import contextlib
+from typing import Callable, Iterable, Iterator
+
+from .errors import InputError, ParameterError
+
+#: Seconds to wait for the scheduler before giving up.
+CONNECT_TIMEOUT = 5
+#: Extra tries of a task that raised (a lost worker is retried by the scheduler).
+RETRIES = 2
+
+
+def _distributed():
+    try:
+        import distributed
+    except ImportError:
+        raise InputError("--dask needs dask.distributed, which is not installed: "
+                         "pip install videosprites[dask]") from None
+    return distributed
+
+
+@contextlib.contextmanager
+def connect(address: str) -> Iterator:
+    """A ``distributed.Client`` for ``address`` (``tcp://HOST:PORT`` or ``local:N``),
+    closed on exit; InputError within :data:`CONNECT_TIMEOUT` s when unreachable."""
+    distributed = _distributed()
+    if address.startswith("local:"):
+        workers = address[len("local:"):]
+        if not workers.isdigit() or int(workers) < 1:
+            raise ParameterError(f"--dask local:N needs a whole number of workers N ≥ 1, got {address!r}")
+        with distributed.LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
+                                      host="127.0.0.1", dashboard_address=None) as cluster, \
+                distributed.Client(cluster) as client:
+            yield client
+        return
+    try:
+        client = distributed.Client(address, timeout=CONNECT_TIMEOUT)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise InputError(f"cannot reach the Dask scheduler at {address} ({type(exc).__name__}); "
+                         "start one (`dask scheduler`) or check the address, or use --dask local:2") from None
+    with client:
+        yield client
+
+
+def worker_threads(client) -> int:
+    """Threads of the smallest worker (numba and BLAS are limited to it per task)."""
+    info = client.scheduler_info()["workers"]
+    return max(1, min((w.get("nthreads", 1) for w in info.values()), default=1))
+
+
+def run_blocks(client, fn: Callable, jobs: Iterable[tuple[int, tuple]], **kwargs) -> Iterator[tuple[int, object]]:
+    """Submit ``fn(*args, **kwargs)`` for each ``(key, args)`` and yield
+    ``(key, result)`` as they finish (any order). A task that keeps failing
+    raises InputError; the caller keeps what it received before."""
+    distributed = _distributed()
+    futures = {client.submit(fn, *args, pure=False, retries=RETRIES, **kwargs): key for key, args in jobs}
+    try:
+        for fut in distributed.as_completed(futures):
+            try:
+                yield futures[fut], fut.result()
+            except distributed.KilledWorker:
+                raise InputError("Dask workers kept dying while computing a block; the finished "
+                                 "blocks are kept: rerun the same command to resume") from None
+    finally:
+        for fut in futures:
+            fut.cancel()
