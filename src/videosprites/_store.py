@@ -18,6 +18,7 @@ from .errors import FormatError, InputError
 MAKERS = {
     "sprites.h5": "vsprite extract VIDEO -o {dir}",
     "features.h5": "vsprite features {dir}",
+    "candidates.h5": "vsprite features {dir} --candidates 300",
     "labels.jsonl": "vsprite label {dir}",
     "metric.json": "vsprite train {dir}",
     "transitions.h5": "vsprite train {dir}",

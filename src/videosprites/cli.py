@@ -119,19 +119,26 @@ def _extract(args) -> int:
 
 def _features_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("folder", help="project folder holding sprites.h5")
-    p.add_argument("--block", type=int, default=256, help="rows of the pair matrices per "
-                   "resumable block (default 256)")
+    p.add_argument("--block", type=int, help="samples per resumable block (default 256 dense, "
+                   "2048 candidates)")
     p.add_argument("--l2-filter", type=int, default=0, metavar="M", help="dynamics filter "
                    "half-width of the L2 baseline, binomial weights (default 0: none)")
+    how = p.add_mutually_exclusive_group()  # issue 6: candidate pruning for large libraries
+    how.add_argument("--candidates", type=int, metavar="K", help="exact features of the K most "
+                     "promising transitions per sample only, into candidates.h5 (default above "
+                     "4000 samples, K=300)")
+    how.add_argument("--dense", action="store_true", help="all N² pairs into features.h5 whatever N")
+    p.add_argument("--dask", metavar="ADDRESS", help="compute candidate blocks on a Dask cluster: "
+                   "tcp://HOST:PORT or local:N (needs pip install videosprites[dask])")
 
 
-@command("features", "compute the six pair features and the L2 baseline into features.h5 "
-         "(resumes an interrupted run)", _features_args)
+@command("features", "compute the six pair features and the L2 baseline into features.h5, or of "
+         "candidate transitions into candidates.h5 (resumes an interrupted run)", _features_args)
 def _features(args) -> int:
-    from .features import compute_features
+    from .sparse import features_stage
 
-    path = compute_features(args.folder, block=args.block, l2_filter=args.l2_filter,
-                            quiet=args.quiet)
+    path = features_stage(args.folder, candidates=args.candidates, dense=args.dense, dask=args.dask,
+                          block=args.block, l2_filter=args.l2_filter, quiet=args.quiet)
     _say(args, f"wrote {path}")
     return 0
 

@@ -22,8 +22,8 @@ from ._labelstore import SOURCES, Labels, LabelStore
 from .errors import ParameterError
 
 __all__ = ["SOURCES", "Labels", "LabelStore", "candidate_pairs", "label_folder", "pair_values",
-           "pose_close", "propose_pairs", "rough_estimate", "transition_features", "truth_labels",
-           "PoseTolerance", "RoughEstimator"]
+           "pose_close", "propose_pairs", "rough_estimate", "rough_estimate_sparse", "transition_features",
+           "truth_labels", "PoseTolerance", "RoughEstimator"]
 
 #: Index of the velocity-angle difference in the (6, N, N) feature array.
 ANGLE_FEATURE = 1
@@ -116,16 +116,26 @@ class RoughEstimator:
             **kwargs) -> "RoughEstimator":
         """Set ``l2_accept`` to the ``percentile`` of natural step L2, l2[i, i+1]."""
         i = np.flatnonzero(has_next)
-        if i.size == 0:
+        return cls.from_steps(l2[i, i + 1], percentile=percentile, **kwargs)
+
+    @classmethod
+    def from_steps(cls, step_l2: np.ndarray, *, percentile: float = 50.0, **kwargs) -> "RoughEstimator":
+        """Set ``l2_accept`` to the ``percentile`` of the (K,) L2 of natural steps i→i+1."""
+        if step_l2.size == 0:
             raise ParameterError("the sprite library has no consecutive samples; "
                                  "rerun `vsprite extract` on a longer video")
-        return cls(float(np.percentile(l2[i, i + 1], percentile)) or 1e-12, **kwargs)
+        return cls(float(np.percentile(step_l2, percentile)) or 1e-12, **kwargs)
 
     def score(self, features: np.ndarray, l2: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
         """(M,) float64 score s of transitions i→j (features (6, N, N), l2 (N, N))."""
-        d = pair_values(l2[None], i, j)[:, 0].max(axis=0) / self.l2_accept
-        a = pair_values(features[ANGLE_FEATURE:ANGLE_FEATURE + 1], i, j)[:, 0].max(axis=0)
-        return np.maximum(d, a / self.angle_accept).astype(np.float64)
+        return self.score_pairs(pair_values(l2[None], i, j)[:, 0],
+                                pair_values(features[ANGLE_FEATURE:ANGLE_FEATURE + 1], i, j)[:, 0])
+
+    def score_pairs(self, l2: np.ndarray, angle: np.ndarray) -> np.ndarray:
+        """(M,) float64 score s from the (2, M) L2 and velocity angles of the two
+        pairs (i, j−1), (i+1, j) of each transition."""
+        return np.maximum(l2.max(axis=0) / self.l2_accept,
+                          angle.max(axis=0) / self.angle_accept).astype(np.float64)
 
 
 def rough_estimate(lib, features: np.ndarray, l2: np.ndarray, *, n_pairs: int = N_PAIRS,
@@ -155,6 +165,30 @@ def rough_estimate(lib, features: np.ndarray, l2: np.ndarray, *, n_pairs: int = 
     s = est.score(features, l2, i, j)
     good, bad = np.flatnonzero(s <= 1.0), np.flatnonzero(s >= est.reject)
     return _balanced(i, j, good, bad, n_pairs, rng, "estimate")
+
+
+def rough_estimate_sparse(lib, source, *, n_pairs: int = N_PAIRS, seed: int = 0,
+                          pool: int = 60_000) -> Labels:
+    """:func:`rough_estimate` for a library with candidate features only
+    (``sparse.SparseSource``): the estimator scores up to ``pool`` of the
+    candidate transitions (where the acceptable ones are) and ``pool / 3``
+    uniformly drawn ones (mostly clearly bad), their features and L2 computed on
+    demand where they are not candidates."""
+    rng = np.random.default_rng(seed)
+    has_next = lib.has_next()
+    steps = np.flatnonzero(has_next[:-1])
+    stack = source.stack()
+    from .prune import pair_l2
+
+    est = RoughEstimator.from_steps(pair_l2(stack, steps, steps + 1))
+    rows = source.cand.rows()
+    pick = rng.choice(rows.size, min(rows.size, pool), replace=False)
+    ri, rj = candidate_pairs(has_next, rng=rng, limit=pool // 3)
+    key = np.unique(np.r_[rows[pick] * lib.n + source.cand.indices[pick], ri * lib.n + rj])
+    i, j = key // lib.n, key % lib.n
+    s = est.score_pairs(source.pair_l2(i, j), source.pair_features(i, j)[:, ANGLE_FEATURE])
+    return _balanced(i, j, np.flatnonzero(s <= 1.0), np.flatnonzero(s >= est.reject), n_pairs, rng,
+                     "estimate")
 
 
 def _balanced(i, j, good, bad, n_pairs: int, rng: np.random.Generator, source: str) -> Labels:
@@ -305,7 +339,7 @@ def label_folder(folder: str | os.PathLike, *, truth: str | os.PathLike | None =
                  n_pairs: int = N_PAIRS, seed: int = 0) -> dict:
     """Append machine-made labels to ``DIR/labels.jsonl`` without a person:
     ground truth from a synthetic pose CSV (``truth``), else the rough
-    estimator (needs ``features.h5``). Pairs that already have a label are left
+    estimator (needs ``features.h5`` or ``candidates.h5``). Pairs that already have a label are left
     alone. Returns ``{"source", "written", "labels": counts, "skipped"}``."""
     from . import _store
     from .library import SpriteLibrary
@@ -319,9 +353,13 @@ def label_folder(folder: str | os.PathLike, *, truth: str | os.PathLike | None =
 
         new = truth_labels(lib, load_pose(truth), n_pairs=n_pairs, seed=seed)
     else:
-        from .features import load_features
+        from .metric import feature_source
 
-        new = rough_estimate(lib, *load_features(folder), n_pairs=n_pairs, seed=seed)
+        source = feature_source(folder, lib)
+        if source.name == "candidates.h5":
+            new = rough_estimate_sparse(lib, source, n_pairs=n_pairs, seed=seed)
+        else:
+            new = rough_estimate(lib, source.features, source.l2, n_pairs=n_pairs, seed=seed)
     store = LabelStore(folder / "labels.jsonl", n=lib.n)
     written = store.extend(new)
     now = store.read()

@@ -38,9 +38,9 @@ def _demo_original(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
 
 
 def _step_features(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
-    from .features import compute_features
+    from .sparse import features_stage  # dense features.h5, or candidates.h5 above 4000 samples
 
-    return {"features": compute_features(folder, quiet=quiet)}
+    return {"features": features_stage(folder, quiet=quiet)}
 
 
 def _demo_truth(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:

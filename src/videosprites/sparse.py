@@ -342,9 +342,13 @@ class SparseSource:
         """(M, 6) float64 mean of the two pairs' features (``labels.transition_features``)."""
         return self.pair_features(i, j).mean(axis=0, dtype=np.float64).T
 
+    def stack(self) -> np.ndarray:
+        """(N, S, S, 4) uint8 analysis stack (read once per process)."""
+        return library_arrays(self.folder / "sprites.h5")[0]
+
     def pair_l2(self, i: np.ndarray, j: np.ndarray) -> np.ndarray:
         """(2, M) float32 L2 baseline of (i, j−1) and (i+1, j)."""
-        stack = library_arrays(self.folder / "sprites.h5")[0]
+        stack = self.stack()
         return np.stack([prune.pair_l2(stack, i, j - 1), prune.pair_l2(stack, i + 1, j)])
 
     def l2_transition(self, i: np.ndarray, j: np.ndarray) -> np.ndarray:
@@ -376,3 +380,23 @@ def agreement(dense, pruned, *, best: int = 50) -> float:
     have.data = np.ones_like(have.data)
     hit = np.asarray(have[rows[top], cols[top]]).reshape(-1) > 0
     return float(hit.mean()) if hit.size else 1.0
+
+
+def features_stage(folder: str | os.PathLike, *, candidates: int | None = None, dense: bool = False,
+                   dask: str | None = None, block: int | None = None, l2_filter: int = 0,
+                   quiet: bool = True) -> Path:
+    """``vsprite features DIR``: the dense ``features.h5`` for small libraries, the
+    candidate path (``candidates.h5``, :func:`compute_candidates`) above
+    :data:`SPARSE_ABOVE` samples, with ``candidates`` (K) or with ``dask``
+    (which farms out candidate blocks); ``dense`` forces ``features.h5``."""
+    from .features import BLOCK, compute_features
+
+    src = _store.require(Path(folder) / "sprites.h5")
+    with h5py.File(src, "r") as f:
+        n = int(f["frame"].shape[0]) if "frame" in f else 0
+    if dense and dask:
+        raise ParameterError("--dask runs the candidate path; drop --dense (or --dask)")
+    if dask or use_sparse(n, candidates=candidates, dense=dense):
+        return compute_candidates(folder, k=candidates or DEFAULT_K, block=block or ROW_BLOCK,
+                                  dask=dask, quiet=quiet)
+    return compute_features(folder, block=block or BLOCK, l2_filter=l2_filter, quiet=quiet)

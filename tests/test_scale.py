@@ -1,0 +1,189 @@
+"""Candidate pruning (prune.py), candidate features and sparse T (sparse.py),
+resumable blocks and Dask (issue 6): kernels against numpy oracles, the pruned
+graph against the dense oracle on a synthetic clip, resume, Dask = local."""
+from __future__ import annotations
+
+import shutil
+import socket
+import time
+
+import h5py
+import numpy as np
+import pytest
+
+from videosprites import prune, sparse
+from videosprites.errors import InputError
+from videosprites.features import l2_distance, pair_features
+
+
+def _stack(rng, n=12, side=8):
+    stack = rng.integers(0, 256, (n, side, side, 4), dtype=np.uint8)
+    stack[..., 3][rng.random((n, side, side)) < 0.3] = 0
+    return stack
+
+
+def test_blocked_nearest_equals_brute_force():
+    rng = np.random.default_rng(0)
+    a, b = rng.normal(size=(37, 5)).astype(np.float32), rng.normal(size=(29, 5)).astype(np.float32)
+    exclude = rng.integers(-1, 29, 37)
+    got = prune.nearest(a, b, 6, exclude=exclude, block=8)
+    assert np.array_equal(got, prune.nearest_numpy(a, b, 6, exclude=exclude))
+    assert not (got == exclude[:, None]).any()
+
+
+def test_pair_l2_equals_numpy_and_dense_baseline():
+    rng = np.random.default_rng(1)
+    stack = _stack(rng)
+    i, j = rng.integers(0, 12, 40), rng.integers(0, 12, 40)
+    got = prune.pair_l2(stack, i, j)
+    np.testing.assert_allclose(got, prune.pair_l2_numpy(stack, i, j), rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(got, l2_distance(stack)[i, j], rtol=1e-3, atol=1e-3)
+
+
+def test_transition_pair_features_equal_dense_features():
+    rng = np.random.default_rng(2)
+    stack, v, area = _stack(rng, n=20), rng.normal(size=(20, 2)), rng.random(20) * 50
+    i, j = rng.integers(0, 19, 60), rng.integers(1, 20, 60)
+    dense = pair_features(stack, v, area)
+    got = sparse.transition_pair_features(stack, v, area, i, j)
+    np.testing.assert_allclose(got[0], dense[:, i, j - 1], rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(got[1], dense[:, i + 1, j], rtol=1e-5, atol=1e-5)
+
+
+def test_descriptor_candidates_skip_the_natural_successor():
+    rng = np.random.default_rng(3)
+    desc = rng.normal(size=(50, 4)).astype(np.float32)
+    has_next = np.ones(50, bool)
+    has_next[[9, 30, 49]] = False
+    indptr, indices = prune.candidate_transitions(desc, has_next, 7)
+    rows = np.repeat(np.arange(50), np.diff(indptr))
+    assert set(np.unique(rows)) == set(np.flatnonzero(has_next[:-1]))
+    assert np.all(indices != rows + 1) and np.all(has_next[indices - 1])
+
+
+# ---------------------------------------------------------------- a synthetic clip, dense vs pruned
+
+@pytest.fixture(scope="module")
+def clip(tmp_path_factory):
+    """A 500-frame synthetic fish with dense features, candidate features (K = 60)
+    and truth labels."""
+    from videosprites.extract import extract
+    from videosprites.features import compute_features
+    from videosprites.labels import label_folder
+    from videosprites.synth import synthesize
+
+    folder = tmp_path_factory.mktemp("clip")
+    csv = synthesize(folder / "fish.mp4", frames=500, size=(160, 120), seed=3)
+    extract(folder / "fish.mp4", folder)
+    compute_features(folder)
+    sparse.compute_candidates(folder, k=60, block=128)
+    label_folder(folder, truth=csv, n_pairs=2000, seed=0)
+    return folder
+
+
+def _fit(folder):
+    from videosprites.labels import LabelStore
+    from videosprites.library import SpriteLibrary
+    from videosprites.metric import DenseSource, fit_operating, usable_labels
+
+    lib = SpriteLibrary.load(folder / "sprites.h5", stack=False)
+    i, j, y = usable_labels(lib, LabelStore(folder / "labels.jsonl", n=lib.n).read())
+    dense = DenseSource(folder, lib)
+    return lib, dense, fit_operating(dense.transition_features(i, j), y), (i, j)
+
+
+def test_pruned_graph_keeps_the_dense_best_transitions(clip):
+    lib, dense, clf, (i, j) = _fit(clip)
+    pruned = sparse.SparseSource(clip, lib)
+    np.testing.assert_allclose(pruned.transition_features(i, j), dense.transition_features(i, j),
+                               rtol=1e-5, atol=1e-4)   # looked up or computed on demand
+    np.testing.assert_allclose(pruned.l2_transition(i, j), dense.l2_transition(i, j), rtol=2e-3, atol=1e-3)
+    g_dense, _ = dense.graph(clf, None)
+    g_pruned, _ = pruned.graph(clf, None)
+    assert g_dense.n_edges > 5 * lib.n
+    assert sparse.agreement(g_dense, g_pruned, best=50) >= 0.99
+    # every pruned transition is a dense one, at the same cost
+    a, b = g_dense.to_csr(), g_pruned.to_csr()
+    r, c = b.nonzero()
+    np.testing.assert_allclose(np.asarray(a[r, c]).ravel(), b.data[b.data > 0], rtol=1e-4, atol=1e-4)
+
+
+def test_resume_after_an_interruption_equals_an_uninterrupted_run(clip, tmp_path, monkeypatch):
+    shutil.copy(clip / "sprites.h5", tmp_path / "sprites.h5")
+    calls, real = [], sparse.block_features
+
+    def counted(*args, **kwargs):
+        if len(calls) == stop_after:
+            raise KeyboardInterrupt
+        calls.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(sparse, "block_features", counted)
+    stop_after = 2
+    with pytest.raises(KeyboardInterrupt):
+        sparse.compute_candidates(tmp_path, k=60, block=128)
+    assert not (tmp_path / "candidates.h5").exists()
+    with h5py.File(tmp_path / "candidates.h5.partial") as f:
+        done = f["done"][()]
+    assert done.sum() == 2 and done.size > 2
+    calls.clear()
+    stop_after = None
+    sparse.compute_candidates(tmp_path, k=60, block=128)
+    assert len(calls) == done.size - 2       # finished blocks are not recomputed
+    ref, got = sparse.load_candidates(clip), sparse.load_candidates(tmp_path)
+    for a, b in zip(ref, got):
+        assert np.array_equal(a, b)
+
+
+def test_dask_local_cluster_equals_the_local_run(clip, tmp_path):
+    pytest.importorskip("distributed")
+    shutil.copy(clip / "sprites.h5", tmp_path / "sprites.h5")
+    sparse.compute_candidates(tmp_path, k=60, block=128, dask="local:2")
+    ref, got = sparse.load_candidates(clip), sparse.load_candidates(tmp_path)
+    assert np.array_equal(ref.indices, got.indices)
+    np.testing.assert_allclose(got.features, ref.features, rtol=1e-6, atol=0)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_unreachable_scheduler_is_a_one_line_error_and_writes_nothing(clip, tmp_path, cli):
+    from conftest import assert_clean_error
+
+    pytest.importorskip("distributed")
+    shutil.copy(clip / "sprites.h5", tmp_path / "sprites.h5")
+    t0 = time.perf_counter()
+    proc = cli("features", tmp_path, "--dask", f"tcp://127.0.0.1:{_free_port()}", "-q")
+    assert time.perf_counter() - t0 < 10
+    assert_clean_error(proc, "cannot reach the Dask scheduler")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["sprites.h5"]
+
+
+def test_missing_dask_gives_the_install_hint(monkeypatch):
+    import sys
+
+    from videosprites import _dask
+
+    monkeypatch.setitem(sys.modules, "distributed", None)
+    with pytest.raises(InputError, match=r"pip install videosprites\[dask\]"):
+        with _dask.connect("local:2"):
+            pass
+
+
+def test_cli_candidates_then_estimate_labels_then_train(clip, tmp_path, cli):
+    from conftest import assert_clean_error
+
+    shutil.copy(clip / "sprites.h5", tmp_path / "sprites.h5")
+    assert_clean_error(cli("features", tmp_path, "--dense", "--dask", "local:2", "-q"), "--dense")
+    assert cli("features", tmp_path, "--candidates", "40", "-q").returncode == 0
+    assert not (tmp_path / "features.h5").exists()
+    assert cli("label", tmp_path, "--estimate", "--pairs", "600", "-q").returncode == 0
+    proc = cli("train", tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    from videosprites.graph import TransitionGraph
+
+    graph = TransitionGraph.load(tmp_path / "transitions.h5")
+    assert graph.info["candidates"] > 0 and graph.alive.sum() > 0.5 * graph.n
