@@ -10,8 +10,8 @@ Floor: the pixel kernel spends 13 flops per pixel pair — colour: 3 sub + 3 mul
 + 2 add + sqrt + min + mul + add; alpha: 1 add of that min (Σ|α_i − α_j| =
 Σα_i + Σα_j − 2 Σ min) — on each of the N(N+1)/2 unordered pairs × 4096 pixels;
 floor time = that count / the machine's sgemm rate (numpy float32 2048² matmul,
-2·2048³ flops, best of 3, measured in the same run just before and after each
-timing, the higher rate kept). Reference: the plain-numpy
+2·2048³ flops, best of 3, measured in the same process right before each timed
+call, the best rate kept). Reference: the plain-numpy
 oracle (``_kernels.pixel_terms_numpy`` + ``sample_terms_numpy``) on 16 rows × N
 columns, extrapolated linearly to N rows (it computes every ordered pair).
 Times are best of 3 (the issue's rule) with the median in the notes; the machine's
@@ -49,13 +49,18 @@ def _arrays(folder: str | None, n: int, seed: int = 0):
 
 
 def time_pair_features(folder: str | None, n: int, repeat: int) -> dict:
-    """Child process: wall times of ``pair_features`` (after one warm-up call)."""
+    """Child process: wall times of ``pair_features`` (after one warm-up call),
+    each right after a measurement of the sgemm rate (flop/s), so that both see
+    the same share of the shared machine."""
     from videosprites.features import pair_features
 
     stack, velocity, area = _arrays(folder, n)
     pair_features(stack[:64], velocity[:64], area[:64])
-    _, times = median_time(lambda: pair_features(stack, velocity, area), repeat=repeat)
-    return {"times": times, "n": int(stack.shape[0]), "overlap": _overlap(stack)}
+    rates, times = [], []
+    for _ in range(repeat):
+        rates.append(sgemm_rate())
+        times.append(median_time(lambda: pair_features(stack, velocity, area), repeat=1)[0])
+    return {"times": times, "rates": rates, "n": int(stack.shape[0]), "overlap": _overlap(stack)}
 
 
 def _overlap(stack: np.ndarray) -> float:
@@ -124,12 +129,11 @@ def _row(workload: str, child: dict, peak: int, floor: float, oracle: float | No
 
 
 def _timed(folder: str | None, n: int, repeat: int) -> tuple[dict, int, float, str]:
-    """Child timing of ``pair_features`` with the sgemm rate around it: (child result,
-    peak bytes, floor seconds, note on the rate)."""
-    before = sgemm_rate()
+    """Child timing of ``pair_features`` and the sgemm rate: (child result, peak
+    bytes, floor seconds at the best rate, note on the rate)."""
     child, _, peak = in_child("benchmarks.bench_features:time_pair_features", folder=folder, n=n,
                               repeat=repeat)
-    rate = max(before, sgemm_rate())
+    rate = max(child["rates"])
     floor = child["n"] * (child["n"] + 1) / 2 * SIDE**2 * FLOPS_PER_PIXEL_PAIR / rate
     return child, peak, floor, f"sgemm {rate / 1e9:.0f} GFLOP/s, {FLOPS_PER_PIXEL_PAIR} flops per pixel pair"
 
