@@ -87,6 +87,8 @@ def test_pixel_kernel_on_sparse_blobs_matches_numpy_oracle(rows, cols, upper):
     assert (spans[:, 1] - spans[:, 0]).clip(0).sum(axis=1).max() < 0.5 * 32 * 32   # gathered
     got = _kernels.pixel_terms(x, y, upper=upper, tile=8)
     assert max_rel_err(got, _kernels.pixel_terms_numpy(x, y)) <= 1e-5
+    if rows == cols:
+        assert np.array_equal(got, got.transpose(0, 2, 1))
 
 
 def test_disjoint_supports_share_nothing():
