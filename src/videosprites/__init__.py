@@ -17,6 +17,8 @@ from .web.player import export_player
 from .path import figure_eight, load_path, make_path
 from .beam import beam_search, script_path
 from .quality import body_length, jump_visibility, path_measures
+from .prune import candidate_transitions, descriptors
+from .sparse import compute_candidates, features_stage, load_candidates
 
 __all__ = [
     "compute_features",
@@ -57,4 +59,9 @@ __all__ = [
     "body_length",
     "jump_visibility",
     "path_measures",
+    "candidate_transitions",
+    "descriptors",
+    "compute_candidates",
+    "features_stage",
+    "load_candidates",
 ]
