@@ -319,9 +319,12 @@ def test_cli_without_sprites_names_extract(tmp_path):
     assert_clean_error(run_cli("features", tmp_path), "sprites.h5", "vsprite extract")
 
 
-def test_cli_bad_block_is_a_clean_error(project):
+def test_bad_options_are_clean_errors_and_write_nothing(project):
     folder, _ = project
-    assert_clean_error(run_cli("features", folder, "--block", "0"), "block")
+    for bad in ({"block": 0}, {"l2_filter": -1}, {"min_speed": float("nan")}):
+        with pytest.raises(ParameterError):
+            compute_features(folder, **bad)
+    assert_clean_error(run_cli("features", folder, "--block", "-3", "--dense"), "block")
     assert not (folder / "features.h5").exists() and not (folder / "features.h5.partial").exists()
 
 
