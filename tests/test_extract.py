@@ -14,7 +14,7 @@ import pytest
 from scipy import ndimage
 
 from conftest import assert_clean_error, run_cli
-from videosprites import _canvas, _matte
+from videosprites import _canvas, _matte, _morph
 from videosprites._track import Tracker
 from videosprites.errors import ExtractionError, FormatError, ParameterError
 from videosprites.library import SpriteLibrary
@@ -34,15 +34,15 @@ def _masks(seed: int, count: int = 150):
 def test_square_filter_matches_scipy():
     for mask, r in _masks(0):
         square = np.ones((2 * r + 1,) * 2, bool)
-        assert np.array_equal(_matte.square_filter(mask, r, dilate=True), ndimage.binary_dilation(mask, square))
-        assert np.array_equal(_matte.square_filter(mask, r, dilate=False), ndimage.binary_erosion(mask, square))
-        assert np.array_equal(_matte.clean(mask), _matte.clean_reference(mask))
+        assert np.array_equal(_morph.square_filter(mask, r, dilate=True), ndimage.binary_dilation(mask, square))
+        assert np.array_equal(_morph.square_filter(mask, r, dilate=False), ndimage.binary_erosion(mask, square))
+        assert np.array_equal(_morph.clean(mask), _morph.clean_reference(mask))
 
 
 def test_fill_holes_and_components_match_scipy():
     for mask, min_area in _masks(1):
-        assert np.array_equal(_matte.fill_holes(mask), ndimage.binary_fill_holes(mask))
-        labels, ids, sizes, boxes = _matte.components(mask, min_area)
+        assert np.array_equal(_morph.fill_holes(mask), ndimage.binary_fill_holes(mask))
+        labels, ids, sizes, boxes = _morph.components(mask, min_area)
         ref, n = ndimage.label(mask, np.ones((3, 3)))
         count = np.bincount(ref.ravel(), minlength=n + 1)
         keep = np.flatnonzero(count[1:] >= min_area) + 1
@@ -65,7 +65,7 @@ def test_difference_and_fused_matte_match_numpy_twins():
         lut = rng.integers(0, 256, 256).astype(np.uint8)
         assert np.array_equal(_matte.difference(image, plate, None, lut),
                               _matte.difference_reference(image, plate, None, lut))
-        core = _matte.fill_holes(_matte.clean(d >= 90))
+        core = _morph.fill_holes(_morph.clean(d >= 90))
         if not core.any():
             continue
         tested += 1
@@ -133,11 +133,49 @@ def test_runs_break_at_gaps():
     assert E.runs(np.array([], int)).tolist() == []
 
 
-def test_stack_scale_fits_the_percentile_extent():
-    shapes = np.array([[21, 41]] * 19 + [[201, 201]])  # one outlier
-    centres = np.array([[20.0, 10.0]] * 19 + [[100.0, 100.0]])
-    scale = _canvas.stack_scale(shapes, centres, 64, percentile=95, margin=0.05)
-    assert scale * 41 == pytest.approx(64 * 0.9, rel=0.2)
+def test_mass_radius_matches_numpy_twin():
+    rng = np.random.default_rng(4)
+    crops = [(rng.random((h, w, 4)) * (rng.random((h, w, 1)) < 0.7) * 255).astype(np.uint8)
+             for h, w in rng.integers(1, 60, (20, 2))]
+    crops = [c for c in crops if c[..., 3].any()]
+    shapes = np.array([c.shape[:2] for c in crops])
+    offsets = np.r_[0, np.cumsum([c.size for c in crops])]
+    centres = rng.random((len(crops), 2)) * shapes[:, ::-1]
+    for fraction in (0.5, 0.95, 1.0):
+        got = _canvas.mass_radius(np.concatenate([c.ravel() for c in crops]), offsets, shapes, centres,
+                                  np.arange(len(crops)), fraction=fraction)
+        ref = [_canvas.mass_radius_reference(c, centres[i], fraction) for i, c in enumerate(crops)]
+        assert np.allclose(got, ref)
+
+
+def _tailed_blob(length: int) -> np.ndarray:
+    """(h, w, 4) RGBA: an opaque 81×49 px ellipse with a 1-px tail ``length`` px
+    long (2–4 % of the mass) sticking out to the right."""
+    h, w = 49, 81 + length
+    yy, xx = np.mgrid[0:h, 0:w]
+    a = ((xx - 40) / 40.0) ** 2 + ((yy - 24) / 24.0) ** 2 <= 1
+    a[24, 80:] = True
+    crop = np.zeros((h, w, 4), np.uint8)
+    crop[a] = 255
+    return crop
+
+
+def test_stack_scale_lets_a_thin_tail_clip_and_the_body_fill_the_canvas():
+    crops = [_tailed_blob(n) for n in (60, 80, 100, 120)]
+    shapes = np.array([c.shape[:2] for c in crops])
+    offsets = np.r_[0, np.cumsum([c.size for c in crops])]
+    flat = np.concatenate([c.ravel() for c in crops])
+    centres = np.array([[np.nonzero(c[..., 3])[1].mean(), np.nonzero(c[..., 3])[0].mean()] for c in crops])
+    radius = _canvas.mass_radius(flat, offsets, shapes, centres, np.arange(4), fraction=0.95)
+    scale = _canvas.stack_scale(radius, 64, percentile=95, margin=0.05)
+    assert scale * 81 >= 0.6 * 64  # the body spans ≥ 60 % of the canvas width
+    stack = _canvas.resample_stack(flat, offsets, shapes, centres, scale, 64)
+    assert (stack[:, 31:33, -1, 3].max(1) > 0).all()  # the tail runs off the canvas edge
+    disc = np.zeros((33, 33, 4), np.uint8)  # a disc of radius 16: 95 % of its mass within ~15.6
+    disc[(np.mgrid[0:33, 0:33] - 16.0).__pow__(2).sum(0) <= 256] = 255
+    r = _canvas.mass_radius(disc.ravel(), np.array([0, disc.size]), np.array([[33, 33]]),
+                            np.array([[16.0, 16.0]]), np.array([0]), fraction=0.95)
+    assert 15.0 <= r[0] <= 16.25 and _canvas.stack_scale(r, 64) == pytest.approx(57.6 / (2 * r[0]))
 
 
 def _blob_frame(size=(96, 64), at=((30, 30), (70, 20)), radii=(8, 5), value=40, bg=200):

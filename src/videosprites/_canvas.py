@@ -2,6 +2,10 @@
 the centre, at one scale for all samples, so the pair features of Schödl & Essa
 (2000, §2.1) compare aligned images.
 
+The scale is set by the alpha mass, not the bounding box: the disc about the
+centroid that holds 95 % of a sprite's alpha (95th percentile over samples)
+fills the canvas, so a thin tail may be clipped while the body is large.
+
 Resampling is separable with a triangle filter whose radius is max(1, 1/scale)
 source pixels (bilinear when enlarging, an area-like average when reducing), on
 premultiplied RGBA, and pixels outside a crop count as transparent.
@@ -12,22 +16,72 @@ import numba
 import numpy as np
 
 
-def stack_scale(shapes: np.ndarray, centres: np.ndarray, canvas: int, *, percentile: float = 95,
-                margin: float = 0.05) -> float:
-    """One scale (canvas px per source px) for every sample: the
-    ``percentile``-th percentile extent about the centroid fits the canvas with
-    ``margin`` × S free on each side; aspect is kept (one scale for x and y).
+RADIUS_BIN = 0.25  # px, resolution of :func:`mass_radius`
+
+
+@numba.njit(cache=True, parallel=True)
+def _mass_radius_kernel(crops, offsets, shapes, centres, pick, fraction, out):  # pragma: no cover - numba
+    for k in numba.prange(len(pick)):
+        i = pick[k]
+        h, w = shapes[i, 0], shapes[i, 1]
+        alpha = crops[offsets[i]:offsets[i + 1]].reshape(h, w, 4)[:, :, 3]
+        far = np.hypot(max(centres[i, 0], w - 1 - centres[i, 0]), max(centres[i, 1], h - 1 - centres[i, 1]))
+        mass = np.zeros(int(far / RADIUS_BIN) + 2)
+        for y in range(h):
+            for x in range(w):
+                if alpha[y, x]:
+                    mass[int(np.hypot(x - centres[i, 0], y - centres[i, 1]) / RADIUS_BIN)] += alpha[y, x]
+        need, run, b = fraction * mass.sum(), 0.0, 0
+        while b < len(mass) - 1 and run + mass[b] < need:
+            run += mass[b]
+            b += 1
+        out[k] = (b + 1) * RADIUS_BIN
+
+
+def mass_radius(crops: np.ndarray, offsets: np.ndarray, shapes: np.ndarray, centres: np.ndarray,
+                pick: np.ndarray, *, fraction: float = 0.95) -> np.ndarray:
+    """Radius about the centroid that holds ``fraction`` of each sprite's alpha
+    mass, in source px (rounded up to :data:`RADIUS_BIN`): the smallest
+    r = RADIUS_BIN·(b+1) with Σ α over pixels at distance < r ≥ fraction·Σ α.
 
     Parameters
     ----------
-    shapes : (N, 2) int ndarray, (h, w) of the crops.
-    centres : (N, 2) float ndarray, centroid (x, y) relative to each crop's top-left.
+    crops, offsets, shapes, centres : as :func:`resample_stack`.
+    pick : (K,) int ndarray, the samples to measure.
+
+    Returns
+    -------
+    (K,) float64 ndarray.
+    """
+    out = np.zeros(len(pick))
+    if len(pick):
+        _mass_radius_kernel(crops, offsets.astype(np.int64), shapes.astype(np.int64),
+                            centres.astype(np.float64), np.asarray(pick, np.int64), float(fraction), out)
+    return out
+
+
+def mass_radius_reference(crop: np.ndarray, centre: np.ndarray, fraction: float = 0.95) -> float:
+    """numpy twin of :func:`mass_radius` for one (h, w, 4) uint8 crop (the test oracle)."""
+    y, x = np.nonzero(crop[..., 3])
+    bins = (np.hypot(x - centre[0], y - centre[1]) / RADIUS_BIN).astype(int)
+    cum = np.cumsum(np.bincount(bins, weights=crop[y, x, 3].astype(float)))
+    return float((np.searchsorted(cum, fraction * cum[-1]) + 1) * RADIUS_BIN)
+
+
+def stack_scale(radius: np.ndarray, canvas: int, *, percentile: float = 95, margin: float = 0.05) -> float:
+    """One scale (canvas px per source px) for every sample: a disc of the
+    ``percentile``-th percentile alpha-mass radius (:func:`mass_radius`) fits
+    the canvas with ``margin`` × S free on each side; aspect is kept (one scale
+    for x and y). A thin appendage (a tail) holds little of the alpha mass, so
+    it may be clipped at the canvas edge while the body fills the canvas.
+
+    Parameters
+    ----------
+    radius : (K,) float ndarray, source px.
     canvas : int, the side S.
     """
-    reach = np.max(np.abs(np.stack([centres[:, 0], shapes[:, 1] - 1 - centres[:, 0], centres[:, 1],
-                                    shapes[:, 0] - 1 - centres[:, 1]], 1)), axis=1)
-    extent = 2.0 * np.percentile(reach, percentile) + 1.0
-    return float(canvas * (1.0 - 2.0 * margin) / extent)
+    extent = 2.0 * float(np.percentile(radius, percentile))
+    return float(canvas * (1.0 - 2.0 * margin) / max(extent, 1.0))
 
 
 @numba.njit(cache=True, nogil=True)

@@ -14,7 +14,7 @@ import numba
 import numpy as np
 from scipy import ndimage
 
-_SQUARE = np.ones((3, 3), bool)
+from ._morph import square_filter
 
 
 @numba.njit(cache=True, nogil=True)
@@ -28,6 +28,18 @@ def _difference_kernel(image, plate, keep, lut):  # pragma: no cover - numba
                 for c in range(nc):
                     m = max(m, abs(np.int16(lut[image[y, x, c]]) - plate[y, x, c]))
                 out[y, x] = m
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _difference_gray(image, plate, keep, lut):  # pragma: no cover - numba
+    """Gray case of :func:`_difference_kernel`: contiguous, branch-free rows."""
+    h, w = image.shape
+    out = np.empty((h, w), np.uint8)
+    for y in range(h):
+        img, ref, ok, row = image[y], plate[y], keep[y], out[y]
+        for x in range(w):
+            row[x] = abs(np.int16(lut[img[x]]) - ref[x]) * ok[x]
     return out
 
 
@@ -49,10 +61,10 @@ def difference(image: np.ndarray, plate: np.ndarray, keep: np.ndarray | None = N
     -------
     (h, w) uint8 ndarray.
     """
-    as3 = (lambda a: a[..., None]) if image.ndim == 2 else (lambda a: a)
     if keep is None:
         keep = np.ones(image.shape[:2], bool)
-    return _difference_kernel(as3(image), as3(plate), keep, _IDENTITY if lut is None else lut)
+    kernel = _difference_gray if image.ndim == 2 else _difference_kernel
+    return kernel(image, plate, keep, _IDENTITY if lut is None else lut)
 
 
 def difference_reference(image: np.ndarray, plate: np.ndarray, keep: np.ndarray | None = None,
@@ -61,114 +73,6 @@ def difference_reference(image: np.ndarray, plate: np.ndarray, keep: np.ndarray 
     d = np.abs((image if lut is None else lut[image]).astype(np.int16) - plate)
     d = d.max(axis=2) if d.ndim == 3 else d
     return (d if keep is None else d * keep).astype(np.uint8)
-
-
-def _step(mask: np.ndarray, axis: int, dilate: bool) -> np.ndarray:
-    """One 3-wide max (dilate) or min (erode) along ``axis`` (0 or 1), outside pixels 0."""
-    op = np.logical_or if dilate else np.logical_and
-    out = mask.copy()
-    lo, hi = (np.s_[:-1], np.s_[1:]) if axis == 0 else (np.s_[:, :-1], np.s_[:, 1:])
-    op(out[hi], mask[lo], out=out[hi])
-    op(out[lo], mask[hi], out=out[lo])
-    if not dilate:
-        edge = (np.s_[0], np.s_[-1]) if axis == 0 else (np.s_[:, 0], np.s_[:, -1])
-        out[edge[0]] = out[edge[1]] = False
-    return out
-
-
-def square_filter(mask: np.ndarray, radius: int, *, dilate: bool) -> np.ndarray:
-    """Binary dilation or erosion with a (2r+1)² square, outside pixels 0 (as
-    ``scipy.ndimage.binary_dilation/erosion(mask, np.ones((2r+1,)*2))``), by
-    separable shifted logical ops, several times faster than ndimage here.
-    (h, w) bool → (h, w) bool."""
-    for _ in range(radius):
-        mask = _step(_step(mask, 1, dilate), 0, dilate)
-    return mask
-
-
-def clean(mask: np.ndarray) -> np.ndarray:
-    """Opening then closing with a 3×3 square: drops isolated noise pixels and
-    bridges one-pixel gaps (closing is not allowed to erode the opened mask at
-    the image edge). (h, w) bool → (h, w) bool."""
-    opened = square_filter(square_filter(mask, 1, dilate=False), 1, dilate=True)
-    return square_filter(square_filter(opened, 1, dilate=True), 1, dilate=False) | opened
-
-
-def clean_reference(mask: np.ndarray) -> np.ndarray:
-    """scipy twin of :func:`clean` (the test oracle)."""
-    opened = ndimage.binary_opening(mask, _SQUARE)
-    return ndimage.binary_closing(opened, _SQUARE) | opened
-
-
-@numba.njit(cache=True, nogil=True)
-def _fill_holes_kernel(mask):  # pragma: no cover - numba
-    """Flood the 4-connected background from the border of an (h, w) uint8 0/1
-    mask; what the flood does not reach is object or hole → 1."""
-    h, w = mask.shape
-    out = np.ones((h, w), np.uint8)
-    stack = np.empty(h * w + 1, np.int64)
-    top = 0
-    for y in range(h):
-        for x in range(w):
-            if (y == 0 or x == 0 or y == h - 1 or x == w - 1) and mask[y, x] == 0:
-                out[y, x] = 0
-                stack[top] = y * w + x
-                top += 1
-    flat_m, flat_o = mask.ravel(), out.ravel()
-    while top:
-        top -= 1
-        p = stack[top]
-        x = p % w
-        for q, ok in ((p - w, p >= w), (p + w, p < (h - 1) * w), (p - 1, x > 0), (p + 1, x < w - 1)):
-            if ok and flat_o[q] == 1 and flat_m[q] == 0:
-                flat_o[q] = 0
-                stack[top] = q
-                top += 1
-    return out
-
-
-def fill_holes(mask: np.ndarray) -> np.ndarray:
-    """Fill background regions not connected to the image border, as
-    ``scipy.ndimage.binary_fill_holes`` (4-connected background) but with one
-    flood fill instead of iterated dilations. (h, w) bool → (h, w) bool."""
-    return _fill_holes_kernel(np.ascontiguousarray(mask, dtype=np.uint8)).view(bool)
-
-
-@numba.njit(cache=True, nogil=True)
-def _label_stats(labels, n):  # pragma: no cover - numba
-    """Pixel count and bounding box (y0, x0, y1, x1) of labels 0..n in one pass."""
-    sizes = np.zeros(n + 1, np.int64)
-    boxes = np.empty((n + 1, 4), np.int64)
-    boxes[:, 0:2] = 1 << 40
-    boxes[:, 2:4] = -1
-    h, w = labels.shape
-    for y in range(h):
-        for x in range(w):
-            k = labels[y, x]
-            if k == 0:
-                continue
-            sizes[k] += 1
-            boxes[k, 0], boxes[k, 1] = min(boxes[k, 0], y), min(boxes[k, 1], x)
-            boxes[k, 2], boxes[k, 3] = max(boxes[k, 2], y), max(boxes[k, 3], x)
-    return sizes, boxes
-
-
-def components(mask: np.ndarray, min_area: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
-    """8-connected components of at least ``min_area`` pixels.
-
-    Returns
-    -------
-    labels : (h, w) int32 ndarray
-    ids : (K,) int64 ndarray of kept labels
-    sizes : (K,) int64 ndarray, their pixel counts
-    slices : list of K (slice, slice) bounding boxes.
-    """
-    labels, n = ndimage.label(mask, _SQUARE)
-    if n == 0:
-        return labels, np.zeros(0, np.int64), np.zeros(0, np.int64), []
-    sizes, boxes = _label_stats(labels, n)
-    ids = np.flatnonzero(sizes[1:] >= min_area) + 1
-    return labels, ids, sizes[ids], [np.s_[b[0]:b[2] + 1, b[1]:b[3] + 1] for b in boxes[ids]]
 
 
 def choose(labels: np.ndarray, ids: np.ndarray, sizes: np.ndarray, near: tuple[float, float] | None) -> int:
@@ -290,15 +194,18 @@ def cutout(image: np.ndarray, plate: np.ndarray, alpha: np.ndarray, origin: tupl
 
 @numba.njit(cache=True, nogil=True)
 def _integral(values, interior):  # pragma: no cover - numba
-    """Summed-area tables (h+1, w+1) of values·interior and of interior."""
+    """Summed-area tables (h+1, w+1) int64 of values·interior and of interior."""
     h, w = values.shape
-    total = np.zeros((h + 1, w + 1))
-    count = np.zeros((h + 1, w + 1))
+    total = np.zeros((h + 1, w + 1), np.int64)
+    count = np.zeros((h + 1, w + 1), np.int64)
     for y in range(h):
+        run_t = run_c = 0
         for x in range(w):
-            v, c = (float(values[y, x]), 1.0) if interior[y, x] else (0.0, 0.0)
-            total[y + 1, x + 1] = v + total[y, x + 1] + total[y + 1, x] - total[y, x]
-            count[y + 1, x + 1] = c + count[y, x + 1] + count[y + 1, x] - count[y, x]
+            inside = interior[y, x]
+            run_t += values[y, x] * inside
+            run_c += inside
+            total[y + 1, x + 1] = total[y, x + 1] + run_t
+            count[y + 1, x + 1] = count[y, x + 1] + run_c
     return total, count
 
 
@@ -307,51 +214,63 @@ def _contrast_at(total, count, y, x, radius, fallback):  # pragma: no cover - nu
     h, w = total.shape[0] - 1, total.shape[1] - 1
     y0, y1, x0, x1 = max(0, y - radius), min(h, y + radius + 1), max(0, x - radius), min(w, x + radius + 1)
     n = count[y1, x1] - count[y0, x1] - count[y1, x0] + count[y0, x0]
-    if n < 0.5:
+    if n == 0:
         return max(fallback, 1.0)
     return max((total[y1, x1] - total[y0, x1] - total[y1, x0] + total[y0, x0]) / n, 1.0)
 
 
 @numba.njit(cache=True, nogil=True)
-def _cutout_kernel(image, plate, d, band, interior, lo, hi, radius):  # pragma: no cover - numba
-    """Fused soft alpha + un-mixing + moments over an (h, w, C) region; see
-    :func:`matte` (its numpy twin is ``cutout(..., soft_alpha(...))``)."""
-    h, w, nc = image.shape
+def _alpha_kernel(d, band, interior, lo, hi, radius):  # pragma: no cover - numba
+    """Soft alpha (h, w) float64 of :func:`soft_alpha` with its moments
+    (Σα, Σαx, Σαy) and the box (x0, y0, x1, y1) inclusive of α > 0."""
+    h, w = d.shape
     total, count = _integral(d, interior)
     fallback = total[h, w] / count[h, w] if count[h, w] > 0 else 1.0
-    rgba = np.zeros((h, w, 4), np.uint8)
+    alpha = np.zeros((h, w))
     moments = np.zeros(3)
     box = np.array([w, h, -1, -1])
     for y in range(h):
         for x in range(w):
-            a = 0.0
             if interior[y, x]:
                 a = 1.0
             elif band[y, x] and d[y, x] > lo:
                 t = min((d[y, x] - lo) / (hi - lo), 1.0)
                 a = min(1.0, d[y, x] / _contrast_at(total, count, y, x, radius, fallback)) * (t * t * (3.0 - 2.0 * t))
-            if a <= 0:  # transparent: keep the image colour, as unmix does
-                for c in range(3):
-                    rgba[y, x, c] = image[y, x, c if nc == 3 else 0]
+            else:
                 continue
-            safe = max(a, 1.0 / 255.0)
-            for c in range(3):
-                k = c if nc == 3 else 0
-                f = (image[y, x, k] - (1.0 - a) * plate[y, x, k]) / safe
-                rgba[y, x, c] = np.uint8(min(max(np.rint(f), 0.0), 255.0))
-            rgba[y, x, 3] = np.uint8(np.rint(a * 255.0))
+            alpha[y, x] = a
             moments[0] += a
             moments[1] += a * x
             moments[2] += a * y
             box[0], box[1] = min(box[0], x), min(box[1], y)
             box[2], box[3] = max(box[2], x), max(box[3], y)
-    return rgba, moments, box
+    return alpha, moments, box
+
+
+@numba.njit(cache=True, nogil=True)
+def _unmix_kernel(image, plate, alpha, lut, x0, y0, out):  # pragma: no cover - numba
+    """out (bh, bw, 4) uint8 = straight RGBA of :func:`unmix` for the
+    ``alpha`` pixels from (x0, y0) on; ``lut`` maps ``image`` first."""
+    bh, bw = out.shape[:2]
+    nc = image.shape[2]
+    for v in range(bh):
+        y = y0 + v
+        for u in range(bw):
+            x, a = x0 + u, alpha[y0 + v, x0 + u]
+            out[v, u, 3] = np.uint8(np.rint(a * 255.0))
+            for c in range(3):
+                i = lut[image[y, x, c if nc == 3 else 0]]
+                if 0.0 < a < 1.0:  # α = 1 gives F = I; α = 0 keeps the image colour
+                    f = (i - (1.0 - a) * plate[y, x, c if nc == 3 else 0]) / max(a, 1.0 / 255.0)
+                    i = np.uint8(min(max(np.rint(f), 0.0), 255.0))
+                out[v, u, c] = i
 
 
 def matte(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.ndarray, lo: float, hi: float,
-          feather: int, origin: tuple[int, int]) -> Cutout:
+          feather: int, origin: tuple[int, int], *, lut: np.ndarray | None = None, out=None) -> Cutout:
     """Soft-matte one object and cut it out: :func:`soft_alpha`, :func:`unmix`
-    and :func:`cutout` fused in one numba pass.
+    and :func:`cutout` in two numba passes (alpha and moments, then the RGBA
+    of the alpha's bounding box only).
 
     Parameters
     ----------
@@ -360,12 +279,17 @@ def matte(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.ndarray,
     d : (h, w) uint8 ndarray, difference to the plate.
     core : (h, w) bool ndarray, hole-filled object mask (not empty).
     origin : (x, y) of the region's top-left in the frame.
+    lut : (256,) uint8 table applied to ``image`` first, or None.
+    out : callable (bh, bw) → (bh, bw, 4) uint8 array that receives the crop
+        (e.g. a view into a growing buffer), or None for a new array.
     """
     as3 = (lambda a: a[..., None]) if image.ndim == 2 else (lambda a: a)
     band = square_filter(core, feather, dilate=True)
     interior = square_filter(core, 1, dilate=False)
-    rgba, (area, mx, my), (x0, y0, x1, y1) = _cutout_kernel(
-        np.ascontiguousarray(as3(image)), np.ascontiguousarray(as3(plate)), d, band, interior,
-        float(lo), float(hi), feather + 1)
-    return Cutout(rgba=rgba[y0:y1 + 1, x0:x1 + 1], origin=(origin[0] + int(x0), origin[1] + int(y0)),
+    alpha, (area, mx, my), (x0, y0, x1, y1) = _alpha_kernel(d, band, interior, float(lo), float(hi),
+                                                            feather + 1)
+    shape = (int(y1 - y0 + 1), int(x1 - x0 + 1))
+    rgba = np.empty((*shape, 4), np.uint8) if out is None else out(*shape)
+    _unmix_kernel(as3(image), as3(plate), alpha, _IDENTITY if lut is None else lut, int(x0), int(y0), rgba)
+    return Cutout(rgba=rgba, origin=(origin[0] + int(x0), origin[1] + int(y0)),
                   centroid=(origin[0] + mx / area, origin[1] + my / area), area=float(area))

@@ -12,7 +12,7 @@ from typing import Iterable, Iterator
 
 import numpy as np
 
-from . import _matte
+from . import _matte, _morph
 
 MIN_AREA = 10   # px; smaller components are noise
 ROI_MARGIN = 8  # px searched around the last crop, plus 3 × the last displacement
@@ -45,11 +45,13 @@ class Tracker:
     pick : (x, y) start point, or None for the largest component.
     lut : (256,) uint8 table applied to each searched region first (raw luma
         planes, see :func:`videosprites.video.luma_lut`), or None.
+    out : callable (h, w) → (h, w, 4) uint8 array that receives each crop
+        (see :func:`_matte.matte`), or None.
     """
 
     def __init__(self, plate: np.ndarray, *, threshold: float, feather: int, ignore=None, pick=None,
-                 lut: np.ndarray | None = None):
-        self.lut = lut
+                 lut: np.ndarray | None = None, out=None):
+        self.lut, self.out = lut, out
         self.plate = plate.astype(np.int16)
         self.height, self.width = plate.shape[:2]
         self.full = (0, 0, self.width, self.height)
@@ -76,17 +78,16 @@ class Tracker:
         x0, y0, x1, y1 = box
         region, plate = image[y0:y1, x0:x1], self.plate[y0:y1, x0:x1]
         d = _matte.difference(region, plate, None if self.keep is None else self.keep[y0:y1, x0:x1], self.lut)
-        labels, ids, sizes, boxes = _matte.components(_matte.clean(d >= self.threshold), MIN_AREA)
+        labels, ids, sizes, boxes = _morph.components(_morph.clean(d >= self.threshold), MIN_AREA)
         if len(ids) == 0:
             return None
         near = None if not self.pick else (self.near[0] - x0, self.near[1] - y0)
         j = _matte.choose(labels, ids, sizes, near)
         pad = self.feather + 1
         sl = tuple(slice(max(0, s.start - pad), min(n, s.stop + pad)) for s, n in zip(boxes[j], d.shape))
-        core = _matte.fill_holes(labels[sl] == ids[j])
-        pixels = region[sl] if self.lut is None else self.lut[region[sl]]
-        return _matte.matte(pixels, plate[sl], d[sl], core, self.lo, self.hi, self.feather,
-                            (x0 + sl[1].start, y0 + sl[0].start))
+        core = _morph.fill_holes(labels[sl] == ids[j])
+        return _matte.matte(region[sl], plate[sl], d[sl], core, self.lo, self.hi, self.feather,
+                            (x0 + sl[1].start, y0 + sl[0].start), lut=self.lut, out=self.out)
 
     def touches(self, cut: _matte.Cutout, box, *, inner: bool) -> bool:
         """True when the crop reaches an edge of ``box`` = (x0, y0, x1, y1); with

@@ -29,7 +29,10 @@ from .library import SpriteLibrary
 from .video import VideoInfo, iter_frames, luma_lut, probe
 
 STACK_MARGIN = 0.05    # fraction of the canvas kept free on each side
-STACK_PERCENTILE = 95  # sprite extent that must fit the canvas
+STACK_PERCENTILE = 95  # percentile over samples of the alpha-mass radius that must fit the canvas
+STACK_MASS = 0.95      # fraction of each sprite's alpha mass inside that radius (the mouse's
+                       # tail holds ~10 %: 0.98 reaches its tip; 0.90 clips the stytra fish)
+STACK_SAMPLES = 512    # samples (evenly spaced) the radius is measured on
 VELOCITY_HALF = 2      # half-width of the derivative window, frames
 
 
@@ -156,9 +159,10 @@ def runs(frames: np.ndarray) -> np.ndarray:
 
 
 class _Samples:
-    """What the streaming pass collects: crops appended to one byte buffer, sized
-    after the first crop for ``expected`` frames and doubled when full, so no
-    second copy is made at the end."""
+    """What the streaming pass collects. Crops are written by the matting kernel
+    straight into one growing byte buffer (:meth:`reserve`), sized after the
+    first crop for ``expected`` frames and doubled when full; a crop becomes a
+    sample only when :meth:`add` commits it."""
 
     def __init__(self, expected: int = 0):
         self.buffer = np.empty(0, np.uint8)
@@ -167,15 +171,19 @@ class _Samples:
             [0], [], [], [], [], []
         self.total = self.border = 0
 
-    def add(self, index: int, cut: _matte.Cutout) -> None:
-        start, end = self.offsets[-1], self.offsets[-1] + cut.rgba.size
+    def reserve(self, h: int, w: int) -> np.ndarray:
+        """(h, w, 4) uint8 view of the buffer at its end, for the next crop."""
+        start, end = self.offsets[-1], self.offsets[-1] + 4 * h * w
         if end > self.buffer.size:  # first crop: room for the expected frames; then double
-            room = int(1.25 * cut.rgba.size * max(self.expected, 64)) if self.n == 0 else 2 * self.buffer.size
+            room = int(1.5 * 4 * h * w * max(self.expected, 64)) if self.n == 0 else 2 * self.buffer.size
             grown = np.empty(max(end, room), np.uint8)
             grown[:start] = self.buffer[:start]
             self.buffer = grown
-        self.buffer[start:end].reshape(cut.rgba.shape)[...] = cut.rgba
-        self.offsets.append(end)
+        return self.buffer[start:end].reshape(h, w, 4)
+
+    def add(self, index: int, cut: _matte.Cutout) -> None:
+        """Commit ``cut``, whose crop was written by :meth:`reserve`'s view."""
+        self.offsets.append(self.offsets[-1] + cut.rgba.size)
         self.shapes.append(cut.rgba.shape[:2])
         self.origins.append(cut.origin)
         self.centroids.append(cut.centroid)
@@ -191,7 +199,7 @@ def _stream(path, tracker: Tracker, *, gray: bool, total: int, quiet: bool) -> _
     """Track the object through every frame. Gray video is read as raw luma
     planes, mapped to gray only inside the search box."""
     out = _Samples(total)
-    tracker.lut = luma_lut(path) if gray else None
+    tracker.lut, tracker.out = (luma_lut(path) if gray else None), out.reserve
     frames = iter_frames(path, gray=gray, raw=tracker.lut is not None)
     with bar(total=total or None, desc="extract", unit="frame", quiet=quiet) as progress:
         for index, image in prefetch(frames):
@@ -225,8 +233,9 @@ def _library(got: _Samples, plate: np.ndarray, info: VideoInfo, opts: Options, p
     frame = np.array(got.frames, np.int32)
     run = runs(frame)
     centres = position - origin
-    scale = _canvas.stack_scale(shapes, centres, opts.canvas, percentile=STACK_PERCENTILE,
-                                margin=STACK_MARGIN)
+    pick = np.unique(np.linspace(0, len(shapes) - 1, min(len(shapes), STACK_SAMPLES)).astype(np.int64))
+    radius = _canvas.mass_radius(crops, offsets, shapes, centres, pick, fraction=STACK_MASS)
+    scale = _canvas.stack_scale(radius, opts.canvas, percentile=STACK_PERCENTILE, margin=STACK_MARGIN)
     stack = _canvas.resample_stack(crops, offsets, shapes, centres, scale, opts.canvas)
     return SpriteLibrary(crops=crops, crop_offsets=offsets, crop_shapes=shapes, crop_origin=origin,
                          frame=frame, position=position, velocity=velocity(position, run),
@@ -258,7 +267,11 @@ def extract(video: str | os.PathLike, out_dir: str | os.PathLike, *, background:
     pick : (x, y) screen point (y down): follow the component nearest it instead
         of the largest.
     ignore : (x0, y0, x1, y1) region never taken as foreground.
-    canvas : side S of the analysis stack.
+    canvas : side S of the analysis stack. One scale for all samples (aspect
+        kept, stored as ``stack_scale``): the 95th percentile over samples of
+        the radius about the centroid holding 95 % of the alpha mass fits the
+        canvas with a 5 % margin (:func:`videosprites._canvas.stack_scale`), so
+        a thin tail may be clipped at the canvas edge but the body fills it.
     feather : px around the mask within which alpha is soft.
     quiet : no progress bar.
 
@@ -301,7 +314,7 @@ def extract(video: str | os.PathLike, out_dir: str | os.PathLike, *, background:
                   key=opts.key, threshold=thr, pick=opts.pick, ignore=opts.ignore, canvas=opts.canvas,
                   feather=opts.feather, plate_frames=len(samples), gray=gray, min_area=MIN_AREA,
                   velocity_half=VELOCITY_HALF, stack_margin=STACK_MARGIN,
-                  stack_percentile=STACK_PERCENTILE)
+                  stack_percentile=STACK_PERCENTILE, stack_mass=STACK_MASS)
     source = {"path": str(video), "sha256": _store.sha256_file(video), "width": info.width,
               "height": info.height, "frames": got.total}
     lib = _library(got, plate, info, opts, params, source)
