@@ -59,6 +59,10 @@ def test_descriptor_candidates_skip_the_natural_successor():
     rows = np.repeat(np.arange(50), np.diff(indptr))
     assert set(np.unique(rows)) == set(np.flatnonzero(has_next[:-1]))
     assert np.all(indices != rows + 1) and np.all(has_next[indices - 1])
+    order = prune.similarity_order(desc, 16)
+    assert all(sorted(order[lo:lo + 16]) == list(range(lo, min(lo + 16, 50))) for lo in range(0, 50, 16))
+    two = np.repeat(np.array([[0.0], [5.0]], np.float32), 4, axis=0)[[0, 4, 1, 5, 2, 6, 3, 7]]
+    assert np.array_equal(np.sort(prune.similarity_order(two, 8)[:4]), [0, 2, 4, 6])  # alike together
 
 
 # ---------------------------------------------------------------- a synthetic clip, dense vs pruned

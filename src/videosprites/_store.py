@@ -75,6 +75,15 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
         tmp.unlink(missing_ok=True)
 
 
+def finish_partial(partial: Path, out: Path) -> Path:
+    """Publish a finished resumable ``*.partial`` file as ``out``: fsync, rename, fsync the folder."""
+    with open(partial, "rb+") as fh:
+        os.fsync(fh.fileno())
+    os.replace(partial, out)
+    fsync_dir(out.parent)
+    return out
+
+
 def write_json(path: str | os.PathLike, obj) -> None:
     """Write ``obj`` as indented JSON, atomically."""
     with atomic_path(path) as tmp:

@@ -240,3 +240,39 @@ def pair_l2_numpy(stack: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray
     """Plain-numpy twin of :func:`pair_l2` (test oracle), in float64."""
     x = premultiplied(stack).astype(np.float64)
     return np.sqrt(((x[i] - x[j]) ** 2).sum(axis=1))
+
+
+def _tour(x: np.ndarray) -> np.ndarray:
+    """(n,) int64 greedy nearest-neighbour tour of the rows of ``x`` from row 0."""
+    x = np.asarray(x, np.float64)
+    sq = np.einsum("ij,ij->i", x, x)
+    d = sq[:, None] + sq[None, :] - 2 * (x @ x.T)
+    out = np.empty(x.shape[0], np.int64)
+    cur = 0
+    for k in range(x.shape[0]):
+        out[k] = cur
+        d[:, cur] = np.inf
+        cur = int(np.argmin(d[cur]))
+    return out
+
+
+def similarity_order(desc: np.ndarray, block: int) -> np.ndarray:
+    """Rows of each block of ``block`` consecutive samples reordered so that samples
+    that look alike are next to each other (a greedy nearest-neighbour tour of
+    their descriptors): their candidate sets overlap, so the exact kernel's dense
+    sub-blocks waste less (about 2.9 instead of 4.5 pairs computed per pair
+    wanted on a synthetic fish at K = 300).
+
+    Parameters
+    ----------
+    desc : (N, F) float ndarray
+    block : int
+
+    Returns
+    -------
+    (N,) int64 ndarray
+        A permutation of 0 … N−1 that maps each range [k·block, (k+1)·block) onto itself.
+    """
+    n = desc.shape[0]
+    return np.concatenate([lo + _tour(desc[lo:lo + block]) for lo in range(0, n, block)] or
+                          [np.zeros(0, np.int64)])

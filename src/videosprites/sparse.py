@@ -11,7 +11,8 @@ N·K, never N².
 ``candidates.h5`` (kind ``"candidates"``): ``indptr`` (N+1,) int64 and
 ``indices`` (E,) int32, the candidate transitions as CSR (row i's j ascending),
 and ``features`` (2, 6, E) float32: ``[0]`` the features of (i, j−1), ``[1]``
-those of (i+1, j), in the order of ``features.FEATURE_NAMES``.
+those of (i+1, j), in the order of ``features.FEATURE_NAMES``; ``order`` (N,)
+int64, the order in which each block's rows were computed (``prune.similarity_order``).
 """
 from __future__ import annotations
 
@@ -64,7 +65,8 @@ def transition_pair_features(stack: np.ndarray, velocity: np.ndarray, area: np.n
     velocity : (N, 2) float ndarray
     area : (N,) float ndarray
     i, j : (M,) int ndarray
-        Transitions; i+1 and j−1 must be samples.
+        Transitions; i+1 and j−1 must be samples. Faster when transitions from
+        samples that look alike are next to each other (see ``prune.similarity_order``).
 
     Returns
     -------
@@ -73,9 +75,11 @@ def transition_pair_features(stack: np.ndarray, velocity: np.ndarray, area: np.n
     """
     i, j = np.asarray(i, np.int64), np.asarray(j, np.int64)
     a, b = np.concatenate([i, i + 1]), np.concatenate([j - 1, j])
-    # The rows' samples first, so every pair's smaller local index is a row and the
-    # kernel's sub-blocks are runs of neighbouring rows (which share candidates).
-    first = np.unique(a)
+    # The rows' samples first, in the order given (rows alike next to each other),
+    # so every pair's smaller local index is a row and the kernel's sub-blocks are
+    # runs of rows that share most candidates.
+    _, at = np.unique(a, return_index=True)
+    first = a[np.sort(at)]
     order = np.concatenate([first, np.setdiff1d(b, first)])
     local = np.empty(stack.shape[0], np.int64)
     local[order] = np.arange(order.shape[0])
@@ -141,6 +145,7 @@ def _create(path: Path, key: str, src: Path, lib: SpriteLibrary, params: dict) -
     f.attrs["resume_key"] = key
     f.create_dataset("indptr", data=indptr)
     f.create_dataset("indices", data=indices)
+    f.create_dataset("order", data=prune.similarity_order(desc, params["block"]))
     f.create_dataset("features", (2, 6, indices.shape[0]), np.float32,
                      chunks=(2, 6, max(1, min(indices.shape[0], 1 << 16))))
     f.create_dataset("done", (-(-lib.n // params["block"]),), bool)
@@ -161,21 +166,29 @@ def _open_partial(path: Path, src: Path, lib: SpriteLibrary, params: dict, input
     return _create(path, key, src, lib, params)
 
 
+def _positions(indptr: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """(E',) int64 CSR positions of the entries of ``rows``, row after row."""
+    counts = np.diff(indptr)[rows]
+    starts = np.repeat(indptr[rows] - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
+    return starts + np.arange(counts.sum())
+
+
 def _jobs(f: h5py.File, block: int) -> list[tuple[int, tuple]]:
-    """(block number, (i, j)) of each row block not yet done."""
-    indptr, indices = f["indptr"][()], f["indices"]
+    """(block number, (i, j)) of each row block not yet done, its rows in the
+    file's similarity ``order`` (see ``prune.similarity_order``)."""
+    indptr, indices, order = f["indptr"][()], f["indices"][()], f["order"][()]
     jobs = []
     for k, finished in enumerate(f["done"][()]):
-        lo, hi = k * block, min(k * block + block, indptr.shape[0] - 1)
         if not finished:
-            i = np.repeat(np.arange(lo, hi), np.diff(indptr[lo:hi + 1]))
-            jobs.append((k, (i, indices[indptr[lo]:indptr[hi]].astype(np.int64))))
+            rows = order[k * block:(k + 1) * block]
+            i = np.repeat(rows, np.diff(indptr)[rows])
+            jobs.append((k, (i, indices[_positions(indptr, rows)].astype(np.int64))))
     return jobs
 
 
 def _fill(f: h5py.File, src: Path, params: dict, client, quiet: bool) -> None:
     """Compute and write every row block not yet done, locally or on Dask."""
-    block, indptr = params["block"], f["indptr"][()]
+    block, indptr, order = params["block"], f["indptr"][()], f["order"][()]
     jobs = _jobs(f, block)
     kwargs = {"min_speed": params["min_speed"]}
     if client is None:
@@ -189,7 +202,9 @@ def _fill(f: h5py.File, src: Path, params: dict, client, quiet: bool) -> None:
              quiet=quiet) as progress:
         for k, values in results:
             lo, hi = indptr[k * block], indptr[min(k * block + block, indptr.shape[0] - 1)]
-            f["features"][:, :, lo:hi] = values
+            put = np.empty_like(values)
+            put[:, :, _positions(indptr, order[k * block:(k + 1) * block]) - lo] = values
+            f["features"][:, :, lo:hi] = put
             f["done"][k] = True
             f.flush()
             progress.update(hi - lo)
@@ -241,11 +256,7 @@ def compute_candidates(folder: str | os.PathLike, *, k: int = DEFAULT_K, block: 
             _fill(f, src, params, client, quiet)
             del f["done"], f.attrs["resume_key"]
             _store.stamp(f, kind="candidates", format_version=FORMAT_VERSION, params=params, inputs=inputs)
-    with open(partial, "rb+") as fh:
-        os.fsync(fh.fileno())
-    os.replace(partial, out)
-    _store.fsync_dir(folder)
-    return out
+    return _store.finish_partial(partial, out)
 
 
 def load_candidates(folder: str | os.PathLike) -> Candidates:
