@@ -37,10 +37,16 @@ def build(folder: str | Path, *, seed: int = 0) -> vs.SpriteLibrary:
 
 
 def ensure(folder: str | Path) -> Path:
-    """``folder`` with a trained project in it, built when ``transitions.h5`` is missing."""
+    """``folder`` with a trained project in it: an existing one (``transitions.h5``),
+    else a new one built here; a folder with other sprites but no
+    ``transitions.h5`` is left alone (exit with a message)."""
     folder = Path(folder)
-    if not (folder / "transitions.h5").is_file():
-        build(folder)
+    if (folder / "transitions.h5").is_file():
+        return folder
+    if (folder / "sprites.h5").is_file():
+        sys.exit(f"{folder} has sprites.h5 but no transitions.h5: run `vsprite train {folder}` "
+                 "first, or give an empty folder")
+    build(folder)
     return folder
 
 
