@@ -108,22 +108,26 @@ def _resample_kernel(crops, offsets, shapes, centres, scale, size, out):  # prag
         img = crops[offsets[i]:offsets[i + 1]].reshape(h, w, 4)
         fx, wx = _taps(centres[i, 0] + grid, radius)
         fy, wy = _taps(centres[i, 1] + grid, radius)
+        taps = wx.shape[1]
+        y_lo, y_hi = max(0, fy[0]), min(h, fy[size - 1] + taps)  # rows any output row reads
         tmp = np.zeros((h, size, 4))
-        for y in range(h):  # horizontal pass on premultiplied RGBA, row by row
+        for y in range(y_lo, y_hi):  # horizontal pass on premultiplied RGBA, row by row
             for u in range(size):
-                for t in range(wx.shape[1]):
+                for t in range(max(0, -fx[u]), min(taps, w - fx[u])):
                     x = fx[u] + t
-                    if 0 <= x < w and wx[u, t] > 0 and img[y, x, 3] > 0:
+                    if img[y, x, 3] > 0:  # most of a crop is transparent
                         a = wx[u, t] * img[y, x, 3] / 255.0
                         for c in range(3):
                             tmp[y, u, c] += a * img[y, x, c]
                         tmp[y, u, 3] += a
+        acc = np.empty((size, 4))
         for v in range(size):  # vertical pass, then un-premultiply
-            acc = np.zeros((size, 4))
-            for t in range(wy.shape[1]):
-                y = fy[v] + t
-                if 0 <= y < h and wy[v, t] > 0:
-                    acc += wy[v, t] * tmp[y]
+            acc[:] = 0.0
+            for t in range(max(0, -fy[v]), min(taps, h - fy[v])):
+                k = wy[v, t]
+                for u in range(size):
+                    for c in range(4):
+                        acc[u, c] += k * tmp[fy[v] + t, u, c]
             for u in range(size):
                 out[i, v, u, 3] = min(255, int(acc[u, 3] * 255.0 + 0.5))
                 if acc[u, 3] > 1e-9:

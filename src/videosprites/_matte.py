@@ -258,12 +258,15 @@ def _unmix_kernel(image, plate, alpha, lut, x0, y0, out):  # pragma: no cover - 
         for u in range(bw):
             x, a = x0 + u, alpha[y0 + v, x0 + u]
             out[v, u, 3] = np.uint8(np.rint(a * 255.0))
-            for c in range(3):
-                i = lut[image[y, x, c if nc == 3 else 0]]
+            for c in range(nc):  # gray: one channel computed, written to R, G and B
+                i = lut[image[y, x, c]]
                 if 0.0 < a < 1.0:  # α = 1 gives F = I; α = 0 keeps the image colour
-                    f = (i - (1.0 - a) * plate[y, x, c if nc == 3 else 0]) / max(a, 1.0 / 255.0)
+                    f = (i - (1.0 - a) * plate[y, x, c]) / max(a, 1.0 / 255.0)
                     i = np.uint8(min(max(np.rint(f), 0.0), 255.0))
-                out[v, u, c] = i
+                if nc == 3:
+                    out[v, u, c] = i
+                else:
+                    out[v, u, 0] = out[v, u, 1] = out[v, u, 2] = i
 
 
 def matte(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.ndarray, lo: float, hi: float,

@@ -1,14 +1,9 @@
 """Following one object through a video for :mod:`videosprites.extract`:
-search box around the last position, component choice, soft matte per frame,
-and a reader thread that decodes ahead.
+search box around the last position, component choice, soft matte per frame.
 
 Screen coordinates (x, y), y down, in source pixels.
 """
 from __future__ import annotations
-
-import queue
-import threading
-from typing import Iterable, Iterator
 
 import numpy as np
 
@@ -93,11 +88,9 @@ class Tracker:
         """True when the crop reaches an edge of ``box`` = (x0, y0, x1, y1); with
         ``inner`` only edges of the box that are not the frame's count."""
         h, w = cut.rgba.shape[:2]
-        hit = np.array([cut.origin[0] <= box[0], cut.origin[1] <= box[1],
-                        cut.origin[0] + w >= box[2], cut.origin[1] + h >= box[3]])
-        if inner:
-            hit &= np.array(box) != np.array(self.full)
-        return bool(hit.any())
+        hit = (cut.origin[0] <= box[0], cut.origin[1] <= box[1], cut.origin[0] + w >= box[2],
+               cut.origin[1] + h >= box[3])
+        return any(edge and not (inner and b == f) for edge, b, f in zip(hit, box, self.full))
 
     def step(self, image: np.ndarray) -> tuple[_matte.Cutout | None, bool]:
         """Matte one (H, W[, 3]) uint8 frame → (cutout or None, touches the frame border).
@@ -117,36 +110,3 @@ class Tracker:
             self.shift = (cut.centroid[0] - self.last.centroid[0], cut.centroid[1] - self.last.centroid[1])
         self.last, self.near = cut, cut.centroid
         return cut, self.touches(cut, self.full, inner=False)
-
-
-def prefetch(items: Iterable, depth: int = 8) -> Iterator:
-    """Iterate ``items`` on a background thread, ``depth`` items ahead (PyAV
-    decodes without the GIL, so decoding overlaps the matting). Exceptions in the
-    thread are re-raised here."""
-    q: queue.Queue = queue.Queue(maxsize=depth)
-    done, stop = object(), threading.Event()
-
-    def work():
-        try:
-            for item in items:
-                if stop.is_set():
-                    return
-                q.put(item)
-            q.put(done)
-        except BaseException as exc:  # handed to the consumer
-            q.put(exc)
-
-    thread = threading.Thread(target=work, daemon=True)
-    thread.start()
-    try:
-        while (item := q.get()) is not done:
-            if isinstance(item, BaseException):
-                raise item
-            yield item
-    finally:
-        stop.set()
-        while thread.is_alive():
-            try:
-                q.get(timeout=0.05)
-            except queue.Empty:
-                pass

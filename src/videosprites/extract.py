@@ -7,9 +7,10 @@ Positions are screen coordinates (x, y) with y down, in source-video pixels; a
 pixel's centre is at integer coordinates.
 
 The video is streamed twice at most: a few frames (key frames when the codec has
-them) for the plate, then every frame once, decoded on a reader thread while the
-previous one is matted. After the object is found, each frame is searched only
-in a region of interest around its last position.
+them) for the plate, then every frame once. FFmpeg's frame threads decode ahead
+while a frame is matted (a Python reader thread on top of them was measured to
+add CPU time and no speed on 2 cores). After the object is found, each frame is
+searched only in a region of interest around its last position.
 """
 from __future__ import annotations
 
@@ -23,7 +24,7 @@ import numpy as np
 from . import _canvas, _matte, _store
 from ._plate import KEYS, auto_threshold, background_plate, is_gray
 from ._progress import bar
-from ._track import MIN_AREA, Tracker, keep_mask, prefetch
+from ._track import MIN_AREA, Tracker, keep_mask
 from .errors import ExtractionError, InputError, ParameterError
 from .library import SpriteLibrary
 from .video import VideoInfo, iter_frames, luma_lut, probe
@@ -202,7 +203,7 @@ def _stream(path, tracker: Tracker, *, gray: bool, total: int, quiet: bool) -> _
     tracker.lut, tracker.out = (luma_lut(path) if gray else None), out.reserve
     frames = iter_frames(path, gray=gray, raw=tracker.lut is not None)
     with bar(total=total or None, desc="extract", unit="frame", quiet=quiet) as progress:
-        for index, image in prefetch(frames):
+        for index, image in frames:
             cut, border = tracker.step(image)
             out.total = index + 1
             out.border += border
