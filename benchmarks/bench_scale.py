@@ -64,23 +64,43 @@ def fresh(src: Path, name: str) -> Path:
     return folder
 
 
-def pipeline(folder: str, dense: bool, truth: str | None = None, k_best: int | None = None) -> dict:
-    """features (dense or K candidates) → labels (truth, else rough estimator) →
-    train; seconds per stage (run in a child)."""
+def pipeline(folder: str, dense: bool, truth: str | None = None, k_best: int | None = None,
+             k: int = K) -> dict:
+    """features (dense or k candidates) → labels (truth, else rough estimator) →
+    train, then T alone again from the trained classifier; seconds per stage
+    (run in a child)."""
     from videosprites.features import compute_features
     from videosprites.labels import label_folder
     from videosprites.metric import train
     from videosprites.sparse import compute_candidates
 
     t = [time.perf_counter()]
-    compute_features(folder) if dense else compute_candidates(folder, k=K)
+    compute_features(folder) if dense else compute_candidates(folder, k=k)
     t.append(time.perf_counter())
     label_folder(folder, truth=truth)
     t.append(time.perf_counter())
     report = train(folder, k_best=k_best)
     t.append(time.perf_counter())
-    return {"features": t[1] - t[0], "labels": t[2] - t[1], "train": t[3] - t[2], "total": t[3] - t[0],
-            "edges": report["graph"]["edges"], "auc": report["held_out"]["learned"]["auc"]}
+    build_t(folder, dense, k_best)
+    t.append(time.perf_counter())
+    return {"features": t[1] - t[0], "labels": t[2] - t[1], "train": t[3] - t[2], "T": t[4] - t[3],
+            "total": t[3] - t[0], "edges": report["graph"]["edges"],
+            "auc": report["held_out"]["learned"]["auc"]}
+
+
+def build_t(folder: str, dense: bool, k_best: int | None):
+    """D and T from the folder's features and trained classifier, as ``train`` builds them."""
+    from videosprites._store import read_json
+    from videosprites.features import load_features
+    from videosprites.library import SpriteLibrary
+    from videosprites.metric import TransitionClassifier, distance, transition_graph
+    from videosprites.sparse import load_candidates, transition_graph as sparse_graph
+
+    clf = TransitionClassifier.from_json(read_json(Path(folder) / "metric.json"))
+    lib = SpriteLibrary.load(Path(folder) / "sprites.h5", stack=False)
+    if dense:
+        return transition_graph(lib, *distance(clf, load_features(folder)[0]), k_best=k_best)
+    return sparse_graph(lib.has_next(), load_candidates(folder), clf, k_best=k_best)[0]
 
 
 def agreement(dense_folder: Path, pruned_folder: Path) -> float:
@@ -111,27 +131,29 @@ def dense_rate(folder: str, rows: int = 512) -> float:
     return rows * lib.n / seconds
 
 
-def _compare(name: str, src: Path, truth: str | None, repeat: int) -> list[dict]:
-    """Pruned vs dense pipelines on one library: time, peak memory, agreement."""
+def _compare(name: str, src: Path, truth: str | None, repeat: int, k: int = K) -> list[dict]:
+    """Pruned vs dense on one library: features + T time, peak memory, agreement."""
     runs = {}
     for dense in (False, True):
         times = []
         for _ in range(repeat):
             folder = fresh(src, f"{name}-{'dense' if dense else 'pruned'}")
             out, _, mem = in_child("benchmarks.bench_scale:pipeline", folder=str(folder), dense=dense,
-                                   truth=truth)
+                                   truth=truth, k=k)
+            out["ft"] = out["features"] + out["T"]
             times.append(out)
-        runs[dense] = (sorted(times, key=lambda o: o["total"])[len(times) // 2], mem, folder)
+        runs[dense] = (sorted(times, key=lambda o: o["ft"])[len(times) // 2], mem, folder)
     (p, p_mem, p_dir), (d, d_mem, d_dir) = runs[False], runs[True]
     share = agreement(d_dir, p_dir)
-    n = _n(src)
-    return [row(STAGE, f"{name} N={n}: features + {'truth' if truth else 'rough-estimator'} labels + train "
-                f"(T), pruned K={K} vs dense N×N", f"{p['total']:.1f} s", f"{d['total']:.1f} s dense",
-                f"{d['total'] / p['total']:.1f}×", p_mem,
-                f"best-50 agreement {100 * share:.2f} % (target ≥ 99 %); pruned: features {p['features']:.1f} s, "
-                f"labels {p['labels']:.1f} s, train {p['train']:.1f} s, {p['edges']} edges; dense: features "
-                f"{d['features']:.1f} s, labels {d['labels']:.1f} s, train {d['train']:.1f} s, {d['edges']} edges, "
-                f"peak {fmt_mem(d_mem)}; {'median of ' + str(repeat) if repeat > 1 else 'one run'} each")]
+    labels = "truth" if truth else "rough-estimator"
+    return [row(STAGE, f"{name} N={_n(src)}: features + D/T, pruned K={k} vs dense N×N",
+                f"{p['ft']:.2f} s", f"{d['ft']:.2f} s dense", f"{d['ft'] / p['ft']:.1f}×", p_mem,
+                f"best-50 agreement {100 * share:.2f} % (target ≥ 99 %, same classifier); pruned: features "
+                f"{p['features']:.2f} s + T {p['T']:.2f} s, {p['edges']} edges; dense: features "
+                f"{d['features']:.2f} s + D, T {d['T']:.2f} s, {d['edges']} edges, peak {fmt_mem(d_mem)}; "
+                f"with {labels} labels and the whole `vsprite train` (report, ROC): pruned "
+                f"{p['total']:.1f} s, dense {d['total']:.1f} s; "
+                f"{'median of ' + str(repeat) if repeat > 1 else 'one run'} each")]
 
 
 def _n(folder: Path) -> int:
@@ -209,7 +231,7 @@ def run(quick: bool) -> list[dict]:
     rows = []
     mouse = mouse_library()
     if mouse is not None and not quick:
-        rows += _compare("mouse", mouse, None, repeat=3)
+        rows += _compare("mouse", mouse, None, repeat=3, k=100) + _compare("mouse", mouse, None, repeat=3)
     rows += _compare("synthetic", small, str(small / "fish.pose.csv"), repeat=1)
     rows += dask_rows(small)
     big_rows, folder = _large(large, str(large / "fish.pose.csv"))

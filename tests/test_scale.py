@@ -31,6 +31,13 @@ def test_blocked_nearest_equals_brute_force():
     assert not (got == exclude[:, None]).any()
 
 
+def test_thumbnails_equal_numpy_block_means():
+    stack = _stack(np.random.default_rng(4), n=5, side=12)
+    np.testing.assert_allclose(prune.thumbnails(stack, side=4), prune.thumbnails_numpy(stack, side=4),
+                               rtol=1e-6, atol=1e-7)
+    assert prune.thumbnails(stack, side=5).shape == (5, 6 * 6 * 4)   # block 2, canvas cut to 12
+
+
 def test_pair_l2_equals_numpy_and_dense_baseline():
     rng = np.random.default_rng(1)
     stack = _stack(rng)
@@ -182,6 +189,7 @@ def test_cli_candidates_then_estimate_labels_then_train(clip, tmp_path, cli):
 
     shutil.copy(clip / "sprites.h5", tmp_path / "sprites.h5")
     assert_clean_error(cli("features", tmp_path, "--dense", "--dask", "local:2", "-q"), "--dense")
+    assert_clean_error(cli("features", tmp_path, "--candidates", "0", "-q"), "--candidates", "≥ 1")
     assert cli("features", tmp_path, "--candidates", "40", "-q").returncode == 0
     assert not (tmp_path / "features.h5").exists()
     assert cli("label", tmp_path, "--estimate", "--pairs", "600", "-q").returncode == 0

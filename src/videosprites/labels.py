@@ -168,7 +168,7 @@ def rough_estimate(lib, features: np.ndarray, l2: np.ndarray, *, n_pairs: int = 
 
 
 def rough_estimate_sparse(lib, source, *, n_pairs: int = N_PAIRS, seed: int = 0,
-                          pool: int = 60_000) -> Labels:
+                          pool: int = 15_000) -> Labels:
     """:func:`rough_estimate` for a library with candidate features only
     (``sparse.SparseSource``): the estimator scores up to ``pool`` of the
     candidate transitions (where the acceptable ones are) and ``pool / 3``

@@ -26,12 +26,29 @@ THUMB = 16
 #: PCA components of the thumbnail kept in the descriptor.
 COMPONENTS = 32
 #: Samples the PCA is fitted on.
-PCA_SAMPLE = 4000
+PCA_SAMPLE = 2000
 #: Weights of the descriptor's parts (image, velocity, area), each part first
 #: scaled to unit total variance: the velocity carries the speed and angle features.
 WEIGHTS = (1.0, 1.0, 0.5)
 #: Rows of the stack read at a time.
 READ_BLOCK = 1024
+
+
+@njit(parallel=True, cache=True)
+def _thumbs(stack, f, out):
+    t = out.shape[1]
+    for n in prange(stack.shape[0]):
+        for ty in range(t):
+            for tx in range(t):
+                acc = np.zeros(4)
+                for y in range(ty * f, ty * f + f):
+                    for x in range(tx * f, tx * f + f):
+                        a = np.float64(stack[n, y, x, 3])
+                        for c in range(3):
+                            acc[c] += a * stack[n, y, x, c]
+                        acc[3] += 255.0 * a
+                for c in range(4):
+                    out[n, ty, tx, c] = acc[c] / (65025.0 * f * f)
 
 
 def thumbnails(stack: np.ndarray, *, side: int = THUMB) -> np.ndarray:
@@ -47,13 +64,23 @@ def thumbnails(stack: np.ndarray, *, side: int = THUMB) -> np.ndarray:
 
     Returns
     -------
-    (N, t'·t'·4) float32 ndarray with t' = S // f, values in [0, 1].
+    (N, t'·t'·4) float32 ndarray with t' = S // f: block means of
+    :func:`features.premultiplied`, values in [0, 1].
     """
+    n, s = stack.shape[0], stack.shape[1]
+    f = max(1, s // side)
+    out = np.empty((n, s // f, s // f, 4), np.float32)
+    _thumbs(np.ascontiguousarray(stack), f, out)
+    return out.reshape(n, -1)
+
+
+def thumbnails_numpy(stack: np.ndarray, *, side: int = THUMB) -> np.ndarray:
+    """Plain-numpy twin of :func:`thumbnails` (test oracle)."""
     n, s = stack.shape[0], stack.shape[1]
     f = max(1, s // side)
     t = s // f
     px = premultiplied(stack[:, :t * f, :t * f]).reshape(n, t, f, t, f, 4)
-    return px.mean(axis=(2, 4), dtype=np.float32).reshape(n, -1)
+    return px.mean(axis=(2, 4), dtype=np.float64).reshape(n, -1)
 
 
 def _read_thumbs(sprites_path, *, side: int) -> np.ndarray:
@@ -71,6 +98,18 @@ def _unit(x: np.ndarray) -> np.ndarray:
     return x / total if total > 0 else x
 
 
+def _principal_axes(x: np.ndarray, k: int, rng: np.random.Generator, *, power: int = 3) -> np.ndarray:
+    """(D, k') float64 leading principal axes of centred rows ``x`` (M, D), k' =
+    min(k, M, D), largest first, by a randomized range finder with ``power``
+    subspace iterations (Halko, Martinsson & Tropp 2011, alg. 4.4)."""
+    k = min(k, *x.shape)
+    q, _ = np.linalg.qr(x @ rng.standard_normal((x.shape[1], k + 10)))
+    for _ in range(power):
+        q, _ = np.linalg.qr(x @ (x.T @ q))
+    _, _, vt = np.linalg.svd(q.T @ x, full_matrices=False)
+    return vt[:k].T
+
+
 def descriptors(thumbs: np.ndarray, velocity: np.ndarray, area: np.ndarray, *,
                 components: int = COMPONENTS, seed: int = 0) -> np.ndarray:
     """Per-sample descriptors: thumbnail PCA, velocity and area, weighted by :data:`WEIGHTS`.
@@ -84,8 +123,8 @@ def descriptors(thumbs: np.ndarray, velocity: np.ndarray, area: np.ndarray, *,
     area : (N,) float ndarray
         Source px.
     components : int
-        PCA components kept (eigenvectors of the covariance of at most
-        :data:`PCA_SAMPLE` samples drawn with ``np.random.default_rng(seed)``).
+        PCA components kept (fitted on at most :data:`PCA_SAMPLE` samples drawn
+        with ``np.random.default_rng(seed)``, randomized SVD).
 
     Returns
     -------
@@ -95,8 +134,8 @@ def descriptors(thumbs: np.ndarray, velocity: np.ndarray, area: np.ndarray, *,
     pick = np.sort(rng.choice(thumbs.shape[0], min(thumbs.shape[0], PCA_SAMPLE), replace=False))
     sample = np.asarray(thumbs[pick], np.float64)
     mean = sample.mean(axis=0)
-    _, vectors = np.linalg.eigh(np.cov(sample, rowvar=False))   # ascending eigenvalues
-    image = (thumbs - mean.astype(np.float32)) @ vectors[:, ::-1][:, :components].astype(np.float32)
+    axes = _principal_axes(sample - mean, components, rng)
+    image = (thumbs - mean.astype(np.float32)) @ axes.astype(np.float32)
     parts = (image, np.asarray(velocity, np.float64), np.asarray(area, np.float64)[:, None])
     return np.hstack([w * _unit(p) for w, p in zip(WEIGHTS, parts)]).astype(np.float32)
 
@@ -208,6 +247,8 @@ def _pair_l2(px, i, j, out):
         s = 0.0
         for p in range(a.shape[0]):
             aa, ab = np.int64(a[p, 3]), np.int64(b[p, 3])
+            if aa == 0 and ab == 0:
+                continue
             for c in range(3):
                 d = np.int64(a[p, c]) * aa - np.int64(b[p, c]) * ab
                 s += d * d
@@ -242,18 +283,28 @@ def pair_l2_numpy(stack: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray
     return np.sqrt(((x[i] - x[j]) ** 2).sum(axis=1))
 
 
+@njit(cache=True)
+def _greedy_tour(d):
+    n = d.shape[0]
+    out = np.empty(n, np.int64)
+    seen = np.zeros(n, np.bool_)
+    cur = 0
+    for k in range(n):
+        out[k] = cur
+        seen[cur] = True
+        best, nxt = np.inf, 0
+        for j in range(n):
+            if not seen[j] and d[cur, j] < best:
+                best, nxt = d[cur, j], j
+        cur = nxt
+    return out
+
+
 def _tour(x: np.ndarray) -> np.ndarray:
     """(n,) int64 greedy nearest-neighbour tour of the rows of ``x`` from row 0."""
     x = np.asarray(x, np.float64)
     sq = np.einsum("ij,ij->i", x, x)
-    d = sq[:, None] + sq[None, :] - 2 * (x @ x.T)
-    out = np.empty(x.shape[0], np.int64)
-    cur = 0
-    for k in range(x.shape[0]):
-        out[k] = cur
-        d[:, cur] = np.inf
-        cur = int(np.argmin(d[cur]))
-    return out
+    return _greedy_tour(sq[:, None] + sq[None, :] - 2 * (x @ x.T))
 
 
 def similarity_order(desc: np.ndarray, block: int) -> np.ndarray:

@@ -402,12 +402,12 @@ def features_stage(folder: str | os.PathLike, *, candidates: int | None = None, 
     (which farms out candidate blocks); ``dense`` forces ``features.h5``."""
     from .features import BLOCK, compute_features
 
-    src = _store.require(Path(folder) / "sprites.h5")
-    with h5py.File(src, "r") as f:
-        n = int(f["frame"].shape[0]) if "frame" in f else 0
+    with _store.open_checked(Path(folder) / "sprites.h5", kind="sprites", format_version=1,
+                             datasets=("frame",)) as f:
+        n = int(f["frame"].shape[0])
     if dense and dask:
         raise ParameterError("--dask runs the candidate path; drop --dense (or --dask)")
     if dask or use_sparse(n, candidates=candidates, dense=dense):
-        return compute_candidates(folder, k=candidates or DEFAULT_K, block=block or ROW_BLOCK,
-                                  dask=dask, quiet=quiet)
+        return compute_candidates(folder, k=DEFAULT_K if candidates is None else candidates,
+                                  block=block or ROW_BLOCK, dask=dask, quiet=quiet)
     return compute_features(folder, block=block or BLOCK, l2_filter=l2_filter, quiet=quiet)
