@@ -120,7 +120,7 @@ def _extract(args) -> int:
 def _features_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("folder", help="project folder holding sprites.h5")
     p.add_argument("--block", type=int, help="samples per resumable block (default 256 dense, "
-                   "2048 candidates)")
+                   "2048 candidates, 512 with --dask)")
     p.add_argument("--l2-filter", type=int, default=0, metavar="M", help="dynamics filter "
                    "half-width of the L2 baseline, binomial weights (default 0: none)")
     how = p.add_mutually_exclusive_group()  # issue 6: candidate pruning for large libraries

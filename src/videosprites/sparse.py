@@ -39,6 +39,8 @@ DEFAULT_K = 300
 SPARSE_ABOVE = 4000
 #: Samples (rows) per resumable block.
 ROW_BLOCK = 2048
+#: Default block with --dask: enough blocks to keep several workers busy.
+DASK_BLOCK = 512
 
 
 class Candidates(NamedTuple):
@@ -409,5 +411,6 @@ def features_stage(folder: str | os.PathLike, *, candidates: int | None = None, 
         raise ParameterError("--dask runs the candidate path; drop --dense (or --dask)")
     if dask or use_sparse(n, candidates=candidates, dense=dense):
         return compute_candidates(folder, k=DEFAULT_K if candidates is None else candidates,
-                                  block=block or ROW_BLOCK, dask=dask, quiet=quiet)
+                                  block=block or (DASK_BLOCK if dask else ROW_BLOCK), dask=dask,
+                                  quiet=quiet)
     return compute_features(folder, block=block or BLOCK, l2_filter=l2_filter, quiet=quiet)
