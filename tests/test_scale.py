@@ -199,3 +199,14 @@ def test_cli_candidates_then_estimate_labels_then_train(clip, tmp_path, cli):
 
     graph = TransitionGraph.load(tmp_path / "transitions.h5")
     assert graph.info["candidates"] > 0 and graph.alive.sum() > 0.5 * graph.n
+
+
+def test_features_stage_takes_the_candidate_path_above_the_threshold(clip, tmp_path, monkeypatch):
+    shutil.copy(clip / "sprites.h5", tmp_path / "sprites.h5")
+    assert not sparse.use_sparse(sparse.SPARSE_ABOVE) and sparse.use_sparse(sparse.SPARSE_ABOVE + 1)
+    assert not sparse.use_sparse(10 ** 6, dense=True) and sparse.use_sparse(10, candidates=5)
+    monkeypatch.setattr(sparse, "SPARSE_ABOVE", 100)
+    monkeypatch.setattr(sparse, "DEFAULT_K", 20)
+    assert sparse.features_stage(tmp_path).name == "candidates.h5"
+    cand = sparse.load_candidates(tmp_path)
+    assert set(np.diff(cand.indptr)) == {0, 20}          # K per sample with a successor
