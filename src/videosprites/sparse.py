@@ -375,6 +375,7 @@ class SparseSource:
 def agreement(dense, pruned, *, best: int = 50) -> float:
     """Share of the transitions of ``dense`` among each row's ``best`` cheapest
     (ties by j) that ``pruned`` offers too — how much candidate pruning loses.
+    Natural successors (always in both) are left out.
 
     Parameters
     ----------
@@ -388,7 +389,9 @@ def agreement(dense, pruned, *, best: int = 50) -> float:
     """
     rows = np.repeat(np.arange(dense.n), np.diff(dense.indptr))
     cols = dense.indices.astype(np.int64)
-    top = _keep_k_best(rows, cols, dense.cost.astype(np.float64), best)
+    jump = cols != rows + 1
+    rows, cols = rows[jump], cols[jump]
+    top = _keep_k_best(rows, cols, dense.cost[jump].astype(np.float64), best)
     have = pruned.to_csr()
     have.data = np.ones_like(have.data)
     hit = np.asarray(have[rows[top], cols[top]]).reshape(-1) > 0
