@@ -170,25 +170,26 @@ def rough_estimate(lib, features: np.ndarray, l2: np.ndarray, *, n_pairs: int = 
 def rough_estimate_sparse(lib, source, *, n_pairs: int = N_PAIRS, seed: int = 0,
                           pool: int = 15_000) -> Labels:
     """:func:`rough_estimate` for a library with candidate features only
-    (``sparse.SparseSource``): the estimator scores up to ``pool`` of the
-    candidate transitions (where the acceptable ones are) and ``pool / 3``
-    uniformly drawn ones (mostly clearly bad), their features and L2 computed on
-    demand where they are not candidates."""
+    (``sparse.SparseSource``). Acceptable labels come from up to ``pool``
+    candidate transitions (where nearly all acceptable ones are) and ``pool``
+    uniformly drawn ones; unacceptable labels only from the uniform draw, as in
+    :func:`rough_estimate`. Features and L2 of pairs that are not candidates are
+    computed on demand."""
+    from .prune import pair_l2
+
     rng = np.random.default_rng(seed)
     has_next = lib.has_next()
     steps = np.flatnonzero(has_next[:-1])
-    stack = source.stack()
-    from .prune import pair_l2
-
-    est = RoughEstimator.from_steps(pair_l2(stack, steps, steps + 1))
+    est = RoughEstimator.from_steps(pair_l2(source.stack(), steps, steps + 1))
     rows = source.cand.rows()
     pick = rng.choice(rows.size, min(rows.size, pool), replace=False)
-    ri, rj = candidate_pairs(has_next, rng=rng, limit=pool // 3)
-    key = np.unique(np.r_[rows[pick] * lib.n + source.cand.indices[pick], ri * lib.n + rj])
-    i, j = key // lib.n, key % lib.n
+    ri, rj = candidate_pairs(has_next, rng=rng, limit=pool)
+    key, first = np.unique(np.r_[ri * lib.n + rj, rows[pick] * lib.n + source.cand.indices[pick]],
+                           return_index=True)
+    i, j, uniform = key // lib.n, key % lib.n, first < ri.size
     s = est.score_pairs(source.pair_l2(i, j), source.pair_features(i, j)[:, ANGLE_FEATURE])
-    return _balanced(i, j, np.flatnonzero(s <= 1.0), np.flatnonzero(s >= est.reject), n_pairs, rng,
-                     "estimate")
+    return _balanced(i, j, np.flatnonzero(s <= 1.0), np.flatnonzero(uniform & (s >= est.reject)), n_pairs,
+                     rng, "estimate")
 
 
 def _balanced(i, j, good, bad, n_pairs: int, rng: np.random.Generator, source: str) -> Labels:

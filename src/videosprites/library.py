@@ -87,9 +87,7 @@ class SpriteLibrary:
 
     def has_next(self) -> np.ndarray:
         """(N,) bool: sample i's natural successor i+1 exists (same run, next frame)."""
-        nxt = np.zeros(self.n, dtype=bool)
-        nxt[:-1] = (self.run[1:] == self.run[:-1]) & (self.frame[1:] == self.frame[:-1] + 1)
-        return nxt
+        return natural_successors(self.run, self.frame)
 
     def centroid_in_crop(self, i: int) -> np.ndarray:
         """(2,) float64: sample i's centroid (x, y) relative to its crop's top-left."""
@@ -126,6 +124,14 @@ class SpriteLibrary:
                 raise FormatError(f"{path} has inconsistent sample arrays; rerun `vsprite extract`")
             return cls(**arrays, stack_scale=float(f.attrs["stack_scale"]), fps=float(f.attrs["fps"]),
                        source=json.loads(f.attrs.get("source", "{}")), params=_store.params_of(f))
+
+
+def natural_successors(run: np.ndarray, frame: np.ndarray) -> np.ndarray:
+    """(N,) bool from (N,) run ids and source frames: i+1 is i's natural successor
+    (same run, next frame); see :meth:`SpriteLibrary.has_next`."""
+    nxt = np.zeros(frame.shape[0], dtype=bool)
+    nxt[:-1] = (run[1:] == run[:-1]) & (frame[1:] == frame[:-1] + 1)
+    return nxt
 
 
 def read_stack(path: str | Path, start: int, stop: int) -> np.ndarray:

@@ -14,7 +14,6 @@ transitions get exact features (:mod:`videosprites.sparse`).
 """
 from __future__ import annotations
 
-import h5py
 import numpy as np
 from numba import njit, prange
 
@@ -30,8 +29,6 @@ PCA_SAMPLE = 2000
 #: Weights of the descriptor's parts (image, velocity, area), each part first
 #: scaled to unit total variance: the velocity carries the speed and angle features.
 WEIGHTS = (1.0, 1.0, 0.5)
-#: Rows of the stack read at a time.
-READ_BLOCK = 1024
 
 
 @njit(parallel=True, cache=True)
@@ -81,14 +78,6 @@ def thumbnails_numpy(stack: np.ndarray, *, side: int = THUMB) -> np.ndarray:
     t = s // f
     px = premultiplied(stack[:, :t * f, :t * f]).reshape(n, t, f, t, f, 4)
     return px.mean(axis=(2, 4), dtype=np.float64).reshape(n, -1)
-
-
-def _read_thumbs(sprites_path, *, side: int) -> np.ndarray:
-    """(N, D) float32 :func:`thumbnails` of ``sprites.h5``, reading the stack in blocks."""
-    with h5py.File(sprites_path, "r") as f:
-        ds = f["stack"]
-        return np.concatenate([thumbnails(ds[lo:lo + READ_BLOCK], side=side)
-                               for lo in range(0, ds.shape[0], READ_BLOCK)])
 
 
 def _unit(x: np.ndarray) -> np.ndarray:

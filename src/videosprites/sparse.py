@@ -30,7 +30,7 @@ from . import _store, prune
 from ._progress import bar
 from .errors import InputError, ParameterError
 from .features import MIN_SPEED, pair_features_pairs
-from .library import SpriteLibrary
+from .library import SpriteLibrary, natural_successors
 
 FORMAT_VERSION = 1
 #: Candidate transitions per sample (besides the natural successor).
@@ -90,16 +90,26 @@ def transition_pair_features(stack: np.ndarray, velocity: np.ndarray, area: np.n
     return values.reshape(6, 2, -1).transpose(1, 0, 2).copy()
 
 
+class Arrays(NamedTuple):
+    """What the candidate path reads from ``sprites.h5`` (no crops)."""
+
+    stack: np.ndarray      #: (N, S, S, 4) uint8
+    velocity: np.ndarray   #: (N, 2) float64, px/frame
+    area: np.ndarray       #: (N,) float64
+    has_next: np.ndarray   #: (N,) bool, ``SpriteLibrary.has_next()``
+
+
 @functools.lru_cache(maxsize=1)
-def _library_arrays(path: str, mtime_ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _library_arrays(path: str, mtime_ns: int) -> Arrays:
     with _store.open_checked(path, kind="sprites", format_version=1,
-                             datasets=("stack", "velocity", "area")) as f:
-        return f["stack"][()], f["velocity"][()], f["area"][()]
+                             datasets=("stack", "velocity", "area", "run", "frame")) as f:
+        return Arrays(f["stack"][()], f["velocity"][()], f["area"][()],
+                      natural_successors(f["run"][()], f["frame"][()]))
 
 
-def library_arrays(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(stack, velocity, area) of ``sprites.h5``, cached per process (a Dask worker
-    reads them once for all its blocks)."""
+def library_arrays(path: str | os.PathLike) -> Arrays:
+    """:class:`Arrays` of ``sprites.h5``, cached per process (a Dask worker reads
+    them once for all its blocks)."""
     return _library_arrays(str(path), os.stat(path).st_mtime_ns)
 
 
@@ -107,7 +117,7 @@ def block_features(sprites_path: str, i: np.ndarray, j: np.ndarray, *, min_speed
                    threads: int | None = None) -> np.ndarray:
     """:func:`transition_pair_features` of one row block, reading ``sprites.h5``
     (the task a Dask worker runs); ``threads`` limits numba and BLAS threads."""
-    stack, velocity, area = library_arrays(sprites_path)
+    stack, velocity, area, _ = library_arrays(sprites_path)
     with _limited(threads):
         return transition_pair_features(stack, velocity, area, i, j, min_speed=min_speed)
 
@@ -138,11 +148,11 @@ def _check_options(k: int, block: int) -> None:
         raise ParameterError(f"block must be a whole number ≥ 1, got {block!r}; try {ROW_BLOCK}")
 
 
-def _create(path: Path, key: str, src: Path, lib: SpriteLibrary, params: dict) -> h5py.File:
+def _create(path: Path, key: str, lib: Arrays, params: dict) -> h5py.File:
     """Start the partial file: the candidate lists (descriptor search), empty features."""
-    thumbs = prune._read_thumbs(src, side=params["thumb"])
+    thumbs = prune.thumbnails(lib.stack, side=params["thumb"])
     desc = prune.descriptors(thumbs, lib.velocity, lib.area, components=params["components"])
-    indptr, indices = prune.candidate_transitions(desc, lib.has_next(), params["k"])
+    indptr, indices = prune.candidate_transitions(desc, lib.has_next, params["k"])
     f = h5py.File(path, "w")
     f.attrs["resume_key"] = key
     f.create_dataset("indptr", data=indptr)
@@ -150,22 +160,22 @@ def _create(path: Path, key: str, src: Path, lib: SpriteLibrary, params: dict) -
     f.create_dataset("order", data=prune.similarity_order(desc, params["block"]))
     f.create_dataset("features", (2, 6, indices.shape[0]), np.float32,
                      chunks=(2, 6, max(1, min(indices.shape[0], 1 << 16))))
-    f.create_dataset("done", (-(-lib.n // params["block"]),), bool)
+    f.create_dataset("done", (-(-lib.area.shape[0] // params["block"]),), bool)
     f.flush()
     return f
 
 
-def _open_partial(path: Path, src: Path, lib: SpriteLibrary, params: dict, inputs: dict) -> h5py.File:
+def _open_partial(path: Path, lib: Arrays, params: dict, inputs: dict) -> h5py.File:
     """Reopen the partial file of an interrupted run with the same input and
     parameters, else start a new one."""
-    key = json.dumps({"n": lib.n, "params": params, "inputs": inputs}, sort_keys=True)
+    key = json.dumps({"n": lib.area.shape[0], "params": params, "inputs": inputs}, sort_keys=True)
     with contextlib.suppress(OSError, KeyError):
         f = h5py.File(path, "r+")
         if f.attrs.get("resume_key") == key and "done" in f:
             return f
         f.close()
     path.unlink(missing_ok=True)
-    return _create(path, key, src, lib, params)
+    return _create(path, key, lib, params)
 
 
 def _positions(indptr: np.ndarray, rows: np.ndarray) -> np.ndarray:
@@ -247,14 +257,14 @@ def compute_candidates(folder: str | os.PathLike, *, k: int = DEFAULT_K, block: 
     from ._dask import connect
 
     with connect(dask) if dask else contextlib.nullcontext() as client:  # fail before writing
-        lib = SpriteLibrary.load(src, stack=False)
-        if lib.n < 2:
+        lib = library_arrays(src)
+        if lib.area.shape[0] < 2:
             raise InputError(f"{src} has fewer than 2 samples; rerun `vsprite extract` with other settings")
         params = {"k": int(k), "block": int(block), "min_speed": float(min_speed), "thumb": prune.THUMB,
                   "components": prune.COMPONENTS, "weights": list(prune.WEIGHTS)}
         inputs = {"sprites.h5": _store.sha256_file(src)}
         partial, out = folder / "candidates.h5.partial", folder / "candidates.h5"
-        with _open_partial(partial, src, lib, params, inputs) as f:
+        with _open_partial(partial, lib, params, inputs) as f:
             _fill(f, src, params, client, quiet)
             del f["done"], f.attrs["resume_key"]
             _store.stamp(f, kind="candidates", format_version=FORMAT_VERSION, params=params, inputs=inputs)
@@ -357,7 +367,7 @@ class SparseSource:
 
     def stack(self) -> np.ndarray:
         """(N, S, S, 4) uint8 analysis stack (read once per process)."""
-        return library_arrays(self.folder / "sprites.h5")[0]
+        return library_arrays(self.folder / "sprites.h5").stack
 
     def pair_l2(self, i: np.ndarray, j: np.ndarray) -> np.ndarray:
         """(2, M) float32 L2 baseline of (i, j−1) and (i+1, j)."""
