@@ -252,21 +252,34 @@ def _unmix_kernel(image, plate, alpha, lut, x0, y0, out):  # pragma: no cover - 
     """out (bh, bw, 4) uint8 = straight RGBA of :func:`unmix` for the
     ``alpha`` pixels from (x0, y0) on; ``lut`` maps ``image`` first."""
     bh, bw = out.shape[:2]
-    nc = image.shape[2]
     for v in range(bh):
         y = y0 + v
         for u in range(bw):
             x, a = x0 + u, alpha[y0 + v, x0 + u]
             out[v, u, 3] = np.uint8(np.rint(a * 255.0))
-            for c in range(nc):  # gray: one channel computed, written to R, G and B
-                i = lut[image[y, x, c]]
-                if 0.0 < a < 1.0:  # α = 1 gives F = I; α = 0 keeps the image colour
-                    f = (i - (1.0 - a) * plate[y, x, c]) / max(a, 1.0 / 255.0)
-                    i = np.uint8(min(max(np.rint(f), 0.0), 255.0))
-                if nc == 3:
-                    out[v, u, c] = i
-                else:
-                    out[v, u, 0] = out[v, u, 1] = out[v, u, 2] = i
+            for c in range(3):
+                out[v, u, c] = _unmixed(lut[image[y, x, c]], plate[y, x, c], a)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _unmixed(i, b, a):  # pragma: no cover - numba
+    """F = (I − (1 − α)B)/α rounded and clipped to uint8; α = 1 gives I, α = 0 keeps I."""
+    if 0.0 < a < 1.0:
+        return np.uint8(min(max(np.rint((i - (1.0 - a) * b) / max(a, 1.0 / 255.0)), 0.0), 255.0))
+    return i
+
+
+@numba.njit(cache=True, nogil=True)
+def _unmix_gray(image, plate, alpha, lut, x0, y0, out):  # pragma: no cover - numba
+    """Gray case of :func:`_unmix_kernel` on (h, w) image and plate: F to R, G and B."""
+    bh, bw = out.shape[:2]
+    for v in range(bh):
+        img, ref, row, dst = image[y0 + v], plate[y0 + v], alpha[y0 + v], out[v]
+        for u in range(bw):
+            a = row[x0 + u]
+            f = _unmixed(lut[img[x0 + u]], ref[x0 + u], a)
+            dst[u, 0] = dst[u, 1] = dst[u, 2] = f
+            dst[u, 3] = np.uint8(np.rint(a * 255.0))
 
 
 def matte(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.ndarray, lo: float, hi: float,
@@ -286,13 +299,13 @@ def matte(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.ndarray,
     out : callable (bh, bw) → (bh, bw, 4) uint8 array that receives the crop
         (e.g. a view into a growing buffer), or None for a new array.
     """
-    as3 = (lambda a: a[..., None]) if image.ndim == 2 else (lambda a: a)
     band = square_filter(core, feather, dilate=True)
     interior = square_filter(core, 1, dilate=False)
     alpha, (area, mx, my), (x0, y0, x1, y1) = _alpha_kernel(d, band, interior, float(lo), float(hi),
                                                             feather + 1)
     shape = (int(y1 - y0 + 1), int(x1 - x0 + 1))
     rgba = np.empty((*shape, 4), np.uint8) if out is None else out(*shape)
-    _unmix_kernel(as3(image), as3(plate), alpha, _IDENTITY if lut is None else lut, int(x0), int(y0), rgba)
+    unmix_kernel = _unmix_gray if image.ndim == 2 else _unmix_kernel
+    unmix_kernel(image, plate, alpha, _IDENTITY if lut is None else lut, int(x0), int(y0), rgba)
     return Cutout(rgba=rgba, origin=(origin[0] + int(x0), origin[1] + int(y0)),
                   centroid=(origin[0] + mx / area, origin[1] + my / area), area=float(area))
