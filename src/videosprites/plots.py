@@ -61,8 +61,8 @@ def extract_figure(lib, path: str | os.PathLike) -> None:
     for a in axes:
         a.set_xticks([]) if a is axes[1] else a.set_xlabel("x (px)")
         a.set_yticks([]) if a is axes[1] else a.set_ylabel("y (px, down)")
-    fig.tight_layout()
-    fig.savefig(path, format="png", dpi=100)
+    fig.subplots_adjust(left=0.045, right=0.945, bottom=0.1, top=0.93, wspace=0.2)  # fixed: one draw, not three
+    fig.savefig(path, format="png", dpi=100, pil_kwargs={"compress_level": 1})
 
 
 def roc_figure(curves: dict, path: str | os.PathLike) -> None:
