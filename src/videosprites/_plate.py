@@ -103,6 +103,9 @@ def background_plate(path, info: VideoInfo, *, key: tuple[int, int, int] | None 
             raise InputError(f"background plate {background} is {plate.shape[1]}×{plate.shape[0]} "
                              f"but the video is {info.width}×{info.height}: give a plate of the same size")
         return plate, samples
+    if is_gray(samples):  # one channel's median, a third of the work
+        gray = np.median(samples[..., 0], axis=0).round().astype(np.uint8)
+        return np.repeat(gray[..., None], 3, axis=2), samples
     return np.median(samples, axis=0).round().astype(np.uint8), samples
 
 
