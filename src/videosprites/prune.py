@@ -87,14 +87,22 @@ def _unit(x: np.ndarray) -> np.ndarray:
     return x / total if total > 0 else x
 
 
+def _orthonormal(y: np.ndarray) -> np.ndarray:
+    """Orthonormal basis of the columns of a tall (M, k) ``y`` via the eigenvectors
+    of its small k × k Gram matrix (Cholesky-QR-like, no LAPACK QR of the tall matrix)."""
+    w, v = np.linalg.eigh(y.T @ y)
+    keep = w > w.max() * 1e-12
+    return y @ (v[:, keep] / np.sqrt(w[keep]))
+
+
 def _principal_axes(x: np.ndarray, k: int, rng: np.random.Generator, *, power: int = 3) -> np.ndarray:
-    """(D, k') float64 leading principal axes of centred rows ``x`` (M, D), k' =
+    """(D, k') float64 leading principal axes of centred rows ``x`` (M, D), k' ≤
     min(k, M, D), largest first, by a randomized range finder with ``power``
     subspace iterations (Halko, Martinsson & Tropp 2011, alg. 4.4)."""
     k = min(k, *x.shape)
-    q, _ = np.linalg.qr(x @ rng.standard_normal((x.shape[1], k + 10)))
+    q = _orthonormal(x @ rng.standard_normal((x.shape[1], k + 10)))
     for _ in range(power):
-        q, _ = np.linalg.qr(x @ (x.T @ q))
+        q = _orthonormal(x @ (x.T @ q))
     _, _, vt = np.linalg.svd(q.T @ x, full_matrices=False)
     return vt[:k].T
 
