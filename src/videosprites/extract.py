@@ -14,8 +14,10 @@ searched only in a region of interest around its last position.
 """
 from __future__ import annotations
 
+import importlib
 import os
 import re
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -309,6 +311,8 @@ def extract(video: str | os.PathLike, out_dir: str | os.PathLike, *, background:
     work = (plate[..., 0], samples[..., 0]) if gray else (plate, samples)
     thr = opts.threshold or auto_threshold(work[1], work[0], keep_mask(opts.ignore, info.height, info.width))
     tracker = Tracker(work[0], threshold=thr, feather=opts.feather, ignore=opts.ignore, pick=opts.pick)
+    # matplotlib's import (~0.3 s) overlaps the streaming pass instead of following it
+    threading.Thread(target=importlib.import_module, args=("videosprites.plots",), daemon=True).start()
     got = _stream(video, tracker, gray=gray, total=info.frames, quiet=quiet)
     _check_found(got, video)
     params = dict(background=opts.background or ("key" if opts.key else "median"),
