@@ -288,8 +288,12 @@ def test_original_replay_matches_the_source_in_the_object_region(fish, cli, name
 def test_demo_makes_every_output(tmp_path, monkeypatch):
     from videosprites import pipeline
 
-    monkeypatch.setattr(pipeline, "DEMO_FRAMES", 40)
+    # The shortest clip whose transition graph keeps samples through every stage.
+    monkeypatch.setattr(pipeline, "DEMO_FRAMES", 120)
     outputs = pipeline.demo(tmp_path / "demo")
-    assert {"video", "pose", "sprites", "replay"} <= set(outputs)
+    assert {"video", "pose", "sprites", "extract figure", "replay", "features", "labels", "metric",
+            "transitions", "ROC figure", "path sequence", "path figure", "path video",
+            "control tables"} <= set(outputs), sorted(outputs)
+    assert any(k.startswith("web player") for k in outputs)
     assert all(p.exists() for p in outputs.values())
     assert len(list(read_video_rgba(outputs["replay"]))) == SpriteLibrary.load(outputs["sprites"]).n
