@@ -99,40 +99,55 @@ def _taps(centres, radius):  # pragma: no cover - numba
     return first, wts
 
 
+@numba.njit(cache=True, nogil=True)
+def _resample_one(img, cx, cy, grid, radius, tmp, acc, out):  # pragma: no cover - numba
+    """out (S, S, 4) uint8 = (h, w, 4) crop ``img`` resampled about its centroid
+    (cx, cy) at the offsets ``grid``: horizontal triangle filter on premultiplied
+    RGBA into ``tmp`` (rows of 4S float32, transparent pixels skipped), vertical
+    filter into ``acc`` (4S float32), then un-premultiply."""
+    h, w, size = img.shape[0], img.shape[1], grid.shape[0]
+    fx, wx = _taps(cx + grid, radius)
+    fy, wy = _taps(cy + grid, radius)
+    taps = wx.shape[1]
+    for y in range(max(0, fy[0]), min(h, fy[size - 1] + taps)):  # rows any output row reads
+        row, src = tmp[y], img[y]
+        row[:] = 0.0
+        for u in range(size):
+            for t in range(max(0, -fx[u]), min(taps, w - fx[u])):
+                x = fx[u] + t
+                if src[x, 3] > 0:  # most of a crop is transparent
+                    a = np.float32(wx[u, t] * src[x, 3] / 255.0)
+                    for c in range(3):
+                        row[4 * u + c] += a * src[x, c]
+                    row[4 * u + 3] += a
+    for v in range(size):
+        acc[:] = 0.0
+        for t in range(max(0, -fy[v]), min(taps, h - fy[v])):
+            k, row = np.float32(wy[v, t]), tmp[fy[v] + t]
+            for j in range(4 * size):
+                acc[j] += k * row[j]
+        for u in range(size):
+            a = acc[4 * u + 3]
+            out[v, u, 3] = min(255, int(a * 255.0 + 0.5))
+            if a > 1e-9:
+                for c in range(3):
+                    out[v, u, c] = min(255, int(acc[4 * u + c] / a + 0.5))
+
+
 @numba.njit(cache=True, parallel=True)
 def _resample_kernel(crops, offsets, shapes, centres, scale, size, out):  # pragma: no cover - numba
+    """Each of a few parts of the samples reuses one scratch row buffer (no
+    allocation per crop)."""
     radius = max(1.0, 1.0 / scale)
     grid = (np.arange(size) - (size - 1) / 2.0) / scale
-    for i in numba.prange(shapes.shape[0]):
-        h, w = shapes[i, 0], shapes[i, 1]
-        img = crops[offsets[i]:offsets[i + 1]].reshape(h, w, 4)
-        fx, wx = _taps(centres[i, 0] + grid, radius)
-        fy, wy = _taps(centres[i, 1] + grid, radius)
-        taps = wx.shape[1]
-        y_lo, y_hi = max(0, fy[0]), min(h, fy[size - 1] + taps)  # rows any output row reads
-        tmp = np.zeros((h, size, 4))
-        for y in range(y_lo, y_hi):  # horizontal pass on premultiplied RGBA, row by row
-            for u in range(size):
-                for t in range(max(0, -fx[u]), min(taps, w - fx[u])):
-                    x = fx[u] + t
-                    if img[y, x, 3] > 0:  # most of a crop is transparent
-                        a = wx[u, t] * img[y, x, 3] / 255.0
-                        for c in range(3):
-                            tmp[y, u, c] += a * img[y, x, c]
-                        tmp[y, u, 3] += a
-        acc = np.empty((size, 4))
-        for v in range(size):  # vertical pass, then un-premultiply
-            acc[:] = 0.0
-            for t in range(max(0, -fy[v]), min(taps, h - fy[v])):
-                k = wy[v, t]
-                for u in range(size):
-                    for c in range(4):
-                        acc[u, c] += k * tmp[fy[v] + t, u, c]
-            for u in range(size):
-                out[i, v, u, 3] = min(255, int(acc[u, 3] * 255.0 + 0.5))
-                if acc[u, 3] > 1e-9:
-                    for c in range(3):
-                        out[i, v, u, c] = min(255, int(acc[u, c] / acc[u, 3] + 0.5))
+    n = shapes.shape[0]
+    parts = min(n, 16)
+    for p in numba.prange(parts):
+        tmp = np.empty((shapes[:, 0].max(), 4 * size), np.float32)
+        acc = np.empty(4 * size, np.float32)
+        for i in range(p * n // parts, (p + 1) * n // parts):
+            img = crops[offsets[i]:offsets[i + 1]].reshape(shapes[i, 0], shapes[i, 1], 4)
+            _resample_one(img, centres[i, 0], centres[i, 1], grid, radius, tmp, acc, out[i])
 
 
 def resample_stack(crops: np.ndarray, offsets: np.ndarray, shapes: np.ndarray, centres: np.ndarray,

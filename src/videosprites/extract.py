@@ -15,6 +15,7 @@ searched only in a region of interest around its last position.
 from __future__ import annotations
 
 import importlib
+import mmap
 import os
 import re
 import threading
@@ -161,6 +162,14 @@ def runs(frames: np.ndarray) -> np.ndarray:
     return np.r_[0, np.cumsum(np.diff(frames) != 1)].astype(np.int32)[: len(frames)]
 
 
+def _fresh_bytes(n: int) -> np.ndarray:
+    """(n,) uint8 array on its own anonymous mapping, without the transparent-
+    huge-page advice numpy gives large arrays: on a busy machine that advice
+    makes first touch stall in memory compaction (measured 0.03–0.7 s for the
+    mouse's 223 MB of crops; plain 4 KiB pages ≈ 0.09 s every time)."""
+    return np.frombuffer(mmap.mmap(-1, n), np.uint8)
+
+
 class _Samples:
     """What the streaming pass collects. Crops are written by the matting kernel
     straight into one growing byte buffer (:meth:`reserve`), sized after the
@@ -179,7 +188,7 @@ class _Samples:
         start, end = self.offsets[-1], self.offsets[-1] + 4 * h * w
         if end > self.buffer.size:  # first crop: room for the expected frames; then double
             room = int(1.5 * 4 * h * w * max(self.expected, 64)) if self.n == 0 else 2 * self.buffer.size
-            grown = np.empty(max(end, room), np.uint8)
+            grown = _fresh_bytes(max(end, room))
             grown[:start] = self.buffer[:start]
             self.buffer = grown
         return self.buffer[start:end].reshape(h, w, 4)

@@ -98,7 +98,7 @@ class SpriteLibrary:
         with _store.atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
             _store.stamp(f, kind="sprites", format_version=FORMAT_VERSION, params=self.params,
                          inputs={"video": self.source.get("sha256", "")})
-            f.create_dataset("crops", data=self.crops, chunks=True)
+            f.create_dataset("crops", data=self.crops)  # contiguous: one write, partial reads stay cheap
             for name in _PER_SAMPLE:
                 f.create_dataset(name, data=getattr(self, name))
             f.create_dataset("background", data=self.background)
