@@ -19,6 +19,7 @@ import mmap
 import os
 import re
 import threading
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -337,10 +338,12 @@ def extract(video: str | os.PathLike, out_dir: str | os.PathLike, *, background:
 
 
 def _write(lib: SpriteLibrary, out_dir: Path) -> None:
-    """Picture first (to a temp file), then sprites.h5; the picture is renamed
-    into place only after sprites.h5 was written."""
+    """The picture is drawn (to a temp file) on a thread while sprites.h5 is
+    written and fsynced (PNG encoding and fsync release the GIL); the picture
+    is renamed into place only after both succeeded."""
     from .plots import extract_figure
 
-    with _store.atomic_path(out_dir / "out" / "extract.png") as tmp:
-        extract_figure(lib, tmp)
+    with _store.atomic_path(out_dir / "out" / "extract.png") as tmp, ThreadPoolExecutor(1) as pool:
+        drawn = pool.submit(extract_figure, lib, tmp)
         lib.save(out_dir / "sprites.h5")
+        drawn.result()
