@@ -51,6 +51,18 @@ def test_fill_holes_and_components_match_scipy():
         assert np.array_equal(sizes, count[keep]) and boxes == [found[i - 1] for i in keep]
 
 
+def test_segment_is_components_of_the_cleaned_threshold():
+    rng = np.random.default_rng(4)
+    found = 0
+    for _ in range(20):
+        d = ndimage.uniform_filter(rng.integers(0, 256, rng.integers(3, 40, 2)), 3).astype(np.uint8)
+        thr = float(rng.integers(120, 150))
+        got, ref = _morph.segment(d, thr, 4), _morph.components(_morph.clean(d >= thr), 4)
+        assert all(np.array_equal(a, b) for a, b in zip(got[:3], ref[:3])) and got[3] == ref[3]
+        found += len(ref[1]) > 0
+    assert found > 5
+
+
 def test_difference_and_fused_matte_match_numpy_twins():
     rng = np.random.default_rng(2)
     tested = 0

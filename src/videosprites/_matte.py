@@ -14,7 +14,7 @@ import numba
 import numpy as np
 from scipy import ndimage
 
-from ._morph import square_filter
+from ._morph import _square, square_filter
 
 
 @numba.njit(cache=True, nogil=True)
@@ -220,9 +220,11 @@ def _contrast_at(total, count, y, x, radius, fallback):  # pragma: no cover - nu
 
 
 @numba.njit(cache=True, nogil=True)
-def _alpha_kernel(d, band, interior, lo, hi, radius):  # pragma: no cover - numba
+def _alpha_kernel(d, core, lo, hi, feather):  # pragma: no cover - numba
     """Soft alpha (h, w) float64 of :func:`soft_alpha` with its moments
-    (Σα, Σαx, Σαy) and the box (x0, y0, x1, y1) inclusive of α > 0."""
+    (Σα, Σαx, Σαy) and the box (x0, y0, x1, y1) inclusive of α > 0; the band
+    (core dilated by ``feather``) and the interior (core eroded by 1) are made here."""
+    band, interior, radius = _square(core, feather, True), _square(core, 1, False), feather + 1
     h, w = d.shape
     total, count = _integral(d, interior)
     fallback = total[h, w] / count[h, w] if count[h, w] > 0 else 1.0
@@ -299,10 +301,8 @@ def matte(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.ndarray,
     out : callable (bh, bw) → (bh, bw, 4) uint8 array that receives the crop
         (e.g. a view into a growing buffer), or None for a new array.
     """
-    band = square_filter(core, feather, dilate=True)
-    interior = square_filter(core, 1, dilate=False)
-    alpha, (area, mx, my), (x0, y0, x1, y1) = _alpha_kernel(d, band, interior, float(lo), float(hi),
-                                                            feather + 1)
+    alpha, (area, mx, my), (x0, y0, x1, y1) = _alpha_kernel(d, np.ascontiguousarray(core, dtype=bool),
+                                                            float(lo), float(hi), int(feather))
     shape = (int(y1 - y0 + 1), int(x1 - x0 + 1))
     rgba = np.empty((*shape, 4), np.uint8) if out is None else out(*shape)
     unmix_kernel = _unmix_gray if image.ndim == 2 else _unmix_kernel

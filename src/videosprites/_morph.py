@@ -184,6 +184,20 @@ def components(mask: np.ndarray, min_area: int) -> tuple[np.ndarray, np.ndarray,
     sizes : (K,) int64 ndarray, their pixel counts
     slices : list of K (slice, slice) bounding boxes.
     """
-    labels, sizes, boxes = _label_runs(np.ascontiguousarray(mask, dtype=bool), True, True)
+    return _kept(*_label_runs(np.ascontiguousarray(mask, dtype=bool), True, True), min_area)
+
+
+@numba.njit(cache=True, nogil=True)
+def _segment(d, threshold):  # pragma: no cover - numba
+    return _label_runs(_clean_kernel(d >= threshold), True, True)
+
+
+def segment(d: np.ndarray, threshold: float, min_area: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
+    """``components(clean(d >= threshold), min_area)`` in one numba call: the
+    per-frame foreground of :mod:`videosprites._track`. d : (h, w) uint8."""
+    return _kept(*_segment(np.ascontiguousarray(d), float(threshold)), min_area)
+
+
+def _kept(labels, sizes, boxes, min_area):
     ids = np.flatnonzero(sizes[1:] >= min_area) + 1
     return labels, ids, sizes[ids], [np.s_[b[0]:b[2] + 1, b[1]:b[3] + 1] for b in boxes[ids]]

@@ -73,7 +73,7 @@ class Tracker:
         x0, y0, x1, y1 = box
         region, plate = image[y0:y1, x0:x1], self.plate[y0:y1, x0:x1]
         d = _matte.difference(region, plate, None if self.keep is None else self.keep[y0:y1, x0:x1], self.lut)
-        labels, ids, sizes, boxes = _morph.components(_morph.clean(d >= self.threshold), MIN_AREA)
+        labels, ids, sizes, boxes = _morph.segment(d, self.threshold, MIN_AREA)
         if len(ids) == 0:
             return None
         near = None if not self.pick else (self.near[0] - x0, self.near[1] - y0)
