@@ -18,7 +18,6 @@ import importlib
 import mmap
 import os
 import re
-import threading
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -321,9 +320,10 @@ def extract(video: str | os.PathLike, out_dir: str | os.PathLike, *, background:
     work = (plate[..., 0], samples[..., 0]) if gray else (plate, samples)
     thr = opts.threshold or auto_threshold(work[1], work[0], keep_mask(opts.ignore, info.height, info.width))
     tracker = Tracker(work[0], threshold=thr, feather=opts.feather, ignore=opts.ignore, pick=opts.pick)
-    # matplotlib's import (~0.3 s) overlaps the streaming pass instead of following it
-    threading.Thread(target=importlib.import_module, args=("videosprites.plots",), daemon=True).start()
-    got = _stream(video, tracker, gray=gray, total=info.frames, quiet=quiet)
+    with ThreadPoolExecutor(1) as pool:  # start-up work overlaps the streaming pass
+        preloaded = pool.submit(_preload)
+        got = _stream(video, tracker, gray=gray, total=info.frames, quiet=quiet)
+        preloaded.result()
     _check_found(got, video)
     params = dict(background=opts.background or ("key" if opts.key else "median"),
                   key=opts.key, threshold=thr, pick=opts.pick, ignore=opts.ignore, canvas=opts.canvas,
@@ -335,6 +335,14 @@ def extract(video: str | os.PathLike, out_dir: str | os.PathLike, *, background:
     lib = _library(got, plate, info, opts, params, source)
     _write(lib, Path(out_dir))
     return lib
+
+
+def _preload() -> None:
+    """Import the figure module (matplotlib, ~0.3 s) and load the analysis-stack
+    kernels and numba's thread pool (~0.2 s) on a one-pixel sprite."""
+    importlib.import_module("videosprites.plots")
+    one = (np.zeros(4, np.uint8), np.array([0, 4]), np.ones((1, 2), np.int32), np.zeros((1, 2)))
+    _canvas.resample_stack(*one, _canvas.stack_scale(_canvas.mass_radius(*one, np.zeros(1, np.int64)), 8), 8)
 
 
 def _write(lib: SpriteLibrary, out_dir: Path) -> None:
