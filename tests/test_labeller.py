@@ -481,3 +481,12 @@ def test_cli_refuses_a_folder_without_sprites_and_a_busy_port(tmp_path, unlabell
     assert_clean_error(proc, f"127.0.0.1:{unlabelled.port}", "--port")
     with pytest.raises(ParameterError, match="--port must be 0..65535"):
         LabelServer(tmp_path, port=70000)
+
+
+def test_pruned_only_project_is_told_to_make_dense_features(folder):
+    from videosprites.sparse import compute_candidates
+
+    (folder / "features.h5").unlink()
+    compute_candidates(folder, k=20)
+    proc = run_cli("label", folder, "--no-browser", "--port", "0")
+    assert_clean_error(proc, "--dense", "candidates.h5")

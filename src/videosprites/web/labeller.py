@@ -38,7 +38,7 @@ from urllib.parse import unquote, urlsplit
 import numpy as np
 
 from .. import _store
-from ..errors import ParameterError, VideoSpritesError
+from ..errors import InputError, ParameterError, VideoSpritesError
 from ..features import load_features
 from ..labels import SOURCES, LabelStore, RoughEstimator, propose_pairs, transition_features
 from ..metric import TransitionClassifier, train
@@ -241,6 +241,17 @@ class LabelServer(ThreadingHTTPServer):
         return f"http://{HOST}:{self.server_address[1]}/"
 
 
+def _dense_features(folder: Path, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``features.h5``; a project with only pruned ``candidates.h5`` is told how
+    to make the dense file the app ranks its proposals on."""
+    if not (folder / "features.h5").is_file() and (folder / "candidates.h5").is_file():
+        gib = 7 * 4 * n * n / 2**30
+        raise InputError(
+            f"the labelling app needs dense features, but {folder} has only pruned candidates.h5: "
+            f"run `vsprite features {folder} --dense` ({gib:.1f} GiB for {n} samples)")
+    return load_features(folder)
+
+
 class LabelSession:
     """What the labelling app knows: the library, the label file, the queue of
     proposed pairs and the pair on screen. Every method holds one lock, so the
@@ -250,7 +261,7 @@ class LabelSession:
     def __init__(self, folder: str | Path, *, seed: int = 0):
         self.folder = Path(folder)
         self.lib = SpriteLibrary.load(self.folder / "sprites.h5", stack=False)
-        self.features, self.l2 = load_features(self.folder)
+        self.features, self.l2 = _dense_features(self.folder, self.lib.n)
         self.store = LabelStore(self.folder / "labels.jsonl", n=self.lib.n)
         self.roc_path = self.folder / "out" / "roc.png"
         self.plate_png = png_bytes(self.lib.background)
