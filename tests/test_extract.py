@@ -391,6 +391,24 @@ def test_extraction_errors_in_the_library(tmp_path):
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
 
 
+def test_matting_thread_error_reaches_the_caller(tmp_path, monkeypatch):
+    frames = [_blob_frame() for _ in range(40)]
+    video = _write(tmp_path / "blob.mkv", frames)
+    calls = []
+
+    def failing(self, image):
+        calls.append(1)
+        if len(calls) == 5:
+            raise RuntimeError("matting failed")
+        return original(self, image)
+
+    original = Tracker.step
+    monkeypatch.setattr(Tracker, "step", failing)
+    with pytest.raises(RuntimeError, match="matting failed"):
+        E.extract(video, tmp_path / "p")
+    assert len(calls) == 5 and not (tmp_path / "p").exists()
+
+
 # --------------------------------------------------------------------- the CLI
 
 def _zero_frame_video(path):

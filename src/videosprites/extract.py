@@ -7,16 +7,18 @@ Positions are screen coordinates (x, y) with y down, in source-video pixels; a
 pixel's centre is at integer coordinates.
 
 The video is streamed twice at most: a few frames (key frames when the codec has
-them) for the plate, then every frame once. FFmpeg's frame threads decode ahead
-while a frame is matted (a Python reader thread on top of them was measured to
-add CPU time and no speed on 2 cores). After the object is found, each frame is
-searched only in a region of interest around its last position.
+them) for the plate, then every frame once: the main thread pulls frames from
+PyAV (FFmpeg's frame threads decode ahead) while a worker thread mattes them
+(the numba kernels release the GIL), a few frames apart. After the object is
+found, each frame is searched only in a region of interest around its last
+position.
 """
 from __future__ import annotations
 
 import importlib
 import mmap
 import os
+import queue
 import re
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -207,21 +209,57 @@ class _Samples:
         return len(self.frames)
 
 
+QUEUED = 3  # decoded frames waiting for the matting thread
+
+
 def _stream(path, tracker: Tracker, *, gray: bool, total: int, quiet: bool) -> _Samples:
-    """Track the object through every frame. Gray video is read as raw luma
-    planes, mapped to gray only inside the search box."""
+    """Track the object through every frame, matting on a worker thread while
+    this one decodes. Gray video is read as raw luma planes, mapped to gray only
+    inside the search box."""
     out = _Samples(total)
     tracker.lut, tracker.out = (luma_lut(path) if gray else None), out.reserve
     frames = iter_frames(path, gray=gray, raw=tracker.lut is not None)
-    with bar(total=total or None, desc="extract", unit="frame", quiet=quiet) as progress:
-        for index, image in frames:
-            cut, border = tracker.step(image)
-            out.total = index + 1
-            out.border += border
-            if cut is not None and not border:
-                out.add(index, cut)
-            progress.update()
+    waiting = queue.Queue(maxsize=QUEUED)
+    with bar(total=total or None, desc="extract", unit="frame", quiet=quiet) as progress, \
+            ThreadPoolExecutor(1) as pool:
+        matting = pool.submit(_matte_all, waiting, tracker, out, progress)
+        _feed(frames, waiting, matting)
+        matting.result()
     return out
+
+
+def _matte_all(waiting: queue.Queue, tracker: Tracker, out: _Samples, progress) -> None:
+    """Worker: step the tracker on each (index, frame) until None arrives."""
+    while (item := waiting.get()) is not None:
+        index, image = item
+        cut, border = tracker.step(image)
+        out.total = index + 1
+        out.border += border
+        if cut is not None and not border:
+            out.add(index, cut)
+        progress.update()
+
+
+def _feed(frames, waiting: queue.Queue, matting) -> None:
+    """Put every frame, then None, on the queue; stop early when the worker
+    has failed (the caller raises its error through ``matting.result()``)."""
+    try:
+        for item in frames:
+            while not _offer(waiting, item):
+                if matting.done():
+                    return
+    finally:
+        frames.close()
+        while not matting.done() and not _offer(waiting, None):
+            pass
+
+
+def _offer(waiting: queue.Queue, item, timeout: float = 0.05) -> bool:
+    try:
+        waiting.put(item, timeout=timeout)
+        return True
+    except queue.Full:
+        return False
 
 
 def _check_found(got: _Samples, path) -> None:
