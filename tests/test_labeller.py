@@ -404,7 +404,8 @@ def _opaque_pixel(alpha: np.ndarray, centroid: np.ndarray) -> tuple[int, int]:
     neighbourhood is fully opaque (so canvas resampling cannot blur it)."""
     from scipy.ndimage import minimum_filter
 
-    rows, cols = np.nonzero(minimum_filter(alpha, size=3, mode="constant") >= 250)
+    floor = minimum_filter(alpha, size=3, mode="constant")
+    rows, cols = np.nonzero(floor >= min(250.0, floor.max()))  # a thin sprite: its most opaque core
     k = np.argmin(np.hypot(cols + 0.5 - centroid[0], rows + 0.5 - centroid[1]))
     return int(rows[k]), int(cols[k])
 
