@@ -101,13 +101,13 @@ def test_composite_matches_float64_reference(seed):
     np.testing.assert_allclose(canvas, reference_over(bg, crop, x, y), atol=2e-6)
 
 
-def test_footprint_is_what_composite_touches():
+def test_paste_box_is_what_composite_touches():
     rng = np.random.default_rng(1)
     for _ in range(50):
         crop = rng.integers(1, 256, (4, 3, 4)).astype(np.uint8)
         x, y = rng.uniform(-5, 12, size=2)
         canvas = np.zeros((8, 9, 4), np.float32)
-        assert render.composite(canvas, crop, x, y) == render.footprint((4, 3), x, y, (9, 8))
+        assert render.composite(canvas, crop, x, y) == render.paste_box((4, 3), x, y, (9, 8))
 
 
 def test_to_rgba8_round_trips_straight_colour():

@@ -130,7 +130,7 @@ def composite(canvas: np.ndarray, crop: np.ndarray, x: float, y: float) -> tuple
     return over_at(canvas, shift(premultiply(crop), fx, fy), ix, iy)
 
 
-def footprint(crop_shape: tuple[int, int], x: float, y: float,
+def paste_box(crop_shape: tuple[int, int], x: float, y: float,
               size: tuple[int, int]) -> tuple[int, int, int, int] | None:
     """Box (x0, y0, x1, y1) of the canvas of ``size`` (W, H) that :func:`composite`
     touches for a crop of ``crop_shape`` (h, w) at (x, y); None when off-canvas."""
@@ -262,7 +262,7 @@ class _Stage:
     def frame(self, crop: np.ndarray, x: float, y: float) -> np.ndarray:
         """(H, W, 4) uint8 straight RGBA: ``crop`` with its top-left at (x, y) over the stage."""
         out = self.base8.copy()
-        box = footprint(crop.shape[:2], x, y, self.size)
+        box = paste_box(crop.shape[:2], x, y, self.size)
         if box:
             x0, y0, x1, y1 = box
             region = self.base[y0:y1, x0:x1].copy()
