@@ -26,15 +26,6 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
 
 
-def parse_pair(text: str, *, name: str, kind=float) -> tuple:
-    """'X,Y' → (X, Y); raises ParameterError naming the option."""
-    try:
-        x, y = (kind(v) for v in text.split(","))
-    except ValueError:
-        raise ParameterError(f"{name} must be X,Y (two numbers), got {text!r}") from None
-    return x, y
-
-
 def _say(args, message: str) -> None:
     if not getattr(args, "quiet", False):
         print(message)

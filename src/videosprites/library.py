@@ -111,7 +111,7 @@ class SpriteLibrary:
     @classmethod
     def load(cls, path: str | Path, *, stack: bool = True) -> "SpriteLibrary":
         """Read ``sprites.h5``. With ``stack=False`` the analysis stack is left out
-        (an empty (0, S, S, 4) array) to save memory; see :func:`read_stack`."""
+        (an empty (0, S, S, 4) array) to save memory."""
         required = ("crops", "background", "stack") + _PER_SAMPLE
         with _store.open_checked(path, kind="sprites", format_version=FORMAT_VERSION,
                                  datasets=required) as f:
@@ -133,10 +133,3 @@ def natural_successors(run: np.ndarray, frame: np.ndarray) -> np.ndarray:
     nxt[:-1] = (run[1:] == run[:-1]) & (frame[1:] == frame[:-1] + 1)
     return nxt
 
-
-def read_stack(path: str | Path, start: int, stop: int) -> np.ndarray:
-    """Rows ``start:stop`` of the analysis stack, (stop-start, S, S, 4) uint8, read
-    without loading the rest (for out-of-core feature blocks)."""
-    with _store.open_checked(path, kind="sprites", format_version=FORMAT_VERSION,
-                             datasets=("stack",)) as f:
-        return f["stack"][start:stop]
