@@ -247,16 +247,16 @@ class VideoWriter:
         if self.kind == "png":
             self._finish_png(ok=exc_type is None and self.frames > 0)
             return
+        ok = exc_type is None and self.frames > 0
         try:
-            if exc_type is None:
+            if ok:
                 for packet in self._stream.encode():
                     self._container.mux(packet)
         finally:
             self._container.close()
-            ok = exc_type is None and self.frames > 0
-            err = None if ok else (exc_type or ParameterError, exc or ParameterError("no frames written"), tb)
-            self._atomic.__exit__(*(err or (None, None, None)))
-        if self.frames == 0 and exc_type is None:
+            # a failure (or no frames) deletes the temp file instead of renaming it
+            self._atomic.__exit__(*((None, None, None) if ok else (exc_type or ParameterError, exc, tb)))
+        if not ok and exc_type is None:
             raise ParameterError(f"no frames were written to {self.path}")
 
     def _finish_png(self, *, ok: bool) -> None:
