@@ -94,13 +94,13 @@ def build_t(folder: str, dense: bool, k_best: int | None):
     from videosprites.features import load_features
     from videosprites.library import SpriteLibrary
     from videosprites.metric import TransitionClassifier, distance, transition_graph
-    from videosprites.sparse import load_candidates, transition_graph as sparse_graph
+    from videosprites.sparse import SparseSource
 
     clf = TransitionClassifier.from_json(read_json(Path(folder) / "metric.json"))
     lib = SpriteLibrary.load(Path(folder) / "sprites.h5", stack=False)
     if dense:
         return transition_graph(lib, *distance(clf, load_features(folder)[0]), k_best=k_best)
-    return sparse_graph(lib.has_next(), load_candidates(folder), clf, k_best=k_best)[0]
+    return SparseSource(folder, lib).graph(clf, k_best)[0]
 
 
 def agreement(dense_folder: Path, pruned_folder: Path) -> float:
@@ -110,11 +110,12 @@ def agreement(dense_folder: Path, pruned_folder: Path) -> float:
     from videosprites.graph import TransitionGraph
     from videosprites.library import SpriteLibrary
     from videosprites.metric import TransitionClassifier
-    from videosprites.sparse import agreement as share, load_candidates, transition_graph
+    from videosprites.sparse import agreement as share, open_candidates, transition_graph
 
     clf = TransitionClassifier.from_json(read_json(dense_folder / "metric.json"))
     lib = SpriteLibrary.load(pruned_folder / "sprites.h5", stack=False)
-    pruned, _ = transition_graph(lib.has_next(), load_candidates(pruned_folder), clf)
+    with open_candidates(pruned_folder) as f:
+        pruned, _ = transition_graph(f, lib.has_next(), clf)
     return share(TransitionGraph.load(dense_folder / "transitions.h5"), pruned, best=50)
 
 

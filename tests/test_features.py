@@ -114,12 +114,33 @@ def test_pair_features_match_numpy_oracle(n):
         assert max_rel_err(got[k], ref[k]) <= 1e-5, features.FEATURE_NAMES[k]
 
 
-def test_mean_colour_kernel_matches_numpy_and_handles_no_alpha():
+def test_prepare_stack_equals_numpy_planes_and_mean_colour_and_handles_no_alpha():
     stack = random_stack(np.random.default_rng(3), 10)
     stack[4, ..., 3] = 0
-    got = _kernels.mean_colour(stack)
-    np.testing.assert_allclose(got, _kernels.mean_colour_numpy(stack), rtol=1e-12)
-    assert np.all(got[4] == 0)
+    stack[6, 2:5, :, 3] = 0                      # empty canvas rows: span (S, 0)
+    planes, mean = _kernels.prepare_stack(stack)
+    ref = _kernels.prepare(features.planes(stack))
+    assert np.array_equal(planes.data, ref.data) and np.array_equal(planes.sums, ref.sums)
+    assert np.array_equal(planes.spans, ref.spans)
+    np.testing.assert_allclose(mean, _kernels.mean_colour_numpy(stack), rtol=1e-12)
+    assert np.all(mean[4] == 0)
+
+
+@pytest.mark.parametrize("make", [random_stack, blob_stack])
+def test_per_pair_kernel_matches_numpy_oracle(make):
+    rng = np.random.default_rng(21)
+    stack = make(rng, 30)
+    stack[3, ..., 3] = 0
+    samples = (rng.normal(size=(30, 2)), _kernels.mean_colour_numpy(stack), rng.random(30) * 100)
+    samples[0][::5] *= 0.01                      # below min_speed: neutral angles
+    a, b = rng.integers(0, 30, 200), rng.integers(0, 30, 200)
+    a[:4] = b[:4] = 3                            # an empty sprite with itself
+    planes, _ = _kernels.prepare_stack(stack)
+    got = _kernels.pair_terms(planes, samples, a, b, min_speed=0.1, neutral=np.pi / 2)
+    ref = _kernels.pair_terms_numpy(planes.data, samples, a, b, min_speed=0.1, neutral=np.pi / 2)
+    assert got.shape == (6, 200) and got.dtype == np.float32
+    for k in range(6):
+        assert max_rel_err(got[k], ref[k]) <= 1e-5, features.FEATURE_NAMES[k]
 
 
 def test_features_are_symmetric_with_zero_diagonal():
@@ -335,7 +356,7 @@ def test_pair_list_equals_the_dense_entries():
     rng = np.random.default_rng(12)
     i, j = rng.integers(0, 45, 300), rng.integers(0, 45, 300)
     i[:5], j[:5] = j[5:10], i[5:10]            # both orders of some pairs
-    got = features.pair_features_pairs(lib.stack, lib.velocity, lib.area, i, j, block=8)
+    got = features.pair_features_pairs(lib.stack, lib.velocity, lib.area, i, j)
     assert got.shape == (6, 300)
     np.testing.assert_allclose(got, dense[:, i, j], rtol=1e-6, atol=1e-6)
     with pytest.raises(ParameterError, match="sample indices"):

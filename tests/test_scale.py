@@ -13,7 +13,7 @@ import pytest
 
 from videosprites import prune, sparse
 from videosprites.errors import InputError
-from videosprites.features import l2_distance, pair_features
+from videosprites.features import l2_distance, pair_features, prepare_side
 
 
 def _stack(rng, n=12, side=8):
@@ -52,7 +52,7 @@ def test_transition_pair_features_equal_dense_features():
     stack, v, area = _stack(rng, n=20), rng.normal(size=(20, 2)), rng.random(20) * 50
     i, j = rng.integers(0, 19, 60), rng.integers(1, 20, 60)
     dense = pair_features(stack, v, area)
-    got = sparse.transition_pair_features(stack, v, area, i, j)
+    got = sparse.transition_pair_features(prepare_side(stack, v, area), i, j)
     np.testing.assert_allclose(got[0], dense[:, i, j - 1], rtol=1e-5, atol=1e-5)
     np.testing.assert_allclose(got[1], dense[:, i + 1, j], rtol=1e-5, atol=1e-5)
 
@@ -66,10 +66,6 @@ def test_descriptor_candidates_skip_the_natural_successor():
     rows = np.repeat(np.arange(50), np.diff(indptr))
     assert set(np.unique(rows)) == set(np.flatnonzero(has_next[:-1]))
     assert np.all(indices != rows + 1) and np.all(has_next[indices - 1])
-    order = prune.similarity_order(desc, 16)
-    assert all(sorted(order[lo:lo + 16]) == list(range(lo, min(lo + 16, 50))) for lo in range(0, 50, 16))
-    two = np.repeat(np.array([[0.0], [5.0]], np.float32), 4, axis=0)[[0, 4, 1, 5, 2, 6, 3, 7]]
-    assert np.array_equal(np.sort(prune.similarity_order(two, 8)[:4]), [0, 2, 4, 6])  # alike together
 
 
 # ---------------------------------------------------------------- a synthetic clip, dense vs pruned
@@ -119,28 +115,39 @@ def test_pruned_graph_keeps_the_dense_best_transitions(clip):
     np.testing.assert_allclose(np.asarray(a[r, c]).ravel(), b.data[b.data > 0], rtol=1e-4, atol=1e-4)
 
 
+class Interrupter:
+    """Wraps ``module.name`` (a per-block function): the call after ``stop_after``
+    calls raises KeyboardInterrupt (None: never); ``calls`` counts those that ran."""
+
+    def __init__(self, monkeypatch, module, name: str):
+        self.calls, self.stop_after, real = 0, None, getattr(module, name)
+
+        def wrapped(*args, **kwargs):
+            if self.calls == self.stop_after:
+                raise KeyboardInterrupt
+            self.calls += 1
+            return real(*args, **kwargs)
+
+        monkeypatch.setattr(module, name, wrapped)
+
+    def run(self, stop_after: int | None, fn, *args, **kwargs):
+        self.calls, self.stop_after = 0, stop_after
+        if stop_after is None:
+            return fn(*args, **kwargs)
+        with pytest.raises(KeyboardInterrupt):
+            fn(*args, **kwargs)
+
+
 def test_resume_after_an_interruption_equals_an_uninterrupted_run(clip, tmp_path, monkeypatch):
     shutil.copy(clip / "sprites.h5", tmp_path / "sprites.h5")
-    calls, real = [], sparse.block_features
-
-    def counted(*args, **kwargs):
-        if len(calls) == stop_after:
-            raise KeyboardInterrupt
-        calls.append(1)
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(sparse, "block_features", counted)
-    stop_after = 2
-    with pytest.raises(KeyboardInterrupt):
-        sparse.compute_candidates(tmp_path, k=60, block=128)
+    blocks = Interrupter(monkeypatch, sparse, "block_features")
+    blocks.run(2, sparse.compute_candidates, tmp_path, k=60, block=128)
     assert not (tmp_path / "candidates.h5").exists()
     with h5py.File(tmp_path / "candidates.h5.partial") as f:
         done = f["done"][()]
     assert done.sum() == 2 and done.size > 2
-    calls.clear()
-    stop_after = None
-    sparse.compute_candidates(tmp_path, k=60, block=128)
-    assert len(calls) == done.size - 2       # finished blocks are not recomputed
+    blocks.run(None, sparse.compute_candidates, tmp_path, k=60, block=128)
+    assert blocks.calls == done.size - 2       # finished blocks are not recomputed
     ref, got = sparse.load_candidates(clip), sparse.load_candidates(tmp_path)
     for a, b in zip(ref, got):
         assert np.array_equal(a, b)
@@ -199,6 +206,23 @@ def test_cli_candidates_then_estimate_labels_then_train(clip, tmp_path, cli):
 
     graph = TransitionGraph.load(tmp_path / "transitions.h5")
     assert graph.info["candidates"] > 0 and graph.alive.sum() > 0.5 * graph.n
+    assert not (tmp_path / "transitions.h5.partial").exists()      # removed once T is saved
+
+
+def test_sparse_t_in_row_blocks_resumes_and_equals_one_block(clip, tmp_path, monkeypatch):
+    lib, _, clf, _ = _fit(clip)
+    partial, blocks = tmp_path / "transitions.h5.partial", Interrupter(monkeypatch, sparse, "_block_edges")
+    with sparse.open_candidates(clip) as f:
+        whole, acc = sparse.transition_graph(f, lib.has_next(), clf, block=10 ** 6)   # in memory
+        blocks.run(3, sparse.transition_graph, f, lib.has_next(), clf, block=64, partial=partial)
+        with h5py.File(partial) as p:
+            assert p["done"][()].sum() == 3 and p["rows"].shape[0] == p["ends"][2]
+        blocked, acc_b = blocks.run(None, sparse.transition_graph, f, lib.has_next(), clf, block=64,
+                                    partial=partial)
+    assert blocks.calls == -(-lib.n // 64) - 3           # finished blocks are not recomputed
+    for name in ("indptr", "indices", "cost", "alive"):
+        assert np.array_equal(getattr(whole, name), getattr(blocked, name))
+    assert acc == pytest.approx(acc_b)
 
 
 def test_features_stage_takes_the_candidate_path_above_the_threshold(clip, tmp_path, monkeypatch):
@@ -206,7 +230,9 @@ def test_features_stage_takes_the_candidate_path_above_the_threshold(clip, tmp_p
     assert not sparse.use_sparse(sparse.SPARSE_ABOVE) and sparse.use_sparse(sparse.SPARSE_ABOVE + 1)
     assert not sparse.use_sparse(10 ** 6, dense=True) and sparse.use_sparse(10, candidates=5)
     monkeypatch.setattr(sparse, "SPARSE_ABOVE", 100)
-    monkeypatch.setattr(sparse, "DEFAULT_K", 20)
+    assert [sparse.default_k(n) for n in (100, 2314, 20_000)] == [sparse.MIN_K, 144, sparse.DEFAULT_K]
+    monkeypatch.setattr(sparse, "MIN_K", 20)
+    monkeypatch.setattr(sparse, "K_SHARE", 10 ** 6)
     assert sparse.features_stage(tmp_path).name == "candidates.h5"
     cand = sparse.load_candidates(tmp_path)
     assert set(np.diff(cand.indptr)) == {0, 20}          # K per sample with a successor

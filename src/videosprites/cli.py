@@ -117,7 +117,7 @@ def _features_args(p: argparse.ArgumentParser) -> None:
     how = p.add_mutually_exclusive_group()  # issue 6: candidate pruning for large libraries
     how.add_argument("--candidates", type=int, metavar="K", help="exact features of the K most "
                      "promising transitions per sample only, into candidates.h5 (default above "
-                     "4000 samples, K=300)")
+                     "4000 samples; K = N/16 within 50…300)")
     how.add_argument("--dense", action="store_true", help="all N² pairs into features.h5 whatever N")
     p.add_argument("--dask", metavar="ADDRESS", help="compute candidate blocks on a Dask cluster: "
                    "tcp://HOST:PORT or local:N (needs pip install videosprites[dask])")

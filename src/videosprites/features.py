@@ -21,6 +21,8 @@ All six are symmetric; the pixel terms 2 and 3 come from one fused numba kernel
 """
 from __future__ import annotations
 
+import concurrent.futures
+import contextlib
 import json
 import os
 from pathlib import Path
@@ -46,8 +48,9 @@ NEUTRAL_ANGLE = np.pi / 2
 BLOCK = 256
 
 
-class _Side(NamedTuple):
-    """Per-sample inputs of one side (rows or columns) of a pair block."""
+class Side(NamedTuple):
+    """Per-sample inputs of the kernels for the samples of one side (rows or
+    columns) of a pair block, or of a whole library (:func:`prepare_side`)."""
 
     planes: _kernels.Planes
     velocity: np.ndarray   # (n, 2) float64
@@ -75,7 +78,9 @@ def planes(stack: np.ndarray) -> np.ndarray:
     return out
 
 
-def _side(stack: np.ndarray, velocity: np.ndarray, area: np.ndarray, name: str) -> _Side:
+def prepare_side(stack: np.ndarray, velocity: np.ndarray, area: np.ndarray, name: str = "rows") -> Side:
+    """Checked :class:`Side` of (N, S, S, 4) uint8 ``stack``, (N, 2) ``velocity`` and
+    (N,) ``area``; ``name`` is the parameter suffix in error messages."""
     stack, velocity, area = np.asarray(stack), np.asarray(velocity, float), np.asarray(area, float)
     n = stack.shape[0] if stack.ndim else -1
     square = stack.ndim == 4 and stack.shape[1] == stack.shape[2]
@@ -85,10 +90,11 @@ def _side(stack: np.ndarray, velocity: np.ndarray, area: np.ndarray, name: str) 
     if velocity.shape != (n, 2) or area.shape != (n,):
         raise ParameterError(f"velocity_{name} must be ({n}, 2) and area_{name} ({n},), got "
                              f"{velocity.shape} and {area.shape}; pass the same samples as the stack")
-    return _Side(_kernels.prepare(planes(stack)), velocity, _kernels.mean_colour(stack), area)
+    pixels, mean_rgb = _kernels.prepare_stack(stack)
+    return Side(pixels, velocity, mean_rgb, area)
 
 
-def _block(x: _Side, y: _Side, rows: np.ndarray, cols: np.ndarray, *, min_speed: float,
+def _block(x: Side, y: Side, rows: np.ndarray, cols: np.ndarray, *, min_speed: float,
            upper: bool) -> np.ndarray:
     """(6, R, C) float32 features of samples ``rows`` of ``x`` × ``cols`` of ``y``
     (ascending index arrays); ``upper``: see ``_kernels.pixel_terms``."""
@@ -102,7 +108,7 @@ def _block(x: _Side, y: _Side, rows: np.ndarray, cols: np.ndarray, *, min_speed:
     return out
 
 
-def _all(side: _Side) -> np.ndarray:
+def _all(side: Side) -> np.ndarray:
     return np.arange(side.area.shape[0])
 
 
@@ -131,8 +137,8 @@ def pair_features_block(stack_rows: np.ndarray, stack_cols: np.ndarray, velocity
     ----------
     Schödl & Essa, "Machine Learning for Video-Based Rendering", NIPS 2000, §2.
     """
-    rows = _side(stack_rows, velocity_rows, area_rows, "rows")
-    cols = _side(stack_cols, velocity_cols, area_cols, "cols")
+    rows = prepare_side(stack_rows, velocity_rows, area_rows, "rows")
+    cols = prepare_side(stack_cols, velocity_cols, area_cols, "cols")
     return _block(rows, cols, _all(rows), _all(cols), min_speed=min_speed, upper=False)
 
 
@@ -161,19 +167,13 @@ def pair_features(stack: np.ndarray, velocity: np.ndarray, area: np.ndarray, *,
     >>> f.shape, bool((f == f.transpose(0, 2, 1)).all()), float(abs(f[:, 1, 1]).max())
     ((6, 3, 3), True, 0.0)
     """
-    side = _side(stack, velocity, area, "rows")
+    side = prepare_side(stack, velocity, area, "rows")
     return _block(side, side, _all(side), _all(side), min_speed=min_speed, upper=True)
 
 
 def pair_features_pairs(stack: np.ndarray, velocity: np.ndarray, area: np.ndarray, i: np.ndarray,
-                        j: np.ndarray, *, min_speed: float = MIN_SPEED,
-                        block: int = _kernels.TILE) -> np.ndarray:
-    """The six features of the given pairs (i_k, j_k) only (candidate pairs).
-
-    Each unordered pair is computed once. The pairs are taken in row blocks of
-    ``block`` consecutive samples: a block's rows against the union of its
-    candidate columns form one dense sub-block for the tiled kernel, from which
-    the wanted pairs are picked (neighbouring samples share most candidates).
+                        j: np.ndarray, *, min_speed: float = MIN_SPEED) -> np.ndarray:
+    """The six features of the given pairs (i_k, j_k) only (candidate or labelled pairs).
 
     Parameters
     ----------
@@ -183,26 +183,23 @@ def pair_features_pairs(stack: np.ndarray, velocity: np.ndarray, area: np.ndarra
     i, j : (K,) int ndarray
         Sample indices in [0, N).
     min_speed : float
-    block : int
-        Rows per sub-block.
 
     Returns
     -------
     (6, K) float32 ndarray
         Equal to ``pair_features(stack, velocity, area)[:, i, j]``.
     """
-    side = _side(stack, velocity, area, "rows")
+    return side_pair_features(prepare_side(stack, velocity, area, "rows"), i, j, min_speed=min_speed)
+
+
+def side_pair_features(side: Side, i: np.ndarray, j: np.ndarray, *, min_speed: float) -> np.ndarray:
+    """:func:`pair_features_pairs` on a prepared library (``_side``): each unordered
+    pair once, by the per-pair kernel ``_kernels.pair_terms`` (issue 6)."""
     n = side.area.shape[0]
     i, j = _pair_indices(i, j, n)
     keys, back = np.unique(np.minimum(i, j) * n + np.maximum(i, j), return_inverse=True)
-    a, b = np.divmod(keys, n)                   # a ascending
-    values = np.empty((6, keys.shape[0]), np.float32)
-    bounds = np.searchsorted(a, np.arange(0, n + block, block))
-    for lo, hi in zip(bounds[:-1], bounds[1:]):
-        if hi > lo:
-            rows, cols = np.unique(a[lo:hi]), np.unique(b[lo:hi])
-            sub = _block(side, side, rows, cols, min_speed=min_speed, upper=False)
-            values[:, lo:hi] = sub[:, np.searchsorted(rows, a[lo:hi]), np.searchsorted(cols, b[lo:hi])]
+    a, b = np.divmod(keys, n)                   # a ascending: row samples stay in cache
+    values = _kernels.pair_terms(side.planes, side[1:], a, b, min_speed=min_speed, neutral=NEUTRAL_ANGLE)
     return values[:, back.reshape(-1)]
 
 
@@ -369,10 +366,9 @@ def _open_partial(path: Path, n: int, params: dict, inputs: dict) -> h5py.File:
     return f
 
 
-def _fill(f: h5py.File, lib: SpriteLibrary, params: dict, quiet: bool) -> None:
+def _fill(f: h5py.File, lib: SpriteLibrary, side: Side, params: dict, quiet: bool) -> None:
     """Compute and write every row block not yet marked done, in order."""
     n, b, m = lib.n, params["block"], params["l2_filter"]
-    side = _side(lib.stack, lib.velocity, lib.area, "rows")
     vectors, extent = _l2_vectors(lib.stack), chain_extent(lib.has_next())
     done = f["done"]
     pairs = [(n - k * b) * min(b, n - k * b) for k in range(done.shape[0])]
@@ -396,6 +392,15 @@ def _check_options(block: int, l2_filter: int, min_speed: float) -> None:
         raise ParameterError(f"l2_filter must be a whole number ≥ 0, got {l2_filter}; try 0 or 2")
     if not min_speed >= 0:
         raise ParameterError(f"min_speed must be ≥ 0 px/frame, got {min_speed}; try {MIN_SPEED}")
+
+
+@contextlib.contextmanager
+def hashing(path: Path):
+    """Yield a future of ``_store.sha256_file(path)`` computed on a thread while the
+    caller reads and prepares the library: hashlib releases the GIL, so hashing
+    ``sprites.h5`` (0.2 s for the mouse's 260 MB) overlaps numba's start-up."""
+    with concurrent.futures.ThreadPoolExecutor(1) as pool:
+        yield pool.submit(_store.sha256_file, path)
 
 
 def compute_features(folder: str | os.PathLike, *, block: int = BLOCK, l2_filter: int = 0,
@@ -428,15 +433,17 @@ def compute_features(folder: str | os.PathLike, *, block: int = BLOCK, l2_filter
     folder = Path(folder)
     src = _store.require(folder / "sprites.h5")
     _check_options(block, l2_filter, min_speed)
-    lib = SpriteLibrary.load(src)
-    if lib.n == 0:
-        raise InputError(f"{src} has no samples; rerun `vsprite extract` with other settings")
+    with hashing(src) as digest:
+        lib = SpriteLibrary.load(src)
+        if lib.n == 0:
+            raise InputError(f"{src} has no samples; rerun `vsprite extract` with other settings")
+        side = prepare_side(lib.stack, lib.velocity, lib.area)
+        inputs = {"sprites.h5": digest.result()}
     params = {"block": int(block), "l2_filter": int(l2_filter), "min_speed": float(min_speed),
               "features": list(FEATURE_NAMES), "l2": "premultiplied RGBA in [0, 1]"}
-    inputs = {"sprites.h5": _store.sha256_file(src)}
     partial, out = folder / "features.h5.partial", folder / "features.h5"
     with _open_partial(partial, lib.n, params, inputs) as f:
-        _fill(f, lib, params, quiet)
+        _fill(f, lib, side, params, quiet)
         del f["done"], f.attrs["resume_key"]
         _store.stamp(f, kind="features", format_version=FORMAT_VERSION, params=params, inputs=inputs)
     with open(partial, "rb+") as fh:

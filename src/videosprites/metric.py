@@ -446,6 +446,7 @@ def train(folder, *, C: float = 1.0, threshold: float = 0.0, fp_target: float | 
         _store.write_json(folder / "metric.json", {**clf.to_json(), "params": params,
                                                    "inputs": inputs, "report": report})
         graph.save(folder / "transitions.h5", params=params, inputs=inputs)
+        (folder / "transitions.h5.partial").unlink(missing_ok=True)   # sparse T's finished blocks
         plots.roc_figure({"learned metric": held["learned"], "L2 alone": held["l2"]},
                          folder / "out" / "roc.png")
         progress.update()

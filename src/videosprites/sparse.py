@@ -11,8 +11,7 @@ N·K, never N².
 ``candidates.h5`` (kind ``"candidates"``): ``indptr`` (N+1,) int64 and
 ``indices`` (E,) int32, the candidate transitions as CSR (row i's j ascending),
 and ``features`` (2, 6, E) float32: ``[0]`` the features of (i, j−1), ``[1]``
-those of (i+1, j), in the order of ``features.FEATURE_NAMES``; ``order`` (N,)
-int64, the order in which each block's rows were computed (``prune.similarity_order``).
+those of (i+1, j), in the order of ``features.FEATURE_NAMES``.
 """
 from __future__ import annotations
 
@@ -29,12 +28,15 @@ import numpy as np
 from . import _store, prune
 from ._progress import bar
 from .errors import InputError, ParameterError
-from .features import MIN_SPEED, pair_features_pairs
+from .features import MIN_SPEED, Side, hashing, prepare_side, side_pair_features
 from .library import SpriteLibrary, natural_successors
 
 FORMAT_VERSION = 1
-#: Candidate transitions per sample (besides the natural successor).
+#: Candidate transitions per sample (besides the natural successor), at most.
 DEFAULT_K = 300
+#: Default K is N / K_SHARE for smaller libraries, but at least MIN_K.
+K_SHARE = 16
+MIN_K = 50
 #: Libraries with more samples than this use candidates by default.
 SPARSE_ABOVE = 4000
 #: Samples (rows) per resumable block.
@@ -48,7 +50,7 @@ class Candidates(NamedTuple):
 
     indptr: np.ndarray     #: (N + 1,) int64
     indices: np.ndarray    #: (E,) int32
-    features: np.ndarray   #: (2, 6, E) float32
+    features: np.ndarray | None   #: (2, 6, E) float32 (None: not read)
 
     def rows(self) -> np.ndarray:
         """(E,) int64 sample i of each candidate transition."""
@@ -57,18 +59,16 @@ class Candidates(NamedTuple):
 
 # ---------------------------------------------------------------- features of transitions
 
-def transition_pair_features(stack: np.ndarray, velocity: np.ndarray, area: np.ndarray,
-                             i: np.ndarray, j: np.ndarray, *, min_speed: float = MIN_SPEED) -> np.ndarray:
+def transition_pair_features(side: Side, i: np.ndarray, j: np.ndarray, *,
+                             min_speed: float = MIN_SPEED) -> np.ndarray:
     """Features of the pairs (i, j−1) and (i+1, j) of transitions i→j.
 
     Parameters
     ----------
-    stack : (N, S, S, 4) uint8 ndarray
-    velocity : (N, 2) float ndarray
-    area : (N,) float ndarray
+    side : features.Side
+        The library, ``features.prepare_side(stack, velocity, area)``.
     i, j : (M,) int ndarray
-        Transitions; i+1 and j−1 must be samples. Faster when transitions from
-        samples that look alike are next to each other (see ``prune.similarity_order``).
+        Transitions; i+1 and j−1 must be samples.
 
     Returns
     -------
@@ -76,17 +76,8 @@ def transition_pair_features(stack: np.ndarray, velocity: np.ndarray, area: np.n
         ``[0, :, m]`` = ``pair_features(...)[:, i_m, j_m − 1]``, ``[1, :, m]`` for (i_m + 1, j_m).
     """
     i, j = np.asarray(i, np.int64), np.asarray(j, np.int64)
-    a, b = np.concatenate([i, i + 1]), np.concatenate([j - 1, j])
-    # The rows' samples first, in the order given (rows alike next to each other),
-    # so every pair's smaller local index is a row and the kernel's sub-blocks are
-    # runs of rows that share most candidates.
-    _, at = np.unique(a, return_index=True)
-    first = a[np.sort(at)]
-    order = np.concatenate([first, np.setdiff1d(b, first)])
-    local = np.empty(stack.shape[0], np.int64)
-    local[order] = np.arange(order.shape[0])
-    values = pair_features_pairs(stack[order], velocity[order], area[order], local[a], local[b],
-                                 min_speed=min_speed)
+    values = side_pair_features(side, np.concatenate([i, i + 1]), np.concatenate([j - 1, j]),
+                                min_speed=min_speed)
     return values.reshape(6, 2, -1).transpose(1, 0, 2).copy()
 
 
@@ -113,13 +104,24 @@ def library_arrays(path: str | os.PathLike) -> Arrays:
     return _library_arrays(str(path), os.stat(path).st_mtime_ns)
 
 
+@functools.lru_cache(maxsize=1)
+def _library_side(path: str, mtime_ns: int) -> Side:
+    lib = _library_arrays(path, mtime_ns)
+    return prepare_side(lib.stack, lib.velocity, lib.area)
+
+
+def library_side(path: str | os.PathLike) -> Side:
+    """``features.prepare_side`` of ``sprites.h5`` (the kernels' planes, 16 bytes
+    per canvas pixel and sample), made once per process for all row blocks."""
+    return _library_side(str(path), os.stat(path).st_mtime_ns)
+
+
 def block_features(sprites_path: str, i: np.ndarray, j: np.ndarray, *, min_speed: float,
                    threads: int | None = None) -> np.ndarray:
     """:func:`transition_pair_features` of one row block, reading ``sprites.h5``
     (the task a Dask worker runs); ``threads`` limits numba and BLAS threads."""
-    stack, velocity, area, _ = library_arrays(sprites_path)
     with _limited(threads):
-        return transition_pair_features(stack, velocity, area, i, j, min_speed=min_speed)
+        return transition_pair_features(library_side(sprites_path), i, j, min_speed=min_speed)
 
 
 @contextlib.contextmanager
@@ -141,66 +143,78 @@ def _limited(threads: int | None):
 
 # ---------------------------------------------------------------- candidates.h5, resumable
 
-def _check_options(k: int, block: int) -> None:
-    if int(k) != k or k < 1:
+def default_k(n: int) -> int:
+    """Default candidates per sample for N samples: N / :data:`K_SHARE` clipped to
+    [:data:`MIN_K`, :data:`DEFAULT_K`] (the mouse's 2,314 samples: 144). A few
+    hundred partners per sample suffice whatever N (issue 6); a small library needs
+    fewer (the dense T of the mouse accepts about 11 transitions per row), and K
+    near N would cost more than the dense path."""
+    return int(np.clip(n // K_SHARE, MIN_K, DEFAULT_K))
+
+
+def _check_options(k: int | None, block: int) -> None:
+    if k is not None and (int(k) != k or k < 1):
         raise ParameterError(f"--candidates must be a whole number ≥ 1, got {k!r}; try {DEFAULT_K}")
     if int(block) != block or block < 1:
         raise ParameterError(f"block must be a whole number ≥ 1, got {block!r}; try {ROW_BLOCK}")
 
 
-def _create(path: Path, key: str, lib: Arrays, params: dict) -> h5py.File:
-    """Start the partial file: the candidate lists (descriptor search), empty features."""
+def _search(lib: Arrays, params: dict) -> tuple[np.ndarray, np.ndarray]:
+    """The candidate lists (indptr, indices) of the descriptor search (:mod:`videosprites.prune`)."""
     thumbs = prune.thumbnails(lib.stack, side=params["thumb"])
     desc = prune.descriptors(thumbs, lib.velocity, lib.area, components=params["components"])
-    indptr, indices = prune.candidate_transitions(desc, lib.has_next, params["k"])
-    f = h5py.File(path, "w")
-    f.attrs["resume_key"] = key
-    f.create_dataset("indptr", data=indptr)
-    f.create_dataset("indices", data=indices)
-    f.create_dataset("order", data=prune.similarity_order(desc, params["block"]))
-    f.create_dataset("features", (2, 6, indices.shape[0]), np.float32,
-                     chunks=(2, 6, max(1, min(indices.shape[0], 1 << 16))))
-    f.create_dataset("done", (-(-lib.area.shape[0] // params["block"]),), bool)
-    f.flush()
-    return f
+    return prune.candidate_transitions(desc, lib.has_next, params["k"])
 
 
-def _open_partial(path: Path, lib: Arrays, params: dict, inputs: dict) -> h5py.File:
-    """Reopen the partial file of an interrupted run with the same input and
-    parameters, else start a new one."""
-    key = json.dumps({"n": lib.area.shape[0], "params": params, "inputs": inputs}, sort_keys=True)
+def _setup(indptr: np.ndarray, indices: np.ndarray, block: int):
+    """``create`` of :func:`_resume` for ``candidates.h5.partial``: lists, empty features."""
+    def create(f: h5py.File) -> None:
+        f.create_dataset("indptr", data=indptr)
+        f.create_dataset("indices", data=indices)
+        f.create_dataset("features", (2, 6, indices.shape[0]), np.float32,
+                         chunks=(2, 6, max(1, min(indices.shape[0], 1 << 16))))
+        f.create_dataset("done", (-(-(indptr.shape[0] - 1) // block),), bool)
+    return create
+
+
+def _resume(path: Path, key: str, create) -> h5py.File:
+    """The partial file of an interrupted run started with the same ``key`` (its
+    ``done`` dataset marks finished row blocks), else a new one set up by
+    ``create(f)``."""
     with contextlib.suppress(OSError, KeyError):
         f = h5py.File(path, "r+")
         if f.attrs.get("resume_key") == key and "done" in f:
             return f
         f.close()
     path.unlink(missing_ok=True)
-    return _create(path, key, lib, params)
-
-
-def _positions(indptr: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """(E',) int64 CSR positions of the entries of ``rows``, row after row."""
-    counts = np.diff(indptr)[rows]
-    starts = np.repeat(indptr[rows] - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
-    return starts + np.arange(counts.sum())
+    f = h5py.File(path, "w")
+    f.attrs["resume_key"] = key
+    create(f)
+    f.flush()
+    return f
 
 
 def _jobs(f: h5py.File, block: int) -> list[tuple[int, tuple]]:
-    """(block number, (i, j)) of each row block not yet done, its rows in the
-    file's similarity ``order`` (see ``prune.similarity_order``)."""
-    indptr, indices, order = f["indptr"][()], f["indices"][()], f["order"][()]
+    """(block number, (i, j)) of each row block not yet done: the candidate
+    transitions of samples k·block … (k+1)·block − 1."""
+    indptr, indices = f["indptr"][()], f["indices"][()]
+    rows = np.repeat(np.arange(indptr.shape[0] - 1), np.diff(indptr))
     jobs = []
     for k, finished in enumerate(f["done"][()]):
         if not finished:
-            rows = order[k * block:(k + 1) * block]
-            i = np.repeat(rows, np.diff(indptr)[rows])
-            jobs.append((k, (i, indices[_positions(indptr, rows)].astype(np.int64))))
+            lo, hi = _span(indptr, k, block)
+            jobs.append((k, (rows[lo:hi], indices[lo:hi].astype(np.int64))))
     return jobs
+
+
+def _span(indptr: np.ndarray, k: int, block: int) -> tuple[int, int]:
+    """CSR positions [lo, hi) of the candidates of row block k."""
+    return int(indptr[k * block]), int(indptr[min(k * block + block, indptr.shape[0] - 1)])
 
 
 def _fill(f: h5py.File, src: Path, params: dict, client, quiet: bool) -> None:
     """Compute and write every row block not yet done, locally or on Dask."""
-    block, indptr, order = params["block"], f["indptr"][()], f["order"][()]
+    block, indptr = params["block"], f["indptr"][()]
     jobs = _jobs(f, block)
     kwargs = {"min_speed": params["min_speed"]}
     if client is None:
@@ -213,16 +227,14 @@ def _fill(f: h5py.File, src: Path, params: dict, client, quiet: bool) -> None:
     with bar(total=sum(j[1][0].shape[0] for j in jobs), desc="candidate features", unit="transition",
              quiet=quiet) as progress:
         for k, values in results:
-            lo, hi = indptr[k * block], indptr[min(k * block + block, indptr.shape[0] - 1)]
-            put = np.empty_like(values)
-            put[:, :, _positions(indptr, order[k * block:(k + 1) * block]) - lo] = values
-            f["features"][:, :, lo:hi] = put
+            lo, hi = _span(indptr, k, block)
+            f["features"][:, :, lo:hi] = values
             f["done"][k] = True
             f.flush()
             progress.update(hi - lo)
 
 
-def compute_candidates(folder: str | os.PathLike, *, k: int = DEFAULT_K, block: int = ROW_BLOCK,
+def compute_candidates(folder: str | os.PathLike, *, k: int | None = None, block: int = ROW_BLOCK,
                        min_speed: float = MIN_SPEED, dask: str | None = None, quiet: bool = True) -> Path:
     """Compute ``DIR/candidates.h5`` from ``DIR/sprites.h5``, resumably.
 
@@ -236,8 +248,8 @@ def compute_candidates(folder: str | os.PathLike, *, k: int = DEFAULT_K, block: 
     ----------
     folder : path
         Project folder holding ``sprites.h5``.
-    k : int
-        Candidate transitions per sample.
+    k : int, optional
+        Candidate transitions per sample; default :func:`default_k`.
     block : int
         Samples per block (memory grows as block·k).
     min_speed : float
@@ -257,28 +269,49 @@ def compute_candidates(folder: str | os.PathLike, *, k: int = DEFAULT_K, block: 
     from ._dask import connect
 
     with connect(dask) if dask else contextlib.nullcontext() as client:  # fail before writing
-        lib = library_arrays(src)
-        if lib.area.shape[0] < 2:
-            raise InputError(f"{src} has fewer than 2 samples; rerun `vsprite extract` with other settings")
-        params = {"k": int(k), "block": int(block), "min_speed": float(min_speed), "thumb": prune.THUMB,
-                  "components": prune.COMPONENTS, "weights": list(prune.WEIGHTS)}
-        inputs = {"sprites.h5": _store.sha256_file(src)}
+        with hashing(src) as digest:
+            lib = library_arrays(src)
+            if lib.area.shape[0] < 2:
+                raise InputError(f"{src} has fewer than 2 samples; rerun `vsprite extract` with other settings")
+            k = default_k(lib.area.shape[0]) if k is None else k
+            params = {"k": int(k), "block": int(block), "min_speed": float(min_speed), "thumb": prune.THUMB,
+                      "components": prune.COMPONENTS, "weights": list(prune.WEIGHTS)}
+            lists = _search(lib, params)    # deterministic: equal to a partial file's lists
+            if client is None:
+                library_side(src)           # the kernels' inputs, made while the file is hashed
+            inputs = {"sprites.h5": digest.result()}
         partial, out = folder / "candidates.h5.partial", folder / "candidates.h5"
-        with _open_partial(partial, lib, params, inputs) as f:
+        key = json.dumps({"n": lib.area.shape[0], "params": params, "inputs": inputs}, sort_keys=True)
+        with _resume(partial, key, _setup(*lists, params["block"])) as f:
             _fill(f, src, params, client, quiet)
             del f["done"], f.attrs["resume_key"]
             _store.stamp(f, kind="candidates", format_version=FORMAT_VERSION, params=params, inputs=inputs)
     return _store.finish_partial(partial, out)
 
 
-def load_candidates(folder: str | os.PathLike) -> Candidates:
-    """Read ``DIR/candidates.h5``, checking that ``sprites.h5`` has not changed since."""
-    folder = Path(folder)
-    path = folder / "candidates.h5"
-    with _store.open_checked(path, kind="candidates", format_version=FORMAT_VERSION,
-                             datasets=("indptr", "indices", "features")) as f:
-        _store.check_fresh(path, _store.inputs_of(f), folder)
-        return Candidates(f["indptr"][()], f["indices"][()], f["features"][()])
+def _open_checked(path: Path) -> h5py.File:
+    return _store.open_checked(path, kind="candidates", format_version=FORMAT_VERSION,
+                               datasets=("indptr", "indices", "features"))
+
+
+def open_candidates(folder: str | os.PathLike) -> h5py.File:
+    """``DIR/candidates.h5`` open for reading, checked (kind, version, datasets) and
+    fresh (``sprites.h5`` has not changed since)."""
+    path = Path(folder) / "candidates.h5"
+    f = _open_checked(path)
+    try:
+        _store.check_fresh(path, _store.inputs_of(f), Path(folder))
+    except BaseException:
+        f.close()
+        raise
+    return f
+
+
+def load_candidates(folder: str | os.PathLike, *, features: bool = True) -> Candidates:
+    """Read ``DIR/candidates.h5`` (:func:`open_candidates`); with ``features=False``
+    only the lists (``Candidates.features`` is None)."""
+    with open_candidates(folder) as f:
+        return Candidates(f["indptr"][()], f["indices"][()], f["features"][()] if features else None)
 
 
 def use_sparse(n: int, *, candidates: int | None = None, dense: bool = False) -> bool:
@@ -300,18 +333,78 @@ def _keep_k_best(rows: np.ndarray, cols: np.ndarray, cost: np.ndarray, k: int) -
     return keep
 
 
-def transition_graph(has_next: np.ndarray, cand: Candidates, clf, *, k_best: int | None = None):
+def _block_edges(feats: np.ndarray, rows: np.ndarray, cols: np.ndarray, clf, k_best: int | None):
+    """Accepted transitions of one row block of candidates: (rows, cols, T) of those
+    whose two pairs (``feats``, (2, 6, m)) are both accepted, and the number of
+    accepted pairs."""
+    score = np.einsum("f,pfe->pe", clf.coef_[0], feats)       # (2, m) w·x
+    ok = score + (clf.intercept_[0] - clf.threshold) >= 0
+    cost = 0.5 * np.maximum(0.0, -score).sum(axis=0)          # ½·D_i,j−1 + ½·D_i+1,j
+    keep = ok.all(axis=0)
+    if k_best is not None:
+        keep[keep] = _keep_k_best(rows[keep], cols[keep], cost[keep], k_best)
+    return (rows[keep], cols[keep], cost[keep]), int(ok.sum())
+
+
+#: Datasets of ``transitions.h5.partial``: the accepted edges of the finished blocks.
+_EDGES = (("rows", np.int64), ("cols", np.int64), ("cost", np.float32))
+
+
+def _edge_setup(blocks: int):
+    """``create`` of :func:`_resume` for ``transitions.h5.partial``: growing edge
+    lists, and per block its end in them and its count of accepted pairs."""
+    def create(f: h5py.File) -> None:
+        for name, dtype in _EDGES:
+            f.create_dataset(name, (0,), dtype, maxshape=(None,), chunks=(1 << 16,))
+        for name in ("ends", "accepted"):
+            f.create_dataset(name, (blocks,), np.int64)
+        f.create_dataset("done", (blocks,), bool)
+    return create
+
+
+def _edge_file(partial: Path | None, key: str, blocks: int) -> h5py.File:
+    if partial is not None:
+        return _resume(partial, key, _edge_setup(blocks))
+    f = h5py.File(f"edges-{id(key)}", "w", driver="core", backing_store=False)
+    _edge_setup(blocks)(f)
+    return f
+
+
+def _append_block(f: h5py.File, k: int, edges: tuple, accepted: int) -> None:
+    """Write row block k's edges after those of blocks 0 … k−1 (done in order)."""
+    start = int(f["ends"][k - 1]) if k else 0
+    for (name, _), values in zip(_EDGES, edges):
+        f[name].resize((start + values.shape[0],))
+        f[name][start:] = values
+    f["ends"][k], f["accepted"][k], f["done"][k] = start + edges[0].shape[0], accepted, True
+    f.flush()
+
+
+def transition_graph(cand: h5py.File, has_next: np.ndarray, clf, *, k_best: int | None = None,
+                     block: int = ROW_BLOCK, partial: Path | None = None):
     """T_ij = ½·D_i,j−1 + ½·D_i+1,j of the candidate transitions whose two pairs are
     both accepted, plus every natural successor (T = 0), without dead ends
     (``graph.remove_dead_ends``), as ``metric.transition_graph`` does for dense D.
 
+    Computed in row blocks of ``block`` samples (issue 6): each block's candidate
+    features are read, and its accepted transitions written to ``partial`` as it
+    finishes; a run interrupted and started again with the same candidates,
+    classifier and options continues after the finished blocks. Memory:
+    12·block·K floats for a block's features plus the accepted edges, never N².
+
     Parameters
     ----------
+    cand : h5py.File
+        ``candidates.h5`` open for reading (``indptr``, ``indices``, ``features``).
     has_next : (N,) bool ndarray
-    cand : Candidates
     clf : TransitionClassifier (fitted)
     k_best : int, optional
         Keep at most this many transitions per row besides the natural successor.
+    block : int
+        Samples per row block.
+    partial : Path, optional
+        Resumable file of the finished blocks (``DIR/transitions.h5.partial``);
+        None: kept in memory.
 
     Returns
     -------
@@ -321,19 +414,38 @@ def transition_graph(has_next: np.ndarray, cand: Candidates, clf, *, k_best: int
     """
     from .graph import TransitionGraph, remove_dead_ends
 
-    score = np.einsum("f,pfe->pe", clf.coef_[0], cand.features)       # (2, E) w·x
-    ok = (score + (clf.intercept_[0] - clf.threshold) >= 0)
-    cost = 0.5 * np.maximum(0.0, -score).sum(axis=0)
-    rows, cols = cand.rows(), cand.indices.astype(np.int64)
-    keep = ok.all(axis=0)
-    if k_best is not None:
-        keep[keep] = _keep_k_best(rows[keep], cols[keep], cost[keep], k_best)
+    indptr, indices = cand["indptr"][()], cand["indices"][()]
+    rows = np.repeat(np.arange(indptr.shape[0] - 1), np.diff(indptr))
+    blocks = -(-(indptr.shape[0] - 1) // block)
+    key = json.dumps({"candidates": [_store.params_of(cand), _store.inputs_of(cand)], "clf": clf.to_json(),
+                      "k_best": k_best, "block": block}, sort_keys=True)
+    with _edge_file(partial, key, blocks) as f:
+        for k in range(blocks):
+            if not f["done"][k]:
+                lo, hi = _span(indptr, k, block)
+                _append_block(f, k, *_block_edges(cand["features"][:, :, lo:hi], rows[lo:hi],
+                                                  indices[lo:hi].astype(np.int64), clf, k_best))
+        r, c, t = (f[name][()] for name, _ in _EDGES)
+        accepted = float(f["accepted"][()].sum() / max(2 * indices.shape[0], 1))
     nat = np.flatnonzero(has_next[:-1])
-    graph = TransitionGraph.from_edges(np.r_[rows[keep], nat], np.r_[cols[keep], nat + 1],
-                                       np.r_[cost[keep], np.zeros(nat.size)], n=has_next.shape[0],
-                                       k_best=k_best, edges_before_pruning=int(keep.sum() + nat.size),
-                                       candidates=int(rows.shape[0]))
-    return remove_dead_ends(graph), float(ok.mean()) if ok.size else 0.0
+    graph = TransitionGraph.from_edges(np.r_[r, nat], np.r_[c, nat + 1], np.r_[t, np.zeros(nat.size)],
+                                       n=has_next.shape[0], k_best=k_best,
+                                       edges_before_pruning=int(r.shape[0] + nat.size),
+                                       candidates=int(indices.shape[0]))
+    return remove_dead_ends(graph), accepted
+
+
+def _read_columns(ds, pos: np.ndarray, step: int = 1 << 18) -> np.ndarray:
+    """``ds[:, :, pos]`` of a (2, 6, E) dataset, read ``step`` columns at a time
+    (only the stretches that hold some of ``pos``)."""
+    out = np.empty(ds.shape[:2] + pos.shape, ds.dtype)
+    order = np.argsort(pos, kind="stable")
+    bounds = np.searchsorted(pos[order], np.arange(0, ds.shape[2] + step, step))
+    for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
+        if b > a:
+            pick, lo = order[a:b], k * step
+            out[:, :, pick] = ds[:, :, lo:lo + step][:, :, pos[pick] - lo]
+    return out
 
 
 class SparseSource:
@@ -345,7 +457,7 @@ class SparseSource:
 
     def __init__(self, folder: str | os.PathLike, lib: SpriteLibrary):
         self.folder, self.has_next = Path(folder), lib.has_next()
-        self.cand = load_candidates(folder)
+        self.cand = load_candidates(folder, features=False)     # features read in blocks
         self.keys = self.cand.rows() * lib.n + self.cand.indices
 
     def pair_features(self, i: np.ndarray, j: np.ndarray) -> np.ndarray:
@@ -354,7 +466,8 @@ class SparseSource:
         pos = np.clip(np.searchsorted(self.keys, key), 0, max(self.keys.shape[0] - 1, 0))
         found = self.keys[pos] == key if self.keys.size else np.zeros(key.shape, bool)
         out = np.empty((2, 6, key.shape[0]), np.float32)
-        out[:, :, found] = self.cand.features[:, :, pos[found]]
+        with _open_checked(self.folder / self.name) as f:
+            out[:, :, found] = _read_columns(f["features"], pos[found])
         miss = ~found
         if miss.any():
             out[:, :, miss] = block_features(str(self.folder / "sprites.h5"), i[miss], j[miss],
@@ -379,7 +492,11 @@ class SparseSource:
         return self.pair_l2(i, j).mean(axis=0, dtype=np.float64)[:, None]
 
     def graph(self, clf, k_best: int | None):
-        return transition_graph(self.has_next, self.cand, clf, k_best=k_best)
+        """:func:`transition_graph`, resumable in ``DIR/transitions.h5.partial``
+        (``metric.train`` deletes it once ``transitions.h5`` is saved)."""
+        with _open_checked(self.folder / self.name) as f:
+            return transition_graph(f, self.has_next, clf, k_best=k_best,
+                                    partial=self.folder / "transitions.h5.partial")
 
 
 def agreement(dense, pruned, *, best: int = 50) -> float:
@@ -423,7 +540,7 @@ def features_stage(folder: str | os.PathLike, *, candidates: int | None = None, 
     if dense and dask:
         raise ParameterError("--dask runs the candidate path; drop --dense (or --dask)")
     if dask or use_sparse(n, candidates=candidates, dense=dense):
-        return compute_candidates(folder, k=DEFAULT_K if candidates is None else candidates,
+        return compute_candidates(folder, k=candidates,
                                   block=block or (DASK_BLOCK if dask else ROW_BLOCK), dask=dask,
                                   quiet=quiet)
     return compute_features(folder, block=block or BLOCK, l2_filter=l2_filter, quiet=quiet)
