@@ -380,6 +380,40 @@ def test_hdf5_round_trip_and_format_errors(cstart_project, tmp_path):
         SpriteLibrary.load(missing)
 
 
+def test_crops_spilled_while_streaming_read_back_identical(tmp_path, monkeypatch):
+    """Crops appended to sprites.h5 in small pieces during the streaming pass
+    (SPILL lowered to a few crops) read back equal to the library in memory and
+    to a plain save; a partial read of the chunked dataset gives one crop."""
+    frames = [_blob_frame(at=((20 + k, 30), (80, 50)), radii=(9, 3)) for k in range(40)]
+    monkeypatch.setattr(E, "SPILL", 10_000)
+    spills = []
+    append = E.SpritesWriter.append
+    monkeypatch.setattr(E.SpritesWriter, "append", lambda self, data: (spills.append(data.size),
+                                                                        append(self, data)))
+    lib = E.extract(_write(tmp_path / "blob.mkv", frames), tmp_path / "p")
+    assert len(spills) >= 4 and sum(spills) <= lib.crops.size
+    back = SpriteLibrary.load(tmp_path / "p" / "sprites.h5")
+    lib.save(tmp_path / "plain.h5")
+    plain = SpriteLibrary.load(tmp_path / "plain.h5")
+    for name in ("crops", "crop_offsets", "stack", "position"):
+        assert np.array_equal(getattr(back, name), getattr(lib, name)), name
+        assert np.array_equal(getattr(plain, name), getattr(lib, name)), name
+    i = lib.n // 2
+    with h5py.File(tmp_path / "p" / "sprites.h5", "r") as f:
+        assert f["crops"].chunks is not None
+        one = f["crops"][lib.crop_offsets[i]:lib.crop_offsets[i + 1]]
+    assert np.array_equal(one.reshape(*lib.crop_shapes[i], 4), lib.crop(i))
+
+
+def test_failed_extraction_keeps_an_existing_folder(tmp_path):
+    folder = tmp_path / "mine"
+    (folder / "out").mkdir(parents=True)
+    (folder / "notes.txt").write_text("keep me")
+    with pytest.raises(ExtractionError, match="no foreground"):
+        E.extract(_write(tmp_path / "flat.mp4", [np.full((48, 64), 128, np.uint8)] * 8), folder)
+    assert sorted(p.name for p in folder.rglob("*")) == ["notes.txt", "out"]
+
+
 def test_extraction_errors_in_the_library(tmp_path):
     flat = [np.full((48, 64), 128, np.uint8)] * 8
     with pytest.raises(ExtractionError, match="no foreground"):

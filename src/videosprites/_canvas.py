@@ -151,7 +151,7 @@ def _resample_kernel(crops, offsets, shapes, centres, scale, size, out):  # prag
 
 
 def resample_stack(crops: np.ndarray, offsets: np.ndarray, shapes: np.ndarray, centres: np.ndarray,
-                   scale: float, size: int) -> np.ndarray:
+                   scale: float, size: int, out: np.ndarray | None = None) -> np.ndarray:
     """Place every crop on a ``size``×``size`` canvas with its centroid at the
     canvas centre ((S−1)/2, (S−1)/2), scaled by ``scale`` (canvas px per source px).
 
@@ -163,12 +163,13 @@ def resample_stack(crops: np.ndarray, offsets: np.ndarray, shapes: np.ndarray, c
     centres : (N, 2) float ndarray, centroid (x, y) relative to each crop's top-left.
     scale : float > 0.
     size : int, canvas side S.
+    out : (N, S, S, 4) uint8 C-contiguous ndarray of zeros to fill, or None for a new one.
 
     Returns
     -------
-    (N, S, S, 4) uint8 ndarray, straight alpha.
+    (N, S, S, 4) uint8 ndarray, straight alpha (``out`` when given).
     """
-    out = np.zeros((len(shapes), size, size, 4), np.uint8)
+    out = np.zeros((len(shapes), size, size, 4), np.uint8) if out is None else out
     if len(shapes):
         _resample_kernel(crops, offsets.astype(np.int64), shapes.astype(np.int64),
                          centres.astype(np.float64), float(scale), int(size), out)

@@ -127,8 +127,11 @@ def auto_threshold(samples: np.ndarray, plate: np.ndarray, keep: np.ndarray | No
     bool or None, pixels to use → float.
     """
     sub = np.s_[::2, ::2]  # every 4th pixel is plenty for two percentiles
-    keep = None if keep is None else np.ascontiguousarray(keep[sub])
-    d = np.stack([_matte.difference(f[sub], plate[sub].astype(np.int16), keep) for f in samples])
+    keep = None if keep is None else keep[sub]
+    # numpy, not the numba kernel: numba's first-call start-up (~0.2 s) then
+    # happens on the matting thread while the first frames are decoded
+    ref = plate[sub].astype(np.int16)
+    d = np.stack([_matte.difference_reference(f[sub], ref, keep) for f in samples])
     d = d if keep is None else d[:, keep]
     floor = max(20.0, 3.0 * 1.4826 * float(np.median(d)))
     fg = d[d > floor]

@@ -47,6 +47,12 @@ def _umask() -> int:
     return mask
 
 
+def fsync_file(path: str | os.PathLike) -> None:
+    """Flush a file's data to disk (it may be open elsewhere, e.g. by h5py)."""
+    with open(path, "rb+") as f:
+        os.fsync(f.fileno())
+
+
 def fsync_dir(folder: str | os.PathLike) -> None:
     fd = os.open(folder, os.O_RDONLY)
     try:
@@ -67,8 +73,7 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     tmp = Path(tmp)
     try:
         yield tmp
-        with open(tmp, "rb+") as f:
-            os.fsync(f.fileno())
+        fsync_file(tmp)
         os.replace(tmp, path)
         fsync_dir(path.parent)
     finally:
@@ -77,8 +82,7 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
 
 def finish_partial(partial: Path, out: Path) -> Path:
     """Publish a finished resumable ``*.partial`` file as ``out``: fsync, rename, fsync the folder."""
-    with open(partial, "rb+") as fh:
-        os.fsync(fh.fileno())
+    fsync_file(partial)
     os.replace(partial, out)
     fsync_dir(out.parent)
     return out

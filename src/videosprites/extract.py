@@ -9,21 +9,26 @@ pixel's centre is at integer coordinates.
 The video is streamed twice at most: a few frames (key frames when the codec has
 them) for the plate, then every frame once: the main thread pulls frames from
 PyAV (FFmpeg's frame threads decode ahead) while a worker thread mattes them
-(the numba kernels release the GIL), a few frames apart. After the object is
-found, each frame is searched only in a region of interest around its last
-position.
+(the numba kernels release the GIL) and appends the finished crops to the
+temporary sprites.h5 every few megabytes, so that little is left to write at
+the end. After the object is found, each frame is searched only in a region of
+interest around its last position. At the end the analysis stack is filled on
+this thread while another writes the rest of sprites.h5.
 """
 from __future__ import annotations
 
+import contextlib
 import importlib
 import mmap
 import os
 import queue
 import re
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable, Iterator
 
+import h5py
 import numpy as np
 
 from . import _canvas, _matte, _store
@@ -31,7 +36,7 @@ from ._plate import KEYS, auto_threshold, background_plate, is_gray
 from ._progress import bar
 from ._track import MIN_AREA, Tracker, keep_mask
 from .errors import ExtractionError, InputError, ParameterError
-from .library import SpriteLibrary
+from .library import SpriteLibrary, SpritesWriter
 from .video import VideoInfo, iter_frames, luma_lut, probe
 
 STACK_MARGIN = 0.05    # fraction of the canvas kept free on each side
@@ -178,9 +183,10 @@ class _Samples:
     first crop for ``expected`` frames and doubled when full; a crop becomes a
     sample only when :meth:`add` commits it."""
 
-    def __init__(self, expected: int = 0):
+    def __init__(self, expected: int = 0, spill: Callable[[np.ndarray], None] | None = None):
         self.buffer = np.empty(0, np.uint8)
         self.expected = expected
+        self.spill, self.spilled = spill, 0
         self.offsets, self.shapes, self.origins, self.centroids, self.areas, self.frames = \
             [0], [], [], [], [], []
         self.total = self.border = 0
@@ -196,40 +202,58 @@ class _Samples:
         return self.buffer[start:end].reshape(h, w, 4)
 
     def add(self, index: int, cut: _matte.Cutout) -> None:
-        """Commit ``cut``, whose crop was written by :meth:`reserve`'s view."""
+        """Commit ``cut``, whose crop was written by :meth:`reserve`'s view;
+        hand every :data:`SPILL` bytes of committed crops to ``spill``."""
         self.offsets.append(self.offsets[-1] + cut.rgba.size)
         self.shapes.append(cut.rgba.shape[:2])
         self.origins.append(cut.origin)
         self.centroids.append(cut.centroid)
         self.areas.append(cut.area)
         self.frames.append(index)
+        if self.spill is not None and self.offsets[-1] - self.spilled >= SPILL:
+            self.spill(self.buffer[self.spilled:self.offsets[-1]])
+            self.spilled = self.offsets[-1]
 
     @property
     def n(self) -> int:
         return len(self.frames)
 
 
-QUEUED = 3  # decoded frames waiting for the matting thread
+QUEUED = 128      # decoded frames waiting for the matting thread (decoding runs ahead while
+                  # numba loads the kernels and during a spill); 39 MB of 640×480 luma
+SPILL = 8 << 20   # bytes of crops written to sprites.h5 at a time while streaming
 
 
-def _stream(path, tracker: Tracker, *, gray: bool, total: int, quiet: bool) -> _Samples:
+def _stream(path, tracker: Tracker, *, gray: bool, total: int, quiet: bool,
+            spill: Callable[[np.ndarray], None] | None = None,
+            meanwhile: Callable[[], None] | None = None) -> _Samples:
     """Track the object through every frame, matting on a worker thread while
-    this one decodes. Gray video is read as raw luma planes, mapped to gray only
-    inside the search box."""
-    out = _Samples(total)
+    this one decodes; the worker hands finished crops to ``spill`` as they add
+    up (see :class:`_Samples`). ``meanwhile`` (start-up work of later stages)
+    runs on a third thread from the moment the first frame is matted, so that
+    it does not hold numba's compiler lock while the matting kernels load.
+    Gray video is read as raw luma planes, mapped to gray only inside the
+    search box."""
+    out = _Samples(total, spill)
     tracker.lut, tracker.out = (luma_lut(path) if gray else None), out.reserve
     frames = iter_frames(path, gray=gray, raw=tracker.lut is not None)
     waiting = queue.Queue(maxsize=QUEUED)
     with bar(total=total or None, desc="extract", unit="frame", quiet=quiet) as progress, \
-            ThreadPoolExecutor(1) as pool:
-        matting = pool.submit(_matte_all, waiting, tracker, out, progress)
+            ThreadPoolExecutor(2) as pool:
+        started = (lambda: pool.submit(meanwhile)) if meanwhile else None
+        matting = pool.submit(_matte_all, waiting, tracker, out, progress, started)
         _feed(frames, waiting, matting)
-        matting.result()
+        side = matting.result()
+        if side is not None:
+            side.result()
     return out
 
 
-def _matte_all(waiting: queue.Queue, tracker: Tracker, out: _Samples, progress) -> None:
-    """Worker: step the tracker on each (index, frame) until None arrives."""
+def _matte_all(waiting: queue.Queue, tracker: Tracker, out: _Samples, progress,
+               started: Callable[[], Future] | None) -> Future | None:
+    """Worker: step the tracker on each (index, frame) until None arrives;
+    call ``started`` after the first frame and return what it returned."""
+    side = None
     while (item := waiting.get()) is not None:
         index, image = item
         cut, border = tracker.step(image)
@@ -238,6 +262,9 @@ def _matte_all(waiting: queue.Queue, tracker: Tracker, out: _Samples, progress) 
         if cut is not None and not border:
             out.add(index, cut)
         progress.update()
+        if side is None and started is not None:
+            side = started()
+    return side
 
 
 def _feed(frames, waiting: queue.Queue, matting) -> None:
@@ -274,7 +301,9 @@ def _check_found(got: _Samples, path) -> None:
 
 
 def _library(got: _Samples, plate: np.ndarray, info: VideoInfo, opts: Options, params: dict,
-             source: dict) -> SpriteLibrary:
+             source: dict) -> tuple[SpriteLibrary, Callable[[], np.ndarray]]:
+    """The library of the collected samples, with its analysis stack still zero,
+    and the function that fills it in place (so the crops can be written meanwhile)."""
     shapes = np.array(got.shapes, np.int32).reshape(-1, 2)
     origin = np.array(got.origins, np.int32).reshape(-1, 2)
     position = np.array(got.centroids, np.float64).reshape(-1, 2)
@@ -286,12 +315,13 @@ def _library(got: _Samples, plate: np.ndarray, info: VideoInfo, opts: Options, p
     pick = np.unique(np.linspace(0, len(shapes) - 1, min(len(shapes), STACK_SAMPLES)).astype(np.int64))
     radius = _canvas.mass_radius(crops, offsets, shapes, centres, pick, fraction=STACK_MASS)
     scale = _canvas.stack_scale(radius, opts.canvas, percentile=STACK_PERCENTILE, margin=STACK_MARGIN)
-    stack = _canvas.resample_stack(crops, offsets, shapes, centres, scale, opts.canvas)
-    return SpriteLibrary(crops=crops, crop_offsets=offsets, crop_shapes=shapes, crop_origin=origin,
-                         frame=frame, position=position, velocity=velocity(position, run),
-                         area=np.array(got.areas, np.float64), run=run,
-                         background=plate, stack=stack, stack_scale=scale, fps=info.fps,
-                         source=source, params=params)
+    stack = np.zeros((len(shapes), opts.canvas, opts.canvas, 4), np.uint8)
+    lib = SpriteLibrary(crops=crops, crop_offsets=offsets, crop_shapes=shapes, crop_origin=origin,
+                        frame=frame, position=position, velocity=velocity(position, run),
+                        area=np.array(got.areas, np.float64), run=run,
+                        background=plate, stack=stack, stack_scale=scale, fps=info.fps,
+                        source=source, params=params)
+    return lib, lambda: _canvas.resample_stack(crops, offsets, shapes, centres, scale, opts.canvas, out=stack)
 
 
 def extract(video: str | os.PathLike, out_dir: str | os.PathLike, *, background: str | None = None,
@@ -358,21 +388,47 @@ def extract(video: str | os.PathLike, out_dir: str | os.PathLike, *, background:
     work = (plate[..., 0], samples[..., 0]) if gray else (plate, samples)
     thr = opts.threshold or auto_threshold(work[1], work[0], keep_mask(opts.ignore, info.height, info.width))
     tracker = Tracker(work[0], threshold=thr, feather=opts.feather, ignore=opts.ignore, pick=opts.pick)
-    with ThreadPoolExecutor(1) as pool:  # start-up work overlaps the streaming pass
-        preloaded = pool.submit(_preload)
-        got = _stream(video, tracker, gray=gray, total=info.frames, quiet=quiet)
-        preloaded.result()
-    _check_found(got, video)
-    params = dict(background=opts.background or ("key" if opts.key else "median"),
-                  key=opts.key, threshold=thr, pick=opts.pick, ignore=opts.ignore, canvas=opts.canvas,
-                  feather=opts.feather, plate_frames=len(samples), gray=gray, min_area=MIN_AREA,
-                  velocity_half=VELOCITY_HALF, stack_margin=STACK_MARGIN,
-                  stack_percentile=STACK_PERCENTILE, stack_mass=STACK_MASS)
-    source = {"path": str(video), "sha256": _store.sha256_file(video), "width": info.width,
-              "height": info.height, "frames": got.total}
-    lib = _library(got, plate, info, opts, params, source)
-    _write(lib, Path(out_dir))
+    with _outputs(Path(out_dir)) as (h5_tmp, png_tmp), h5py.File(h5_tmp, "w") as f:
+        writer = SpritesWriter(f)
+        got = _stream(video, tracker, gray=gray, total=info.frames, quiet=quiet, spill=writer.append,
+                      meanwhile=_preload)
+        _check_found(got, video)
+        lib, fill_stack = _library(got, plate, info, opts, _params(opts, thr, len(samples), gray),
+                                   _source(video, info, got))
+        _write(lib, fill_stack, writer, h5_tmp, png_tmp)
     return lib
+
+
+def _params(opts: Options, threshold: float, plate_frames: int, gray: bool) -> dict:
+    """The parameters stored in sprites.h5."""
+    return dict(background=opts.background or ("key" if opts.key else "median"),
+                key=opts.key, threshold=threshold, pick=opts.pick, ignore=opts.ignore, canvas=opts.canvas,
+                feather=opts.feather, plate_frames=plate_frames, gray=gray, min_area=MIN_AREA,
+                velocity_half=VELOCITY_HALF, stack_margin=STACK_MARGIN,
+                stack_percentile=STACK_PERCENTILE, stack_mass=STACK_MASS)
+
+
+def _source(video, info: VideoInfo, got: _Samples) -> dict:
+    """The source description stored in sprites.h5."""
+    return {"path": str(video), "sha256": _store.sha256_file(video), "width": info.width,
+            "height": info.height, "frames": got.total}
+
+
+@contextlib.contextmanager
+def _outputs(out_dir: Path) -> Iterator[tuple[Path, Path]]:
+    """Temp paths for sprites.h5 and out/extract.png, renamed into place in
+    that order on success; on failure both are deleted, with any folder this
+    made, so a failed extraction leaves nothing behind."""
+    made = [d for d in (out_dir / "out", out_dir) if not d.exists()]
+    try:
+        with _store.atomic_path(out_dir / "out" / "extract.png") as png, \
+                _store.atomic_path(out_dir / "sprites.h5") as h5:
+            yield h5, png
+    except BaseException:
+        for d in made:
+            with contextlib.suppress(OSError):
+                d.rmdir()
+        raise
 
 
 def _preload() -> None:
@@ -383,13 +439,26 @@ def _preload() -> None:
     _canvas.resample_stack(*one, _canvas.stack_scale(_canvas.mass_radius(*one, np.zeros(1, np.int64)), 8), 8)
 
 
-def _write(lib: SpriteLibrary, out_dir: Path) -> None:
-    """The picture is drawn (to a temp file) on a thread while sprites.h5 is
-    written and fsynced (PNG encoding and fsync release the GIL); the picture
-    is renamed into place only after both succeeded."""
+def _write(lib: SpriteLibrary, fill_stack: Callable[[], np.ndarray], writer: SpritesWriter,
+           h5_tmp: Path, png_tmp: Path) -> None:
+    """The rest of sprites.h5 is written and fsynced on a thread (h5py and
+    fsync release the GIL) while this one fills the analysis stack, which that
+    thread waits for before writing it, then draws the picture."""
     from .plots import extract_figure
 
-    with _store.atomic_path(out_dir / "out" / "extract.png") as tmp, ThreadPoolExecutor(1) as pool:
-        drawn = pool.submit(extract_figure, lib, tmp)
-        lib.save(out_dir / "sprites.h5")
-        drawn.result()
+    filled: Future = Future()
+
+    def finish() -> None:
+        writer.finish(lib, stack_ready=filled.result)
+        writer.f.flush()
+        _store.fsync_file(h5_tmp)
+
+    with ThreadPoolExecutor(1) as pool:
+        saved = pool.submit(finish)
+        try:
+            filled.set_result(fill_stack())
+        except BaseException as exc:
+            filled.set_exception(exc)
+            raise
+        extract_figure(lib, png_tmp)
+        saved.result()

@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 import h5py
 import numpy as np
@@ -16,6 +17,7 @@ from . import _store
 from .errors import FormatError
 
 FORMAT_VERSION = 1
+CROP_CHUNK = 1 << 20  # bytes per HDF5 chunk of ``crops``
 _PER_SAMPLE = ("crop_offsets", "crop_shapes", "crop_origin", "frame", "position",
                "velocity", "area", "run")
 
@@ -93,20 +95,11 @@ class SpriteLibrary:
         """(2,) float64: sample i's centroid (x, y) relative to its crop's top-left."""
         return self.position[i] - self.crop_origin[i]
 
-    def save(self, path: str | Path) -> None:
-        """Write ``sprites.h5`` atomically (temp file, fsync, rename)."""
+    def save(self, path: str | Path, *, stack_ready: Callable[[], None] | None = None) -> None:
+        """Write ``sprites.h5`` atomically (temp file, fsync, rename); see
+        :meth:`SpritesWriter.finish` for ``stack_ready``."""
         with _store.atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
-            _store.stamp(f, kind="sprites", format_version=FORMAT_VERSION, params=self.params,
-                         inputs={"video": self.source.get("sha256", "")})
-            f.create_dataset("crops", data=self.crops)  # contiguous: one write, partial reads stay cheap
-            for name in _PER_SAMPLE:
-                f.create_dataset(name, data=getattr(self, name))
-            f.create_dataset("background", data=self.background)
-            f.create_dataset("stack", data=self.stack,
-                             chunks=(min(max(self.n, 1), 64), *self.stack.shape[1:]))
-            f.attrs["stack_scale"] = float(self.stack_scale)
-            f.attrs["fps"] = float(self.fps)
-            f.attrs["source"] = json.dumps(self.source)
+            SpritesWriter(f).finish(self, stack_ready=stack_ready)
 
     @classmethod
     def load(cls, path: str | Path, *, stack: bool = True) -> "SpriteLibrary":
@@ -124,6 +117,55 @@ class SpriteLibrary:
                 raise FormatError(f"{path} has inconsistent sample arrays; rerun `vsprite extract`")
             return cls(**arrays, stack_scale=float(f.attrs["stack_scale"]), fps=float(f.attrs["fps"]),
                        source=json.loads(f.attrs.get("source", "{}")), params=_store.params_of(f))
+
+
+class SpritesWriter:
+    """``sprites.h5`` being written into the open, empty file ``f``: crops may be
+    appended while they are still being made (:meth:`append`), then
+    :meth:`finish` writes the rest of the library.
+
+    ``crops`` is chunked (:data:`CROP_CHUNK` bytes, uncompressed), so that it
+    can grow and a partial read touches only the chunks it needs.
+    """
+
+    def __init__(self, f: h5py.File):
+        self.f = f
+        self.crops = f.create_dataset("crops", shape=(0,), maxshape=(None,), dtype=np.uint8,
+                                      chunks=(CROP_CHUNK,))
+
+    @property
+    def written(self) -> int:
+        """Bytes of crops written so far."""
+        return int(self.crops.shape[0])
+
+    def append(self, data: np.ndarray) -> None:
+        """Write (k,) uint8 ``data`` after the crops written so far (h5py
+        releases the GIL while it writes)."""
+        start = self.written
+        self.crops.resize((start + data.size,))
+        self.crops[start:] = data
+
+    def finish(self, lib: SpriteLibrary, *, stack_ready: Callable[[], None] | None = None) -> None:
+        """Write the crops not appended yet (``lib.crops`` must begin with those
+        that were), the per-sample arrays, the plate, the stack and the attributes.
+
+        ``stack_ready``, when given, is called before the stack is written and
+        must return once ``lib.stack`` holds its final values: the analysis
+        stack may be filled on another thread meanwhile."""
+        if self.written < lib.crops.size:
+            self.append(lib.crops[self.written:])
+        f = self.f
+        _store.stamp(f, kind="sprites", format_version=FORMAT_VERSION, params=lib.params,
+                     inputs={"video": lib.source.get("sha256", "")})
+        for name in _PER_SAMPLE:
+            f.create_dataset(name, data=getattr(lib, name))
+        f.create_dataset("background", data=lib.background)
+        if stack_ready is not None:
+            stack_ready()
+        f.create_dataset("stack", data=lib.stack, chunks=(min(max(lib.n, 1), 64), *lib.stack.shape[1:]))
+        f.attrs["stack_scale"] = float(lib.stack_scale)
+        f.attrs["fps"] = float(lib.fps)
+        f.attrs["source"] = json.dumps(lib.source)
 
 
 def natural_successors(run: np.ndarray, frame: np.ndarray) -> np.ndarray:
