@@ -65,7 +65,7 @@ def fresh(src: Path, name: str) -> Path:
 
 
 def pipeline(folder: str, dense: bool, truth: str | None = None, k_best: int | None = None,
-             k: int = K) -> dict:
+             k: int | None = K) -> dict:
     """features (dense or k candidates) → labels (truth, else rough estimator) →
     train, then T alone again from the trained classifier; seconds per stage
     (run in a child)."""
@@ -85,7 +85,16 @@ def pipeline(folder: str, dense: bool, truth: str | None = None, k_best: int | N
     t.append(time.perf_counter())
     return {"features": t[1] - t[0], "labels": t[2] - t[1], "train": t[3] - t[2], "T": t[4] - t[3],
             "total": t[3] - t[0], "edges": report["graph"]["edges"],
-            "auc": report["held_out"]["learned"]["auc"]}
+            "auc": report["held_out"]["learned"]["auc"], "k": None if dense else _k_used(folder)}
+
+
+def _k_used(folder: str) -> int:
+    import h5py
+
+    from videosprites._store import params_of
+
+    with h5py.File(Path(folder) / "candidates.h5", "r") as f:
+        return params_of(f)["k"]
 
 
 def build_t(folder: str, dense: bool, k_best: int | None):
@@ -132,29 +141,29 @@ def dense_rate(folder: str, rows: int = 512) -> float:
     return rows * lib.n / seconds
 
 
-def _compare(name: str, src: Path, truth: str | None, repeat: int, k: int = K) -> list[dict]:
-    """Pruned vs dense on one library: features + T time, peak memory, agreement."""
-    runs = {}
-    for dense in (False, True):
-        times = []
-        for _ in range(repeat):
-            folder = fresh(src, f"{name}-{'dense' if dense else 'pruned'}")
-            out, _, mem = in_child("benchmarks.bench_scale:pipeline", folder=str(folder), dense=dense,
-                                   truth=truth, k=k)
-            out["ft"] = out["features"] + out["T"]
-            times.append(out)
-        runs[dense] = (sorted(times, key=lambda o: o["ft"])[len(times) // 2], mem, folder)
-    (p, p_mem, p_dir), (d, d_mem, d_dir) = runs[False], runs[True]
-    share = agreement(d_dir, p_dir)
+def _compare(name: str, src: Path, truth: str | None, repeat: int, ks=(K,)) -> list[dict]:
+    """Pruned (each K of ``ks``; None: ``sparse.default_k``) vs dense on one library:
+    features + T time, peak memory, agreement. The runs alternate (dense, then each
+    K, ``repeat`` times), each in a fresh process; medians by features + T."""
+    runs = {v: [] for v in ("dense", *ks)}
+    for _ in range(repeat):
+        for v in runs:
+            folder = fresh(src, f"{name}-{'dense' if v == 'dense' else f'pruned-{v}'}")
+            out, _, mem = in_child("benchmarks.bench_scale:pipeline", folder=str(folder), dense=v == "dense",
+                                   truth=truth, k=None if v == "dense" else v)
+            runs[v].append({**out, "ft": out["features"] + out["T"], "mem": mem, "folder": folder})
+    (d, *pruned) = (sorted(r, key=lambda o: o["ft"])[len(r) // 2] for r in runs.values())
     labels = "truth" if truth else "rough-estimator"
-    return [row(STAGE, f"{name} N={_n(src)}: features + D/T, pruned K={k} vs dense N×N",
-                f"{p['ft']:.2f} s", f"{d['ft']:.2f} s dense", f"{d['ft'] / p['ft']:.1f}×", p_mem,
-                f"best-50 agreement {100 * share:.2f} % (target ≥ 99 %, same classifier); pruned: features "
-                f"{p['features']:.2f} s + T {p['T']:.2f} s, {p['edges']} edges; dense: features "
-                f"{d['features']:.2f} s + D, T {d['T']:.2f} s, {d['edges']} edges, peak {fmt_mem(d_mem)}; "
-                f"with {labels} labels and the whole `vsprite train` (report, ROC): pruned "
-                f"{p['total']:.1f} s, dense {d['total']:.1f} s; "
-                f"{'median of ' + str(repeat) if repeat > 1 else 'one run'} each")]
+    each = f"{'median of ' + str(repeat) if repeat > 1 else 'one run'} each, alternating"
+    return [row(STAGE, f"{name} N={_n(src)}: features + D/T, pruned K={p['k']}"
+                f"{' (default)' if k is None else ''} vs dense N×N",
+                f"{p['ft']:.2f} s", f"{d['ft']:.2f} s dense", f"{d['ft'] / p['ft']:.1f}×", p["mem"],
+                f"best-50 agreement {100 * agreement(d['folder'], p['folder']):.2f} % (target ≥ 99 %, same "
+                f"classifier); pruned: features {p['features']:.2f} s + T {p['T']:.2f} s, {p['edges']} edges; "
+                f"dense: features {d['features']:.2f} s + D, T {d['T']:.2f} s, {d['edges']} edges, peak "
+                f"{fmt_mem(d['mem'])}; with {labels} labels and the whole `vsprite train` (report, ROC): "
+                f"pruned {p['total']:.1f} s, dense {d['total']:.1f} s; {each}")
+            for k, p in zip(ks, pruned)]
 
 
 def _n(folder: Path) -> int:
@@ -232,7 +241,7 @@ def run(quick: bool) -> list[dict]:
     rows = []
     mouse = mouse_library()
     if mouse is not None and not quick:
-        rows += _compare("mouse", mouse, None, repeat=3, k=100) + _compare("mouse", mouse, None, repeat=3)
+        rows += _compare("mouse", mouse, None, repeat=3, ks=(None, K))
     rows += _compare("synthetic", small, str(small / "fish.pose.csv"), repeat=1)
     rows += dask_rows(small)
     big_rows, folder = _large(large, str(large / "fish.pose.csv"))

@@ -59,6 +59,14 @@ def worker_threads(client) -> int:
     return max(1, min((w.get("nthreads", 1) for w in info.values()), default=1))
 
 
+def on_every_worker(client, fn: Callable, *args, **kwargs) -> list:
+    """Submit ``fn(*args, **kwargs)`` once to each worker (a single-threaded worker
+    runs it before the blocks submitted after it) and return the futures, which
+    the caller keeps until its blocks are done; this returns at once."""
+    return [client.submit(fn, *args, workers=[w], allow_other_workers=False, pure=False, **kwargs)
+            for w in client.scheduler_info()["workers"]]
+
+
 def run_blocks(client, fn: Callable, jobs: Iterable[tuple[int, tuple]], **kwargs) -> Iterator[tuple[int, object]]:
     """Submit ``fn(*args, **kwargs)`` for each ``(key, args)`` and yield
     ``(key, result)`` as they finish (any order). A task that keeps failing

@@ -2,7 +2,8 @@
 :mod:`videosprites.features`), each with a plain-numpy twin that is the test
 oracle: the pixel terms ("sum of colour L2 differences weighted by the minimum
 of the two pixel alphas", "sum of absolute alpha differences"), the per-sample
-terms (speed, angle, mean colour, area differences) and the mean colour.
+terms (speed, angle, mean colour, area differences), the mean colour, and the
+six features of listed pairs.
 
 The pixel terms are computed on *planes*: an (N, 4, P) float32 array holding, for
 each sample, its straight red, green and blue in [0, 1] and its alpha in 0…255
@@ -27,6 +28,12 @@ square tiles. For each tile pair it intersects the tiles' per-row alpha spans;
 if the overlap is small it gathers those pixels of the tiles' samples into
 contiguous buffers first. The tiles of the upper triangle form one flat list that
 the threads take in small chunks, which keeps them balanced on a shared machine.
+
+Listed pairs (candidate transitions, labelled pairs; issue 6) go through the
+per-pair kernel :func:`pair_terms` instead: one fused loop computes all six
+features of a pair, its pixel loop only over the overlap of the two samples'
+per-row alpha spans. Its inputs come from :func:`prepare_stack`, one fused pass
+over the uint8 stack (planes, alpha sums and spans, mean colours).
 """
 from __future__ import annotations
 

@@ -116,6 +116,13 @@ def library_side(path: str | os.PathLike) -> Side:
     return _library_side(str(path), os.stat(path).st_mtime_ns)
 
 
+def warm_worker(sprites_path: str, *, threads: int | None = None) -> None:
+    """Read ``sprites.h5``, make its :func:`library_side` and load the pair kernel
+    on a Dask worker, while the client still runs the descriptor search."""
+    with _limited(threads):
+        side_pair_features(library_side(sprites_path), np.zeros(1), np.zeros(1), min_speed=MIN_SPEED)
+
+
 def block_features(sprites_path: str, i: np.ndarray, j: np.ndarray, *, min_speed: float,
                    threads: int | None = None) -> np.ndarray:
     """:func:`transition_pair_features` of one row block, reading ``sprites.h5``
@@ -234,6 +241,15 @@ def _fill(f: h5py.File, src: Path, params: dict, client, quiet: bool) -> None:
             progress.update(hi - lo)
 
 
+def _warm_workers(client, src: Path) -> list:
+    """Futures of :func:`warm_worker` on every Dask worker (none without Dask)."""
+    if client is None:
+        return []
+    from ._dask import on_every_worker, worker_threads
+
+    return on_every_worker(client, warm_worker, str(src), threads=worker_threads(client))
+
+
 def compute_candidates(folder: str | os.PathLike, *, k: int | None = None, block: int = ROW_BLOCK,
                        min_speed: float = MIN_SPEED, dask: str | None = None, quiet: bool = True) -> Path:
     """Compute ``DIR/candidates.h5`` from ``DIR/sprites.h5``, resumably.
@@ -269,6 +285,7 @@ def compute_candidates(folder: str | os.PathLike, *, k: int | None = None, block
     from ._dask import connect
 
     with connect(dask) if dask else contextlib.nullcontext() as client:  # fail before writing
+        warm = _warm_workers(client, src)
         with hashing(src) as digest:
             lib = library_arrays(src)
             if lib.area.shape[0] < 2:
@@ -284,7 +301,7 @@ def compute_candidates(folder: str | os.PathLike, *, k: int | None = None, block
         key = json.dumps({"n": lib.area.shape[0], "params": params, "inputs": inputs}, sort_keys=True)
         with _resume(partial, key, _setup(*lists, params["block"])) as f:
             _fill(f, src, params, client, quiet)
-            del f["done"], f.attrs["resume_key"]
+            del f["done"], f.attrs["resume_key"], warm    # warm-up futures lived until the blocks were done
             _store.stamp(f, kind="candidates", format_version=FORMAT_VERSION, params=params, inputs=inputs)
     return _store.finish_partial(partial, out)
 
