@@ -44,7 +44,7 @@ def run(quick: bool = False) -> list[dict]:
     path = str(DATA / name)
     in_child("benchmarks.bench_extract:extract_once", path=path, ignore=ignore)  # numba cache, file cache
     decode, ours, peaks, cpu = [], [], [], {"decode": [], "extract": []}
-    for _ in range(1 if quick else 3):
+    for _ in range(1 if quick else 5):
         ref, seconds, _ = in_child("benchmarks.bench_extract:decode_only", path=path)
         decode.append(ref["frames"] / seconds)
         cpu["decode"].append(ref["cpu"])
