@@ -342,10 +342,10 @@ def test_self_transitions_are_dropped_for_control():
 # ---------------------------------------------------------------- the synthetic creature
 
 @pytest.fixture(scope="module")
-def creature(tmp_path_factory):
+def creature_folder(tmp_path_factory):
     """A short synthetic fish clip through the whole chain: synth → extract →
     features → truth labels → train → control tables."""
-    from videosprites.session import load_project, make_tables
+    from videosprites.session import make_tables
     from videosprites.extract import extract
     from videosprites.features import compute_features
     from videosprites.labels import label_folder
@@ -358,8 +358,28 @@ def creature(tmp_path_factory):
     compute_features(folder)
     label_folder(folder, truth=pose)
     train(folder)
-    tables = make_tables(folder)
-    return (*load_project(folder, stack=True), tables)
+    make_tables(folder)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def creature(creature_folder):
+    from videosprites.session import load_project, load_tables
+
+    return (*load_project(creature_folder, stack=True), load_tables(creature_folder))
+
+
+def test_control_and_steer_refuse_a_graph_older_than_its_labels(creature_folder, tmp_path, cli):
+    """A label added after `vsprite train` makes transitions.h5 stale: the
+    control stages say to retrain instead of steering with the old graph."""
+    import shutil
+
+    folder = tmp_path / "p"
+    shutil.copytree(creature_folder, folder)
+    with open(folder / "labels.jsonl", "a") as f:
+        f.write(json.dumps({"i": 0, "j": 5, "label": 1, "source": "human", "time": 0.0}) + "\n")
+    for args in (("control", folder), ("steer", folder, "--commands", "E:30")):
+        assert_clean_error(cli(*args), "labels.jsonl", "vsprite train")
 
 
 def test_creature_goes_where_it_is_steered_in_all_8_directions(creature):

@@ -32,13 +32,23 @@ def version() -> str:
     return __version__
 
 
+_DIGESTS: dict[tuple, str] = {}
+
+
 def sha256_file(path: str | os.PathLike, *, chunk: int = 1 << 20) -> str:
-    """Hex SHA-256 of a file's bytes, read in chunks."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        while block := f.read(chunk):
-            h.update(block)
-    return h.hexdigest()
+    """Hex SHA-256 of a file's bytes, read in chunks; remembered for the life
+    of the process while the file keeps its inode, size and mtime (project
+    files are replaced by rename, so a rewrite changes the inode), since one
+    command may check the same input several times (~0.5 s per 250 MB)."""
+    st = os.stat(path)
+    key = (os.path.realpath(path), st.st_ino, st.st_size, st.st_mtime_ns)
+    if key not in _DIGESTS:
+        h = hashlib.sha256()
+        with open(path, "rb") as f:
+            while block := f.read(chunk):
+                h.update(block)
+        _DIGESTS[key] = h.hexdigest()
+    return _DIGESTS[key]
 
 
 def _umask() -> int:

@@ -368,9 +368,11 @@ def _finish(trail, best, beams, step, stopped) -> Result:
 WARN_DEVIATION_BL = 0.5
 
 
-def load_scripting_project(folder: str | pathlib.Path):
-    """(SpriteLibrary with its analysis stack, TransitionGraph as trained) of a
-    project folder; raises when transitions.h5 is missing, stale or of another library."""
+def load_scripting_project(folder: str | pathlib.Path, *, stack: bool = True):
+    """(SpriteLibrary, TransitionGraph as trained) of a project folder, the
+    analysis stack only with ``stack``; raises when transitions.h5 is missing,
+    stale (its sprites, features or labels changed since ``vsprite train``) or
+    of another library."""
     from . import _store
     from .errors import InputError
     from .library import SpriteLibrary
@@ -380,7 +382,7 @@ def load_scripting_project(folder: str | pathlib.Path):
     graph = TransitionGraph.load(tpath)
     with _store.open_checked(tpath, kind="transitions", format_version=1, datasets=()) as f:
         _store.check_fresh(tpath, _store.inputs_of(f), folder)
-    lib = SpriteLibrary.load(folder / "sprites.h5")
+    lib = SpriteLibrary.load(folder / "sprites.h5", stack=stack)
     if lib.n != graph.n:
         raise InputError(f"{tpath} has {graph.n} samples but sprites.h5 has {lib.n}: "
                          f"rerun `vsprite train {folder}`")

@@ -16,8 +16,7 @@ import numpy as np
 
 from . import _store
 from .control import FORMAT_VERSION, ControlTables, Controller, build_tables, steerable
-from .errors import InputError, ParameterError
-from .graph import TransitionGraph
+from .errors import ParameterError
 
 
 # ---------------------------------------------------------------- scripted sessions
@@ -83,15 +82,11 @@ def sequence_json(session: Session, tables: ControlTables, *, canvas, fps: float
 
 def load_project(folder: str | Path, *, stack: bool = False):
     """(SpriteLibrary, steerable TransitionGraph) of a project folder, with clear
-    errors (the analysis stack only with ``stack=True``)."""
-    from .library import SpriteLibrary
+    errors (the analysis stack only with ``stack=True``); see
+    :func:`videosprites.beam.load_scripting_project`."""
+    from .beam import load_scripting_project
 
-    folder = Path(folder)
-    graph = TransitionGraph.load(folder / "transitions.h5")
-    lib = SpriteLibrary.load(folder / "sprites.h5", stack=stack)
-    if lib.n != graph.n:
-        raise InputError(f"{folder}/transitions.h5 has {graph.n} samples but sprites.h5 has {lib.n}: "
-                         f"rerun `vsprite train {folder}`")
+    lib, graph = load_scripting_project(folder, stack=stack)
     return lib, steerable(graph)
 
 
