@@ -5,8 +5,9 @@ For each sample i with a natural successor, :mod:`videosprites.prune` picks K
 candidate transitions i→j; this module computes the exact features (§2 of
 Schödl & Essa, NIPS 2000) of the two pairs that judge each of them, (i, j−1)
 and (i+1, j), in row blocks written as they finish — resumable, and optionally
-farmed out to a Dask cluster (:mod:`videosprites._dask`). Memory grows with
-N·K, never N².
+farmed out to a Dask cluster (:mod:`videosprites._dask`). T is then computed
+from ``candidates.h5`` in row blocks too (:func:`transition_graph`, resumable
+in ``transitions.h5.partial``). Memory grows with N·K, never N².
 
 ``candidates.h5`` (kind ``"candidates"``): ``indptr`` (N+1,) int64 and
 ``indices`` (E,) int32, the candidate transitions as CSR (row i's j ascending),
