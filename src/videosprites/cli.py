@@ -81,6 +81,10 @@ def _numbers(text: str | None, *, name: str, count: int, form: str) -> tuple | N
 def _extract_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("video", help="video file (anything FFmpeg reads)")
     p.add_argument("-o", "--output", required=True, help="project folder to write sprites.h5 into")
+    _extract_options(p)
+
+
+def _extract_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--background", help="'median' (default: temporal median) or a plate image file")
     p.add_argument("--key", help="chroma key instead of a plate: blue, green or #rrggbb")
     p.add_argument("--threshold", type=float, help="foreground difference in grey levels "
@@ -95,14 +99,18 @@ def _extract_args(p: argparse.ArgumentParser) -> None:
 def _extract(args) -> int:
     from .extract import extract
 
-    pick = _numbers(args.pick, name="--pick", count=2, form="X,Y")
-    ignore = _numbers(args.ignore, name="--ignore", count=4, form="x0,y0,x1,y1")
-    lib = extract(args.video, args.output, background=args.background, key=args.key,
-                  threshold=args.threshold, pick=pick, ignore=ignore, canvas=args.canvas,
-                  quiet=args.quiet)
+    lib = extract(args.video, args.output, quiet=args.quiet, **_extract_kwargs(args))
     _say(args, f"{lib.n} sprites from {lib.source['frames']} frames in {len(set(lib.run.tolist()))} "
          f"run(s); wrote {Path(args.output) / 'sprites.h5'} and {Path(args.output) / 'out' / 'extract.png'}")
     return 0
+
+
+def _extract_kwargs(args) -> dict:
+    """extract()'s options from the parsed ``_extract_options``."""
+    return dict(background=args.background, key=args.key, threshold=args.threshold,
+                pick=_numbers(args.pick, name="--pick", count=2, form="X,Y"),
+                ignore=_numbers(args.ignore, name="--ignore", count=4, form="x0,y0,x1,y1"),
+                canvas=args.canvas)
 
 # (other stages' subcommands go between synth and render, in pipeline order)
 
@@ -378,14 +386,16 @@ def _play(args) -> int:
 def _make_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("video", help="input video (anything FFmpeg reads)")
     p.add_argument("-o", "--output", required=True, help="project folder to make")
+    _extract_options(p)
 
 
-@command("make", "run the stages with defaults on a video: extract, features, labels "
-         "(rough estimator unless labels exist), train", _make_args)
+@command("make", "run the stages on a video: extract (with the extract options), then "
+         "features, labels (rough estimator unless labels exist), train and control with defaults",
+         _make_args)
 def _make(args) -> int:
     from .pipeline import make
 
-    outputs = make(args.video, args.output, quiet=args.quiet)
+    outputs = make(args.video, args.output, quiet=args.quiet, **_extract_kwargs(args))
     made = ", ".join(str(p) for name, p in outputs.items() if name != "video")
     _say(args, f"made {made}")
     return 0

@@ -24,10 +24,10 @@ def _demo_synth(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
     return {"video": video, "pose": synthesize(video, frames=DEMO_FRAMES, quiet=quiet)}
 
 
-def _demo_extract(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
+def _demo_extract(folder: Path, done: Outputs, *, quiet: bool, **options) -> Outputs:
     from .extract import extract
 
-    extract(done["video"], folder, quiet=quiet)
+    extract(done["video"], folder, quiet=quiet, **options)
     return {"sprites": folder / "sprites.h5", "extract figure": folder / "out" / "extract.png"}
 
 
@@ -134,13 +134,15 @@ def demo(out_dir: str | os.PathLike = "demo", *, quiet: bool = True) -> Outputs:
 
 # ---------------------------------------------------------------- make
 
-MAKE_STEPS: list[Callable[..., Outputs]] = [_demo_extract, _step_features, _make_estimate, _step_train,
-                                           _step_control]
+MAKE_STEPS: list[Callable[..., Outputs]] = [_step_features, _make_estimate, _step_train, _step_control]
 
 
-def make(video: str | os.PathLike, out_dir: str | os.PathLike, *, quiet: bool = True) -> Outputs:
-    """Run every stage with defaults on a user's video into ``out_dir``: extract →
-    features → rough-estimator labels (unless ``labels.jsonl`` exists) → train.
+def make(video: str | os.PathLike, out_dir: str | os.PathLike, *, quiet: bool = True,
+         **extract_options) -> Outputs:
+    """Run every stage on a user's video into ``out_dir``: extract (with
+    ``extract_options``, e.g. ``ignore=(0, 0, 640, 45)``; see
+    :func:`videosprites.extract.extract`) → features → rough-estimator labels
+    (unless ``labels.jsonl`` exists) → train → control tables, each with defaults.
 
     Returns
     -------
@@ -148,6 +150,7 @@ def make(video: str | os.PathLike, out_dir: str | os.PathLike, *, quiet: bool = 
     """
     folder = Path(out_dir)
     done: Outputs = {"video": Path(video)}
+    done.update(_demo_extract(folder, done, quiet=quiet, **extract_options))
     for step in MAKE_STEPS:
         done.update(step(folder, done, quiet=quiet))
     return done

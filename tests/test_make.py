@@ -1,0 +1,18 @@
+"""`vsprite make`: the extract options reach extraction, bad ones stop it cleanly."""
+from __future__ import annotations
+
+from conftest import assert_clean_error
+from videosprites.library import SpriteLibrary
+
+
+def test_make_passes_the_extract_options(cstart, tmp_path, cli):
+    proc = cli("make", cstart, "-o", tmp_path / "p", "--ignore", "0,0,256,8", "--canvas", "48")
+    assert proc.returncode == 0, proc.stderr
+    lib = SpriteLibrary.load(tmp_path / "p" / "sprites.h5")
+    assert lib.params["ignore"] == [0, 0, 256, 8] and lib.stack.shape[1:] == (48, 48, 4)
+    assert (tmp_path / "p" / "control.h5").is_file()
+
+
+def test_make_with_a_bad_extract_option_writes_nothing(cstart, tmp_path, cli):
+    assert_clean_error(cli("make", cstart, "-o", tmp_path / "q", "--ignore", "0,0,9999,8"), "--ignore")
+    assert not (tmp_path / "q").exists()
