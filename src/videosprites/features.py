@@ -193,8 +193,8 @@ def pair_features_pairs(stack: np.ndarray, velocity: np.ndarray, area: np.ndarra
 
 
 def side_pair_features(side: Side, i: np.ndarray, j: np.ndarray, *, min_speed: float) -> np.ndarray:
-    """:func:`pair_features_pairs` on a prepared library (``_side``): each unordered
-    pair once, by the per-pair kernel ``_kernels.pair_terms`` (issue 6)."""
+    """:func:`pair_features_pairs` on a prepared library (:func:`prepare_side`):
+    each unordered pair once, by the per-pair kernel ``_kernels.pair_terms`` (issue 6)."""
     n = side.area.shape[0]
     i, j = _pair_indices(i, j, n)
     keys, back = np.unique(np.minimum(i, j) * n + np.maximum(i, j), return_inverse=True)
