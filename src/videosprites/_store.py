@@ -35,19 +35,17 @@ def version() -> str:
 _DIGESTS: dict[tuple, str] = {}
 
 
-def sha256_file(path: str | os.PathLike, *, chunk: int = 1 << 20) -> str:
-    """Hex SHA-256 of a file's bytes, read in chunks; remembered for the life
-    of the process while the file keeps its inode, size and mtime (project
-    files are replaced by rename, so a rewrite changes the inode), since one
-    command may check the same input several times (~0.5 s per 250 MB)."""
+def sha256_file(path: str | os.PathLike) -> str:
+    """Hex SHA-256 of a file's bytes (``hashlib.file_digest``: one reused
+    buffer, ~1.3 GB/s here); remembered for the life of the process while the
+    file keeps its inode, size and mtime (project files are replaced by
+    rename, so a rewrite changes the inode), since one command may check the
+    same input several times."""
     st = os.stat(path)
     key = (os.path.realpath(path), st.st_ino, st.st_size, st.st_mtime_ns)
     if key not in _DIGESTS:
-        h = hashlib.sha256()
         with open(path, "rb") as f:
-            while block := f.read(chunk):
-                h.update(block)
-        _DIGESTS[key] = h.hexdigest()
+            _DIGESTS[key] = hashlib.file_digest(f, "sha256").hexdigest()
     return _DIGESTS[key]
 
 
