@@ -22,8 +22,11 @@ from conftest import assert_clean_error, run_cli
 from videosprites.errors import ParameterError
 from videosprites.extract import extract
 from videosprites.features import compute_features, load_features
-from videosprites.labels import LabelStore, RoughEstimator, label_folder
+from videosprites.graph import TransitionGraph
+from videosprites.labels import (CandidatePairs, LabelStore, RoughEstimator, candidate_pairs, label_folder,
+                                 pair_values)
 from videosprites.library import SpriteLibrary
+from videosprites.sparse import features_stage, load_candidates
 from videosprites.synth import synthesize
 from videosprites.web import labeller, preview
 from videosprites.web.labeller import LabelServer, RequestError
@@ -484,10 +487,69 @@ def test_cli_refuses_a_folder_without_sprites_and_a_busy_port(tmp_path, unlabell
         LabelServer(tmp_path, port=70000)
 
 
-def test_pruned_only_project_is_told_to_make_dense_features(folder):
-    from videosprites.sparse import compute_candidates
+# ----------------------------------------------------------------- a candidates-only project (issue 6)
 
-    (folder / "features.h5").unlink()
-    compute_candidates(folder, k=20)
-    proc = run_cli("label", folder, "--no-browser", "--port", "0")
-    assert_clean_error(proc, "--dense", "candidates.h5")
+@pytest.fixture(scope="module")
+def pruned(project, tmp_path_factory) -> Path:
+    """The project with only pruned ``candidates.h5`` (K = 20, as `vsprite features
+    DIR --candidates 20` writes it) and the sparse rough estimator's labels."""
+    copy = tmp_path_factory.mktemp("pruned") / "project"
+    shutil.copytree(project, copy)
+    for name in ("features.h5", "labels.jsonl"):
+        (copy / name).unlink()
+    features_stage(copy, candidates=20)
+    assert label_folder(copy, n_pairs=ESTIMATES)["written"] > 0
+    return copy
+
+
+def test_candidate_project_features_equal_candidates_h5_and_dense(pruned, project):
+    session = labeller.LabelSession(pruned)
+    assert isinstance(session.pairs, CandidatePairs)
+    cand = load_candidates(pruned)
+    pos = np.random.default_rng(0).choice(cand.indices.size, 30, replace=False)
+    ci, cj = cand.rows()[pos], cand.indices[pos].astype(np.int64)
+    np.testing.assert_array_equal(session.pairs.pair_features(ci, cj), cand.features[:, :, pos])
+    ni, nj = candidate_pairs(session.has_next, rng=np.random.default_rng(1))
+    other = ~np.isin(ni * session.n + nj, cand.rows() * session.n + cand.indices)
+    ni, nj = ni[other][:30], nj[other][:30]
+    assert ni.size == 30
+    features, l2 = load_features(project)
+    i, j = np.r_[ci, ni], np.r_[cj, nj]
+    np.testing.assert_allclose(session.pairs.pair_features(i, j), pair_values(features, i, j), rtol=1e-5,
+                               atol=1e-5)
+    np.testing.assert_allclose(session.pairs.pair_l2(i, j), pair_values(l2[None], i, j)[:, 0], rtol=1e-5)
+    dense = RoughEstimator.fit(session.has_next, l2)
+    assert session.pairs.rough.l2_accept == pytest.approx(dense.l2_accept, rel=1e-5)
+    proposed = session.next_pair()["pair"]
+    keys = cand.rows() * session.n + cand.indices
+    assert proposed["i"] * session.n + proposed["j"] in keys  # proposals come from the candidates
+    score = dense.score(features, l2, np.array([proposed["i"]]), np.array([proposed["j"]]))[0]
+    assert proposed["guess"]["label"] == (1 if score <= 1 else 0 if score >= 3 else None)
+
+
+@pytest.mark.browser
+def test_page_labels_and_trains_a_candidates_only_project(page, pruned, tmp_path):
+    folder = tmp_path / "project"
+    shutil.copytree(pruned, folder)
+    cand = load_candidates(folder, features=False)
+    n = cand.indptr.size - 1
+    keys = set((cand.rows() * n + cand.indices).tolist())
+    s = Serving(folder)
+    try:
+        page.goto(s.server.url)
+        shown = [_wait_ready(page, 0)]
+        for k in range(4):
+            page.keyboard.press("yn"[k % 2])
+            shown.append(_wait_ready(page, k + 1))
+        pairs = [tuple(map(int, p.split(","))) for p in shown]
+        assert len(set(pairs)) == 5 and {i * n + j for i, j in pairs} <= keys
+        assert _human(folder) == [(*p, 1 - k % 2) for k, p in enumerate(pairs[:4])]
+        page.click("#btn-train")
+        page.wait_for_function("!document.getElementById('roc').hidden")
+        assert "candidates.h5" in json.loads((folder / "metric.json").read_text())["inputs"]
+        assert TransitionGraph.load(folder / "transitions.h5").info["candidates"] == cand.indices.size
+        page.keyboard.press("y")
+        _wait_ready(page, 5)
+        assert page.text_content("#guess").startswith("The classifier says: ")
+    finally:
+        s.close()

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from videosprites.errors import ParameterError
-from videosprites.labels import (LabelStore, Labels, PoseTolerance, RoughEstimator, candidate_pairs,
-                                 propose_pairs, rough_estimate, transition_features, truth_labels)
+from videosprites.labels import (DensePairs, LabelStore, Labels, PoseTolerance, RoughEstimator, candidate_pairs,
+                                 classifier_scores, propose_pairs, rough_estimate, rough_scores,
+                                 transition_features, truth_labels)
 from videosprites.metric import TransitionClassifier
 
 
@@ -169,3 +170,14 @@ def test_propose_pairs_picks_uncertain_unlabelled_candidates():
     settled = labels.pair_keys(lib.n)[labels.source == "human"]
     fresh = ~np.isin(i * lib.n + j, settled)
     assert worst_picked <= np.sort(margin[fresh])[4] + 1e-12
+
+
+def test_dense_pairs_scores_equal_the_dense_formulas():
+    lib, f, l2, _ = _toy_features()
+    i, j = candidate_pairs(lib.has_next(), rng=np.random.default_rng(0))
+    pairs = DensePairs(lib, f, l2)
+    est = RoughEstimator.fit(lib.has_next(), l2)
+    np.testing.assert_array_equal(rough_scores(pairs, i, j), est.score(f, l2, i, j))
+    clf = TransitionClassifier().fit(transition_features(f, i, j), (est.score(f, l2, i, j) <= 1).astype(int))
+    np.testing.assert_array_equal(classifier_scores(pairs, clf, i, j),
+                                  clf.decision_function(transition_features(f, i, j)))

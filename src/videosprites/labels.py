@@ -12,6 +12,7 @@ and is re-exported here.
 """
 from __future__ import annotations
 
+import functools
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,8 +22,9 @@ import numpy as np
 from ._labelstore import SOURCES, Labels, LabelStore
 from .errors import ParameterError
 
-__all__ = ["SOURCES", "Labels", "LabelStore", "candidate_pairs", "label_folder", "pair_values",
-           "pose_close", "propose_pairs", "rough_estimate", "rough_estimate_sparse", "transition_features",
+__all__ = ["SOURCES", "Labels", "LabelStore", "CandidatePairs", "DensePairs", "candidate_pairs",
+           "classifier_scores", "feature_pairs", "label_folder", "pair_values", "pose_close", "propose_from",
+           "propose_pairs", "rough_scores", "rough_estimate", "rough_estimate_sparse", "transition_features",
            "truth_labels", "PoseTolerance", "RoughEstimator"]
 
 #: Index of the velocity-angle difference in the (6, N, N) feature array.
@@ -175,21 +177,15 @@ def rough_estimate_sparse(lib, source, *, n_pairs: int = N_PAIRS, seed: int = 0,
     uniformly drawn ones; unacceptable labels only from the uniform draw, as in
     :func:`rough_estimate`. Features and L2 of pairs that are not candidates are
     computed on demand."""
-    from .prune import pair_l2
-
     rng = np.random.default_rng(seed)
-    has_next = lib.has_next()
-    steps = np.flatnonzero(has_next[:-1])
-    est = RoughEstimator.from_steps(pair_l2(source.stack(), steps, steps + 1))
-    rows = source.cand.rows()
-    pick = rng.choice(rows.size, min(rows.size, pool), replace=False)
-    ri, rj = candidate_pairs(has_next, rng=rng, limit=pool)
-    key, first = np.unique(np.r_[ri * lib.n + rj, rows[pick] * lib.n + source.cand.indices[pick]],
-                           return_index=True)
+    pairs = CandidatePairs(lib, source)
+    ci, cj = pairs.draw(rng, pool)
+    ri, rj = candidate_pairs(pairs.has_next, rng=rng, limit=pool)
+    key, first = np.unique(np.r_[ri * lib.n + rj, ci * lib.n + cj], return_index=True)
     i, j, uniform = key // lib.n, key % lib.n, first < ri.size
-    s = est.score_pairs(source.pair_l2(i, j), source.pair_features(i, j)[:, ANGLE_FEATURE])
-    return _balanced(i, j, np.flatnonzero(s <= 1.0), np.flatnonzero(uniform & (s >= est.reject)), n_pairs,
-                     rng, "estimate")
+    s = rough_scores(pairs, i, j)
+    return _balanced(i, j, np.flatnonzero(s <= 1.0), np.flatnonzero(uniform & (s >= pairs.rough.reject)),
+                     n_pairs, rng, "estimate")
 
 
 def _balanced(i, j, good, bad, n_pairs: int, rng: np.random.Generator, source: str) -> Labels:
@@ -294,17 +290,123 @@ def _pose_rows(frames: np.ndarray, pose_frames: np.ndarray) -> np.ndarray:
 
 # ---------------------------------------------------------------- active learning
 
-def propose_pairs(lib, features: np.ndarray, l2: np.ndarray, labels: Labels, clf=None, *,
-                  k: int = 10, rng: np.random.Generator, pool: int = 20_000) -> np.ndarray:
-    """The unlabelled candidate transitions to ask a person about next: those the
-    current classifier is least sure of (|decision − threshold| smallest), or,
-    before any classifier exists, those nearest the rough estimator's boundary.
+class DensePairs:
+    """Transitions and the features of their two pairs (i, j−1), (i+1, j) from the
+    dense ``features.h5`` arrays, with the methods ``sparse.SparseSource`` has
+    for ``candidates.h5`` (:class:`CandidatePairs`).
 
     Parameters
     ----------
     lib : SpriteLibrary
     features : (6, N, N) float32 ndarray
     l2 : (N, N) float32 ndarray
+    """
+
+    def __init__(self, lib, features: np.ndarray, l2: np.ndarray):
+        self.has_next, self.features, self.l2 = lib.has_next(), features, l2
+
+    def pair_features(self, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+        """(2, 6, M) float32 features of (i, j−1) and (i+1, j)."""
+        return pair_values(self.features, i, j)
+
+    def pair_l2(self, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+        """(2, M) float32 L2 baseline of (i, j−1) and (i+1, j)."""
+        return pair_values(self.l2[None], i, j)[:, 0]
+
+    @functools.cached_property
+    def rough(self) -> RoughEstimator:
+        """:meth:`RoughEstimator.fit` on the natural steps' L2."""
+        return RoughEstimator.fit(self.has_next, self.l2)
+
+    def draw(self, rng: np.random.Generator, limit: int) -> tuple[np.ndarray, np.ndarray]:
+        """(M,) int64 i, j of about ``limit`` random candidate transitions (:func:`candidate_pairs`)."""
+        return candidate_pairs(self.has_next, rng=rng, limit=limit)
+
+
+class CandidatePairs:
+    """:class:`DensePairs` for a project with only ``candidates.h5``: transitions
+    are drawn from its candidate transitions, whose pair features it holds;
+    those of other transitions come from the per-pair kernel
+    (``sparse.SparseSource.pair_features``). Memory O(N·K), never N².
+
+    Parameters
+    ----------
+    lib : SpriteLibrary
+    source : sparse.SparseSource
+    """
+
+    def __init__(self, lib, source):
+        self.n, self.has_next, self.source = lib.n, lib.has_next(), source
+        self.pair_features, self.pair_l2 = source.pair_features, source.pair_l2
+
+    @functools.cached_property
+    def rough(self) -> RoughEstimator:
+        """:meth:`RoughEstimator.from_steps` on the natural steps' L2 (computed from the stack)."""
+        from .prune import pair_l2
+
+        steps = np.flatnonzero(self.has_next[:-1])
+        return RoughEstimator.from_steps(pair_l2(self.source.stack(), steps, steps + 1))
+
+    def draw(self, rng: np.random.Generator, limit: int) -> tuple[np.ndarray, np.ndarray]:
+        """(M,) int64 i, j of min(``limit``, E) distinct candidate transitions drawn uniformly."""
+        keys = self.source.keys
+        pick = keys[rng.choice(keys.size, min(keys.size, limit), replace=False)]
+        return pick // self.n, pick % self.n
+
+
+def feature_pairs(folder: str | os.PathLike, lib) -> DensePairs | CandidatePairs:
+    """The transitions and pair features of a project, from the file ``vsprite
+    train`` uses (``metric.feature_source``: ``candidates.h5`` when it is newer
+    than ``features.h5`` or that is missing)."""
+    from .metric import feature_source
+
+    source = feature_source(folder, lib)
+    if source.name == "candidates.h5":
+        return CandidatePairs(lib, source)
+    return DensePairs(lib, source.features, source.l2)
+
+
+def rough_scores(pairs: DensePairs | CandidatePairs, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """(M,) float64 rough-estimator score s of transitions i→j (:meth:`RoughEstimator.score`)."""
+    return pairs.rough.score_pairs(pairs.pair_l2(i, j), pairs.pair_features(i, j)[:, ANGLE_FEATURE])
+
+
+def classifier_scores(pairs: DensePairs | CandidatePairs, clf, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """(M,) float64 ``clf.decision_function`` of transitions i→j (:func:`transition_features`)."""
+    return clf.decision_function(pairs.pair_features(i, j).mean(axis=0, dtype=np.float64).T)
+
+
+def propose_pairs(lib, features: np.ndarray, l2: np.ndarray, labels: Labels, clf=None, *,
+                  k: int = 10, rng: np.random.Generator, pool: int = 20_000) -> np.ndarray:
+    """The unlabelled candidate transitions to ask a person about next
+    (:func:`propose_from` on the dense features).
+
+    Parameters
+    ----------
+    lib : SpriteLibrary
+    features : (6, N, N) float32 ndarray
+    l2 : (N, N) float32 ndarray
+    labels, clf, k, rng, pool
+        As in :func:`propose_from`.
+
+    Returns
+    -------
+    (k', 2) int64 ndarray of (i, j), most uncertain first; k' ≤ k.
+    """
+    return propose_from(DensePairs(lib, features, l2), labels, clf, k=k, rng=rng, pool=pool)
+
+
+def propose_from(pairs: DensePairs | CandidatePairs, labels: Labels, clf=None, *, k: int = 10,
+                 rng: np.random.Generator, pool: int = 20_000) -> np.ndarray:
+    """The unlabelled transitions to ask a person about next: those the current
+    classifier is least sure of (|decision − threshold| smallest), or, before
+    any classifier exists, those nearest the rough estimator's boundary.
+
+    Parameters
+    ----------
+    pairs : DensePairs or CandidatePairs
+        Draws the pool of ``pool`` random transitions that are ranked (all
+        candidates, or those of ``candidates.h5``) and gives their features.
     labels : Labels
         Labels so far. Pairs a person (or the ground truth) labelled are never
         proposed again; pairs labelled only by the rough estimator are, so a
@@ -314,22 +416,22 @@ def propose_pairs(lib, features: np.ndarray, l2: np.ndarray, labels: Labels, clf
         A fitted classifier (``decision_function``, ``threshold``).
     k : int
     rng : numpy Generator
-        Draws the pool of ``pool`` random candidates that are ranked.
+    pool : int
 
     Returns
     -------
     (k', 2) int64 ndarray of (i, j), most uncertain first; k' ≤ k.
     """
-    i, j = candidate_pairs(lib.has_next(), rng=rng, limit=pool)
-    n = lib.n
+    i, j = pairs.draw(rng, pool)
+    n = pairs.has_next.shape[0]
     settled = labels.pair_keys(n)[labels.source != "estimate"]
     fresh = ~np.isin(i * n + j, settled)
     i, j = i[fresh], j[fresh]
     if clf is None:
         with np.errstate(divide="ignore"):  # score 0 (identical pairs) is far from the boundary
-            margin = np.abs(np.log(RoughEstimator.fit(lib.has_next(), l2).score(features, l2, i, j)))
+            margin = np.abs(np.log(rough_scores(pairs, i, j)))
     else:
-        margin = np.abs(clf.decision_function(transition_features(features, i, j)) - clf.threshold)
+        margin = np.abs(classifier_scores(pairs, clf, i, j) - clf.threshold)
     best = np.argsort(margin, kind="stable")[:k]
     return np.stack([i[best], j[best]], axis=1)
 

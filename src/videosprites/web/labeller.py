@@ -38,9 +38,8 @@ from urllib.parse import unquote, urlsplit
 import numpy as np
 
 from .. import _store
-from ..errors import InputError, ParameterError, VideoSpritesError
-from ..features import load_features
-from ..labels import SOURCES, LabelStore, RoughEstimator, propose_pairs, transition_features
+from ..errors import ParameterError, VideoSpritesError
+from ..labels import SOURCES, LabelStore, classifier_scores, feature_pairs, propose_from, rough_scores
 from ..metric import TransitionClassifier, train
 from ..library import SpriteLibrary
 from .preview import png_bytes, preview_loop
@@ -241,17 +240,6 @@ class LabelServer(ThreadingHTTPServer):
         return f"http://{HOST}:{self.server_address[1]}/"
 
 
-def _dense_features(folder: Path, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """``features.h5``; a project with only pruned ``candidates.h5`` is told how
-    to make the dense file the app ranks its proposals on."""
-    if not (folder / "features.h5").is_file() and (folder / "candidates.h5").is_file():
-        gib = 7 * 4 * n * n / 2**30
-        raise InputError(
-            f"the labelling app needs dense features, but {folder} has only pruned candidates.h5: "
-            f"run `vsprite features {folder} --dense` ({gib:.1f} GiB for {n} samples)")
-    return load_features(folder)
-
-
 class LabelSession:
     """What the labelling app knows: the library, the label file, the queue of
     proposed pairs and the pair on screen. Every method holds one lock, so the
@@ -261,7 +249,7 @@ class LabelSession:
     def __init__(self, folder: str | Path, *, seed: int = 0):
         self.folder = Path(folder)
         self.lib = SpriteLibrary.load(self.folder / "sprites.h5", stack=False)
-        self.features, self.l2 = _dense_features(self.folder, self.lib.n)
+        self.pairs = feature_pairs(self.folder, self.lib)   # features.h5 or candidates.h5, as train
         self.store = LabelStore(self.folder / "labels.jsonl", n=self.lib.n)
         self.roc_path = self.folder / "out" / "roc.png"
         self.plate_png = png_bytes(self.lib.background)
@@ -273,7 +261,6 @@ class LabelSession:
         self._skipped: set[tuple[int, int]] = set()
         self._current: tuple[int, int] | None = None
         self._labels_key: tuple[int, int] | None = None
-        self._rough: RoughEstimator | None = None
         self._clf, self._report = _load_metric(self.folder / "metric.json")
 
     @property
@@ -349,12 +336,10 @@ class LabelSession:
         ``{"by", "label"}`` with label 1, 0 or None (the rough estimator unsure)."""
         ii, jj = np.array([i]), np.array([j])
         if self._clf is not None:
-            score = self._clf.decision_function(transition_features(self.features, ii, jj))[0]
+            score = classifier_scores(self.pairs, self._clf, ii, jj)[0]
             return {"by": "classifier", "label": int(score >= self._clf.threshold)}
-        if self._rough is None:
-            self._rough = RoughEstimator.fit(self.has_next, self.l2)
-        s = self._rough.score(self.features, self.l2, ii, jj)[0]
-        return {"by": "rough estimator", "label": 1 if s <= 1 else 0 if s >= self._rough.reject else None}
+        s = rough_scores(self.pairs, ii, jj)[0]
+        return {"by": "rough estimator", "label": 1 if s <= 1 else 0 if s >= self.pairs.rough.reject else None}
 
     def _labels(self):
         """``store.read()``, parsed again only when the file changed (size or mtime)."""
@@ -381,10 +366,10 @@ class LabelSession:
         return None
 
     def _propose(self, labels) -> list[tuple[int, int]]:
-        """Active learning (§2): the candidates the classifier (before any, the
-        rough estimator) is least sure of, skipped ones left out."""
-        pairs = propose_pairs(self.lib, self.features, self.l2, labels, self._clf,
-                              k=PROPOSALS + len(self._skipped), rng=self._rng)
+        """Active learning (§2): the candidates (in a candidates-only project, those
+        of ``candidates.h5``) the classifier (before any, the rough estimator) is
+        least sure of, skipped ones left out."""
+        pairs = propose_from(self.pairs, labels, self._clf, k=PROPOSALS + len(self._skipped), rng=self._rng)
         return [p for p in map(tuple, pairs.tolist()) if p not in self._skipped]
 
 
