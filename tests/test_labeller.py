@@ -527,6 +527,13 @@ def test_candidate_project_features_equal_candidates_h5_and_dense(pruned, projec
     assert proposed["guess"]["label"] == (1 if score <= 1 else 0 if score >= 3 else None)
 
 
+def test_project_without_features_is_told_to_run_vsprite_features(pruned, tmp_path):
+    (tmp_path / "p").mkdir()
+    shutil.copy(pruned / "sprites.h5", tmp_path / "p" / "sprites.h5")
+    assert_clean_error(run_cli("label", tmp_path / "p", "--no-browser", "--port", "0"),
+                       "features.h5 is missing", "vsprite features")
+
+
 @pytest.mark.browser
 def test_page_labels_and_trains_a_candidates_only_project(page, pruned, tmp_path):
     folder = tmp_path / "project"

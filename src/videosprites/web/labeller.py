@@ -22,7 +22,10 @@ Refusals are JSON ``{"error": message}``: 400 malformed request, 404 unknown pat
 localhost (DNS rebinding), 415 a POST not sent as JSON (cross-site forms), 405
 other methods, 409 training refused (too few labels), 500 a label that could not
 be written. State lives in ``labels.jsonl``, so restarting the app resumes where
-it stopped. Positions are screen coordinates (x, y), y down, in source pixels.
+it stopped. Features come from the file ``vsprite train`` reads
+(``labels.feature_pairs``): ``features.h5``, or in a large library
+``candidates.h5``, whose candidate transitions are then the ones proposed.
+Positions are screen coordinates (x, y), y down, in source pixels.
 """
 from __future__ import annotations
 
