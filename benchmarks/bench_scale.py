@@ -12,6 +12,7 @@ pipeline in a fresh process (peak memory = its VmHWM).
 from __future__ import annotations
 
 import shutil
+import statistics
 import subprocess
 import sys
 import time
@@ -190,31 +191,48 @@ def _large(src: Path, truth: str) -> tuple[list[dict], Path]:
                 f"held-out AUC {out['auc']:.3f}; one run")], folder
 
 
-def dask_rows(src: Path) -> list[dict]:
-    """compute_candidates on a LocalCluster(2) (started beforehand) vs locally."""
+def _timed_runs(src: Path, name: str, repeat: int, **options) -> tuple[list[float], Path]:
+    """Wall seconds of ``repeat`` compute_candidates runs, each on a fresh copy
+    (copied outside the clock), and the last folder."""
+    from videosprites.sparse import compute_candidates
+
+    times = []
+    for _ in range(repeat):
+        folder = fresh(src, name)
+        t0 = time.perf_counter()
+        compute_candidates(folder, **options)
+        times.append(time.perf_counter() - t0)
+    return times, folder
+
+
+def dask_rows(src: Path, repeat: int = 3) -> list[dict]:
+    """compute_candidates on a LocalCluster(2) (started beforehand) vs locally,
+    median of ``repeat`` runs each; the first Dask run also loads the code on
+    the fresh workers and is reported apart."""
     from distributed import Client, LocalCluster
 
-    from videosprites.sparse import compute_candidates, load_candidates
+    from videosprites.sparse import load_candidates
 
     block = 512
-    local = fresh(src, "dask-local")
-    t_local, _ = median_time(lambda: compute_candidates(local, k=K, block=block), repeat=1)
-    remote = fresh(src, "dask-remote")
+    local, local_dir = _timed_runs(src, "dask-local", repeat, k=K, block=block)
     t0 = time.perf_counter()
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                       dashboard_address=None) as cluster, Client(cluster):
         start = time.perf_counter() - t0
-        t_dask, _ = median_time(lambda: compute_candidates(remote, k=K, block=block,
-                                                           dask=cluster.scheduler_address), repeat=1)
-    a, b = load_candidates(local), load_candidates(remote)
+        remote, remote_dir = _timed_runs(src, "dask-remote", repeat, k=K, block=block,
+                                         dask=cluster.scheduler_address)
+    a, b = load_candidates(local_dir), load_candidates(remote_dir)
     diff = float(np.abs(a.features - b.features).max() / max(np.abs(a.features).max(), 1e-30))
     blocks = -(-_n(src) // block)
+    t_local, t_dask = statistics.median(local), statistics.median(remote)
     return [row(STAGE, f"candidates K={K} of N={_n(src)} on Dask LocalCluster(2 workers × 1 thread) "
                 f"vs local (2 numba threads), {blocks} blocks of {block}", f"{t_dask:.1f} s",
                 f"{t_local:.1f} s local", f"{t_dask / t_local:.2f}× local", notes=
                 f"target ≤ 1.5×; overhead {(t_dask - t_local) / blocks:+.2f} s per block (descriptor search, "
-                f"transfers, each worker reading sprites.h5 once); cluster start {start:.1f} s not included; "
-                f"max relative difference {diff:.1e}; one run each")]
+                f"transfers, each worker reading sprites.h5 once); median of {repeat}: Dask "
+                + ", ".join(f"{t:.1f}" for t in remote) + " s (the first on fresh workers, which load "
+                "the code then), local " + ", ".join(f"{t:.1f}" for t in local)
+                + f" s; cluster start {start:.1f} s not included; max relative difference {diff:.1e}")]
 
 
 def search_rows(folder: Path) -> list[dict]:
