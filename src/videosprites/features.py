@@ -446,11 +446,7 @@ def compute_features(folder: str | os.PathLike, *, block: int = BLOCK, l2_filter
         _fill(f, lib, side, params, quiet)
         del f["done"], f.attrs["resume_key"]
         _store.stamp(f, kind="features", format_version=FORMAT_VERSION, params=params, inputs=inputs)
-    with open(partial, "rb+") as fh:
-        os.fsync(fh.fileno())
-    os.replace(partial, out)
-    _store.fsync_dir(folder)
-    return out
+    return _store.finish_partial(partial, out)
 
 
 def load_features(folder: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
