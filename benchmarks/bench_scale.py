@@ -104,7 +104,7 @@ def build_t(folder: str, dense: bool, k_best: int | None):
     from videosprites.features import load_features
     from videosprites.library import SpriteLibrary
     from videosprites.metric import TransitionClassifier, distance, transition_graph
-    from videosprites.sparse import SparseSource
+    from videosprites.candidate_graph import SparseSource
 
     clf = TransitionClassifier.from_json(read_json(Path(folder) / "metric.json"))
     lib = SpriteLibrary.load(Path(folder) / "sprites.h5", stack=False)
@@ -120,7 +120,8 @@ def agreement(dense_folder: Path, pruned_folder: Path) -> float:
     from videosprites.graph import TransitionGraph
     from videosprites.library import SpriteLibrary
     from videosprites.metric import TransitionClassifier
-    from videosprites.sparse import agreement as share, open_candidates, transition_graph
+    from videosprites.candidate_graph import agreement as share, transition_graph
+    from videosprites.sparse import open_candidates
 
     clf = TransitionClassifier.from_json(read_json(dense_folder / "metric.json"))
     lib = SpriteLibrary.load(pruned_folder / "sprites.h5", stack=False)

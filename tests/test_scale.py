@@ -11,7 +11,7 @@ import h5py
 import numpy as np
 import pytest
 
-from videosprites import prune, sparse
+from videosprites import candidate_graph, prune, sparse
 from videosprites.errors import InputError
 from videosprites.features import l2_distance, pair_features, prepare_side
 
@@ -101,14 +101,14 @@ def _fit(folder):
 
 def test_pruned_graph_keeps_the_dense_best_transitions(clip):
     lib, dense, clf, (i, j) = _fit(clip)
-    pruned = sparse.SparseSource(clip, lib)
+    pruned = candidate_graph.SparseSource(clip, lib)
     np.testing.assert_allclose(pruned.transition_features(i, j), dense.transition_features(i, j),
                                rtol=1e-5, atol=1e-4)   # looked up or computed on demand
     np.testing.assert_allclose(pruned.l2_transition(i, j), dense.l2_transition(i, j), rtol=2e-3, atol=1e-3)
     g_dense, _ = dense.graph(clf, None)
     g_pruned, _ = pruned.graph(clf, None)
     assert g_dense.n_edges > 5 * lib.n
-    assert sparse.agreement(g_dense, g_pruned, best=50) >= 0.99
+    assert candidate_graph.agreement(g_dense, g_pruned, best=50) >= 0.99
     # every pruned transition is a dense one, at the same cost
     a, b = g_dense.to_csr(), g_pruned.to_csr()
     r, c = b.nonzero()
@@ -211,13 +211,13 @@ def test_cli_candidates_then_estimate_labels_then_train(clip, tmp_path, cli):
 
 def test_sparse_t_in_row_blocks_resumes_and_equals_one_block(clip, tmp_path, monkeypatch):
     lib, _, clf, _ = _fit(clip)
-    partial, blocks = tmp_path / "transitions.h5.partial", Interrupter(monkeypatch, sparse, "_block_edges")
+    partial, blocks = tmp_path / "transitions.h5.partial", Interrupter(monkeypatch, candidate_graph, "_block_edges")
     with sparse.open_candidates(clip) as f:
-        whole, acc = sparse.transition_graph(f, lib.has_next(), clf, block=10 ** 6)   # in memory
-        blocks.run(3, sparse.transition_graph, f, lib.has_next(), clf, block=64, partial=partial)
+        whole, acc = candidate_graph.transition_graph(f, lib.has_next(), clf, block=10 ** 6)   # in memory
+        blocks.run(3, candidate_graph.transition_graph, f, lib.has_next(), clf, block=64, partial=partial)
         with h5py.File(partial) as p:
             assert p["done"][()].sum() == 3 and p["rows"].shape[0] == p["ends"][2]
-        blocked, acc_b = blocks.run(None, sparse.transition_graph, f, lib.has_next(), clf, block=64,
+        blocked, acc_b = blocks.run(None, candidate_graph.transition_graph, f, lib.has_next(), clf, block=64,
                                     partial=partial)
     assert blocks.calls == -(-lib.n // 64) - 3           # finished blocks are not recomputed
     for name in ("indptr", "indices", "cost", "alive"):

@@ -88,6 +88,23 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
         tmp.unlink(missing_ok=True)
 
 
+def resume_partial(path: Path, key: str, create) -> h5py.File:
+    """The ``*.partial`` file of an interrupted run started with the same ``key``
+    (its ``done`` dataset marks finished row blocks), else a new one set up by
+    ``create(f)`` (see :func:`finish_partial`)."""
+    with contextlib.suppress(OSError, KeyError):
+        f = h5py.File(path, "r+")
+        if f.attrs.get("resume_key") == key and "done" in f:
+            return f
+        f.close()
+    path.unlink(missing_ok=True)
+    f = h5py.File(path, "w")
+    f.attrs["resume_key"] = key
+    create(f)
+    f.flush()
+    return f
+
+
 def finish_partial(partial: Path, out: Path) -> Path:
     """Publish a finished resumable ``*.partial`` file as ``out``: fsync, rename, fsync the folder."""
     fsync_file(partial)

@@ -172,7 +172,7 @@ def rough_estimate(lib, features: np.ndarray, l2: np.ndarray, *, n_pairs: int = 
 def rough_estimate_sparse(lib, source, *, n_pairs: int = N_PAIRS, seed: int = 0,
                           pool: int = 15_000) -> Labels:
     """:func:`rough_estimate` for a library with candidate features only
-    (``sparse.SparseSource``). Acceptable labels come from up to ``pool``
+    (``candidate_graph.SparseSource``). Acceptable labels come from up to ``pool``
     candidate transitions (where nearly all acceptable ones are) and ``pool``
     uniformly drawn ones; unacceptable labels only from the uniform draw, as in
     :func:`rough_estimate`. Features and L2 of pairs that are not candidates are
@@ -292,7 +292,7 @@ def _pose_rows(frames: np.ndarray, pose_frames: np.ndarray) -> np.ndarray:
 
 class DensePairs:
     """Transitions and the features of their two pairs (i, j−1), (i+1, j) from the
-    dense ``features.h5`` arrays, with the methods ``sparse.SparseSource`` has
+    dense ``features.h5`` arrays, with the methods ``candidate_graph.SparseSource`` has
     for ``candidates.h5`` (:class:`CandidatePairs`).
 
     Parameters
@@ -327,12 +327,12 @@ class CandidatePairs:
     """:class:`DensePairs` for a project with only ``candidates.h5``: transitions
     are drawn from its candidate transitions, whose pair features it holds;
     those of other transitions come from the per-pair kernel
-    (``sparse.SparseSource.pair_features``). Memory O(N·K), never N².
+    (``candidate_graph.SparseSource.pair_features``). Memory O(N·K), never N².
 
     Parameters
     ----------
     lib : SpriteLibrary
-    source : sparse.SparseSource
+    source : candidate_graph.SparseSource
     """
 
     def __init__(self, lib, source):

@@ -355,7 +355,7 @@ def held_out_report(X: np.ndarray, X_l2: np.ndarray, y: np.ndarray, *, C: float,
 
 class DenseSource:
     """What :func:`train` needs, from the dense ``features.h5`` (see
-    ``sparse.SparseSource`` for ``candidates.h5``)."""
+    ``candidate_graph.SparseSource`` for ``candidates.h5``)."""
 
     name = "features.h5"
 
@@ -390,7 +390,7 @@ def feature_source(folder, lib):
     folder = Path(folder)
     dense, cand = folder / "features.h5", folder / "candidates.h5"
     if cand.is_file() and (not dense.is_file() or cand.stat().st_mtime_ns > dense.stat().st_mtime_ns):
-        from .sparse import SparseSource
+        from .candidate_graph import SparseSource
 
         return SparseSource(folder, lib)
     _store.require(dense)
