@@ -345,25 +345,16 @@ def _write_upper(ds: h5py.Dataset, lo: int, hi: int, upper: np.ndarray) -> None:
 
 
 def _open_partial(path: Path, n: int, params: dict, inputs: dict) -> h5py.File:
-    """The resumable partial file: reopened when it was started with the same input
-    and parameters (its ``done`` dataset marks the finished row blocks), else new."""
+    """The resumable partial file (``_store.resume_partial``): reopened when it was
+    started with the same input and parameters, else new with empty datasets."""
+    def create(f: h5py.File) -> None:
+        c = min(params["block"], n)
+        f.create_dataset("features", (6, n, n), np.float32, chunks=(1, c, c))
+        f.create_dataset("l2", (n, n), np.float32, chunks=(c, c))
+        f.create_dataset("done", (-(-n // c),), bool)
+
     key = json.dumps({"n": n, "params": params, "inputs": inputs}, sort_keys=True)
-    if path.exists():
-        try:
-            f = h5py.File(path, "r+")
-            if f.attrs.get("resume_key") == key and "done" in f:
-                return f
-            f.close()
-        except (OSError, KeyError):
-            pass
-        path.unlink()
-    f = h5py.File(path, "w")
-    f.attrs["resume_key"] = key
-    c = min(params["block"], n)
-    f.create_dataset("features", (6, n, n), np.float32, chunks=(1, c, c))
-    f.create_dataset("l2", (n, n), np.float32, chunks=(c, c))
-    f.create_dataset("done", (-(-n // c),), bool)
-    return f
+    return _store.resume_partial(path, key, create)
 
 
 def _fill(f: h5py.File, lib: SpriteLibrary, side: Side, params: dict, quiet: bool) -> None:
