@@ -117,7 +117,8 @@ def run(quick: bool) -> list[dict]:
             f"{t_imsave / t_encode:.1f}×", notes=f"median of 30; a first GET /sprite/<i>.png round trip "
             f"(encode + HTTP) takes {1e3 * t_sprite:.2f} ms, median of 30 distinct samples"),
         row(STAGE, f"Train now: POST /api/train; {what}", f"{t_train:.2f} s",
-            f"{t_direct:.2f} s (metric.train called directly)", f"{t_train / t_direct:.2f}× the floor",
-            notes="median of 3, interleaved with the direct calls"),
+            f"{t_direct:.2f} s (metric.train called directly)", f"{t_train / t_direct:.2f}× the direct call",
+            notes="median of 3, interleaved with the direct calls; the app trains on the library and "
+                  "features it holds, the direct call reads them from disk first"),
     ]
 
