@@ -162,6 +162,46 @@ def test_dask_local_cluster_equals_the_local_run(clip, tmp_path):
     np.testing.assert_allclose(got.features, ref.features, rtol=1e-6, atol=0)
 
 
+def _die_once(marker: str, x: int) -> int:
+    """A block task whose first run kills its worker process (a crash, not an exception)."""
+    import os
+
+    if not os.path.exists(marker):
+        open(marker, "w").close()
+        os._exit(1)
+    return 2 * x
+
+
+def _always_die(x: int) -> int:
+    import os
+
+    os._exit(1)
+
+
+def test_a_block_on_a_dying_worker_is_recomputed_and_endless_deaths_stop_cleanly(tmp_path):
+    """Issue 6, bad input: a worker that dies mid-run → its block is run again
+    elsewhere; workers that keep dying → a one-line InputError that says to
+    rerun (the caller has written the blocks that finished, see the resume test)."""
+    import sys
+
+    import cloudpickle
+    import dask
+    distributed = pytest.importorskip("distributed")
+    from videosprites._dask import run_blocks
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the workers cannot import tests/
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1}), \
+            distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                     dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        got = dict(run_blocks(client, _die_once, [(k, (str(tmp_path / "died"), k)) for k in range(6)]))
+        assert got == {k: 2 * k for k in range(6)} and (tmp_path / "died").exists()
+        done = []
+        with pytest.raises(InputError, match="kept dying.*rerun the same command"):
+            for key, value in run_blocks(client, _always_die, [(0, (1,))]):
+                done.append(key)
+        assert done == []
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
