@@ -184,9 +184,10 @@ def test_a_block_on_a_dying_worker_is_recomputed_and_endless_deaths_stop_cleanly
     rerun (the caller has written the blocks that finished, see the resume test)."""
     import sys
 
+    distributed = pytest.importorskip("distributed")
     import cloudpickle
     import dask
-    distributed = pytest.importorskip("distributed")
+
     from videosprites._dask import run_blocks
 
     cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the workers cannot import tests/
