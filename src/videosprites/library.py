@@ -95,11 +95,10 @@ class SpriteLibrary:
         """(2,) float64: sample i's centroid (x, y) relative to its crop's top-left."""
         return self.position[i] - self.crop_origin[i]
 
-    def save(self, path: str | Path, *, stack_ready: Callable[[], None] | None = None) -> None:
-        """Write ``sprites.h5`` atomically (temp file, fsync, rename); see
-        :meth:`SpritesWriter.finish` for ``stack_ready``."""
+    def save(self, path: str | Path) -> None:
+        """Write ``sprites.h5`` atomically (temp file, fsync, rename)."""
         with _store.atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
-            SpritesWriter(f).finish(self, stack_ready=stack_ready)
+            SpritesWriter(f).finish(self)
 
     @classmethod
     def load(cls, path: str | Path, *, stack: bool = True) -> "SpriteLibrary":
