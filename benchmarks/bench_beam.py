@@ -64,6 +64,7 @@ def search(folder: str, maze: str, beam: int, selection: str) -> dict:
     m = path_measures(lib, path, dict(r.frames, sample=r.samples), finished=r.finished, body=body)
     return {"seconds": seconds, "frames": int(r.samples.size), "finished": r.finished,
             "max_dev": m["max_deviation_bl"], "cost": r.cost, "edges": graph.n_edges,
+            "non_natural": m["non_natural"], "short_loops": m["short_loop_share"],
             "alive": int(np.count_nonzero(graph.alive)),
             "candidates": int(beam * np.diff(graph.indptr)[graph.alive].mean())}
 
@@ -112,5 +113,7 @@ def run(quick: bool) -> list[dict]:
                 f"frames/s, peak {fmt_mem(ref_mem)}",
                 f"{ref['seconds'] / ours['seconds']:.2f}×", mem,
                 f"max deviation {ours['max_dev']:.2f} body lengths, finished {ours['finished']}; "
+                f"jumps {ours['non_natural']} of {ours['frames']} frames, short loops (a frame repeated "
+                f"or a step back) {100 * ours['short_loops']:.0f} %; "
                 f"{same}; target: compute < output duration, peak < 2 GB"),
             selection_row(ours["candidates"], 2 * beam)]

@@ -108,6 +108,7 @@ def run(quick: bool) -> list[dict]:
         rows.append(row("control", f"steer {frames} random frames, K={k}",
                         f"cos {m['mean_cosine_after_delay']:.3f}, delay median {m['response_delay_median']:.0f}",
                         notes=f"dead ends {m['dead_ends']}, non-natural {m['non_natural_share']:.2f}, "
+                              f"short loops (a frame repeated or a step back) {m['short_loop_share']:.2f}, "
                               f"visible jumps {m['jump_visibility']:.2f}, mean T {m['mean_T']:.2f} "
                               f"({m['mean_T_after_change']:.2f} in the 10 frames after a change), "
                               f"never responding {m['segments_never_responding']}/{m['segments']}; "

@@ -8,7 +8,7 @@ import pytest
 from videosprites.library import SpriteLibrary
 from videosprites.path import make_path
 from videosprites.quality import (aligned_l2, body_length, jump_visibility, major_axis_lengths,
-                                  natural_steps, path_measures)
+                                  natural_steps, path_measures, short_loops)
 
 S = 32  # analysis canvas
 SCALE = 0.5  # analysis px per source px
@@ -84,3 +84,12 @@ def test_path_measures_in_body_lengths():
     assert m["heading_error_deg"] == pytest.approx(np.degrees(0.6 / 3), abs=1e-3)  # still sample 2 left out
     assert m["non_natural"] == 1 and m["non_natural_T"] == [2.5]
     assert m["frames"] == 4 and m["finished"] and m["path_length_px"] == 100
+    assert m["short_loop_share"] == 0.0  # 2 → 0 replays three frames
+
+
+def test_short_loops_are_repeats_and_steps_back_within_a_run():
+    lib = toy_library(np.full((6, 2), 4.0), [0, 0, 0, 0, 1, 1])     # runs 0…3 and 4…5
+    steps = short_loops(lib, [0, 1, 1, 2, 1, 2, 3, 1, 4, 3, 5, 4])
+    # 1→1 repeat, 2→1 back: jitter; 3→1 replays 3 frames, 4→3 and 3→5 change runs, 5→4 back
+    assert steps.tolist() == [False, True, False, True, False, False, False, False, False, False, True]
+    assert short_loops(lib, [0, 1, 0], min_loop=1).tolist() == [False, False]

@@ -16,6 +16,8 @@ from .path import STILL_SPEED, Path
 _CHUNK = 256
 #: Percentile of natural consecutive-frame L2 above which a jump counts as visible.
 VISIBLE_PERCENTILE = 95.0
+#: A step back into its own run that replays fewer frames than this is jitter.
+SHORT_LOOP = 3
 
 
 def major_axis_lengths(stack: np.ndarray, scale: float) -> np.ndarray:
@@ -60,6 +62,18 @@ def natural_steps(lib: SpriteLibrary, samples: np.ndarray) -> np.ndarray:
     (``samples[k+1] == samples[k] + 1`` and ``lib.has_next()[samples[k]]``)."""
     samples = np.asarray(samples, np.int64)
     return (samples[1:] == samples[:-1] + 1) & lib.has_next()[samples[:-1]]
+
+
+def short_loops(lib: SpriteLibrary, samples: np.ndarray, *, min_loop: int = SHORT_LOOP) -> np.ndarray:
+    """(L − 1,) bool: step k → k+1 of a sequence goes back into the run of
+    ``samples[k]`` and replays a loop of fewer than ``min_loop`` frames
+    (``samples[k+1]`` in ``(samples[k] − min_loop + 1, samples[k]]``): with the
+    default 3, a frame shown twice or a step backwards — jitter that T, which
+    compares frames two apart, does not see."""
+    samples = np.asarray(samples, np.int64)
+    run = np.r_[0, np.cumsum(~lib.has_next()[:-1])]
+    a, b = samples[:-1], samples[1:]
+    return (run[a] == run[b]) & (b <= a) & (a - b + 1 < min_loop)
 
 
 def aligned_l2(stack: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -132,7 +146,7 @@ def path_measures(lib: SpriteLibrary, path: Path, frames: dict, *, finished: boo
     to the current segment in body lengths), ``heading_error_deg`` (mean |angle|
     over frames faster than ``STILL_SPEED``), ``non_natural`` (count) and
     ``non_natural_T`` (their T), ``jump_visibility`` (share) and its counts,
-    ``frames``, ``finished``, ``path_length_px``.
+    ``short_loop_share`` (:func:`short_loops`), ``frames``, ``finished``, ``path_length_px``.
     """
     samples = np.asarray(frames["sample"], np.int64)
     body = body_length(lib) if body is None else float(body)
@@ -141,7 +155,9 @@ def path_measures(lib: SpriteLibrary, path: Path, frames: dict, *, finished: boo
     heading = np.degrees(np.asarray(frames["angle"])[moving]).mean() if moving.any() else 0.0
     jumps = np.flatnonzero(~natural_steps(lib, samples)) + 1
     vis = jump_visibility(lib, samples)
+    loops = short_loops(lib, samples)
     return {"frames": int(samples.size), "finished": bool(finished),
+            "short_loop_share": round(float(loops.mean()) if loops.size else 0.0, 4),
             "path_length_px": round(path.length, 3), "body_length_px": round(body, 3),
             "max_deviation_bl": round(float(dev.max()), 4), "mean_deviation_bl": round(float(dev.mean()), 4),
             "heading_error_deg": round(float(heading), 3), "non_natural": int(jumps.size),
@@ -235,7 +251,8 @@ def steering_measures(lib, graph, samples: np.ndarray, command: np.ndarray, unit
     the end of each segment; a segment that never responds counts whole),
     per-direction angle (degrees) of the mean displacement after the delay,
     dead ends (frames on a sample without successors: must be 0), share of
-    non-natural transitions, :func:`jump_visibility` (share of visible jumps),
+    non-natural transitions, of :func:`short_loops` (jitter: a frame repeated
+    or a step back), :func:`jump_visibility` (share of visible jumps),
     mean T per frame overall and in the SWITCH_WINDOW frames after each change.
     ``lib`` needs its analysis stack.
     """
@@ -262,6 +279,7 @@ def steering_measures(lib, graph, samples: np.ndarray, command: np.ndarray, unit
            "heading_error_deg": _heading_errors(v, command, after, unit, names),
            "dead_ends": int((np.diff(graph.indptr)[samples] == 0).sum()),
            "non_natural_share": float(1.0 - natural.mean()) if natural.size else 0.0,
+           "short_loop_share": float(short_loops(lib, samples).mean()) if natural.size else 0.0,
            "jump_visibility": vis["share"], "visible_jumps": vis["visible"],
            "mean_T": float(np.nanmean(cost)),
            "mean_T_after_change": float(np.nanmean(cost[switching])) if switching.any() else None}
