@@ -59,6 +59,7 @@ def dense_tables(graph, velocity, names, *, w1, alpha, lead_steps, tol, min_spee
 
 def _tables_job(folder: str) -> float:
     from videosprites.control import build_tables
+    from videosprites.beam import load_scripting_project
     from videosprites.session import load_project
 
     lib, graph = load_project(folder)
@@ -67,18 +68,20 @@ def _tables_job(folder: str) -> float:
     return time.perf_counter() - t0
 
 
-def _steering(lib, graph, frames: int, lead_steps: int) -> dict:
+def _steering(lib, trained, graph, frames: int, lead_steps: int) -> dict:
+    """Measures (with T as ``trained``) of a random session steered on ``graph``."""
     from videosprites.control import Controller, build_tables
     from videosprites.session import random_commands, run_commands
     from videosprites.quality import steering_measures
 
     tables = build_tables(graph, lib.velocity, lead_steps=lead_steps)
     session = run_commands(Controller(lib, graph, tables), random_commands(frames, 8, seed=0))
-    return steering_measures(lib, graph, session.sample, session.command, tables.unit,
+    return steering_measures(lib, trained, session.sample, session.command, tables.unit,
                              names=tables.directions)
 
 
 def run(quick: bool) -> list[dict]:
+    from videosprites.beam import load_scripting_project
     from videosprites.control import build_tables
     from videosprites.session import load_project
 
@@ -88,6 +91,7 @@ def run(quick: bool) -> list[dict]:
               "or failed, or ../shared/data absent)")
         return []
     lib, graph = load_project(folder, stack=True)
+    trained = load_scripting_project(folder)[1]
     tables = build_tables(graph, lib.velocity)  # also compiles the numba kernel
     ours, _ = median_time(lambda: build_tables(graph, lib.velocity), repeat=1 if quick else 3)
     _, _, peak = in_child("benchmarks.bench_control:_tables_job", folder=str(folder))
@@ -104,7 +108,7 @@ def run(quick: bool) -> list[dict]:
                 f"w1={p['w1']:.2f} (auto); max |ours − dense| {diff:.1e} (free, E)")]
     frames = 2000 if quick else 10_000
     for k in (5, 0):
-        m = _steering(lib, graph, frames, k)
+        m = _steering(lib, trained, graph, frames, k)
         rows.append(row("control", f"steer {frames} random frames, K={k}",
                         f"cos {m['mean_cosine_after_delay']:.3f}, delay median {m['response_delay_median']:.0f}",
                         notes=f"dead ends {m['dead_ends']}, non-natural {m['non_natural_share']:.2f}, "

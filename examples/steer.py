@@ -26,7 +26,8 @@ SCRIPT = [("E", 60), ("N", 45), ("W", 60), (None, 30), ("SE", 60)]
 def main() -> None:
     folder = ensure(folder_argument("example-project"))
     lib = vs.SpriteLibrary.load(folder / "sprites.h5")
-    graph = steerable(TransitionGraph.load(folder / "transitions.h5"))   # self-loops dropped
+    trained = TransitionGraph.load(folder / "transitions.h5")
+    graph = steerable(trained, lib.has_next())   # no i→i; steps back i→i−1 cost more
     tables = vs.build_tables(graph, lib.velocity, directions=8, lead_steps=5)  # eq. (2), §4.1
     controller = vs.Controller(lib, graph, tables)                        # greedy choices
     samples, positions, command = [], [], []
@@ -36,7 +37,7 @@ def main() -> None:
             samples.append(sample)
             positions.append(xy)
             command.append(tables.index(name))
-    m = steering_measures(lib, graph, np.array(samples), np.array(command), tables.unit,
+    m = steering_measures(lib, trained, np.array(samples), np.array(command), tables.unit,
                           names=tables.directions)
     print(f"{m['frames']} frames: response delay median {m['response_delay_median']:.0f} frames, "
           f"mean cosine to the command after it {m['mean_cosine_after_delay']:.2f}, "

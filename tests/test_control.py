@@ -331,6 +331,18 @@ def test_steering_measures_known_answer():
     assert m["mean_T_after_change"] == pytest.approx(np.nanmean(T[9:]))  # frames 10.. follow a change
 
 
+def test_steps_back_within_a_run_cost_more_for_control():
+    T = np.full((4, 4), np.inf)
+    T[0, 1] = T[1, 2] = T[2, 3] = T[3, 0] = 0.0   # two runs: 0→1 and 2→3
+    T[1, 0] = T[3, 2] = T[2, 1] = 1.0               # steps back; 2→1 crosses runs
+    T[2, 0] = 3.0
+    g = steerable(TransitionGraph.from_dense(T), np.array([True, False, True, False]), loop_penalty=2.0)
+    cost = dict(zip(zip(np.repeat(np.arange(4), np.diff(g.indptr)).tolist(), g.indices.tolist()), g.cost.tolist()))
+    tau = 1.0   # median of the positive costs 1, 1, 1, 3
+    assert cost[(1, 0)] == cost[(3, 2)] == 1.0 + 2.0 * tau and cost[(2, 1)] == 1.0 and cost[(2, 0)] == 3.0
+    assert g.info["steps_back"] == 2 and g.info["step_back_penalty"] == 2.0
+
+
 def test_self_transitions_are_dropped_for_control():
     T = np.full((3, 3), np.inf)
     T[0, 0] = T[0, 1] = T[1, 2] = T[2, 0] = T[2, 2] = 0.0

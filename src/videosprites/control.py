@@ -51,6 +51,9 @@ COMPASS16 = ("E", "ENE", "NE", "NNE", "N", "NNW", "NW", "WNW",
 FREE_NAMES = ("-", "NONE", "FREE")
 #: Angle cost of a sample slower than ``min_speed``: as if moving at right angles.
 NEUTRAL_ANGLE = math.pi / 2
+#: Cost added to a step back i→i−1 for control, in units of the median positive T
+#: (mouse, 10,000 random frames: short loops 25 % → 3 %, cosine 0.87 → 0.84).
+LOOP_PENALTY = 4.0
 #: Default w1, in median non-zero transition costs per radian (T's scale is the
 #: learned classifier's, so a fixed w1 would mean different things per video).
 W1_PER_MEDIAN_T = 6.0
@@ -417,14 +420,29 @@ def default_start(graph: TransitionGraph, tables: ControlTables) -> int:
     return int(np.argmin(v))
 
 
-def steerable(graph: TransitionGraph) -> TransitionGraph:
-    """``graph`` without self-transitions i→i, dead ends removed again."""
+def steerable(graph: TransitionGraph, has_next: np.ndarray | None = None, *,
+              loop_penalty: float = LOOP_PENALTY) -> TransitionGraph:
+    """``graph`` for control: without self-transitions i→i (dead ends removed
+    again), and, given ``has_next`` ((N,) bool, ``SpriteLibrary.has_next()``),
+    with ``loop_penalty`` × τ (τ = the median positive T) added to the cost of
+    each step back i→i−1 within a run (ours: T compares frames two apart and
+    rates such a step smooth, but under a steady command the tables would
+    settle on shuttling between two frames). ``info["step_back_penalty"]``
+    records the added cost; the measures use the graph as trained."""
     rows = np.repeat(np.arange(graph.n), np.diff(graph.indptr))
     keep = graph.indices != rows
-    if keep.all():
-        return graph
-    out = remove_dead_ends(TransitionGraph.from_edges(rows[keep], graph.indices[keep], graph.cost[keep],
-                                                      n=graph.n, **graph.info))
-    out.alive &= graph.alive
-    out.info["self_transitions_removed"] = int((~keep).sum())
-    return out
+    out = graph
+    if not keep.all():
+        out = remove_dead_ends(TransitionGraph.from_edges(rows[keep], graph.indices[keep], graph.cost[keep],
+                                                          n=graph.n, **graph.info))
+        out.alive &= graph.alive
+        out.info["self_transitions_removed"] = int((~keep).sum())
+    if has_next is None or loop_penalty <= 0:
+        return out
+    rows = np.repeat(np.arange(out.n), np.diff(out.indptr))
+    back = (out.indices == rows - 1) & has_next[np.maximum(rows - 1, 0)] & (rows > 0)
+    positive = out.cost[out.cost > 0]
+    added = float(loop_penalty * (np.median(positive) if positive.size else 1.0))
+    cost = out.cost + np.float32(added) * back
+    return TransitionGraph(out.indptr, out.indices, cost.astype(np.float32), out.alive,
+                           {**out.info, "step_back_penalty": added, "steps_back": int(back.sum())})

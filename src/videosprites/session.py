@@ -87,7 +87,7 @@ def load_project(folder: str | Path, *, stack: bool = False):
     from .beam import load_scripting_project
 
     lib, graph = load_scripting_project(folder, stack=stack)
-    return lib, steerable(graph)
+    return lib, steerable(graph, lib.has_next())
 
 
 def control_inputs(folder: Path) -> dict[str, str]:
@@ -121,14 +121,16 @@ def steer(folder: str | Path, commands: str, *, sampling: str = "greedy", temper
     ``"measures"`` entry, measures). Nothing is written."""
     from .quality import steering_measures
 
+    from .beam import load_scripting_project
+
     tables = load_tables(folder)
     script = parse_commands(commands, tables)
-    lib, graph = load_project(folder, stack=True)  # jump visibility compares aligned sprites
-    ctl = Controller(lib, graph, tables, start=start, sampling=sampling, temperature=temperature,
-                     seed=seed)
+    lib, trained = load_scripting_project(folder, stack=True)  # jump visibility compares aligned sprites
+    ctl = Controller(lib, steerable(trained, lib.has_next()), tables, start=start, sampling=sampling,
+                     temperature=temperature, seed=seed)
     session = run_commands(ctl, script)
-    measures = steering_measures(lib, graph, session.sample, session.command, tables.unit,
-                                 names=tables.directions)
+    measures = steering_measures(lib, trained, session.sample, session.command, tables.unit,
+                                 names=tables.directions)   # T as trained, without the control penalty
     seq = sequence_json(session, tables, canvas=ctl.canvas, fps=lib.fps)
     seq.update(commands=commands, start=ctl.start, measures=measures)
     return seq, measures
