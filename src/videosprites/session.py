@@ -119,9 +119,8 @@ def steer(folder: str | Path, commands: str, *, sampling: str = "greedy", temper
           seed: int | None = 0, start: int | None = None) -> tuple[dict, dict]:
     """Run a scripted session on a project: returns (sequence JSON with a
     ``"measures"`` entry, measures). Nothing is written."""
-    from .quality import steering_measures
-
     from .beam import load_scripting_project
+    from .quality import steering_measures
 
     tables = load_tables(folder)
     script = parse_commands(commands, tables)
