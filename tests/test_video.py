@@ -134,7 +134,7 @@ def test_png_folder_is_exact(tmp_path):
         for f in src:
             out.write(f)
     names = sorted(p.name for p in (tmp_path / "frames").iterdir())
-    assert names == ["frame_00000.png", "frame_00001.png", "frame_00002.png"]
+    assert names == [".vsprite-frames", "frame_00000.png", "frame_00001.png", "frame_00002.png"]
     back = list(read_video_rgba(tmp_path / "frames"))
     assert all(np.array_equal(b, s) for b, s in zip(back, src))
     assert np.array_equal(read_image_rgba(tmp_path / "frames" / "frame_00001.png"), src[1])

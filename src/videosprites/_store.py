@@ -3,16 +3,23 @@
 from __future__ import annotations
 
 import contextlib
+import errno
+import glob
 import hashlib
+import io
 import json
 import os
-import tempfile
+import re
+import secrets
+import shutil
+import time
 from pathlib import Path
 from typing import Iterator
 
 import h5py
+import numpy as np
 
-from .errors import FormatError, InputError
+from .errors import DiskFullError, FormatError, InputError, ParameterError, VideoSpritesError
 
 #: Names of the files of a project folder and the command that makes each.
 MAKERS = {
@@ -49,10 +56,14 @@ def sha256_file(path: str | os.PathLike) -> str:
     return _DIGESTS[key]
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
+#: Bytes kept free beyond what a write is expected to need (HDF5 metadata, the
+#: file system's own blocks).
+MARGIN = 1 << 20
+_TMP_NAME = re.compile(r"\.(?P<name>.+)\.(?P<pid>\d+)-[0-9a-f]{8}\.tmp")
+_LEGACY_TMP = re.compile(r"\.(?P<name>.+)\.[a-z0-9_]{8}\.tmp")  # mkstemp's, before pids
+LEGACY_TMP_AGE_S = 600
+#: What h5py and the readers of attributes raise on damaged content.
+_DAMAGE = (OSError, RuntimeError, KeyError, IndexError, ValueError, TypeError)
 
 
 def fsync_file(path: str | os.PathLike) -> None:
@@ -69,23 +80,173 @@ def fsync_dir(folder: str | os.PathLike) -> None:
         os.close(fd)
 
 
+def _mount_point(path: Path) -> Path:
+    path = Path(os.path.abspath(path))
+    while not os.path.ismount(path) and path != path.parent:
+        path = path.parent
+    return path
+
+
+def _mb(nbytes: int) -> str:
+    return f"{nbytes / 2 ** 20:.1f} MB"
+
+
+def disk_full_message(target: str | os.PathLike, *, free: int | None = None, need: int | None = None) -> str:
+    """The one line for a full disk: where, how much, and that nothing changed."""
+    target = Path(target)
+    room = "" if free is None else f" ({_mb(free)} free, about {_mb(need or 0)} needed)"
+    return (f"no space left on {_mount_point(target.parent)} for {target}{room}; nothing was "
+            "changed: free some space and rerun")
+
+
+def is_disk_full(exc: BaseException) -> bool:
+    """True for ENOSPC/EDQUOT, also when HDF5 reports it inside its own message."""
+    return (getattr(exc, "errno", None) in (errno.ENOSPC, errno.EDQUOT)
+            or "errno = 28" in str(exc) or "No space left on device" in str(exc))
+
+
+def check_space(target: str | os.PathLike, need: int) -> None:
+    """Raise DiskFullError unless the file system of ``target``'s folder has
+    ``need`` + :data:`MARGIN` bytes free."""
+    target = Path(target)
+    free = shutil.disk_usage(target.parent).free
+    if free < need + MARGIN:
+        raise DiskFullError(disk_full_message(target, free=free, need=need + MARGIN))
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _orphan(entry: Path, name: str, now: float) -> bool:
+    m = _TMP_NAME.fullmatch(entry.name)
+    if m and m["name"] == name:
+        return int(m["pid"]) != os.getpid() and not _pid_alive(int(m["pid"]))
+    m = _LEGACY_TMP.fullmatch(entry.name)
+    return bool(m and m["name"] == name and now - entry.lstat().st_mtime > LEGACY_TMP_AGE_S)
+
+
+def clean_orphans(path: str | os.PathLike) -> list[Path]:
+    """Delete the temp files (and temp folders of PNG frames) that an earlier,
+    killed write of ``path`` left beside it: names ``.NAME.PID-XXXXXXXX.tmp``
+    whose process is gone, or mkstemp's ``.NAME.XXXXXXXX.tmp`` of older versions
+    untouched for :data:`LEGACY_TMP_AGE_S`. Only such names are touched."""
+    path = Path(path)
+    if not path.parent.is_dir():
+        return []
+    now, removed = time.time(), []
+    for entry in path.parent.glob(f".{glob.escape(path.name)}.*.tmp"):
+        with contextlib.suppress(OSError):
+            if not _orphan(entry, path.name, now):
+                continue
+            if entry.is_dir() and not entry.is_symlink():
+                shutil.rmtree(entry)
+            else:
+                entry.unlink()
+            removed.append(entry)
+    return removed
+
+
+def temp_name(path: Path) -> Path:
+    """A fresh temp name beside ``path`` that :func:`clean_orphans` recognises."""
+    return path.parent / f".{path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp"
+
+
 @contextlib.contextmanager
-def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+def atomic_path(path: str | os.PathLike, *, need: int | None = None) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success fsync it and rename it
-    over ``path``, on any exception delete it, so no half-written file is left."""
+    over ``path``, on any exception delete it, so no half-written file is left.
+
+    The write protocol: orphans of earlier killed writes are removed
+    (:func:`clean_orphans`); the folder must have ``need`` bytes (default: the
+    size of the file replaced) plus :data:`MARGIN` free, else DiskFullError
+    before anything is written; a full disk while writing becomes DiskFullError
+    too, with the old file untouched."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; outputs get the usual mode
-    tmp = Path(tmp)
+    clean_orphans(path)
+    check_space(path, path.stat().st_size if need is None and path.is_file() else need or 0)
+    tmp = temp_name(path)
+    os.close(os.open(tmp, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666))  # the umask applies
     try:
         yield tmp
         fsync_file(tmp)
         os.replace(tmp, path)
         fsync_dir(path.parent)
+    except (OSError, RuntimeError) as exc:  # h5py reports some failed writes as RuntimeError
+        if is_disk_full(exc):
+            raise DiskFullError(disk_full_message(path)) from None
+        raise
     finally:
         tmp.unlink(missing_ok=True)
+
+
+@contextlib.contextmanager
+def h5_output(path: str | os.PathLike) -> Iterator[h5py.File]:
+    """A new HDF5 file built in memory, sealed (:func:`seal`) and written to
+    ``path`` with :func:`atomic_path` when the block ends: a full disk then
+    fails in a plain write, never inside HDF5's close (which leaves HDF5 in a
+    state that crashes the interpreter)."""
+    buf = io.BytesIO()
+    with h5py.File(buf, "w") as f:
+        yield f
+        seal(f)
+    data = buf.getbuffer()
+    with atomic_path(path, need=data.nbytes) as tmp, open(tmp, "wb") as out:
+        out.write(data)
+
+
+def _digest(ds: h5py.Dataset) -> str:
+    """SHA-256 of a dataset's dtype, shape and values (read in ~16 MB slices)."""
+    h = hashlib.sha256(f"{ds.dtype.str}{ds.shape}".encode())
+    if ds.shape == () or ds.size == 0:
+        h.update(np.asarray(ds[()]).tobytes())
+        return h.hexdigest()
+    rows = max(1, (16 << 20) // max(1, ds.dtype.itemsize * (ds.size // ds.shape[0])))
+    for start in range(0, ds.shape[0], rows):
+        h.update(np.ascontiguousarray(ds[start:start + rows]).tobytes())
+    return h.hexdigest()
+
+
+def _datasets(f: h5py.File) -> list[str]:
+    names: list[str] = []
+    f.visititems(lambda name, obj: names.append(name) if isinstance(obj, h5py.Dataset) else None)
+    return names
+
+
+def seal(f: h5py.File) -> None:
+    """Record the :func:`_digest` of every dataset in the ``checksums`` attribute
+    (JSON name → hex), checked by :func:`open_checked`."""
+    f.attrs["checksums"] = json.dumps({name: _digest(f[name]) for name in _datasets(f)}, sort_keys=True)
+
+
+_VERIFIED: set[tuple] = set()
+
+
+def verify(f: h5py.File, path: Path) -> None:
+    """Raise FormatError when a dataset's values no longer match the checksum
+    recorded by :func:`seal` (files written before checksums pass); once per
+    process for a file that keeps its inode, size and mtime."""
+    recorded = f.attrs.get("checksums")
+    st = os.stat(path)
+    key = (os.path.realpath(path), st.st_ino, st.st_size, st.st_mtime_ns)
+    if recorded is None or key in _VERIFIED:
+        return
+    try:
+        for name, digest in json.loads(recorded).items():
+            if name not in f or _digest(f[name]) != digest:
+                raise FormatError(f"{path} is damaged (dataset {name} does not match its checksum); "
+                                  f"rerun `{maker(path)}`")
+    except _DAMAGE as exc:
+        raise FormatError(f"{path} is damaged ({type(exc).__name__} reading it); rerun "
+                          f"`{maker(path)}`") from None
+    _VERIFIED.add(key)
 
 
 def resume_partial(path: Path, key: str, create) -> h5py.File:
@@ -106,7 +267,11 @@ def resume_partial(path: Path, key: str, create) -> h5py.File:
 
 
 def finish_partial(partial: Path, out: Path) -> Path:
-    """Publish a finished resumable ``*.partial`` file as ``out``: fsync, rename, fsync the folder."""
+    """Publish a finished resumable ``*.partial`` file as ``out``: seal it
+    (:func:`seal`), fsync, rename, fsync the folder."""
+    check_space(partial, 0)
+    with h5py.File(partial, "r+") as f:
+        seal(f)
     fsync_file(partial)
     os.replace(partial, out)
     fsync_dir(out.parent)
@@ -115,8 +280,13 @@ def finish_partial(partial: Path, out: Path) -> Path:
 
 def write_json(path: str | os.PathLike, obj) -> None:
     """Write ``obj`` as indented JSON, atomically."""
-    with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps(obj, indent=2, sort_keys=False) + "\n")
+    try:
+        text = json.dumps(obj, indent=2, sort_keys=False, allow_nan=False) + "\n"
+    except ValueError:
+        raise ParameterError(f"{path} would hold a non-finite number (NaN or infinity); check the "
+                             "options that led to it (nothing was changed)") from None
+    with atomic_path(path, need=len(text.encode())) as tmp:
+        tmp.write_text(text)
 
 
 def read_json(path: str | os.PathLike, *, folder: str | os.PathLike | None = None):
@@ -151,11 +321,24 @@ def stamp(f: h5py.File, *, kind: str, format_version: int, params: dict, inputs:
     f.attrs["inputs"] = json.dumps(inputs, sort_keys=True)
 
 
+class _CheckedFile(h5py.File):
+    """An HDF5 file whose ``with`` block turns a failed read of damaged content
+    (h5py's OSError, a missing attribute, bad JSON in one) into FormatError."""
+
+    def __exit__(self, exc_type, exc, tb):
+        super().__exit__(exc_type, exc, tb)
+        if exc_type is not None and issubclass(exc_type, _DAMAGE) \
+                and not issubclass(exc_type, VideoSpritesError):
+            path = Path(self.filename)
+            raise FormatError(f"{path} is damaged ({exc_type.__name__} reading it); rerun "
+                              f"`{maker(path)}`") from None
+
+
 def open_checked(path: str | os.PathLike, *, kind: str, format_version: int, datasets: tuple[str, ...]) -> h5py.File:
     """Open a project HDF5 file for reading, checking kind, version and datasets."""
     path = require(path)
     try:
-        f = h5py.File(path, "r")
+        f = _CheckedFile(path, "r")
     except OSError:
         raise FormatError(f"{path} is not a readable HDF5 file; rerun `{maker(path)}`") from None
     try:
@@ -169,6 +352,11 @@ def open_checked(path: str | os.PathLike, *, kind: str, format_version: int, dat
         missing = [d for d in datasets if d not in f]
         if missing:
             raise FormatError(f"{path} lacks dataset(s) {', '.join(missing)}; rerun `{maker(path)}`")
+        verify(f, path)
+    except _DAMAGE as exc:
+        f.close()
+        raise FormatError(f"{path} is damaged ({type(exc).__name__} reading its attributes); "
+                          f"rerun `{maker(path)}`") from None
     except Exception:
         f.close()
         raise
@@ -183,12 +371,24 @@ def inputs_of(f: h5py.File) -> dict:
     return json.loads(f.attrs.get("inputs", "{}"))
 
 
-def check_fresh(path: Path, recorded: dict[str, str], folder: Path) -> None:
+def check_fresh(path: Path, recorded: dict[str, str], folder: Path, *, _seen: set | None = None) -> None:
     """Raise StaleError when an input named in ``recorded`` (file name → SHA-256)
-    changed since ``path`` was written."""
+    changed since ``path`` was written, or, for an input that is itself an
+    HDF5 stage file, when one of *its* recorded inputs changed (so a
+    re-extracted ``sprites.h5`` is noticed through ``features.h5`` by every
+    later stage, whatever its sample count)."""
     from .errors import StaleError
 
+    seen = set() if _seen is None else _seen
     for name, digest in recorded.items():
         src = folder / name
-        if src.is_file() and sha256_file(src) != digest:
+        if not src.is_file() or name in seen:
+            continue
+        seen.add(name)
+        if sha256_file(src) != digest:
             raise StaleError(f"{src} changed after {path.name} was made: rerun `{maker(path)}`")
+        if src.suffix == ".h5":
+            with contextlib.suppress(OSError, ValueError):
+                with h5py.File(src, "r") as f:
+                    upstream = inputs_of(f)
+                check_fresh(src, upstream, folder, _seen=seen)

@@ -199,6 +199,18 @@ def _check(graph: TransitionGraph, velocity: np.ndarray, beam: int, w1: float, w
         raise ParameterError("the transition graph has no alive samples; rerun `vsprite train`")
 
 
+#: Most partial sequences (step limit × beam width) one search may score.
+MAX_WORK = 2_000_000_000
+
+
+def _check_work(limit: int, beam: int) -> None:
+    """Refuse a search whose step limit × beam width exceeds :data:`MAX_WORK`."""
+    if limit * beam > MAX_WORK:
+        raise ParameterError(f"this path allows {limit} steps × beam {beam} = {limit * beam:.3g} partial "
+                             f"sequences, more than {MAX_WORK:.0e}: use a shorter path, a smaller "
+                             "--beam or --max-steps")
+
+
 @dataclass
 class _Beams:
     """The kept partial sequences of one step, each an (N_b,) array."""
@@ -270,6 +282,7 @@ def beam_search(graph: TransitionGraph, velocity: np.ndarray, path: Path, *, w1:
         graph = TransitionGraph(graph.indptr, graph.indices, graph.cost,
                                 np.arange(graph.n) == start, graph.info)
     limit = max_steps or default_max_steps(velocity, graph.alive, path)
+    _check_work(limit, int(beam))
     acost = np.ascontiguousarray(heading_error(velocity[:, None, :], path.angles()[None, :]))
     geom = np.ascontiguousarray(np.concatenate([path.starts.T, path.ends.T]))
     result = _search(graph, velocity, acost, geom, path, float(w1), float(w2), int(beam), limit,

@@ -4,11 +4,13 @@ stderr and exit code 2."""
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 from typing import Callable
 
-from .errors import ParameterError, VideoSpritesError
+from . import _outputs, _store
+from .errors import DiskFullError, ParameterError, VideoSpritesError
 
 _COMMANDS: list[tuple[str, str, Callable, Callable]] = []
 
@@ -31,6 +33,51 @@ def _say(args, message: str) -> None:
         print(message)
 
 
+# ---------------------------------------------------------------- option types
+# Every number an option takes is checked here, at the boundary: whole or real,
+# finite, within a range that keeps the work bounded (docs/how-it-works.md,
+# "Limits").
+
+MAX_SEED = 2 ** 32 - 1
+MAX_FRAMES = 100_000          # synth / steer output frames (~55 min at 30 fps)
+MAX_SIDE = 8192               # px of a canvas side
+MAX_FPS = 1000.0
+
+
+def whole(lo: int, hi: int) -> Callable[[str], int]:
+    """argparse type: a whole number in [lo, hi]."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = None
+        if value is None or not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"must be a whole number in {lo}..{hi}, got {text[:40]!r}")
+        return value
+    return parse
+
+
+def real(lo: float, hi: float, *, low_open: bool = False, high_open: bool = False) -> Callable[[str], float]:
+    """argparse type: a finite number in [lo, hi] (``low_open``/``high_open``: excluding the end)."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        above = value > lo if low_open else value >= lo
+        below = value < hi if high_open else value <= hi
+        if not (math.isfinite(value) and above and below):
+            ends = f"{'(' if low_open else '['}{lo:g}, {hi:g}{')' if high_open else ']'}"
+            raise argparse.ArgumentTypeError(f"must be a finite number in {ends}, got {text[:40]!r}")
+        return value
+    return parse
+
+
+SEED = whole(0, MAX_SEED)
+PORT = whole(0, 65535)
+FPS = real(0, MAX_FPS, low_open=True)
+
+
 # ---------------------------------------------------------------- subcommands
 
 # Each stage adds its subcommand here: an ``_x_args(p)`` function and a
@@ -42,22 +89,26 @@ def parse_size(text: str, *, name: str = "--size") -> tuple[int, int]:
     try:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError:
-        raise ParameterError(f"{name} must be WxH (two whole numbers), got {text!r}") from None
+        raise ParameterError(f"{name} must be WxH (two whole numbers), got {text[:40]!r}") from None
+    if not (2 <= w <= MAX_SIDE and 2 <= h <= MAX_SIDE):
+        raise ParameterError(f"{name} sides must be 2..{MAX_SIDE} px, got {text[:40]!r}")
     return w, h
 
 
 def _synth_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("-o", "--output", required=True, help="video to write (.mp4, .webm, .gif or folder)")
-    p.add_argument("--frames", type=int, default=600, help="number of frames (default 600)")
+    p.add_argument("--frames", type=whole(1, MAX_FRAMES), default=600, help="number of frames (default 600)")
     p.add_argument("--size", default="320x240", help="WxH in pixels (default 320x240)")
-    p.add_argument("--fps", type=float, default=30.0, help="frame rate (default 30)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--fps", type=FPS, default=30.0, help="frame rate (default 30)")
+    p.add_argument("--seed", type=SEED, default=0, help="random seed (default 0)")
 
 
 @command("synth", "write the synthetic fish video and its ground-truth pose CSV", _synth_args)
 def _synth(args) -> int:
-    from .synth import synthesize
+    from .synth import pose_path, synthesize
 
+    _outputs.check_video(args.output)
+    _outputs.check_file(pose_path(args.output))
     csv = synthesize(args.output, frames=args.frames, size=parse_size(args.size), fps=args.fps,
                      seed=args.seed, quiet=args.quiet)
     _say(args, f"wrote {args.output} and {csv}")
@@ -73,8 +124,8 @@ def _numbers(text: str | None, *, name: str, count: int, form: str) -> tuple | N
         values = tuple(float(v) for v in text.split(","))
     except ValueError:
         values = ()
-    if len(values) != count:
-        raise ParameterError(f"{name} must be {form} ({count} numbers), got {text!r}")
+    if len(values) != count or not all(math.isfinite(v) and abs(v) <= 1e6 for v in values):
+        raise ParameterError(f"{name} must be {form} ({count} finite numbers), got {text[:60]!r}")
     return values
 
 
@@ -87,11 +138,11 @@ def _extract_args(p: argparse.ArgumentParser) -> None:
 def _extract_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--background", help="'median' (default: temporal median) or a plate image file")
     p.add_argument("--key", help="chroma key instead of a plate: blue, green or #rrggbb")
-    p.add_argument("--threshold", type=float, help="foreground difference in grey levels "
+    p.add_argument("--threshold", type=real(0, 255, low_open=True), help="foreground difference in grey levels "
                    "(default: from the noise and the object's contrast)")
     p.add_argument("--pick", help="X,Y: follow the object nearest this point instead of the largest")
     p.add_argument("--ignore", help="x0,y0,x1,y1: region never taken as foreground")
-    p.add_argument("--canvas", type=int, default=64, help="analysis canvas side in px (default 64)")
+    p.add_argument("--canvas", type=whole(8, 512), default=64, help="analysis canvas side in px (default 64)")
 
 
 @command("extract", "cut the moving object out of a video into sprites.h5 (soft alpha, "
@@ -118,12 +169,12 @@ def _extract_kwargs(args) -> dict:
 
 def _features_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("folder", help="project folder holding sprites.h5")
-    p.add_argument("--block", type=int, help="samples per resumable block (default 256 dense, "
+    p.add_argument("--block", type=whole(1, 1 << 20), help="samples per resumable block (default 256 dense, "
                    "2048 candidates, 512 with --dask)")
-    p.add_argument("--l2-filter", type=int, default=0, metavar="M", help="dynamics filter "
+    p.add_argument("--l2-filter", type=whole(0, 100), default=0, metavar="M", help="dynamics filter "
                    "half-width of the L2 baseline, binomial weights (default 0: none)")
     how = p.add_mutually_exclusive_group()  # issue 6: candidate pruning for large libraries
-    how.add_argument("--candidates", type=int, metavar="K", help="exact features of the K most "
+    how.add_argument("--candidates", type=whole(1, 100_000), metavar="K", help="exact features of the K most "
                      "promising transitions per sample only, into candidates.h5 (default above "
                      "4000 samples; K = N/16 within 50…300)")
     how.add_argument("--dense", action="store_true", help="all N² pairs into features.h5 whatever N")
@@ -150,10 +201,10 @@ def _label_args(p: argparse.ArgumentParser) -> None:
                      "of `vsprite synth` instead of a person")
     how.add_argument("--estimate", action="store_true", help="label with the rough estimator "
                      "(thresholds on L2 and velocity angle) instead of a person")
-    p.add_argument("--pairs", type=int, default=6000, help="labels to write with --truth or "
+    p.add_argument("--pairs", type=whole(1, 10_000_000), default=6000, help="labels to write with --truth or "
                    "--estimate, up to half acceptable (default 6000)")
-    p.add_argument("--seed", type=int, default=0, help="random seed for choosing pairs (default 0)")
-    p.add_argument("--port", type=int, default=8765, help="web app port on 127.0.0.1 "
+    p.add_argument("--seed", type=SEED, default=0, help="random seed for choosing pairs (default 0)")
+    p.add_argument("--port", type=PORT, default=8765, help="web app port on 127.0.0.1 "
                    "(default 8765; 0 = any free port)")
     p.add_argument("--no-browser", action="store_true", help="do not open the web app in a browser")
 
@@ -191,14 +242,14 @@ def _label(args) -> int:
 
 def _train_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("folder", help="project folder holding sprites.h5, features.h5, labels.jsonl")
-    p.add_argument("--k-best", type=int, help="keep at most K cheapest transitions per sample "
+    p.add_argument("--k-best", type=whole(1, 1_000_000), help="keep at most K cheapest transitions per sample "
                    "(plus its natural successor; default: all accepted)")
-    p.add_argument("--threshold", type=float, default=0.0, help="lowest decision threshold of the "
+    p.add_argument("--threshold", type=real(-1000, 1000), default=0.0, help="lowest decision threshold of the "
                    "operating point (default 0; higher accepts fewer transitions)")
-    p.add_argument("--fp-target", type=float, default=0.01, help="raise the threshold until at most "
+    p.add_argument("--fp-target", type=real(0, 1), default=0.01, help="raise the threshold until at most "
                    "this share of the bad training transitions is accepted (default 0.01)")
-    p.add_argument("--C", type=float, default=1.0, help="inverse regularisation (default 1)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the held-out split (default 0)")
+    p.add_argument("--C", type=real(0, 1e6, low_open=True), default=1.0, help="inverse regularisation (default 1)")
+    p.add_argument("--seed", type=SEED, default=0, help="seed of the held-out split (default 0)")
 
 
 @command("train", "fit the transition classifier and write metric.json, transitions.h5", _train_args)
@@ -228,15 +279,14 @@ def _render_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--background", default="plate", help="plate (default), none, #rrggbb or an image file")
     p.add_argument("--size", help="canvas WxH (default: the sequence's canvas or the source size)")
     p.add_argument("--overlay", action="store_true", help="draw the path and the achieved trajectory")
-    p.add_argument("--fps", type=float, help="frame rate (default: the sequence's or the source's)")
+    p.add_argument("--fps", type=FPS, help="frame rate (default: the sequence's or the source's)")
 
 
 @command("render", "composite sprites on a background to a video, GIF or PNG folder", _render_args)
 def _render(args) -> int:
     from .render import render_project
 
-    if args.fps is not None and not args.fps > 0:
-        raise ParameterError(f"--fps must be a positive number, got {args.fps}")
+    _outputs.check_video(args.output, inputs=(args.sequence,))
     size = parse_size(args.size) if args.size else None
     out = render_project(args.folder, args.output, sequence=args.sequence, background=args.background,
                          size=size, fps=args.fps, overlay=args.overlay, quiet=args.quiet)
@@ -252,15 +302,15 @@ def _path_args(p: argparse.ArgumentParser) -> None:
                    '...]}) or .svg file, or inline points "100,100 500,100 500,400" '
                    "(screen px, y down)")
     p.add_argument("-o", "--output", required=True, help="Sequence JSON to write")
-    p.add_argument("--beam", type=int, default=50_000, help="partial sequences kept per step "
+    p.add_argument("--beam", type=whole(1, 1_000_000), default=50_000, help="partial sequences kept per step "
                    "(default 50000, as in the paper)")
-    p.add_argument("--w1", type=float, help="cost per radian of heading error (default 2τ, τ = "
+    p.add_argument("--w1", type=real(0, 1e6), help="cost per radian of heading error (default 2τ, τ = "
                    "the median positive transition cost T)")
-    p.add_argument("--w2", type=float, help="cost per px² of squared distance to the path "
+    p.add_argument("--w2", type=real(0, 1e6), help="cost per px² of squared distance to the path "
                    "(default 64·τ / body length²: half a body length off costs 16τ a frame)")
-    p.add_argument("--max-steps", type=int, help="step limit (default 4 × path length / "
+    p.add_argument("--max-steps", type=whole(1, MAX_FRAMES), help="step limit (default 4 × path length / "
                    "median speed + 100)")
-    p.add_argument("--merge", type=float, default=2.0, help="merge partial sequences showing the "
+    p.add_argument("--merge", type=real(0, MAX_SIDE), default=2.0, help="merge partial sequences showing the "
                    "same sample within this many px (default 2; 0 = the paper's plain beam)")
 
 
@@ -268,6 +318,7 @@ def _path_args(p: argparse.ArgumentParser) -> None:
 def _path(args) -> int:
     from .beam import script_path
 
+    _outputs.check_file(args.output, inputs=(args.path,))
     doc = script_path(args.folder, args.path, args.output, beam=args.beam, w1=args.w1, w2=args.w2,
                       max_steps=args.max_steps, merge=args.merge, quiet=args.quiet)
     m = doc["measures"]
@@ -286,13 +337,13 @@ def _control_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("project", help="project folder with sprites.h5 and transitions.h5")
     p.add_argument("--directions", type=int, default=8, choices=(4, 8, 16),
                    help="compass directions (default 8)")
-    p.add_argument("--w1", type=float, help="weight of the angle cost per radian (default: 6 × the "
+    p.add_argument("--w1", type=real(0, 1e6), help="weight of the angle cost per radian (default: 6 × the "
                    "median non-zero transition cost)")
-    p.add_argument("--alpha", type=float, default=0.97, help="discount α in (0, 1) (default 0.97)")
-    p.add_argument("--lead-in", type=int, default=5,
+    p.add_argument("--alpha", type=real(0, 1, low_open=True, high_open=True), default=0.97, help="discount α in (0, 1) (default 0.97)")
+    p.add_argument("--lead-in", type=whole(0, 300), default=5,
                    help="response delay K: free transitions after a change of direction (default 5)")
-    p.add_argument("--tol", type=float, default=1e-9, help="relative change that ends value iteration")
-    p.add_argument("--max-sweeps", type=int, default=10_000, help="sweep limit (default 10000)")
+    p.add_argument("--tol", type=real(0, 1, low_open=True), default=1e-9, help="relative change that ends value iteration")
+    p.add_argument("--max-sweeps", type=whole(1, 1_000_000), default=10_000, help="sweep limit (default 10000)")
 
 
 @command("control", "value tables for steering: compass directions with response delay (eq. 2, §4.1)",
@@ -317,19 +368,21 @@ def _steer_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("-o", "--output", help="video to render (default DIR/out/steer.mp4); the sequence "
                    "JSON and measures go beside it as .json and .measures.json")
     p.add_argument("--sampling", choices=("greedy", "softmax"), default="greedy")
-    p.add_argument("--temperature", type=float, default=1.0, help="softmax temperature")
-    p.add_argument("--seed", type=int, default=0, help="random seed for softmax sampling")
-    p.add_argument("--start", type=int, help="first sample (default: the cheapest)")
+    p.add_argument("--temperature", type=real(0, 1e6, low_open=True), default=1.0, help="softmax temperature")
+    p.add_argument("--seed", type=SEED, default=0, help="random seed for softmax sampling")
+    p.add_argument("--start", type=whole(0, 2 ** 31 - 1), help="first sample (default: the cheapest)")
 
 
 @command("steer", "render a scripted steering session and print its measures", _steer_args)
 def _steer(args) -> int:
     import json
 
-    from . import _store
     from .session import render_session, steer
 
     out = Path(args.output) if args.output else Path(args.project) / "out" / "steer.mp4"
+    _outputs.check_video(out)
+    for side in (out.with_suffix(".json"), out.with_suffix(".measures.json")):
+        _outputs.check_file(side)
     seq, measures = steer(args.project, args.commands, sampling=args.sampling,
                           temperature=args.temperature, seed=args.seed, start=args.start)
     render_session(args.project, seq, out, quiet=args.quiet)
@@ -356,7 +409,7 @@ def _export(args) -> int:
 
 def _play_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("project", help="project folder with control.h5")
-    p.add_argument("--port", type=int, default=0, help="port on 127.0.0.1 (default: any free one)")
+    p.add_argument("--port", type=PORT, default=0, help="port on 127.0.0.1 (default: any free one)")
     p.add_argument("--no-browser", action="store_true", help="only print the URL")
 
 
@@ -434,17 +487,39 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _failure(exc: BaseException) -> str | None:
+    """The one-line message of an error the user can act on, else None."""
+    if isinstance(exc, VideoSpritesError):
+        return str(exc)
+    if isinstance(exc, OSError) and _store.is_disk_full(exc):
+        return _store.disk_full_message(Path(exc.filename or "."))
+    if isinstance(exc, OSError):
+        return f"{exc.strerror or exc} ({exc.filename or ''})"
+    if isinstance(exc, MemoryError):
+        return "not enough memory for this input; try smaller options (nothing was changed)"
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except VideoSpritesError as exc:
-        print(f"vsprite {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-    except OSError as exc:
-        print(f"vsprite {args.command}: error: {exc.strerror or exc} ({exc.filename or ''})",
-              file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
         print(f"vsprite {args.command}: interrupted", file=sys.stderr)
         return 130
+    except (VideoSpritesError, OSError, MemoryError) as exc:
+        print(f"vsprite {args.command}: error: {_failure(exc)}", file=sys.stderr)
+        if argv is None and isinstance(exc, DiskFullError):
+            _exit_now(2)
+        return 2
+
+
+def _exit_now(code: int) -> None:
+    """Leave without Python's shutdown: after a write failed inside HDF5 on a
+    full disk, HDF5's own clean-up at exit would crash the interpreter (the
+    message is printed and every temp file is already gone)."""
+    import os
+
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)

@@ -34,11 +34,10 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import h5py
 import numpy as np
 from numba import njit
 
-from . import _store
+from . import _checks, _store
 from ._progress import bar
 from .errors import InputError, ParameterError
 from .graph import TransitionGraph, remove_dead_ends
@@ -252,7 +251,7 @@ class ControlTables:
 
     def save(self, path: str | Path, *, inputs: dict[str, str]) -> None:
         """Write ``control.h5`` atomically."""
-        with _store.atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+        with _store.h5_output(path) as f:
             _store.stamp(f, kind="control", format_version=FORMAT_VERSION, params=self.params,
                          inputs=inputs)
             for name in ("unit", "value", "free", "angle"):
@@ -265,7 +264,9 @@ class ControlTables:
         with _store.open_checked(path, kind="control", format_version=FORMAT_VERSION,
                                  datasets=("unit", "value", "free", "angle")) as f:
             arrays = {name: f[name][()] for name in ("unit", "value", "free", "angle")}
-            return cls(tuple(json.loads(f.attrs["directions"])), **arrays,
+            directions = tuple(json.loads(f.attrs["directions"]))
+            _checks.control(Path(path), directions, **arrays)
+            return cls(directions, **arrays,
                        params=_store.params_of(f), info=json.loads(f.attrs.get("info", "{}")))
 
 

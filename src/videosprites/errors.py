@@ -24,3 +24,7 @@ class StaleError(VideoSpritesError):
 
 class ExtractionError(VideoSpritesError):
     """The object could not be extracted well enough from the video."""
+
+
+class DiskFullError(VideoSpritesError):
+    """The file system of an output has no room; nothing was changed."""

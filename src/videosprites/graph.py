@@ -9,12 +9,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import h5py
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from . import _store
+from . import _checks, _store
 
 FORMAT_VERSION = 1
 
@@ -87,7 +86,7 @@ class TransitionGraph:
         """Write ``transitions.h5`` atomically."""
         import json
 
-        with _store.atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+        with _store.h5_output(path) as f:
             _store.stamp(f, kind="transitions", format_version=FORMAT_VERSION,
                          params=params or {}, inputs=inputs or {})
             for name in ("indptr", "indices", "cost", "alive"):
@@ -100,8 +99,9 @@ class TransitionGraph:
 
         with _store.open_checked(path, kind="transitions", format_version=FORMAT_VERSION,
                                  datasets=("indptr", "indices", "cost", "alive")) as f:
-            return cls(f["indptr"][()], f["indices"][()], f["cost"][()], f["alive"][()],
-                       json.loads(f.attrs.get("info", "{}")))
+            arrays = [f[name][()] for name in ("indptr", "indices", "cost", "alive")]
+            _checks.transitions(Path(path), *arrays)
+            return cls(*arrays, json.loads(f.attrs.get("info", "{}")))
 
 
 def remove_dead_ends(graph: TransitionGraph) -> TransitionGraph:

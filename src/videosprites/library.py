@@ -13,8 +13,7 @@ from typing import Callable
 import h5py
 import numpy as np
 
-from . import _store
-from .errors import FormatError
+from . import _checks, _store
 
 FORMAT_VERSION = 1
 CROP_CHUNK = 1 << 20  # bytes per HDF5 chunk of ``crops``
@@ -97,7 +96,7 @@ class SpriteLibrary:
 
     def save(self, path: str | Path) -> None:
         """Write ``sprites.h5`` atomically (temp file, fsync, rename)."""
-        with _store.atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+        with _store.h5_output(path) as f:
             SpritesWriter(f).finish(self)
 
     @classmethod
@@ -110,11 +109,9 @@ class SpriteLibrary:
             arrays = {name: f[name][()] for name in ("crops", "background") + _PER_SAMPLE}
             ds = f["stack"]
             arrays["stack"] = ds[()] if stack else np.zeros((0, *ds.shape[1:]), np.uint8)
-            n = arrays["frame"].shape[0]
-            bad = [k for k in _PER_SAMPLE[1:] if arrays[k].shape[0] != n]
-            if arrays["crop_offsets"].shape[0] != n + 1 or bad:
-                raise FormatError(f"{path} has inconsistent sample arrays; rerun `vsprite extract`")
-            return cls(**arrays, stack_scale=float(f.attrs["stack_scale"]), fps=float(f.attrs["fps"]),
+            fps, scale = float(f.attrs["fps"]), float(f.attrs["stack_scale"])
+            _checks.sprites(Path(path), arrays, fps, scale)
+            return cls(**arrays, stack_scale=scale, fps=fps,
                        source=json.loads(f.attrs.get("source", "{}")), params=_store.params_of(f))
 
 
@@ -165,6 +162,7 @@ class SpritesWriter:
         f.attrs["stack_scale"] = float(lib.stack_scale)
         f.attrs["fps"] = float(lib.fps)
         f.attrs["source"] = json.dumps(lib.source)
+        _store.seal(f)
 
 
 def natural_successors(run: np.ndarray, frame: np.ndarray) -> np.ndarray:

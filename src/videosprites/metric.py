@@ -417,7 +417,7 @@ def train(folder, *, C: float = 1.0, threshold: float = 0.0, fp_target: float | 
     """
     from pathlib import Path
 
-    from . import _store, plots
+    from . import _checks, _store, plots
     from ._progress import bar
     from .labels import LabelStore
     from .library import SpriteLibrary
@@ -439,13 +439,14 @@ def train(folder, *, C: float = 1.0, threshold: float = 0.0, fp_target: float | 
         progress.update()
         graph, accepted = source.graph(clf, k_best)
         progress.update()
+        _checks.usable_graph(graph, folder, threshold)
         report = _report(labels, y, held, graph, accepted)
         inputs = {name: _store.sha256_file(paths[name]) for name in (source.name, "labels.jsonl")}
         params = {"C": C, "threshold": threshold, "fp_target": fp_target, "k_best": k_best,
                   "test_size": test_size, "seed": seed}
-        _store.write_json(folder / "metric.json", {**clf.to_json(), "params": params,
-                                                   "inputs": inputs, "report": report})
-        graph.save(folder / "transitions.h5", params=params, inputs=inputs)
+        graph.save(folder / "transitions.h5", params=params, inputs=inputs)  # metric.json names it
+        _store.write_json(folder / "metric.json", {**clf.to_json(), "params": params, "inputs": {
+            **inputs, "transitions.h5": _store.sha256_file(folder / "transitions.h5")}, "report": report})
         (folder / "transitions.h5.partial").unlink(missing_ok=True)   # sparse T's finished blocks
         plots.roc_figure({"learned metric": held["learned"], "L2 alone": held["l2"]},
                          folder / "out" / "roc.png")

@@ -20,6 +20,8 @@ import numpy as np
 from .errors import InputError, ParameterError
 from .graph import TransitionGraph
 
+#: Largest canvas side and number of points a path may have (bounded work).
+MAX_CANVAS, MAX_POINTS = 8192, 10_000
 #: Points may lie at most this fraction of the canvas size outside it.
 OUTSIDE_MARGIN = 0.25
 #: Below this speed (px/frame) a sample has no usable heading (DESIGN.md).
@@ -92,9 +94,11 @@ def make_path(points, canvas: tuple[int, int]) -> Path:
     1
     """
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if not all(np.isfinite(float(v)) and 2 <= round(float(v)) <= MAX_CANVAS for v in canvas):
+        raise ParameterError(f"path canvas sides must be 2..{MAX_CANVAS} px, got {list(canvas)!r:.60}")
+    if len(pts) > MAX_POINTS:
+        raise ParameterError(f"path has {len(pts)} points, more than {MAX_POINTS}; simplify it")
     w, h = (int(round(float(v))) for v in canvas)
-    if w < 2 or h < 2:
-        raise ParameterError(f"path canvas must be at least 2×2 px, got {w}×{h}")
     if not np.isfinite(pts).all():
         raise ParameterError("path has a non-finite coordinate (nan or inf); give plain numbers")
     keep = np.ones(len(pts), dtype=bool)
@@ -215,7 +219,7 @@ def read_json_path(file: pathlib.Path) -> tuple[np.ndarray, tuple | None]:
         doc = json.loads(file.read_text())
         pts = np.array(doc["points"], dtype=np.float64)
         canvas = tuple(float(v) for v in doc["canvas"]) if "canvas" in doc else None
-    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, ValueError) as exc:
+    except (RecursionError, KeyError, TypeError, ValueError) as exc:  # ValueError: bad JSON, UTF-8
         raise InputError(f"{file} is not a path JSON file ({type(exc).__name__}: {exc}); write "
                          '{"canvas": [W, H], "points": [[x, y], ...]}') from None
     if pts.ndim != 2 or pts.shape[1] != 2 or (canvas is not None and len(canvas) != 2):

@@ -21,7 +21,9 @@ from .errors import ParameterError
 
 # ---------------------------------------------------------------- scripted sessions
 
-_COMMAND = re.compile(r"^\s*([A-Za-z-]+)\s*:\s*(\d+)\s*$")
+_COMMAND = re.compile(r"^\s*([A-Za-z-]+)\s*:\s*(\d{1,9})\s*$")
+#: Most frames one scripted session may have.
+MAX_FRAMES = 100_000
 
 
 def parse_commands(text: str, tables: ControlTables) -> list[tuple[int, int]]:
@@ -35,6 +37,9 @@ def parse_commands(text: str, tables: ControlTables) -> list[tuple[int, int]]:
             raise ParameterError(f"bad command {part.strip()!r}: write DIRECTION:FRAMES with "
                                  "FRAMES ≥ 1, e.g. 'E:90,N:60' ('-:30' for no command)")
         out.append((tables.index(m.group(1)), int(m.group(2))))
+    if sum(count for _, count in out) > MAX_FRAMES:
+        raise ParameterError(f"the command script asks for more than {MAX_FRAMES} frames; "
+                             "steer in shorter sessions")
     return out
 
 

@@ -342,11 +342,17 @@ def _write_csv(path: Path, pose: dict, meta: dict) -> Path:
 
 
 def _read_meta(csv_path: Path) -> dict:
-    with open(csv_path) as f:
-        first = f.readline()
+    try:
+        with open(csv_path, encoding="utf-8") as f:
+            first = f.readline(4096)
+    except ValueError:  # not UTF-8 text
+        first = ""
     if not first.startswith("# synth "):
         raise InputError(f"{csv_path} is not a pose CSV written by `vsprite synth`")
-    return json.loads(first[len("# synth "):])
+    try:
+        return json.loads(first[len("# synth "):])
+    except ValueError:
+        raise InputError(f"{csv_path} has a damaged header line; rerun `vsprite synth`") from None
 
 
 def load_pose(csv_path: str | os.PathLike) -> dict[str, np.ndarray]:
@@ -361,7 +367,10 @@ def load_pose(csv_path: str | os.PathLike) -> dict[str, np.ndarray]:
     if not csv_path.is_file():
         raise InputError(f"{csv_path} is missing: run `vsprite synth -o VIDEO` (it writes <stem>.pose.csv)")
     _read_meta(csv_path)
-    table = np.loadtxt(csv_path, delimiter=",", skiprows=2, ndmin=2)
+    try:
+        table = np.loadtxt(csv_path, delimiter=",", skiprows=2, ndmin=2)
+    except ValueError as exc:
+        raise InputError(f"{csv_path} has unreadable rows ({str(exc)[:60]}); rerun `vsprite synth`") from None
     if table.shape[1] != len(COLUMNS):
         raise InputError(f"{csv_path} has {table.shape[1]} columns, expected {len(COLUMNS)}; "
                          "rerun `vsprite synth`")

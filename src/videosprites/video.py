@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import os
 import shutil
-import tempfile
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
@@ -17,7 +16,8 @@ from typing import Iterator
 import av
 import numpy as np
 
-from ._store import atomic_path, fsync_dir
+from . import _outputs
+from ._store import atomic_path
 from .errors import InputError, ParameterError
 
 #: Output kinds by file extension; a path without one of these is a PNG folder.
@@ -187,6 +187,7 @@ class VideoWriter:
             raise ParameterError(f"frame size must be at least 2×2, got {width}×{height}")
         self.path = Path(path)
         self.kind = self.path.suffix.lower() if self.path.suffix.lower() in WRITERS else "png"
+        _outputs.check_video(self.path)
         self.width, self.height = int(width), int(height)
         self.frames = 0
         self._rate = Fraction(fps).limit_denominator(1001)
@@ -197,8 +198,7 @@ class VideoWriter:
 
     def __enter__(self) -> "VideoWriter":
         if self.kind == "png":
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._tmpdir = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", dir=self.path.parent))
+            self._tmpdir = _outputs.temp_folder(self.path)
             return self
         self._atomic = atomic_path(self.path)
         tmp = self._atomic.__enter__()
@@ -265,10 +265,10 @@ class VideoWriter:
             if self.frames == 0:
                 raise ParameterError(f"no frames were written to {self.path}")
             return
-        if self.path.exists():
-            shutil.rmtree(self.path) if self.path.is_dir() else self.path.unlink()
-        os.replace(self._tmpdir, self.path)
-        fsync_dir(self.path.parent)
+        try:
+            _outputs.publish_folder(self._tmpdir, self.path, "frames")
+        finally:
+            shutil.rmtree(self._tmpdir, ignore_errors=True)
 
 
 def _save_png(path: Path, image: np.ndarray) -> None:

@@ -20,15 +20,13 @@ import functools
 import http.server
 import json
 import math
-import os
 import shutil
-import tempfile
 import threading
 from pathlib import Path
 
 import numpy as np
 
-from .._store import fsync_dir
+from .. import _outputs
 from ..control import ControlTables, default_start
 from ..errors import ParameterError
 from ..graph import TransitionGraph
@@ -88,23 +86,13 @@ def bundle_data(lib, graph: TransitionGraph, tables: ControlTables, rects: np.nd
     return {"meta": meta, "arrays": arrays}
 
 
-def _check_target(out_dir: Path) -> None:
-    if out_dir.exists() and (not out_dir.is_dir() or (any(out_dir.iterdir())
-                                                      and not (out_dir / DATA_JS).is_file())):
-        raise ParameterError(f"{out_dir} exists and is not a player bundle: choose an empty or new "
-                             "folder for -o")
-
-
 def export_player(lib, graph: TransitionGraph, tables: ControlTables, out_dir: str | Path, *,
                   start: int | None = None) -> Path:
     """Write the player bundle to ``out_dir`` (replacing an earlier bundle there)
     and return the path of its ``index.html``. The folder appears complete or not
     at all (built beside it, then renamed)."""
-    out_dir = Path(out_dir)
-    _check_target(out_dir)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
-    tmp.chmod(0o755)  # mkdtemp makes it private; a bundle is for sharing
+    out_dir = _outputs.check_folder(out_dir, "player")
+    tmp = _outputs.temp_folder(out_dir)
     try:
         atlas, rects = pack_atlas(lib)
         _save_png(tmp / "atlas.png", atlas)
@@ -113,10 +101,7 @@ def export_player(lib, graph: TransitionGraph, tables: ControlTables, out_dir: s
         (tmp / DATA_JS).write_text(f"window.VSPRITE_DATA = {data};\n")
         shutil.copy(STATIC / "player.html", tmp / "index.html")
         shutil.copy(STATIC / "player.js", tmp / "player.js")
-        if out_dir.exists():
-            shutil.rmtree(out_dir)
-        os.replace(tmp, out_dir)
-        fsync_dir(out_dir.parent)
+        _outputs.publish_folder(tmp, out_dir, "player")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return out_dir / "index.html"
