@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ParameterError
+from . import _store
+from .errors import DiskFullError, ParameterError
 
 SOURCES = ("human", "estimate", "truth")
 
@@ -169,12 +170,32 @@ class LabelStore:
         if not records:
             return
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        with open(self.path, "ab") as f:
-            if f.tell() and not _ends_with_newline(self.path):
-                f.write(b"\n")  # close a torn line so it stays a single skipped line
-            f.write("".join(json.dumps(r) + "\n" for r in records).encode())
-            f.flush()
-            os.fsync(f.fileno())
+        data = "".join(json.dumps(r) + "\n" for r in records).encode()
+        _store.check_space(self.path, len(data) + 1)
+        fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
+        try:
+            start = os.lseek(fd, 0, os.SEEK_END)
+            if start and not _ends_with_newline(self.path):
+                data = b"\n" + data  # close a torn line so it stays a single skipped line
+            _append_all(fd, data, start, self.path)
+        finally:
+            os.close(fd)
+
+
+def _append_all(fd: int, data: bytes, start: int, path: Path) -> None:
+    """Write all of ``data`` at the end of ``fd`` and fsync; on any failure cut
+    the file back to ``start`` bytes, so no part of a batch stays (a full
+    disk becomes DiskFullError)."""
+    try:
+        view = memoryview(data)
+        while view:
+            view = view[os.write(fd, view):]
+        os.fsync(fd)
+    except OSError as exc:
+        os.ftruncate(fd, start)
+        if _store.is_disk_full(exc):
+            raise DiskFullError(_store.disk_full_message(path)) from None
+        raise
 
 
 def _ends_with_newline(path: Path) -> bool:

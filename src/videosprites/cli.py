@@ -500,8 +500,23 @@ def _failure(exc: BaseException) -> str | None:
     return None
 
 
+def _quiet_hdf5_disk_full() -> None:
+    """Drop the disk-full errors HDF5 objects raise again while being freed
+    after a failed write (Cython prints them through ``sys.excepthook`` and
+    ``sys.unraisablehook``); the command reports the full disk in one line."""
+    def unraisable(u, hook=sys.__unraisablehook__):
+        if not _store.is_disk_full(u.exc_value):
+            hook(u)
+
+    def excepthook(kind, value, tb, hook=sys.__excepthook__):
+        if not _store.is_disk_full(value):
+            hook(kind, value, tb)
+    sys.unraisablehook, sys.excepthook = unraisable, excepthook
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    _quiet_hdf5_disk_full()
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
