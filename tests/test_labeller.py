@@ -29,7 +29,7 @@ from videosprites.library import SpriteLibrary
 from videosprites.sparse import features_stage, load_candidates
 from videosprites.synth import synthesize
 from videosprites.web import labeller, preview
-from videosprites.web.labeller import LabelServer, RequestError
+from videosprites.web.labeller import TOKEN_HEADER, LabelServer, RequestError
 
 ESTIMATES = 200  # rough-estimator labels the project starts with
 
@@ -120,7 +120,8 @@ class Serving:
         """(status, content type, body bytes); ``path`` goes out exactly as given."""
         data = body if isinstance(body, bytes) or body is None else json.dumps(body).encode()
         if headers is None:
-            headers = {"Content-Type": "application/json"} if method == "POST" else {}
+            headers = {"Content-Type": "application/json", TOKEN_HEADER: self.server.token} \
+                if method == "POST" else {}
         conn = http.client.HTTPConnection("127.0.0.1", self.port, timeout=30)
         try:
             conn.request(method, path, body=data, headers=headers)
@@ -239,7 +240,7 @@ def test_bad_lengths_get_400_and_unknown_paths_404(unlabelled):
     for headers in ({"Content-Length": "abc"}, {"Content-Length": str(10 ** 9)}, {"Content-Length": "-1"}):
         conn = http.client.HTTPConnection("127.0.0.1", serving.port, timeout=10)
         conn.putrequest("POST", "/api/undo")
-        for k, v in {**headers, "Content-Type": "application/json"}.items():
+        for k, v in {**headers, "Content-Type": "application/json", TOKEN_HEADER: serving.server.token}.items():
             conn.putheader(k, v)
         conn.endheaders()
         reply = conn.getresponse()
@@ -256,8 +257,11 @@ def test_foreign_hosts_forms_and_methods_are_refused(unlabelled):
     port = unlabelled.port
     for method, path, body, headers, status in [
             ("GET", "/api/state", None, {"Host": f"evil.example:{port}"}, 403),  # DNS rebinding
-            ("POST", "/api/label", b"i=1&j=5&label=1", {"Content-Type": "application/x-www-form-urlencoded"}, 415),
-            ("POST", "/api/undo", b"{}", {"Content-Type": "text/plain"}, 415),  # a cross-site simple request
+            ("POST", "/api/label", b"i=1&j=5&label=1", {"Content-Type": "application/x-www-form-urlencoded",
+                                                         TOKEN_HEADER: unlabelled.server.token}, 415),
+            ("POST", "/api/undo", b"{}", {"Content-Type": "text/plain",  # a cross-site simple request
+                                          TOKEN_HEADER: unlabelled.server.token}, 415),
+            ("POST", "/api/undo", b"{}", {"Content-Type": "application/json"}, 403),  # no token
             ("PUT", "/api/label", b"{}", {"Content-Type": "application/json"}, 405),
             ("DELETE", "/api/state", None, {}, 405)]:
         got, ctype, data = unlabelled.request(method, path, body, headers)
@@ -428,8 +432,15 @@ def _start_cli(folder: Path) -> tuple[subprocess.Popen, int]:
     return proc, int(match.group(1))
 
 
-def _post(conn: http.client.HTTPConnection, path: str, body: dict) -> dict:
-    conn.request("POST", path, body=json.dumps(body), headers={"Content-Type": "application/json"})
+def page_token(conn: http.client.HTTPConnection) -> str:
+    """The per-launch token the server embeds in its page."""
+    conn.request("GET", "/")
+    return re.search(rb'name="vsprite-token" content="([^"]+)"', conn.getresponse().read())[1].decode()
+
+
+def _post(conn: http.client.HTTPConnection, path: str, body: dict, token: str) -> dict:
+    conn.request("POST", path, body=json.dumps(body), headers={"Content-Type": "application/json",
+                                                              TOKEN_HEADER: token})
     reply = conn.getresponse()
     data = json.loads(reply.read())
     assert reply.status == 200, data
@@ -443,12 +454,13 @@ def test_kill_9_right_after_acknowledged_labels_loses_none(folder):
 
     def label_fast() -> None:  # a person pressing keys as fast as the server answers
         conn = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+        token = page_token(conn)
         conn.request("GET", "/api/next")
         pair = json.loads(conn.getresponse().read())["pair"]
         while pair and not stop.is_set():
             y = len(acked) % 2
             try:
-                reply = _post(conn, "/api/label", {"i": pair["i"], "j": pair["j"], "label": y})
+                reply = _post(conn, "/api/label", {"i": pair["i"], "j": pair["j"], "label": y}, token)
             except (OSError, http.client.HTTPException):
                 return  # the server died under us: this label was never acknowledged
             acked.append((pair["i"], pair["j"], y))

@@ -284,7 +284,7 @@ def test_cli_label_truth_then_train(fish, tmp_path, cli):
     assert "ROC AUC" in proc.stdout and "dead ends" in proc.stdout
     g = TransitionGraph.load(tmp_path / "transitions.h5")
     assert np.diff(g.indptr).max() <= 6
-    assert_clean_error(cli("train", tmp_path, "--fp-target", "2"), "fp_target")
+    assert_clean_error(cli("train", tmp_path, "--fp-target", "2"), "fp-target")
 
 
 def test_cli_train_on_an_empty_folder_names_the_first_stage(tmp_path, cli):

@@ -100,6 +100,8 @@ class LabelStore:
     def __init__(self, path: str | os.PathLike, *, n: int | None = None):
         self.path = Path(path)
         self.n = n
+        self._replay: _Replay | None = None  # the file replayed, kept in step with our appends
+        self._known: tuple | None = None     # (n, size, mtime_ns) the replay reflects
 
     def append(self, i: int, j: int, label: int, source: str = "human") -> dict:
         """Append one label; it is on disk when this returns. Returns the record."""
@@ -128,43 +130,30 @@ class LabelStore:
     def undo(self) -> tuple[int, int] | None:
         """Withdraw the latest human label still in force; returns its (i, j), or
         None when there is nothing to undo."""
-        entries, _, _ = self._replay()
-        human = [e for e in entries if e["source"] == "human"]
-        if not human:
+        replay = self._state(self.n)
+        if not replay.human:
             return None
-        last = human[-1]
-        self._write([{"undo": True, "i": last["i"], "j": last["j"], "time": time.time()}])
-        return last["i"], last["j"]
+        pair = replay.pair(replay.human[-1])
+        self._write([{"undo": True, "i": pair[0], "j": pair[1], "time": time.time()}])
+        return pair
 
     def read(self, n: int | None = None) -> Labels:
         """Replay the file into :class:`Labels` (undo applied, last label per pair
-        wins). ``n`` overrides the store's sample count for the range check."""
-        entries, skipped, torn = self._replay(self.n if n is None else n)
-        last: dict[tuple[int, int], dict] = {}
-        for e in entries:  # re-insert so the order is that of each pair's last label
-            last.pop((e["i"], e["j"]), None)
-            last[(e["i"], e["j"])] = e
-        rows = list(last.values())
-        return Labels(np.array([e["i"] for e in rows], np.int64),
-                      np.array([e["j"] for e in rows], np.int64),
-                      np.array([e["label"] for e in rows], np.int8),
-                      np.array([e["source"] for e in rows], dtype="<U8"),
-                      np.array([e["time"] for e in rows], np.float64), skipped, torn)
+        wins). ``n`` overrides the store's sample count for the range check.
+        The replay is kept in memory and extended by this store's own appends,
+        so reading after each label does not parse the file again (it is parsed
+        again only when another process changed it)."""
+        return self._state(self.n if n is None else n).labels()
 
-    def _replay(self, n: int | None = None) -> tuple[list[dict], int, bool]:
-        """(entries in force in file order, lines skipped, last line torn)."""
-        lines, torn = _lines(self.path)
-        entries: list[dict] = []
-        skipped = int(torn)
-        for line in lines:
-            record = _parse(line, n)
-            if record is None:
-                skipped += bool(line.strip())
-            elif record.get("undo"):
-                _withdraw_last_human(entries)
-            else:
-                entries.append(record)
-        return entries, skipped, torn
+    def _state(self, n: int | None) -> "_Replay":
+        key = (n, *_stat_key(self.path))
+        if self._replay is None or key != self._known:
+            lines, torn = _lines(self.path)
+            self._replay = _Replay(torn=torn)
+            for line in lines:
+                self._replay.add_line(line, n)
+            self._known = key
+        return self._replay
 
     def _write(self, records: list[dict]) -> None:
         if not records:
@@ -172,6 +161,7 @@ class LabelStore:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         data = "".join(json.dumps(r) + "\n" for r in records).encode()
         _store.check_space(self.path, len(data) + 1)
+        before = _stat_key(self.path)
         fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
         try:
             start = os.lseek(fd, 0, os.SEEK_END)
@@ -180,6 +170,72 @@ class LabelStore:
             _append_all(fd, data, start, self.path)
         finally:
             os.close(fd)
+        if self._replay is not None and self._known[1:] == before:  # nobody else wrote meanwhile
+            for r in records:
+                self._replay.add(r)
+            self._known = (self._known[0], *_stat_key(self.path))
+        else:
+            self._replay = None
+
+
+class _Replay:
+    """``labels.jsonl`` replayed: every record in file order as growing numpy
+    columns, with withdrawn ones (undo) marked, and the human records still in
+    force, so :meth:`labels` is a few vectorised passes."""
+
+    _DTYPES = {"i": np.int64, "j": np.int64, "label": np.int8, "source": np.int8,
+               "time": np.float64, "alive": np.bool_}
+
+    def __init__(self, *, torn: bool = False):
+        self.cols = {k: np.empty(1024, dt) for k, dt in self._DTYPES.items()}
+        self.size = 0
+        self.human: list[int] = []
+        self.skipped, self.torn = int(torn), torn
+
+    def add_line(self, line: str, n: int | None) -> None:
+        record = _parse(line, n)
+        if record is None:
+            self.skipped += bool(line.strip())
+        else:
+            self.add(record)
+
+    def add(self, record: dict) -> None:
+        """Apply one valid record: a label, or an undo of the latest human label."""
+        if record.get("undo"):
+            if self.human:
+                self.cols["alive"][self.human.pop()] = False
+            return
+        k = self.size
+        if k == self.cols["i"].shape[0]:
+            self.cols = {name: np.resize(c, 2 * k) for name, c in self.cols.items()}
+        if record["source"] == "human":
+            self.human.append(k)
+        row = {**record, "source": SOURCES.index(record["source"]), "alive": True}
+        for name, column in self.cols.items():
+            column[k] = row[name]
+        self.size = k + 1
+
+    def pair(self, k: int) -> tuple[int, int]:
+        return int(self.cols["i"][k]), int(self.cols["j"][k])
+
+    def labels(self) -> Labels:
+        """The last label in force of each pair, in the order of those labels."""
+        pick = np.flatnonzero(self.cols["alive"][:self.size])
+        i, j = self.cols["i"][pick], self.cols["j"][pick]
+        key = i * (int(j.max(initial=0)) + 1) + j
+        _, first_from_end = np.unique(key[::-1], return_index=True)
+        pick = pick[np.sort(key.size - 1 - first_from_end)]
+        c = {name: column[pick] for name, column in self.cols.items()}
+        return Labels(c["i"], c["j"], c["label"], np.array(SOURCES, dtype="<U8")[c["source"]],
+                      c["time"], self.skipped, self.torn)
+
+
+def _stat_key(path: Path) -> tuple:
+    try:
+        st = path.stat()
+    except FileNotFoundError:
+        return (None, None)
+    return (st.st_size, st.st_mtime_ns)
 
 
 def _append_all(fd: int, data: bytes, start: int, path: Path) -> None:
@@ -249,10 +305,3 @@ def _check_record(record: dict, n: int | None) -> dict:
     if not isinstance(t, (int, float)) or isinstance(t, bool):
         raise ParameterError(f"label time must be a number, got {t!r}")
     return {"i": int(i), "j": int(j), "label": int(label), "source": source, "time": float(t)}
-
-
-def _withdraw_last_human(entries: list[dict]) -> None:
-    for k in range(len(entries) - 1, -1, -1):
-        if entries[k]["source"] == "human":
-            del entries[k]
-            return

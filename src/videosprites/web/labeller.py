@@ -32,9 +32,10 @@ from __future__ import annotations
 import functools
 import json
 import logging
+import secrets
 import threading
 from http import HTTPStatus
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from http.server import BaseHTTPRequestHandler
 from pathlib import Path
 from urllib.parse import unquote, urlsplit
 
@@ -45,14 +46,16 @@ from ..errors import ParameterError, VideoSpritesError
 from ..labels import SOURCES, LabelStore, classifier_scores, feature_pairs, propose_from, rough_scores
 from ..metric import TransitionClassifier, train
 from ..library import SpriteLibrary
+from ._http import HOST, IDLE_TIMEOUT_S, LocalServer, host_problem
 from .preview import png_bytes, preview_loop
 
-HOST = "127.0.0.1"
 STATIC = Path(__file__).resolve().parent / "static"
 #: The only files served from ``static/``, with their content types.
 STATIC_FILES = {"label.html": "text/html; charset=utf-8", "label.js": "text/javascript; charset=utf-8",
                 "label.css": "text/css; charset=utf-8"}
 MAX_BODY = 1 << 16
+#: Header carrying the per-launch token on every POST (the page has it in a <meta>).
+TOKEN_HEADER = "X-Vsprite-Token"
 #: Pairs proposed per round of active learning.
 PROPOSALS = 10
 _log = logging.getLogger(__name__)
@@ -101,6 +104,7 @@ class _Handler(BaseHTTPRequestHandler):
     protocol_version = "HTTP/1.1"
     server_version = "vsprite-label"
     disable_nagle_algorithm = True  # headers and body go out at once, not 40 ms apart
+    timeout = IDLE_TIMEOUT_S  # an idle connection is closed, freeing its thread
     server: "LabelServer"
 
     def _handle(self) -> None:
@@ -117,19 +121,27 @@ class _Handler(BaseHTTPRequestHandler):
             return _error(exc.status, str(exc))
         except VideoSpritesError as exc:  # e.g. too few labels to train: the user can fix it
             return _error(HTTPStatus.CONFLICT, str(exc))
-        except OSError as exc:  # e.g. the disk is full: the label was NOT stored
-            _log.exception("request %s failed", self.path)
+        except OSError as exc:  # the label was NOT stored
+            _log.warning("request %s failed: %s", self.path, exc)
             return _error(HTTPStatus.INTERNAL_SERVER_ERROR, f"{exc.strerror or exc}: nothing was stored")
+        except Exception as exc:  # a bug must not print a traceback on the user's console
+            _log.debug("request %s failed", self.path, exc_info=True)
+            return _error(HTTPStatus.INTERNAL_SERVER_ERROR, f"internal error ({type(exc).__name__})")
 
     def _check_request(self, method: str) -> None:
-        """Refuse other methods, other Host names (a DNS-rebinding guard) and
-        non-JSON POSTs (so no cross-site form can post without a CORS preflight)."""
+        """Refuse other methods, other Host names (a DNS-rebinding guard), other
+        Origins, POSTs without this launch's token (so no other local process or
+        page can label or train) and non-JSON POSTs."""
         if method not in ("GET", "POST"):
             raise RequestError(f"method {method} is not allowed: use GET or POST",
                                HTTPStatus.METHOD_NOT_ALLOWED)
-        port = self.server.server_address[1]
-        if self.headers.get("Host") not in (f"{HOST}:{port}", f"localhost:{port}"):
-            raise RequestError(f"Host must be {HOST}:{port} or localhost:{port}", HTTPStatus.FORBIDDEN)
+        problem = host_problem(self.headers, self.server.server_address[1])
+        if problem:
+            raise RequestError(problem, HTTPStatus.FORBIDDEN)
+        if method == "POST" and not secrets.compare_digest(
+                (self.headers.get(TOKEN_HEADER) or "").encode(), self.server.token.encode()):
+            raise RequestError(f"POSTs need the {TOKEN_HEADER} header of the page served at launch",
+                               HTTPStatus.FORBIDDEN)
         ctype = (self.headers.get("Content-Type") or "").split(";")[0].strip()
         if method == "POST" and ctype != "application/json":
             raise RequestError("POST bodies must be sent as Content-Type: application/json",
@@ -167,6 +179,8 @@ class _Handler(BaseHTTPRequestHandler):
 
     def _file(self, session: "LabelSession", path: str) -> tuple[str, bytes]:
         name = "label.html" if path in ("/", "/index.html") else path.removeprefix("/static/")
+        if name == "label.html":
+            return STATIC_FILES[name], self.server.page
         if name in STATIC_FILES:
             return STATIC_FILES[name], (STATIC / name).read_bytes()
         if path == "/plate.png":
@@ -174,8 +188,8 @@ class _Handler(BaseHTTPRequestHandler):
         if path == "/out/roc.png" and session.roc_path.is_file():
             return "image/png", session.roc_path.read_bytes()
         index = path.removeprefix("/sprite/").removesuffix(".png")
-        if path.startswith("/sprite/") and path.endswith(".png") and index.isdigit() \
-                and int(index) < session.n:
+        if path.startswith("/sprite/") and path.endswith(".png") and index.isascii() \
+                and index.isdigit() and len(index) < 10 and int(index) < session.n:
             return "image/png", session.sprite_png(int(index))
         raise self._unknown(path)
 
@@ -195,8 +209,8 @@ class _Handler(BaseHTTPRequestHandler):
             return {}
         try:
             body = json.loads(raw)
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise RequestError(f"request body is not valid JSON ({exc})") from None
+        except (ValueError, RecursionError) as exc:  # bad JSON or UTF-8, a huge integer, deep nesting
+            raise RequestError(f"request body is not valid JSON ({str(exc)[:80]})") from None
         if not isinstance(body, dict):
             raise RequestError("request body must be a JSON object")
         return body
@@ -217,8 +231,10 @@ def _error(status: HTTPStatus, message: str) -> tuple[HTTPStatus, str, bytes]:
     return status, "application/json", _json_bytes({"error": message})
 
 
-class LabelServer(ThreadingHTTPServer):
-    """The labelling server for one project folder, on 127.0.0.1 only.
+class LabelServer(LocalServer):
+    """The labelling server for one project folder, on 127.0.0.1 only
+    (:class:`._http.LocalServer`); ``token`` is made at each launch and embedded
+    in the page, which sends it with every POST.
 
     Examples
     --------
@@ -226,12 +242,14 @@ class LabelServer(ThreadingHTTPServer):
     >>> server.url, server.serve_forever()  # doctest: +SKIP
     """
 
-    daemon_threads = True
-
     def __init__(self, folder: str | Path, *, port: int = 8765, seed: int = 0):
         if not 0 <= port <= 65535:
             raise ParameterError(f"--port must be 0..65535 (0 = any free port), got {port}")
         self.session = LabelSession(folder, seed=seed)
+        self.token = secrets.token_urlsafe(24)
+        self.page = (STATIC / "label.html").read_bytes().replace(
+            b'<meta charset="utf-8">', b'<meta charset="utf-8">\n<meta name="vsprite-token" content="'
+            + self.token.encode() + b'">', 1)
         try:
             super().__init__((HOST, port), _Handler)
         except OSError as exc:

@@ -22,6 +22,7 @@ import json
 import math
 import shutil
 import threading
+from http import HTTPStatus
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +32,7 @@ from ..control import ControlTables, default_start
 from ..errors import ParameterError
 from ..graph import TransitionGraph
 from ..video import _save_png
+from ._http import HOST, IDLE_TIMEOUT_S, LocalServer, host_problem
 
 STATIC = Path(__file__).parent / "static"
 DATA_JS = "vsprite-data.js"
@@ -107,16 +109,35 @@ def export_player(lib, graph: TransitionGraph, tables: ControlTables, out_dir: s
     return out_dir / "index.html"
 
 
-def serve(folder: str | Path, *, port: int = 0) -> http.server.ThreadingHTTPServer:
+def serve(folder: str | Path, *, port: int = 0) -> LocalServer:
     """Serve ``folder`` on 127.0.0.1 (``port`` 0 picks a free one) in a daemon
-    thread; the caller reads ``server.server_address`` and calls ``shutdown()``."""
+    thread, answering only requests whose Host (and Origin, if any) is
+    127.0.0.1 or localhost at that port; the caller reads
+    ``server.server_address`` and calls ``shutdown()``."""
     handler = functools.partial(_QuietHandler, directory=str(folder))
-    server = http.server.ThreadingHTTPServer(("127.0.0.1", port), handler)
+    try:
+        server = LocalServer((HOST, port), handler)
+    except OSError as exc:
+        raise ParameterError(f"cannot listen on {HOST}:{port} ({exc.strerror}); pick another "
+                             "--port or 0 for any free one") from None
     threading.Thread(target=server.serve_forever, daemon=True).start()
     return server
 
 
 class _QuietHandler(http.server.SimpleHTTPRequestHandler):
+    timeout = IDLE_TIMEOUT_S
+
+    def parse_request(self) -> bool:
+        """The request line and headers, refused with 403 unless Host is ours (a
+        DNS-rebinding page must not read the user's sprites and plate)."""
+        if not super().parse_request():
+            return False
+        problem = host_problem(self.headers, self.server.server_address[1])
+        if problem:
+            self.send_error(HTTPStatus.FORBIDDEN, problem)
+            return False
+        return True
+
     def log_message(self, format, *args):  # the CLI prints the URL; no request log
         pass
 

@@ -9,9 +9,13 @@ const SOURCES = ["human", "estimate", "truth"];
 const ui = { busy: false, pair: null, start: 0, sprites: new Map(), plate: new Image() };
 window.labeller = ui;  // for tests and curious users
 
+// The server makes a token at each launch and puts it in the page; POSTs carry it.
+const TOKEN = document.querySelector('meta[name="vsprite-token"]')?.content || "";
+
 async function api(path, body) {
   const init = body === undefined ? {} : {
-    method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body),
+    method: "POST", headers: { "Content-Type": "application/json", "X-Vsprite-Token": TOKEN },
+    body: JSON.stringify(body),
   };
   const reply = await fetch(path, init);
   const data = await reply.json();
