@@ -326,10 +326,10 @@ class _CheckedFile(h5py.File):
     (h5py's OSError, a missing attribute, bad JSON in one) into FormatError."""
 
     def __exit__(self, exc_type, exc, tb):
+        path = Path(self.filename)
         super().__exit__(exc_type, exc, tb)
         if exc_type is not None and issubclass(exc_type, _DAMAGE) \
                 and not issubclass(exc_type, VideoSpritesError):
-            path = Path(self.filename)
             raise FormatError(f"{path} is damaged ({exc_type.__name__} reading it); rerun "
                               f"`{maker(path)}`") from None
 

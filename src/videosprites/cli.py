@@ -54,6 +54,7 @@ def whole(lo: int, hi: int) -> Callable[[str], int]:
         if value is None or not lo <= value <= hi:
             raise argparse.ArgumentTypeError(f"must be a whole number in {lo}..{hi}, got {text[:40]!r}")
         return value
+    parse.bounds = ("whole", lo, hi, False, False)
     return parse
 
 
@@ -70,6 +71,7 @@ def real(lo: float, hi: float, *, low_open: bool = False, high_open: bool = Fals
             ends = f"{'(' if low_open else '['}{lo:g}, {hi:g}{')' if high_open else ']'}"
             raise argparse.ArgumentTypeError(f"must be a finite number in {ends}, got {text[:40]!r}")
         return value
+    parse.bounds = ("real", lo, hi, low_open, high_open)
     return parse
 
 
@@ -420,17 +422,20 @@ def _play(args) -> int:
 
     from .web.player import export_project, serve
 
-    index = export_project(args.project, None)
-    server = serve(index.parent, port=args.port)
-    url = f"http://127.0.0.1:{server.server_address[1]}/index.html"
-    print(f"serving {index.parent} at {url} (Ctrl-C stops)", flush=True)
-    if not args.no_browser:
-        webbrowser.open(url)
+    server = serve(Path(args.project) / "out" / "player", port=args.port)  # a busy port fails first
     try:
+        index = export_project(args.project, None)
+        url = f"http://127.0.0.1:{server.server_address[1]}/index.html"
+        print(f"serving {index.parent} at {url} (Ctrl-C stops)", flush=True)
+        if not args.no_browser:
+            webbrowser.open(url)
         while True:
             time.sleep(3600)
     except KeyboardInterrupt:
+        pass
+    finally:
         server.shutdown()
+        server.server_close()
     return 0
 
 

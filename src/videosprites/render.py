@@ -359,11 +359,13 @@ def read_sequence(path: str | os.PathLike) -> dict:
         canvas = tuple(int(v) for v in doc["canvas"]) if "canvas" in doc else None
         fps = float(doc["fps"]) if "fps" in doc else None
         track = np.asarray(doc["path"], np.float64).reshape(-1, 2) if "path" in doc else None
-    except (KeyError, TypeError, ValueError, UnicodeDecodeError) as exc:
-        raise FormatError(f"{path} is not a sequence file ({type(exc).__name__}: {exc}); "
+    except (KeyError, TypeError, ValueError, RecursionError) as exc:  # ValueError: also bad UTF-8
+        raise FormatError(f"{path} is not a sequence file ({type(exc).__name__}: {str(exc)[:80]}); "
                           "make one with `vsprite path` or `vsprite steer`") from None
-    if not frames or (canvas is not None and len(canvas) != 2):
-        raise FormatError(f"{path} has no frames or a bad canvas; make it with `vsprite path`")
+    if not frames or (canvas is not None and (len(canvas) != 2 or not all(2 <= v <= 8192 for v in canvas))) \
+            or (fps is not None and not 0 < fps <= 1000) or (track is not None and not np.isfinite(track).all()):
+        raise FormatError(f"{path} has no frames, a canvas outside 2..8192 px, a bad fps or a "
+                          "non-finite path; make it with `vsprite path`")
     return {"samples": samples, "positions": positions, "canvas": canvas, "fps": fps, "path": track}
 
 
