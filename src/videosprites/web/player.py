@@ -138,6 +138,14 @@ class _QuietHandler(http.server.SimpleHTTPRequestHandler):
             return False
         return True
 
+    def send_head(self):
+        """The file's headers, or 404 for a path the OS refuses (a NUL byte)."""
+        try:
+            return super().send_head()
+        except ValueError:
+            self.send_error(HTTPStatus.NOT_FOUND, "no such file")
+            return None
+
     def log_message(self, format, *args):  # the CLI prints the URL; no request log
         pass
 

@@ -1,0 +1,110 @@
+"""A full disk (issue 10): on a small tmpfs filled up, every writing command
+ends with one line "no space left on … ; nothing was changed", exit code 2, no
+traceback and no crash (HDF5 would segfault at exit), and every file it would
+have replaced is intact, with no temp file left. Skipped where a tmpfs cannot
+be mounted (not root, or a container without CAP_SYS_ADMIN)."""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import uuid
+from pathlib import Path
+
+import pytest
+
+import hostile
+from conftest import assert_clean_error, run_cli
+
+MOUNT_MB = 24
+
+
+@pytest.fixture(scope="module")
+def tmpfs(tmp_path_factory):
+    where = tmp_path_factory.mktemp("full")
+    proc = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={MOUNT_MB}m", "tmpfs", str(where)],
+                          capture_output=True, text=True)
+    if proc.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here ({proc.stderr.strip() or 'mount failed'}); "
+                    "run as root with CAP_SYS_ADMIN to test a full disk")
+    yield where
+    subprocess.run(["umount", "-l", str(where)], check=False)
+
+
+@pytest.fixture
+def full(tmpfs):
+    """A project copy on the tmpfs, with the rest of the space filled but
+    ``free`` bytes (call it), and the filler removed afterwards."""
+    made: list[Path] = []
+
+    def fill(free: int) -> Path:
+        folder = hostile.project_copy(tmpfs / f"P{uuid.uuid4().hex[:6]}")
+        made.append(folder)
+        filler = tmpfs / f".filler-{uuid.uuid4().hex[:6]}"
+        made.append(filler)
+        room = shutil.disk_usage(tmpfs).free - free
+        with open(filler, "wb") as f:
+            while room > 0:
+                room -= f.write(b"\0" * min(room, 1 << 20))
+        return folder
+    yield fill
+    for p in made:
+        shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink(missing_ok=True)
+
+
+def _refused(proc, folder: Path, before: dict) -> None:
+    assert proc.returncode == 2, (proc.returncode, proc.stderr)  # not 139 (a segfault)
+    assert_clean_error(proc, "no space left", "nothing was changed")
+    assert hostile.snapshot(folder) == before
+
+
+#: Free bytes left: none (refused before writing), and more than the write
+#: protocol's margin, so the check passes and the disk fills while writing.
+FREE = {"nothing": 0, "1.5 MB": 3 << 19}
+WRITERS = {  # command → argv after the project folder, and a file it must not replace
+    "train": ("-q",),
+    "control": ("-q",),
+    "features": ("--dense", "-q"),
+    "label --estimate": ("--estimate", "--pairs", "50000", "--seed", "7", "-q"),
+    "path": ("--path", "20,20 120,20 120,100", "-o", "{P}/out/s.json", "-q"),
+    "export": ("-o", "{P}/out/player",),
+    "render": ("--original", "-o", "{P}/out/r.mp4", "-q"),
+    "steer": ("--commands", "E:30,N:30", "-o", "{P}/out/s.mp4", "-q"),
+}
+
+
+def _prepare(name: str, folder: Path) -> None:
+    if name == "features":  # make it recompute: the old features.h5 stays in place meanwhile
+        (folder / "features.h5").rename(folder / "features.old.h5")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("free", FREE, ids=str)
+@pytest.mark.parametrize("name", WRITERS, ids=str)
+def test_a_full_disk_changes_nothing(name, free, full):
+    folder = full(FREE[free])
+    _prepare(name, folder)
+    before = hostile.snapshot(folder)
+    argv = [a.replace("{P}", str(folder)) for a in WRITERS[name]]
+    proc = run_cli(name.split()[0], folder, *argv, cwd=folder, timeout=300)
+    if proc.returncode == 0 and FREE[free] > 0:
+        pytest.skip(f"{name}'s output fits in {free}: nothing to test at this size")
+    _refused(proc, folder, before)
+
+
+def test_extract_on_a_full_disk_leaves_no_folder(full, tmpfs):
+    full(3 << 19)  # past the margin check, enough for the start of sprites.h5, not all of it
+    out = tmpfs / "E"
+    proc = run_cli("extract", hostile.video(), "-o", out, "-q", timeout=300)
+    assert_clean_error(proc, "no space left", "nothing was changed")
+    assert not out.exists()
+    assert not [p for p in tmpfs.iterdir() if p.name.endswith(".tmp")]
+
+
+def test_labels_survive_a_full_disk_byte_for_byte(full):
+    folder = full(0)
+    labels = (folder / "labels.jsonl").read_bytes()
+    proc = run_cli("label", folder, "--estimate", "--pairs", "50000", "--seed", "9", "-q", timeout=300)
+    assert_clean_error(proc, "no space left")
+    assert (folder / "labels.jsonl").read_bytes() == labels
+    assert os.stat(folder / "labels.jsonl").st_size == len(labels)
