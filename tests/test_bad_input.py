@@ -354,6 +354,10 @@ MISC = [
         ("path", ("--path", "1,1 9,9", "-o", "{T}/s.json")), ("steer", ("--commands", "E:3")), ("export", ()),
         ("render", ("--original", "-o", "{T}/r.mp4")))],
     Case("play --port in use", ("play", "{P}", "--no-browser", "--port", "{BUSY}")),
+    Case("features --dask at a port where no scheduler listens", ("features", "{P}", "--dask", "tcp://127.0.0.1:{BUSY}")),
+    Case("features --dask at an HTTP server", ("features", "{P}", "--dask", "tcp://127.0.0.1:{HTTP}")),
+    *[Case(f"features --dask {a!r}", ("features", "{P}", "--dask", a)) for a in
+      ("udp://1.2.3.4:5", "tcp://", "tcp://127.0.0.1:99999", "local:0", "local:x", "tcp://[::1")],
 ]
 
 CASES = [*_option_cases(), *_string_cases(), *_output_cases(), *_damage_cases(), *MISC]
@@ -371,18 +375,28 @@ def project():
 
 @pytest.fixture(scope="module")
 def busy_port():
+    """A port where something listens but never speaks (and an HTTP server's port, see _argv)."""
+    import http.server
     import socket
+    import threading
 
     s = socket.socket()
     s.bind(("127.0.0.1", 0))
     s.listen()
+    web = http.server.ThreadingHTTPServer(("127.0.0.1", 0), http.server.BaseHTTPRequestHandler)
+    threading.Thread(target=web.serve_forever, daemon=True).start()
+    _HTTP_PORT[0] = web.server_address[1]
     yield s.getsockname()[1]
+    web.shutdown()
     s.close()
+
+
+_HTTP_PORT = [0]
 
 
 def _argv(case: Case, project: Path, t: Path, busy: int) -> list[str]:
     names = {"{P}": str(project), "{D}": str(t / "D"), "{T}": str(t), "{V}": str(hostile.video()),
-             "{BUSY}": str(busy)}
+             "{BUSY}": str(busy), "{HTTP}": str(_HTTP_PORT[0])}
     out = []
     for a in case.argv:
         for k, v in names.items():

@@ -52,16 +52,21 @@ def full(tmpfs):
         shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink(missing_ok=True)
 
 
-def _refused(proc, folder: Path, before: dict) -> None:
-    assert proc.returncode == 2, (proc.returncode, proc.stderr)  # not 139 (a segfault)
+def _refused(proc, before: dict, folder: Path) -> None:
+    """Exit 2 (not −11, a segfault), one line, and the folder as it was but for
+    the resumable ``*.partial`` file of finished blocks, which the line names."""
+    assert proc.returncode == 2, (proc.returncode, proc.stderr)
     assert_clean_error(proc, "no space left", "nothing was changed")
-    assert hostile.snapshot(folder) == before
+    after = hostile.snapshot(folder)
+    kept = [name for name in set(after) - set(before) if name.endswith(".h5.partial")]
+    assert all(name in proc.stderr for name in kept), proc.stderr
+    assert {k: v for k, v in after.items() if k not in kept} == before
 
 
-#: Free bytes left: none (refused before writing), and more than the write
-#: protocol's margin, so the check passes and the disk fills while writing.
-FREE = {"nothing": 0, "1.5 MB": 3 << 19}
-WRITERS = {  # command → argv after the project folder, and a file it must not replace
+#: Free bytes past the write protocol's margin: the space check passes and the
+#: disk fills while the output is being written.
+PAST_MARGIN = 3 << 19
+WRITERS = {  # command → argv after the project folder
     "train": ("-q",),
     "control": ("-q",),
     "features": ("--dense", "-q"),
@@ -71,29 +76,40 @@ WRITERS = {  # command → argv after the project folder, and a file it must not
     "render": ("--original", "-o", "{P}/out/r.mp4", "-q"),
     "steer": ("--commands", "E:30,N:30", "-o", "{P}/out/s.mp4", "-q"),
 }
+#: Outputs larger than PAST_MARGIN (lossless FFV1 video, PNG frames, all pair features).
+FILLING = {
+    "render .mkv": ("render", "--original", "-o", "{P}/out/r.mkv", "-q"),
+    "render PNG frames": ("render", "--original", "-o", "{P}/out/frames", "-q"),
+    "steer .mkv": ("steer", "--commands", "E:150,N:150", "-o", "{P}/out/s.mkv", "-q"),
+    "features": ("features", "--dense", "-q"),
+}
 
 
-def _prepare(name: str, folder: Path) -> None:
-    if name == "features":  # make it recompute: the old features.h5 stays in place meanwhile
+def _run(folder: Path, command: str, argv) -> subprocess.CompletedProcess:
+    """Run ``vsprite COMMAND FOLDER ARGV`` after snapshotting ``folder``; returns (proc, snapshot)."""
+    if command == "features":  # make it recompute: the old features.h5 stays beside it meanwhile
         (folder / "features.h5").rename(folder / "features.old.h5")
+    before = hostile.snapshot(folder)
+    proc = run_cli(command, folder, *[a.replace("{P}", str(folder)) for a in argv], cwd=folder, timeout=300)
+    return proc, before
+
+
+@pytest.mark.parametrize("name", WRITERS, ids=str)
+def test_a_full_disk_changes_nothing(name, full):
+    folder = full(0)
+    _refused(*_run(folder, name.split()[0], WRITERS[name]), folder)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("free", FREE, ids=str)
-@pytest.mark.parametrize("name", WRITERS, ids=str)
-def test_a_full_disk_changes_nothing(name, free, full):
-    folder = full(FREE[free])
-    _prepare(name, folder)
-    before = hostile.snapshot(folder)
-    argv = [a.replace("{P}", str(folder)) for a in WRITERS[name]]
-    proc = run_cli(name.split()[0], folder, *argv, cwd=folder, timeout=300)
-    if proc.returncode == 0 and FREE[free] > 0:
-        pytest.skip(f"{name}'s output fits in {free}: nothing to test at this size")
-    _refused(proc, folder, before)
+@pytest.mark.parametrize("name", FILLING, ids=str)
+def test_a_disk_that_fills_while_writing_changes_nothing(name, full):
+    folder = full(PAST_MARGIN)
+    command, *argv = FILLING[name]
+    _refused(*_run(folder, command, argv), folder)
 
 
 def test_extract_on_a_full_disk_leaves_no_folder(full, tmpfs):
-    full(3 << 19)  # past the margin check, enough for the start of sprites.h5, not all of it
+    full(PAST_MARGIN)  # enough for the start of sprites.h5, not all of it
     out = tmpfs / "E"
     proc = run_cli("extract", hostile.video(), "-o", out, "-q", timeout=300)
     assert_clean_error(proc, "no space left", "nothing was changed")

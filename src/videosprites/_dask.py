@@ -44,13 +44,48 @@ def connect(address: str) -> Iterator:
                 distributed.Client(cluster) as client:
             yield client
         return
+    _probe(address)
     try:
         client = distributed.Client(address, timeout=CONNECT_TIMEOUT)
-    except (OSError, TimeoutError, ValueError) as exc:
+    except (OSError, TimeoutError, ValueError, MemoryError) as exc:
         raise InputError(f"cannot reach the Dask scheduler at {address} ({type(exc).__name__}); "
                          "start one (`dask scheduler`) or check the address, or use --dask local:2") from None
     with client:
         yield client
+
+
+#: Seconds a scheduler has to send its handshake once connected (it does at once).
+HANDSHAKE_TIMEOUT = 1.5
+#: Most bytes a Dask handshake message has (its first 8 bytes give its length).
+MAX_HANDSHAKE_BYTES = 1 << 20
+
+
+def _probe(address: str) -> None:
+    """Refuse, within :data:`CONNECT_TIMEOUT` s, an address where something that
+    is not a Dask scheduler listens: a scheduler sends its handshake as soon as
+    it accepts, starting with its length as a little-endian uint64, while e.g. an
+    HTTP server waits for a request (distributed would then wait for minutes,
+    or read text as a frame length and try to allocate exabytes)."""
+    import socket
+    from urllib.parse import urlsplit
+
+    try:
+        parts = urlsplit(address if "://" in address else f"tcp://{address}")
+        scheme, host, port = parts.scheme, parts.hostname, parts.port
+    except ValueError:
+        scheme = host = port = None
+    if scheme != "tcp" or not host or not port:
+        raise ParameterError(f"--dask needs tcp://HOST:PORT or local:N, got {address!r}")
+    try:
+        with socket.create_connection((host, port), timeout=CONNECT_TIMEOUT) as s:
+            s.settimeout(HANDSHAKE_TIMEOUT)
+            head = s.recv(8, socket.MSG_WAITALL)
+    except OSError as exc:
+        raise InputError(f"cannot reach the Dask scheduler at {address} ({type(exc).__name__}); "
+                         "start one (`dask scheduler`) or check the address, or use --dask local:2") from None
+    if len(head) < 8 or not 0 < int.from_bytes(head, "little") <= MAX_HANDSHAKE_BYTES:
+        raise InputError(f"{address} does not answer like a Dask scheduler; check the address "
+                         "(`dask scheduler` prints it), or use --dask local:2")
 
 
 def worker_threads(client) -> int:

@@ -91,12 +91,15 @@ def _mb(nbytes: int) -> str:
     return f"{nbytes / 2 ** 20:.1f} MB"
 
 
-def disk_full_message(target: str | os.PathLike, *, free: int | None = None, need: int | None = None) -> str:
-    """The one line for a full disk: where, how much, and that nothing changed."""
+def disk_full_message(target: str | os.PathLike, *, free: int | None = None, need: int | None = None,
+                      kept: Path | None = None) -> str:
+    """The one line for a full disk: where, how much, and that nothing changed
+    (``kept``: the resumable partial file of the finished blocks, which stays)."""
     target = Path(target)
     room = "" if free is None else f" ({_mb(free)} free, about {_mb(need or 0)} needed)"
-    return (f"no space left on {_mount_point(target.parent)} for {target}{room}; nothing was "
-            "changed: free some space and rerun")
+    again = f"; the finished blocks stay in {kept.name}: free some space and rerun to resume" if kept \
+        else ": free some space and rerun"
+    return f"no space left on {_mount_point(target.parent)} for {target}{room}; nothing was changed{again}"
 
 
 def is_disk_full(exc: BaseException) -> bool:
@@ -259,6 +262,7 @@ def resume_partial(path: Path, key: str, create) -> h5py.File:
             return f
         f.close()
     path.unlink(missing_ok=True)
+    check_space(path, 0)
     f = h5py.File(path, "w")
     f.attrs["resume_key"] = key
     create(f)
@@ -269,7 +273,10 @@ def resume_partial(path: Path, key: str, create) -> h5py.File:
 def finish_partial(partial: Path, out: Path) -> Path:
     """Publish a finished resumable ``*.partial`` file as ``out``: seal it
     (:func:`seal`), fsync, rename, fsync the folder."""
-    check_space(partial, 0)
+    try:
+        check_space(partial, 0)
+    except DiskFullError:
+        raise DiskFullError(disk_full_message(out, kept=partial)) from None
     with h5py.File(partial, "r+") as f:
         seal(f)
     fsync_file(partial)

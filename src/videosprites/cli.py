@@ -529,7 +529,7 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except (VideoSpritesError, OSError, MemoryError) as exc:
         print(f"vsprite {args.command}: error: {_failure(exc)}", file=sys.stderr)
-        if argv is None and isinstance(exc, DiskFullError):
+        if argv is None and (isinstance(exc, DiskFullError) or _store.is_disk_full(exc)):
             _exit_now(2)
         return 2
 
