@@ -450,3 +450,30 @@ def test_a_good_png_folder_is_replaced_and_a_killed_write_leaves_no_orphan(proje
     assert not orphan.exists() and len(list(out.glob("frame_*.png"))) > 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["frames"]
     assert os.listdir(out).count(".vsprite-frames") == 1
+
+
+def test_orphans_of_dead_writers_are_removed_and_live_ones_kept(tmp_path):
+    dead = tmp_path / ".seq.json.999999999-0123abcd.tmp"
+    live = tmp_path / f".seq.json.{os.getppid()}-0123abcd.tmp"  # the parent of pytest runs
+    other = tmp_path / ".notes.json.999999999-0123abcd.tmp"   # another file's: not ours to touch
+    for p in (dead, live, other):
+        p.write_text("half")
+    _store.write_json(tmp_path / "seq.json", {"frames": []})
+    assert not dead.exists() and live.exists() and other.exists()
+
+
+@pytest.mark.slow
+def test_sigterm_leaves_no_temp_file(tmp_path):
+    import signal
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "videosprites", "synth", "-o", str(tmp_path / "long.mkv"),
+                             "--frames", "100000", "-q"], stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and not list(tmp_path.glob(".long.mkv.*.tmp")):
+        time.sleep(0.1)
+    assert list(tmp_path.glob(".long.mkv.*.tmp")), "the writer never started"
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(60) == 128 + signal.SIGTERM
+    assert list(tmp_path.iterdir()) == []

@@ -519,9 +519,18 @@ def _quiet_hdf5_disk_full() -> None:
     sys.unraisablehook, sys.excepthook = unraisable, excepthook
 
 
+def _terminate_cleanly(signum, frame) -> None:
+    """SIGTERM unwinds like an error: every temp file being written is deleted."""
+    raise SystemExit(128 + signum)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     _quiet_hdf5_disk_full()
+    if argv is None:  # the `vsprite` command itself, not a caller's process
+        import signal
+
+        signal.signal(signal.SIGTERM, _terminate_cleanly)
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
