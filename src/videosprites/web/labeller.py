@@ -19,9 +19,11 @@ the page in ``static/`` and a small JSON API:
 Every POST replies with the new state (as ``/api/state``, with the next pair).
 Refusals are JSON ``{"error": message}``: 400 malformed request, 404 unknown path
 (static files come from a whitelist only), 403 a Host other than 127.0.0.1 or
-localhost (DNS rebinding), 415 a POST not sent as JSON (cross-site forms), 405
+localhost (DNS rebinding), a foreign Origin, or a POST without the token this
+launch embedded in the page (``X-Vsprite-Token``; no other local process or
+page can label or train), 415 a POST not sent as JSON (cross-site forms), 405
 other methods, 409 training refused (too few labels), 500 a label that could not
-be written. State lives in ``labels.jsonl``, so restarting the app resumes where
+be written. Connections are bounded and quiet (:mod:`._http`). State lives in ``labels.jsonl``, so restarting the app resumes where
 it stopped. Features come from the file ``vsprite train`` reads
 (``labels.feature_pairs``): ``features.h5``, or in a large library
 ``candidates.h5``, whose candidate transitions are then the ones proposed.
