@@ -248,16 +248,27 @@ class VideoWriter:
             self._finish_png(ok=exc_type is None and self.frames > 0)
             return
         ok = exc_type is None and self.frames > 0
+        error = None
         try:
             if ok:
                 for packet in self._stream.encode():
                     self._container.mux(packet)
-        finally:
+        except Exception as e:  # e.g. the disk filled up while flushing
+            error = e
+        try:
             self._container.close()
-            # a failure (or no frames) deletes the temp file instead of renaming it
-            self._atomic.__exit__(*((None, None, None) if ok else (exc_type or ParameterError, exc, tb)))
-        if not ok and exc_type is None:
-            raise ParameterError(f"no frames were written to {self.path}")
+        except Exception as e:  # closing writes the trailer, which may fail too
+            error = error or e
+        if ok and error is None:
+            self._atomic.__exit__(None, None, None)
+            return
+        # a failure (or no frames) deletes the temp file instead of renaming it
+        failure = error or exc or ParameterError(f"no frames were written to {self.path}")
+        self._atomic.__exit__(type(failure), failure, failure.__traceback__)  # a full disk: DiskFullError
+        if error is not None:
+            raise error
+        if exc_type is None:
+            raise failure
 
     def _finish_png(self, *, ok: bool) -> None:
         if not ok:
