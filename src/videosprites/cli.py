@@ -52,6 +52,8 @@ def _synth_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--size", default="320x240", help="WxH in pixels (default 320x240)")
     p.add_argument("--fps", type=float, default=30.0, help="frame rate (default 30)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--creature", choices=("fish", "legged"), default="fish",
+                   help="fish (default) or legged: a six-legged beetle that walks, stops and turns")
 
 
 @command("synth", "write the synthetic fish video and its ground-truth pose CSV", _synth_args)
@@ -59,7 +61,7 @@ def _synth(args) -> int:
     from .synth import synthesize
 
     csv = synthesize(args.output, frames=args.frames, size=parse_size(args.size), fps=args.fps,
-                     seed=args.seed, quiet=args.quiet)
+                     seed=args.seed, quiet=args.quiet, creature=args.creature)
     _say(args, f"wrote {args.output} and {csv}")
     return 0
 

@@ -277,9 +277,24 @@ def _frame_pose(pose: dict, k: int) -> dict:
     return {name: float(arr[k]) for name, arr in pose.items()}
 
 
+#: ``vsprite synth --creature``: the creatures and their modules.
+CREATURES = ("fish", "legged")
+
+
+def _creature(name: str):
+    """(pose function, renderer) of creature ``name`` (:data:`CREATURES`)."""
+    if name == "fish":
+        return _pose, render_fish
+    if name == "legged":
+        from . import synth_legged
+
+        return synth_legged.pose, synth_legged.render_legged
+    raise ParameterError(f"--creature must be one of {', '.join(CREATURES)}, got {name!r}")
+
+
 def synthesize(video_path: str | os.PathLike, *, frames: int = 600, size: tuple[int, int] = (320, 240),
-               fps: float = 30.0, seed: int = 0, quiet: bool = True) -> Path:
-    """Write the synthetic fish video and its ground-truth pose CSV.
+               fps: float = 30.0, seed: int = 0, quiet: bool = True, creature: str = "fish") -> Path:
+    """Write the synthetic creature's video and its ground-truth pose CSV.
 
     Parameters
     ----------
@@ -289,6 +304,7 @@ def synthesize(video_path: str | os.PathLike, *, frames: int = 600, size: tuple[
     size : canvas (W, H) in pixels, each ≥ 64.
     fps : frame rate.
     seed : seed of ``np.random.default_rng``; same seed, same video and CSV.
+    creature : ``"fish"`` (this module) or ``"legged"`` (:mod:`.synth_legged`).
 
     Returns
     -------
@@ -302,17 +318,18 @@ def synthesize(video_path: str | os.PathLike, *, frames: int = 600, size: tuple[
     """
     size = (int(size[0]), int(size[1]))
     _check(frames, size, fps)
-    pose, length = _pose(int(frames), size, seed)
+    make_pose, render = _creature(creature)
+    pose, length = make_pose(int(frames), size, seed)
     plate = background(size, seed).astype(np.float32) / 255
     cx, cy = np.empty(frames), np.empty(frames)
     with VideoWriter(video_path, fps=fps, width=size[0], height=size[1], crf=10) as out:
         for k in bar(range(frames), desc="synth", unit="frame", quiet=quiet):
-            origin, premult, alpha = render_fish(_frame_pose(pose, k), length, size)
+            origin, premult, alpha = render(_frame_pose(pose, k), length, size)
             cx[k], cy[k] = _centroid(origin, alpha)
             out.write(_over_plate(plate, origin, premult, alpha))
     pose.update(cx=cx, cy=cy, vx=np.gradient(cx), vy=np.gradient(cy), frame=np.arange(frames))
     meta = {"size": list(size), "fps": float(fps), "seed": int(seed), "length": length,
-            "frames": int(frames), "video": Path(video_path).name}
+            "frames": int(frames), "video": Path(video_path).name, "creature": creature}
     return _write_csv(pose_path(video_path), pose, meta)
 
 
@@ -384,7 +401,7 @@ def true_alpha(csv_path: str | os.PathLike, k: int) -> np.ndarray:
     size = tuple(meta["size"])
     if not 0 <= k < len(pose["frame"]):
         raise ParameterError(f"frame {k} is out of range 0..{len(pose['frame']) - 1}")
-    origin, _, alpha = render_fish(_frame_pose(pose, k), meta["length"], size)
+    origin, _, alpha = _creature(meta.get("creature", "fish"))[1](_frame_pose(pose, k), meta["length"], size)
     full = np.zeros(size[::-1], np.float32)
     full[origin[1]:origin[1] + alpha.shape[0], origin[0]:origin[0] + alpha.shape[1]] = alpha
     return full
