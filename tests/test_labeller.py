@@ -24,7 +24,7 @@ from videosprites.extract import extract
 from videosprites.features import compute_features, load_features
 from videosprites.graph import TransitionGraph
 from videosprites.labels import (CandidatePairs, LabelStore, RoughEstimator, candidate_pairs, label_folder,
-                                 pair_values)
+                                 pair_values, rough_scores)
 from videosprites.library import SpriteLibrary
 from videosprites.sparse import features_stage, load_candidates
 from videosprites.synth import synthesize
@@ -173,7 +173,9 @@ def test_label_undo_skip_round_trip(serving, folder):
     assert list(zip(on_disk.i[human], on_disk.j[human], on_disk.label[human])) == [(first["i"], first["j"], 1)]
     assert reply["counts"]["human"] == {"0": 0, "1": 1} and reply["can_undo"]
     est = reply["counts"]["estimate"]
-    assert reply["by_class"] == {"0": est["0"], "1": est["1"] + 1} and est["0"] + est["1"] == ESTIMATES
+    replaced = first["guess"]["estimate"] is not None   # a person's label replaces the estimator's
+    assert reply["by_class"] == {"0": est["0"], "1": est["1"] + 1}
+    assert est["0"] + est["1"] == ESTIMATES - replaced
     second = reply["pair"]
     assert (second["i"], second["j"]) != (first["i"], first["j"])
     reply = serving.json("POST", "/api/undo")
@@ -183,6 +185,37 @@ def test_label_undo_skip_round_trip(serving, folder):
     assert (skipped["i"], skipped["j"]) == (second["i"], second["j"])
     after = serving.json("POST", "/api/skip")["pair"]
     assert {(after["i"], after["j"])}.isdisjoint({(first["i"], first["j"]), (second["i"], second["j"])})
+
+
+def test_estimator_labels_are_proposed_for_correction_most_uncertain_first(folder):
+    """Pairs only the rough estimator labelled are proposed again, nearest its
+    boundary first, with its stored label shown; a person's label replaces it
+    and is never proposed again."""
+    session = labeller.LabelSession(folder)
+    labels = LabelStore(folder / "labels.jsonl").read()
+    stored = dict(zip(zip(labels.i.tolist(), labels.j.tolist()), labels.label.tolist()))
+    shown = []
+    for _ in range(25):
+        pair = session.next_pair()["pair"]
+        shown.append(pair)
+        session.skip()
+    ii, jj = np.array([p["i"] for p in shown]), np.array([p["j"] for p in shown])
+    margin = np.abs(np.log(rough_scores(session.pairs, ii, jj)))
+    assert np.all(np.diff(margin) >= -1e-12)                      # most uncertain first
+    again = [p for p in shown if (p["i"], p["j"]) in stored]
+    assert again, "no estimator-labelled pair was proposed"
+    for p in again:
+        assert p["guess"]["estimate"] == stored[(p["i"], p["j"])]
+    fresh = labeller.LabelSession(folder)
+    p = again[0]
+    fresh.label(p["i"], p["j"], 1 - stored[(p["i"], p["j"])])
+    now = LabelStore(folder / "labels.jsonl").read()
+    k = np.flatnonzero((now.i == p["i"]) & (now.j == p["j"]))
+    assert k.size == 1 and now.source[k[0]] == "human" and now.label[k[0]] == 1 - stored[(p["i"], p["j"])]
+    for _ in range(40):
+        nxt = fresh.next_pair()["pair"]
+        assert (nxt["i"], nxt["j"]) != (p["i"], p["j"])
+        fresh.skip()
 
 
 def test_pair_view_places_the_preview_on_the_plate(serving, folder):
@@ -202,9 +235,9 @@ def test_pair_view_places_the_preview_on_the_plate(serving, folder):
     x, y, w, h = pair["preview"]["view"]
     assert 0 <= x and 0 <= y and x + w <= 160 and y + h <= 120
     features, l2 = load_features(folder)
-    score = RoughEstimator.fit(lib.has_next(), l2).score(features, l2, np.array([i]), np.array([j]))[0]
+    score = RoughEstimator.fit(lib.has_next(), features).score(features, np.array([i]), np.array([j]))[0]
     want = 1 if score <= 1 else 0 if score >= 3 else None
-    assert pair["guess"] == {"by": "rough estimator", "label": want}
+    assert pair["guess"]["by"] == "rough estimator" and pair["guess"]["label"] == want
 
 
 def test_sprite_and_plate_are_served_as_png(serving, folder, tmp_path):
@@ -361,6 +394,7 @@ def test_page_labels_by_keyboard_undoes_resumes_after_restart_and_trains(page, f
                                " && document.getElementById('roc').naturalWidth > 0")
         report = page.text_content("#report")
         assert "FP rate" in report and "ROC AUC" in report
+        assert "measured against" in report and "The graph keeps" in report
         assert "?v=" in page.get_attribute("#roc", "src")
         assert (folder / "metric.json").is_file() and (folder / "out" / "roc.png").is_file()
         page.keyboard.press("y")
@@ -518,12 +552,12 @@ def test_candidate_project_features_equal_candidates_h5_and_dense(pruned, projec
     np.testing.assert_allclose(session.pairs.pair_features(i, j), pair_values(features, i, j), rtol=1e-5,
                                atol=1e-5)
     np.testing.assert_allclose(session.pairs.pair_l2(i, j), pair_values(l2[None], i, j)[:, 0], rtol=1e-5)
-    dense = RoughEstimator.fit(session.has_next, l2)
-    assert session.pairs.rough.l2_accept == pytest.approx(dense.l2_accept, rel=1e-5)
+    dense = RoughEstimator.fit(session.has_next, features)
+    np.testing.assert_allclose(session.pairs.rough.scale, dense.scale, rtol=1e-5)
     proposed = session.next_pair()["pair"]
     keys = cand.rows() * session.n + cand.indices
     assert proposed["i"] * session.n + proposed["j"] in keys  # proposals come from the candidates
-    score = dense.score(features, l2, np.array([proposed["i"]]), np.array([proposed["j"]]))[0]
+    score = dense.score(features, np.array([proposed["i"]]), np.array([proposed["j"]]))[0]
     assert proposed["guess"]["label"] == (1 if score <= 1 else 0 if score >= 3 else None)
 
 

@@ -125,14 +125,35 @@ def _toy_features(n=60, seed=0):
 
 def test_rough_estimate_labels_both_classes_by_its_thresholds():
     lib, f, l2, _ = _toy_features()
-    est = RoughEstimator.fit(lib.has_next(), l2)
-    got = rough_estimate(lib, f, l2, n_pairs=200, seed=1)
+    est = RoughEstimator.fit(lib.has_next(), f)
+    got = rough_estimate(lib, f, n_pairs=200, seed=1)
     assert set(got.source) == {"estimate"} and len(got) == 200
     assert 0 < got.label.sum() <= 100
-    s = est.score(f, l2, got.i, got.j)
+    s = est.score(f, got.i, got.j)
     assert np.all(s[got.label == 1] <= 1) and np.all(s[got.label == 0] >= est.reject)
-    again = rough_estimate(lib, f, l2, n_pairs=200, seed=1)
+    again = rough_estimate(lib, f, n_pairs=200, seed=1)
     assert np.array_equal(again.i, got.i) and np.array_equal(again.label, got.label)
+
+
+def test_rough_estimator_is_calibrated_on_the_clips_own_steps():
+    """Each feature's scale is the same quantile of that feature over the natural
+    steps, chosen so that ACCEPT_SHARE of the steps pass in every feature; a
+    feature that varies more from frame to frame gets a larger scale."""
+    rng = np.random.default_rng(3)
+    steps = rng.gamma(2.0, 1.0, (6, 4000)) * np.array([1, 10, 0.1, 2, 5, 0.5])[:, None]
+    for share in (0.3, 0.5, 0.8):
+        est = RoughEstimator.from_steps(steps, accept_share=share)
+        inside = np.all(steps <= np.asarray(est.scale)[:, None], axis=0).mean()
+        assert inside == pytest.approx(share, abs=0.01)
+        q = [np.mean(steps[k] <= est.scale[k]) for k in range(6)]
+        assert np.ptp(q) < 0.01                            # one quantile level for all features
+        assert np.argsort(est.scale).tolist() == [2, 5, 0, 3, 4, 1]
+    pair = np.stack([steps[:, :5] * 0.5, steps[:, 5:10]])  # (2, 6, 5): the worse pair decides
+    np.testing.assert_allclose(est.score_pairs(pair),
+                               np.maximum(pair[0] / np.asarray(est.scale)[:, None],
+                                          pair[1] / np.asarray(est.scale)[:, None]).max(axis=0))
+    with pytest.raises(ParameterError, match="consecutive"):
+        RoughEstimator.from_steps(np.zeros((6, 0)))
 
 
 def test_truth_labels_follow_pose_closeness():
@@ -150,7 +171,7 @@ def test_truth_labels_follow_pose_closeness():
 
 def test_propose_pairs_picks_uncertain_unlabelled_candidates():
     lib, f, l2, _ = _toy_features()
-    estimated = rough_estimate(lib, f, l2, n_pairs=100)
+    estimated = rough_estimate(lib, f, n_pairs=100)
     labels = Labels(estimated.i, estimated.j, estimated.label,
                     np.where(np.arange(len(estimated)) % 2 == 0, "human", "estimate"),
                     estimated.time)
@@ -176,8 +197,8 @@ def test_dense_pairs_scores_equal_the_dense_formulas():
     lib, f, l2, _ = _toy_features()
     i, j = candidate_pairs(lib.has_next(), rng=np.random.default_rng(0))
     pairs = DensePairs(lib, f, l2)
-    est = RoughEstimator.fit(lib.has_next(), l2)
-    np.testing.assert_array_equal(rough_scores(pairs, i, j), est.score(f, l2, i, j))
-    clf = TransitionClassifier().fit(transition_features(f, i, j), (est.score(f, l2, i, j) <= 1).astype(int))
+    est = RoughEstimator.fit(lib.has_next(), f)
+    np.testing.assert_array_equal(rough_scores(pairs, i, j), est.score(f, i, j))
+    clf = TransitionClassifier().fit(transition_features(f, i, j), (est.score(f, i, j) <= 1).astype(int))
     np.testing.assert_array_equal(classifier_scores(pairs, clf, i, j),
                                   clf.decision_function(transition_features(f, i, j)))

@@ -224,7 +224,11 @@ def test_learned_metric_beats_l2_on_held_out_truth(fish):
     assert min(held["n"].values()) >= 250
     assert held["learned"]["auc"] >= 0.95
     assert held["learned"]["auc"] > held["l2"]["auc"]
-    assert held["learned"]["fp_rate"] <= 0.02
+    assert held["against"].startswith("the synthetic creature's true pose")
+    op, g = report["operating_point"], report["graph"]
+    assert held["learned"]["fp_rate"] <= op["fp_rate_train"] + 0.02   # held-out FP as chosen
+    assert op["chosen_by"] in ("fp_target", "coverage") and op["fp_rate_train"] <= 0.1
+    assert g["samples_alive"] >= 0.9 * g["samples"]
 
 
 def test_trained_graph_has_no_dead_end_and_natural_steps_are_cheapest(fish):

@@ -132,6 +132,29 @@ def transition_graph(cand: h5py.File, has_next: np.ndarray, clf, *, k_best: int 
     return remove_dead_ends(graph), accepted
 
 
+def candidate_margins(cand: h5py.File, clf, *, k: int | None = None, block: int = ROW_BLOCK):
+    """Margins m = min(decision of (i, j−1), decision of (i+1, j)) of the candidate
+    transitions (``operating.choose_threshold``), read in row blocks; with ``k``,
+    only each row's ``k`` highest.
+
+    Returns
+    -------
+    rows, cols : (E,) int64; margin : (E,) float64.
+    """
+    from .operating import TOP_K
+
+    k = TOP_K if k is None else k
+    indptr, indices = cand["indptr"][()], cand["indices"][()]
+    rows = np.repeat(np.arange(indptr.shape[0] - 1), np.diff(indptr))
+    margin = np.empty(indices.shape[0], np.float64)
+    for b in range(-(-(indptr.shape[0] - 1) // block)):
+        lo, hi = block_span(indptr, b, block)
+        score = np.einsum("f,pfe->pe", clf.coef_[0], cand["features"][:, :, lo:hi]) + clf.intercept_[0]
+        margin[lo:hi] = score.min(axis=0)
+    keep = _keep_k_best(rows, indices.astype(np.int64), -margin, k)
+    return rows[keep].astype(np.int64), indices[keep].astype(np.int64), margin[keep]
+
+
 def _read_columns(ds, pos: np.ndarray, step: int = 1 << 18) -> np.ndarray:
     """``ds[:, :, pos]`` of a (2, 6, E) dataset, read ``step`` columns at a time
     (only the stretches that hold some of ``pos``)."""
@@ -187,6 +210,11 @@ class SparseSource:
     def l2_transition(self, i: np.ndarray, j: np.ndarray) -> np.ndarray:
         """(M, 1) float64 mean L2 of the two pairs."""
         return self.pair_l2(i, j).mean(axis=0, dtype=np.float64)[:, None]
+
+    def margins(self, clf) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:func:`candidate_margins` of the project's candidates."""
+        with open_checked(self.folder / self.name) as f:
+            return candidate_margins(f, clf)
 
     def graph(self, clf, k_best: int | None):
         """:func:`transition_graph`, resumable in ``DIR/transitions.h5.partial``

@@ -199,6 +199,10 @@ def _train_args(p: argparse.ArgumentParser) -> None:
                    "operating point (default 0; higher accepts fewer transitions)")
     p.add_argument("--fp-target", type=float, default=0.01, help="raise the threshold until at most "
                    "this share of the bad training transitions is accepted (default 0.01)")
+    p.add_argument("--coverage", type=float, default=0.9, help="then lower the threshold until the graph "
+                   "keeps this share of the samples alive, 0 to switch off (default 0.9)")
+    p.add_argument("--fp-max", type=float, default=0.25, help="but never accept more than this share of "
+                   "the bad training transitions (default 0.25)")
     p.add_argument("--C", type=float, default=1.0, help="inverse regularisation (default 1)")
     p.add_argument("--seed", type=int, default=0, help="seed of the held-out split (default 0)")
 
@@ -208,16 +212,17 @@ def _train(args) -> int:
     from .metric import train
 
     r = train(args.folder, C=args.C, threshold=args.threshold, fp_target=args.fp_target,
-              k_best=args.k_best, seed=args.seed, quiet=args.quiet)
+              coverage=args.coverage or None, fp_max=args.fp_max, k_best=args.k_best, seed=args.seed,
+              quiet=args.quiet)
     _say_counts(args, r["labels"], r["skipped_lines"])
-    held, g = r["held_out"], r["graph"]
-    for name in ("learned", "l2"):
-        _say(args, f"  {name:>7}: ROC AUC {held[name]['auc']:.3f}, FP {100 * held[name]['fp_rate']:.1f} %, "
-             f"FN {100 * held[name]['fn_rate']:.1f} % (held out: {held['n']['1']} + {held['n']['0']})")
-    _say(args, f"graph: {g['samples_kept']} of {g['samples']} samples, {g['edges']} transitions, "
-         f"{g['dead_ends_removed']} removed as dead ends")
+    from .operating import report_lines
+
+    for line in report_lines(r, args.folder):
+        _say(args, line)
     _say(args, f"wrote {Path(args.folder) / 'metric.json'}, transitions.h5, out/roc.png")
     return 0
+
+
 
 
 
@@ -397,7 +402,8 @@ def _make_args(p: argparse.ArgumentParser) -> None:
 def _make(args) -> int:
     from .pipeline import make
 
-    outputs = make(args.video, args.output, quiet=args.quiet, **_extract_kwargs(args))
+    outputs = make(args.video, args.output, quiet=args.quiet, say=lambda line: _say(args, line),
+                   **_extract_kwargs(args))
     made = ", ".join(str(p) for name, p in outputs.items() if name != "video")
     _say(args, f"made {made}")
     return 0

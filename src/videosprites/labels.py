@@ -23,12 +23,13 @@ from ._labelstore import SOURCES, Labels, LabelStore
 from .errors import ParameterError
 
 __all__ = ["SOURCES", "Labels", "LabelStore", "CandidatePairs", "DensePairs", "candidate_pairs",
-           "classifier_scores", "feature_pairs", "label_folder", "pair_values", "pose_close", "propose_from",
+           "classifier_scores", "feature_pairs", "label_folder", "natural_steps", "pair_values", "pose_close", "propose_from",
            "propose_pairs", "rough_scores", "rough_estimate", "rough_estimate_sparse", "transition_features",
            "truth_labels", "PoseTolerance", "RoughEstimator"]
 
-#: Index of the velocity-angle difference in the (6, N, N) feature array.
-ANGLE_FEATURE = 1
+#: Share of the clip's own natural steps that the rough estimator accepts as
+#: transitions (:meth:`RoughEstimator.from_steps`).
+ACCEPT_SHARE = 0.5
 #: Machine-made labels written per run. Both the class balance and the number
 #: matter: on the synthetic fish 6000 truth labels keep the held-out false-positive
 #: rate near 1 % (4000: up to 3 %).
@@ -66,6 +67,12 @@ def candidate_pairs(has_next: np.ndarray, *, rng: np.random.Generator,
     return i[keep].astype(np.int64), j[keep].astype(np.int64)
 
 
+def natural_steps(has_next: np.ndarray) -> np.ndarray:
+    """(K,) int64 samples a whose step a→a+1 is natural and continues (a+1 has a
+    successor too), so a→a+2 is a candidate transition whose first pair is the step."""
+    return np.flatnonzero(has_next[:-1] & has_next[1:]).astype(np.int64)
+
+
 def pair_values(arrays: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
     """The two sample pairs that judge transition i→j (§2): (2, F, M) array of
     ``arrays[:, i, j−1]`` and ``arrays[:, i+1, j]`` for an (F, N, N) array."""
@@ -91,56 +98,79 @@ def transition_features(features: np.ndarray, i: np.ndarray, j: np.ndarray) -> n
 
 @dataclass(frozen=True)
 class RoughEstimator:
-    """The paper's "rough estimator" of transition quality: thresholds on the L2
-    distance and the velocity-angle difference of both pairs of a transition.
+    """The paper's "rough estimator" of transition quality, calibrated on the clip
+    itself: transition i→j looks like a natural step when both of its pairs
+    (i, j−1) and (i+1, j) differ in each of the six pair features no more than
+    the clip's own natural steps a→a+1 do.
 
-    A transition's score is s = max(L2 / l2_accept, angle / angle_accept) over its
-    two pairs: s ≤ 1 is accepted, s ≥ ``reject`` rejected, anything between is
-    left for a person.
+    Feature k of a pair is divided by ``scale[k]``, the same quantile of feature k
+    over the natural steps for every k, chosen so that ``accept_share`` of the
+    natural steps themselves have all six ratios ≤ 1 (:meth:`from_steps`). A
+    transition's score is s = the largest of its 12 ratios (6 features × 2
+    pairs): s ≤ 1 is accepted, s ≥ ``reject`` rejected, anything between is left
+    for a person. No fixed threshold on L2 or angle: what a creature may change
+    between frames without being seen (speed, heading, shape, colour, area) is
+    what its clip shows it changing from one frame to the next.
 
     Attributes
     ----------
-    l2_accept : float
-        L2 below which a pair looks alike (default: a percentile of natural
-        consecutive-frame L2, see :meth:`fit`).
-    angle_accept : float
-        Velocity-angle difference (rad) below which a pair moves alike (25°).
+    scale : (6,) tuple of float
+        Per-feature step size (:data:`features.FEATURE_NAMES` order), > 0.
     reject : float
         Score from which a transition is clearly bad.
     """
 
-    l2_accept: float
-    angle_accept: float = np.deg2rad(25.0)
+    scale: tuple
     reject: float = 3.0
 
     @classmethod
-    def fit(cls, has_next: np.ndarray, l2: np.ndarray, *, percentile: float = 50.0,
-            **kwargs) -> "RoughEstimator":
-        """Set ``l2_accept`` to the ``percentile`` of natural step L2, l2[i, i+1]."""
-        i = np.flatnonzero(has_next)
-        return cls.from_steps(l2[i, i + 1], percentile=percentile, **kwargs)
+    def fit(cls, has_next: np.ndarray, features: np.ndarray, **kwargs) -> "RoughEstimator":
+        """:meth:`from_steps` on the natural steps a→a+1 (:func:`natural_steps`) of
+        dense (6, N, N) ``features``."""
+        a = natural_steps(has_next)
+        return cls.from_steps(features[:, a, a + 1], **kwargs)
 
     @classmethod
-    def from_steps(cls, step_l2: np.ndarray, *, percentile: float = 50.0, **kwargs) -> "RoughEstimator":
-        """Set ``l2_accept`` to the ``percentile`` of the (K,) L2 of natural steps i→i+1."""
-        if step_l2.size == 0:
+    def from_steps(cls, steps: np.ndarray, *, accept_share: float = ACCEPT_SHARE,
+                   **kwargs) -> "RoughEstimator":
+        """Calibrate on the (6, K) features of the K natural steps a→a+1.
+
+        The common quantile level q ∈ [0.5, 1] is found by bisection so that
+        ``accept_share`` of the steps have every feature ≤ its q-quantile.
+        """
+        steps = np.asarray(steps, np.float64)
+        if steps.ndim != 2 or steps.shape[1] == 0:
             raise ParameterError("the sprite library has no consecutive samples; "
                                  "rerun `vsprite extract` on a longer video")
-        return cls(float(np.percentile(step_l2, percentile)) or 1e-12, **kwargs)
+        if not 0 < accept_share < 1:
+            raise ParameterError(f"accept_share must be in (0, 1), got {accept_share!r}")
+        floor = 1e-6 * max(float(steps.max()), 1e-12)
 
-    def score(self, features: np.ndarray, l2: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
-        """(M,) float64 score s of transitions i→j (features (6, N, N), l2 (N, N))."""
-        return self.score_pairs(pair_values(l2[None], i, j)[:, 0],
-                                pair_values(features[ANGLE_FEATURE:ANGLE_FEATURE + 1], i, j)[:, 0])
+        def scales(q: float) -> np.ndarray:
+            return np.maximum(np.quantile(steps, q, axis=1), floor)
 
-    def score_pairs(self, l2: np.ndarray, angle: np.ndarray) -> np.ndarray:
-        """(M,) float64 score s from the (2, M) L2 and velocity angles of the two
-        pairs (i, j−1), (i+1, j) of each transition."""
-        return np.maximum(l2.max(axis=0) / self.l2_accept,
-                          angle.max(axis=0) / self.angle_accept).astype(np.float64)
+        lo, hi = accept_share, 1.0
+        for _ in range(30):
+            mid = 0.5 * (lo + hi)
+            inside = np.mean(np.all(steps <= scales(mid)[:, None], axis=0))
+            lo, hi = (mid, hi) if inside < accept_share else (lo, mid)
+        return cls(tuple(float(v) for v in scales(hi)), **kwargs)
+
+    def score(self, features: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+        """(M,) float64 score s of transitions i→j from dense (6, N, N) features."""
+        return self.score_pairs(pair_values(features, i, j))
+
+    def score_pairs(self, pair_features: np.ndarray) -> np.ndarray:
+        """(M,) float64 score s from the (2, 6, M) features of the two pairs
+        (i, j−1), (i+1, j) of each transition."""
+        ratio = np.asarray(pair_features, np.float64) / np.asarray(self.scale)[None, :, None]
+        return ratio.max(axis=(0, 1))
+
+    def to_json(self) -> dict:
+        return {"scale": list(self.scale), "reject": self.reject}
 
 
-def rough_estimate(lib, features: np.ndarray, l2: np.ndarray, *, n_pairs: int = N_PAIRS,
+def rough_estimate(lib, features: np.ndarray, *, n_pairs: int = N_PAIRS,
                    seed: int = 0, estimator: RoughEstimator | None = None) -> Labels:
     """Labels proposed by the rough estimator (source ``"estimate"``).
 
@@ -148,13 +178,12 @@ def rough_estimate(lib, features: np.ndarray, l2: np.ndarray, *, n_pairs: int = 
     ----------
     lib : SpriteLibrary
     features : (6, N, N) float32 ndarray
-    l2 : (N, N) float32 ndarray
     n_pairs : int
         At most this many labels: up to half acceptable, the rest unacceptable,
         drawn at random among the clear cases.
     seed : int
     estimator : RoughEstimator, optional
-        Default :meth:`RoughEstimator.fit` on ``lib`` and ``l2``.
+        Default :meth:`RoughEstimator.fit` on ``lib`` and ``features``.
 
     Returns
     -------
@@ -162,9 +191,9 @@ def rough_estimate(lib, features: np.ndarray, l2: np.ndarray, *, n_pairs: int = 
     """
     rng = np.random.default_rng(seed)
     has_next = lib.has_next()
-    est = estimator or RoughEstimator.fit(has_next, l2)
+    est = estimator or RoughEstimator.fit(has_next, features)
     i, j = candidate_pairs(has_next, rng=rng)
-    s = est.score(features, l2, i, j)
+    s = est.score(features, i, j)
     good, bad = np.flatnonzero(s <= 1.0), np.flatnonzero(s >= est.reject)
     return _balanced(i, j, good, bad, n_pairs, rng, "estimate")
 
@@ -315,8 +344,8 @@ class DensePairs:
 
     @functools.cached_property
     def rough(self) -> RoughEstimator:
-        """:meth:`RoughEstimator.fit` on the natural steps' L2."""
-        return RoughEstimator.fit(self.has_next, self.l2)
+        """:meth:`RoughEstimator.fit` on the natural steps' features."""
+        return RoughEstimator.fit(self.has_next, self.features)
 
     def draw(self, rng: np.random.Generator, limit: int) -> tuple[np.ndarray, np.ndarray]:
         """(M,) int64 i, j of about ``limit`` random candidate transitions (:func:`candidate_pairs`)."""
@@ -341,11 +370,10 @@ class CandidatePairs:
 
     @functools.cached_property
     def rough(self) -> RoughEstimator:
-        """:meth:`RoughEstimator.from_steps` on the natural steps' L2 (computed from the stack)."""
-        from .prune import pair_l2
-
-        steps = np.flatnonzero(self.has_next[:-1])
-        return RoughEstimator.from_steps(pair_l2(self.source.stack(), steps, steps + 1))
+        """:meth:`RoughEstimator.from_steps` on the natural steps a→a+1: the first
+        pair of transition a→a+2 (computed on demand where not a candidate)."""
+        a = natural_steps(self.has_next)
+        return RoughEstimator.from_steps(self.pair_features(a, a + 2)[0])
 
     def draw(self, rng: np.random.Generator, limit: int) -> tuple[np.ndarray, np.ndarray]:
         """(M,) int64 i, j of min(``limit``, E) distinct candidate transitions drawn uniformly."""
@@ -368,7 +396,7 @@ def feature_pairs(folder: str | os.PathLike, lib) -> DensePairs | CandidatePairs
 
 def rough_scores(pairs: DensePairs | CandidatePairs, i: np.ndarray, j: np.ndarray) -> np.ndarray:
     """(M,) float64 rough-estimator score s of transitions i→j (:meth:`RoughEstimator.score`)."""
-    return pairs.rough.score_pairs(pairs.pair_l2(i, j), pairs.pair_features(i, j)[:, ANGLE_FEATURE])
+    return pairs.rough.score_pairs(pairs.pair_features(i, j))
 
 
 def classifier_scores(pairs: DensePairs | CandidatePairs, clf, i: np.ndarray, j: np.ndarray) -> np.ndarray:
@@ -462,7 +490,7 @@ def label_folder(folder: str | os.PathLike, *, truth: str | os.PathLike | None =
         if source.name == "candidates.h5":
             new = rough_estimate_sparse(lib, source, n_pairs=n_pairs, seed=seed)
         else:
-            new = rough_estimate(lib, source.features, source.l2, n_pairs=n_pairs, seed=seed)
+            new = rough_estimate(lib, source.features, n_pairs=n_pairs, seed=seed)
     store = LabelStore(folder / "labels.jsonl", n=lib.n)
     written = store.extend(new)
     now = store.read()

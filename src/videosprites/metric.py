@@ -15,6 +15,7 @@ from numba import njit, prange
 
 from .errors import FormatError, ParameterError
 from .graph import TransitionGraph, remove_dead_ends
+from .operating import COVERAGE, FP_MAX, choose_threshold
 
 #: A false positive (accepting a bad transition) costs 10× a false negative.
 FP_COST = {0: 10, 1: 1}
@@ -321,6 +322,27 @@ def evaluate(clf: TransitionClassifier, X: np.ndarray, y: np.ndarray) -> dict:
             "fpr": fpr.tolist(), "tpr": tpr.tolist()}
 
 
+#: What a held-out AUC means, by the source of the labels it is measured against.
+AGAINST = {"human": "a person's labels", "truth": "the synthetic creature's true pose",
+           "estimate": "the rough estimator's own labels (not ground truth: a classifier trained on "
+                       "them scores them well whatever it does to the true pose)"}
+
+
+def against(sources: dict) -> str:
+    """One phrase naming the labels a held-out score is measured against,
+    from ``{source: count}`` (the largest first)."""
+    parts = [f"{AGAINST[s]} ({n})" for s, n in sorted(sources.items(), key=lambda kv: -kv[1])]
+    return " and ".join(parts)
+
+
+def source_of(labels, lib, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """(M,) source of each usable label (i, j) (:func:`usable_labels`)."""
+    key = labels.pair_keys(lib.n)
+    order = np.argsort(key)
+    pos = order[np.searchsorted(key[order], i * lib.n + j)]
+    return labels.source[pos]
+
+
 def fit_operating(X: np.ndarray, y: np.ndarray, *, C: float = 1.0, threshold: float = 0.0,
                   fp_target: float | None = 0.01) -> TransitionClassifier:
     """Fit a TransitionClassifier on (M, F) features and (M,) labels and set its
@@ -338,15 +360,21 @@ def fit_operating(X: np.ndarray, y: np.ndarray, *, C: float = 1.0, threshold: fl
 
 
 def held_out_report(X: np.ndarray, X_l2: np.ndarray, y: np.ndarray, *, C: float, threshold: float,
-                    fp_target: float | None, test_size: float, seed: int) -> dict:
+                    fp_target: float | None, test_size: float, seed: int,
+                    source: np.ndarray | None = None) -> dict:
     """Fit the learned metric and the L2-only baseline (each with its operating
     point, :func:`fit_operating`) on a stratified split and evaluate both on the
-    held-out part."""
+    held-out part. ``source`` ((M,) label sources) says which labels the scores
+    are measured against (``against``, :func:`against`)."""
     from sklearn.model_selection import train_test_split
 
     fit_idx, test_idx = train_test_split(np.arange(y.size), test_size=test_size, stratify=y,
                                          random_state=seed)
     out = {"fraction": test_size, "n": {str(c): int(np.sum(y[test_idx] == c)) for c in (0, 1)}}
+    if source is not None:
+        names, counts = np.unique(source[test_idx], return_counts=True)
+        out["sources"] = {str(a): int(b) for a, b in zip(names, counts)}
+        out["against"] = against(out["sources"])
     for name, feats in (("learned", X), ("l2", X_l2)):
         clf = fit_operating(feats[fit_idx], y[fit_idx], C=C, threshold=threshold, fp_target=fp_target)
         out[name] = {**evaluate(clf, feats[test_idx], y[test_idx]), "threshold": clf.threshold}
@@ -375,6 +403,14 @@ class DenseSource:
 
         return transition_features(self.l2[None], i, j)
 
+    def margins(self, clf: TransitionClassifier) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``operating.dense_margins`` of every candidate transition (best TOP_K per sample)."""
+        from .operating import dense_margins
+
+        score = np.tensordot(clf.coef_[0].astype(np.float32), self.features, axes=1) + np.float32(
+            clf.intercept_[0])
+        return dense_margins(score, self.lib.has_next())
+
     def graph(self, clf: TransitionClassifier, k_best: int | None) -> tuple[TransitionGraph, float]:
         D, accepted = distance(clf, self.features)
         return transition_graph(self.lib, D, accepted, k_best=k_best), float(accepted.mean())
@@ -398,17 +434,22 @@ def feature_source(folder, lib):
 
 
 def train(folder, *, C: float = 1.0, threshold: float = 0.0, fp_target: float | None = 0.01,
-          k_best: int | None = None, test_size: float = 0.25, seed: int = 0, quiet: bool = True) -> dict:
+          coverage: float | None = COVERAGE, fp_max: float = FP_MAX, k_best: int | None = None,
+          test_size: float = 0.25, seed: int = 0, quiet: bool = True) -> dict:
     """``vsprite train DIR``: fit the transition classifier on ``labels.jsonl`` and
     write ``metric.json``, ``transitions.h5`` and ``out/roc.png``.
 
     Reads ``sprites.h5``, ``labels.jsonl`` and the features (:func:`feature_source`:
     ``features.h5``, or ``candidates.h5`` of ``vsprite features --candidates``). The held-out
-    report (FP and FN rates, ROC AUC, the same for L2 alone) comes from a
-    stratified split with ``test_size``; the saved classifier is then refit on
-    all labels. The operating point is ``threshold``, raised where needed so
+    report (FP and FN rates, ROC AUC, the same for L2 alone, and which labels
+    they are measured against) comes from a stratified split with
+    ``test_size``, at the false-positive share of the final operating point;
+    the saved classifier is fit on all labels. The operating point
+    (:func:`operating.choose_threshold`) is ``threshold``, raised where needed so
     that at most ``fp_target`` of the unacceptable training labels are
-    accepted (:func:`fit_operating`); ``k_best`` caps transitions per sample.
+    accepted, then lowered where the graph would keep fewer than ``coverage``
+    of the samples alive (at most ``fp_max`` accepted); ``k_best`` caps
+    transitions per sample.
 
     Returns
     -------
@@ -433,16 +474,20 @@ def train(folder, *, C: float = 1.0, threshold: float = 0.0, fp_target: float | 
         check_label_counts(y, folder=folder)
         X, X_l2 = source.transition_features(i, j), source.l2_transition(i, j)
         progress.update()
-        held = held_out_report(X, X_l2, y, C=C, threshold=threshold, fp_target=fp_target,
-                               test_size=test_size, seed=seed)
-        clf = fit_operating(X, y, C=C, threshold=threshold, fp_target=fp_target)
+        clf = TransitionClassifier(C=C).fit(X, y)
+        op = choose_threshold(clf.decision_function(X[y == 0]), lib.has_next(), *source.margins(clf),
+                              threshold=threshold, fp_target=fp_target, coverage=coverage, fp_max=fp_max)
+        clf.threshold = op["threshold"]
+        held = held_out_report(X, X_l2, y, C=C, threshold=-np.inf,
+                               fp_target=float(np.clip(op["fp_rate_train"], 1e-9, 0.999)),
+                               test_size=test_size, seed=seed, source=source_of(labels, lib, i, j))
         progress.update()
         graph, accepted = source.graph(clf, k_best)
         progress.update()
-        report = _report(labels, y, held, graph, accepted)
+        report = _report(labels, y, held, graph, accepted, op)
         inputs = {name: _store.sha256_file(paths[name]) for name in (source.name, "labels.jsonl")}
-        params = {"C": C, "threshold": threshold, "fp_target": fp_target, "k_best": k_best,
-                  "test_size": test_size, "seed": seed}
+        params = {"C": C, "threshold": threshold, "fp_target": fp_target, "coverage": coverage,
+                  "fp_max": fp_max, "k_best": k_best, "test_size": test_size, "seed": seed}
         _store.write_json(folder / "metric.json", {**clf.to_json(), "params": params,
                                                    "inputs": inputs, "report": report})
         graph.save(folder / "transitions.h5", params=params, inputs=inputs)
@@ -453,14 +498,16 @@ def train(folder, *, C: float = 1.0, threshold: float = 0.0, fp_target: float | 
     return report
 
 
-def _report(labels, y: np.ndarray, held: dict, graph: TransitionGraph, accepted: float) -> dict:
+def _report(labels, y: np.ndarray, held: dict, graph: TransitionGraph, accepted: float, op: dict) -> dict:
     """The training report of ``metric.json`` (ROC curves left out)."""
     strip = {name: {k: v for k, v in held[name].items() if k not in ("fpr", "tpr")}
              for name in ("learned", "l2")}
+    deg = np.diff(graph.indptr)
     return {"labels": labels.counts(), "skipped_lines": labels.skipped,
             "used": {"0": int(np.sum(y == 0)), "1": int(np.sum(y == 1))},
             "unusable": int(len(labels) - y.size),
-            "held_out": {"fraction": held["fraction"], "n": held["n"], **strip},
-            "accepted_pair_fraction": accepted,
+            "held_out": {k: v for k, v in held.items() if k not in ("learned", "l2")} | strip,
+            "operating_point": op, "accepted_pair_fraction": accepted,
             "graph": {"samples": graph.n, "samples_kept": int(graph.alive.sum()),
+                      "samples_alive": int(np.sum(graph.alive & (deg >= op["min_successors"]))),
                       "dead_ends_removed": graph.info["dead_ends_removed"], "edges": graph.n_edges}}

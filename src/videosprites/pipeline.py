@@ -12,6 +12,12 @@ from typing import Callable
 # step as one function and one entry in the list.
 
 Outputs = dict[str, Path]
+#: Receives one summary line per stage (``make``'s ``say``); the default drops it.
+Say = Callable[[str], None]
+
+
+def _silent(line: str) -> None:
+    """The default ``say``: the library prints nothing itself."""
 
 #: Frames of the demo's synthetic clip.
 DEMO_FRAMES = 600
@@ -24,10 +30,11 @@ def _demo_synth(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
     return {"video": video, "pose": synthesize(video, frames=DEMO_FRAMES, quiet=quiet)}
 
 
-def _demo_extract(folder: Path, done: Outputs, *, quiet: bool, **options) -> Outputs:
+def _demo_extract(folder: Path, done: Outputs, *, quiet: bool, say: Say = _silent, **options) -> Outputs:
     from .extract import extract
 
-    extract(done["video"], folder, quiet=quiet, **options)
+    lib = extract(done["video"], folder, quiet=quiet, **options)
+    say(f"extract: {lib.n} samples from {lib.source['frames']} frames in {len(set(lib.run.tolist()))} run(s)")
     return {"sprites": folder / "sprites.h5", "extract figure": folder / "out" / "extract.png"}
 
 
@@ -37,10 +44,12 @@ def _demo_original(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
     return {"replay": render_project(folder, folder / "out" / "original.mp4", quiet=quiet)}
 
 
-def _step_features(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
+def _step_features(folder: Path, done: Outputs, *, quiet: bool, say: Say = _silent) -> Outputs:
     from .sparse import features_stage  # dense features.h5, or candidates.h5 above 4000 samples
 
-    return {"features": features_stage(folder, quiet=quiet)}
+    path = features_stage(folder, quiet=quiet)
+    say(f"features: {path.name} ({'all pairs' if path.name == 'features.h5' else 'candidate pairs only'})")
+    return {"features": path}
 
 
 def _demo_truth(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
@@ -51,20 +60,31 @@ def _demo_truth(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
     return {"labels": folder / "labels.jsonl"}
 
 
-def _make_estimate(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
+def _make_estimate(folder: Path, done: Outputs, *, quiet: bool, say: Say = _silent) -> Outputs:
     """Rough-estimator labels, unless the folder has labels (a person's) already."""
-    from .labels import label_folder
+    from .labels import LabelStore, label_folder
 
     path = folder / "labels.jsonl"
-    if not path.exists():
-        label_folder(folder)
+    if path.exists():
+        counts = LabelStore(path).read().counts()
+        verb = "kept the existing"
+    else:
+        counts = label_folder(folder)["labels"]
+        verb = "made"
+    say(f"labels: {verb} " + "; ".join(f"{c['1']} acceptable + {c['0']} unacceptable by {source}"
+                                      for source, c in counts.items()))
     return {"labels": path}
 
 
-def _step_train(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
+def _step_train(folder: Path, done: Outputs, *, quiet: bool, say: Say = _silent) -> Outputs:
     from .metric import train
+    from .operating import coverage_warning, summary_line
 
-    train(folder, quiet=quiet)
+    report = train(folder, quiet=quiet)
+    say("train: " + summary_line(report))
+    warning = coverage_warning(report, folder)
+    if warning:
+        say(warning)
     return {"metric": folder / "metric.json", "transitions": folder / "transitions.h5",
             "ROC figure": folder / "out" / "roc.png"}
 
@@ -90,10 +110,11 @@ def _demo_path(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
             "path video": video}
 
 
-def _step_control(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
+def _step_control(folder: Path, done: Outputs, *, quiet: bool, say: Say = _silent) -> Outputs:
     from .session import make_tables
 
-    make_tables(folder, quiet=quiet)
+    sweeps = make_tables(folder, quiet=quiet).info["sweeps"].values()
+    say(f"control: value tables converged in {min(sweeps)}–{max(sweeps)} sweeps")
     return {"control tables": folder / "control.h5"}
 
 
@@ -138,11 +159,13 @@ MAKE_STEPS: list[Callable[..., Outputs]] = [_step_features, _make_estimate, _ste
 
 
 def make(video: str | os.PathLike, out_dir: str | os.PathLike, *, quiet: bool = True,
-         **extract_options) -> Outputs:
+         say: Say = _silent, **extract_options) -> Outputs:
     """Run every stage on a user's video into ``out_dir``: extract (with
     ``extract_options``, e.g. ``ignore=(0, 0, 640, 45)``; see
     :func:`videosprites.extract.extract`) → features → rough-estimator labels
     (unless ``labels.jsonl`` exists) → train → control tables, each with defaults.
+    ``say`` receives each stage's one-line summary (samples, labels, held-out
+    AUC and against which labels, samples the graph keeps, table sweeps).
 
     Returns
     -------
@@ -150,7 +173,7 @@ def make(video: str | os.PathLike, out_dir: str | os.PathLike, *, quiet: bool = 
     """
     folder = Path(out_dir)
     done: Outputs = {"video": Path(video)}
-    done.update(_demo_extract(folder, done, quiet=quiet, **extract_options))
+    done.update(_demo_extract(folder, done, quiet=quiet, say=say, **extract_options))
     for step in MAKE_STEPS:
-        done.update(step(folder, done, quiet=quiet))
+        done.update(step(folder, done, quiet=quiet, say=say))
     return done

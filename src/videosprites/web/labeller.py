@@ -336,13 +336,19 @@ class LabelSession:
 
     def guess(self, i: int, j: int) -> dict:
         """What the machine thinks of transition i→j, for the person to correct:
-        ``{"by", "label"}`` with label 1, 0 or None (the rough estimator unsure)."""
+        ``{"by", "label", "estimate"}`` with label 1, 0 or None (the rough
+        estimator unsure) and ``estimate`` the label the rough estimator stored
+        for the pair (None where it stored none); a person's label overrides it."""
         ii, jj = np.array([i]), np.array([j])
+        labels = self._labels()
+        mine = (labels.i == i) & (labels.j == j) & (labels.source == "estimate")
+        stored = int(labels.label[mine][-1]) if mine.any() else None
         if self._clf is not None:
             score = classifier_scores(self.pairs, self._clf, ii, jj)[0]
-            return {"by": "classifier", "label": int(score >= self._clf.threshold)}
+            return {"by": "classifier", "label": int(score >= self._clf.threshold), "estimate": stored}
         s = rough_scores(self.pairs, ii, jj)[0]
-        return {"by": "rough estimator", "label": 1 if s <= 1 else 0 if s >= self.pairs.rough.reject else None}
+        return {"by": "rough estimator", "estimate": stored,
+                "label": 1 if s <= 1 else 0 if s >= self.pairs.rough.reject else None}
 
     def _labels(self):
         """``store.read()``, parsed again only when the file changed (size or mtime)."""
@@ -356,9 +362,12 @@ class LabelSession:
         return self._labels_cache
 
     def _pick(self) -> tuple[int, int] | None:
-        """The next proposed pair nobody labelled or skipped; refills the queue once."""
+        """The next proposed pair no person (or ground truth) labelled and nobody
+        skipped — pairs only the rough estimator labelled stay open, so a person
+        can correct it; refills the queue once."""
         labels = self._labels()
-        done = set(zip(labels.i.tolist(), labels.j.tolist())) | self._skipped
+        settled = labels.source != "estimate"
+        done = set(zip(labels.i[settled].tolist(), labels.j[settled].tolist())) | self._skipped
         for refill in (False, True):
             if refill:
                 self._queue = self._propose(labels)

@@ -81,7 +81,9 @@ function showPair(pair) {
   if (!pair) return;
   $("pair-title").textContent = `transition ${pair.i} → ${pair.j}`;
   const verdicts = { 1: "acceptable", 0: "unacceptable", null: "unsure" };
-  $("guess").textContent = `The ${pair.guess.by} says: ${verdicts[pair.guess.label]}.`;
+  const stored = pair.guess.estimate === null ? "" :
+    ` The rough estimator labelled it ${verdicts[pair.guess.estimate]}; your label replaces that.`;
+  $("guess").textContent = `The ${pair.guess.by} says: ${verdicts[pair.guess.label]}.${stored}`;
   const tiles = pair.tiles.flat();
   const scale = Math.min(4, 140 / Math.max(...tiles.map((t) => Math.max(t.w, t.h))));
   pair.tiles.forEach((row, r) => row.forEach((tile, c) => {
@@ -110,12 +112,15 @@ function spriteImage(sample) {
 
 function showReport(report) {
   if (!report) return;
-  const held = report.held_out, learned = held.learned;
+  const held = report.held_out, learned = held.learned, g = report.graph;
   const pct = (v) => `${(100 * v).toFixed(1)} %`;
   $("report").textContent = `FP rate ${pct(learned.fp_rate)}, FN rate ${pct(learned.fn_rate)}, ` +
     `ROC AUC ${learned.auc.toFixed(3)} (L2 alone ${held.l2.auc.toFixed(3)}) on ` +
     `${held.n[0] + held.n[1]} held-out transitions; trained on ${report.used[0]} unacceptable ` +
-    `and ${report.used[1]} acceptable.`;
+    `and ${report.used[1]} acceptable, measured against ${held.against}. ` +
+    `The graph keeps ${g.samples_kept} of ${g.samples} samples (${pct(g.samples_kept / g.samples)}), ` +
+    `${g.samples_alive} with a choice of successor` +
+    (g.samples_alive < 0.8 * g.samples ? ": label more pairs, then train again." : ".");
   const key = JSON.stringify(report);
   if (ui.reportShown !== key) {  // a new training: reload the curve past the cache
     $("roc").src = `/out/roc.png?v=${Date.now()}`;
