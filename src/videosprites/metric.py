@@ -324,8 +324,7 @@ def evaluate(clf: TransitionClassifier, X: np.ndarray, y: np.ndarray) -> dict:
 
 #: What a held-out AUC means, by the source of the labels it is measured against.
 AGAINST = {"human": "a person's labels", "truth": "the synthetic creature's true pose",
-           "estimate": "the rough estimator's own labels (not ground truth: a classifier trained on "
-                       "them scores them well whatever it does to the true pose)"}
+           "estimate": "the rough estimator's own labels, not ground truth"}
 
 
 def against(sources: dict) -> str:

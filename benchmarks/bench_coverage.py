@@ -1,0 +1,246 @@
+"""Issue 12: does the transition graph keep the library, and do the labels
+generalise? Judged against the ground-truth pose of two synthetic creatures of
+different builds (the fish and the legged beetle, ``vsprite synth --creature``),
+never against the system's own labels.
+
+Per creature (N = 2000 frames, 320×240, built with the CLI):
+
+* **estimator route** — ``vsprite label --estimate`` then ``vsprite train`` (what
+  ``make`` does): ROC AUC of the trained metric against the true pose on a test set
+  of 3000 truth-labelled transitions, half near pairs (the 5 % lowest L2), half
+  random; L2 alone on the same set is the reference. Then a figure-eight path
+  (beam 5000) and 2000 frames of random steering, and the share of their
+  transitions with a true-pose jump (:func:`pose_jumps`).
+* **true labels with 10 %, 25 %, 50 % acceptable** — 3000 truth labels, half near
+  pairs, half random, subsampled to that share (as a person labelling proposals
+  would meet them): samples alive, path completed, steering cosine.
+
+Mouse: ``vsprite make`` as a fresh process, samples the graph keeps; reference: the
+same command of the code before issue 12 (``BASE_SRC``) when given.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ._harness import DATA, row
+
+STAGE = "coverage"
+FRAMES, SIZE = 2000, "320x240"
+TEST_LABELS, TRAIN_LABELS = 3000, 3000
+SHARES = (0.10, 0.25, 0.50)
+BEAM, STEER_FRAMES = 5000, 2000
+#: Source tree of the code before issue 12, for the mouse reference timing (optional).
+BASE_SRC = os.environ.get("VSPRITES_BASE_SRC")
+
+
+def _cli(*args, env=None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "videosprites", *map(str, args)], check=True,
+                          capture_output=True, text=True, env=env)
+
+
+#: Synthetic projects are built once here (like the mouse of bench_control).
+CACHE = Path("/tmp/vsprites-bench")
+
+
+def prepare(creature: str) -> tuple[Path, Path]:
+    """Synth, extract and features of ``creature`` in CACHE/creature (kept when
+    there already); (project, pose CSV)."""
+    folder = CACHE / creature
+    if (folder / "project" / "features.h5").is_file():
+        return folder / "project", folder / f"{creature}.pose.csv"
+    folder.mkdir(parents=True, exist_ok=True)
+    video = folder / f"{creature}.mp4"
+    _cli("synth", "--creature", creature, "-o", video, "--frames", FRAMES, "--size", SIZE, "--seed", 1, "-q")
+    _cli("extract", video, "-o", folder / "project", "-q")
+    _cli("features", folder / "project", "-q")
+    return folder / "project", folder / f"{creature}.pose.csv"
+
+
+class Truth:
+    """Ground-truth labels of a project: near pairs (lowest L2) and random ones."""
+
+    def __init__(self, project: Path, csv: Path):
+        from videosprites import labels as L
+        from videosprites.features import load_features
+        from videosprites.library import SpriteLibrary
+        from videosprites.synth import load_pose
+
+        self.lib = SpriteLibrary.load(project / "sprites.h5", stack=False)
+        self.features, self.l2 = load_features(project)
+        self.pose = load_pose(csv)
+        self.row = L._pose_rows(self.lib.frame, self.pose["frame"])
+        i, j = L.candidate_pairs(self.lib.has_next(), rng=np.random.default_rng(7))
+        l2 = L.transition_features(self.l2[None], i, j)[:, 0]
+        good, near = self.close(i, j), self.close(i, j, 1.5)
+        clear = good | ~near                                   # borderline pairs left out
+        self.i, self.j, self.y = i[clear], j[clear], good[clear].astype(np.int8)
+        self.near = (l2 <= np.quantile(l2, 0.05))[clear]
+
+    def close(self, i, j, scale: float = 1.0) -> np.ndarray:
+        from videosprites.labels import PoseTolerance, pose_close
+
+        t = PoseTolerance().scaled(scale)
+        return pose_close(self.pose, self.row[i], self.row[j - 1], t) & pose_close(
+            self.pose, self.row[i + 1], self.row[j], t)
+
+    def draw(self, n: int, share: float | None, seed: int) -> np.ndarray:
+        """Indices of n labels, half near pairs and half random, with ``share``
+        acceptable (None: as they come)."""
+        rng = np.random.default_rng(seed)
+        if share is None:
+            return np.r_[rng.choice(np.flatnonzero(self.near), n // 2, replace=False),
+                         rng.choice(np.flatnonzero(~self.near), n - n // 2, replace=False)]
+        pos = rng.choice(np.flatnonzero(self.y == 1), int(share * n), replace=False)
+        neg = [rng.choice(np.flatnonzero((self.y == 0) & (self.near == k)), (n - pos.size) // 2, replace=False)
+               for k in (True, False)]
+        return np.concatenate([pos, *neg])
+
+
+def pose_jumps(truth: Truth, samples: np.ndarray) -> float:
+    """Share of the transitions a→b of a sequence (b ≠ a+1) whose shown pose b is
+    not close to a+1's, the pose the natural step would have shown, within the
+    truth tolerance widened by the labels' margin (1.5×)."""
+    from videosprites.labels import PoseTolerance, pose_close
+
+    a, b = samples[:-1], samples[1:]
+    jump = b != a + 1
+    bad = ~pose_close(truth.pose, truth.row[np.minimum(a + 1, truth.lib.n - 1)], truth.row[b],
+                      PoseTolerance().scaled(1.5))
+    return float(np.mean(jump & bad)) if a.size else 0.0
+
+
+def _auc(truth: Truth, test: np.ndarray, project: Path) -> tuple[float, float]:
+    """ROC AUC against the true pose of the trained metric and of L2 alone."""
+    from sklearn.metrics import roc_auc_score
+
+    from videosprites.labels import transition_features
+    from videosprites.metric import TransitionClassifier
+
+    doc = json.loads((project / "metric.json").read_text())
+    clf = TransitionClassifier.from_json(doc)
+    i, j, y = truth.i[test], truth.j[test], truth.y[test]
+    learned = clf.decision_function(transition_features(truth.features, i, j))
+    l2 = transition_features(truth.l2[None], i, j)[:, 0]
+    return float(roc_auc_score(y, learned)), float(roc_auc_score(y, -l2))
+
+
+def _use(project: Path, folder: Path) -> Path:
+    """A copy of the project's sprites and features in ``folder``."""
+    folder.mkdir()
+    for name in ("sprites.h5", "features.h5"):
+        shutil.copy(project / name, folder / name)
+    return folder
+
+
+def _drive(truth: Truth, folder: Path) -> dict:
+    """Train ``folder``, follow a figure-eight and steer: coverage and quality."""
+    from videosprites._store import write_json
+    from videosprites.beam import script_path
+    from videosprites.control import Controller, build_tables
+    from videosprites.metric import train
+    from videosprites.path import figure_eight
+    from videosprites.quality import steering_measures
+    from videosprites.render import source_size
+    from videosprites.session import load_project, random_commands, run_commands
+
+    report = train(folder)
+    canvas = source_size(truth.lib)
+    spec = folder / "eight.json"
+    write_json(spec, {"canvas": list(canvas), "points": figure_eight(canvas).tolist()})
+    doc = script_path(folder, spec, folder / "path.json", beam=BEAM)
+    path_samples = np.array([f["sample"] for f in doc["frames"]])
+    lib, graph = load_project(folder, stack=True)
+    tables = build_tables(graph, lib.velocity)
+    session = run_commands(Controller(lib, graph, tables), random_commands(STEER_FRAMES, 8, seed=0))
+    m = steering_measures(lib, graph, session.sample, session.command, tables.unit, names=tables.directions)
+    g = report["graph"]
+    return {"report": report, "alive": g["samples_alive"] / g["samples"], "kept": g["samples_kept"] / g["samples"],
+            "finished": doc["search"]["finished"], "path_jumps": pose_jumps(truth, path_samples),
+            "cosine": m["mean_cosine_after_delay"], "steer_jumps": pose_jumps(truth, np.asarray(session.sample))}
+
+
+def creature_rows(creature: str, root: Path) -> list[dict]:
+    from videosprites.labels import Labels, LabelStore, label_folder
+
+    project, csv = prepare(creature)
+    truth = Truth(project, csv)
+    test = truth.draw(TEST_LABELS, None, seed=99)
+    rows = []
+    (root / creature).mkdir()
+    est = _use(project, root / creature / "estimate")
+    label_folder(est)
+    t0 = time.perf_counter()
+    r = _drive(truth, est)
+    auc, auc_l2 = _auc(truth, test, est)
+    own = r["report"]["held_out"]["learned"]["auc"]
+    rows.append(row(STAGE, f"{creature}: estimator route (label --estimate, train), N={truth.lib.n}",
+                    f"AUC {auc:.3f} vs true pose", f"L2 alone {auc_l2:.3f}", f"{auc - auc_l2:+.3f}",
+                    notes=f"test: {test.size} truth labels, half near pairs; metric.json's AUC {own:.3f} is "
+                          f"against its own labels; alive {100 * r['alive']:.0f} %, path "
+                          f"{'completed' if r['finished'] else 'NOT completed'}, steering cos {r['cosine']:.2f}; "
+                          f"true-pose jumps: path {100 * r['path_jumps']:.1f} %, steering "
+                          f"{100 * r['steer_jumps']:.1f} % of transitions (targets AUC ≥ 0.93, ≤ 3 %); "
+                          f"{time.perf_counter() - t0:.0f} s"))
+    for share in SHARES:
+        folder = _use(project, root / creature / f"truth{int(100 * share)}")
+        pick = truth.draw(TRAIN_LABELS, share, seed=5)
+        pick = pick[~np.isin(pick, test)]
+        LabelStore(folder / "labels.jsonl").extend(Labels.from_arrays(truth.i[pick], truth.j[pick],
+                                                                      truth.y[pick], "truth"))
+        r = _drive(truth, folder)
+        auc, auc_l2 = _auc(truth, test, folder)
+        op = r["report"]["operating_point"]
+        rows.append(row(STAGE, f"{creature}: {pick.size} true labels, {int(100 * share)} % acceptable "
+                               "(half near pairs)",
+                        f"alive {100 * r['alive']:.0f} %, cos {r['cosine']:.2f}",
+                        f"AUC {auc:.3f} (L2 {auc_l2:.3f})",
+                        notes=f"path {'completed' if r['finished'] else 'NOT completed'}; threshold by "
+                              f"{op['chosen_by']}, accepts {100 * op['fp_rate_train']:.1f} % of bad training "
+                              f"labels; true-pose jumps: path {100 * r['path_jumps']:.1f} %, steering "
+                              f"{100 * r['steer_jumps']:.1f} %; targets ≥ 90 % alive, path completed, cos ≥ 0.8"))
+    return rows
+
+
+def _make_time(video: Path, out: Path, src: str | None) -> tuple[float, str]:
+    env = dict(os.environ, **({"PYTHONPATH": src} if src else {}))
+    t0 = time.perf_counter()
+    proc = _cli("make", video, "-o", out, env=env)
+    return time.perf_counter() - t0, proc.stdout
+
+
+def mouse_rows(root: Path) -> list[dict]:
+    video = DATA / "mouse_openfield_dlc.mp4"
+    if not video.is_file():
+        print("bench_coverage: mouse skipped, ../shared/data absent")
+        return []
+    t_new, out = _make_time(video, root / "mouse", None)
+    g = json.loads((root / "mouse" / "metric.json").read_text())["report"]["graph"]
+    ref, ratio = "", ""
+    if BASE_SRC:
+        t_base, _ = _make_time(video, root / "mouse_base", BASE_SRC)
+        base = json.loads((root / "mouse_base" / "metric.json").read_text())["report"]["graph"]
+        ref = f"{t_base:.1f} s before issue 12 (kept {base['samples_kept']} of {base['samples']})"
+        ratio = f"{t_base / t_new:.2f}×"
+    line = next((ln for ln in out.splitlines() if ln.startswith("train:")), "")
+    return [row(STAGE, "mouse: `vsprite make` as a fresh process", f"{t_new:.1f} s", ref, ratio,
+                notes=f"graph keeps {g['samples_kept']} of {g['samples']} samples "
+                      f"({100 * g['samples_kept'] / g['samples']:.0f} %), {g['samples_alive']} alive with a choice; "
+                      f"targets ≥ 90 %, ≤ 60 s; make says: {line}")]
+
+
+def run(quick: bool) -> list[dict]:
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        rows = []
+        for creature in ("fish", "legged"):
+            rows += creature_rows(creature, root)
+        return rows + mouse_rows(root)
