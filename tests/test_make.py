@@ -1,6 +1,8 @@
 """`vsprite make`: the extract options reach extraction, bad ones stop it cleanly."""
 from __future__ import annotations
 
+import json
+
 from conftest import assert_clean_error
 from videosprites.library import SpriteLibrary
 
@@ -11,6 +13,17 @@ def test_make_passes_the_extract_options(cstart, tmp_path, cli):
     lib = SpriteLibrary.load(tmp_path / "p" / "sprites.h5")
     assert lib.params["ignore"] == [0, 0, 256, 8] and lib.stack.shape[1:] == (48, 48, 4)
     assert (tmp_path / "p" / "control.h5").is_file()
+    # one summary line per stage, agreeing with what the stages wrote
+    said = {ln.split(":", 1)[0]: ln for ln in proc.stdout.splitlines()}
+    assert {"extract", "features", "labels", "train", "control"} <= set(said)
+    assert said["extract"].startswith(f"extract: {lib.n} samples")
+    report = json.loads((tmp_path / "p" / "metric.json").read_text())["report"]
+    g = report["graph"]
+    assert f"graph keeps {g['samples_kept']} of {g['samples']} samples" in said["train"]
+    assert "against the rough estimator's own labels, not ground truth" in said["train"]
+    est = report["labels"]["estimate"]
+    assert f"{est['1']} acceptable + {est['0']} unacceptable by estimate" in said["labels"]
+    assert "sweeps" in said["control"]
 
 
 def test_make_with_a_bad_extract_option_writes_nothing(cstart, tmp_path, cli):
