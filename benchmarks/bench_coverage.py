@@ -78,7 +78,7 @@ class Truth:
         self.features, self.l2 = load_features(project)
         self.pose = load_pose(csv)
         self.row = L._pose_rows(self.lib.frame, self.pose["frame"])
-        i, j = L.candidate_pairs(self.lib.has_next(), rng=np.random.default_rng(7))
+        i, j = L.candidate_pairs(self.lib.has_next(), rng=np.random.default_rng(7), limit=10**8)  # all
         l2 = L.transition_features(self.l2[None], i, j)[:, 0]
         good, near = self.close(i, j), self.close(i, j, 1.5)
         clear = good | ~near                                   # borderline pairs left out
@@ -96,6 +96,7 @@ class Truth:
         """Indices of n labels, half near pairs and half random, with ``share``
         acceptable (None: as they come)."""
         rng = np.random.default_rng(seed)
+        n = min(n, int(np.sum(self.y == 1) / share)) if share else n   # as many as the positives allow
         if share is None:
             return np.r_[rng.choice(np.flatnonzero(self.near), n // 2, replace=False),
                          rng.choice(np.flatnonzero(~self.near), n - n // 2, replace=False)]
@@ -168,6 +169,12 @@ def _drive(truth: Truth, folder: Path) -> dict:
             "cosine": m["mean_cosine_after_delay"], "steer_jumps": pose_jumps(truth, np.asarray(session.sample))}
 
 
+def say(r: dict) -> dict:
+    """Print a row as soon as it is measured (the runs take minutes), return it."""
+    print("   ", json.dumps(r, ensure_ascii=False), flush=True)
+    return r
+
+
 def creature_rows(creature: str, root: Path) -> list[dict]:
     from videosprites.labels import Labels, LabelStore, label_folder
 
@@ -182,14 +189,14 @@ def creature_rows(creature: str, root: Path) -> list[dict]:
     r = _drive(truth, est)
     auc, auc_l2 = _auc(truth, test, est)
     own = r["report"]["held_out"]["learned"]["auc"]
-    rows.append(row(STAGE, f"{creature}: estimator route (label --estimate, train), N={truth.lib.n}",
+    rows.append(say(row(STAGE, f"{creature}: estimator route (label --estimate, train), N={truth.lib.n}",
                     f"AUC {auc:.3f} vs true pose", f"L2 alone {auc_l2:.3f}", f"{auc - auc_l2:+.3f}",
                     notes=f"test: {test.size} truth labels, half near pairs; metric.json's AUC {own:.3f} is "
                           f"against its own labels; alive {100 * r['alive']:.0f} %, path "
                           f"{'completed' if r['finished'] else 'NOT completed'}, steering cos {r['cosine']:.2f}; "
                           f"true-pose jumps: path {100 * r['path_jumps']:.1f} %, steering "
                           f"{100 * r['steer_jumps']:.1f} % of transitions (targets AUC ≥ 0.93, ≤ 3 %); "
-                          f"{time.perf_counter() - t0:.0f} s"))
+                          f"{time.perf_counter() - t0:.0f} s")))
     for share in SHARES:
         folder = _use(project, root / creature / f"truth{int(100 * share)}")
         pick = truth.draw(TRAIN_LABELS, share, seed=5)
@@ -199,14 +206,14 @@ def creature_rows(creature: str, root: Path) -> list[dict]:
         r = _drive(truth, folder)
         auc, auc_l2 = _auc(truth, test, folder)
         op = r["report"]["operating_point"]
-        rows.append(row(STAGE, f"{creature}: {pick.size} true labels, {int(100 * share)} % acceptable "
+        rows.append(say(row(STAGE, f"{creature}: {pick.size} true labels, {int(100 * share)} % acceptable "
                                "(half near pairs)",
                         f"alive {100 * r['alive']:.0f} %, cos {r['cosine']:.2f}",
                         f"AUC {auc:.3f} (L2 {auc_l2:.3f})",
                         notes=f"path {'completed' if r['finished'] else 'NOT completed'}; threshold by "
                               f"{op['chosen_by']}, accepts {100 * op['fp_rate_train']:.1f} % of bad training "
                               f"labels; true-pose jumps: path {100 * r['path_jumps']:.1f} %, steering "
-                              f"{100 * r['steer_jumps']:.1f} %; targets ≥ 90 % alive, path completed, cos ≥ 0.8"))
+                              f"{100 * r['steer_jumps']:.1f} %; targets ≥ 90 % alive, path completed, cos ≥ 0.8")))
     return rows
 
 

@@ -90,6 +90,31 @@ def _wall_push(pos: np.ndarray, size: tuple[int, int], margin: float) -> np.ndar
     return 8.0 * (lo ** 2 - hi ** 2)
 
 
+def waypoint_box(size: tuple[int, int], length: float, name: str) -> np.ndarray:
+    """(4,) float64 box (x0, y0, x1, y1) of the waypoints: 1.25·length from the
+    walls; ParameterError naming creature ``name`` when the canvas is too small."""
+    w, h = size
+    margin = 1.25 * length
+    box = np.array([margin, margin, w - margin, h - margin])
+    if np.any(box[2:] - box[:2] < length / 4):
+        raise ParameterError(f"size {w}×{h} is too small for the {name}: use at least "
+                             f"{int(2.5 * margin)}×{int(2.5 * margin)} pixels")
+    return box
+
+
+def body_frame(pose: dict, box: tuple[int, int, int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """Body-frame coordinates (u along the heading, v across; px) of the
+    ``SUPERSAMPLE``² sub-samples of each pixel of ``box`` (x0, y0, x1, y1):
+    two (h·s, w·s) float32 arrays."""
+    x0, y0, x1, y1 = box
+    s = SUPERSAMPLE
+    sub = (np.arange(s) + 0.5) / s - 0.5
+    gx = ((np.arange(x0, x1)[:, None] + sub).ravel() - pose["x"]).astype(np.float32)
+    gy = ((np.arange(y0, y1)[:, None] + sub).ravel() - pose["y"]).astype(np.float32)
+    c, sn = np.float32(np.cos(pose["heading"])), np.float32(np.sin(pose["heading"]))
+    return gx[None, :] * c + gy[:, None] * sn, gy[:, None] * c - gx[None, :] * sn
+
+
 def _swim(frames: int, size: tuple[int, int], length: float, rng: np.random.Generator) -> dict:
     """Seeded smooth swimming path that stays inside the canvas.
 
@@ -103,13 +128,8 @@ def _swim(frames: int, size: tuple[int, int], length: float, rng: np.random.Gene
     -------
     dict of (frames,) float64 arrays ``x, y, heading, speed, turn``.
     """
-    w, h = size
     speed = 0.3 + (0.06 * length - 0.3) * _smooth_unit(rng, frames, (70.0, 220.0))
-    margin = 1.25 * length
-    box = np.array([margin, margin, w - margin, h - margin])
-    if np.any(box[2:] - box[:2] < length / 4):
-        raise ParameterError(f"size {w}×{h} is too small for the fish: use at least "
-                             f"{int(2.5 * margin)}×{int(2.5 * margin)} pixels")
+    box = waypoint_box(size, length, "fish")
     pos = rng.uniform(box[:2], box[2:])
     heading, turn = rng.uniform(-np.pi, np.pi), 0.0
     visits = np.zeros(8)
@@ -215,12 +235,7 @@ def render_fish(pose: dict, length: float, size: tuple[int, int]) -> tuple[tuple
     """
     x0, y0, x1, y1 = _box(pose, length, size)
     s = SUPERSAMPLE
-    sub = (np.arange(s) + 0.5) / s - 0.5
-    gx = ((np.arange(x0, x1)[:, None] + sub).ravel() - pose["x"]).astype(np.float32)
-    gy = ((np.arange(y0, y1)[:, None] + sub).ravel() - pose["y"]).astype(np.float32)
-    c, sn = np.float32(np.cos(pose["heading"])), np.float32(np.sin(pose["heading"]))
-    u = gx[None, :] * c + gy[:, None] * sn
-    v = gy[:, None] * c - gx[None, :] * sn
+    u, v = body_frame(pose, (x0, y0, x1, y1))
     v -= _centreline(u, length, pose["phase"], pose["amplitude"], pose["bend"])
     t = _axis(u, length)
     eyes = _eyes(u, v, length)

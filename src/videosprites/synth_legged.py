@@ -16,7 +16,6 @@ from __future__ import annotations
 import numpy as np
 
 from . import synth
-from .errors import ParameterError
 
 _ABDOMEN = np.array([40, 120, 150], np.float32) / 255   # blue-green
 _BAND = np.array([230, 200, 60], np.float32) / 255      # yellow bands across the abdomen
@@ -51,12 +50,7 @@ def _walk(frames: int, size: tuple[int, int], length: float, rng: np.random.Gene
     -------
     dict of (frames,) float64 arrays ``x, y, heading, speed, turn``.
     """
-    w, h = size
-    margin = 1.25 * length
-    box = np.array([margin, margin, w - margin, h - margin])
-    if np.any(box[2:] - box[:2] < length / 4):
-        raise ParameterError(f"size {w}×{h} is too small for the legged creature: use at least "
-                             f"{int(2.5 * margin)}×{int(2.5 * margin)} pixels")
+    box = synth.waypoint_box(size, length, "legged creature")
     pos = rng.uniform(box[:2], box[2:])
     heading, turn, speed = rng.uniform(-np.pi, np.pi), 0.0, 0.0
     visits = np.zeros(8)
@@ -137,12 +131,7 @@ def render_legged(pose: dict, length: float, size: tuple[int, int]) -> tuple[tup
     x1 = min(int(np.ceil(pose["x"] + r)) + 1, size[0])
     y1 = min(int(np.ceil(pose["y"] + r)) + 1, size[1])
     s = synth.SUPERSAMPLE
-    sub = (np.arange(s) + 0.5) / s - 0.5
-    gx = ((np.arange(x0, x1)[:, None] + sub).ravel() - pose["x"]).astype(np.float32)
-    gy = ((np.arange(y0, y1)[:, None] + sub).ravel() - pose["y"]).astype(np.float32)
-    c, sn = np.float32(np.cos(pose["heading"])), np.float32(np.sin(pose["heading"]))
-    u = gx[None, :] * c + gy[:, None] * sn
-    v = gy[:, None] * c - gx[None, :] * sn
+    u, v = synth.body_frame(pose, (x0, y0, x1, y1))
     vb = v - 0.5 * pose["bend"] * u * u
     abdomen = _ellipse(u, vb, -0.2 * length, 0.3 * length, 0.16 * length)
     thorax = _ellipse(u, v, 0.08 * length, 0.12 * length, 0.1 * length)
