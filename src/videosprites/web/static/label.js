@@ -117,7 +117,7 @@ function showReport(report) {
   $("report").textContent = `FP rate ${pct(learned.fp_rate)}, FN rate ${pct(learned.fn_rate)}, ` +
     `ROC AUC ${learned.auc.toFixed(3)} (L2 alone ${held.l2.auc.toFixed(3)}) on ` +
     `${held.n[0] + held.n[1]} held-out transitions; trained on ${report.used[0]} unacceptable ` +
-    `and ${report.used[1]} acceptable, measured against ${held.against}. ` +
+    `and ${report.used[1]} acceptable, measured against ${held.against ?? "labels of unknown source (train again)"}. ` +
     `The graph keeps ${g.samples_kept} of ${g.samples} samples (${pct(g.samples_kept / g.samples)}), ` +
     `${g.samples_alive} with a choice of successor` +
     (g.samples_alive < 0.8 * g.samples ? ": label more pairs, then train again." : ".");
