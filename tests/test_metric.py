@@ -285,10 +285,13 @@ def test_cli_label_truth_then_train(fish, tmp_path, cli):
     assert "wrote 600 truth labels" in proc.stdout and "1 bad line(s)" in proc.stdout
     proc = cli("train", tmp_path, "--k-best", "5")
     assert proc.returncode == 0, proc.stderr
-    assert "ROC AUC" in proc.stdout and "dead ends" in proc.stdout
+    assert "ROC AUC" in proc.stdout and "graph keeps" in proc.stdout
+    assert "measured against the synthetic creature's true pose (" in proc.stdout
     g = TransitionGraph.load(tmp_path / "transitions.h5")
     assert np.diff(g.indptr).max() <= 6
     assert_clean_error(cli("train", tmp_path, "--fp-target", "2"), "fp_target")
+    assert_clean_error(cli("train", tmp_path, "--fp-max", "2"), "fp_max")
+    assert_clean_error(cli("train", tmp_path, "--coverage", "2"), "coverage")
 
 
 def test_cli_train_on_an_empty_folder_names_the_first_stage(tmp_path, cli):
