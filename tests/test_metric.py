@@ -224,7 +224,11 @@ def test_learned_metric_beats_l2_on_held_out_truth(fish):
     assert min(held["n"].values()) >= 250
     assert held["learned"]["auc"] >= 0.95
     assert held["learned"]["auc"] > held["l2"]["auc"]
-    assert held["learned"]["fp_rate"] <= 0.02
+    assert held["against"].startswith("the synthetic creature's true pose")
+    op, g = report["operating_point"], report["graph"]
+    assert held["learned"]["fp_rate"] <= op["fp_rate_train"] + 0.02   # held-out FP as chosen
+    assert op["chosen_by"] in ("fp_target", "coverage") and op["fp_rate_train"] <= 0.1
+    assert g["samples_alive"] >= 0.9 * g["samples"]
 
 
 def test_trained_graph_has_no_dead_end_and_natural_steps_are_cheapest(fish):
@@ -281,10 +285,13 @@ def test_cli_label_truth_then_train(fish, tmp_path, cli):
     assert "wrote 600 truth labels" in proc.stdout and "1 bad line(s)" in proc.stdout
     proc = cli("train", tmp_path, "--k-best", "5")
     assert proc.returncode == 0, proc.stderr
-    assert "ROC AUC" in proc.stdout and "dead ends" in proc.stdout
+    assert "ROC AUC" in proc.stdout and "graph keeps" in proc.stdout
+    assert "measured against the synthetic creature's true pose (" in proc.stdout
     g = TransitionGraph.load(tmp_path / "transitions.h5")
     assert np.diff(g.indptr).max() <= 6
     assert_clean_error(cli("train", tmp_path, "--fp-target", "2"), "fp-target")
+    assert_clean_error(cli("train", tmp_path, "--fp-max", "2"), "fp-max")
+    assert_clean_error(cli("train", tmp_path, "--coverage", "2"), "coverage")
 
 
 def test_cli_train_on_an_empty_folder_names_the_first_stage(tmp_path, cli):

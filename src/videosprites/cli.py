@@ -45,6 +45,8 @@ def _synth_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--size", default="320x240", help="WxH in pixels (default 320x240)")
     p.add_argument("--fps", type=FPS, default=30.0, help="frame rate (default 30)")
     p.add_argument("--seed", type=SEED, default=0, help="random seed (default 0)")
+    p.add_argument("--creature", choices=("fish", "legged"), default="fish",
+                   help="fish (default) or legged: a six-legged beetle that walks, stops and turns")
 
 
 @command("synth", "write the synthetic fish video and its ground-truth pose CSV", _synth_args)
@@ -54,7 +56,7 @@ def _synth(args) -> int:
     _outputs.check_video(args.output)
     _outputs.check_file(pose_path(args.output))
     csv = synthesize(args.output, frames=args.frames, size=parse_size(args.size), fps=args.fps,
-                     seed=args.seed, quiet=args.quiet)
+                     seed=args.seed, quiet=args.quiet, creature=args.creature)
     _say(args, f"wrote {args.output} and {csv}")
     return 0
 
@@ -179,6 +181,10 @@ def _train_args(p: argparse.ArgumentParser) -> None:
                    "operating point (default 0; higher accepts fewer transitions)")
     p.add_argument("--fp-target", type=real(0, 1), default=0.01, help="raise the threshold until at most "
                    "this share of the bad training transitions is accepted (default 0.01)")
+    p.add_argument("--coverage", type=real(0, 1), default=0.9, help="then lower the threshold until the graph "
+                   "keeps this share of the samples alive, 0 to switch off (default 0.9)")
+    p.add_argument("--fp-max", type=real(0, 1), default=0.25, help="but never accept more than this share of "
+                   "the bad training transitions (default 0.25)")
     p.add_argument("--C", type=real(0, 1e6, low_open=True), default=1.0, help="inverse regularisation (default 1)")
     p.add_argument("--seed", type=SEED, default=0, help="seed of the held-out split (default 0)")
 
@@ -188,16 +194,17 @@ def _train(args) -> int:
     from .metric import train
 
     r = train(args.folder, C=args.C, threshold=args.threshold, fp_target=args.fp_target,
-              k_best=args.k_best, seed=args.seed, quiet=args.quiet)
+              coverage=args.coverage or None, fp_max=args.fp_max, k_best=args.k_best, seed=args.seed,
+              quiet=args.quiet)
     _say_counts(args, r["labels"], r["skipped_lines"])
-    held, g = r["held_out"], r["graph"]
-    for name in ("learned", "l2"):
-        _say(args, f"  {name:>7}: ROC AUC {held[name]['auc']:.3f}, FP {100 * held[name]['fp_rate']:.1f} %, "
-             f"FN {100 * held[name]['fn_rate']:.1f} % (held out: {held['n']['1']} + {held['n']['0']})")
-    _say(args, f"graph: {g['samples_kept']} of {g['samples']} samples, {g['edges']} transitions, "
-         f"{g['dead_ends_removed']} removed as dead ends")
+    from .operating import report_lines
+
+    for line in report_lines(r, args.folder):
+        _say(args, line)
     _say(args, f"wrote {Path(args.folder) / 'metric.json'}, transitions.h5, out/roc.png")
     return 0
+
+
 
 
 
@@ -382,7 +389,8 @@ def _make_args(p: argparse.ArgumentParser) -> None:
 def _make(args) -> int:
     from .pipeline import make
 
-    outputs = make(args.video, args.output, quiet=args.quiet, **_extract_kwargs(args))
+    outputs = make(args.video, args.output, quiet=args.quiet, say=lambda line: _say(args, line),
+                   **_extract_kwargs(args))
     made = ", ".join(str(p) for name, p in outputs.items() if name != "video")
     _say(args, f"made {made}")
     return 0

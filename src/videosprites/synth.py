@@ -90,6 +90,31 @@ def _wall_push(pos: np.ndarray, size: tuple[int, int], margin: float) -> np.ndar
     return 8.0 * (lo ** 2 - hi ** 2)
 
 
+def waypoint_box(size: tuple[int, int], length: float, name: str) -> np.ndarray:
+    """(4,) float64 box (x0, y0, x1, y1) of the waypoints: 1.25·length from the
+    walls; ParameterError naming creature ``name`` when the canvas is too small."""
+    w, h = size
+    margin = 1.25 * length
+    box = np.array([margin, margin, w - margin, h - margin])
+    if np.any(box[2:] - box[:2] < length / 4):
+        raise ParameterError(f"size {w}×{h} is too small for the {name}: use at least "
+                             f"{int(2.5 * margin)}×{int(2.5 * margin)} pixels")
+    return box
+
+
+def body_frame(pose: dict, box: tuple[int, int, int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """Body-frame coordinates (u along the heading, v across; px) of the
+    ``SUPERSAMPLE``² sub-samples of each pixel of ``box`` (x0, y0, x1, y1):
+    two (h·s, w·s) float32 arrays."""
+    x0, y0, x1, y1 = box
+    s = SUPERSAMPLE
+    sub = (np.arange(s) + 0.5) / s - 0.5
+    gx = ((np.arange(x0, x1)[:, None] + sub).ravel() - pose["x"]).astype(np.float32)
+    gy = ((np.arange(y0, y1)[:, None] + sub).ravel() - pose["y"]).astype(np.float32)
+    c, sn = np.float32(np.cos(pose["heading"])), np.float32(np.sin(pose["heading"]))
+    return gx[None, :] * c + gy[:, None] * sn, gy[:, None] * c - gx[None, :] * sn
+
+
 def _swim(frames: int, size: tuple[int, int], length: float, rng: np.random.Generator) -> dict:
     """Seeded smooth swimming path that stays inside the canvas.
 
@@ -103,13 +128,8 @@ def _swim(frames: int, size: tuple[int, int], length: float, rng: np.random.Gene
     -------
     dict of (frames,) float64 arrays ``x, y, heading, speed, turn``.
     """
-    w, h = size
     speed = 0.3 + (0.06 * length - 0.3) * _smooth_unit(rng, frames, (70.0, 220.0))
-    margin = 1.25 * length
-    box = np.array([margin, margin, w - margin, h - margin])
-    if np.any(box[2:] - box[:2] < length / 4):
-        raise ParameterError(f"size {w}×{h} is too small for the fish: use at least "
-                             f"{int(2.5 * margin)}×{int(2.5 * margin)} pixels")
+    box = waypoint_box(size, length, "fish")
     pos = rng.uniform(box[:2], box[2:])
     heading, turn = rng.uniform(-np.pi, np.pi), 0.0
     visits = np.zeros(8)
@@ -215,12 +235,7 @@ def render_fish(pose: dict, length: float, size: tuple[int, int]) -> tuple[tuple
     """
     x0, y0, x1, y1 = _box(pose, length, size)
     s = SUPERSAMPLE
-    sub = (np.arange(s) + 0.5) / s - 0.5
-    gx = ((np.arange(x0, x1)[:, None] + sub).ravel() - pose["x"]).astype(np.float32)
-    gy = ((np.arange(y0, y1)[:, None] + sub).ravel() - pose["y"]).astype(np.float32)
-    c, sn = np.float32(np.cos(pose["heading"])), np.float32(np.sin(pose["heading"]))
-    u = gx[None, :] * c + gy[:, None] * sn
-    v = gy[:, None] * c - gx[None, :] * sn
+    u, v = body_frame(pose, (x0, y0, x1, y1))
     v -= _centreline(u, length, pose["phase"], pose["amplitude"], pose["bend"])
     t = _axis(u, length)
     eyes = _eyes(u, v, length)
@@ -277,9 +292,24 @@ def _frame_pose(pose: dict, k: int) -> dict:
     return {name: float(arr[k]) for name, arr in pose.items()}
 
 
+#: ``vsprite synth --creature``: the creatures and their modules.
+CREATURES = ("fish", "legged")
+
+
+def _creature(name: str):
+    """(pose function, renderer) of creature ``name`` (:data:`CREATURES`)."""
+    if name == "fish":
+        return _pose, render_fish
+    if name == "legged":
+        from . import synth_legged
+
+        return synth_legged.pose, synth_legged.render_legged
+    raise ParameterError(f"--creature must be one of {', '.join(CREATURES)}, got {name!r}")
+
+
 def synthesize(video_path: str | os.PathLike, *, frames: int = 600, size: tuple[int, int] = (320, 240),
-               fps: float = 30.0, seed: int = 0, quiet: bool = True) -> Path:
-    """Write the synthetic fish video and its ground-truth pose CSV.
+               fps: float = 30.0, seed: int = 0, quiet: bool = True, creature: str = "fish") -> Path:
+    """Write the synthetic creature's video and its ground-truth pose CSV.
 
     Parameters
     ----------
@@ -289,6 +319,7 @@ def synthesize(video_path: str | os.PathLike, *, frames: int = 600, size: tuple[
     size : canvas (W, H) in pixels, each ≥ 64.
     fps : frame rate.
     seed : seed of ``np.random.default_rng``; same seed, same video and CSV.
+    creature : ``"fish"`` (this module) or ``"legged"`` (:mod:`.synth_legged`).
 
     Returns
     -------
@@ -302,17 +333,18 @@ def synthesize(video_path: str | os.PathLike, *, frames: int = 600, size: tuple[
     """
     size = (int(size[0]), int(size[1]))
     _check(frames, size, fps)
-    pose, length = _pose(int(frames), size, seed)
+    make_pose, render = _creature(creature)
+    pose, length = make_pose(int(frames), size, seed)
     plate = background(size, seed).astype(np.float32) / 255
     cx, cy = np.empty(frames), np.empty(frames)
     with VideoWriter(video_path, fps=fps, width=size[0], height=size[1], crf=10) as out:
         for k in bar(range(frames), desc="synth", unit="frame", quiet=quiet):
-            origin, premult, alpha = render_fish(_frame_pose(pose, k), length, size)
+            origin, premult, alpha = render(_frame_pose(pose, k), length, size)
             cx[k], cy[k] = _centroid(origin, alpha)
             out.write(_over_plate(plate, origin, premult, alpha))
     pose.update(cx=cx, cy=cy, vx=np.gradient(cx), vy=np.gradient(cy), frame=np.arange(frames))
     meta = {"size": list(size), "fps": float(fps), "seed": int(seed), "length": length,
-            "frames": int(frames), "video": Path(video_path).name}
+            "frames": int(frames), "video": Path(video_path).name, "creature": creature}
     return _write_csv(pose_path(video_path), pose, meta)
 
 
@@ -393,7 +425,7 @@ def true_alpha(csv_path: str | os.PathLike, k: int) -> np.ndarray:
     size = tuple(meta["size"])
     if not 0 <= k < len(pose["frame"]):
         raise ParameterError(f"frame {k} is out of range 0..{len(pose['frame']) - 1}")
-    origin, _, alpha = render_fish(_frame_pose(pose, k), meta["length"], size)
+    origin, _, alpha = _creature(meta.get("creature", "fish"))[1](_frame_pose(pose, k), meta["length"], size)
     full = np.zeros(size[::-1], np.float32)
     full[origin[1]:origin[1] + alpha.shape[0], origin[0]:origin[0] + alpha.shape[1]] = alpha
     return full
