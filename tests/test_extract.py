@@ -39,9 +39,24 @@ def test_square_filter_matches_scipy():
         assert np.array_equal(_morph.clean(mask), _morph.clean_reference(mask))
 
 
-def test_fill_holes_and_components_match_scipy():
+def test_grow_matches_scipy_twin():
+    rng = np.random.default_rng(5)
+    grew = 0
+    for _ in range(60):
+        d = ndimage.uniform_filter(rng.integers(0, 120, rng.integers(3, 40, 2)), 2).astype(np.uint8)
+        labels, ids, _, _ = _morph.components(d >= 70, 1)
+        if not len(ids):
+            continue
+        seed, low = int(rng.choice(ids)), float(rng.uniform(20, 60))
+        got = _morph.grow(d, labels, seed, low)
+        assert np.array_equal(got, _morph.grow_reference(d, labels, seed, low))
+        assert not (got & (labels > 0) & (labels != seed)).any()  # never into another component
+        grew += got.sum() > (labels == seed).sum()
+    assert grew > 10
+
+
+def test_components_match_scipy():
     for mask, min_area in _masks(1):
-        assert np.array_equal(_morph.fill_holes(mask), ndimage.binary_fill_holes(mask))
         labels, ids, sizes, boxes = _morph.components(mask, min_area)
         ref, n = ndimage.label(mask, np.ones((3, 3)))
         count = np.bincount(ref.ravel(), minlength=n + 1)
@@ -77,7 +92,7 @@ def test_difference_and_fused_matte_match_numpy_twins():
         lut = rng.integers(0, 256, 256).astype(np.uint8)
         assert np.array_equal(_matte.difference(image, plate, None, lut),
                               _matte.difference_reference(image, plate, None, lut))
-        core = _morph.fill_holes(_morph.clean(d >= 90))
+        core = _morph.clean(d >= 90)
         if not core.any():
             continue
         tested += 1
@@ -200,18 +215,47 @@ def _blob_frame(size=(96, 64), at=((30, 30), (70, 20)), radii=(8, 5), value=40, 
 
 
 def test_tracker_takes_largest_or_picked_and_follows_it():
+    from videosprites._track import FLAG_BORDER
+
     plate = np.full((64, 96), 200, np.uint8)
     largest = Tracker(plate, threshold=40, feather=2)
-    cut, border = largest.step(_blob_frame())
-    assert not border and np.allclose(cut.centroid, (30, 30), atol=0.3)
+    step = largest.step(_blob_frame())
+    assert step.flags == 0 and np.allclose(step.cut.centroid, (30, 30), atol=0.3)
     picked = Tracker(plate, threshold=40, feather=2, pick=(75, 15))
     for k in range(5):
-        cut, _ = picked.step(_blob_frame(at=((30, 30), (70 - 2 * k, 20 + k))))
-        assert np.allclose(cut.centroid, (70 - 2 * k, 20 + k), atol=0.3)
+        step = picked.step(_blob_frame(at=((30, 30), (70 - 2 * k, 20 + k))))
+        assert np.allclose(step.cut.centroid, (70 - 2 * k, 20 + k), atol=0.3)
+        assert step.new_run == (k == 0) and step.event is None
     ignoring = Tracker(plate, threshold=40, feather=2, ignore=(0, 0, 50, 64))
-    assert np.allclose(ignoring.step(_blob_frame())[0].centroid, (70, 20), atol=0.3)
-    cut, border = largest.step(_blob_frame(at=((3, 30), (70, 20)), radii=(8, 2)))
-    assert border
+    assert np.allclose(ignoring.step(_blob_frame()).cut.centroid, (70, 20), atol=0.3)
+    step = largest.step(_blob_frame(at=((3, 30), (70, 20)), radii=(8, 2)))
+    assert step.flags & FLAG_BORDER
+
+
+def _two_discs(size, a, b):
+    """Disc A (r 7, grey 40) in front of disc B (r 7, grey 120) on grey 200."""
+    w, h = size
+    yy, xx = np.mgrid[0:h, 0:w]
+    img = np.full((h, w), 200, np.uint8)
+    img[(xx - b[0]) ** 2 + (yy - b[1]) ** 2 <= 49] = 120
+    img[(xx - a[0]) ** 2 + (yy - a[1]) ** 2 <= 49] = 40  # A in front
+    return img
+
+
+def test_tracker_keeps_one_identity_through_a_crossing():
+    from videosprites._track import FLAG_MERGED, FLAG_PARTIAL
+
+    tracker = Tracker(np.full((64, 160), 200, np.uint8), threshold=40, feather=2, pick=(20, 32))
+    steps = [tracker.step(_two_discs((160, 64), (20 + 3 * k, 32), (140 - 3 * k, 32))) for k in range(40)]
+    events = [s.event for s in steps if s.event]
+    assert "merge" in events
+    for k, s in enumerate(steps):
+        if s.cut is not None and not s.flags:  # every unflagged sample is disc A, never B
+            assert abs(s.cut.centroid[0] - (20 + 3 * k)) < 1.0, k
+    flagged = [k for k, s in enumerate(steps) if s.cut is not None and s.flags & (FLAG_MERGED | FLAG_PARTIAL)]
+    assert flagged and all(10 <= k <= 30 for k in flagged)  # only while they touch
+    assert sum(s.cut is not None and not s.flags for s in steps[30:]) >= 9  # A re-found after the crossing
+    assert steps[flagged[-1] + 1].new_run or steps[flagged[-1] + 1].cut is None
 
 
 def test_check_options_rejects_bad_values():

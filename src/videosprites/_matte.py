@@ -112,16 +112,19 @@ def local_contrast(d: np.ndarray, interior: np.ndarray, radius: int) -> np.ndarr
 def soft_alpha(d: np.ndarray, core: np.ndarray, lo: float, hi: float, feather: int) -> np.ndarray:
     """The soft matte of one object by difference matting.
 
-    With I = αF + (1 − α)B, |I − B| = α|F − B|, so at the object's edge
-    α = d / C with C the local contrast (:func:`local_contrast`), gated by the
-    smoothstep from ``lo`` to ``hi`` so that noise stays transparent. Alpha is
-    restricted to the core dilated by ``feather`` px; the interior (the core
-    eroded by one pixel, filled holes included) is opaque.
+    With I = αF + (1 − α)B, |I − B| = α|F − B|, so α = d / C with C the local
+    contrast (:func:`local_contrast`). Inside the object's mask ``core`` (the
+    hysteresis-grown mask, :func:`videosprites._morph.grow`) α = min(1, d/C):
+    the mask already says these pixels belong to the object, however faint. In
+    the ring of ``feather`` px around it the same α is gated by the smoothstep
+    from ``lo`` to ``hi``, so that noise stays transparent. The interior (the
+    mask eroded by one pixel) is opaque; holes of the mask are not filled, so
+    background seen between legs stays transparent.
 
     Parameters
     ----------
     d : (h, w) uint8 ndarray, difference to the plate.
-    core : (h, w) bool ndarray, the cleaned, hole-filled mask of the object.
+    core : (h, w) bool ndarray, the object's mask.
     lo, hi : gate, difference levels (hi is the mask threshold).
 
     Returns
@@ -130,7 +133,8 @@ def soft_alpha(d: np.ndarray, core: np.ndarray, lo: float, hi: float, feather: i
     """
     interior = square_filter(core, 1, dilate=False)
     c = local_contrast(d, interior, feather + 1)
-    alpha = np.minimum(1.0, d / c) * smoothstep(d, lo, hi) * square_filter(core, feather, dilate=True)
+    ring = square_filter(core, feather, dilate=True) & ~core
+    alpha = np.minimum(1.0, d / c) * np.where(ring, smoothstep(d, lo, hi), core)
     alpha[interior] = 1.0
     return alpha
 
@@ -236,6 +240,8 @@ def _alpha_kernel(d, core, lo, hi, feather):  # pragma: no cover - numba
         for x in range(w):
             if interior[y, x]:
                 a = 1.0
+            elif core[y, x] and d[y, x] > 0:
+                a = min(1.0, d[y, x] / _contrast_at(total, count, y, x, radius, fallback))
             elif band[y, x] and d[y, x] > lo:
                 t = min((d[y, x] - lo) / (hi - lo), 1.0)
                 a = min(1.0, d[y, x] / _contrast_at(total, count, y, x, radius, fallback)) * (t * t * (3.0 - 2.0 * t))
@@ -296,7 +302,7 @@ def matte(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.ndarray,
     image : (h, w) or (h, w, 3) uint8 ndarray, the frame region.
     plate : same shape int16 ndarray.
     d : (h, w) uint8 ndarray, difference to the plate.
-    core : (h, w) bool ndarray, hole-filled object mask (not empty).
+    core : (h, w) bool ndarray, the object's mask (not empty, holes left open).
     origin : (x, y) of the region's top-left in the frame.
     lut : (256,) uint8 table applied to ``image`` first, or None.
     out : callable (bh, bw) → (bh, bw, 4) uint8 array that receives the crop

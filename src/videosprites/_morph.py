@@ -1,6 +1,6 @@
 """Binary morphology and connected components on the small search box of
 :mod:`videosprites._track`: square dilation/erosion, the opening + closing that
-cleans the foreground mask, hole filling and 8-connected labelling, each one
+cleans the foreground mask, hysteresis growth and 8-connected labelling, each one
 numba pass (the per-frame cost of extraction is a few of these on a box of
 ~30 k pixels). The scipy.ndimage equivalents are the test oracles.
 
@@ -154,24 +154,79 @@ def _label_runs(mask, value, eight):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, nogil=True)
-def _fill_holes_kernel(mask):  # pragma: no cover - numba
-    """Background components (4-connected) that do not reach the border are holes."""
-    h, w = mask.shape
-    labels, _, boxes = _label_runs(mask, False, False)
-    hole = (boxes[:, 0] > 0) & (boxes[:, 1] > 0) & (boxes[:, 2] < h - 1) & (boxes[:, 3] < w - 1)
-    hole[0] = False
-    out = mask.copy()
+def _box_sum3(d):  # pragma: no cover - numba
+    """(h, w) int32 sum of ``d`` over each pixel's 3×3 window (outside counts as 0)."""
+    h, w = d.shape
+    rows = np.zeros((h, w), np.int32)
     for y in range(h):
         for x in range(w):
-            out[y, x] |= hole[labels[y, x]]
+            rows[y, x] = np.int32(d[y, x]) + (np.int32(d[y, x - 1]) if x > 0 else 0) \
+                + (np.int32(d[y, x + 1]) if x < w - 1 else 0)
+    out = rows.copy()
+    for y in range(h):
+        if y > 0:
+            out[y] += rows[y - 1]
+        if y < h - 1:
+            out[y] += rows[y + 1]
     return out
 
 
-def fill_holes(mask: np.ndarray) -> np.ndarray:
-    """Fill background regions not connected to the image border, as
-    ``scipy.ndimage.binary_fill_holes`` (4-connected background), by labelling
-    the background once. (h, w) bool → (h, w) bool."""
-    return _fill_holes_kernel(np.ascontiguousarray(mask, dtype=bool))
+@numba.njit(cache=True, nogil=True)
+def _grow_kernel(d, labels, seed, low9):  # pragma: no cover - numba
+    """Flood fill (8-connected) from the pixels labelled ``seed`` through pixels
+    whose 3×3 sum of ``d`` is ≥ ``low9`` and that no other component owns."""
+    h, w = d.shape
+    total = _box_sum3(d)
+    grown = np.zeros((h, w), np.bool_)
+    todo = np.empty(h * w, np.int64)
+    n = 0
+    for y in range(h):
+        for x in range(w):
+            if labels[y, x] == seed:
+                grown[y, x] = True
+                todo[n] = y * w + x
+                n += 1
+    while n > 0:
+        n -= 1
+        y, x = divmod(todo[n], w)
+        for yy in range(max(y - 1, 0), min(y + 2, h)):
+            for xx in range(max(x - 1, 0), min(x + 2, w)):
+                if not grown[yy, xx] and total[yy, xx] >= low9 and (labels[yy, xx] == 0 or labels[yy, xx] == seed):
+                    grown[yy, xx] = True
+                    todo[n] = yy * w + xx
+                    n += 1
+    return grown
+
+
+def grow(d: np.ndarray, labels: np.ndarray, seed: int, low: float) -> np.ndarray:
+    """Hysteresis: the component ``seed`` of ``labels`` grown into the faint
+    pixels connected to it (8-connected) whose 3×3 mean difference is ≥ ``low``,
+    never into another labelled component. The mean, not the pixel, is
+    thresholded so that sensor noise (σ) does not leak: a 3×3 mean of |noise|
+    has a third of its spread, while a 2-px-wide faint tail keeps ~⅔ of its
+    contrast.
+
+    Parameters
+    ----------
+    d : (h, w) uint8 ndarray, difference to the plate.
+    labels : (h, w) int32 ndarray, components of the confident mask.
+    seed : label of the object.
+    low : weak threshold on the 3×3 mean of ``d`` (grey levels).
+
+    Returns
+    -------
+    (h, w) bool ndarray, the object's mask (holes stay open).
+    """
+    return _grow_kernel(np.ascontiguousarray(d), np.ascontiguousarray(labels, dtype=np.int32), int(seed),
+                        int(np.ceil(9 * low)))
+
+
+def grow_reference(d: np.ndarray, labels: np.ndarray, seed: int, low: float) -> np.ndarray:
+    """scipy twin of :func:`grow` (the test oracle)."""
+    weak = ndimage.uniform_filter(d.astype(np.float64), 3, mode="constant") * 9 >= np.ceil(9 * low) - 1e-6
+    allowed = (weak & ((labels == 0) | (labels == seed))) | (labels == seed)
+    lab, _ = ndimage.label(allowed, np.ones((3, 3)))
+    return np.isin(lab, np.unique(lab[labels == seed]))
 
 
 def components(mask: np.ndarray, min_area: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:

@@ -9,9 +9,9 @@ from __future__ import annotations
 import os
 
 import av
+import numba
 import numpy as np
 
-from . import _matte
 from .errors import InputError
 from .video import VideoInfo, iter_frames, read_image
 
@@ -115,24 +115,98 @@ def is_gray(*images: np.ndarray) -> bool:
                for im in images)
 
 
-def auto_threshold(samples: np.ndarray, plate: np.ndarray, keep: np.ndarray | None = None) -> float:
-    """Mask threshold when none is given.
-
-    The largest of 20 grey levels, 3σ (σ = 1.4826 × the median absolute
-    difference of the sampled frames to the plate, a robust noise level) and a
-    quarter of the object's contrast (the 90th percentile of the differences
-    above the first two).
+def sample_differences(samples: np.ndarray, plate: np.ndarray, keep: np.ndarray | None = None) -> np.ndarray:
+    """Differences of every 4th pixel of the sampled frames to the plate, each
+    frame's light fitted first (:func:`fit_light`).
 
     samples : (K, H, W[, 3]) uint8; plate : (H, W[, 3]) uint8; keep : (H, W)
-    bool or None, pixels to use → float.
+    bool or None, pixels to use → (K, P) uint8, P the kept subsampled pixels.
     """
-    sub = np.s_[::2, ::2]  # every 4th pixel is plenty for two percentiles
-    keep = None if keep is None else keep[sub]
-    # numpy, not the numba kernel: numba's first-call start-up (~0.2 s) then
-    # happens on the matting thread while the first frames are decoded
-    ref = plate[sub].astype(np.int16)
-    d = np.stack([_matte.difference_reference(f[sub], ref, keep) for f in samples])
-    d = d if keep is None else d[:, keep]
-    floor = max(20.0, 3.0 * 1.4826 * float(np.median(d)))
+    sub = np.s_[::2, ::2]
+    # numpy, not the numba difference kernel: numba's first-call start-up (~0.2 s)
+    # then happens on the matting thread while the first frames are decoded
+    ref, full = plate[sub].astype(np.float64), plate.astype(np.int16)
+    d = []
+    for f in samples:
+        g, o = fit_light(f, full, keep)
+        d.append(np.abs(f[sub] - (g * ref + o)).max(axis=-1) if f.ndim == 3 else np.abs(f[sub] - (g * ref + o)))
+    d = np.stack(d)
+    return np.rint(d if keep is None else d[:, keep[sub]]).clip(0, 255).astype(np.uint8)
+
+
+def noise_level(d: np.ndarray) -> float:
+    """Robust noise σ of the differences ``d`` (any shape): 1.4826 × their median."""
+    return 1.4826 * float(np.median(d))
+
+
+def auto_threshold(d: np.ndarray) -> float:
+    """Mask threshold when none is given, from :func:`sample_differences`.
+
+    The largest of 20 grey levels, 3σ (σ = :func:`noise_level`) and a quarter
+    of the object's contrast (the 90th percentile of the differences above the
+    first two).
+    """
+    floor = max(20.0, 3.0 * noise_level(d))
     fg = d[d > floor]
     return max(floor, 0.25 * float(np.percentile(fg, 90))) if fg.size else floor
+
+
+# ------------------------------------------------------------- lighting drift
+
+LIGHT_STEP = 16  # px between the grid pixels each frame's light is fitted on
+
+
+@numba.njit(cache=True, nogil=True)
+def _light_kernel(image, plate, keep, lut, step):  # pragma: no cover - numba
+    """(gain, offset) of the least-squares line lut[I] ≈ g·B + o over the grid
+    pixels, refitted twice on the pixels within 3 robust σ of the last fit."""
+    h, w = plate.shape
+    n = ((h + step - 1) // step) * ((w + step - 1) // step)
+    b, i = np.empty(n), np.empty(n)
+    k = 0
+    for y in range(step // 2, h, step):
+        for x in range(step // 2, w, step):
+            if keep[y, x]:
+                b[k], i[k] = plate[y, x], lut[image[y, x]]
+                k += 1
+    b, i = b[:k], i[:k]
+    use = np.ones(k, np.bool_)
+    g, o = 1.0, 0.0
+    for _ in range(3):
+        bb, ii = b[use], i[use]
+        if bb.size < 8:
+            break
+        vb = bb.var()
+        if vb > 4.0:  # a textured plate: fit gain and offset
+            g = min(max(((bb - bb.mean()) * (ii - ii.mean())).mean() / vb, 0.5), 2.0)
+        o = np.median(ii - g * bb)
+        r = np.abs(i - g * b - o)
+        use = r <= 3.0 * 1.4826 * np.median(r[use]) + 1.0
+    return g, o
+
+
+def fit_light(image: np.ndarray, plate: np.ndarray, keep: np.ndarray | None = None,
+              lut: np.ndarray | None = None) -> tuple[float, float]:
+    """The frame's light against the plate: gain g and offset o with
+    I ≈ g·B + o, fitted on a grid of pixels every :data:`LIGHT_STEP` px
+    (the object covers few of them; pixels off the line by more than 3 robust
+    σ are dropped and the line refitted). On a flat plate (a chroma key) only
+    the offset is fitted.
+
+    Parameters
+    ----------
+    image : (H, W) or (H, W, 3) uint8 ndarray (the green channel is used for RGB).
+    plate : (H, W) or (H, W, 3) int16 ndarray.
+    keep : (H, W) bool ndarray or None (pixels to use).
+    lut : (256,) uint8 table applied to ``image`` first, or None.
+
+    Returns
+    -------
+    (gain, offset) floats, gain clipped to [0.5, 2].
+    """
+    if image.ndim == 3:
+        image, plate = image[..., 1], plate[..., 1]
+    keep = np.ones(plate.shape, bool) if keep is None else keep
+    lut = np.arange(256, dtype=np.uint8) if lut is None else lut
+    g, o = _light_kernel(image, plate, keep, lut, LIGHT_STEP)
+    return float(g), float(o)

@@ -32,9 +32,9 @@ import h5py
 import numpy as np
 
 from . import _canvas, _matte, _store
-from ._plate import KEYS, auto_threshold, background_plate, is_gray
+from ._plate import KEYS, auto_threshold, background_plate, is_gray, noise_level, sample_differences
 from ._progress import bar
-from ._track import MIN_AREA, Tracker, keep_mask
+from ._track import FLAG_AREA, FLAG_NAMES, FLAG_SHAPE, MIN_AREA, Step, Tracker, keep_mask
 from .errors import ExtractionError, InputError, ParameterError
 from .library import SpriteLibrary, SpritesWriter
 from .video import VideoInfo, iter_frames, luma_lut, probe
@@ -45,6 +45,8 @@ STACK_MASS = 0.95      # fraction of each sprite's alpha mass inside that radius
                        # tail holds ~10 %: 0.98 reaches its tip; 0.90 clips the stytra fish)
 STACK_SAMPLES = 512    # samples (evenly spaced) the radius is measured on
 VELOCITY_HALF = 2      # half-width of the derivative window, frames
+AREA_FAR = 1.5         # area over (or under) its run's median beyond which a sample is flagged
+SHAPE_FAR = 1.4        # the same for the alpha-mass radius (a sprite's extent)
 
 
 @dataclass(frozen=True)
@@ -160,13 +162,32 @@ def velocity(position: np.ndarray, run: np.ndarray, half: int = VELOCITY_HALF) -
     return num / np.maximum(den, 1.0)[:, None]
 
 
-def runs(frames: np.ndarray) -> np.ndarray:
+def runs(frames: np.ndarray, new_run: np.ndarray | None = None) -> np.ndarray:
     """Run id per sample: a new run starts wherever the frame indices skip
-    (the object was missing or touched the frame border there).
+    (the object was missing there) or the tracker ended the run (``new_run``:
+    a merge, a split, a flagged stretch began or ended).
 
-    frames : (N,) int ndarray, increasing → (N,) int32 ndarray.
+    frames : (N,) int ndarray, increasing; new_run : (N,) bool or None → (N,) int32 ndarray.
     """
-    return np.r_[0, np.cumsum(np.diff(frames) != 1)].astype(np.int32)[: len(frames)]
+    cut = np.diff(frames) != 1
+    if new_run is not None and len(frames):
+        cut |= np.asarray(new_run, bool)[1:]
+    return np.r_[0, np.cumsum(cut)].astype(np.int32)[: len(frames)]
+
+
+def far_from_run(value: np.ndarray, run: np.ndarray, usable: np.ndarray, factor: float) -> np.ndarray:
+    """(N,) bool: ``value`` is more than ``factor`` × (or less than 1/``factor`` ×)
+    the median of its run's ``usable`` samples (all its samples when none is).
+
+    value : (N,) float; run : (N,) int, contiguous runs; usable : (N,) bool.
+    """
+    out = np.zeros(len(value), bool)
+    starts = np.r_[0, np.flatnonzero(np.diff(run)) + 1] if len(run) else np.zeros(0, int)
+    for a, b in zip(starts, np.r_[starts[1:], len(run)]):
+        v, ok = value[a:b], usable[a:b]
+        med = np.median(v[ok] if ok.any() else v)
+        out[a:b] = np.abs(np.log(np.maximum(v, 1e-9) / max(med, 1e-9))) > np.log(factor)
+    return out
 
 
 def _fresh_bytes(n: int) -> np.ndarray:
@@ -189,7 +210,8 @@ class _Samples:
         self.spill, self.spilled = spill, 0
         self.offsets, self.shapes, self.origins, self.centroids, self.areas, self.frames = \
             [0], [], [], [], [], []
-        self.total = self.border = 0
+        self.flags, self.new_run, self.lights, self.events = [], [], [], []
+        self.total = 0
 
     def reserve(self, h: int, w: int) -> np.ndarray:
         """(h, w, 4) uint8 view of the buffer at its end, for the next crop."""
@@ -201,9 +223,18 @@ class _Samples:
             self.buffer = grown
         return self.buffer[start:end].reshape(h, w, 4)
 
-    def add(self, index: int, cut: _matte.Cutout) -> None:
-        """Commit ``cut``, whose crop was written by :meth:`reserve`'s view;
-        hand every :data:`SPILL` bytes of committed crops to ``spill``."""
+    def add(self, index: int, step: Step) -> None:
+        """Commit ``step``'s cutout, whose crop was written by :meth:`reserve`'s
+        view, and record its event; hand every :data:`SPILL` bytes of committed
+        crops to ``spill``."""
+        if step.event is not None:
+            self.events.append((index, step.event))
+        cut = step.cut
+        if cut is None:
+            return
+        self.flags.append(step.flags)
+        self.new_run.append(step.new_run)
+        self.lights.append(step.light)
         self.offsets.append(self.offsets[-1] + cut.rgba.size)
         self.shapes.append(cut.rgba.shape[:2])
         self.origins.append(cut.origin)
@@ -256,11 +287,8 @@ def _matte_all(waiting: queue.Queue, tracker: Tracker, out: _Samples, progress,
     side = None
     while (item := waiting.get()) is not None:
         index, image = item
-        cut, border = tracker.step(image)
+        out.add(index, tracker.step(image))
         out.total = index + 1
-        out.border += border
-        if cut is not None and not border:
-            out.add(index, cut)
         progress.update()
         if side is None and started is not None:
             side = started()
@@ -290,12 +318,12 @@ def _offer(waiting: queue.Queue, item, timeout: float = 0.05) -> bool:
 
 
 def _check_found(got: _Samples, path) -> None:
-    n, total = got.n, got.total
-    if n == 0 and got.border == 0:
+    n, total = int(np.sum(np.array(got.flags, int) == 0)), got.total
+    if got.n == 0:
         raise ExtractionError(f"no foreground found in any frame of {path}: the video looks static; "
                               "try a lower --threshold, --key or --background")
     if n < 0.5 * total:
-        extra = f" ({got.border} more touch the frame border)" if got.border else ""
+        extra = f" ({got.n - n} more are flagged: merged, partial or at the frame border)" if got.n > n else ""
         raise ExtractionError(f"the object was found in only {n} of {total} frames of {path}{extra}: "
                               "try --threshold, --pick, --ignore or --background")
 
@@ -310,17 +338,22 @@ def _library(got: _Samples, plate: np.ndarray, info: VideoInfo, opts: Options, p
     offsets = np.array(got.offsets, np.int64)
     crops = got.buffer[:offsets[-1]]
     frame = np.array(got.frames, np.int32)
-    run = runs(frame)
+    run = runs(frame, np.array(got.new_run, bool))
     centres = position - origin
-    pick = np.unique(np.linspace(0, len(shapes) - 1, min(len(shapes), STACK_SAMPLES)).astype(np.int64))
-    radius = _canvas.mass_radius(crops, offsets, shapes, centres, pick, fraction=STACK_MASS)
-    scale = _canvas.stack_scale(radius, opts.canvas, percentile=STACK_PERCENTILE, margin=STACK_MARGIN)
+    area, flags = np.array(got.areas, np.float64), np.array(got.flags, np.uint8)
+    radius = _canvas.mass_radius(crops, offsets, shapes, centres, np.arange(len(shapes)), fraction=STACK_MASS)
+    flags |= (FLAG_AREA * far_from_run(area, run, flags == 0, AREA_FAR)
+              | FLAG_SHAPE * far_from_run(radius, run, flags == 0, SHAPE_FAR)).astype(np.uint8)
+    good = flags == 0
+    pick = np.flatnonzero(good if good.any() else np.ones(len(flags), bool))
+    pick = pick[np.unique(np.linspace(0, len(pick) - 1, min(len(pick), STACK_SAMPLES)).astype(np.int64))]
+    scale = _canvas.stack_scale(radius[pick], opts.canvas, percentile=STACK_PERCENTILE, margin=STACK_MARGIN)
     stack = np.zeros((len(shapes), opts.canvas, opts.canvas, 4), np.uint8)
     lib = SpriteLibrary(crops=crops, crop_offsets=offsets, crop_shapes=shapes, crop_origin=origin,
                         frame=frame, position=position, velocity=velocity(position, run),
-                        area=np.array(got.areas, np.float64), run=run,
+                        area=area, run=run, flags=flags, light=np.array(got.lights, np.float32).reshape(-1, 2),
                         background=plate, stack=stack, stack_scale=scale, fps=info.fps,
-                        source=source, params=params)
+                        source=source, params=params, events=[[int(k), e] for k, e in got.events])
     return lib, lambda: _canvas.resample_stack(crops, offsets, shapes, centres, scale, opts.canvas, out=stack)
 
 
@@ -386,8 +419,10 @@ def extract(video: str | os.PathLike, out_dir: str | os.PathLike, *, background:
                                       count=opts.plate_frames)
     gray = opts.key is None and is_gray(plate, samples)
     work = (plate[..., 0], samples[..., 0]) if gray else (plate, samples)
-    thr = opts.threshold or auto_threshold(work[1], work[0], keep_mask(opts.ignore, info.height, info.width))
-    tracker = Tracker(work[0], threshold=thr, feather=opts.feather, ignore=opts.ignore, pick=opts.pick)
+    diffs = sample_differences(work[1], work[0], keep_mask(opts.ignore, info.height, info.width))
+    thr = opts.threshold or auto_threshold(diffs)
+    tracker = Tracker(work[0], threshold=thr, noise=noise_level(diffs), feather=opts.feather,
+                      ignore=opts.ignore, pick=opts.pick)
     with _outputs(Path(out_dir)) as (h5_tmp, png_tmp), h5py.File(h5_tmp, "w") as f:
         writer = SpritesWriter(f)
         got = _stream(video, tracker, gray=gray, total=info.frames, quiet=quiet, spill=writer.append,

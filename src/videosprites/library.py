@@ -16,10 +16,11 @@ import numpy as np
 from . import _store
 from .errors import FormatError
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: per-sample ``flags`` and ``light``, ``events`` attribute (1 reads as unflagged)
 CROP_CHUNK = 1 << 20  # bytes per HDF5 chunk of ``crops``
 _PER_SAMPLE = ("crop_offsets", "crop_shapes", "crop_origin", "frame", "position",
                "velocity", "area", "run")
+_ADDED = ("flags", "light")  # per-sample, since format_version 2
 
 
 @dataclass
@@ -45,7 +46,15 @@ class SpriteLibrary:
     area : (N,) float64 ndarray
         Sum of alpha (in [0, 1] units) of each crop, px.
     run : (N,) int32 ndarray
-        Run id; a run is a stretch of consecutive frames with the object found.
+        Run id; a run is a stretch of consecutive frames with the object found,
+        followed as one identity, all flagged or all unflagged.
+    flags : (N,) uint8 ndarray
+        Quality bits (``videosprites._track.FLAG_*``): 1 area or 2 shape far
+        from the run's median, 4 touches the frame border, 8 merged with
+        another object, 16 partial (split or partly hidden). Flagged samples are
+        kept but left out of features and the graph unless asked (:meth:`usable`).
+    light : (N, 2) float32 ndarray
+        The frame's (gain, offset) against the plate: I ≈ gain·B + offset.
     background : (H, W, 3) uint8 ndarray
         Background plate.
     stack : (N, S, S, 4) uint8 ndarray
@@ -59,6 +68,8 @@ class SpriteLibrary:
         ``{"path", "sha256", "width", "height", "frames"}``.
     params : dict
         Extraction parameters.
+    events : list
+        ``[frame, kind]`` where the identity was broken: "merge", "split", "lost".
     """
 
     crops: np.ndarray
@@ -76,6 +87,16 @@ class SpriteLibrary:
     fps: float
     source: dict = field(default_factory=dict)
     params: dict = field(default_factory=dict)
+    flags: np.ndarray | None = None
+    light: np.ndarray | None = None
+    events: list = field(default_factory=list)
+
+    def __post_init__(self):
+        n = self.frame.shape[0]
+        if self.flags is None:
+            self.flags = np.zeros(n, np.uint8)
+        if self.light is None:
+            self.light = np.tile(np.array([1.0, 0.0], np.float32), (n, 1))
 
     @property
     def n(self) -> int:
@@ -90,6 +111,11 @@ class SpriteLibrary:
     def has_next(self) -> np.ndarray:
         """(N,) bool: sample i's natural successor i+1 exists (same run, next frame)."""
         return natural_successors(self.run, self.frame)
+
+    def usable(self, *, flagged: bool = False) -> np.ndarray:
+        """(N,) bool: the samples features and the graph use: the unflagged
+        ones, or all with ``flagged=True``."""
+        return np.ones(self.n, bool) if flagged else self.flags == 0
 
     def centroid_in_crop(self, i: int) -> np.ndarray:
         """(2,) float64: sample i's centroid (x, y) relative to its crop's top-left."""
@@ -107,15 +133,16 @@ class SpriteLibrary:
         required = ("crops", "background", "stack") + _PER_SAMPLE
         with _store.open_checked(path, kind="sprites", format_version=FORMAT_VERSION,
                                  datasets=required) as f:
-            arrays = {name: f[name][()] for name in ("crops", "background") + _PER_SAMPLE}
+            arrays = {name: f[name][()] for name in ("crops", "background") + _PER_SAMPLE + _ADDED if name in f}
             ds = f["stack"]
             arrays["stack"] = ds[()] if stack else np.zeros((0, *ds.shape[1:]), np.uint8)
             n = arrays["frame"].shape[0]
-            bad = [k for k in _PER_SAMPLE[1:] if arrays[k].shape[0] != n]
+            bad = [k for k in _PER_SAMPLE[1:] + _ADDED if k in arrays and arrays[k].shape[0] != n]
             if arrays["crop_offsets"].shape[0] != n + 1 or bad:
                 raise FormatError(f"{path} has inconsistent sample arrays; rerun `vsprite extract`")
             return cls(**arrays, stack_scale=float(f.attrs["stack_scale"]), fps=float(f.attrs["fps"]),
-                       source=json.loads(f.attrs.get("source", "{}")), params=_store.params_of(f))
+                       source=json.loads(f.attrs.get("source", "{}")), params=_store.params_of(f),
+                       events=json.loads(f.attrs.get("events", "[]")))
 
 
 class SpritesWriter:
@@ -156,8 +183,9 @@ class SpritesWriter:
         f = self.f
         _store.stamp(f, kind="sprites", format_version=FORMAT_VERSION, params=lib.params,
                      inputs={"video": lib.source.get("sha256", "")})
-        for name in _PER_SAMPLE:
+        for name in _PER_SAMPLE + _ADDED:
             f.create_dataset(name, data=getattr(lib, name))
+        f.attrs["events"] = json.dumps(lib.events)
         f.create_dataset("background", data=lib.background)
         if stack_ready is not None:
             stack_ready()
