@@ -14,6 +14,7 @@ import numba
 import numpy as np
 from scipy import ndimage
 
+from . import _thin
 from ._morph import _square, square_filter
 
 
@@ -93,19 +94,21 @@ def smoothstep(d: np.ndarray, lo: float, hi: float) -> np.ndarray:
     return t * t * (3.0 - 2.0 * t)
 
 
-def local_contrast(d: np.ndarray, interior: np.ndarray, radius: int) -> np.ndarray:
+def local_contrast(d: np.ndarray, interior: np.ndarray, radius: int, mask: np.ndarray | None = None) -> np.ndarray:
     """|F − B| near each pixel: the mean difference over the object's interior
-    pixels within a (2r+1)² window; where there are none (thin parts), the mean
-    over the whole interior.
+    pixels within a (2r+1)² window; where there are none (thin parts: a tail,
+    a leg), the largest difference of the ``mask`` pixels in the 3×3 window
+    (a part at least one pixel wide covers its middle pixel fully).
 
-    d : (h, w) uint8; interior : (h, w) bool → (h, w) float64, ≥ 1.
+    d : (h, w) uint8; interior, mask : (h, w) bool (mask None: the interior)
+    → (h, w) float64, ≥ 1.
     """
     size = 2 * radius + 1
     inside = interior.astype(np.float64)
     total = ndimage.uniform_filter(d * inside, size, mode="constant") * size ** 2
     count = np.rint(ndimage.uniform_filter(inside, size, mode="constant") * size ** 2)
-    fallback = float(d[interior].mean()) if interior.any() else 1.0
-    c = np.where(count > 0, total / np.maximum(count, 1), fallback)
+    peak = ndimage.maximum_filter(d * (interior if mask is None else mask), 3, mode="constant")
+    c = np.where(count > 0, total / np.maximum(count, 1), peak)
     return np.maximum(c, 1.0)
 
 
@@ -132,7 +135,7 @@ def soft_alpha(d: np.ndarray, core: np.ndarray, lo: float, hi: float, feather: i
     (h, w) float64 ndarray in [0, 1].
     """
     interior = square_filter(core, 1, dilate=False)
-    c = local_contrast(d, interior, feather + 1)
+    c = local_contrast(d, interior, feather + 1, core)
     ring = square_filter(core, feather, dilate=True) & ~core
     alpha = np.minimum(1.0, d / c) * np.where(ring, smoothstep(d, lo, hi), core)
     alpha[interior] = 1.0
@@ -215,13 +218,19 @@ def _integral(values, interior):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, nogil=True)
-def _contrast_at(total, count, y, x, radius, fallback):  # pragma: no cover - numba
+def _contrast_at(total, count, d, mask, y, x, radius):  # pragma: no cover - numba
+    """:func:`local_contrast` at (y, x) from the summed-area tables."""
     h, w = total.shape[0] - 1, total.shape[1] - 1
     y0, y1, x0, x1 = max(0, y - radius), min(h, y + radius + 1), max(0, x - radius), min(w, x + radius + 1)
     n = count[y1, x1] - count[y0, x1] - count[y1, x0] + count[y0, x0]
-    if n == 0:
-        return max(fallback, 1.0)
-    return max((total[y1, x1] - total[y0, x1] - total[y1, x0] + total[y0, x0]) / n, 1.0)
+    if n > 0:
+        return max((total[y1, x1] - total[y0, x1] - total[y1, x0] + total[y0, x0]) / n, 1.0)
+    peak = 1.0
+    for yy in range(max(0, y - 1), min(h, y + 2)):
+        for xx in range(max(0, x - 1), min(w, x + 2)):
+            if mask[yy, xx]:
+                peak = max(peak, float(d[yy, xx]))
+    return peak
 
 
 @numba.njit(cache=True, nogil=True)
@@ -232,7 +241,6 @@ def _alpha_kernel(d, core, lo, hi, feather):  # pragma: no cover - numba
     band, interior, radius = _square(core, feather, True), _square(core, 1, False), feather + 1
     h, w = d.shape
     total, count = _integral(d, interior)
-    fallback = total[h, w] / count[h, w] if count[h, w] > 0 else 1.0
     alpha = np.zeros((h, w))
     moments = np.zeros(3)
     box = np.array([w, h, -1, -1])
@@ -241,10 +249,10 @@ def _alpha_kernel(d, core, lo, hi, feather):  # pragma: no cover - numba
             if interior[y, x]:
                 a = 1.0
             elif core[y, x] and d[y, x] > 0:
-                a = min(1.0, d[y, x] / _contrast_at(total, count, y, x, radius, fallback))
+                a = min(1.0, d[y, x] / _contrast_at(total, count, d, core, y, x, radius))
             elif band[y, x] and d[y, x] > lo:
                 t = min((d[y, x] - lo) / (hi - lo), 1.0)
-                a = min(1.0, d[y, x] / _contrast_at(total, count, y, x, radius, fallback)) * (t * t * (3.0 - 2.0 * t))
+                a = min(1.0, d[y, x] / _contrast_at(total, count, d, core, y, x, radius)) * (t * t * (3.0 - 2.0 * t))
             else:
                 continue
             alpha[y, x] = a
@@ -292,10 +300,12 @@ def _unmix_gray(image, plate, alpha, lut, x0, y0, out):  # pragma: no cover - nu
 
 
 def matte(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.ndarray, lo: float, hi: float,
-          feather: int, origin: tuple[int, int], *, lut: np.ndarray | None = None, out=None) -> Cutout:
+          feather: int, origin: tuple[int, int], *, lut: np.ndarray | None = None, out=None,
+          noise: float = 0.0) -> Cutout:
     """Soft-matte one object and cut it out: :func:`soft_alpha`, :func:`unmix`
     and :func:`cutout` in two numba passes (alpha and moments, then the RGBA
-    of the alpha's bounding box only).
+    of the alpha's bounding box only). Faint thin parts get closed-form α
+    (:mod:`videosprites._thin`) when ``noise`` > 0 says they are faint.
 
     Parameters
     ----------
@@ -307,12 +317,26 @@ def matte(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.ndarray,
     lut : (256,) uint8 table applied to ``image`` first, or None.
     out : callable (bh, bw) → (bh, bw, 4) uint8 array that receives the crop
         (e.g. a view into a growing buffer), or None for a new array.
+    noise : the difference's noise σ (grey levels); 0 never solves thin parts.
     """
-    alpha, (area, mx, my), (x0, y0, x1, y1) = _alpha_kernel(d, np.ascontiguousarray(core, dtype=bool),
-                                                            float(lo), float(hi), int(feather))
+    core = np.ascontiguousarray(core, dtype=bool)
+    alpha, (area, mx, my), (x0, y0, x1, y1) = _alpha_kernel(d, core, float(lo), float(hi), int(feather))
+    if noise > 0:
+        thin = _thin.thin_pixels(core, feather)
+        if _thin.needed(d, thin, noise):
+            alpha = _thin.refine(image if lut is None else lut[image], alpha, core, thin)
+            (area, mx, my), (x0, y0, x1, y1) = _moments(alpha)
     shape = (int(y1 - y0 + 1), int(x1 - x0 + 1))
     rgba = np.empty((*shape, 4), np.uint8) if out is None else out(*shape)
     unmix_kernel = _unmix_gray if image.ndim == 2 else _unmix_kernel
     unmix_kernel(image, plate, alpha, _IDENTITY if lut is None else lut, int(x0), int(y0), rgba)
     return Cutout(rgba=rgba, origin=(origin[0] + int(x0), origin[1] + int(y0)),
                   centroid=(origin[0] + mx / area, origin[1] + my / area), area=float(area))
+
+
+def _moments(alpha: np.ndarray) -> tuple[tuple[float, float, float], tuple[int, int, int, int]]:
+    """(Σα, Σαx, Σαy) and the inclusive box (x0, y0, x1, y1) of α > 0, as :func:`_alpha_kernel` gives them."""
+    col, row = alpha.sum(axis=0), alpha.sum(axis=1)
+    xs, ys = np.flatnonzero(col > 0), np.flatnonzero(row > 0)
+    return ((float(col.sum()), float(col @ np.arange(len(col))), float(row @ np.arange(len(row)))),
+            (int(xs[0]), int(ys[0]), int(xs[-1]), int(ys[-1])))

@@ -128,8 +128,8 @@ def sample_differences(samples: np.ndarray, plate: np.ndarray, keep: np.ndarray 
     ref, full = plate[sub].astype(np.float64), plate.astype(np.int16)
     d = []
     for f in samples:
-        g, o = fit_light(f, full, keep)
-        d.append(np.abs(f[sub] - (g * ref + o)).max(axis=-1) if f.ndim == 3 else np.abs(f[sub] - (g * ref + o)))
+        lit = np.abs(f[sub] - fit_light(f, full, keep) * ref)
+        d.append(lit.max(axis=-1) if f.ndim == 3 else lit)
     d = np.stack(d)
     return np.rint(d if keep is None else d[:, keep[sub]]).clip(0, 255).astype(np.uint8)
 
@@ -158,8 +158,8 @@ LIGHT_STEP = 16  # px between the grid pixels each frame's light is fitted on
 
 @numba.njit(cache=True, nogil=True)
 def _light_kernel(image, plate, keep, lut, step):  # pragma: no cover - numba
-    """(gain, offset) of the least-squares line lut[I] ≈ g·B + o over the grid
-    pixels, refitted twice on the pixels within 3 robust σ of the last fit."""
+    """Gain g of the least-squares line lut[I] ≈ g·B through the origin over
+    the grid pixels, refitted twice on the pixels within 3 robust σ of the last fit."""
     h, w = plate.shape
     n = ((h + step - 1) // step) * ((w + step - 1) // step)
     b, i = np.empty(n), np.empty(n)
@@ -171,27 +171,27 @@ def _light_kernel(image, plate, keep, lut, step):  # pragma: no cover - numba
                 k += 1
     b, i = b[:k], i[:k]
     use = np.ones(k, np.bool_)
-    g, o = 1.0, 0.0
+    g = 1.0
     for _ in range(3):
-        bb, ii = b[use], i[use]
-        if bb.size < 8:
+        bb = b[use]
+        if bb.size < 8 or (bb * bb).sum() == 0:
             break
-        vb = bb.var()
-        if vb > 4.0:  # a textured plate: fit gain and offset
-            g = min(max(((bb - bb.mean()) * (ii - ii.mean())).mean() / vb, 0.5), 2.0)
-        o = np.median(ii - g * bb)
-        r = np.abs(i - g * b - o)
+        g = min(max((bb * i[use]).sum() / (bb * bb).sum(), 0.5), 2.0)
+        r = np.abs(i - g * b)
         use = r <= 3.0 * 1.4826 * np.median(r[use]) + 1.0
-    return g, o
+    return g
 
 
 def fit_light(image: np.ndarray, plate: np.ndarray, keep: np.ndarray | None = None,
-              lut: np.ndarray | None = None) -> tuple[float, float]:
-    """The frame's light against the plate: gain g and offset o with
-    I ≈ g·B + o, fitted on a grid of pixels every :data:`LIGHT_STEP` px
-    (the object covers few of them; pixels off the line by more than 3 robust
-    σ are dropped and the line refitted). On a flat plate (a chroma key) only
-    the offset is fitted.
+              lut: np.ndarray | None = None) -> float:
+    """The frame's light against the plate: the gain g with I ≈ g·B, fitted
+    on a grid of pixels every :data:`LIGHT_STEP` px (the object covers few of
+    them; pixels off the line by more than 3 robust σ are dropped and the line
+    refitted). A gain alone, not gain and offset: on a plate of little texture
+    under sensor noise (the C-start fish: plate σ 20, noise σ 13) the two trade
+    off against each other from frame to frame (measured swings of gain ±0.15
+    with offset ∓30), while one gain is well determined and is what a lamp
+    dimming or a camera's exposure changes.
 
     Parameters
     ----------
@@ -202,11 +202,10 @@ def fit_light(image: np.ndarray, plate: np.ndarray, keep: np.ndarray | None = No
 
     Returns
     -------
-    (gain, offset) floats, gain clipped to [0.5, 2].
+    float, the gain clipped to [0.5, 2].
     """
     if image.ndim == 3:
         image, plate = image[..., 1], plate[..., 1]
     keep = np.ones(plate.shape, bool) if keep is None else keep
     lut = np.arange(256, dtype=np.uint8) if lut is None else lut
-    g, o = _light_kernel(image, plate, keep, lut, LIGHT_STEP)
-    return float(g), float(o)
+    return float(_light_kernel(image, plate, keep, lut, LIGHT_STEP))

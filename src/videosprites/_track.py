@@ -49,14 +49,15 @@ class Step:
     ``cut`` is the object's cutout or None; ``flags`` its quality bits
     (FLAG_*); ``new_run`` True when this sample may not continue the previous
     one; ``event`` "merge", "split" or "lost" when the identity was broken
-    here, else None; ``light`` the frame's (gain, offset) against the plate.
+    here, else None; ``light`` the frame's gain against the plate
+    (:func:`videosprites._plate.fit_light`).
     """
 
     cut: _matte.Cutout | None
     flags: int
     new_run: bool
     event: str | None
-    light: tuple[float, float]
+    light: float
 
 
 class Tracker:
@@ -85,7 +86,7 @@ class Tracker:
         self.full = (0, 0, self.width, self.height)
         self.threshold, self.feather = threshold, feather
         self.lo, self.hi = 0.5 * threshold, threshold
-        self.low = max(GROW_SIGMA * noise, GROW_FRACTION * threshold)
+        self.low, self.noise = max(GROW_SIGMA * noise, GROW_FRACTION * threshold), noise
         self.keep = keep_mask(ignore, self.height, self.width)
         self.pick = pick
         self.max_area = MAX_FRACTION * self.width * self.height
@@ -94,7 +95,7 @@ class Tracker:
         self.areas: deque = deque(maxlen=REFERENCE)
         self.looks: deque = deque(maxlen=REFERENCE)
         self.seen: tuple[float, float] | None = None   # where the object was last seen
-        self.light = (1.0, 0.0)
+        self.light = 1.0
         self.flags = 0   # flags of the last sample
 
     # ------------------------------------------------------------ reference
@@ -118,17 +119,15 @@ class Tracker:
 
     def _plate(self, y0: int, y1: int, x0: int, x1: int) -> np.ndarray:
         """The plate region under this frame's light, int16."""
-        g, o = self.light
         plate = self.plate[y0:y1, x0:x1]
-        if abs(g - 1.0) < 2e-3 and abs(o) < 0.5:
+        if abs(self.light - 1.0) < 2e-3:
             return plate
-        return np.clip(np.rint(g * plate + o), 0, 255).astype(np.int16)
+        return np.clip(np.rint(self.light * plate), 0, 255).astype(np.int16)
 
     def _look(self, region: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """(C,) mean colour of ``region`` under ``mask``, undone for the frame's light."""
         px = (region if self.lut is None else self.lut[region])[mask].astype(np.float64)
-        g, o = self.light
-        return (px.mean(axis=0, keepdims=px.ndim == 1) - o) / g
+        return px.mean(axis=0, keepdims=px.ndim == 1) / self.light
 
     def _choose(self, region, labels, ids, sizes, origin) -> int | None:
         """Index into ``ids`` of the object: nearest the prediction while
@@ -171,7 +170,8 @@ class Tracker:
         sl = (slice(max(0, ys[0] - pad), min(d.shape[0], ys[-1] + 1 + pad)),
               slice(max(0, xs[0] - pad), min(d.shape[1], xs[-1] + 1 + pad)))
         cut = _matte.matte(region[sl], plate[sl], d[sl], mask[sl], self.lo, self.hi, self.feather,
-                           (x0 + sl[1].start, y0 + sl[0].start), lut=self.lut, out=self.out)
+                           (x0 + sl[1].start, y0 + sl[0].start), lut=self.lut, out=self.out,
+                           noise=self.noise)
         return cut, self._look(region[sl], labels[sl] == ids[j])
 
     def touches(self, cut: _matte.Cutout, box, *, inner: bool) -> bool:

@@ -54,6 +54,11 @@ def _synth_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--creature", choices=("fish", "legged"), default="fish",
                    help="fish (default) or legged: a six-legged beetle that walks, stops and turns")
+    p.add_argument("--second", action="store_true",
+                   help="add a smaller grey-blue creature that crosses and touches the first")
+    p.add_argument("--tail", action="store_true", help="give the creature a thin faint tail")
+    p.add_argument("--drift", type=float, default=0.0,
+                   help="lighting drift: gain lost by the last frame, 0 to 1 (default 0)")
 
 
 @command("synth", "write the synthetic fish video and its ground-truth pose CSV", _synth_args)
@@ -61,7 +66,8 @@ def _synth(args) -> int:
     from .synth import synthesize
 
     csv = synthesize(args.output, frames=args.frames, size=parse_size(args.size), fps=args.fps,
-                     seed=args.seed, quiet=args.quiet, creature=args.creature)
+                     seed=args.seed, quiet=args.quiet, creature=args.creature, second=args.second,
+                     tail=args.tail, drift=args.drift)
     _say(args, f"wrote {args.output} and {csv}")
     return 0
 
@@ -99,11 +105,11 @@ def _extract_options(p: argparse.ArgumentParser) -> None:
 @command("extract", "cut the moving object out of a video into sprites.h5 (soft alpha, "
          "position, velocity)", _extract_args)
 def _extract(args) -> int:
-    from .extract import extract
+    from .extract import extract, summary
 
     lib = extract(args.video, args.output, quiet=args.quiet, **_extract_kwargs(args))
-    _say(args, f"{lib.n} sprites from {lib.source['frames']} frames in {len(set(lib.run.tolist()))} "
-         f"run(s); wrote {Path(args.output) / 'sprites.h5'} and {Path(args.output) / 'out' / 'extract.png'}")
+    _say(args, f"{summary(lib)}; wrote {Path(args.output) / 'sprites.h5'} and "
+         f"{Path(args.output) / 'out' / 'extract.png'}")
     return 0
 
 

@@ -46,7 +46,7 @@ STACK_MASS = 0.95      # fraction of each sprite's alpha mass inside that radius
 STACK_SAMPLES = 512    # samples (evenly spaced) the radius is measured on
 VELOCITY_HALF = 2      # half-width of the derivative window, frames
 AREA_FAR = 1.5         # area over (or under) its run's median beyond which a sample is flagged
-SHAPE_FAR = 1.4        # the same for the alpha-mass radius (a sprite's extent)
+SHAPE_FAR = 1.8        # the same for the alpha-mass radius (a sprite's extent)
 
 
 @dataclass(frozen=True)
@@ -351,7 +351,7 @@ def _library(got: _Samples, plate: np.ndarray, info: VideoInfo, opts: Options, p
     stack = np.zeros((len(shapes), opts.canvas, opts.canvas, 4), np.uint8)
     lib = SpriteLibrary(crops=crops, crop_offsets=offsets, crop_shapes=shapes, crop_origin=origin,
                         frame=frame, position=position, velocity=velocity(position, run),
-                        area=area, run=run, flags=flags, light=np.array(got.lights, np.float32).reshape(-1, 2),
+                        area=area, run=run, flags=flags, light=np.array(got.lights, np.float32),
                         background=plate, stack=stack, stack_scale=scale, fps=info.fps,
                         source=source, params=params, events=[[int(k), e] for k, e in got.events])
     return lib, lambda: _canvas.resample_stack(crops, offsets, shapes, centres, scale, opts.canvas, out=stack)
@@ -497,3 +497,28 @@ def _write(lib: SpriteLibrary, fill_stack: Callable[[], np.ndarray], writer: Spr
             raise
         extract_figure(lib, png_tmp)
         saved.result()
+
+
+def _ranges(frames: np.ndarray, limit: int = 6) -> str:
+    """'3–7, 12, 40–41' for sorted frame indices (the first ``limit`` ranges, then '…')."""
+    if len(frames) == 0:
+        return ""
+    cut = np.flatnonzero(np.diff(frames) != 1) + 1
+    parts = [f"{a[0]}–{a[-1]}" if len(a) > 1 else f"{a[0]}" for a in np.split(frames, cut)]
+    return ", ".join(parts[:limit]) + (", …" if len(parts) > limit else "")
+
+
+def summary(lib: SpriteLibrary) -> str:
+    """One paragraph for the user: samples, runs, identity events and the
+    flagged samples by kind with their frames."""
+    events = [e for _, e in lib.events]
+    text = (f"{lib.n} sprites from {lib.source.get('frames', lib.n)} frames in {len(np.unique(lib.run))} run(s); "
+            f"{events.count('merge')} suspected merge(s), {events.count('split') + events.count('lost')} "
+            f"identity break(s) ({events.count('split')} split, {events.count('lost')} lost)")
+    flagged = lib.flags != 0
+    if not flagged.any():
+        return text + "; no sample flagged"
+    kinds = [f"{name} {int(np.count_nonzero(lib.flags & bit))} (frames {_ranges(lib.frame[(lib.flags & bit) != 0])})"
+             for bit, name in FLAG_NAMES.items() if np.any(lib.flags & bit)]
+    return (text + f"; {int(flagged.sum())} flagged, kept in sprites.h5 but left out of features "
+            f"and the graph: " + "; ".join(kinds))

@@ -53,8 +53,8 @@ class SpriteLibrary:
         from the run's median, 4 touches the frame border, 8 merged with
         another object, 16 partial (split or partly hidden). Flagged samples are
         kept but left out of features and the graph unless asked (:meth:`usable`).
-    light : (N, 2) float32 ndarray
-        The frame's (gain, offset) against the plate: I ≈ gain·B + offset.
+    light : (N,) float32 ndarray
+        The frame's light against the plate: the gain g with I ≈ g·B.
     background : (H, W, 3) uint8 ndarray
         Background plate.
     stack : (N, S, S, 4) uint8 ndarray
@@ -96,7 +96,7 @@ class SpriteLibrary:
         if self.flags is None:
             self.flags = np.zeros(n, np.uint8)
         if self.light is None:
-            self.light = np.tile(np.array([1.0, 0.0], np.float32), (n, 1))
+            self.light = np.ones(n, np.float32)
 
     @property
     def n(self) -> int:

@@ -36,7 +36,9 @@ def contact_sheet(stack: np.ndarray, *, columns: int = 8, rows: int = 4) -> np.n
 
 def extract_figure(lib, path: str | os.PathLike) -> None:
     """The extraction check picture: background plate, contact sheet of sprites
-    on a checkerboard, and the centroid trajectory coloured by frame (y down).
+    on a checkerboard, and the centroid trajectory coloured by frame (y down)
+    with flagged samples (red ×) and identity events (merge □, split △, lost ▽;
+    a lost object is marked where it is found again).
 
     Parameters
     ----------
@@ -57,7 +59,21 @@ def extract_figure(lib, path: str | os.PathLike) -> None:
         ax.plot(lib.position[sel, 0], lib.position[sel, 1], lw=0.8, color="0.3")
     sc = ax.scatter(lib.position[:, 0], lib.position[:, 1], c=lib.frame, s=4, cmap="viridis")
     fig.colorbar(sc, ax=ax, label="frame", fraction=0.046)
-    ax.set_title(f"centroid trajectory ({len(np.unique(lib.run))} runs)")
+    bad = lib.flags != 0
+    if bad.any():
+        ax.scatter(lib.position[bad, 0], lib.position[bad, 1], marker="x", s=14, color="red", lw=0.8,
+                   label=f"flagged ({int(bad.sum())})")
+    kinds = [e for _, e in lib.events]
+    for kind, mark in (("merge", "s"), ("split", "^"), ("lost", "v")):
+        frames = np.array([f for f, e in lib.events if e == kind], np.int64)
+        pts = lib.position[np.minimum(np.searchsorted(lib.frame, frames), lib.n - 1)]
+        if len(frames):
+            ax.scatter(*(np.array(pts).reshape(-1, 2).T), marker=mark, s=30, facecolor="none",
+                       edgecolor="k", label=f"{kind} ({kinds.count(kind)})")
+    if bad.any() or kinds:
+        ax.legend(loc="best", fontsize=7)
+    ax.set_title(f"trajectory: {len(np.unique(lib.run))} runs, {kinds.count('merge')} merges, "
+                 f"{kinds.count('split') + kinds.count('lost')} identity breaks")
     for a in axes:
         a.set_xticks([]) if a is axes[1] else a.set_xlabel("x (px)")
         a.set_yticks([]) if a is axes[1] else a.set_ylabel("y (px, down)")

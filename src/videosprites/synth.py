@@ -292,8 +292,34 @@ def _creature(name: str):
     raise ParameterError(f"--creature must be one of {', '.join(CREATURES)}, got {name!r}")
 
 
+def _with_tail(render, tail: bool):
+    """The first creature's renderer, with the thin faint tail of
+    :mod:`.synth_scene` under it when ``tail``."""
+    if not tail:
+        return render
+    from . import synth_scene
+
+    def both(pose: dict, length: float, size: tuple[int, int]):
+        return synth_scene.over(render(pose, length, size), synth_scene.tail(pose, length, size, SUPERSAMPLE))
+    return both
+
+
+def _second_base(plate: np.ndarray, second: dict | None, k: int, length: float, size: tuple[int, int],
+                 render) -> np.ndarray:
+    """The plate with the second creature of :mod:`.synth_scene` drawn on it
+    (float (H, W, 3) in [0, 1]), or the plate itself without one."""
+    if second is None:
+        return plate
+    from . import synth_scene
+
+    origin, premult, alpha = render(_frame_pose(second, k), synth_scene.SECOND_SCALE * length, size)
+    tinted = (1 - synth_scene.SECOND_TINT) * premult + synth_scene.SECOND_TINT * alpha[..., None] * synth_scene.SECOND_COLOUR
+    return _composite(plate, origin, tinted, alpha)
+
+
 def synthesize(video_path: str | os.PathLike, *, frames: int = 600, size: tuple[int, int] = (320, 240),
-               fps: float = 30.0, seed: int = 0, quiet: bool = True, creature: str = "fish") -> Path:
+               fps: float = 30.0, seed: int = 0, quiet: bool = True, creature: str = "fish",
+               second: bool = False, tail: bool = False, drift: float = 0.0) -> Path:
     """Write the synthetic creature's video and its ground-truth pose CSV.
 
     Parameters
@@ -305,6 +331,11 @@ def synthesize(video_path: str | os.PathLike, *, frames: int = 600, size: tuple[
     fps : frame rate.
     seed : seed of ``np.random.default_rng``; same seed, same video and CSV.
     creature : ``"fish"`` (this module) or ``"legged"`` (:mod:`.synth_legged`).
+    second : draw a second, smaller grey-blue creature under the first that
+        crosses and touches it (its pose: ``<stem>.second.pose.csv``).
+    tail : give the first creature a thin faint tail (part of its true alpha).
+    drift : lighting drift: the gain falls from 1 to 1 − ``drift`` over the
+        video, with an offset flicker (:func:`.synth_scene.light`).
 
     Returns
     -------
@@ -318,35 +349,69 @@ def synthesize(video_path: str | os.PathLike, *, frames: int = 600, size: tuple[
     """
     size = (int(size[0]), int(size[1]))
     _check(frames, size, fps)
+    if not (np.isfinite(drift) and 0 <= drift < 1):
+        raise ParameterError(f"--drift must be a number from 0 to 1 (the gain lost by the end), got {drift}")
     make_pose, render = _creature(creature)
     pose, length = make_pose(int(frames), size, seed)
+    first = _with_tail(render, tail)
+    other = None
+    if second:
+        from .synth_scene import second_pose
+
+        other = second_pose(pose, length)
     plate = background(size, seed).astype(np.float32) / 255
     cx, cy = np.empty(frames), np.empty(frames)
     with VideoWriter(video_path, fps=fps, width=size[0], height=size[1], crf=10) as out:
         for k in bar(range(frames), desc="synth", unit="frame", quiet=quiet):
-            origin, premult, alpha = render(_frame_pose(pose, k), length, size)
+            origin, premult, alpha = first(_frame_pose(pose, k), length, size)
             cx[k], cy[k] = _centroid(origin, alpha)
-            out.write(_over_plate(plate, origin, premult, alpha))
+            base = _second_base(plate, other, k, length, size, render)
+            out.write(_lit(_composite(base, origin, premult, alpha), drift, frames, k))
     pose.update(cx=cx, cy=cy, vx=np.gradient(cx), vy=np.gradient(cy), frame=np.arange(frames))
     meta = {"size": list(size), "fps": float(fps), "seed": int(seed), "length": length,
-            "frames": int(frames), "video": Path(video_path).name, "creature": creature}
+            "frames": int(frames), "video": Path(video_path).name, "creature": creature,
+            "second": bool(second), "tail": bool(tail), "drift": float(drift)}
+    if other is not None:
+        _write_second(video_path, other, length, size, render, meta)
     return _write_csv(pose_path(video_path), pose, meta)
 
 
-def _over_plate(plate: np.ndarray, origin: tuple[int, int], premult: np.ndarray,
-                alpha: np.ndarray) -> np.ndarray:
-    """(H, W, 3) uint8: the fish composited over the float plate (premultiplied over)."""
+def _write_second(video_path, other: dict, length: float, size: tuple[int, int], render, meta: dict) -> None:
+    """``<stem>.second.pose.csv``: the second creature's pose with its true centroids."""
+    from .synth_scene import SECOND_SCALE
+
+    n = len(other["x"])
+    cen = np.array([_centroid(*render(_frame_pose(other, k), SECOND_SCALE * length, size)[::2]) for k in range(n)])
+    other = dict(other, cx=cen[:, 0], cy=cen[:, 1], vx=np.gradient(cen[:, 0]), vy=np.gradient(cen[:, 1]),
+                 frame=np.arange(n))
+    _write_csv(pose_path(video_path, "second"), other, dict(meta, length=SECOND_SCALE * length))
+
+
+def _lit(image: np.ndarray, drift: float, frames: int, k: int) -> np.ndarray:
+    """(H, W, 3) uint8 of the float image under frame ``k``'s light (:func:`.synth_scene.light`)."""
+    if drift:
+        from .synth_scene import light
+
+        g, o = light(drift, frames, k)
+        image = image * g + o / 255
+    return np.clip(np.rint(image * 255), 0, 255).astype(np.uint8)
+
+
+def _composite(plate: np.ndarray, origin: tuple[int, int], premult: np.ndarray,
+               alpha: np.ndarray) -> np.ndarray:
+    """(H, W, 3) float: the creature composited over the float plate (premultiplied over)."""
     x0, y0 = origin
     h, w = alpha.shape
     img = plate.copy()
     img[y0:y0 + h, x0:x0 + w] = premult + img[y0:y0 + h, x0:x0 + w] * (1.0 - alpha[..., None])
-    return np.rint(img * 255).astype(np.uint8)
+    return img
 
 
-def pose_path(video_path: str | os.PathLike) -> Path:
-    """Where :func:`synthesize` writes the pose CSV of ``video_path``."""
+def pose_path(video_path: str | os.PathLike, which: str = "") -> Path:
+    """Where :func:`synthesize` writes the pose CSV of ``video_path``
+    (``which="second"``: the second creature's)."""
     p = Path(video_path)
-    return p.with_name(p.stem + ".pose.csv")
+    return p.with_name(p.stem + (f".{which}" if which else "") + ".pose.csv")
 
 
 def _write_csv(path: Path, pose: dict, meta: dict) -> Path:
@@ -401,7 +466,8 @@ def true_alpha(csv_path: str | os.PathLike, k: int) -> np.ndarray:
     size = tuple(meta["size"])
     if not 0 <= k < len(pose["frame"]):
         raise ParameterError(f"frame {k} is out of range 0..{len(pose['frame']) - 1}")
-    origin, _, alpha = _creature(meta.get("creature", "fish"))[1](_frame_pose(pose, k), meta["length"], size)
+    render = _with_tail(_creature(meta.get("creature", "fish"))[1], meta.get("tail", False))
+    origin, _, alpha = render(_frame_pose(pose, k), meta["length"], size)
     full = np.zeros(size[::-1], np.float32)
     full[origin[1]:origin[1] + alpha.shape[0], origin[0]:origin[0] + alpha.shape[1]] = alpha
     return full
