@@ -518,7 +518,7 @@ def bad_inputs(tmp_path, cstart):
 def test_cli_extract_writes_project(cstart, tmp_path):
     proc = run_cli("extract", cstart, "-o", tmp_path / "p", "--pick", "105,80", "--canvas", "48")
     assert proc.returncode == 0, proc.stderr
-    assert "98 sprites" in proc.stdout and "Traceback" not in proc.stderr
+    assert "sprites from 98 frames" in proc.stdout and "Traceback" not in proc.stderr
     lib = SpriteLibrary.load(tmp_path / "p" / "sprites.h5", stack=False)
     assert lib.params["pick"] == [105.0, 80.0] and lib.params["canvas"] == 48
 

@@ -112,7 +112,8 @@ def local_contrast(d: np.ndarray, interior: np.ndarray, radius: int, mask: np.nd
     return np.maximum(c, 1.0)
 
 
-def soft_alpha(d: np.ndarray, core: np.ndarray, lo: float, hi: float, feather: int) -> np.ndarray:
+def soft_alpha(d: np.ndarray, core: np.ndarray, lo: float, hi: float, feather: int,
+               seed: np.ndarray | None = None) -> np.ndarray:
     """The soft matte of one object by difference matting.
 
     With I = αF + (1 − α)B, |I − B| = α|F − B|, so α = d / C with C the local
@@ -120,21 +121,27 @@ def soft_alpha(d: np.ndarray, core: np.ndarray, lo: float, hi: float, feather: i
     hysteresis-grown mask, :func:`videosprites._morph.grow`) α = min(1, d/C):
     the mask already says these pixels belong to the object, however faint. In
     the ring of ``feather`` px around it the same α is gated by the smoothstep
-    from ``lo`` to ``hi``, so that noise stays transparent. The interior (the
-    mask eroded by one pixel) is opaque; holes of the mask are not filled, so
-    background seen between legs stays transparent.
+    from ``lo`` to ``hi``, so that noise stays transparent. The interior is
+    opaque: the confident ``seed`` mask (default ``core``) eroded by one pixel,
+    and the grown mask eroded by two (its 3×3 mean reaches a pixel past the
+    edge; eroding it by one would make the partly covered edge opaque). Holes
+    are not filled, so background seen between legs stays transparent, while
+    a low-contrast patch inside the body (a stripe close to the floor's
+    colour) is opaque once it is two pixels inside.
 
     Parameters
     ----------
     d : (h, w) uint8 ndarray, difference to the plate.
     core : (h, w) bool ndarray, the object's mask.
     lo, hi : gate, difference levels (hi is the mask threshold).
+    seed : (h, w) bool ndarray or None, the confident part of ``core``.
 
     Returns
     -------
     (h, w) float64 ndarray in [0, 1].
     """
-    interior = square_filter(core, 1, dilate=False)
+    interior = square_filter(core if seed is None else seed & core, 1, dilate=False) \
+        | square_filter(core, 2, dilate=False)
     c = local_contrast(d, interior, feather + 1, core)
     ring = square_filter(core, feather, dilate=True) & ~core
     alpha = np.minimum(1.0, d / c) * np.where(ring, smoothstep(d, lo, hi), core)
@@ -234,11 +241,12 @@ def _contrast_at(total, count, d, mask, y, x, radius):  # pragma: no cover - num
 
 
 @numba.njit(cache=True, nogil=True)
-def _alpha_kernel(d, core, lo, hi, feather):  # pragma: no cover - numba
+def _alpha_kernel(d, core, seed, lo, hi, feather):  # pragma: no cover - numba
     """Soft alpha (h, w) float64 of :func:`soft_alpha` with its moments
     (Σα, Σαx, Σαy) and the box (x0, y0, x1, y1) inclusive of α > 0; the band
-    (core dilated by ``feather``) and the interior (core eroded by 1) are made here."""
-    band, interior, radius = _square(core, feather, True), _square(core, 1, False), feather + 1
+    (core dilated by ``feather``) and the interior (seed eroded by 1, core by 2) are made here."""
+    band, radius = _square(core, feather, True), feather + 1
+    interior = _square(seed & core, 1, False) | _square(core, 2, False)
     h, w = d.shape
     total, count = _integral(d, interior)
     alpha = np.zeros((h, w))
@@ -301,7 +309,7 @@ def _unmix_gray(image, plate, alpha, lut, x0, y0, out):  # pragma: no cover - nu
 
 def matte(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.ndarray, lo: float, hi: float,
           feather: int, origin: tuple[int, int], *, lut: np.ndarray | None = None, out=None,
-          noise: float = 0.0) -> Cutout:
+          noise: float = 0.0, seed: np.ndarray | None = None) -> Cutout:
     """Soft-matte one object and cut it out: :func:`soft_alpha`, :func:`unmix`
     and :func:`cutout` in two numba passes (alpha and moments, then the RGBA
     of the alpha's bounding box only). Faint thin parts get closed-form α
@@ -318,11 +326,14 @@ def matte(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.ndarray,
     out : callable (bh, bw) → (bh, bw, 4) uint8 array that receives the crop
         (e.g. a view into a growing buffer), or None for a new array.
     noise : the difference's noise σ (grey levels); 0 never solves thin parts.
+    seed : (h, w) bool ndarray or None (``core``): the confident part, whose
+        erosion is opaque (:func:`soft_alpha`).
     """
     core = np.ascontiguousarray(core, dtype=bool)
-    alpha, (area, mx, my), (x0, y0, x1, y1) = _alpha_kernel(d, core, float(lo), float(hi), int(feather))
+    seed = core if seed is None else np.ascontiguousarray(seed, dtype=bool)
+    alpha, (area, mx, my), (x0, y0, x1, y1) = _alpha_kernel(d, core, seed, float(lo), float(hi), int(feather))
     if noise > 0:
-        thin = _thin.thin_pixels(core, feather)
+        thin = _thin.thin_pixels(core, seed, feather)
         if _thin.needed(d, thin, noise):
             alpha = _thin.refine(image if lut is None else lut[image], alpha, core, thin)
             (area, mx, my), (x0, y0, x1, y1) = _moments(alpha)

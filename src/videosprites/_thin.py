@@ -23,10 +23,10 @@ SNR = 4.0       # median thin-pixel difference over the noise σ below which the
 SURE = 0.95     # difference-matting α at or above which a pixel is a known foreground
 
 
-def thin_pixels(core: np.ndarray, feather: int) -> np.ndarray:
+def thin_pixels(core: np.ndarray, seed: np.ndarray, feather: int) -> np.ndarray:
     """(h, w) bool: pixels of the object's mask ``core`` with no interior pixel
-    (the mask eroded by one) within ``feather`` + 1 px: its thin parts."""
-    interior = square_filter(core, 1, dilate=False)
+    (:func:`videosprites._matte.soft_alpha`'s) within ``feather`` + 1 px: its thin parts."""
+    interior = square_filter(seed & core, 1, dilate=False) | square_filter(core, 2, dilate=False)
     return core & ~square_filter(interior, feather + 1, dilate=True)
 
 

@@ -19,10 +19,12 @@ from ._plate import fit_light
 
 MIN_AREA = 10        # px; smaller components are noise
 ROI_MARGIN = 8       # px searched around the predicted crop, plus 3 × the last displacement
-MERGE_RATIO = 1.4    # area over the run's reference area above which another object has joined
+MERGE_RATIO = 1.4    # confident size over the reference above which another object has joined ...
 SPLIT_RATIO = 0.6    # ... below which the object split or is partly hidden
+SETTLED = 1.2        # a merge (split) lasts until the ratio is back under (over 1/) this
 MAX_FRACTION = 0.1   # a component covering more of the frame is never the object
-REFERENCE = 15       # recent unflagged samples whose median area and mean look are the reference
+IMPLAUSIBLE = 3.0    # area over the reference above which a sample is not kept at all (lost)
+REFERENCE = 45       # recent samples within SETTLED of it whose median area and mean look are the reference
 LOOK_TOL = 20.0      # grey levels: largest channel difference of the mean colour still the same object
 GROW_SIGMA = 1.6     # hysteresis: weak threshold on the 3×3 mean difference, in noise σ ...
 GROW_FRACTION = 0.4  # ... and at least this fraction of the mask threshold
@@ -94,17 +96,19 @@ class Tracker:
         self.shift = (0.0, 0.0)
         self.areas: deque = deque(maxlen=REFERENCE)
         self.looks: deque = deque(maxlen=REFERENCE)
+        self.sizes: deque = deque(maxlen=REFERENCE)   # their confident components' pixel counts
         self.seen: tuple[float, float] | None = None   # where the object was last seen
         self.light = 1.0
         self.flags = 0   # flags of the last sample
 
     # ------------------------------------------------------------ reference
     @property
-    def reference(self) -> tuple[float, np.ndarray] | None:
-        """(median area, mean look) of the run's recent unflagged samples, or None."""
+    def reference(self) -> tuple[float, np.ndarray, float] | None:
+        """(median area, mean look, median confident size) of the recent
+        unflagged samples, or None."""
         if len(self.areas) < 3:
             return None
-        return float(np.median(self.areas)), np.mean(self.looks, axis=0)
+        return float(np.median(self.areas)), np.mean(self.looks, axis=0), float(np.median(self.sizes))
 
     def _box(self, grow: float) -> tuple[int, int, int, int]:
         """Search box (x0, y0, x1, y1): the last crop moved by the last
@@ -144,7 +148,7 @@ class Tracker:
         if ref is None:
             near = None if self.pick is None else (self.pick[0] - origin[0], self.pick[1] - origin[1])
             return int(index[_matte.choose(labels, ids, sizes, near)])
-        same = np.abs(np.log(sizes / ref[0])) < np.log(MERGE_RATIO) * 0.8
+        same = np.abs(np.log(sizes / ref[2])) < np.log(MERGE_RATIO)
         for k in np.flatnonzero(same):
             same[k] = np.abs(self._look(region, labels == ids[k]) - ref[1]).max() <= LOOK_TOL
         if not same.any():
@@ -153,8 +157,8 @@ class Tracker:
         near = None if self.seen is None else (self.seen[0] - origin[0], self.seen[1] - origin[1])
         return int(index[_matte.choose(labels, ids, sizes, near)])
 
-    def _find(self, image: np.ndarray, box) -> tuple[_matte.Cutout, np.ndarray] | None:
-        """The object's cutout in ``box`` and its mean look, or None."""
+    def _find(self, image: np.ndarray, box) -> tuple[_matte.Cutout, np.ndarray, int] | None:
+        """The object's cutout in ``box``, its mean look and its confident size, or None."""
         x0, y0, x1, y1 = box
         region, plate = image[y0:y1, x0:x1], self._plate(y0, y1, x0, x1)
         d = _matte.difference(region, plate, None if self.keep is None else self.keep[y0:y1, x0:x1], self.lut)
@@ -165,14 +169,17 @@ class Tracker:
         if j is None:
             return None
         mask = _morph.grow(d, labels, ids[j], self.low)
+        ref = self.reference
+        if mask.sum() > (self.max_area if ref is None else IMPLAUSIBLE * ref[0]):
+            mask = labels == ids[j]  # leaked into a shadow or a lighting change: the core only
         ys, xs = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
         pad = self.feather + 1
         sl = (slice(max(0, ys[0] - pad), min(d.shape[0], ys[-1] + 1 + pad)),
               slice(max(0, xs[0] - pad), min(d.shape[1], xs[-1] + 1 + pad)))
         cut = _matte.matte(region[sl], plate[sl], d[sl], mask[sl], self.lo, self.hi, self.feather,
                            (x0 + sl[1].start, y0 + sl[0].start), lut=self.lut, out=self.out,
-                           noise=self.noise)
-        return cut, self._look(region[sl], labels[sl] == ids[j])
+                           noise=self.noise, seed=labels[sl] == ids[j])
+        return cut, self._look(region[sl], labels[sl] == ids[j]), int(sizes[j])
 
     def touches(self, cut: _matte.Cutout, box, *, inner: bool) -> bool:
         """True when the crop reaches an edge of ``box`` = (x0, y0, x1, y1); with
@@ -191,8 +198,9 @@ class Tracker:
 
         The box around the predicted position is tried, then one four times
         wider, then the whole frame, until the object lies inside the box.
-        A sample whose area leaves [SPLIT_RATIO, MERGE_RATIO] × the reference
-        is kept but flagged merged or partial, and ends the run.
+        A sample whose confident size leaves [SPLIT_RATIO, MERGE_RATIO] × the reference
+        is kept but flagged merged or partial, and ends the run; the flag stays
+        until the area is back within SETTLED of the reference.
         """
         self.light = fit_light(image, self.plate, self.keep, self.lut)
         was = self.last
@@ -204,10 +212,18 @@ class Tracker:
         if found is None:
             self._lose()
             return Step(None, 0, True, "lost" if was is not None else None, self.light)
-        cut, look = found
+        cut, look, size = found
         ref = self.reference
-        ratio = 1.0 if ref is None else cut.area / ref[0]
-        merged, partial = ratio > MERGE_RATIO, ratio < SPLIT_RATIO
+        # merged when the confident core or the grown matte (hysteresis can walk
+        # into a touching object's faint pixels) outgrows the reference; partial
+        # by the core alone (the grown faint parts are noisier)
+        ratio = 1.0 if ref is None else size / ref[2]
+        grown = 1.0 if ref is None else max(ratio, cut.area / ref[0])
+        if ref is not None and cut.area > IMPLAUSIBLE * ref[0]:  # no sprite far larger than the object
+            self._lose()
+            return Step(None, 0, True, "lost" if was is not None else None, self.light)
+        merged = grown > (SETTLED if self.flags & FLAG_MERGED else MERGE_RATIO)
+        partial = ratio < (1 / SETTLED if self.flags & FLAG_PARTIAL else SPLIT_RATIO)
         if ref is not None and not (merged or partial) and np.abs(look - ref[1]).max() > LOOK_TOL:
             self._lose()  # nearest, but not the same object: search anew next frame
             return Step(None, 0, True, "lost" if was is not None else None, self.light)
@@ -219,7 +235,8 @@ class Tracker:
         if was is not None:
             self.shift = (cut.centroid[0] - was.centroid[0], cut.centroid[1] - was.centroid[1])
         self.last, self.seen, self.flags = cut, cut.centroid, int(flags)
-        if not flags:
+        if not flags and 1 / SETTLED <= ratio and grown <= SETTLED:  # slow growth by a touching object is not learnt
             self.areas.append(cut.area)
             self.looks.append(look)
+            self.sizes.append(size)
         return Step(cut, int(flags), new_run, event, self.light)

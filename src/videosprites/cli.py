@@ -100,6 +100,8 @@ def _extract_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--pick", help="X,Y: follow the object nearest this point instead of the largest")
     p.add_argument("--ignore", help="x0,y0,x1,y1: region never taken as foreground")
     p.add_argument("--canvas", type=int, default=64, help="analysis canvas side in px (default 64)")
+    p.add_argument("--keep-flagged", action="store_true", help="let flagged samples (merged, partial, "
+                   "at the border, odd area or shape) into features and the graph")
 
 
 @command("extract", "cut the moving object out of a video into sprites.h5 (soft alpha, "
@@ -118,7 +120,7 @@ def _extract_kwargs(args) -> dict:
     return dict(background=args.background, key=args.key, threshold=args.threshold,
                 pick=_numbers(args.pick, name="--pick", count=2, form="X,Y"),
                 ignore=_numbers(args.ignore, name="--ignore", count=4, form="x0,y0,x1,y1"),
-                canvas=args.canvas)
+                canvas=args.canvas, keep_flagged=args.keep_flagged)
 
 # (other stages' subcommands go between synth and render, in pipeline order)
 

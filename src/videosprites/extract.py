@@ -22,172 +22,31 @@ import importlib
 import mmap
 import os
 import queue
-import re
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterator
 
 import h5py
 import numpy as np
 
-from . import _canvas, _matte, _store
-from ._plate import KEYS, auto_threshold, background_plate, is_gray, noise_level, sample_differences
+from . import _canvas, _store
+from ._options import Options, check_options
+from ._plate import auto_threshold, background_plate, is_gray, noise_level, sample_differences
 from ._progress import bar
-from ._track import FLAG_AREA, FLAG_NAMES, FLAG_SHAPE, MIN_AREA, Step, Tracker, keep_mask
-from .errors import ExtractionError, InputError, ParameterError
+from ._runs import AREA_FAR, SHAPE_FAR, VELOCITY_HALF, far_from_run, runs, summary, velocity
+from ._track import (FLAG_AREA, FLAG_SHAPE, GROW_FRACTION, GROW_SIGMA, MERGE_RATIO, MIN_AREA, SPLIT_RATIO,
+                     Step, Tracker, keep_mask)
+from .errors import ExtractionError
 from .library import SpriteLibrary, SpritesWriter
 from .video import VideoInfo, iter_frames, luma_lut, probe
+
+__all__ = ["check_options", "extract", "runs", "summary", "velocity"]
 
 STACK_MARGIN = 0.05    # fraction of the canvas kept free on each side
 STACK_PERCENTILE = 95  # percentile over samples of the alpha-mass radius that must fit the canvas
 STACK_MASS = 0.95      # fraction of each sprite's alpha mass inside that radius (the mouse's
                        # tail holds ~10 %: 0.98 reaches its tip; 0.90 clips the stytra fish)
 STACK_SAMPLES = 512    # samples (evenly spaced) the radius is measured on
-VELOCITY_HALF = 2      # half-width of the derivative window, frames
-AREA_FAR = 1.5         # area over (or under) its run's median beyond which a sample is flagged
-SHAPE_FAR = 1.8        # the same for the alpha-mass radius (a sprite's extent)
-
-
-@dataclass(frozen=True)
-class Options:
-    """Validated extraction options (see :func:`extract`)."""
-
-    background: str | None
-    key: tuple[int, int, int] | None
-    threshold: float | None
-    pick: tuple[float, float] | None
-    ignore: tuple[int, int, int, int] | None
-    canvas: int
-    feather: int
-    plate_frames: int
-
-
-def _check_key(key: str | None) -> tuple[int, int, int] | None:
-    if key is None:
-        return None
-    if key in KEYS:
-        return KEYS[key]
-    if re.fullmatch(r"#[0-9a-fA-F]{6}", str(key)):
-        return tuple(int(key[i:i + 2], 16) for i in (1, 3, 5))
-    raise ParameterError(f"--key must be blue, green or #rrggbb, got {key!r}")
-
-
-def _check_ignore(ignore, info: VideoInfo) -> tuple[int, int, int, int] | None:
-    if ignore is None:
-        return None
-    try:
-        x0, y0, x1, y1 = (int(v) for v in ignore)
-    except (TypeError, ValueError):
-        raise ParameterError(f"--ignore must be x0,y0,x1,y1 (four integers), got {ignore!r}") from None
-    w, h = info.width, info.height
-    if not (0 <= x0 < x1 <= w and 0 <= y0 < y1 <= h):
-        raise ParameterError(f"--ignore {x0},{y0},{x1},{y1} must satisfy 0 ≤ x0 < x1 ≤ {w} and "
-                             f"0 ≤ y0 < y1 ≤ {h} (the frame is {w}×{h})")
-    if (x1 - x0) * (y1 - y0) == w * h:
-        raise ParameterError("--ignore covers the whole frame: give a smaller region")
-    return x0, y0, x1, y1
-
-
-def _check_pick(pick, info: VideoInfo, ignore) -> tuple[float, float] | None:
-    if pick is None:
-        return None
-    try:
-        x, y = (float(v) for v in pick)
-    except (TypeError, ValueError):
-        raise ParameterError(f"--pick must be X,Y (two numbers), got {pick!r}") from None
-    if not (0 <= x < info.width and 0 <= y < info.height):
-        raise ParameterError(f"--pick {x:g},{y:g} is outside the {info.width}×{info.height} frame")
-    if ignore and ignore[0] <= x < ignore[2] and ignore[1] <= y < ignore[3]:
-        raise ParameterError(f"--pick {x:g},{y:g} lies inside the --ignore region")
-    return x, y
-
-
-def check_options(info: VideoInfo, *, background=None, key=None, threshold=None, pick=None,
-                  ignore=None, canvas=64, feather=3, plate_frames=60) -> Options:
-    """Validate the options of :func:`extract` against the video; raise
-    ParameterError / InputError naming the option, the rule and the fix."""
-    if background is not None and key is not None:
-        raise ParameterError("give either --background or --key, not both")
-    if background not in (None, "median") and not Path(background).is_file():
-        raise InputError(f"background plate {background} does not exist: give an image file or 'median'")
-    if threshold is not None and not (isinstance(threshold, (int, float)) and 0 < threshold < 255):
-        raise ParameterError(f"--threshold must be a number between 0 and 255, got {threshold!r}")
-    if not (isinstance(canvas, int) and 8 <= canvas <= 1024):
-        raise ParameterError(f"--canvas must be an integer from 8 to 1024, got {canvas!r}")
-    if not (isinstance(feather, int) and 1 <= feather <= 32):
-        raise ParameterError(f"feather must be an integer from 1 to 32 px, got {feather!r}")
-    if not (isinstance(plate_frames, int) and plate_frames >= 3):
-        raise ParameterError(f"plate_frames must be an integer ≥ 3, got {plate_frames!r}")
-    ignore = _check_ignore(ignore, info)
-    return Options(background=background, key=_check_key(key), threshold=threshold,
-                   pick=_check_pick(pick, info, ignore), ignore=ignore, canvas=canvas,
-                   feather=feather, plate_frames=plate_frames)
-
-
-# ----------------------------------------------------------- samples → library
-
-def velocity(position: np.ndarray, run: np.ndarray, half: int = VELOCITY_HALF) -> np.ndarray:
-    """Smoothed centroid velocity within each run, px/frame.
-
-    The least-squares slope over a centred window of ±h frames,
-    v_i = Σ_{k=1..h} k (p_{i+k} − p_{i−k}) / Σ_{k=1..h} 2k², where h = ``half``
-    shrinks near a run's ends; the first and last sample of a run take a
-    one-sided difference, a one-frame run has velocity 0.
-
-    Parameters
-    ----------
-    position : (N, 2) float64 ndarray, (x, y) per sample, consecutive frames within a run.
-    run : (N,) int ndarray, run id per sample (each run contiguous).
-
-    Returns
-    -------
-    (N, 2) float64 ndarray.
-    """
-    n = len(position)
-    idx = np.arange(n)
-    starts = np.r_[0, np.flatnonzero(np.diff(run)) + 1] if n else np.zeros(0, int)
-    lengths = np.diff(np.r_[starts, n])
-    start, stop = np.repeat(starts, lengths), np.repeat(starts + lengths, lengths)
-    h = np.minimum(half, np.minimum(idx - start, stop - 1 - idx))
-    num, den = np.zeros((n, 2)), np.zeros(n)
-    for k in range(1, half + 1):
-        use = h >= k
-        num += (use * k)[:, None] * (position[np.where(use, idx + k, idx)] - position[np.where(use, idx - k, idx)])
-        den += use * 2.0 * k * k
-    first, last = (h == 0) & (idx + 1 < stop), (h == 0) & (idx > start)
-    num[first] = position[idx[first] + 1] - position[first]
-    num[last] = position[last] - position[idx[last] - 1]
-    den[first | last] = 1.0
-    return num / np.maximum(den, 1.0)[:, None]
-
-
-def runs(frames: np.ndarray, new_run: np.ndarray | None = None) -> np.ndarray:
-    """Run id per sample: a new run starts wherever the frame indices skip
-    (the object was missing there) or the tracker ended the run (``new_run``:
-    a merge, a split, a flagged stretch began or ended).
-
-    frames : (N,) int ndarray, increasing; new_run : (N,) bool or None → (N,) int32 ndarray.
-    """
-    cut = np.diff(frames) != 1
-    if new_run is not None and len(frames):
-        cut |= np.asarray(new_run, bool)[1:]
-    return np.r_[0, np.cumsum(cut)].astype(np.int32)[: len(frames)]
-
-
-def far_from_run(value: np.ndarray, run: np.ndarray, usable: np.ndarray, factor: float) -> np.ndarray:
-    """(N,) bool: ``value`` is more than ``factor`` × (or less than 1/``factor`` ×)
-    the median of its run's ``usable`` samples (all its samples when none is).
-
-    value : (N,) float; run : (N,) int, contiguous runs; usable : (N,) bool.
-    """
-    out = np.zeros(len(value), bool)
-    starts = np.r_[0, np.flatnonzero(np.diff(run)) + 1] if len(run) else np.zeros(0, int)
-    for a, b in zip(starts, np.r_[starts[1:], len(run)]):
-        v, ok = value[a:b], usable[a:b]
-        med = np.median(v[ok] if ok.any() else v)
-        out[a:b] = np.abs(np.log(np.maximum(v, 1e-9) / max(med, 1e-9))) > np.log(factor)
-    return out
 
 
 def _fresh_bytes(n: int) -> np.ndarray:
@@ -359,7 +218,7 @@ def _library(got: _Samples, plate: np.ndarray, info: VideoInfo, opts: Options, p
 
 def extract(video: str | os.PathLike, out_dir: str | os.PathLike, *, background: str | None = None,
             key: str | None = None, threshold: float | None = None, pick=None, ignore=None,
-            canvas: int = 64, feather: int = 3, plate_frames: int = 60,
+            canvas: int = 64, feather: int = 3, plate_frames: int = 60, keep_flagged: bool = False,
             quiet: bool = True) -> SpriteLibrary:
     """Extract the moving object of ``video`` into a sprite library.
 
@@ -386,6 +245,9 @@ def extract(video: str | os.PathLike, out_dir: str | os.PathLike, *, background:
         canvas with a 5 % margin (:func:`videosprites._canvas.stack_scale`), so
         a thin tail may be clipped at the canvas edge but the body fills it.
     feather : px around the mask within which alpha is soft.
+    keep_flagged : let flagged samples (merged, partial, at the border, area or
+        shape far from their run's) into features and the graph; by default
+        they are kept in sprites.h5 only (:meth:`SpriteLibrary.usable`).
     quiet : no progress bar.
 
     Returns
@@ -414,7 +276,8 @@ def extract(video: str | os.PathLike, out_dir: str | os.PathLike, *, background:
     """
     info = probe(video)
     opts = check_options(info, background=background, key=key, threshold=threshold, pick=pick,
-                         ignore=ignore, canvas=canvas, feather=feather, plate_frames=plate_frames)
+                         ignore=ignore, canvas=canvas, feather=feather, plate_frames=plate_frames,
+                         keep_flagged=keep_flagged)
     plate, samples = background_plate(video, info, key=opts.key, background=opts.background,
                                       count=opts.plate_frames)
     gray = opts.key is None and is_gray(plate, samples)
@@ -428,17 +291,20 @@ def extract(video: str | os.PathLike, out_dir: str | os.PathLike, *, background:
         got = _stream(video, tracker, gray=gray, total=info.frames, quiet=quiet, spill=writer.append,
                       meanwhile=_preload)
         _check_found(got, video)
-        lib, fill_stack = _library(got, plate, info, opts, _params(opts, thr, len(samples), gray),
+        lib, fill_stack = _library(got, plate, info, opts, _params(opts, thr, noise_level(diffs), len(samples), gray),
                                    _source(video, info, got))
         _write(lib, fill_stack, writer, h5_tmp, png_tmp)
     return lib
 
 
-def _params(opts: Options, threshold: float, plate_frames: int, gray: bool) -> dict:
+def _params(opts: Options, threshold: float, noise: float, plate_frames: int, gray: bool) -> dict:
     """The parameters stored in sprites.h5."""
     return dict(background=opts.background or ("key" if opts.key else "median"),
                 key=opts.key, threshold=threshold, pick=opts.pick, ignore=opts.ignore, canvas=opts.canvas,
                 feather=opts.feather, plate_frames=plate_frames, gray=gray, min_area=MIN_AREA,
+                keep_flagged=opts.keep_flagged, noise=noise,
+                grow_low=max(GROW_SIGMA * noise, GROW_FRACTION * threshold), merge_ratio=MERGE_RATIO,
+                split_ratio=SPLIT_RATIO, area_far=AREA_FAR, shape_far=SHAPE_FAR,
                 velocity_half=VELOCITY_HALF, stack_margin=STACK_MARGIN,
                 stack_percentile=STACK_PERCENTILE, stack_mass=STACK_MASS)
 
@@ -497,28 +363,3 @@ def _write(lib: SpriteLibrary, fill_stack: Callable[[], np.ndarray], writer: Spr
             raise
         extract_figure(lib, png_tmp)
         saved.result()
-
-
-def _ranges(frames: np.ndarray, limit: int = 6) -> str:
-    """'3–7, 12, 40–41' for sorted frame indices (the first ``limit`` ranges, then '…')."""
-    if len(frames) == 0:
-        return ""
-    cut = np.flatnonzero(np.diff(frames) != 1) + 1
-    parts = [f"{a[0]}–{a[-1]}" if len(a) > 1 else f"{a[0]}" for a in np.split(frames, cut)]
-    return ", ".join(parts[:limit]) + (", …" if len(parts) > limit else "")
-
-
-def summary(lib: SpriteLibrary) -> str:
-    """One paragraph for the user: samples, runs, identity events and the
-    flagged samples by kind with their frames."""
-    events = [e for _, e in lib.events]
-    text = (f"{lib.n} sprites from {lib.source.get('frames', lib.n)} frames in {len(np.unique(lib.run))} run(s); "
-            f"{events.count('merge')} suspected merge(s), {events.count('split') + events.count('lost')} "
-            f"identity break(s) ({events.count('split')} split, {events.count('lost')} lost)")
-    flagged = lib.flags != 0
-    if not flagged.any():
-        return text + "; no sample flagged"
-    kinds = [f"{name} {int(np.count_nonzero(lib.flags & bit))} (frames {_ranges(lib.frame[(lib.flags & bit) != 0])})"
-             for bit, name in FLAG_NAMES.items() if np.any(lib.flags & bit)]
-    return (text + f"; {int(flagged.sum())} flagged, kept in sprites.h5 but left out of features "
-            f"and the graph: " + "; ".join(kinds))

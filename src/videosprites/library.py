@@ -52,7 +52,7 @@ class SpriteLibrary:
         Quality bits (``videosprites._track.FLAG_*``): 1 area or 2 shape far
         from the run's median, 4 touches the frame border, 8 merged with
         another object, 16 partial (split or partly hidden). Flagged samples are
-        kept but left out of features and the graph unless asked (:meth:`usable`).
+        kept but left out of the graph unless extraction kept them (:meth:`usable`).
     light : (N,) float32 ndarray
         The frame's light against the plate: the gain g with I ≈ g·B.
     background : (H, W, 3) uint8 ndarray
@@ -109,13 +109,17 @@ class SpriteLibrary:
         return self.crops[self.crop_offsets[i]:self.crop_offsets[i + 1]].reshape(h, w, 4)
 
     def has_next(self) -> np.ndarray:
-        """(N,) bool: sample i's natural successor i+1 exists (same run, next frame)."""
-        return natural_successors(self.run, self.frame)
+        """(N,) bool: sample i's natural successor i+1 exists (same run, next
+        frame) and both are :meth:`usable`. Every stage builds its transitions
+        from this (T_ij needs has_next[i] and has_next[j − 1]), so a sample that
+        is not usable has no transition in or out: it is left out of the
+        candidates, the labels and the graph."""
+        return usable_successors(self.run, self.frame, self.usable())
 
-    def usable(self, *, flagged: bool = False) -> np.ndarray:
+    def usable(self) -> np.ndarray:
         """(N,) bool: the samples features and the graph use: the unflagged
-        ones, or all with ``flagged=True``."""
-        return np.ones(self.n, bool) if flagged else self.flags == 0
+        ones, or all when extraction was asked to keep them (``params["keep_flagged"]``)."""
+        return np.ones(self.n, bool) if self.params.get("keep_flagged") else self.flags == 0
 
     def centroid_in_crop(self, i: int) -> np.ndarray:
         """(2,) float64: sample i's centroid (x, y) relative to its crop's top-left."""
@@ -202,3 +206,20 @@ def natural_successors(run: np.ndarray, frame: np.ndarray) -> np.ndarray:
     nxt[:-1] = (run[1:] == run[:-1]) & (frame[1:] == frame[:-1] + 1)
     return nxt
 
+
+
+def usable_successors(run: np.ndarray, frame: np.ndarray, usable: np.ndarray) -> np.ndarray:
+    """(N,) bool: :func:`natural_successors` where sample i and i+1 are both
+    ``usable`` ((N,) bool), see :meth:`SpriteLibrary.has_next`."""
+    nxt = natural_successors(run, frame)
+    nxt[:-1] &= usable[:-1] & usable[1:]
+    return nxt & usable
+
+
+def successors_in(f: h5py.File) -> np.ndarray:
+    """:meth:`SpriteLibrary.has_next` of the open ``sprites.h5`` ``f``, read
+    without its crops (flags missing before format_version 2: all usable)."""
+    run, frame = f["run"][()], f["frame"][()]
+    flags = f["flags"][()] if "flags" in f else np.zeros(frame.shape[0], np.uint8)
+    keep = _store.params_of(f).get("keep_flagged", False)
+    return usable_successors(run, frame, np.ones(frame.shape[0], bool) if keep else flags == 0)

@@ -3,8 +3,8 @@ a second creature that crosses and touches the first, a thin faint tail on the
 fish, and lighting drift (``vsprite synth --second --tail --drift G``).
 
 - **Second creature**: a smaller (0.75 L), grey-blue fish drawn *under* the
-  first. It circles the first at a distance that swings between 0 (they
-  overlap) and 1.6 L with a period of :data:`SECOND_PERIOD` frames, so the two
+  first. It circles the first at a distance that swings between 1.6 L (at
+  the start) and 0 (they overlap) with a period of :data:`SECOND_PERIOD` frames, so the two
   touch, merge and separate several times. Its own pose (same columns) goes to
   ``<stem>.second.pose.csv``; the first creature's alpha is unchanged.
 - **Thin faint tail**: a filament 1.8 px wide and 0.45 L long behind the tail
@@ -38,11 +38,12 @@ def light(drift: float, frames: int, k: int) -> tuple[float, float]:
 
 def second_pose(first: dict, length: float) -> dict:
     """The second creature's pose (x, y, heading, speed, phase, amplitude, bend
-    arrays): circling the first at distance 1.6 L·|sin(πk/P)|, heading along
+    arrays): circling the first at distance 1.6 L·|cos(πk/P)| (apart at the
+    start), heading along
     its own motion."""
     n = len(first["x"])
     k = np.arange(n, dtype=np.float64)
-    r = 1.6 * length * np.abs(np.sin(np.pi * k / SECOND_PERIOD))
+    r = 1.6 * length * np.abs(np.cos(np.pi * k / SECOND_PERIOD))
     around = 2 * np.pi * k / (2.3 * SECOND_PERIOD)
     x, y = first["x"] + r * np.cos(around), first["y"] + r * np.sin(around)
     vx, vy = np.gradient(x), np.gradient(y)
