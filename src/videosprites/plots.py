@@ -72,7 +72,7 @@ def extract_figure(lib, path: str | os.PathLike) -> None:
                        edgecolor="k", label=f"{kind} ({kinds.count(kind)})")
     if bad.any() or kinds:
         ax.legend(loc="best", fontsize=7)
-    ax.set_title(f"trajectory: {len(np.unique(lib.run))} runs, {kinds.count('merge')} merges, "
+    ax.set_title(f"{len(np.unique(lib.run))} runs, {kinds.count('merge')} merges, "
                  f"{kinds.count('split') + kinds.count('lost')} identity breaks")
     for a in axes:
         a.set_xticks([]) if a is axes[1] else a.set_xlabel("x (px)")
