@@ -546,3 +546,41 @@ def test_cli_no_foreground_fails_cleanly(tmp_path):
     video = _write(tmp_path / "flat.mp4", [np.full((48, 64), 128, np.uint8)] * 6)
     assert_clean_error(run_cli("extract", video, "-o", tmp_path / "p"), "no foreground")
     assert not (tmp_path / "p").exists()
+
+
+def test_fit_light_finds_the_gain_despite_the_object():
+    from videosprites._plate import fit_light
+
+    rng = np.random.default_rng(7)
+    plate = np.clip(ndimage.uniform_filter(rng.normal(120, 60, (120, 160)), 5), 0, 255).astype(np.int16)  # g·B < 255
+    for g in (0.7, 0.93, 1.0, 1.2):
+        image = np.clip(g * plate + rng.normal(0, 3, plate.shape), 0, 255)
+        image[30:70, 40:100] = 20  # a dark object over 12 % of the frame
+        got = fit_light(image.astype(np.uint8), plate)
+        assert abs(got - g) < 0.01, (g, got)
+        rgb = np.repeat(image.astype(np.uint8)[..., None], 3, 2)
+        assert fit_light(rgb, np.repeat(plate[..., None], 3, 2)) == pytest.approx(got)
+
+
+def test_thin_faint_part_gets_closed_form_alpha():
+    from videosprites import _thin
+
+    rng = np.random.default_rng(8)
+    plate = np.full((40, 60), 200, np.int16)
+    image = plate + rng.normal(0, 10, plate.shape)
+    image[15:25, 5:20] = 60            # a body
+    image[19:21, 20:55] = 170          # a faint 2-px tail: 30 levels, 3 σ
+    image = np.clip(image, 0, 255).astype(np.uint8)
+    d = _matte.difference(image, plate)
+    labels, ids, sizes, _ = _morph.segment(d, 60, 10)
+    seed = labels == ids[np.argmax(sizes)]
+    mask = _morph.grow(d, labels, int(ids[np.argmax(sizes)]), 16)
+    thin = _thin.thin_pixels(mask, seed, 3)
+    assert mask[19:21, 25:50].mean() > 0.9 and thin[19:21, 30:50].all()
+    assert _thin.needed(d, thin, 10.0) and not _thin.needed(d, thin, 2.0)
+    cut = _matte.matte(image, plate, d, mask, 30, 60, 3, (0, 0), noise=10.0, seed=seed)
+    a = np.zeros(plate.shape)
+    a[cut.origin[1]:cut.origin[1] + cut.rgba.shape[0], cut.origin[0]:cut.origin[0] + cut.rgba.shape[1]] = \
+        cut.rgba[..., 3] / 255
+    assert np.median(a[19:21, 25:50]) > 0.5  # the tail is kept, not dotted
+    assert a[5:12].max() == 0 and a[28:].max() == 0  # the floor stays transparent

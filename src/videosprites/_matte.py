@@ -70,8 +70,7 @@ def difference(image: np.ndarray, plate: np.ndarray, keep: np.ndarray | None = N
 
 def difference_reference(image: np.ndarray, plate: np.ndarray, keep: np.ndarray | None = None,
                          lut: np.ndarray | None = None) -> np.ndarray:
-    """numpy twin of :func:`difference`: the test oracle, and what
-    ``_plate.auto_threshold`` uses on its few subsampled frames (no numba start-up)."""
+    """numpy twin of :func:`difference` (the test oracle)."""
     d = np.abs((image if lut is None else lut[image]).astype(np.int16) - plate)
     d = d.max(axis=2) if d.ndim == 3 else d
     return (d if keep is None else d * keep).astype(np.uint8)
