@@ -39,9 +39,24 @@ def test_square_filter_matches_scipy():
         assert np.array_equal(_morph.clean(mask), _morph.clean_reference(mask))
 
 
-def test_fill_holes_and_components_match_scipy():
+def test_grow_matches_scipy_twin():
+    rng = np.random.default_rng(5)
+    grew = 0
+    for _ in range(60):
+        d = ndimage.uniform_filter(rng.integers(0, 120, rng.integers(3, 40, 2)), 2).astype(np.uint8)
+        labels, ids, _, _ = _morph.components(d >= 70, 1)
+        if not len(ids):
+            continue
+        seed, low = int(rng.choice(ids)), float(rng.uniform(20, 60))
+        got = _morph.grow(d, labels, seed, low)
+        assert np.array_equal(got, _morph.grow_reference(d, labels, seed, low))
+        assert not (got & (labels > 0) & (labels != seed)).any()  # never into another component
+        grew += got.sum() > (labels == seed).sum()
+    assert grew > 10
+
+
+def test_components_match_scipy():
     for mask, min_area in _masks(1):
-        assert np.array_equal(_morph.fill_holes(mask), ndimage.binary_fill_holes(mask))
         labels, ids, sizes, boxes = _morph.components(mask, min_area)
         ref, n = ndimage.label(mask, np.ones((3, 3)))
         count = np.bincount(ref.ravel(), minlength=n + 1)
@@ -77,7 +92,7 @@ def test_difference_and_fused_matte_match_numpy_twins():
         lut = rng.integers(0, 256, 256).astype(np.uint8)
         assert np.array_equal(_matte.difference(image, plate, None, lut),
                               _matte.difference_reference(image, plate, None, lut))
-        core = _morph.fill_holes(_morph.clean(d >= 90))
+        core = _morph.clean(d >= 90)
         if not core.any():
             continue
         tested += 1
@@ -200,18 +215,47 @@ def _blob_frame(size=(96, 64), at=((30, 30), (70, 20)), radii=(8, 5), value=40, 
 
 
 def test_tracker_takes_largest_or_picked_and_follows_it():
+    from videosprites._track import FLAG_BORDER
+
     plate = np.full((64, 96), 200, np.uint8)
     largest = Tracker(plate, threshold=40, feather=2)
-    cut, border = largest.step(_blob_frame())
-    assert not border and np.allclose(cut.centroid, (30, 30), atol=0.3)
+    step = largest.step(_blob_frame())
+    assert step.flags == 0 and np.allclose(step.cut.centroid, (30, 30), atol=0.3)
     picked = Tracker(plate, threshold=40, feather=2, pick=(75, 15))
     for k in range(5):
-        cut, _ = picked.step(_blob_frame(at=((30, 30), (70 - 2 * k, 20 + k))))
-        assert np.allclose(cut.centroid, (70 - 2 * k, 20 + k), atol=0.3)
+        step = picked.step(_blob_frame(at=((30, 30), (70 - 2 * k, 20 + k))))
+        assert np.allclose(step.cut.centroid, (70 - 2 * k, 20 + k), atol=0.3)
+        assert step.new_run == (k == 0) and step.event is None
     ignoring = Tracker(plate, threshold=40, feather=2, ignore=(0, 0, 50, 64))
-    assert np.allclose(ignoring.step(_blob_frame())[0].centroid, (70, 20), atol=0.3)
-    cut, border = largest.step(_blob_frame(at=((3, 30), (70, 20)), radii=(8, 2)))
-    assert border
+    assert np.allclose(ignoring.step(_blob_frame()).cut.centroid, (70, 20), atol=0.3)
+    step = largest.step(_blob_frame(at=((3, 30), (70, 20)), radii=(8, 2)))
+    assert step.flags & FLAG_BORDER
+
+
+def _two_discs(size, a, b):
+    """Disc A (r 7, grey 40) in front of disc B (r 7, grey 120) on grey 200."""
+    w, h = size
+    yy, xx = np.mgrid[0:h, 0:w]
+    img = np.full((h, w), 200, np.uint8)
+    img[(xx - b[0]) ** 2 + (yy - b[1]) ** 2 <= 49] = 120
+    img[(xx - a[0]) ** 2 + (yy - a[1]) ** 2 <= 49] = 40  # A in front
+    return img
+
+
+def test_tracker_keeps_one_identity_through_a_crossing():
+    from videosprites._track import FLAG_MERGED, FLAG_PARTIAL
+
+    tracker = Tracker(np.full((64, 160), 200, np.uint8), threshold=40, feather=2, pick=(20, 32))
+    steps = [tracker.step(_two_discs((160, 64), (20 + 3 * k, 32), (140 - 3 * k, 32))) for k in range(40)]
+    events = [s.event for s in steps if s.event]
+    assert "merge" in events
+    for k, s in enumerate(steps):
+        if s.cut is not None and not s.flags:  # every unflagged sample is disc A, never B
+            assert abs(s.cut.centroid[0] - (20 + 3 * k)) < 1.0, k
+    flagged = [k for k, s in enumerate(steps) if s.cut is not None and s.flags & (FLAG_MERGED | FLAG_PARTIAL)]
+    assert flagged and all(10 <= k <= 30 for k in flagged)  # only while they touch
+    assert sum(s.cut is not None and not s.flags for s in steps[30:]) >= 9  # A re-found after the crossing
+    assert steps[flagged[-1] + 1].new_run or steps[flagged[-1] + 1].cut is None
 
 
 def test_check_options_rejects_bad_values():
@@ -283,7 +327,9 @@ def _reference(path, threshold, lib):
     """Plain reference: median plate of every 4th frame, |frame − plate| >
     threshold, opened, largest 8-connected blob. Returns per sample of ``lib``
     the distance from our centroid to the blob's centroid and whether our
-    centroid lies on the blob (dilated by 2 px)."""
+    centroid lies in the blob's bounding box grown by 2 px (not on the blob:
+    the matte keeps the faint tail, and the centroid of a fish bent into a C
+    lies off its body)."""
     plate = np.median(np.stack([f for _, f in iter_frames(path, gray=True, step=4)]), 0)
     where = {int(f): i for i, f in enumerate(lib.frame)}
     gap, on = np.full(lib.n, np.nan), np.zeros(lib.n, bool)
@@ -296,25 +342,27 @@ def _reference(path, threshold, lib):
             i = where[k]
             y, x = np.nonzero(blob)
             gap[i] = np.hypot(x.mean() - lib.position[i, 0], y.mean() - lib.position[i, 1])
-            cx, cy = np.rint(lib.position[i]).astype(int)
-            on[i] = ndimage.binary_dilation(blob, iterations=2)[cy, cx]
+            cx, cy = lib.position[i]
+            on[i] = x.min() - 2 <= cx <= x.max() + 2 and y.min() - 2 <= cy <= y.max() + 2
     return gap, on
 
 
-def _check_real(lib: SpriteLibrary, visible: np.ndarray, gap: np.ndarray, on: np.ndarray):
+def _check_real(lib: SpriteLibrary, visible: np.ndarray, gap: np.ndarray, on: np.ndarray, far: float = 8.0):
     assert np.isin(visible, lib.frame).mean() >= 0.95
     alpha = lib.crops.reshape(-1, 4)[:, 3]
     assert ((alpha > 0) & (alpha < 255)).sum() >= 0.05 * (alpha > 0).sum()
     for i in range(0, lib.n, max(1, lib.n // 20)):
         a = lib.crop(i)[..., 3]
         assert ((a > 0) & (a < 255)).any()  # a soft edge in every sprite
-        lab, n = ndimage.label(a > 127, np.ones((3, 3)))
-        sizes = np.bincount(lab.ravel())[1:]
-        assert sizes.max() >= 0.9 * sizes.sum()  # one object
+        # one object: the largest 8-connected piece holds 90 % of the alpha mass
+        # (not of the α > ½ pixels: a faint tail is soft and a hard cut splits it)
+        lab, n = ndimage.label(a > 0, np.ones((3, 3)))
+        mass = np.bincount(lab.ravel(), weights=a.ravel().astype(float))[1:]
+        assert mass.max() >= 0.9 * mass.sum()
     assert np.isfinite(lib.velocity).all() and np.isfinite(lib.position).all()
-    # the centroid sits on the fish; it may differ from a hard-threshold blob's
-    # by a few px because the soft matte keeps more (or less) of the faint tail
-    assert on.mean() >= 0.95 and np.nanmedian(gap) < 8.0
+    # the centroid sits on the fish; it differs from a hard-threshold blob's
+    # by up to ``far`` px because the matte keeps the faint tail the blob loses
+    assert on.mean() >= 0.95 and np.nanmedian(gap) < far
     med = np.median(lib.area)
     assert ((lib.area > 0.5 * med) & (lib.area < 2 * med)).mean() > 0.95
 
@@ -329,7 +377,9 @@ def cstart_project(tmp_path_factory):
 
 def test_cstart_fish(cstart, cstart_project):
     lib, folder = cstart_project
-    _check_real(lib, np.arange(98), *_reference(cstart, 40, lib))
+    # the C-start's faint tail is ~50 px long: keeping it moves the centroid
+    # ~10 px from that of the threshold-40 blob, which loses it
+    _check_real(lib, np.arange(98), *_reference(cstart, 40, lib), far=14.0)
     assert lib.stack.shape == (lib.n, 64, 64, 4) and lib.stack[..., 3].max() == 255
     c = (64 - 1) / 2
     cy, cx = ndimage.center_of_mass(lib.stack[..., 3].astype(float).sum(0))
@@ -468,7 +518,7 @@ def bad_inputs(tmp_path, cstart):
 def test_cli_extract_writes_project(cstart, tmp_path):
     proc = run_cli("extract", cstart, "-o", tmp_path / "p", "--pick", "105,80", "--canvas", "48")
     assert proc.returncode == 0, proc.stderr
-    assert "98 sprites" in proc.stdout and "Traceback" not in proc.stderr
+    assert "sprites from 98 frames" in proc.stdout and "Traceback" not in proc.stderr
     lib = SpriteLibrary.load(tmp_path / "p" / "sprites.h5", stack=False)
     assert lib.params["pick"] == [105.0, 80.0] and lib.params["canvas"] == 48
 
@@ -496,3 +546,41 @@ def test_cli_no_foreground_fails_cleanly(tmp_path):
     video = _write(tmp_path / "flat.mp4", [np.full((48, 64), 128, np.uint8)] * 6)
     assert_clean_error(run_cli("extract", video, "-o", tmp_path / "p"), "no foreground")
     assert not (tmp_path / "p").exists()
+
+
+def test_fit_light_finds_the_gain_despite_the_object():
+    from videosprites._plate import fit_light
+
+    rng = np.random.default_rng(7)
+    plate = np.clip(ndimage.uniform_filter(rng.normal(120, 60, (120, 160)), 5), 0, 255).astype(np.int16)  # g·B < 255
+    for g in (0.7, 0.93, 1.0, 1.2):
+        image = np.clip(g * plate + rng.normal(0, 3, plate.shape), 0, 255)
+        image[30:70, 40:100] = 20  # a dark object over 12 % of the frame
+        got = fit_light(image.astype(np.uint8), plate)
+        assert abs(got - g) < 0.01, (g, got)
+        rgb = np.repeat(image.astype(np.uint8)[..., None], 3, 2)
+        assert fit_light(rgb, np.repeat(plate[..., None], 3, 2)) == pytest.approx(got)
+
+
+def test_thin_faint_part_gets_closed_form_alpha():
+    from videosprites import _thin
+
+    rng = np.random.default_rng(8)
+    plate = np.full((40, 60), 200, np.int16)
+    image = plate + rng.normal(0, 10, plate.shape)
+    image[15:25, 5:20] = 60            # a body
+    image[19:21, 20:55] = 170          # a faint 2-px tail: 30 levels, 3 σ
+    image = np.clip(image, 0, 255).astype(np.uint8)
+    d = _matte.difference(image, plate)
+    labels, ids, sizes, _ = _morph.segment(d, 60, 10)
+    seed = labels == ids[np.argmax(sizes)]
+    mask = _morph.grow(d, labels, int(ids[np.argmax(sizes)]), 16)
+    thin = _thin.thin_pixels(mask, seed, 3)
+    assert mask[19:21, 25:50].mean() > 0.9 and thin[19:21, 30:50].all()
+    assert _thin.needed(d, thin, 10.0) and not _thin.needed(d, thin, 2.0)
+    cut = _matte.matte(image, plate, d, mask, 30, 60, 3, (0, 0), noise=10.0, seed=seed)
+    a = np.zeros(plate.shape)
+    a[cut.origin[1]:cut.origin[1] + cut.rgba.shape[0], cut.origin[0]:cut.origin[0] + cut.rgba.shape[1]] = \
+        cut.rgba[..., 3] / 255
+    assert np.median(a[19:21, 25:50]) > 0.5  # the tail is kept, not dotted
+    assert a[5:12].max() == 0 and a[28:].max() == 0  # the floor stays transparent

@@ -9,9 +9,9 @@ from __future__ import annotations
 import os
 
 import av
+import numba
 import numpy as np
 
-from . import _matte
 from .errors import InputError
 from .video import VideoInfo, iter_frames, read_image
 
@@ -115,24 +115,97 @@ def is_gray(*images: np.ndarray) -> bool:
                for im in images)
 
 
-def auto_threshold(samples: np.ndarray, plate: np.ndarray, keep: np.ndarray | None = None) -> float:
-    """Mask threshold when none is given.
-
-    The largest of 20 grey levels, 3σ (σ = 1.4826 × the median absolute
-    difference of the sampled frames to the plate, a robust noise level) and a
-    quarter of the object's contrast (the 90th percentile of the differences
-    above the first two).
+def sample_differences(samples: np.ndarray, plate: np.ndarray, keep: np.ndarray | None = None) -> np.ndarray:
+    """Differences of every 4th pixel of the sampled frames to the plate, each
+    frame's light fitted first (:func:`fit_light`).
 
     samples : (K, H, W[, 3]) uint8; plate : (H, W[, 3]) uint8; keep : (H, W)
-    bool or None, pixels to use → float.
+    bool or None, pixels to use → (K, P) uint8, P the kept subsampled pixels.
     """
-    sub = np.s_[::2, ::2]  # every 4th pixel is plenty for two percentiles
-    keep = None if keep is None else keep[sub]
-    # numpy, not the numba kernel: numba's first-call start-up (~0.2 s) then
-    # happens on the matting thread while the first frames are decoded
-    ref = plate[sub].astype(np.int16)
-    d = np.stack([_matte.difference_reference(f[sub], ref, keep) for f in samples])
-    d = d if keep is None else d[:, keep]
-    floor = max(20.0, 3.0 * 1.4826 * float(np.median(d)))
+    sub = np.s_[::2, ::2]
+    # numpy, not the numba difference kernel: numba's first-call start-up (~0.2 s)
+    # then happens on the matting thread while the first frames are decoded
+    ref, full = plate[sub].astype(np.float64), plate.astype(np.int16)
+    d = []
+    for f in samples:
+        lit = np.abs(f[sub] - fit_light(f, full, keep) * ref)
+        d.append(lit.max(axis=-1) if f.ndim == 3 else lit)
+    d = np.stack(d)
+    return np.rint(d if keep is None else d[:, keep[sub]]).clip(0, 255).astype(np.uint8)
+
+
+def noise_level(d: np.ndarray) -> float:
+    """Robust noise σ of the differences ``d`` (any shape): 1.4826 × their median."""
+    return 1.4826 * float(np.median(d))
+
+
+def auto_threshold(d: np.ndarray) -> float:
+    """Mask threshold when none is given, from :func:`sample_differences`.
+
+    The largest of 20 grey levels, 3σ (σ = :func:`noise_level`) and a quarter
+    of the object's contrast (the 90th percentile of the differences above the
+    first two).
+    """
+    floor = max(20.0, 3.0 * noise_level(d))
     fg = d[d > floor]
     return max(floor, 0.25 * float(np.percentile(fg, 90))) if fg.size else floor
+
+
+# ------------------------------------------------------------- lighting drift
+
+LIGHT_STEP = 16  # px between the grid pixels each frame's light is fitted on
+
+
+@numba.njit(cache=True, nogil=True)
+def _light_kernel(image, plate, keep, lut, step):  # pragma: no cover - numba
+    """Gain g of the least-squares line lut[I] ≈ g·B through the origin over
+    the grid pixels, refitted twice on the pixels within 3 robust σ of the last fit."""
+    h, w = plate.shape
+    n = ((h + step - 1) // step) * ((w + step - 1) // step)
+    b, i = np.empty(n), np.empty(n)
+    k = 0
+    for y in range(step // 2, h, step):
+        for x in range(step // 2, w, step):
+            if keep[y, x]:
+                b[k], i[k] = plate[y, x], lut[image[y, x]]
+                k += 1
+    b, i = b[:k], i[:k]
+    use = np.ones(k, np.bool_)
+    g = 1.0
+    for _ in range(3):
+        bb = b[use]
+        if bb.size < 8 or (bb * bb).sum() == 0:
+            break
+        g = min(max((bb * i[use]).sum() / (bb * bb).sum(), 0.5), 2.0)
+        r = np.abs(i - g * b)
+        use = r <= 3.0 * 1.4826 * np.median(r[use]) + 1.0
+    return g
+
+
+def fit_light(image: np.ndarray, plate: np.ndarray, keep: np.ndarray | None = None,
+              lut: np.ndarray | None = None) -> float:
+    """The frame's light against the plate: the gain g with I ≈ g·B, fitted
+    on a grid of pixels every :data:`LIGHT_STEP` px (the object covers few of
+    them; pixels off the line by more than 3 robust σ are dropped and the line
+    refitted). A gain alone, not gain and offset: on a plate of little texture
+    under sensor noise (the C-start fish: plate σ 20, noise σ 13) the two trade
+    off against each other from frame to frame (measured swings of gain ±0.15
+    with offset ∓30), while one gain is well determined and is what a lamp
+    dimming or a camera's exposure changes.
+
+    Parameters
+    ----------
+    image : (H, W) or (H, W, 3) uint8 ndarray (the green channel is used for RGB).
+    plate : (H, W) or (H, W, 3) int16 ndarray.
+    keep : (H, W) bool ndarray or None (pixels to use).
+    lut : (256,) uint8 table applied to ``image`` first, or None.
+
+    Returns
+    -------
+    float, the gain clipped to [0.5, 2].
+    """
+    if image.ndim == 3:
+        image, plate = image[..., 1], plate[..., 1]
+    keep = np.ones(plate.shape, bool) if keep is None else keep
+    lut = np.arange(256, dtype=np.uint8) if lut is None else lut
+    return float(_light_kernel(image, plate, keep, lut, LIGHT_STEP))

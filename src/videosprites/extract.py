@@ -22,151 +22,31 @@ import importlib
 import mmap
 import os
 import queue
-import re
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterator
 
 import h5py
 import numpy as np
 
-from . import _canvas, _matte, _store
-from ._plate import KEYS, auto_threshold, background_plate, is_gray
+from . import _canvas, _store
+from ._extract_options import Options, check_options
+from ._plate import auto_threshold, background_plate, is_gray, noise_level, sample_differences
 from ._progress import bar
-from ._track import MIN_AREA, Tracker, keep_mask
-from .errors import ExtractionError, InputError, ParameterError
+from ._runs import AREA_FAR, SHAPE_FAR, VELOCITY_HALF, far_from_run, runs, summary, velocity
+from ._track import (FLAG_AREA, FLAG_SHAPE, GROW_FRACTION, GROW_SIGMA, MERGE_RATIO, MIN_AREA, SPLIT_RATIO,
+                     Step, Tracker, keep_mask)
+from .errors import ExtractionError
 from .library import SpriteLibrary, SpritesWriter
 from .video import VideoInfo, iter_frames, luma_lut, probe
+
+__all__ = ["check_options", "extract", "runs", "summary", "velocity"]
 
 STACK_MARGIN = 0.05    # fraction of the canvas kept free on each side
 STACK_PERCENTILE = 95  # percentile over samples of the alpha-mass radius that must fit the canvas
 STACK_MASS = 0.95      # fraction of each sprite's alpha mass inside that radius (the mouse's
                        # tail holds ~10 %: 0.98 reaches its tip; 0.90 clips the stytra fish)
 STACK_SAMPLES = 512    # samples (evenly spaced) the radius is measured on
-VELOCITY_HALF = 2      # half-width of the derivative window, frames
-
-
-@dataclass(frozen=True)
-class Options:
-    """Validated extraction options (see :func:`extract`)."""
-
-    background: str | None
-    key: tuple[int, int, int] | None
-    threshold: float | None
-    pick: tuple[float, float] | None
-    ignore: tuple[int, int, int, int] | None
-    canvas: int
-    feather: int
-    plate_frames: int
-
-
-def _check_key(key: str | None) -> tuple[int, int, int] | None:
-    if key is None:
-        return None
-    if key in KEYS:
-        return KEYS[key]
-    if re.fullmatch(r"#[0-9a-fA-F]{6}", str(key)):
-        return tuple(int(key[i:i + 2], 16) for i in (1, 3, 5))
-    raise ParameterError(f"--key must be blue, green or #rrggbb, got {key!r}")
-
-
-def _check_ignore(ignore, info: VideoInfo) -> tuple[int, int, int, int] | None:
-    if ignore is None:
-        return None
-    try:
-        x0, y0, x1, y1 = (int(v) for v in ignore)
-    except (TypeError, ValueError):
-        raise ParameterError(f"--ignore must be x0,y0,x1,y1 (four integers), got {ignore!r}") from None
-    w, h = info.width, info.height
-    if not (0 <= x0 < x1 <= w and 0 <= y0 < y1 <= h):
-        raise ParameterError(f"--ignore {x0},{y0},{x1},{y1} must satisfy 0 ≤ x0 < x1 ≤ {w} and "
-                             f"0 ≤ y0 < y1 ≤ {h} (the frame is {w}×{h})")
-    if (x1 - x0) * (y1 - y0) == w * h:
-        raise ParameterError("--ignore covers the whole frame: give a smaller region")
-    return x0, y0, x1, y1
-
-
-def _check_pick(pick, info: VideoInfo, ignore) -> tuple[float, float] | None:
-    if pick is None:
-        return None
-    try:
-        x, y = (float(v) for v in pick)
-    except (TypeError, ValueError):
-        raise ParameterError(f"--pick must be X,Y (two numbers), got {pick!r}") from None
-    if not (0 <= x < info.width and 0 <= y < info.height):
-        raise ParameterError(f"--pick {x:g},{y:g} is outside the {info.width}×{info.height} frame")
-    if ignore and ignore[0] <= x < ignore[2] and ignore[1] <= y < ignore[3]:
-        raise ParameterError(f"--pick {x:g},{y:g} lies inside the --ignore region")
-    return x, y
-
-
-def check_options(info: VideoInfo, *, background=None, key=None, threshold=None, pick=None,
-                  ignore=None, canvas=64, feather=3, plate_frames=60) -> Options:
-    """Validate the options of :func:`extract` against the video; raise
-    ParameterError / InputError naming the option, the rule and the fix."""
-    if background is not None and key is not None:
-        raise ParameterError("give either --background or --key, not both")
-    if background not in (None, "median") and not Path(background).is_file():
-        raise InputError(f"background plate {background} does not exist: give an image file or 'median'")
-    if threshold is not None and not (isinstance(threshold, (int, float)) and 0 < threshold < 255):
-        raise ParameterError(f"--threshold must be a number between 0 and 255, got {threshold!r}")
-    if not (isinstance(canvas, int) and 8 <= canvas <= 1024):
-        raise ParameterError(f"--canvas must be an integer from 8 to 1024, got {canvas!r}")
-    if not (isinstance(feather, int) and 1 <= feather <= 32):
-        raise ParameterError(f"feather must be an integer from 1 to 32 px, got {feather!r}")
-    if not (isinstance(plate_frames, int) and plate_frames >= 3):
-        raise ParameterError(f"plate_frames must be an integer ≥ 3, got {plate_frames!r}")
-    ignore = _check_ignore(ignore, info)
-    return Options(background=background, key=_check_key(key), threshold=threshold,
-                   pick=_check_pick(pick, info, ignore), ignore=ignore, canvas=canvas,
-                   feather=feather, plate_frames=plate_frames)
-
-
-# ----------------------------------------------------------- samples → library
-
-def velocity(position: np.ndarray, run: np.ndarray, half: int = VELOCITY_HALF) -> np.ndarray:
-    """Smoothed centroid velocity within each run, px/frame.
-
-    The least-squares slope over a centred window of ±h frames,
-    v_i = Σ_{k=1..h} k (p_{i+k} − p_{i−k}) / Σ_{k=1..h} 2k², where h = ``half``
-    shrinks near a run's ends; the first and last sample of a run take a
-    one-sided difference, a one-frame run has velocity 0.
-
-    Parameters
-    ----------
-    position : (N, 2) float64 ndarray, (x, y) per sample, consecutive frames within a run.
-    run : (N,) int ndarray, run id per sample (each run contiguous).
-
-    Returns
-    -------
-    (N, 2) float64 ndarray.
-    """
-    n = len(position)
-    idx = np.arange(n)
-    starts = np.r_[0, np.flatnonzero(np.diff(run)) + 1] if n else np.zeros(0, int)
-    lengths = np.diff(np.r_[starts, n])
-    start, stop = np.repeat(starts, lengths), np.repeat(starts + lengths, lengths)
-    h = np.minimum(half, np.minimum(idx - start, stop - 1 - idx))
-    num, den = np.zeros((n, 2)), np.zeros(n)
-    for k in range(1, half + 1):
-        use = h >= k
-        num += (use * k)[:, None] * (position[np.where(use, idx + k, idx)] - position[np.where(use, idx - k, idx)])
-        den += use * 2.0 * k * k
-    first, last = (h == 0) & (idx + 1 < stop), (h == 0) & (idx > start)
-    num[first] = position[idx[first] + 1] - position[first]
-    num[last] = position[last] - position[idx[last] - 1]
-    den[first | last] = 1.0
-    return num / np.maximum(den, 1.0)[:, None]
-
-
-def runs(frames: np.ndarray) -> np.ndarray:
-    """Run id per sample: a new run starts wherever the frame indices skip
-    (the object was missing or touched the frame border there).
-
-    frames : (N,) int ndarray, increasing → (N,) int32 ndarray.
-    """
-    return np.r_[0, np.cumsum(np.diff(frames) != 1)].astype(np.int32)[: len(frames)]
 
 
 def _fresh_bytes(n: int) -> np.ndarray:
@@ -189,7 +69,8 @@ class _Samples:
         self.spill, self.spilled = spill, 0
         self.offsets, self.shapes, self.origins, self.centroids, self.areas, self.frames = \
             [0], [], [], [], [], []
-        self.total = self.border = 0
+        self.flags, self.new_run, self.lights, self.events = [], [], [], []
+        self.total = 0
 
     def reserve(self, h: int, w: int) -> np.ndarray:
         """(h, w, 4) uint8 view of the buffer at its end, for the next crop."""
@@ -201,9 +82,18 @@ class _Samples:
             self.buffer = grown
         return self.buffer[start:end].reshape(h, w, 4)
 
-    def add(self, index: int, cut: _matte.Cutout) -> None:
-        """Commit ``cut``, whose crop was written by :meth:`reserve`'s view;
-        hand every :data:`SPILL` bytes of committed crops to ``spill``."""
+    def add(self, index: int, step: Step) -> None:
+        """Commit ``step``'s cutout, whose crop was written by :meth:`reserve`'s
+        view, and record its event; hand every :data:`SPILL` bytes of committed
+        crops to ``spill``."""
+        if step.event is not None:
+            self.events.append((index, step.event))
+        cut = step.cut
+        if cut is None:
+            return
+        self.flags.append(step.flags)
+        self.new_run.append(step.new_run)
+        self.lights.append(step.light)
         self.offsets.append(self.offsets[-1] + cut.rgba.size)
         self.shapes.append(cut.rgba.shape[:2])
         self.origins.append(cut.origin)
@@ -256,11 +146,8 @@ def _matte_all(waiting: queue.Queue, tracker: Tracker, out: _Samples, progress,
     side = None
     while (item := waiting.get()) is not None:
         index, image = item
-        cut, border = tracker.step(image)
+        out.add(index, tracker.step(image))
         out.total = index + 1
-        out.border += border
-        if cut is not None and not border:
-            out.add(index, cut)
         progress.update()
         if side is None and started is not None:
             side = started()
@@ -290,12 +177,12 @@ def _offer(waiting: queue.Queue, item, timeout: float = 0.05) -> bool:
 
 
 def _check_found(got: _Samples, path) -> None:
-    n, total = got.n, got.total
-    if n == 0 and got.border == 0:
+    n, total = int(np.sum(np.array(got.flags, int) == 0)), got.total
+    if got.n == 0:
         raise ExtractionError(f"no foreground found in any frame of {path}: the video looks static; "
                               "try a lower --threshold, --key or --background")
     if n < 0.5 * total:
-        extra = f" ({got.border} more touch the frame border)" if got.border else ""
+        extra = f" ({got.n - n} more are flagged: merged, partial or at the frame border)" if got.n > n else ""
         raise ExtractionError(f"the object was found in only {n} of {total} frames of {path}{extra}: "
                               "try --threshold, --pick, --ignore or --background")
 
@@ -310,23 +197,28 @@ def _library(got: _Samples, plate: np.ndarray, info: VideoInfo, opts: Options, p
     offsets = np.array(got.offsets, np.int64)
     crops = got.buffer[:offsets[-1]]
     frame = np.array(got.frames, np.int32)
-    run = runs(frame)
+    run = runs(frame, np.array(got.new_run, bool))
     centres = position - origin
-    pick = np.unique(np.linspace(0, len(shapes) - 1, min(len(shapes), STACK_SAMPLES)).astype(np.int64))
-    radius = _canvas.mass_radius(crops, offsets, shapes, centres, pick, fraction=STACK_MASS)
-    scale = _canvas.stack_scale(radius, opts.canvas, percentile=STACK_PERCENTILE, margin=STACK_MARGIN)
+    area, flags = np.array(got.areas, np.float64), np.array(got.flags, np.uint8)
+    radius = _canvas.mass_radius(crops, offsets, shapes, centres, np.arange(len(shapes)), fraction=STACK_MASS)
+    flags |= (FLAG_AREA * far_from_run(area, run, flags == 0, AREA_FAR)
+              | FLAG_SHAPE * far_from_run(radius, run, flags == 0, SHAPE_FAR)).astype(np.uint8)
+    good = flags == 0
+    pick = np.flatnonzero(good if good.any() else np.ones(len(flags), bool))
+    pick = pick[np.unique(np.linspace(0, len(pick) - 1, min(len(pick), STACK_SAMPLES)).astype(np.int64))]
+    scale = _canvas.stack_scale(radius[pick], opts.canvas, percentile=STACK_PERCENTILE, margin=STACK_MARGIN)
     stack = np.zeros((len(shapes), opts.canvas, opts.canvas, 4), np.uint8)
     lib = SpriteLibrary(crops=crops, crop_offsets=offsets, crop_shapes=shapes, crop_origin=origin,
                         frame=frame, position=position, velocity=velocity(position, run),
-                        area=np.array(got.areas, np.float64), run=run,
+                        area=area, run=run, flags=flags, light=np.array(got.lights, np.float32),
                         background=plate, stack=stack, stack_scale=scale, fps=info.fps,
-                        source=source, params=params)
+                        source=source, params=params, events=[[int(k), e] for k, e in got.events])
     return lib, lambda: _canvas.resample_stack(crops, offsets, shapes, centres, scale, opts.canvas, out=stack)
 
 
 def extract(video: str | os.PathLike, out_dir: str | os.PathLike, *, background: str | None = None,
             key: str | None = None, threshold: float | None = None, pick=None, ignore=None,
-            canvas: int = 64, feather: int = 3, plate_frames: int = 60,
+            canvas: int = 64, feather: int = 3, plate_frames: int = 60, keep_flagged: bool = False,
             quiet: bool = True) -> SpriteLibrary:
     """Extract the moving object of ``video`` into a sprite library.
 
@@ -353,6 +245,9 @@ def extract(video: str | os.PathLike, out_dir: str | os.PathLike, *, background:
         canvas with a 5 % margin (:func:`videosprites._canvas.stack_scale`), so
         a thin tail may be clipped at the canvas edge but the body fills it.
     feather : px around the mask within which alpha is soft.
+    keep_flagged : let flagged samples (merged, partial, at the border, area or
+        shape far from their run's) into features and the graph; by default
+        they are kept in sprites.h5 only (:meth:`SpriteLibrary.usable`).
     quiet : no progress bar.
 
     Returns
@@ -381,29 +276,35 @@ def extract(video: str | os.PathLike, out_dir: str | os.PathLike, *, background:
     """
     info = probe(video)
     opts = check_options(info, background=background, key=key, threshold=threshold, pick=pick,
-                         ignore=ignore, canvas=canvas, feather=feather, plate_frames=plate_frames)
+                         ignore=ignore, canvas=canvas, feather=feather, plate_frames=plate_frames,
+                         keep_flagged=keep_flagged)
     plate, samples = background_plate(video, info, key=opts.key, background=opts.background,
                                       count=opts.plate_frames)
     gray = opts.key is None and is_gray(plate, samples)
     work = (plate[..., 0], samples[..., 0]) if gray else (plate, samples)
-    thr = opts.threshold or auto_threshold(work[1], work[0], keep_mask(opts.ignore, info.height, info.width))
-    tracker = Tracker(work[0], threshold=thr, feather=opts.feather, ignore=opts.ignore, pick=opts.pick)
+    diffs = sample_differences(work[1], work[0], keep_mask(opts.ignore, info.height, info.width))
+    thr = opts.threshold or auto_threshold(diffs)
+    tracker = Tracker(work[0], threshold=thr, noise=noise_level(diffs), feather=opts.feather,
+                      ignore=opts.ignore, pick=opts.pick)
     with _outputs(Path(out_dir)) as (h5_tmp, png_tmp), h5py.File(h5_tmp, "w") as f:
         writer = SpritesWriter(f)
         got = _stream(video, tracker, gray=gray, total=info.frames, quiet=quiet, spill=writer.append,
                       meanwhile=_preload)
         _check_found(got, video)
-        lib, fill_stack = _library(got, plate, info, opts, _params(opts, thr, len(samples), gray),
+        lib, fill_stack = _library(got, plate, info, opts, _params(opts, thr, noise_level(diffs), len(samples), gray),
                                    _source(video, info, got))
         _write(lib, fill_stack, writer, h5_tmp, png_tmp)
     return lib
 
 
-def _params(opts: Options, threshold: float, plate_frames: int, gray: bool) -> dict:
+def _params(opts: Options, threshold: float, noise: float, plate_frames: int, gray: bool) -> dict:
     """The parameters stored in sprites.h5."""
     return dict(background=opts.background or ("key" if opts.key else "median"),
                 key=opts.key, threshold=threshold, pick=opts.pick, ignore=opts.ignore, canvas=opts.canvas,
                 feather=opts.feather, plate_frames=plate_frames, gray=gray, min_area=MIN_AREA,
+                keep_flagged=opts.keep_flagged, noise=noise,
+                grow_low=max(GROW_SIGMA * noise, GROW_FRACTION * threshold), merge_ratio=MERGE_RATIO,
+                split_ratio=SPLIT_RATIO, area_far=AREA_FAR, shape_far=SHAPE_FAR,
                 velocity_half=VELOCITY_HALF, stack_margin=STACK_MARGIN,
                 stack_percentile=STACK_PERCENTILE, stack_mass=STACK_MASS)
 

@@ -15,10 +15,11 @@ import numpy as np
 
 from . import _checks, _store
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: per-sample ``flags`` and ``light``, ``events`` attribute (1 reads as unflagged)
 CROP_CHUNK = 1 << 20  # bytes per HDF5 chunk of ``crops``
 _PER_SAMPLE = ("crop_offsets", "crop_shapes", "crop_origin", "frame", "position",
                "velocity", "area", "run")
+_ADDED = ("flags", "light")  # per-sample, since format_version 2
 
 
 @dataclass
@@ -44,7 +45,15 @@ class SpriteLibrary:
     area : (N,) float64 ndarray
         Sum of alpha (in [0, 1] units) of each crop, px.
     run : (N,) int32 ndarray
-        Run id; a run is a stretch of consecutive frames with the object found.
+        Run id; a run is a stretch of consecutive frames with the object found,
+        followed as one identity, all flagged or all unflagged.
+    flags : (N,) uint8 ndarray
+        Quality bits (``videosprites._track.FLAG_*``): 1 area or 2 shape far
+        from the run's median, 4 touches the frame border, 8 merged with
+        another object, 16 partial (split or partly hidden). Flagged samples are
+        kept but left out of the graph unless extraction kept them (:meth:`usable`).
+    light : (N,) float32 ndarray
+        The frame's light against the plate: the gain g with I ≈ g·B.
     background : (H, W, 3) uint8 ndarray
         Background plate.
     stack : (N, S, S, 4) uint8 ndarray
@@ -58,6 +67,8 @@ class SpriteLibrary:
         ``{"path", "sha256", "width", "height", "frames"}``.
     params : dict
         Extraction parameters.
+    events : list
+        ``[frame, kind]`` where the identity was broken: "merge", "split", "lost".
     """
 
     crops: np.ndarray
@@ -75,6 +86,16 @@ class SpriteLibrary:
     fps: float
     source: dict = field(default_factory=dict)
     params: dict = field(default_factory=dict)
+    flags: np.ndarray | None = None
+    light: np.ndarray | None = None
+    events: list = field(default_factory=list)
+
+    def __post_init__(self):
+        n = self.frame.shape[0]
+        if self.flags is None:
+            self.flags = np.zeros(n, np.uint8)
+        if self.light is None:
+            self.light = np.ones(n, np.float32)
 
     @property
     def n(self) -> int:
@@ -87,8 +108,17 @@ class SpriteLibrary:
         return self.crops[self.crop_offsets[i]:self.crop_offsets[i + 1]].reshape(h, w, 4)
 
     def has_next(self) -> np.ndarray:
-        """(N,) bool: sample i's natural successor i+1 exists (same run, next frame)."""
-        return natural_successors(self.run, self.frame)
+        """(N,) bool: sample i's natural successor i+1 exists (same run, next
+        frame) and both are :meth:`usable`. Every stage builds its transitions
+        from this (T_ij needs has_next[i] and has_next[j − 1]), so a sample that
+        is not usable has no transition in or out: it is left out of the
+        candidates, the labels and the graph."""
+        return usable_successors(self.run, self.frame, self.usable())
+
+    def usable(self) -> np.ndarray:
+        """(N,) bool: the samples features and the graph use: the unflagged
+        ones, or all when extraction was asked to keep them (``params["keep_flagged"]``)."""
+        return np.ones(self.n, bool) if self.params.get("keep_flagged") else self.flags == 0
 
     def centroid_in_crop(self, i: int) -> np.ndarray:
         """(2,) float64: sample i's centroid (x, y) relative to its crop's top-left."""
@@ -106,13 +136,14 @@ class SpriteLibrary:
         required = ("crops", "background", "stack") + _PER_SAMPLE
         with _store.open_checked(path, kind="sprites", format_version=FORMAT_VERSION,
                                  datasets=required) as f:
-            arrays = {name: f[name][()] for name in ("crops", "background") + _PER_SAMPLE}
+            arrays = {name: f[name][()] for name in ("crops", "background") + _PER_SAMPLE + _ADDED if name in f}
             ds = f["stack"]
             arrays["stack"] = ds[()] if stack else np.zeros((0, *ds.shape[1:]), np.uint8)
             fps, scale = float(f.attrs["fps"]), float(f.attrs["stack_scale"])
             _checks.sprites(Path(path), arrays, fps, scale)
             return cls(**arrays, stack_scale=scale, fps=fps,
-                       source=json.loads(f.attrs.get("source", "{}")), params=_store.params_of(f))
+                       source=json.loads(f.attrs.get("source", "{}")), params=_store.params_of(f),
+                       events=json.loads(f.attrs.get("events", "[]")))
 
 
 class SpritesWriter:
@@ -153,8 +184,9 @@ class SpritesWriter:
         f = self.f
         _store.stamp(f, kind="sprites", format_version=FORMAT_VERSION, params=lib.params,
                      inputs={"video": lib.source.get("sha256", "")})
-        for name in _PER_SAMPLE:
+        for name in _PER_SAMPLE + _ADDED:
             f.create_dataset(name, data=getattr(lib, name))
+        f.attrs["events"] = json.dumps(lib.events)
         f.create_dataset("background", data=lib.background)
         if stack_ready is not None:
             stack_ready()
@@ -172,3 +204,20 @@ def natural_successors(run: np.ndarray, frame: np.ndarray) -> np.ndarray:
     nxt[:-1] = (run[1:] == run[:-1]) & (frame[1:] == frame[:-1] + 1)
     return nxt
 
+
+
+def usable_successors(run: np.ndarray, frame: np.ndarray, usable: np.ndarray) -> np.ndarray:
+    """(N,) bool: :func:`natural_successors` where sample i and i+1 are both
+    ``usable`` ((N,) bool), see :meth:`SpriteLibrary.has_next`."""
+    nxt = natural_successors(run, frame)
+    nxt[:-1] &= usable[:-1] & usable[1:]
+    return nxt & usable
+
+
+def successors_in(f: h5py.File) -> np.ndarray:
+    """:meth:`SpriteLibrary.has_next` of the open ``sprites.h5`` ``f``, read
+    without its crops (flags missing before format_version 2: all usable)."""
+    run, frame = f["run"][()], f["frame"][()]
+    flags = f["flags"][()] if "flags" in f else np.zeros(frame.shape[0], np.uint8)
+    keep = _store.params_of(f).get("keep_flagged", False)
+    return usable_successors(run, frame, np.ones(frame.shape[0], bool) if keep else flags == 0)
