@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import json
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -217,11 +218,16 @@ def creature_rows(creature: str, root: Path) -> list[dict]:
     return rows
 
 
-def _make_time(video: Path, out: Path, src: str | None) -> tuple[float, str]:
+def _make_time(video: Path, out: Path, src: str | None) -> tuple[float, float, str]:
+    """Wall and CPU seconds (user + system, the child's) of ``vsprite make``, and what it printed.
+    On a shared machine the CPU time is the steadier of the two."""
     env = dict(os.environ, **({"PYTHONPATH": src} if src else {}))
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = _cli("make", video, "-o", out, env=env)
-    return time.perf_counter() - t0, proc.stdout
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime), proc.stdout
 
 
 def mouse_rows(root: Path) -> list[dict]:
@@ -229,16 +235,18 @@ def mouse_rows(root: Path) -> list[dict]:
     if not video.is_file():
         print("bench_coverage: mouse skipped, ../shared/data absent")
         return []
-    t_new, out = _make_time(video, root / "mouse", None)
+    t_new, cpu_new, out = _make_time(video, root / "mouse", None)
     g = json.loads((root / "mouse" / "metric.json").read_text())["report"]["graph"]
     ref, ratio = "", ""
     if BASE_SRC:
-        t_base, _ = _make_time(video, root / "mouse_base", BASE_SRC)
+        t_base, cpu_base, _ = _make_time(video, root / "mouse_base", BASE_SRC)
         base = json.loads((root / "mouse_base" / "metric.json").read_text())["report"]["graph"]
-        ref = f"{t_base:.1f} s before issue 12 (kept {base['samples_kept']} of {base['samples']})"
-        ratio = f"{t_base / t_new:.2f}×"
+        ref = (f"{t_base:.1f} s wall, {cpu_base:.1f} s CPU before issue 12 (kept {base['samples_kept']} "
+               f"of {base['samples']})")
+        ratio = f"{cpu_base / cpu_new:.2f}× CPU"
     line = next((ln for ln in out.splitlines() if ln.startswith("train:")), "")
-    return [row(STAGE, "mouse: `vsprite make` as a fresh process", f"{t_new:.1f} s", ref, ratio,
+    return [row(STAGE, "mouse: `vsprite make` as a fresh process", f"{t_new:.1f} s wall, {cpu_new:.1f} s CPU",
+                ref, ratio,
                 notes=f"graph keeps {g['samples_kept']} of {g['samples']} samples "
                       f"({100 * g['samples_kept'] / g['samples']:.0f} %), {g['samples_alive']} alive with a choice; "
                       f"targets ≥ 90 %, ≤ 60 s; make says: {line}")]
