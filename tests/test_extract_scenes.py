@@ -106,7 +106,7 @@ def test_flagged_samples_leave_the_graph_and_old_files_read(tmp_path):
     back = SpriteLibrary.load(tmp_path / "sprites.h5")
     assert back.flags.tolist() == lib.flags.tolist() and back.has_next().tolist() == [True, False, False, False]
     with h5py.File(tmp_path / "sprites.h5", "a") as f:  # a format_version 1 file: no flags, no light
-        del f["flags"], f["light"]
+        del f["flags"], f["light"], f.attrs["checksums"]   # (nor dataset checksums)
         f.attrs["format_version"] = 1
     old = SpriteLibrary.load(tmp_path / "sprites.h5")
     assert old.flags.tolist() == [0, 0, 0, 0] and old.light.tolist() == [1, 1, 1, 1]
