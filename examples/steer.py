@@ -14,10 +14,10 @@ import numpy as np
 from _project import ensure, folder_argument
 
 import videosprites as vs
-from videosprites.control import steerable
-from videosprites.graph import TransitionGraph
-from videosprites.quality import steering_measures
+from videosprites.blend import DEFAULT_BLEND
+from videosprites.graph import TransitionGraph, synthesis_graph
 from videosprites.render import render_sequence
+from videosprites.steer_quality import steering_measures
 
 #: The session: (command, frames); None = no command (the clip's own motion).
 SCRIPT = [("E", 60), ("N", 45), ("W", 60), (None, 30), ("SE", 60)]
@@ -27,7 +27,7 @@ def main() -> None:
     folder = ensure(folder_argument("example-project"))
     lib = vs.SpriteLibrary.load(folder / "sprites.h5")
     trained = TransitionGraph.load(folder / "transitions.h5")
-    graph = steerable(trained, lib.has_next())   # no i→i; steps back i→i−1 cost more
+    graph = synthesis_graph(trained, lib.has_next())  # no i→i, no back-steps, a cost per jump
     tables = vs.build_tables(graph, lib.velocity, directions=8, lead_steps=5)  # eq. (2), §4.1
     controller = vs.Controller(lib, graph, tables)                        # greedy choices
     samples, positions, command = [], [], []
@@ -37,12 +37,12 @@ def main() -> None:
             samples.append(sample)
             positions.append(xy)
             command.append(tables.index(name))
-    m = steering_measures(lib, trained, np.array(samples), np.array(command), tables.unit,
-                          names=tables.directions)
-    print(f"{m['frames']} frames: response delay median {m['response_delay_median']:.0f} frames, "
-          f"mean cosine to the command after it {m['mean_cosine_after_delay']:.2f}, "
-          f"{m['dead_ends']} dead ends, {100 * m['jump_visibility']:.0f} % of jumps visible")
-    video = render_sequence(lib, samples, positions, folder / "out" / "steer-api.mp4")
+    m = steering_measures(lib, trained, np.array(samples), np.array(positions), np.array(command),
+                          tables.unit, canvas=controller.canvas, names=tables.directions)
+    print(f"{m['frames']} frames: mean cosine to the command {m['mean_cosine']:.2f} from "
+          f"{m['fixed_delay']} frames after each change, mean natural run {m['mean_natural_run']:.1f} "
+          f"frames, {100 * m['loop_frame_share']:.0f} % in short loops, {m['dead_ends']} dead ends")
+    video = render_sequence(lib, samples, positions, folder / "out" / "steer-api.mp4", blend=DEFAULT_BLEND)
     index = vs.export_player(lib, graph, tables, folder / "out" / "player")
     print(f"wrote {video}; open {index.resolve().as_uri()} and steer with the arrow keys")
 

@@ -70,3 +70,40 @@ def test_save_load_round_trip_and_format_checks(tmp_path):
         TransitionGraph.load(path)
     with pytest.raises(InputError, match="vsprite train"):
         TransitionGraph.load(tmp_path / "missing" / "transitions.h5")
+
+
+# ---------------------------------------------------------------- the graph synthesis runs on
+
+def _edges(g):
+    rows = np.repeat(np.arange(g.n), np.diff(g.indptr))
+    return dict(zip(zip(rows.tolist(), g.indices.tolist()), g.cost.tolist()))
+
+
+def test_synthesis_graph_drops_the_band_and_charges_jumps():
+    from videosprites.graph import synthesis_graph
+
+    # two runs 0…5 and 6…9; every transition offered at cost 1 + |j − (i+1)|/10, natural ones 0
+    n = 10
+    has_next = np.array([True] * 5 + [False] + [True] * 3 + [False])
+    T = np.array([[1 + abs(j - i - 1) / 10 for j in range(n)] for i in range(n)])
+    T[np.arange(n - 1)[has_next[:-1]], np.arange(1, n)[has_next[:-1]]] = 0.0
+    g = synthesis_graph(TransitionGraph.from_dense(T), has_next, band=2, jump_cost=3.0)
+    e = _edges(g)
+    tau = float(np.median(T[T > 0]))
+    assert g.info["tau"] == pytest.approx(tau) and g.tau == pytest.approx(tau)
+    assert all((i, i) not in e for i in range(n))
+    assert (2, 3) in e and e[(2, 3)] == 0.0                      # natural successor kept, free
+    assert not {(2, 1), (2, 4), (2, 5)} & e.keys() and (2, 0) in e  # the band: |j − 3| ≤ 2 in run 0
+    assert e[(2, 6)] == pytest.approx(1.3 + 3 * tau, rel=1e-6)    # another run: a jump, charged
+    assert (5, 9) in e and (5, 3) not in e and (5, 2) in e        # run end: no 6 in its run; 3 is 2 back
+    assert g.info["band"] == 2 and g.info["jump_cost"] == pytest.approx(3 * tau)
+
+
+def test_synthesis_graph_rejects_bad_parameters():
+    from videosprites.errors import ParameterError
+    from videosprites.graph import synthesis_graph
+
+    g = TransitionGraph.from_dense(np.zeros((3, 3)))
+    for bad in ({"band": -1}, {"band": 1.5}, {"jump_cost": np.nan}, {"jump_cost": -1.0}):
+        with pytest.raises(ParameterError, match="band|jump_cost"):
+            synthesis_graph(g, np.ones(3, bool), **bad)

@@ -133,3 +133,20 @@ def test_pointer_mode_follows_the_pointer(page, bundle):
     assert page.evaluate("vsprite.direction") == ("E" if side > 0 else "W")
     page.wait_for_timeout(800)
     assert (page.evaluate("vsprite.dx") - dx0) * side > 15
+
+
+@pytest.mark.browser
+def test_js_cross_fades_jumps_like_python(page, bundle):
+    from videosprites.blend import DEFAULT_BLEND, blend_plan
+
+    lib, graph, tables, index = bundle
+    _open(page, index)
+    js = page.evaluate("(s) => { vsprite.pause(); vsprite.reset(); const g = [];"
+                       " const out = vsprite.run(s, g); return {samples: out, ghosts: g}; }",
+                       [[d, n] for d, n in SCRIPT])
+    ctl = Controller(lib, graph, tables)
+    samples = np.r_[ctl.start, run_commands(ctl, [(tables.index(d), n) for d, n in SCRIPT]).sample]
+    ghost, weight = blend_plan(lib, samples, DEFAULT_BLEND)
+    assert js["samples"] == samples[1:].tolist()
+    assert [g for g, _ in js["ghosts"]] == ghost[1:].tolist() and (ghost >= 0).sum() > 10
+    np.testing.assert_allclose([w for _, w in js["ghosts"]], weight[1:], atol=1e-12)

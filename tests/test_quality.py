@@ -7,8 +7,9 @@ import pytest
 
 from videosprites.library import SpriteLibrary
 from videosprites.path import make_path
-from videosprites.quality import (aligned_l2, body_length, jump_visibility, major_axis_lengths,
-                                  natural_steps, path_measures, short_loops)
+from videosprites.quality import (aligned_l2, back_steps, body_length, frozen_lengths, jump_visibility,
+                                  loop_frames, major_axis_lengths, natural_steps, naturalness,
+                                  naturalness_warnings, path_measures, pose_jumps, progress)
 
 S = 32  # analysis canvas
 SCALE = 0.5  # analysis px per source px
@@ -77,19 +78,64 @@ def test_path_measures_in_body_lengths():
     lib = toy_library(np.array([[4.0, 0], [4.0, 0], [0.0, 0.0]]), [0, 0, 0])
     path = make_path([[0, 100], [100, 100]], (200, 200))
     frames = {"sample": np.array([0, 1, 2, 0]), "distance": np.array([0.0, 8.0, 16.0, 4.0]),
-              "angle": np.array([0.0, 0.5, np.pi / 2, 0.1]), "T": np.array([0.0, 0.0, 0.0, 2.5])}
+              "angle": np.array([0.0, 0.5, np.pi / 2, 0.1]), "T": np.array([0.0, 0.0, 0.0, 2.5]),
+              "x": np.array([4.0, 8, 8, 12]), "y": np.full(4, 100.0), "segment": np.zeros(4, int)}
     m = path_measures(lib, path, frames, finished=True)
     assert m["max_deviation_bl"] == pytest.approx(16 / 32, rel=0.03)
     assert m["mean_deviation_bl"] == pytest.approx(7 / 32, rel=0.03)
     assert m["heading_error_deg"] == pytest.approx(np.degrees(0.6 / 3), abs=1e-3)  # still sample 2 left out
     assert m["non_natural"] == 1 and m["non_natural_T"] == [2.5]
-    assert m["frames"] == 4 and m["finished"] and m["path_length_px"] == 100
-    assert m["short_loop_share"] == 0.0  # 2 → 0 replays three frames
+    assert m["frames"] == 4 and m["finished"] and m["path_length_px"] == 100 and m["progress"] == 1.0
+    assert m["back_step_share"] == pytest.approx(1 / 3, abs=1e-4) and m["mean_natural_run"] == 2.0  # 2 → 0
+    assert progress(path, np.c_[frames["x"], frames["y"]], frames["segment"], finished=False) == 0.12
 
 
-def test_short_loops_are_repeats_and_steps_back_within_a_run():
-    lib = toy_library(np.full((6, 2), 4.0), [0, 0, 0, 0, 1, 1])     # runs 0…3 and 4…5
-    steps = short_loops(lib, [0, 1, 1, 2, 1, 2, 3, 1, 4, 3, 5, 4])
-    # 1→1 repeat, 2→1 back: jitter; 3→1 replays 3 frames, 4→3 and 3→5 change runs, 5→4 back
-    assert steps.tolist() == [False, True, False, True, False, False, False, False, False, False, True]
-    assert short_loops(lib, [0, 1, 0], min_loop=1).tolist() == [False, False]
+def test_progress_counts_finished_segments():
+    path = make_path([[0, 0], [100, 0], [100, 50]], (200, 200))
+    assert progress(path, np.array([[90.0, 20.0]]), np.array([1]), finished=False) == pytest.approx(120 / 150)
+    assert progress(path, np.array([[-5.0, 0.0]]), np.array([0]), finished=False) == 0.0
+
+
+def test_frozen_stretches_and_short_loops():
+    assert frozen_lengths([3, 3, 3, 4, 5, 5]).tolist() == [3, 1, 2]
+    cycle = [0, 1, 2] * 4 + list(range(10, 30))  # i → i+1 → i+2 → i, then 20 distinct frames
+    got = loop_frames(cycle)
+    assert got[:12].all() and not got[12:].any()  # only the first window shows ≤ 3 samples
+    assert not loop_frames(np.arange(40)).any()
+    assert loop_frames([7] * 5).all()  # shorter than a window: one window
+    assert loop_frames([0, 1, 2, 3] * 6, distinct=3).sum() == 0  # a 4-frame cycle is not a short loop
+
+
+def test_back_steps_stay_within_a_run():
+    lib = toy_library(np.full((8, 2), 4.0), [0] * 6 + [1] * 2)     # runs 0…5 and 6…7
+    steps = back_steps(lib, [0, 1, 1, 2, 1, 4, 0, 6, 5, 7, 6])
+    # 1→1 repeat, 2→1 back 1, 4→0 back 4, 6→5 changes runs, 7→6 back 1
+    assert steps.tolist() == [False, False, False, True, False, False, False, False, False, True]
+
+
+def test_naturalness_of_a_degenerate_and_a_natural_sequence():
+    lib = toy_library(np.full((40, 2), 4.0), [0] * 40)
+    frozen = naturalness(lib, [5] * 30)
+    assert frozen["repeated_share"] == 1.0 and frozen["longest_frozen"] == 30
+    assert frozen["loop_frame_share"] == 1.0 and frozen["distinct_samples"] == 1
+    loop = naturalness(lib, [0, 1, 2] * 10)  # every step 2→0 goes back two frames
+    assert loop["back_step_share"] == pytest.approx(9 / 29, abs=1e-4) and loop["loop_frame_share"] == 1.0
+    assert loop["mean_natural_run"] == pytest.approx(30 / 10)
+    good = naturalness(lib, list(range(0, 20)) + list(range(5, 25)))  # one jump back 15 frames
+    assert good == {"repeated_share": 0.0, "longest_frozen": 1, "loop_frame_share": 0.0,
+                    "back_step_share": 0.0, "mean_natural_run": 20.0, "jumps": 1, "distinct_samples": 25}
+    assert naturalness_warnings(good) == []
+    assert len(naturalness_warnings(frozen)) == 3 and len(naturalness_warnings(loop)) == 2
+
+
+def test_pose_jumps_use_the_truth_label_definition():
+    from videosprites.labels import PoseTolerance
+
+    lib = toy_library(np.full((8, 2), 4.0), [0] * 4 + [1] * 4)
+    pose = {"frame": np.arange(8), "speed": np.full(8, 2.0),
+            "heading": np.r_[0.0, 0.1, 0.2, 0.3, 0.0, 0.1, 0.2, 2.0],
+            "phase": np.r_[0.0, 0.5, 1.0, 1.5, 0.0, 0.5, 1.0, 1.5]}
+    # 1→6: pose(1)≈pose(5), pose(2)≈pose(6): fine; 6→2: pose(7) heads 2.0 rad, not ≈ pose(2);
+    # 2→3 natural; 3→0: no 4 in run 0, 3 stands in, phase 1.5 vs 0 jumps
+    got = pose_jumps(lib, pose, [0, 1, 6, 2, 3, 0], tol=PoseTolerance())
+    assert got.tolist() == [False, False, True, False, True]

@@ -288,8 +288,9 @@ def test_original_replay_matches_the_source_in_the_object_region(fish, cli, name
 def test_demo_makes_every_output(tmp_path, monkeypatch):
     from videosprites import pipeline
 
-    # The shortest clip whose transition graph keeps samples through every stage.
-    monkeypatch.setattr(pipeline, "DEMO_FRAMES", 120)
+    # A short clip whose transition graph keeps a cycle without self-transitions or
+    # back-steps (graph.synthesis_graph); at 120 frames only one sample and its i→i were left.
+    monkeypatch.setattr(pipeline, "DEMO_FRAMES", 240)
     outputs = pipeline.demo(tmp_path / "demo")
     assert {"video", "pose", "sprites", "extract figure", "replay", "features", "labels", "metric",
             "transitions", "ROC figure", "path sequence", "path figure", "path video",

@@ -31,7 +31,7 @@ from numba import njit, prange
 from . import _progress
 from ._select import select_argpartition, select_threshold
 from .errors import ParameterError
-from .graph import TransitionGraph
+from .graph import JUMP_COST_TAU, TransitionGraph, synthesis_graph
 from .path import Path, evaluate, heading_error, load_path
 
 #: Default weights in units of τ, the median positive transition cost T of the
@@ -53,9 +53,8 @@ MERGE_PX = 2.0
 
 def default_weights(graph: TransitionGraph, body_length: float) -> tuple[float, float]:
     """(w1 per radian, w2 per px²) for a graph and a sprite ``body_length`` px
-    long: ``W1_TAU·τ`` and ``W2_TAU·τ / L²`` with τ the median positive T (1 if none)."""
-    positive = graph.cost[graph.cost > 0]
-    tau = float(np.median(positive)) if positive.size else 1.0
+    long: ``W1_TAU·τ`` and ``W2_TAU·τ / L²`` with τ = ``graph.tau``."""
+    tau = graph.tau
     return W1_TAU * tau, W2_TAU * tau / max(float(body_length), 1.0) ** 2
 
 
@@ -405,21 +404,26 @@ def sequence_json(lib, path: Path, result: Result, measures: dict, params: dict)
 
 
 def path_warnings(result: Result, measures: dict) -> list[str]:
-    """Sentences telling the user the path was followed poorly (empty when fine)."""
+    """Sentences telling the user the path was followed poorly or the motion
+    does not look alive (empty when fine)."""
+    from .quality import naturalness_warnings
+
     out = []
     if not result.finished:
-        out.append(f"the path was not completed within the step limit ({result.steps} steps); "
-                   "the best partial sequence is returned — raise --max-steps or check the path")
+        out.append(f"the path was not completed within the step limit ({result.steps} steps): the "
+                   f"best partial sequence covers {100 * measures['progress']:.0f} % of it — raise "
+                   "--max-steps or check the path")
     if measures["max_deviation_bl"] > WARN_DEVIATION_BL:
         out.append(f"the path is followed poorly: max deviation {measures['max_deviation_bl']:.2f} "
                    f"body lengths (> {WARN_DEVIATION_BL}); the library may lack samples moving in "
                    "some of its directions, or try a larger --w2")
-    return out
+    return out + naturalness_warnings(measures)
 
 
 def script_path(folder: str | pathlib.Path, spec: str | pathlib.Path, out: str | pathlib.Path, *,
                 beam: int = 50_000, w1: float | None = None, w2: float | None = None,
-                max_steps: int | None = None, merge: float = MERGE_PX, quiet: bool = True) -> dict:
+                max_steps: int | None = None, merge: float = MERGE_PX, jump_cost: float = JUMP_COST_TAU,
+                quiet: bool = True) -> dict:
     """``vsprite path``: follow a path with the project's sprites (§3 of the paper).
 
     Parameters
@@ -430,6 +434,8 @@ def script_path(folder: str | pathlib.Path, spec: str | pathlib.Path, out: str |
     out : Sequence JSON to write (atomically).
     beam, max_steps, merge : see :func:`beam_search`.
     w1 : cost per radian; w2 : cost per px² (defaults: :func:`default_weights`).
+    jump_cost : cost per non-natural transition in units of τ
+        (:func:`~videosprites.graph.synthesis_graph`, which the search runs on).
 
     Returns
     -------
@@ -441,7 +447,8 @@ def script_path(folder: str | pathlib.Path, spec: str | pathlib.Path, out: str |
     from .render import source_size
 
     folder = pathlib.Path(folder)
-    lib, graph = load_scripting_project(folder)
+    lib, trained = load_scripting_project(folder)
+    graph = synthesis_graph(trained, lib.has_next(), jump_cost=jump_cost)
     path = load_path(spec, canvas=source_size(lib))
     body = body_length(lib)
     d1, d2 = default_weights(graph, body)
@@ -451,6 +458,7 @@ def script_path(folder: str | pathlib.Path, spec: str | pathlib.Path, out: str |
     measures = path_measures(lib, path, dict(result.frames, sample=result.samples),
                              finished=result.finished, body=body)
     params = {"beam": beam, "merge_px": merge, "w1": w1, "w2": w2, "w2_body_length2": w2 * body ** 2,
+              "jump_cost": graph.info["jump_cost"], "band": graph.info["band"],
               "max_steps": max_steps or default_max_steps(lib.velocity, graph.alive, path)}
     doc = sequence_json(lib, path, result, measures, params)
     _store.write_json(out, doc)

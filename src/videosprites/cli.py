@@ -229,6 +229,8 @@ def _render_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--size", help="canvas WxH (default: the sequence's canvas or the source size)")
     p.add_argument("--overlay", action="store_true", help="draw the path and the achieved trajectory")
     p.add_argument("--fps", type=float, help="frame rate (default: the sequence's or the source's)")
+    p.add_argument("--blend", type=int, help="cross-fade N frames after each jump (default 4 for "
+                   "a --sequence, 0 for --original)")
 
 
 @command("render", "composite sprites on a background to a video, GIF or PNG folder", _render_args)
@@ -237,9 +239,12 @@ def _render(args) -> int:
 
     if args.fps is not None and not args.fps > 0:
         raise ParameterError(f"--fps must be a positive number, got {args.fps}")
+    from .blend import DEFAULT_BLEND
+
     size = parse_size(args.size) if args.size else None
+    blend = args.blend if args.blend is not None else (DEFAULT_BLEND if args.sequence else 0)
     out = render_project(args.folder, args.output, sequence=args.sequence, background=args.background,
-                         size=size, fps=args.fps, overlay=args.overlay, quiet=args.quiet)
+                         size=size, fps=args.fps, overlay=args.overlay, blend=blend, quiet=args.quiet)
     _say(args, f"wrote {out}")
     return 0
 
@@ -262,21 +267,27 @@ def _path_args(p: argparse.ArgumentParser) -> None:
                    "median speed + 100)")
     p.add_argument("--merge", type=float, default=2.0, help="merge partial sequences showing the "
                    "same sample within this many px (default 2; 0 = the paper's plain beam)")
+    p.add_argument("--jump-cost", type=float, default=2.0, help="cost of each jump between "
+                   "non-consecutive frames, in τ (default 2; higher: longer runs of footage)")
 
 
 @command("path", "follow a path of line segments by beam search (eq. 1, §3)", _path_args)
 def _path(args) -> int:
     from .beam import script_path
+    from .quality import naturalness_line
 
     doc = script_path(args.folder, args.path, args.output, beam=args.beam, w1=args.w1, w2=args.w2,
-                      max_steps=args.max_steps, merge=args.merge, quiet=args.quiet)
+                      max_steps=args.max_steps, merge=args.merge, jump_cost=args.jump_cost,
+                      quiet=args.quiet)
     m = doc["measures"]
     _say(args, f"wrote {args.output}: {m['frames']} frames, cost {doc['search']['cost']:.3f}; "
                f"{Path(args.folder) / 'out' / 'path.png'}")
     _say(args, f"  deviation from the path: max {m['max_deviation_bl']:.3f}, mean "
                f"{m['mean_deviation_bl']:.3f} body lengths (body {m['body_length_px']:.1f} px)")
     _say(args, f"  heading error {m['heading_error_deg']:.1f}°; {m['non_natural']} non-natural "
-               f"transitions, {100 * m['jump_visibility']:.0f} % of them visible")
+               f"transitions, {100 * m['jump_visibility']:.0f} % of them visible; "
+               f"{100 * m['progress']:.0f} % of the path covered")
+    _say(args, naturalness_line(m))
     for warning in doc["warnings"]:
         print(f"vsprite path: warning: {warning}", file=sys.stderr)
     return 0
@@ -327,6 +338,7 @@ def _steer(args) -> int:
     import json
 
     from . import _store
+    from .quality import naturalness_line
     from .session import render_session, steer
 
     out = Path(args.output) if args.output else Path(args.project) / "out" / "steer.mp4"
@@ -336,6 +348,10 @@ def _steer(args) -> int:
     _store.write_json(out.with_suffix(".json"), seq)
     _store.write_json(out.with_suffix(".measures.json"), measures)
     _say(args, f"wrote {out}, {out.with_suffix('.json')}\n{json.dumps(measures, indent=2)}")
+    _say(args, f"  mean cosine {measures['mean_cosine']:.2f} after {measures['fixed_delay']} frames; "
+               f"{naturalness_line(measures)}")
+    for warning in seq["warnings"]:
+        print(f"vsprite steer: warning: {warning}", file=sys.stderr)
     return 0
 
 

@@ -19,9 +19,11 @@ choices left (n = K, K−1, …, 1) is the argmin of T_ij + α·V_d^(n−1)(j), 
 minimum is V_d^(n)(i); so the first choice after a change realises V_d^(K), the
 K-th realises V_d^(1) (it aims at V_d^(0) = V_d), and then F_d is used.
 
-Self-transitions i→i are dropped before control (:func:`steerable`): repeating
-a frame freezes the sprite, and a greedy controller would otherwise stall on one
-sample whose heading is close enough to the command.
+The tables run on :func:`videosprites.graph.synthesis_graph` (as beam search
+does): no self-transitions, no jumps within a few frames of the natural
+successor, a cost per jump. Repeating a frame freezes the sprite, and a greedy
+controller would otherwise stall on one sample, or shuttle between two, whose
+heading is close enough to the command.
 
 Edges of the canvas wrap (torus): after p_k = p_{k−1} + v(i_k) the position is
 reduced modulo the canvas size, x ← fmod(x, W), plus W when negative (the web
@@ -41,7 +43,7 @@ from numba import njit
 from . import _store
 from ._progress import bar
 from .errors import InputError, ParameterError
-from .graph import TransitionGraph, remove_dead_ends
+from .graph import TransitionGraph
 
 FORMAT_VERSION = 1
 #: Compass names counter-clockwise on screen from east, 22.5° apart.
@@ -51,9 +53,6 @@ COMPASS16 = ("E", "ENE", "NE", "NNE", "N", "NNW", "NW", "WNW",
 FREE_NAMES = ("-", "NONE", "FREE")
 #: Angle cost of a sample slower than ``min_speed``: as if moving at right angles.
 NEUTRAL_ANGLE = math.pi / 2
-#: Cost added to a step back i→i−1 for control, in units of the median positive T
-#: (mouse, 10,000 random frames: short loops 25 % → 3 %, cosine 0.87 → 0.84).
-LOOP_PENALTY = 4.0
 #: Default w1, in median non-zero transition costs per radian (T's scale is the
 #: learned classifier's, so a fixed w1 would mean different things per video).
 W1_PER_MEDIAN_T = 6.0
@@ -270,9 +269,8 @@ class ControlTables:
 
 
 def auto_w1(graph: TransitionGraph) -> float:
-    """W1_PER_MEDIAN_T × the median non-zero T of ``graph`` (1 when all T are 0)."""
-    nonzero = graph.cost[graph.cost > 0]
-    return float(W1_PER_MEDIAN_T * np.median(nonzero)) if nonzero.size else 1.0
+    """W1_PER_MEDIAN_T × τ (``graph.tau``: the median positive T as trained)."""
+    return float(W1_PER_MEDIAN_T * graph.tau)
 
 
 def _check_params(alpha: float, w1: float, lead_steps: int, tol: float, max_sweeps: int) -> None:
@@ -418,31 +416,3 @@ def default_start(graph: TransitionGraph, tables: ControlTables) -> int:
     """The sample with a successor and the smallest unconstrained value (lowest index on ties)."""
     v = np.where(np.diff(graph.indptr) > 0, tables.free, np.inf)
     return int(np.argmin(v))
-
-
-def steerable(graph: TransitionGraph, has_next: np.ndarray | None = None, *,
-              loop_penalty: float = LOOP_PENALTY) -> TransitionGraph:
-    """``graph`` for control: without self-transitions i→i (dead ends removed
-    again), and, given ``has_next`` ((N,) bool, ``SpriteLibrary.has_next()``),
-    with ``loop_penalty`` × τ (τ = the median positive T) added to the cost of
-    each step back i→i−1 within a run (ours: T compares frames two apart and
-    rates such a step smooth, but under a steady command the tables would
-    settle on shuttling between two frames). ``info["step_back_penalty"]``
-    records the added cost; the measures use the graph as trained."""
-    rows = np.repeat(np.arange(graph.n), np.diff(graph.indptr))
-    keep = graph.indices != rows
-    out = graph
-    if not keep.all():
-        out = remove_dead_ends(TransitionGraph.from_edges(rows[keep], graph.indices[keep], graph.cost[keep],
-                                                          n=graph.n, **graph.info))
-        out.alive &= graph.alive
-        out.info["self_transitions_removed"] = int((~keep).sum())
-    if has_next is None or loop_penalty <= 0:
-        return out
-    rows = np.repeat(np.arange(out.n), np.diff(out.indptr))
-    back = (out.indices == rows - 1) & has_next[np.maximum(rows - 1, 0)] & (rows > 0)
-    positive = out.cost[out.cost > 0]
-    added = float(loop_penalty * (np.median(positive) if positive.size else 1.0))
-    cost = out.cost + np.float32(added) * back
-    return TransitionGraph(out.indptr, out.indices, cost.astype(np.float32), out.alive,
-                           {**out.info, "step_back_penalty": added, "steps_back": int(back.sum())})

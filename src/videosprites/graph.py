@@ -15,6 +15,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from . import _store
+from .errors import InputError, ParameterError
 
 FORMAT_VERSION = 1
 
@@ -49,6 +50,16 @@ class TransitionGraph:
     @property
     def n_edges(self) -> int:
         return int(self.indices.shape[0])
+
+    @property
+    def tau(self) -> float:
+        """τ, the unit of the synthesis weights: the median positive T of the
+        graph as trained (``info["tau"]`` once :func:`synthesis_graph` added
+        jump costs), 1 when no T is positive."""
+        if "tau" in self.info:
+            return float(self.info["tau"])
+        positive = self.cost[self.cost > 0]
+        return float(np.median(positive)) if positive.size else 1.0
 
     def successors(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """(indices, costs) of the transitions out of sample ``i``."""
@@ -123,4 +134,61 @@ def remove_dead_ends(graph: TransitionGraph) -> TransitionGraph:
                                      **graph.info)
     out.alive = keep
     out.info["dead_ends_removed"] = int(graph.alive.sum() - keep.sum())
+    return out
+
+
+#: Jumps landing within this many frames of the natural successor, in its run,
+#: are not offered for synthesis (self-transitions and back-steps of 1–3 frames
+#: included): they look like a stutter, not like a new piece of footage.
+NEAR_BAND = 4
+#: Cost added to every non-natural transition for synthesis, in units of τ, so
+#: that long runs of original footage win (Video Textures §3.3 favours them the
+#: same way); chosen on the mouse trade-off curve (docs/how-it-works.md).
+JUMP_COST_TAU = 2.0
+
+
+def synthesis_graph(graph: TransitionGraph, has_next: np.ndarray, *, band: int = NEAR_BAND,
+                    jump_cost: float = JUMP_COST_TAU) -> TransitionGraph:
+    """The graph beam search (§3) and control (§4) run on: ``graph`` as trained
+    without self-transitions i→i and without the band of jumps i→j landing
+    within ``band`` frames of the natural successor i+1 in its run
+    (|j − (i+1)| ≤ band, j ≠ i+1; Video Textures §3.4 keeps only local minima
+    there, we keep none), with ``jump_cost`` · τ added to every other
+    non-natural transition, dead ends removed again.
+
+    Parameters
+    ----------
+    graph : TransitionGraph as trained (T ≥ 0, natural successors T = 0).
+    has_next : (N,) bool ``SpriteLibrary.has_next()``.
+    band : frames either side of the natural successor that are not offered (0: only i→i).
+    jump_cost : cost per jump in units of τ (:attr:`TransitionGraph.tau`).
+
+    Returns
+    -------
+    TransitionGraph with ``info`` keys ``tau`` (of ``graph``), ``band``,
+    ``jump_cost`` (in T units), ``band_removed`` (edges) and ``dead_ends_removed``.
+    A sequence on it never shows a sample twice in a row nor plays 1…band−1
+    frames back.
+    """
+    if int(band) != band or band < 0 or not (np.isfinite(jump_cost) and jump_cost >= 0):
+        raise ParameterError(f"band must be a whole number ≥ 0 and jump_cost a number ≥ 0, "
+                             f"got {band!r}, {jump_cost!r}")
+    has_next = np.asarray(has_next, bool)
+    run = np.r_[0, np.cumsum(~has_next[:-1])]
+    rows = np.repeat(np.arange(graph.n), np.diff(graph.indptr))
+    cols = graph.indices.astype(np.int64)
+    natural = has_next[rows] & (cols == rows + 1)
+    near = (run[rows] == run[cols]) & (np.abs(cols - rows - 1) <= band) & ~natural
+    keep = ~near & (cols != rows)
+    tau = graph.tau
+    added = float(jump_cost * tau)
+    cost = graph.cost[keep] + np.float32(added) * ~natural[keep]
+    out = remove_dead_ends(TransitionGraph.from_edges(rows[keep], cols[keep], cost, n=graph.n,
+                                                      **graph.info))
+    out.alive &= graph.alive
+    if graph.alive.any() and not out.alive.any():
+        raise InputError(f"no sequence can be made: without self-transitions and jumps within {band} "
+                         "frames of the natural successor the transition graph has no cycle left; "
+                         "use a longer clip or label more transitions, then rerun `vsprite train`")
+    out.info.update(tau=tau, band=int(band), jump_cost=added, band_removed=int((~keep).sum()))
     return out

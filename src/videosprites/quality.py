@@ -1,9 +1,13 @@
 """Measures of generated sequences: how well a path is followed (§3 of the
-paper), how visible the jumps between samples are, and the sprite's body length
-that makes distances comparable across videos.
+paper), whether the motion looks alive (:func:`naturalness`: no frozen frames,
+no short loops, long runs of original footage), how visible the jumps between
+samples are, and the sprite's body length that makes distances comparable
+across videos.
 
 Shared helpers for every stage that makes sequences: :func:`body_length`,
-:func:`natural_steps`, :func:`aligned_l2`, :func:`jump_visibility`.
+:func:`natural_steps`, :func:`naturalness`, :func:`aligned_l2`,
+:func:`jump_visibility`; on synthetic clips :func:`pose_jumps` (ground truth).
+The steering measures (§4) are in :mod:`videosprites.steer_quality`.
 """
 from __future__ import annotations
 
@@ -16,8 +20,15 @@ from .path import STILL_SPEED, Path
 _CHUNK = 256
 #: Percentile of natural consecutive-frame L2 above which a jump counts as visible.
 VISIBLE_PERCENTILE = 95.0
-#: A step back into its own run that replays fewer frames than this is jitter.
-SHORT_LOOP = 3
+#: A short loop: a window of LOOP_WINDOW output frames showing ≤ LOOP_DISTINCT samples.
+LOOP_WINDOW = 12
+LOOP_DISTINCT = 3
+#: A back-step: the next sample is 1…BACK_STEP_MAX frames earlier in the same run.
+BACK_STEP_MAX = 3
+#: Limits a viewer agrees with (issue 11): past one, :func:`naturalness_warnings` warns.
+#: ``mean_natural_run`` is a lower limit, the others upper limits.
+LIMITS = {"repeated_share": 0.01, "longest_frozen": 2, "loop_frame_share": 0.02,
+          "back_step_share": 0.01, "mean_natural_run": 8.0}
 
 
 def major_axis_lengths(stack: np.ndarray, scale: float) -> np.ndarray:
@@ -64,16 +75,143 @@ def natural_steps(lib: SpriteLibrary, samples: np.ndarray) -> np.ndarray:
     return (samples[1:] == samples[:-1] + 1) & lib.has_next()[samples[:-1]]
 
 
-def short_loops(lib: SpriteLibrary, samples: np.ndarray, *, min_loop: int = SHORT_LOOP) -> np.ndarray:
-    """(L − 1,) bool: step k → k+1 of a sequence goes back into the run of
-    ``samples[k]`` and replays a loop of fewer than ``min_loop`` frames
-    (``samples[k+1]`` in ``(samples[k] − min_loop + 1, samples[k]]``): with the
-    default 3, a frame shown twice or a step backwards — jitter that T, which
-    compares frames two apart, does not see."""
+def run_ids(has_next: np.ndarray) -> np.ndarray:
+    """(N,) int64 run id of each sample: a new run starts after every sample
+    without a natural successor (``has_next`` (N,) bool)."""
+    return np.r_[0, np.cumsum(~np.asarray(has_next, bool)[:-1])].astype(np.int64)
+
+
+def frozen_lengths(samples: np.ndarray) -> np.ndarray:
+    """(R,) int64 lengths of the maximal stretches of output frames that show one sample."""
     samples = np.asarray(samples, np.int64)
-    run = np.r_[0, np.cumsum(~lib.has_next()[:-1])]
+    change = np.flatnonzero(np.r_[True, samples[1:] != samples[:-1], True])
+    return np.diff(change)
+
+
+def loop_frames(samples: np.ndarray, *, window: int = LOOP_WINDOW,
+                distinct: int = LOOP_DISTINCT) -> np.ndarray:
+    """(L,) bool: output frame k lies in some window of ``window`` consecutive
+    frames that shows ``distinct`` or fewer different samples (a flip-book stuck
+    on a few pages: i → i+1 → i+2 → i …, or one frame held). A sequence shorter
+    than ``window`` is one window."""
+    samples = np.asarray(samples, np.int64)
+    w = min(window, samples.shape[0])
+    if w == 0:
+        return np.zeros(0, bool)
+    win = np.sort(np.lib.stride_tricks.sliding_window_view(samples, w), axis=1)
+    bad = 1 + np.count_nonzero(np.diff(win, axis=1), axis=1) <= distinct
+    cover = np.convolve(bad.astype(np.int64), np.ones(w, np.int64))  # frame k: windows k−w+1 … k
+    return cover[:samples.shape[0]] > 0
+
+
+def back_steps(lib: SpriteLibrary, samples: np.ndarray, *, most: int = BACK_STEP_MAX) -> np.ndarray:
+    """(L − 1,) bool: step k → k+1 goes 1…``most`` frames back within the run of
+    ``samples[k]`` (footage played backwards or replayed at once; a repeat is
+    not a back-step, see :func:`frozen_lengths`)."""
+    samples = np.asarray(samples, np.int64)
+    run = run_ids(lib.has_next())
     a, b = samples[:-1], samples[1:]
-    return (run[a] == run[b]) & (b <= a) & (a - b + 1 < min_loop)
+    return (run[a] == run[b]) & (a - b >= 1) & (a - b <= most)
+
+
+def naturalness(lib: SpriteLibrary, samples: np.ndarray) -> dict:
+    """Whether a sequence looks like the animal rather than a flip-book stuck on
+    a few pages (issue 11; one definition for the code, the benchmarks and the docs).
+
+    Parameters
+    ----------
+    lib : the library (``has_next``).
+    samples : (L,) int sample shown at each output frame.
+
+    Returns
+    -------
+    dict: ``repeated_share`` (steps that show the previous sample again, of L − 1),
+    ``longest_frozen`` (most consecutive frames on one sample), ``loop_frame_share``
+    (frames in :func:`loop_frames`, of L), ``back_step_share`` (:func:`back_steps`,
+    of L − 1), ``mean_natural_run`` (L / (jumps + 1): output frames of original
+    footage between two non-natural transitions), ``jumps``, ``distinct_samples``.
+    """
+    samples = np.asarray(samples, np.int64)
+    steps = max(samples.shape[0] - 1, 1)
+    jumps = int(np.count_nonzero(~natural_steps(lib, samples)))
+    return {"repeated_share": round(float(np.count_nonzero(samples[1:] == samples[:-1])) / steps, 4),
+            "longest_frozen": int(frozen_lengths(samples).max(initial=0)),
+            "loop_frame_share": round(float(loop_frames(samples).mean()) if samples.size else 0.0, 4),
+            "back_step_share": round(float(np.count_nonzero(back_steps(lib, samples))) / steps, 4),
+            "mean_natural_run": round(samples.shape[0] / (jumps + 1), 3), "jumps": jumps,
+            "distinct_samples": int(np.unique(samples).size)}
+
+
+def naturalness_warnings(measures: dict) -> list[str]:
+    """Sentences for the measures of :func:`naturalness` past their :data:`LIMITS`."""
+    out = []
+    m, lim = measures, LIMITS
+    if m["repeated_share"] > lim["repeated_share"] or m["longest_frozen"] > lim["longest_frozen"]:
+        out.append(f"the sprite freezes: {100 * m['repeated_share']:.0f} % of the frames repeat the one "
+                   f"before, up to {m['longest_frozen']} in a row (limits {100 * lim['repeated_share']:.0f} %, "
+                   f"{lim['longest_frozen']})")
+    if m["loop_frame_share"] > lim["loop_frame_share"] or m["back_step_share"] > lim["back_step_share"]:
+        out.append(f"the sprite loops on a few frames: {100 * m['loop_frame_share']:.0f} % of the frames "
+                   f"in short loops, {100 * m['back_step_share']:.0f} % of the steps 1–{BACK_STEP_MAX} "
+                   f"frames back (limits {100 * lim['loop_frame_share']:.0f} %, "
+                   f"{100 * lim['back_step_share']:.0f} %)")
+    if m["mean_natural_run"] < lim["mean_natural_run"]:
+        out.append(f"the sprite jumps every {m['mean_natural_run']:.1f} frames on average (limit: "
+                   f"runs of ≥ {lim['mean_natural_run']:.0f} frames of footage); the library may be "
+                   "too small for this motion, or raise the jump cost")
+    return out
+
+
+def naturalness_line(m: dict) -> str:
+    """One line of the :func:`naturalness` measures, as ``path``, ``steer`` and ``make`` print it."""
+    return (f"  naturalness: {100 * m['repeated_share']:.1f} % repeated frames (longest frozen "
+            f"{m['longest_frozen']}), {100 * m['loop_frame_share']:.1f} % in short loops, "
+            f"{100 * m['back_step_share']:.1f} % back-steps, mean natural run {m['mean_natural_run']:.1f} "
+            f"frames, {m['distinct_samples']} distinct samples")
+
+
+def pose_jumps(lib: SpriteLibrary, pose: dict, samples: np.ndarray, *, tol=None) -> np.ndarray:
+    """(L − 1,) bool: ground truth on a ``vsprite synth`` clip — step k → k+1
+    shows a true pose (heading, body phase, speed) that does not follow from the
+    one before, by the definition of the truth labels
+    (:func:`videosprites.labels.pose_close`): a non-natural step a → b is
+    acceptable when pose(a) ≈ pose(b − 1) and pose(a + 1) ≈ pose(b), with a
+    sample itself standing in for a neighbour outside its run. Natural steps
+    never jump.
+
+    Parameters
+    ----------
+    lib : the library extracted from the synthetic video (``frame``, ``has_next``).
+    pose : ``synth.load_pose(csv)``, (F,) arrays ``frame, heading, speed, phase``.
+    samples : (L,) int sample per output frame.
+    tol : ``labels.PoseTolerance`` (default: the truth labels' tolerance).
+    """
+    from .labels import PoseTolerance, _pose_rows, pose_close
+
+    tol = PoseTolerance() if tol is None else tol
+    samples = np.asarray(samples, np.int64)
+    row, nxt = _pose_rows(lib.frame, pose["frame"]), lib.has_next()
+    a, b = samples[:-1], samples[1:]
+    a1 = np.where(nxt[a], a + 1, a)
+    b0 = np.where((b > 0) & nxt[np.maximum(b - 1, 0)], b - 1, b)
+    ok = pose_close(pose, row[a], row[b0], tol) & pose_close(pose, row[a1], row[b], tol)
+    return ~(natural_steps(lib, samples) | ok)
+
+
+def progress(path: Path, xy: np.ndarray, segment: np.ndarray, *, finished: bool) -> float:
+    """Share of the path reached: arc length of the last frame's projection onto
+    its segment (screen px), over the path length; 1 when ``finished``.
+
+    xy : (L, 2) float64 positions (x, y, y down); segment : (L,) int current segment.
+    """
+    if finished or len(xy) == 0:
+        return 1.0 if finished else 0.0
+    k = int(segment[-1])
+    start, end = path.starts[k], path.ends[k]
+    d = end - start
+    t = float(np.clip((np.asarray(xy[-1]) - start) @ d / max(float(d @ d), 1e-12), 0.0, 1.0))
+    lengths = np.hypot(*(path.ends - path.starts).T)
+    return float((lengths[:k].sum() + t * lengths[k]) / max(path.length, 1e-12))
 
 
 def aligned_l2(stack: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -144,9 +282,10 @@ def path_measures(lib: SpriteLibrary, path: Path, frames: dict, *, finished: boo
     -------
     dict: ``body_length_px``, ``max_deviation_bl`` / ``mean_deviation_bl`` (distance
     to the current segment in body lengths), ``heading_error_deg`` (mean |angle|
-    over frames faster than ``STILL_SPEED``), ``non_natural`` (count) and
-    ``non_natural_T`` (their T), ``jump_visibility`` (share) and its counts,
-    ``short_loop_share`` (:func:`short_loops`), ``frames``, ``finished``, ``path_length_px``.
+    over frames faster than ``STILL_SPEED``), ``progress`` (:func:`progress`),
+    ``non_natural`` (count) and ``non_natural_T`` (their T), ``jump_visibility``
+    (share) and its counts, the :func:`naturalness` measures, ``frames``,
+    ``finished``, ``path_length_px``.
     """
     samples = np.asarray(frames["sample"], np.int64)
     body = body_length(lib) if body is None else float(body)
@@ -155,142 +294,12 @@ def path_measures(lib: SpriteLibrary, path: Path, frames: dict, *, finished: boo
     heading = np.degrees(np.asarray(frames["angle"])[moving]).mean() if moving.any() else 0.0
     jumps = np.flatnonzero(~natural_steps(lib, samples)) + 1
     vis = jump_visibility(lib, samples)
-    loops = short_loops(lib, samples)
-    return {"frames": int(samples.size), "finished": bool(finished),
-            "short_loop_share": round(float(loops.mean()) if loops.size else 0.0, 4),
+    reached = progress(path, np.c_[frames["x"], frames["y"]], frames["segment"], finished=finished)
+    return {"frames": int(samples.size), "finished": bool(finished), "progress": round(reached, 4),
+            **naturalness(lib, samples),
             "path_length_px": round(path.length, 3), "body_length_px": round(body, 3),
             "max_deviation_bl": round(float(dev.max()), 4), "mean_deviation_bl": round(float(dev.mean()), 4),
             "heading_error_deg": round(float(heading), 3), "non_natural": int(jumps.size),
             "non_natural_T": [round(float(t), 5) for t in np.asarray(frames["T"])[jumps]],
             "jump_visibility": round(vis["share"], 4), "visible_jumps": vis["visible"],
             "jump_l2_threshold": round(vis["threshold"], 5)}
-
-
-# ---------------------------------------------------------------- steering measures (§4)
-
-#: A heading within this angle of the command counts as responding.
-RESPONSE_CONE = np.pi / 4
-#: Frames after a change of command over which the switching cost is averaged.
-SWITCH_WINDOW = 10
-
-
-def transition_costs(graph, samples: np.ndarray) -> np.ndarray:
-    """(F − 1,) float64 T of each step samples[k] → samples[k+1]; ``nan`` where
-    the graph does not offer it. CSR rows are sorted, so edge keys i·N + j are too."""
-    samples = np.asarray(samples, np.int64)
-    rows = np.repeat(np.arange(graph.n, dtype=np.int64), np.diff(graph.indptr))
-    keys = rows * graph.n + graph.indices
-    want = samples[:-1] * graph.n + samples[1:]
-    if keys.size == 0:
-        return np.full(want.shape, np.nan)
-    at = np.minimum(np.searchsorted(keys, want), keys.size - 1)
-    return np.where(keys[at] == want, graph.cost[at], np.nan).astype(np.float64)
-
-
-def frame_cosine(velocity: np.ndarray, command: np.ndarray, unit: np.ndarray) -> np.ndarray:
-    """Cosine between each frame's displacement and its commanded direction.
-
-    Parameters
-    ----------
-    velocity : (F, 2) float64 ndarray, displacement of each output frame (px, y down).
-    command : (F,) int ndarray, direction index per frame, −1 for no command.
-    unit : (D, 2) float64 ndarray, unit vectors of the directions.
-
-    Returns
-    -------
-    (F,) float64 ndarray in [−1, 1]; 0 where there is no command or no motion.
-    """
-    v = np.asarray(velocity, np.float64)
-    speed = np.hypot(v[:, 0], v[:, 1])
-    cos = np.einsum("ij,ij->i", v, unit[np.maximum(command, 0)]) / np.maximum(speed, 1e-300)
-    return np.where((command >= 0) & (speed > 0), cos, 0.0)
-
-
-def command_segments(command: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(starts, ends), (S,) int64 each: maximal runs of one command, commanded runs only."""
-    command = np.asarray(command)
-    starts = np.flatnonzero(np.r_[True, command[1:] != command[:-1]])
-    ends = np.r_[starts[1:], command.shape[0]]
-    keep = command[starts] >= 0
-    return starts[keep], ends[keep]
-
-
-def response_delays(cos: np.ndarray, starts: np.ndarray, ends: np.ndarray, *,
-                    cone: float = RESPONSE_CONE) -> tuple[np.ndarray, np.ndarray]:
-    """Frames after each change of command until the heading is within ``cone``.
-
-    Returns
-    -------
-    delay : (S,) int64 ndarray; a segment that never responds gets its length.
-    reached : (S,) bool ndarray.
-    """
-    hit = np.asarray(cos) >= np.cos(cone)
-    first = [np.flatnonzero(hit[s:e]) for s, e in zip(starts, ends)]
-    reached = np.array([f.size > 0 for f in first], bool)
-    delay = np.array([f[0] if f.size else e - s for f, s, e in zip(first, starts, ends)], np.int64)
-    return delay, reached
-
-
-def steering_measures(lib, graph, samples: np.ndarray, command: np.ndarray, unit: np.ndarray, *,
-                      names=None, cone: float = RESPONSE_CONE) -> dict:
-    """Measures of a steering session (§4 of the paper), JSON-ready.
-
-    Parameters
-    ----------
-    lib : SpriteLibrary (velocities, natural successors).
-    graph : TransitionGraph the session ran on.
-    samples : (F,) int sample shown at each output frame.
-    command : (F,) int direction index per frame (−1 = no command).
-    unit : (D, 2) float64 unit vectors (x, y), y down.
-    names : D direction names for the per-direction heading errors.
-
-    Returns
-    -------
-    dict: response delay (median, mean, max frames; segments that never turned
-    within ``cone``), mean cosine after the delay (frames from the response to
-    the end of each segment; a segment that never responds counts whole),
-    per-direction angle (degrees) of the mean displacement after the delay,
-    dead ends (frames on a sample without successors: must be 0), share of
-    non-natural transitions, of :func:`short_loops` (jitter: a frame repeated
-    or a step back), :func:`jump_visibility` (share of visible jumps),
-    mean T per frame overall and in the SWITCH_WINDOW frames after each change.
-    ``lib`` needs its analysis stack.
-    """
-    samples, command = np.asarray(samples, np.int64), np.asarray(command, np.int64)
-    v = lib.velocity[samples]
-    cos = frame_cosine(v, command, unit)
-    starts, ends = command_segments(command)
-    delay, reached = response_delays(cos, starts, ends, cone=cone)
-    after = np.zeros(samples.shape[0], bool)
-    for s, e, d, ok in zip(starts, ends, delay, reached):
-        after[s + d * ok:e] = True
-    natural = natural_steps(lib, samples)
-    vis = jump_visibility(lib, samples)
-    cost = np.r_[0.0, transition_costs(graph, samples)]
-    switching = np.zeros(samples.shape[0], bool)
-    for s in np.flatnonzero(np.r_[False, command[1:] != command[:-1]]):
-        switching[s:s + SWITCH_WINDOW] = True
-    out = {"frames": int(samples.shape[0]), "segments": int(starts.shape[0]),
-           "response_delay_median": float(np.median(delay)) if delay.size else None,
-           "response_delay_mean": float(delay.mean()) if delay.size else None,
-           "response_delay_max": int(delay.max()) if delay.size else None,
-           "segments_never_responding": int((~reached).sum()),
-           "mean_cosine_after_delay": float(cos[after].mean()) if after.any() else None,
-           "heading_error_deg": _heading_errors(v, command, after, unit, names),
-           "dead_ends": int((np.diff(graph.indptr)[samples] == 0).sum()),
-           "non_natural_share": float(1.0 - natural.mean()) if natural.size else 0.0,
-           "short_loop_share": float(short_loops(lib, samples).mean()) if natural.size else 0.0,
-           "jump_visibility": vis["share"], "visible_jumps": vis["visible"],
-           "mean_T": float(np.nanmean(cost)),
-           "mean_T_after_change": float(np.nanmean(cost[switching])) if switching.any() else None}
-    return out
-
-
-def _heading_errors(v, command, after, unit, names) -> dict:
-    """Angle (degrees) between the mean displacement after the delay and each command."""
-    out = {}
-    for d in np.unique(command[after & (command >= 0)]):
-        mean = v[after & (command == d)].mean(0)
-        cos = float(mean @ unit[d]) / max(float(np.hypot(*mean)), 1e-300)
-        out[names[d] if names else str(d)] = float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
-    return out

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ._progress import bar
+from .blend import add_at, blend_plan
 from ._store import require
 from .errors import FormatError, InputError, ParameterError
 from .library import SpriteLibrary
@@ -259,16 +260,34 @@ class _Stage:
             self.base[y0:y1, x0:x1] = _paint(cov[..., 0], TRAIL_COLOUR) + self.plain[y0:y1, x0:x1] * (1 - cov)
             self.base8[y0:y1, x0:x1] = to_rgba8(self.base[y0:y1, x0:x1])
 
-    def frame(self, crop: np.ndarray, x: float, y: float) -> np.ndarray:
-        """(H, W, 4) uint8 straight RGBA: ``crop`` with its top-left at (x, y) over the stage."""
+    def frame(self, crop: np.ndarray, x: float, y: float, ghost=None) -> np.ndarray:
+        """(H, W, 4) uint8 straight RGBA: ``crop`` with its top-left at (x, y) over
+        the stage; with ``ghost`` = (crop, x, y, weight) the two are mixed as
+        premultiplied colours first (:mod:`videosprites.blend`)."""
         out = self.base8.copy()
-        box = paste_box(crop.shape[:2], x, y, self.size)
-        if box:
-            x0, y0, x1, y1 = box
+        parts = [(crop, x, y, 1.0)] if ghost is None else [(crop, x, y, 1.0 - ghost[3]), ghost]
+        boxes = [b for b in (paste_box(c.shape[:2], cx, cy, self.size) for c, cx, cy, _ in parts) if b]
+        if boxes:
+            x0, y0 = min(b[0] for b in boxes), min(b[1] for b in boxes)
+            x1, y1 = max(b[2] for b in boxes), max(b[3] for b in boxes)
             region = self.base[y0:y1, x0:x1].copy()
-            composite(region, crop, x - x0, y - y0)
+            if ghost is None:
+                composite(region, crop, x - x0, y - y0)
+            else:
+                over_at(region, _mix(parts, x0, y0, region.shape), 0, 0)
             out[y0:y1, x0:x1] = to_rgba8(region)
         return out
+
+
+def _mix(parts, x0: int, y0: int, shape) -> np.ndarray:
+    """(h, w, 4) float32 Σ weight · premultiplied crop, each crop's top-left at
+    its (x, y) minus (x0, y0), shifted bilinearly like :func:`composite`."""
+    layer = np.zeros(shape, np.float32)
+    for crop, x, y, weight in parts:
+        ix, fx = _split(x - x0)
+        iy, fy = _split(y - y0)
+        add_at(layer, shift(premultiply(crop), fx, fy), ix, iy, weight)
+    return layer
 
 
 # ---------------------------------------------------------------- API
@@ -306,7 +325,8 @@ def source_size(lib: SpriteLibrary) -> tuple[int, int]:
 
 def render_sequence(lib: SpriteLibrary, samples, positions, out_path: str | os.PathLike, *,
                     background: str = "plate", size: tuple[int, int] | None = None,
-                    fps: float | None = None, overlay_path=None, quiet: bool = True) -> Path:
+                    fps: float | None = None, overlay_path=None, blend: int = 0,
+                    quiet: bool = True) -> Path:
     """Render a sprite sequence to a video file or PNG folder.
 
     Parameters
@@ -323,6 +343,8 @@ def render_sequence(lib: SpriteLibrary, samples, positions, out_path: str | os.P
     fps : frame rate; default the source's.
     overlay_path : (M, 2) float path vertices to draw, and the achieved trajectory
         with it; an empty (0, 2) array draws the trajectory alone; None: no overlay.
+    blend : cross-fade this many frames after each non-natural transition
+        (:func:`videosprites.blend.blend_plan`; 0: none).
 
     Returns
     -------
@@ -333,12 +355,15 @@ def render_sequence(lib: SpriteLibrary, samples, positions, out_path: str | os.P
     size = tuple(size) if size is not None else source_size(lib)
     path = None if overlay_path is None else np.asarray(overlay_path, np.float64).reshape(-1, 2)
     stage = _Stage(make_background(background, lib, size), path)
+    ghost, weight = blend_plan(lib, samples, blend)
     corner = positions - (lib.position[samples] - lib.crop_origin[samples])
+    ghost_corner = positions - (lib.position[ghost] - lib.crop_origin[ghost])
     with VideoWriter(out_path, fps=fps or lib.fps, width=size[0], height=size[1], crf=MP4_CRF) as out:
         for k in bar(range(len(samples)), desc="render", unit="frame", quiet=quiet):
             if path is not None:
                 stage.extend_trail(positions[max(k - 1, 0)], positions[k])
-            out.write(stage.frame(lib.crop(int(samples[k])), *corner[k]))
+            g = None if ghost[k] < 0 else (lib.crop(int(ghost[k])), *ghost_corner[k], weight[k])
+            out.write(stage.frame(lib.crop(int(samples[k])), *corner[k], g))
     return out_path
 
 
@@ -369,7 +394,7 @@ def read_sequence(path: str | os.PathLike) -> dict:
 
 def render_project(folder: str | os.PathLike, out_path: str | os.PathLike, *, sequence=None,
                    background: str = "plate", size=None, fps=None, overlay: bool = False,
-                   quiet: bool = True) -> Path:
+                   blend: int = 0, quiet: bool = True) -> Path:
     """``vsprite render``: a Sequence JSON file, or with ``sequence=None`` the
     original samples in video order at their recorded positions, from
     ``folder/sprites.h5`` (see :func:`render_sequence` for the options)."""
@@ -387,4 +412,4 @@ def render_project(folder: str | os.PathLike, out_path: str | os.PathLike, *, se
         track = seq["path"] if seq["path"] is not None else np.empty((0, 2))
     return render_sequence(lib, seq["samples"], seq["positions"], out_path, background=background,
                            size=size or seq["canvas"], fps=fps or seq["fps"], overlay_path=track,
-                           quiet=quiet)
+                           blend=blend, quiet=quiet)

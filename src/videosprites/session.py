@@ -15,8 +15,9 @@ from pathlib import Path
 import numpy as np
 
 from . import _store
-from .control import FORMAT_VERSION, ControlTables, Controller, build_tables, steerable
+from .control import FORMAT_VERSION, ControlTables, Controller, build_tables
 from .errors import ParameterError
+from .graph import synthesis_graph
 
 
 # ---------------------------------------------------------------- scripted sessions
@@ -81,13 +82,13 @@ def sequence_json(session: Session, tables: ControlTables, *, canvas, fps: float
 
 
 def load_project(folder: str | Path, *, stack: bool = False):
-    """(SpriteLibrary, steerable TransitionGraph) of a project folder, with clear
-    errors (the analysis stack only with ``stack=True``); see
+    """(SpriteLibrary, :func:`~videosprites.graph.synthesis_graph`) of a project
+    folder, with clear errors (the analysis stack only with ``stack=True``); see
     :func:`videosprites.beam.load_scripting_project`."""
     from .beam import load_scripting_project
 
     lib, graph = load_scripting_project(folder, stack=stack)
-    return lib, steerable(graph, lib.has_next())
+    return lib, synthesis_graph(graph, lib.has_next())
 
 
 def control_inputs(folder: Path) -> dict[str, str]:
@@ -120,28 +121,34 @@ def steer(folder: str | Path, commands: str, *, sampling: str = "greedy", temper
     """Run a scripted session on a project: returns (sequence JSON with a
     ``"measures"`` entry, measures). Nothing is written."""
     from .beam import load_scripting_project
-    from .quality import steering_measures
+    from .quality import naturalness_warnings
+    from .steer_quality import steering_measures, steering_warnings
 
     tables = load_tables(folder)
     script = parse_commands(commands, tables)
     lib, trained = load_scripting_project(folder, stack=True)  # jump visibility compares aligned sprites
-    ctl = Controller(lib, steerable(trained, lib.has_next()), tables, start=start, sampling=sampling,
-                     temperature=temperature, seed=seed)
+    ctl = Controller(lib, synthesis_graph(trained, lib.has_next()), tables, start=start,
+                     sampling=sampling, temperature=temperature, seed=seed)
     session = run_commands(ctl, script)
-    measures = steering_measures(lib, trained, session.sample, session.command, tables.unit,
-                                 names=tables.directions)   # T as trained, without the control penalty
+    measures = steering_measures(lib, trained, session.sample, session.position, session.command,
+                                 tables.unit, canvas=ctl.canvas, names=tables.directions)  # T as trained
     seq = sequence_json(session, tables, canvas=ctl.canvas, fps=lib.fps)
-    seq.update(commands=commands, start=ctl.start, measures=measures)
+    seq.update(commands=commands, start=ctl.start, measures=measures,
+               warnings=naturalness_warnings(measures) + steering_warnings(measures))
     return seq, measures
 
 
-def render_session(folder: str | Path, seq: dict, out: str | Path, *, quiet: bool = True) -> Path:
-    """Render a session's sequence JSON over the plate with :mod:`render`."""
+def render_session(folder: str | Path, seq: dict, out: str | Path, *, blend: int | None = None,
+                   quiet: bool = True) -> Path:
+    """Render a session's sequence JSON over the plate with :mod:`render`, jumps
+    cross-faded over ``blend`` frames (default :data:`videosprites.blend.DEFAULT_BLEND`)."""
+    from .blend import DEFAULT_BLEND
     from .library import SpriteLibrary
     from .render import render_sequence
 
     lib = SpriteLibrary.load(Path(folder) / "sprites.h5", stack=False)
     samples = np.array([f["sample"] for f in seq["frames"]], np.int64)
     positions = np.array([[f["x"], f["y"]] for f in seq["frames"]], np.float64)
-    render_sequence(lib, samples, positions, out, quiet=quiet)
+    render_sequence(lib, samples, positions, out, blend=DEFAULT_BLEND if blend is None else blend,
+                    quiet=quiet)
     return Path(out)

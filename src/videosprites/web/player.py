@@ -8,8 +8,10 @@ Bundle contents:
 * ``plate.png`` — the background plate;
 * ``vsprite-data.js`` — ``window.VSPRITE_DATA = {meta, arrays}``: the transition
   graph (CSR), per-sample atlas rectangles, centroid anchors and velocities, and
-  the choice vectors of the value tables as little-endian base64 (a script, not a
-  ``fetch``, because Chromium blocks fetch from ``file://`` pages).
+  the choice vectors of the value tables, the last sample of each sample's run
+  (for the cross-fade of jumps, :mod:`videosprites.blend`; ``meta.blend`` frames)
+  as little-endian base64 (a script, not a ``fetch``, because Chromium blocks
+  fetch from ``file://`` pages).
 
 Nothing in the bundle loads anything from the network.
 """
@@ -29,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from .._store import fsync_dir
+from ..blend import DEFAULT_BLEND, check_blend, run_last
 from ..control import ControlTables, default_start
 from ..errors import ParameterError
 from ..graph import TransitionGraph
@@ -71,8 +74,9 @@ def _b64(a: np.ndarray, dtype: str) -> dict:
 
 
 def bundle_data(lib, graph: TransitionGraph, tables: ControlTables, rects: np.ndarray, *,
-                start: int | None = None) -> dict:
+                start: int | None = None, blend: int = DEFAULT_BLEND) -> dict:
     """The ``VSPRITE_DATA`` object: ``meta`` (JSON) and ``arrays`` (base64)."""
+    blend = check_blend(blend)
     constrained, free = tables.choice_vectors()
     start = default_start(graph, tables) if start is None else int(start)
     anchor = lib.position - lib.crop_origin  # centroid (x, y) inside each crop
@@ -80,11 +84,12 @@ def bundle_data(lib, graph: TransitionGraph, tables: ControlTables, rects: np.nd
             int(lib.background.shape[0])], "directions": list(tables.directions),
             "unit": tables.unit.tolist(), "lead_in": tables.lead_in, "start": start,
             "start_position": [float(v) for v in lib.position[start]], "edges": "wrap",
-            "atlas": "atlas.png", "plate": "plate.png", "params": tables.params}
+            "atlas": "atlas.png", "plate": "plate.png", "params": tables.params, "blend": int(blend)}
     arrays = {"indptr": _b64(graph.indptr, "<i4"), "indices": _b64(graph.indices, "<i4"),
               "cost": _b64(graph.cost, "<f4"), "rect": _b64(rects, "<i4"),
               "anchor": _b64(anchor, "<f8"), "velocity": _b64(lib.velocity, "<f8"),
-              "choice": _b64(constrained, "<f8"), "free": _b64(free, "<f8")}
+              "choice": _b64(constrained, "<f8"), "free": _b64(free, "<f8"),
+              "last": _b64(run_last(lib.has_next()), "<i4")}
     return {"meta": meta, "arrays": arrays}
 
 
@@ -96,7 +101,7 @@ def _check_target(out_dir: Path) -> None:
 
 
 def export_player(lib, graph: TransitionGraph, tables: ControlTables, out_dir: str | Path, *,
-                  start: int | None = None) -> Path:
+                  start: int | None = None, blend: int = DEFAULT_BLEND) -> Path:
     """Write the player bundle to ``out_dir`` (replacing an earlier bundle there)
     and return the path of its ``index.html``. The folder appears complete or not
     at all (built beside it, then renamed)."""
@@ -109,7 +114,8 @@ def export_player(lib, graph: TransitionGraph, tables: ControlTables, out_dir: s
         atlas, rects = pack_atlas(lib)
         _save_png(tmp / "atlas.png", atlas)
         _save_png(tmp / "plate.png", np.dstack([lib.background, np.full(lib.background.shape[:2], 255, np.uint8)]))
-        data = json.dumps(bundle_data(lib, graph, tables, rects, start=start), separators=(",", ":"))
+        data = json.dumps(bundle_data(lib, graph, tables, rects, start=start, blend=blend),
+                          separators=(",", ":"))
         (tmp / DATA_JS).write_text(f"window.VSPRITE_DATA = {data};\n")
         shutil.copy(STATIC / "player.html", tmp / "index.html")
         shutil.copy(STATIC / "player.js", tmp / "player.js")

@@ -8,8 +8,14 @@
  * unconstrained vector when no key is held. Positions wrap at the canvas edges:
  * x = fmod(x + vx, W), plus W when negative.
  *
+ * Jumps are cross-faded like videosprites.blend.blend_plan: for the m-th frame
+ * (m = 1 … M.blend) after a non-natural transition a → b the sprite layer is
+ * w·P(ghost) + (1 − w)·P(sample) in premultiplied colour (canvas "lighter" on a
+ * cleared layer, then "source-over" onto the plate), ghost = min(a + m, last
+ * sample of a's run), w = 1 − m / (blend + 1); a jump inside a fade starts anew.
+ *
  * Test hooks on window.vsprite: state fields (x, y, dx, dy, sample, direction,
- * frame, freeLeft, mode, ready) and pause(), resume(), reset(), step(name|null),
+ * frame, freeLeft, mode, ready, ghost, ghostWeight) and pause(), resume(), reset(), step(name|null),
  * run([[name|null, frames], ...]) -> samples.
  */
 (function () {
@@ -51,7 +57,7 @@
 
   const state = {
     x: 0, y: 0, dx: 0, dy: 0, sample: M.start, direction: null, frame: 0, freeLeft: 0,
-    mode: "keys", ready: false, paused: false, _d: -1,
+    mode: "keys", ready: false, paused: false, _d: -1, ghost: -1, ghostWeight: 0, _left: -1, _m: 0,
   };
 
   function reset() {
@@ -59,6 +65,16 @@
     state.x = M.start_position[0]; state.y = M.start_position[1];
     state.dx = 0; state.dy = 0; state.frame = 0;
     state._d = -1; state.direction = null; state.freeLeft = 0;
+    state.ghost = -1; state.ghostWeight = 0; state._left = -1; state._m = 0;
+  }
+
+  /* The ghost after stepping from sample a to j (see the header). */
+  function fade(a, j) {
+    if (!(j === a + 1 && a + 1 <= A.last[a])) { state._left = a; state._m = 0; }
+    state._m += 1;
+    if (state._left < 0 || state._m > M.blend) { state.ghost = -1; state.ghostWeight = 0; return; }
+    state.ghost = Math.min(state._left + state._m, A.last[state._left]);
+    state.ghostWeight = 1 - state._m / (M.blend + 1);
   }
 
   function choose(d) {
@@ -85,6 +101,7 @@
     const vx = A.velocity[2 * j], vy = A.velocity[2 * j + 1];
     state.x = wrap(state.x + vx, W); state.y = wrap(state.y + vy, H);
     state.dx += vx; state.dy += vy;
+    fade(state.sample, j);
     state.sample = j; state.frame += 1;
     return j;
   }
@@ -148,16 +165,34 @@
   plate.onload = onLoad; atlas.onload = onLoad;
   plate.src = M.plate; atlas.src = M.atlas;
 
-  function draw() {
-    g.drawImage(plate, 0, 0, W, H);
-    const i = state.sample, rx = A.rect[4 * i], ry = A.rect[4 * i + 1];
-    const rw = A.rect[4 * i + 2], rh = A.rect[4 * i + 3];
+  const layer = document.createElement("canvas");
+  layer.width = W; layer.height = H;
+  const lg = layer.getContext("2d");
+
+  function sprite(ctx, i, alpha) {
+    const rx = A.rect[4 * i], ry = A.rect[4 * i + 1], rw = A.rect[4 * i + 2], rh = A.rect[4 * i + 3];
     const left = state.x - A.anchor[2 * i], top = state.y - A.anchor[2 * i + 1];
+    ctx.globalAlpha = alpha;
     for (const ox of [0, -W, W]) {       // wrapped copies across the seams
       for (const oy of [0, -H, H]) {
         const px = left + ox, py = top + oy;
-        if (px < W && py < H && px + rw > 0 && py + rh > 0) g.drawImage(atlas, rx, ry, rw, rh, px, py, rw, rh);
+        if (px < W && py < H && px + rw > 0 && py + rh > 0) ctx.drawImage(atlas, rx, ry, rw, rh, px, py, rw, rh);
       }
+    }
+    ctx.globalAlpha = 1;
+  }
+
+  function draw() {
+    g.drawImage(plate, 0, 0, W, H);
+    if (state.ghost < 0) {
+      sprite(g, state.sample, 1);
+    } else {                             // premultiplied mix on a cleared layer, then over the plate
+      lg.clearRect(0, 0, W, H);
+      lg.globalCompositeOperation = "lighter";
+      sprite(lg, state.sample, 1 - state.ghostWeight);
+      sprite(lg, state.ghost, state.ghostWeight);
+      lg.globalCompositeOperation = "source-over";
+      g.drawImage(layer, 0, 0);
     }
     hud.textContent = (state.direction || "none") + (state.freeLeft > 0 ? " (lead-in " + state.freeLeft + ")" : "");
   }
@@ -180,11 +215,14 @@
     resume() { state.paused = false; t0 = null; },
     reset() { reset(); t0 = null; },
     step(name) { stepIndex(directionIndex(name)); return { sample: state.sample, x: state.x, y: state.y }; },
-    run(script) {
+    run(script, ghosts) {  // samples; with an array in ghosts, [ghost, weight] of each frame too
       const out = [];
       for (const [name, frames] of script) {
         const d = directionIndex(name);
-        for (let k = 0; k < frames; k++) out.push(stepIndex(d));
+        for (let k = 0; k < frames; k++) {
+          out.push(stepIndex(d));
+          if (ghosts) ghosts.push([state.ghost, state.ghostWeight]);
+        }
       }
       return out;
     },

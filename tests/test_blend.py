@@ -1,0 +1,69 @@
+"""Cross-fade of jumps (Video Textures §5): the plan of ghosts and weights, and
+premultiplied-alpha mixing in the renderer, against plain numpy references."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from test_quality import toy_library
+from videosprites.blend import blend_plan, run_last
+from videosprites.errors import ParameterError
+from videosprites.render import _Stage, premultiply, render_sequence, to_rgba8
+
+
+def test_plan_fades_out_the_footage_a_jump_left():
+    lib = toy_library(np.full((10, 2), 1.0), [0] * 6 + [1] * 4)        # runs 0…5 and 6…9
+    assert run_last(lib.has_next()).tolist() == [5] * 6 + [9] * 4
+    ghost, w = blend_plan(lib, [3, 4, 7, 8, 9, 2, 3], 3)
+    # jump 4→7 after frame 1: ghosts 5, 5 (held at its run's end), then the jump 9→2 restarts
+    assert ghost.tolist() == [-1, -1, 5, 5, 5, 9, 9]
+    np.testing.assert_allclose(w, [0, 0, 0.75, 0.5, 0.25, 0.75, 0.5])
+    assert (blend_plan(lib, [3, 4, 7, 8], 0)[0] == -1).all()
+    for bad in (-1, 1.5, True):
+        with pytest.raises(ParameterError, match="--blend"):
+            blend_plan(lib, [0, 1], bad)
+
+
+def _soft_disc(colour, size=9):
+    yy, xx = np.mgrid[:size, :size] - (size - 1) / 2
+    img = np.zeros((size, size, 4), np.uint8)
+    img[..., :3] = colour
+    img[..., 3] = np.clip(255 * (1.2 - np.hypot(xx, yy) / 4), 0, 255).astype(np.uint8)
+    return img
+
+
+def test_mixing_is_in_premultiplied_colour():
+    bg = np.zeros((20, 20, 4), np.float32)
+    bg[..., 1], bg[..., 3] = 0.6, 1.0                      # opaque green plate
+    stage = _Stage(bg, None)
+    red, blue = _soft_disc((255, 0, 0)), _soft_disc((0, 0, 255))
+    got = stage.frame(red, 5.25, 4.0, (blue, 6.0, 4.5, 0.3)).astype(np.float64) / 255
+    # reference: mix the two premultiplied sprites on a layer, then "over" the plate
+    layer = np.zeros((20, 20, 4))
+    for crop, x, y, w in ((red, 5.25, 4.0, 0.7), (blue, 6.0, 4.5, 0.3)):
+        big = np.zeros((20, 20, 4))
+        ix, iy, fx, fy = int(np.floor(x)), int(np.floor(y)), x % 1, y % 1
+        p = premultiply(crop).astype(np.float64)
+        for dy, wy in ((0, 1 - fy), (1, fy)):
+            for dx, wx in ((0, 1 - fx), (1, fx)):
+                big[iy + dy:iy + dy + 9, ix + dx:ix + dx + 9] += wy * wx * p
+        layer += w * big
+    want = layer + bg * (1 - layer[..., 3:])
+    np.testing.assert_allclose(got, to_rgba8(want.astype(np.float32)) / 255, atol=1 / 255)
+    # a sprite mixed with itself is itself (drawing one "over" the other would thicken soft edges)
+    np.testing.assert_array_equal(stage.frame(red, 5.0, 4.0, (red, 5.0, 4.0, 0.4)), stage.frame(red, 5.0, 4.0))
+
+
+def test_render_with_blend_writes_every_frame(tmp_path):
+    from videosprites.video import read_video_rgba
+
+    ang = np.linspace(0, 3, 10)  # every sample a different sprite
+    lib = toy_library(np.stack([np.cos(ang), np.sin(ang)], 1), [0] * 10)
+    samples = [0, 1, 2, 7, 8, 9, 3, 4]
+    pos = np.tile([100.0, 100.0], (8, 1))
+    out = render_sequence(lib, samples, pos, tmp_path / "b", blend=2, background="none")
+    frames = list(read_video_rgba(out))
+    plain = list(read_video_rgba(render_sequence(lib, samples, pos, tmp_path / "p", background="none")))
+    assert len(frames) == 8
+    same = [np.array_equal(a, b) for a, b in zip(frames, plain)]
+    assert same == [True, True, True, False, False, True, False, False]  # frames after a jump are mixed
