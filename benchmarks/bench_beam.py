@@ -1,54 +1,71 @@
-"""Beam search (§3, eq. (1)) on the mouse library: beam 50,000 along a maze of
-about 10 s of output at 30 fps, numba threshold-select against the same search
-with numpy argpartition selection, each in a fresh process (peak memory).
+"""Beam search (§3, eq. (1)) on the mouse library (``--ignore 0,0,640,45``):
+beam 50,000 along a maze with 4 turns, numba threshold-select against the same
+search with numpy argpartition selection, each in a fresh process (peak
+memory), with every naturalness measure (issue 11); the trade-off of the jump
+cost (deviation against naturalness, beam 10,000) against the trained graph as
+it is (self-transitions and small jumps offered, the old behaviour); and the
+cross-fade of jumps (``--blend N``) against no fade.
 
-The mouse project is built once with the stages' defaults into
-``/tmp/vsprites-bench/mouse`` (as ``vsprite make`` does) and reused.
+The mouse project is built once with ``vsprite make --ignore 0,0,640,45`` into
+``/tmp/vsprites-bench/mouse-ignore`` and reused (bench_control shares it).
 """
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 from ._harness import DATA, fmt_mem, in_child, median_time, row
 
-CACHE = Path("/tmp/vsprites-bench/mouse")
-#: 3 horizontal/vertical segments, 480 px: ≈ 10 s of output for the mouse.
-MAZE = "160,160 400,160 400,260 260,260"
-QUICK_MAZE = "160,160 460,160"
+CACHE = Path("/tmp/vsprites-bench/mouse-ignore")
+IGNORE = "0,0,640,45"
+#: 5 segments, 4 turns, 980 px (5.7 body lengths of 173 px).
+MAZE = "120,120 420,120 420,220 220,220 220,340 480,340"
+QUICK_MAZE = "120,120 420,120 420,220"
 REPEAT = 3  # timed searches per selection; the median is reported
+#: Jump costs (in τ) of the trade-off rows; None: the trained graph as it is.
+TRADE_OFF = (None, 0.0, 1.0, 2.0, 4.0)
+BLENDS = (0, 1, 2, 3, 4, 6, 8)
+NATURAL = ("repeated_share", "longest_frozen", "loop_frame_share", "back_step_share",
+           "mean_natural_run", "distinct_samples", "progress")
 
 
 def mouse_project() -> Path | None:
-    """The cached mouse project folder, built on first use; None without the video."""
+    """The cached mouse project folder, built by ``vsprite make`` when missing;
+    None without the video or when the build fails."""
     video = DATA / "mouse_openfield_dlc.mp4"
-    if (CACHE / "transitions.h5").is_file():
+    if (CACHE / "control.h5").is_file():
         return CACHE
     if not video.is_file():
         return None
-    from videosprites.extract import extract
-    from videosprites.features import compute_features
-    from videosprites.labels import label_folder
-    from videosprites.metric import train
-
-    extract(video, CACHE)
-    compute_features(CACHE)
-    label_folder(CACHE)
-    train(CACHE)
-    return CACHE
+    proc = subprocess.run([sys.executable, "-m", "videosprites", "make", str(video), "-o", str(CACHE),
+                           "--ignore", IGNORE, "-q"], capture_output=True, text=True)
+    return CACHE if proc.returncode == 0 and (CACHE / "control.h5").is_file() else None
 
 
-def search(folder: str, maze: str, beam: int, selection: str) -> dict:
-    """``REPEAT`` searches (run in a child process): median compute seconds and the outcome."""
+def naturalness_text(m: dict) -> str:
+    """The naturalness measures of a path or steering measures dict, for a notes cell."""
+    return (f"repeated {100 * m['repeated_share']:.1f} %, longest frozen {m['longest_frozen']}, "
+            f"short loops {100 * m['loop_frame_share']:.1f} %, back-steps {100 * m['back_step_share']:.1f} %, "
+            f"mean natural run {m['mean_natural_run']:.1f}, {m['distinct_samples']} distinct samples")
+
+
+def search(folder: str, maze: str, beam: int, selection: str, jump_cost: float | None = 2.0,
+           repeat: int = REPEAT) -> dict:
+    """``repeat`` searches (run in a child process) on the synthesis graph with
+    ``jump_cost`` (None: the trained graph): median compute seconds and the outcome."""
     import time
 
     import numpy as np
 
     from videosprites.beam import beam_search, default_weights, load_scripting_project
+    from videosprites.graph import synthesis_graph
     from videosprites.path import load_path
     from videosprites.quality import body_length, path_measures
     from videosprites.render import source_size
 
-    lib, graph = load_scripting_project(folder)
+    lib, trained = load_scripting_project(folder)
+    graph = trained if jump_cost is None else synthesis_graph(trained, lib.has_next(), jump_cost=jump_cost)
     path = load_path(maze, canvas=source_size(lib))
     body = body_length(lib)
     w1, w2 = default_weights(graph, body)
@@ -56,17 +73,16 @@ def search(folder: str, maze: str, beam: int, selection: str) -> dict:
     beam_search(graph, lib.velocity, small, w1=w1, w2=w2, beam=100, max_steps=3,
                 selection=selection)  # compile / load the numba cache
     runs = []
-    for _ in range(REPEAT):
+    for _ in range(repeat):
         t0 = time.perf_counter()
         r = beam_search(graph, lib.velocity, path, w1=w1, w2=w2, beam=beam, selection=selection)
         runs.append(time.perf_counter() - t0)
-    seconds = float(np.median(runs))
     m = path_measures(lib, path, dict(r.frames, sample=r.samples), finished=r.finished, body=body)
-    return {"seconds": seconds, "frames": int(r.samples.size), "finished": r.finished,
-            "max_dev": m["max_deviation_bl"], "cost": r.cost, "edges": graph.n_edges,
-            "non_natural": m["non_natural"], "short_loops": m["short_loop_share"],
-            "alive": int(np.count_nonzero(graph.alive)),
-            "candidates": int(beam * np.diff(graph.indptr)[graph.alive].mean())}
+    return {"seconds": float(np.median(runs)), "frames": int(r.samples.size), "finished": r.finished,
+            "max_dev": m["max_deviation_bl"], "mean_dev": m["mean_deviation_bl"], "cost": r.cost,
+            "edges": graph.n_edges, "alive": int(np.count_nonzero(graph.alive)),
+            "candidates": int(beam * np.diff(graph.indptr)[graph.alive].mean()),
+            "samples": r.samples.tolist(), **{k: m[k] for k in NATURAL}}
 
 
 def selection_row(n: int, k: int) -> dict:
@@ -92,10 +108,50 @@ def selection_row(n: int, k: int) -> dict:
                "passes for that)")
 
 
+def trade_off_rows(folder: Path, maze: str, beam: int) -> list[dict]:
+    """Deviation against naturalness over the jump cost (one search each)."""
+    out = []
+    for cost in TRADE_OFF:
+        r, _, _ = in_child("benchmarks.bench_beam:search", folder=str(folder), maze=maze, beam=beam,
+                           selection="threshold", jump_cost=cost, repeat=1)
+        name = "trained graph as it is (i→i and small jumps offered)" if cost is None else \
+            f"synthesis graph, jump cost {cost:g}τ"
+        out.append(row("beam", f"trade-off, beam {beam:,}: {name}",
+                       f"max deviation {r['max_dev']:.2f} (mean {r['mean_dev']:.2f}) body lengths, "
+                       f"finished {r['finished']}, progress {100 * r['progress']:.0f} %",
+                       notes=f"{r['frames']} frames; {naturalness_text(r)}"))
+    return out
+
+
+def blend_row(folder: Path, samples: list) -> dict:
+    """Share of jumps still visible after an N-frame cross-fade (the largest
+    step of the jump and its fade above the 95th percentile of natural steps)."""
+    import numpy as np
+
+    from videosprites.beam import load_scripting_project
+    from videosprites.blend import DEFAULT_BLEND, blend_plan, fade_steps
+    from videosprites.quality import natural_l2_threshold, natural_steps
+
+    lib, _ = load_scripting_project(folder)
+    s = np.asarray(samples)
+    thr = natural_l2_threshold(lib)
+    jumps = np.flatnonzero(~natural_steps(lib, s))
+    cells = []
+    for n in BLENDS:
+        ghost, w = blend_plan(lib, s, n)
+        d = fade_steps(lib.stack, s, ghost, w)
+        worst = np.array([d[k:k + n + 1].max() for k in jumps]) if jumps.size else np.zeros(1)
+        cells.append(f"N={n}: {100 * (worst > thr).mean():.0f} % visible, median largest step "
+                     f"{np.median(worst):.4f}, {100 * (ghost >= 0).mean():.0f} % frames mixed")
+    return row("beam", f"--blend N on the maze sequence ({jumps.size} jumps)", cells[DEFAULT_BLEND],
+               cells[0], notes="; ".join(cells) + f"; natural 95th percentile step {thr:.4f}; default "
+               f"N={DEFAULT_BLEND}: the smallest median largest step, longer fades only mix more frames")
+
+
 def run(quick: bool) -> list[dict]:
     folder = mouse_project()
     if folder is None:
-        print("bench_beam: ../shared/data/mouse_openfield_dlc.mp4 is missing; skipped")
+        print("bench_beam: ../shared/data/mouse_openfield_dlc.mp4 is missing or `vsprite make` failed; skipped")
         return []
     maze, beam = (QUICK_MAZE, 5_000) if quick else (MAZE, 50_000)
     ours, _, mem = in_child("benchmarks.bench_beam:search", folder=str(folder), maze=maze, beam=beam,
@@ -105,15 +161,18 @@ def run(quick: bool) -> list[dict]:
     fps = 30.0
     out_s = ours["frames"] / fps
     same = "same sequence cost" if abs(ours["cost"] - ref["cost"]) < 1e-6 * max(1, ours["cost"]) else "DIFFERENT cost"
-    return [row("beam", f"mouse ({ours['alive']} alive samples, {ours['edges']} transitions), "
-                f"beam {beam:,}, maze → {ours['frames']} frames ({out_s:.1f} s at 30 fps)",
+    return [row("beam", f"mouse --ignore {IGNORE} ({ours['alive']} alive samples, {ours['edges']} "
+                f"transitions), beam {beam:,}, maze with 4 turns → {ours['frames']} frames "
+                f"({out_s:.1f} s at 30 fps)",
                 f"{ours['seconds']:.2f} s = {ours['frames'] / ours['seconds']:.0f} frames/s "
                 f"({out_s / ours['seconds']:.1f}× real time)",
                 f"argpartition selection {ref['seconds']:.2f} s = {ref['frames'] / ref['seconds']:.0f} "
                 f"frames/s, peak {fmt_mem(ref_mem)}",
                 f"{ref['seconds'] / ours['seconds']:.2f}×", mem,
-                f"max deviation {ours['max_dev']:.2f} body lengths, finished {ours['finished']}; "
-                f"jumps {ours['non_natural']} of {ours['frames']} frames, short loops (a frame repeated "
-                f"or a step back) {100 * ours['short_loops']:.0f} %; "
-                f"{same}; target: compute < output duration, peak < 2 GB"),
-            selection_row(ours["candidates"], 2 * beam)]
+                f"max deviation {ours['max_dev']:.2f} body lengths, finished {ours['finished']}, "
+                f"progress {100 * ours['progress']:.0f} %; {naturalness_text(ours)}; {same}; "
+                "targets: compute < output duration, deviation ≤ 0.25, repeated ≤ 1 %, frozen ≤ 2, "
+                "loops ≤ 2 %, back-steps ≤ 1 %, natural run ≥ 8"),
+            selection_row(ours["candidates"], 2 * beam),
+            *trade_off_rows(folder, maze, 5_000 if quick else 10_000),
+            blend_row(folder, ours["samples"])]

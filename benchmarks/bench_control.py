@@ -1,33 +1,25 @@
-"""Interactive control (§4): value tables on the mouse library (≈2330 samples)
-against a plain dense-numpy value iteration, and steering over a 10,000-frame
-random command script with and without the response delay.
+"""Interactive control (§4): value tables on the mouse library (``--ignore
+0,0,640,45``) against a plain dense-numpy value iteration; the 8 compass
+commands for 45 frames each, measured from the rendered positions after a
+fixed 15-frame delay with every naturalness measure, against the trained graph
+as it is (self-transitions and small jumps offered) and over the band of small
+jumps removed; and a 10,000-frame random command script with and without the
+response delay.
 
-The mouse project is built once with ``vsprite make`` into
-``/tmp/vsprites-bench/mouse`` (shared with the path benchmark)."""
+The mouse project is shared with the path benchmark (``bench_beam.mouse_project``)."""
 from __future__ import annotations
 
-import subprocess
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-from ._harness import DATA, in_child, median_time, row
+from ._harness import in_child, median_time, row
+from .bench_beam import mouse_project, naturalness_text
 
-CACHE = Path("/tmp/vsprites-bench/mouse")
-VIDEO = DATA / "mouse_openfield_dlc.mp4"
-
-
-def mouse_project() -> Path | None:
-    """The cached mouse project folder, built by ``vsprite make`` when missing."""
-    if (CACHE / "transitions.h5").is_file():
-        return CACHE
-    if not VIDEO.is_file():
-        return None
-    proc = subprocess.run([sys.executable, "-m", "videosprites", "make", str(VIDEO), "-o", str(CACHE), "-q"],
-                          capture_output=True, text=True)
-    return CACHE if proc.returncode == 0 and (CACHE / "transitions.h5").is_file() else None
+#: The issue's session: each of the 8 directions for 45 frames.
+COMPASS_SCRIPT = [(d, 45) for d in range(8)]
+#: Bands of the trade-off rows (frames either side of the natural successor removed).
+BANDS = (0, 1, 2, 3, 4)
 
 
 def dense_tables(graph, velocity, names, *, w1, alpha, lead_steps, tol, min_speed):
@@ -59,7 +51,6 @@ def dense_tables(graph, velocity, names, *, w1, alpha, lead_steps, tol, min_spee
 
 def _tables_job(folder: str) -> float:
     from videosprites.control import build_tables
-    from videosprites.beam import load_scripting_project
     from videosprites.session import load_project
 
     lib, graph = load_project(folder)
@@ -68,22 +59,44 @@ def _tables_job(folder: str) -> float:
     return time.perf_counter() - t0
 
 
-def _steering(lib, trained, graph, frames: int, lead_steps: int) -> dict:
-    """Measures (with T as ``trained``) of a random session steered on ``graph``."""
+def _steering(lib, trained, graph, script, lead_steps: int = 5) -> dict:
+    """Measures (rendered positions, T as ``trained``) of ``script`` steered on ``graph``."""
     from videosprites.control import Controller, build_tables
-    from videosprites.session import random_commands, run_commands
-    from videosprites.quality import steering_measures
+    from videosprites.session import run_commands
+    from videosprites.steer_quality import steering_measures
 
     tables = build_tables(graph, lib.velocity, lead_steps=lead_steps)
-    session = run_commands(Controller(lib, graph, tables), random_commands(frames, 8, seed=0))
-    return steering_measures(lib, trained, session.sample, session.command, tables.unit,
-                             names=tables.directions)
+    ctl = Controller(lib, graph, tables)
+    s = run_commands(ctl, script)
+    return steering_measures(lib, trained, s.sample, s.position, s.command, tables.unit,
+                             canvas=ctl.canvas, names=tables.directions)
+
+
+def _steer_text(m: dict) -> str:
+    return (f"cos {m['mean_cosine']:.3f} after {m['fixed_delay']} frames, segment progress min "
+            f"{m['segment_progress_min']:.2f}, {m['segments_stalled']}/{m['segments']} stalled")
+
+
+def compass_rows(lib, trained) -> list[dict]:
+    """The 8 × 45-frame session on the trained graph as it is and over the band."""
+    from videosprites.graph import synthesis_graph
+
+    out = []
+    old = _steering(lib, trained, trained, COMPASS_SCRIPT)
+    for band in BANDS:
+        m = _steering(lib, trained, synthesis_graph(trained, lib.has_next(), band=band), COMPASS_SCRIPT)
+        out.append(row("control", f"steer 8 directions × 45 frames, synthesis graph, band {band}"
+                       + (" (default)" if band == 4 else ""), _steer_text(m),
+                       f"trained graph as it is: {_steer_text(old)}; {naturalness_text(old)}",
+                       notes=f"{naturalness_text(m)}; per segment {m['segment_progress']}; targets cos ≥ 0.8, "
+                             "loops ≤ 2 %, back-steps ≤ 1 %, natural run ≥ 8"))
+    return out
 
 
 def run(quick: bool) -> list[dict]:
     from videosprites.beam import load_scripting_project
     from videosprites.control import build_tables
-    from videosprites.session import load_project
+    from videosprites.session import load_project, random_commands
 
     folder = mouse_project()
     if folder is None:
@@ -106,15 +119,13 @@ def run(quick: bool) -> list[dict]:
                 f"{ours:.3f} s", f"{ref:.0f} s dense numpy (2 of 9 tables timed, ×4.5)", f"{ref / ours:.0f}×", peak,
                 f"target ≤ 5 s; {max(tables.info['sweeps'].values())} sweeps, α={p['alpha']}, "
                 f"w1={p['w1']:.2f} (auto); max |ours − dense| {diff:.1e} (free, E)")]
+    rows += compass_rows(lib, trained)
     frames = 2000 if quick else 10_000
     for k in (5, 0):
-        m = _steering(lib, trained, graph, frames, k)
-        rows.append(row("control", f"steer {frames} random frames, K={k}",
-                        f"cos {m['mean_cosine_after_delay']:.3f}, delay median {m['response_delay_median']:.0f}",
-                        notes=f"dead ends {m['dead_ends']}, non-natural {m['non_natural_share']:.2f}, "
-                              f"short loops (a frame repeated or a step back) {m['short_loop_share']:.2f}, "
-                              f"visible jumps {m['jump_visibility']:.2f}, mean T {m['mean_T']:.2f} "
+        m = _steering(lib, trained, graph, random_commands(frames, 8, seed=0), k)
+        rows.append(row("control", f"steer {frames} random frames, K={k}", _steer_text(m),
+                        notes=f"dead ends {m['dead_ends']}, {naturalness_text(m)}, visible jumps "
+                              f"{m['jump_visibility']:.2f}, mean T {m['mean_T']:.2f} "
                               f"({m['mean_T_after_change']:.2f} in the 10 frames after a change), "
-                              f"never responding {m['segments_never_responding']}/{m['segments']}; "
-                              "target cos ≥ 0.8, delay ≤ 15"))
+                              f"delay median {m['response_delay_median']:.0f}; target cos ≥ 0.8"))
     return rows

@@ -95,7 +95,7 @@ def test_synthesis_graph_drops_the_band_and_charges_jumps():
     assert (2, 3) in e and e[(2, 3)] == 0.0                      # natural successor kept, free
     assert not {(2, 1), (2, 4), (2, 5)} & e.keys() and (2, 0) in e  # the band: |j − 3| ≤ 2 in run 0
     assert e[(2, 6)] == pytest.approx(1.3 + 3 * tau, rel=1e-6)    # another run: a jump, charged
-    assert (5, 9) in e and (5, 3) not in e and (5, 2) in e        # run end: no 6 in its run; 3 is 2 back
+    assert (5, 9) in e and (5, 4) not in e and (5, 3) in e        # run end: |j − 6| ≤ 2 within run 0
     assert g.info["band"] == 2 and g.info["jump_cost"] == pytest.approx(3 * tau)
 
 

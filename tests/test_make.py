@@ -11,6 +11,7 @@ def test_make_passes_the_extract_options(cstart, tmp_path, cli):
     lib = SpriteLibrary.load(tmp_path / "p" / "sprites.h5")
     assert lib.params["ignore"] == [0, 0, 256, 8] and lib.stack.shape[1:] == (48, 48, 4)
     assert (tmp_path / "p" / "control.h5").is_file()
+    assert "check, steering E:45" in proc.stdout and "naturalness:" in proc.stdout  # issue 11
 
 
 def test_make_with_a_bad_extract_option_writes_nothing(cstart, tmp_path, cli):

@@ -21,10 +21,10 @@ from .errors import ParameterError
 from .quality import natural_steps, run_ids
 
 #: Default cross-fade length (frames), chosen by measurement on the mouse
-#: (docs/how-it-works.md, "Rendering jumps"): 4 frames bring the largest
+#: (docs/how-it-works.md, "Rendering jumps"): 3 frames bring the largest
 #: frame-to-frame change at a jump near that of natural footage; longer fades
 #: only add ghosting.
-DEFAULT_BLEND = 4
+DEFAULT_BLEND = 3
 
 
 def run_last(has_next: np.ndarray) -> np.ndarray:
@@ -83,3 +83,22 @@ def add_at(layer: np.ndarray, src: np.ndarray, ix: int, iy: int, weight: float) 
     x0, y0, x1, y1 = max(ix, 0), max(iy, 0), min(ix + w, ww), min(iy + h, hh)
     if x0 < x1 and y0 < y1:
         layer[y0:y1, x0:x1] += np.float32(weight) * src[y0 - iy:y1 - iy, x0 - ix:x1 - ix]
+
+
+def fade_steps(stack: np.ndarray, samples: np.ndarray, ghost: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """(L − 1,) float64 RMS change of the shown sprite from one output frame to
+    the next, on the centroid-aligned analysis stack (premultiplied RGBA in
+    [0, 1], as :func:`videosprites.quality.aligned_l2`), with the ghosts of
+    :func:`blend_plan` mixed in: how abrupt each step looks after blending.
+
+    stack : (N, S, S, 4) uint8; samples, ghost : (L,) int; weight : (L,) float64.
+    """
+    from .quality import _premultiplied
+
+    samples, ghost = np.asarray(samples, np.int64), np.asarray(ghost, np.int64)
+    shown = _premultiplied(stack[samples])
+    mixed = ghost >= 0
+    if mixed.any():
+        w = np.asarray(weight, np.float32)[mixed, None, None, None]
+        shown[mixed] = (1 - w) * shown[mixed] + w * _premultiplied(stack[ghost[mixed]])
+    return np.sqrt(((shown[1:] - shown[:-1]) ** 2).mean(axis=(1, 2, 3))).astype(np.float64)

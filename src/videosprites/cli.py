@@ -229,7 +229,7 @@ def _render_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--size", help="canvas WxH (default: the sequence's canvas or the source size)")
     p.add_argument("--overlay", action="store_true", help="draw the path and the achieved trajectory")
     p.add_argument("--fps", type=float, help="frame rate (default: the sequence's or the source's)")
-    p.add_argument("--blend", type=int, help="cross-fade N frames after each jump (default 4 for "
+    p.add_argument("--blend", type=int, help="cross-fade N frames after each jump (default 3 for "
                    "a --sequence, 0 for --original)")
 
 
@@ -411,9 +411,16 @@ def _make_args(p: argparse.ArgumentParser) -> None:
 def _make(args) -> int:
     from .pipeline import make
 
+    from .quality import naturalness_line
+    from .session import COMPASS_CHECK, steer
+
     outputs = make(args.video, args.output, quiet=args.quiet, **_extract_kwargs(args))
     made = ", ".join(str(p) for name, p in outputs.items() if name != "video")
     _say(args, f"made {made}")
+    seq, m = steer(args.output, COMPASS_CHECK)
+    _say(args, f"check, steering {COMPASS_CHECK}: mean cosine {m['mean_cosine']:.2f}\n{naturalness_line(m)}")
+    for warning in seq["warnings"]:
+        print(f"vsprite make: warning: {warning}", file=sys.stderr)
     return 0
 
 

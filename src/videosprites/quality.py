@@ -114,7 +114,7 @@ def back_steps(lib: SpriteLibrary, samples: np.ndarray, *, most: int = BACK_STEP
     return (run[a] == run[b]) & (a - b >= 1) & (a - b <= most)
 
 
-def naturalness(lib: SpriteLibrary, samples: np.ndarray) -> dict:
+def naturalness(lib: SpriteLibrary, samples: np.ndarray, *, pose: dict | None = None) -> dict:
     """Whether a sequence looks like the animal rather than a flip-book stuck on
     a few pages (issue 11; one definition for the code, the benchmarks and the docs).
 
@@ -129,7 +129,9 @@ def naturalness(lib: SpriteLibrary, samples: np.ndarray) -> dict:
     ``longest_frozen`` (most consecutive frames on one sample), ``loop_frame_share``
     (frames in :func:`loop_frames`, of L), ``back_step_share`` (:func:`back_steps`,
     of L − 1), ``mean_natural_run`` (L / (jumps + 1): output frames of original
-    footage between two non-natural transitions), ``jumps``, ``distinct_samples``.
+    footage between two non-natural transitions), ``jumps``, ``distinct_samples``;
+    with the ground-truth ``pose`` (:func:`source_pose`) also ``pose_jump_share``
+    (:func:`pose_jumps`, of L − 1).
     """
     samples = np.asarray(samples, np.int64)
     steps = max(samples.shape[0] - 1, 1)
@@ -139,7 +141,28 @@ def naturalness(lib: SpriteLibrary, samples: np.ndarray) -> dict:
             "loop_frame_share": round(float(loop_frames(samples).mean()) if samples.size else 0.0, 4),
             "back_step_share": round(float(np.count_nonzero(back_steps(lib, samples))) / steps, 4),
             "mean_natural_run": round(samples.shape[0] / (jumps + 1), 3), "jumps": jumps,
-            "distinct_samples": int(np.unique(samples).size)}
+            "distinct_samples": int(np.unique(samples).size),
+            **({} if pose is None else
+               {"pose_jump_share": round(float(np.count_nonzero(pose_jumps(lib, pose, samples))) / steps, 4)})}
+
+
+def source_pose(lib: SpriteLibrary) -> dict | None:
+    """The ground truth of a ``vsprite synth`` clip: the pose CSV beside the video
+    the library was extracted from (``synth.pose_path``), when it is there and
+    covers the library's frames; None otherwise."""
+    from .errors import VideoSpritesError
+    from .labels import _pose_rows
+    from .synth import load_pose, pose_path
+
+    video = lib.source.get("path")
+    if not video or not pose_path(video).is_file():
+        return None
+    try:
+        pose = load_pose(pose_path(video))
+        _pose_rows(lib.frame, pose["frame"])
+    except VideoSpritesError:
+        return None
+    return pose
 
 
 def naturalness_warnings(measures: dict) -> list[str]:
@@ -167,7 +190,8 @@ def naturalness_line(m: dict) -> str:
     return (f"  naturalness: {100 * m['repeated_share']:.1f} % repeated frames (longest frozen "
             f"{m['longest_frozen']}), {100 * m['loop_frame_share']:.1f} % in short loops, "
             f"{100 * m['back_step_share']:.1f} % back-steps, mean natural run {m['mean_natural_run']:.1f} "
-            f"frames, {m['distinct_samples']} distinct samples")
+            f"frames, {m['distinct_samples']} distinct samples"
+            + (f", {100 * m['pose_jump_share']:.1f} % true-pose jumps" if "pose_jump_share" in m else ""))
 
 
 def pose_jumps(lib: SpriteLibrary, pose: dict, samples: np.ndarray, *, tol=None) -> np.ndarray:
@@ -296,7 +320,7 @@ def path_measures(lib: SpriteLibrary, path: Path, frames: dict, *, finished: boo
     vis = jump_visibility(lib, samples)
     reached = progress(path, np.c_[frames["x"], frames["y"]], frames["segment"], finished=finished)
     return {"frames": int(samples.size), "finished": bool(finished), "progress": round(reached, 4),
-            **naturalness(lib, samples),
+            **naturalness(lib, samples, pose=source_pose(lib)),
             "path_length_px": round(path.length, 3), "body_length_px": round(body, 3),
             "max_deviation_bl": round(float(dev.max()), 4), "mean_deviation_bl": round(float(dev.mean()), 4),
             "heading_error_deg": round(float(heading), 3), "non_natural": int(jumps.size),

@@ -23,6 +23,9 @@ from .graph import synthesis_graph
 # ---------------------------------------------------------------- scripted sessions
 
 _COMMAND = re.compile(r"^\s*([A-Za-z-]+)\s*:\s*(\d+)\s*$")
+#: The session ``vsprite make`` checks a new project with (and the benchmarks
+#: measure): each of the 8 compass directions for 45 frames.
+COMPASS_CHECK = "E:45,NE:45,N:45,NW:45,W:45,SW:45,S:45,SE:45"
 
 
 def parse_commands(text: str, tables: ControlTables) -> list[tuple[int, int]]:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .quality import jump_visibility, naturalness
+from .quality import jump_visibility, naturalness, source_pose
 
 #: Frames after each change of command before its response is measured: one
 #: fixed delay for every segment (a per-segment delay lets a segment that turns
@@ -157,7 +157,7 @@ def steering_measures(lib, graph, samples: np.ndarray, positions: np.ndarray, co
             "response_delay_median": float(np.median(delays)) if delays.size else None,
             "response_delay_max": int(delays.max()) if delays.size else None,
             "dead_ends": int((np.diff(graph.indptr)[samples] == 0).sum()),
-            **naturalness(lib, samples), "jump_visibility": jump_visibility(lib, samples)["share"],
+            **naturalness(lib, samples, pose=source_pose(lib)), "jump_visibility": jump_visibility(lib, samples)["share"],
             "mean_T": float(np.nanmean(cost)),
             "mean_T_after_change": float(np.nanmean(cost[switching])) if switching.any() else None}
 
