@@ -105,15 +105,21 @@ def test_screenshot_shows_the_sprite_over_the_plate(page, bundle, tmp_path):
 
 
 @pytest.mark.browser
-def test_js_controller_makes_the_same_choices_as_python(page, bundle):
+def test_js_controller_makes_the_same_choices_and_fades_as_python(page, bundle):
+    from videosprites.blend import DEFAULT_BLEND, blend_plan
+
     lib, graph, tables, index = bundle
     _open(page, index)
-    js = page.evaluate("(s) => { vsprite.pause(); vsprite.reset(); const out = vsprite.run(s);"
-                       " return {samples: out, x: vsprite.x, y: vsprite.y}; }",
+    js = page.evaluate("(s) => { vsprite.pause(); vsprite.reset(); const g = []; const out = vsprite.run(s, g);"
+                       " return {samples: out, x: vsprite.x, y: vsprite.y, ghosts: g}; }",
                        [[d, n] for d, n in SCRIPT])
-    py = run_commands(Controller(lib, graph, tables), [(tables.index(d), n) for d, n in SCRIPT])
+    ctl = Controller(lib, graph, tables)
+    py = run_commands(ctl, [(tables.index(d), n) for d, n in SCRIPT])
     assert js["samples"] == py.sample.tolist()
     assert (js["x"], js["y"]) == tuple(py.position[-1])
+    ghost, weight = blend_plan(lib, np.r_[ctl.start, py.sample], DEFAULT_BLEND)  # the start's step too
+    assert [g for g, _ in js["ghosts"]] == ghost[1:].tolist() and (ghost >= 0).sum() > 10
+    np.testing.assert_allclose([w for _, w in js["ghosts"]], weight[1:], atol=1e-12)
 
 
 @pytest.mark.browser
@@ -133,20 +139,3 @@ def test_pointer_mode_follows_the_pointer(page, bundle):
     assert page.evaluate("vsprite.direction") == ("E" if side > 0 else "W")
     page.wait_for_timeout(800)
     assert (page.evaluate("vsprite.dx") - dx0) * side > 15
-
-
-@pytest.mark.browser
-def test_js_cross_fades_jumps_like_python(page, bundle):
-    from videosprites.blend import DEFAULT_BLEND, blend_plan
-
-    lib, graph, tables, index = bundle
-    _open(page, index)
-    js = page.evaluate("(s) => { vsprite.pause(); vsprite.reset(); const g = [];"
-                       " const out = vsprite.run(s, g); return {samples: out, ghosts: g}; }",
-                       [[d, n] for d, n in SCRIPT])
-    ctl = Controller(lib, graph, tables)
-    samples = np.r_[ctl.start, run_commands(ctl, [(tables.index(d), n) for d, n in SCRIPT]).sample]
-    ghost, weight = blend_plan(lib, samples, DEFAULT_BLEND)
-    assert js["samples"] == samples[1:].tolist()
-    assert [g for g, _ in js["ghosts"]] == ghost[1:].tolist() and (ghost >= 0).sum() > 10
-    np.testing.assert_allclose([w for _, w in js["ghosts"]], weight[1:], atol=1e-12)
