@@ -246,6 +246,8 @@ def test_cli_control_steer_export(project, tmp_path):
     assert measures["dead_ends"] == 0 and measures["segments"] == 2
     assert '"mean_cosine"' in proc.stdout and "naturalness:" in proc.stdout
     assert sum(1 for _ in read_video_rgba(tmp_path / "s.mp4")) == 55
+    short = run_cli("steer", project, "--commands", "E:10", "-o", tmp_path / "t.mp4")  # ≤ the fixed delay
+    assert short.returncode == 0 and "mean cosine n/a" in short.stdout, short.stderr
     proc = run_cli("export", project, "-o", tmp_path / "player")
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "player" / "index.html").is_file() and "file://" in proc.stdout

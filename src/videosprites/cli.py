@@ -348,8 +348,9 @@ def _steer(args) -> int:
     _store.write_json(out.with_suffix(".json"), seq)
     _store.write_json(out.with_suffix(".measures.json"), measures)
     _say(args, f"wrote {out}, {out.with_suffix('.json')}\n{json.dumps(measures, indent=2)}")
-    _say(args, f"  mean cosine {measures['mean_cosine']:.2f} after {measures['fixed_delay']} frames; "
-               f"{naturalness_line(measures)}")
+    cos = measures["mean_cosine"]
+    _say(args, f"  mean cosine {'n/a' if cos is None else f'{cos:.2f}'} from {measures['fixed_delay']} "
+               f"frames after each change\n{naturalness_line(measures)}")
     for warning in seq["warnings"]:
         print(f"vsprite steer: warning: {warning}", file=sys.stderr)
     return 0
