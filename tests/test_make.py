@@ -24,6 +24,7 @@ def test_make_passes_the_extract_options(cstart, tmp_path, cli):
     est = report["labels"]["estimate"]
     assert f"{est['1']} acceptable + {est['0']} unacceptable by estimate" in said["labels"]
     assert "sweeps" in said["control"]
+    assert "check, steering E:45" in proc.stdout and "naturalness:" in proc.stdout  # issue 11
 
 
 def test_make_with_a_bad_extract_option_writes_nothing(cstart, tmp_path, cli):
