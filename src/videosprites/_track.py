@@ -25,7 +25,8 @@ SETTLED = 1.2        # a merge (split) lasts until the ratio is back under (over
 MAX_FRACTION = 0.1   # a component covering more of the frame is never the object
 IMPLAUSIBLE = 3.0    # area over the reference above which a sample is not kept at all (lost)
 REFERENCE = 45       # recent samples within SETTLED of it whose median area and mean look are the reference
-LOOK_TOL = 20.0      # grey levels: largest channel difference of the mean colour still the same object
+LOOK_TOL = 30.0      # grey levels: largest channel difference of the mean colour still the same object
+                     # (20 lost two frames of the C-start, whose mean grey swings while it bends)
 GROW_SIGMA = 1.6     # hysteresis: weak threshold on the 3×3 mean difference, in noise σ ...
 GROW_FRACTION = 0.4  # ... and at least this fraction of the mask threshold
 

@@ -30,7 +30,7 @@ from . import _store, prune
 from ._progress import bar
 from .errors import InputError, ParameterError
 from .features import MIN_SPEED, Side, hashing, prepare_side, side_pair_features
-from .library import FORMAT_VERSION, successors_in
+from .library import FORMAT_VERSION as SPRITES_VERSION, successors_in
 
 FORMAT_VERSION = 1
 #: Candidate transitions per sample (besides the natural successor), at most.
@@ -93,7 +93,7 @@ class Arrays(NamedTuple):
 
 @functools.lru_cache(maxsize=1)
 def _library_arrays(path: str, mtime_ns: int) -> Arrays:
-    with _store.open_checked(path, kind="sprites", format_version=FORMAT_VERSION,
+    with _store.open_checked(path, kind="sprites", format_version=SPRITES_VERSION,
                              datasets=("stack", "velocity", "area", "run", "frame")) as f:
         return Arrays(f["stack"][()], f["velocity"][()], f["area"][()], successors_in(f))
 
@@ -332,7 +332,7 @@ def features_stage(folder: str | os.PathLike, *, candidates: int | None = None, 
     (which farms out candidate blocks); ``dense`` forces ``features.h5``."""
     from .features import BLOCK, compute_features
 
-    with _store.open_checked(Path(folder) / "sprites.h5", kind="sprites", format_version=FORMAT_VERSION,
+    with _store.open_checked(Path(folder) / "sprites.h5", kind="sprites", format_version=SPRITES_VERSION,
                              datasets=("frame",)) as f:
         n = int(f["frame"].shape[0])
     if dense and dask:
