@@ -97,7 +97,7 @@ def segment_progress(disp: np.ndarray, command: np.ndarray, unit: np.ndarray, st
     """(S,) float64 net displacement along the command from ``delay`` frames
     after each change to the segment's end, over ``speed`` × those frames (1:
     the clip's median speed straight along the command; nan for a segment no
-    longer than ``delay``)."""
+    longer than ``delay``; JSON null in :func:`steering_measures`)."""
     out = np.full(len(starts), np.nan)
     for k, (s, e) in enumerate(zip(starts, ends)):
         if e - s > delay:
@@ -149,7 +149,7 @@ def steering_measures(lib, graph, samples: np.ndarray, positions: np.ndarray, co
     measured = prog[np.isfinite(prog)]
     return {"frames": int(samples.shape[0]), "segments": int(starts.shape[0]), "fixed_delay": delay,
             "mean_cosine": float(cos[after].mean()) if after.any() else None,
-            "segment_progress": [round(float(p), 3) for p in prog],
+            "segment_progress": [round(float(p), 3) if np.isfinite(p) else None for p in prog],
             "segment_progress_min": float(measured.min()) if measured.size else None,
             "segments_stalled": int((measured < STALL_PROGRESS).sum()),
             "median_speed_px": round(speed, 4),
@@ -158,8 +158,8 @@ def steering_measures(lib, graph, samples: np.ndarray, positions: np.ndarray, co
             "response_delay_max": int(delays.max()) if delays.size else None,
             "dead_ends": int((np.diff(graph.indptr)[samples] == 0).sum()),
             **naturalness(lib, samples, pose=source_pose(lib)), "jump_visibility": jump_visibility(lib, samples)["share"],
-            "mean_T": float(np.nanmean(cost)),
-            "mean_T_after_change": float(np.nanmean(cost[switching])) if switching.any() else None}
+            "mean_T": float(np.nanmean(cost)) if np.isfinite(cost).any() else None,
+            "mean_T_after_change": float(np.nanmean(cost[switching])) if np.isfinite(cost[switching]).any() else None}
 
 
 def steering_warnings(measures: dict) -> list[str]:
