@@ -66,9 +66,8 @@ def _run_case(mod, case, project: Path, busy: int) -> tuple[bool, float, str]:
 def corpus_rows(quick: bool) -> list[dict]:
     import socket
 
-    import hostile
-
     mod = _corpus_module()
+    import hostile
     cases = mod.CASES[::7] if quick else mod.CASES
     project = hostile.project_copy(Path(tempfile.mkdtemp()) / "P")
     busy = socket.socket()

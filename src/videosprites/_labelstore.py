@@ -173,6 +173,7 @@ class LabelStore:
         if self._replay is not None and self._known[1:] == before:  # nobody else wrote meanwhile
             for r in records:
                 self._replay.add(r)
+            self._replay.torn = False  # a torn last line was closed: it is a skipped line now
             self._known = (self._known[0], *_stat_key(self.path))
         else:
             self._replay = None
