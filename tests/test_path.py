@@ -161,14 +161,18 @@ def test_poorly_followed_path_warns(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("extra, words", [
-    (["--beam", "0"], ["beam", "≥ 1"]), (["--w1", "-1"], ["w1", "≥ 0"]), (["--w2", "nan"], ["w2"]),
-    (["--max-steps", "0"], ["max_steps"]), (["--path", "7,7"], ["two distinct"]),
+    (["--beam", "0"], ["--beam", "1..1000000"]), (["--w1", "-1"], ["--w1", "[0,"]), (["--w2", "nan"], ["--w2"]),
+    (["--max-steps", "0"], ["--max-steps"]), (["--path", "7,7"], ["two distinct"]),
     (["--path", "M0,0 C1,1 2,2 3,3.svg"], ["does not exist"]),
 ])
 def test_bad_options_exit_2(tmp_path, capsys, extra, words):
     compass_project(tmp_path / "p")
     args = ["path", str(tmp_path / "p"), "--path", MAZE, "-o", str(tmp_path / "s.json"), *extra]
-    assert cli.main(args) == 2
+    try:
+        rc = cli.main(args)
+    except SystemExit as exc:  # option values are checked by argparse
+        rc = exc.code
+    assert rc == 2
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
     assert len(err) == 1 and all(w in err[0] for w in words), err
     assert not (tmp_path / "s.json").exists()
