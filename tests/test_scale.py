@@ -237,7 +237,7 @@ def test_cli_candidates_then_estimate_labels_then_train(clip, tmp_path, cli):
 
     shutil.copy(clip / "sprites.h5", tmp_path / "sprites.h5")
     assert_clean_error(cli("features", tmp_path, "--dense", "--dask", "local:2", "-q"), "--dense")
-    assert_clean_error(cli("features", tmp_path, "--candidates", "0", "-q"), "--candidates", "≥ 1")
+    assert_clean_error(cli("features", tmp_path, "--candidates", "0", "-q"), "--candidates", "1..")
     assert cli("features", tmp_path, "--candidates", "40", "-q").returncode == 0
     assert not (tmp_path / "features.h5").exists()
     assert cli("label", tmp_path, "--estimate", "--pairs", "600", "-q").returncode == 0
