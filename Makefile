@@ -11,7 +11,7 @@ $(STAMP): pyproject.toml constraints.txt
 	$(BIN)/pip install -q -c constraints.txt -e ".[test,dask]"
 	touch $(STAMP)
 
-.PHONY: demo test bench browser-deps
+.PHONY: demo test bench browser-deps data
 demo: $(STAMP)
 	$(BIN)/vsprite demo -o demo
 
@@ -23,3 +23,11 @@ test: $(STAMP) browser-deps
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks
+
+# The sample clips of the tests and benchmarks (../shared/data; DATA=... elsewhere),
+# from their upstream sources: two byte-for-byte copies checked by data.sha256,
+# two clips converted to FFV1 and checked by the SHA-256 of their decoded frames.
+DATA ?= ../shared/data
+data: $(STAMP)
+	$(BIN)/python tools/get_data.py $(DATA)
+	cd $(DATA) && sha256sum -c $(CURDIR)/data.sha256

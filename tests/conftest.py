@@ -16,7 +16,7 @@ def data_file(name: str) -> Path:
     """Path of a shared sample video, skipping the test when it is absent."""
     path = DATA / name
     if not path.is_file():
-        pytest.skip(f"{path} is not here (CI always has ../shared/data)")
+        pytest.skip(f"{path} is not here: `make data` downloads the sample clips")
     return path
 
 
