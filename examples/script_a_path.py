@@ -4,7 +4,7 @@ a rectangle, and render it with the path and the trajectory drawn in.
 
     python examples/script_a_path.py [FOLDER]      # default ./example-project
 
-Writes FOLDER/out/rectangle.json (the Sequence JSON), FOLDER/out/path.png
+Writes FOLDER/out/rectangle.json (the Sequence JSON), FOLDER/out/rectangle.png
 (path vs trajectory, cost per frame) and FOLDER/out/rectangle.mp4.
 """
 from __future__ import annotations
@@ -30,7 +30,7 @@ def main() -> None:
     for warning in doc["warnings"]:
         print("warning:", warning)
     video = render_project(folder, folder / "out" / "rectangle.mp4", sequence=sequence, overlay=True)
-    print(f"wrote {sequence}, {folder / 'out' / 'path.png'} and {video}")
+    print(f"wrote {sequence}, {sequence.with_suffix('.png')} and {video}")
 
 
 if __name__ == "__main__":

@@ -36,7 +36,7 @@ def test_script_a_path_follows_the_rectangle(project):
     assert doc["search"]["finished"] and m["max_deviation_bl"] < 0.5
     assert doc["canvas"] == [320, 240] and len(doc["frames"]) == m["frames"]
     assert probe(folder / "out" / "rectangle.mp4").frames == m["frames"]
-    assert (folder / "out" / "path.png").stat().st_size > 0
+    assert (folder / "out" / "rectangle.png").stat().st_size > 0
 
 
 def test_steer_reuses_the_project_and_exports_the_player(project):

@@ -142,7 +142,8 @@ def test_vsprite_path_and_render(tmp_path):
     m = doc["measures"]
     assert doc["search"]["finished"] and m["max_deviation_bl"] <= 0.5 and not doc["warnings"]
     assert [f["segment"] for f in doc["frames"]][-1] == 5
-    assert (tmp_path / "p" / "out" / "path.png").stat().st_size > 10_000
+    assert (tmp_path / "seq.png").stat().st_size > 10_000  # the figure is named after -o
+    assert not (tmp_path / "p" / "out" / "path.png").exists()
     video = tmp_path / "path.mp4"
     proc = run_cli("render", tmp_path / "p", "--sequence", out, "-o", video, "--overlay", "-q")
     assert proc.returncode == 0, proc.stderr

@@ -433,7 +433,8 @@ def script_path(folder: str | pathlib.Path, spec: str | pathlib.Path, out: str |
 
     Returns
     -------
-    The Sequence JSON document written to ``out``; ``DIR/out/path.png`` is written too.
+    The Sequence JSON document written to ``out``; its figure is written beside it
+    (``out`` with the suffix ``.png``).
     """
     from . import _store
     from .plots import path_figure
@@ -454,5 +455,6 @@ def script_path(folder: str | pathlib.Path, spec: str | pathlib.Path, out: str |
               "max_steps": max_steps or default_max_steps(lib.velocity, graph.alive, path)}
     doc = sequence_json(lib, path, result, measures, params)
     _store.write_json(out, doc)
-    path_figure(path.points, path.canvas, result.frames, folder / "out" / "path.png", w1=w1, w2=w2)
+    path_figure(path.points, path.canvas, result.frames, pathlib.Path(out).with_suffix(".png"),
+                w1=w1, w2=w2)
     return doc

@@ -224,7 +224,8 @@ def _render_args(p: argparse.ArgumentParser) -> None:
     which = p.add_mutually_exclusive_group(required=True)
     which.add_argument("--sequence", help="Sequence JSON from `vsprite path` or `vsprite steer`")
     which.add_argument("--original", action="store_true", help="replay the samples at their recorded positions")
-    p.add_argument("-o", "--output", required=True, help=".mp4, .webm (alpha), .gif, or a folder of PNGs")
+    p.add_argument("-o", "--output", required=True, help=".mp4, .webm (alpha), .mkv (FFV1, lossless), .gif, "
+                   "or a folder of PNGs")
     p.add_argument("--background", default="plate", help="plate (default), none, #rrggbb or an image file")
     p.add_argument("--size", help="canvas WxH (default: the sequence's canvas or the source size)")
     p.add_argument("--overlay", action="store_true", help="draw the path and the achieved trajectory")
@@ -251,7 +252,8 @@ def _path_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--path", required=True, help='a .json ({"canvas": [W, H], "points": [[x, y], '
                    '...]}) or .svg file, or inline points "100,100 500,100 500,400" '
                    "(screen px, y down)")
-    p.add_argument("-o", "--output", required=True, help="Sequence JSON to write")
+    p.add_argument("-o", "--output", required=True, help="Sequence JSON to write (its figure "
+                   "goes beside it, X.json → X.png)")
     p.add_argument("--beam", type=int, default=50_000, help="partial sequences kept per step "
                    "(default 50000, as in the paper)")
     p.add_argument("--w1", type=float, help="cost per radian of heading error (default 2τ, τ = "
@@ -272,7 +274,7 @@ def _path(args) -> int:
                       max_steps=args.max_steps, merge=args.merge, quiet=args.quiet)
     m = doc["measures"]
     _say(args, f"wrote {args.output}: {m['frames']} frames, cost {doc['search']['cost']:.3f}; "
-               f"{Path(args.folder) / 'out' / 'path.png'}")
+               f"{Path(args.output).with_suffix('.png')}")
     _say(args, f"  deviation from the path: max {m['max_deviation_bl']:.3f}, mean "
                f"{m['mean_deviation_bl']:.3f} body lengths (body {m['body_length_px']:.1f} px)")
     _say(args, f"  heading error {m['heading_error_deg']:.1f}°; {m['non_natural']} non-natural "
@@ -316,7 +318,9 @@ def _steer_args(p: argparse.ArgumentParser) -> None:
                    help="script DIRECTION:FRAMES,… e.g. 'E:90,N:60,SW:120' ('-:30' = no command)")
     p.add_argument("-o", "--output", help="video to render (default DIR/out/steer.mp4); the sequence "
                    "JSON and measures go beside it as .json and .measures.json")
-    p.add_argument("--sampling", choices=("greedy", "softmax"), default="greedy")
+    p.add_argument("--sampling", choices=("greedy", "softmax"), default="greedy",
+                   help="greedy: the cheapest next frame (default); softmax: draw the next frame "
+                   "with probability ∝ exp(−cost / temperature)")
     p.add_argument("--temperature", type=float, default=1.0, help="softmax temperature")
     p.add_argument("--seed", type=int, default=0, help="random seed for softmax sampling")
     p.add_argument("--start", type=int, help="first sample (default: the cheapest)")
