@@ -54,6 +54,12 @@ def test_export_refuses_a_folder_that_is_not_a_bundle(bundle, tmp_path):
     assert (tmp_path / "mine" / "notes.txt").read_text() == "keep me"
 
 
+def _until(page, condition: str, a, timeout_ms: float = 10_000) -> None:
+    """Wait until the JS ``condition`` (of the argument ``a``) holds; a Playwright
+    TimeoutError (the test fails) if it does not within ``timeout_ms``."""
+    page.wait_for_function(f"(a) => {condition}", arg=a, timeout=timeout_ms)
+
+
 def _open(page, index):
     requests = []
     page.on("request", lambda r: requests.append(r.url))
@@ -69,11 +75,11 @@ def test_arrow_keys_move_the_sprite_right_then_up(page, bundle):
     state = lambda: page.evaluate("({dx: vsprite.dx, dy: vsprite.dy, d: vsprite.direction})")
     s0 = state()
     page.keyboard.down("ArrowRight")
-    page.wait_for_timeout(1500)
+    _until(page, "vsprite.dx - a > 40", s0["dx"])
     s1 = state()
     page.keyboard.up("ArrowRight")
     page.keyboard.down("ArrowUp")
-    page.wait_for_timeout(1500)
+    _until(page, "a - vsprite.dy > 40", s1["dy"])
     s2 = state()
     page.keyboard.up("ArrowUp")
     right, up = (s1["dx"] - s0["dx"], s1["dy"] - s0["dy"]), (s2["dx"] - s1["dx"], s2["dy"] - s1["dy"])
@@ -83,8 +89,7 @@ def test_arrow_keys_move_the_sprite_right_then_up(page, bundle):
     assert all(u.startswith("file://") for u in requests), requests
     page.keyboard.down("ArrowRight")
     page.keyboard.down("ArrowUp")
-    page.wait_for_timeout(100)
-    assert page.evaluate("vsprite.direction") == "NE"  # two keys give the diagonal
+    _until(page, "vsprite.direction === a", "NE")  # two keys give the diagonal
 
 
 @pytest.mark.browser
@@ -92,7 +97,10 @@ def test_screenshot_shows_the_sprite_over_the_plate(page, bundle, tmp_path):
     lib = bundle[0]
     _open(page, bundle[3])
     page.evaluate(f"vsprite.pause(); document.getElementById('stage').style.width = '{lib.background.shape[1]}px'")
-    page.wait_for_timeout(100)  # one source pixel per screen pixel for the comparison
+    # one source pixel per screen pixel for the comparison, once laid out and painted
+    _until(page, "document.getElementById('stage').getBoundingClientRect().width === a",
+           lib.background.shape[1])
+    page.evaluate("new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)))")
     x, y = page.evaluate("[vsprite.x, vsprite.y]")
     shot = tmp_path / "shot.png"
     page.locator("#stage").screenshot(path=str(shot))
@@ -128,8 +136,5 @@ def test_pointer_mode_follows_the_pointer(page, bundle):
     side = 1 if x + 90 < w else -1  # toward whichever side has room on the canvas
     target = (x + 90 * side, y)
     page.mouse.move(box["x"] + target[0] * box["width"] / w, box["y"] + target[1] * box["height"] / h)
-    page.wait_for_timeout(300)
-    dx0 = page.evaluate("vsprite.dx")
-    assert page.evaluate("vsprite.direction") == ("E" if side > 0 else "W")
-    page.wait_for_timeout(800)
-    assert (page.evaluate("vsprite.dx") - dx0) * side > 15
+    _until(page, "vsprite.direction === a", "E" if side > 0 else "W")
+    _until(page, "(vsprite.dx - a[0]) * a[1] > 15", [page.evaluate("vsprite.dx"), side])
