@@ -4,11 +4,13 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-# constraints.txt pins every package to the versions the project is tested with.
+# constraints.txt pins every package to the versions the project is tested with;
+# the warm-up fills numba's cache so that the first command does not compile.
 $(STAMP): pyproject.toml constraints.txt
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q -c constraints.txt --upgrade pip
 	$(BIN)/pip install -q -c constraints.txt -e ".[test,dask]"
+	$(BIN)/vsprite warmup   # compile the numba kernels once, into their cache
 	touch $(STAMP)
 
 .PHONY: demo test bench browser-deps data

@@ -64,6 +64,9 @@ def difference(image: np.ndarray, plate: np.ndarray, keep: np.ndarray | None = N
     if keep is None:
         keep = np.ones(image.shape[:2], bool)
     kernel = _difference_gray if image.ndim == 2 else _difference_kernel
+    # Contiguous inputs only (a box of a frame is a strided view; copying it costs
+    # microseconds): numba then compiles one specialisation, not one per layout.
+    image, plate, keep = (np.ascontiguousarray(a) for a in (image, plate, keep))
     return kernel(image, plate, keep, _IDENTITY if lut is None else lut)
 
 

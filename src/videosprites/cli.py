@@ -405,6 +405,19 @@ def _make(args) -> int:
     return 0
 
 
+# -- warmup (make runs it after pip install)
+
+@command("warmup", "compile the numba kernels into their cache once (make runs it after the "
+         "install), so that no later command compiles", lambda p: None)
+def _warmup(args) -> int:
+    from .warmup import warm_up
+
+    _say(args, "compiling the numba kernels into their cache (once per install) ...")
+    sys.stdout.flush()
+    _say(args, f"done in {warm_up():.0f} s")
+    return 0
+
+
 # -- demo (last: it runs the stages above on the synthetic fish)
 
 def _demo_args(p: argparse.ArgumentParser) -> None:

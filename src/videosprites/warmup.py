@@ -1,0 +1,87 @@
+"""Fill numba's cache once, at install time, so that no command compiles.
+
+The kernels are compiled on their first call with ``cache=True`` and the machine
+code is kept in ``__pycache__`` beside the sources (or in ``NUMBA_CACHE_DIR``).
+Without this step the first ``vsprite demo`` after an install spends about
+two thirds of its time compiling. :func:`warm_up` runs every command on tiny
+synthetic clips in a temporary folder: a colour clip through ``make`` (extract,
+dense features, estimator labels, train, control), ``render``, ``path`` and
+``steer``, a gray clip (the gray matting kernels) through ``make``, and the
+candidate path (``features --candidates``, then label, train and control), so
+each kernel is compiled with the argument types the commands pass it.
+
+``make`` runs ``vsprite warmup`` after ``pip install``; a second run only loads
+the cache.
+"""
+from __future__ import annotations
+
+import contextlib
+import io
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+#: Frames and size of the warm-up clips: enough samples for every stage's checks.
+FRAMES, SIZE = 120, "160x120"
+#: A path inside the 160×120 canvas.
+PATH = "30,30 130,30 130,90 30,90"
+
+
+def gray_copy(video: Path, out: Path) -> Path:
+    """``out``: the frames of ``video`` as gray (equal RGB channels) H.264, the
+    kind of clip the gray matting kernels are used for."""
+    import numpy as np
+
+    from .video import VideoWriter, iter_frames, probe
+
+    info = probe(video)
+    with VideoWriter(out, fps=info.fps, width=info.width, height=info.height) as writer:
+        for _, gray in iter_frames(video, gray=True):
+            writer.write(np.dstack([gray, gray, gray, np.full_like(gray, 255)]))
+    return out
+
+
+def commands(work: Path) -> list[list[str]]:
+    """The ``vsprite`` command lines of the warm-up, in order, inside ``work``."""
+    colour, gray, cand = work / "colour", work / "gray", work / "candidates"
+    return [
+        ["make", str(work / "fish.mp4"), "-o", str(colour)],
+        ["render", str(colour), "--original", "-o", str(colour / "out" / "original.mp4")],
+        ["path", str(colour), "--path", PATH, "--beam", "500", "-o", str(colour / "out" / "path.json")],
+        ["steer", str(colour), "--commands", "E:20,N:20,-:5"],
+        ["make", str(work / "gray.mp4"), "-o", str(gray)],
+        ["features", str(cand), "--candidates", "40"],
+        ["label", str(cand), "--estimate"],
+        ["train", str(cand)],
+        ["control", str(cand)],
+    ]
+
+
+def warm_up() -> float:
+    """Run every command once on tiny clips in a temporary folder (removed after).
+
+    Returns
+    -------
+    float, wall seconds taken.
+    """
+    from . import cli
+    from .errors import VideoSpritesError
+    from .synth import synthesize
+
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="vsprite-warmup-") as tmp:
+        work = Path(tmp)
+        synthesize(work / "fish.mp4", frames=FRAMES, size=tuple(map(int, SIZE.split("x"))), seed=1)
+        gray_copy(work / "fish.mp4", work / "gray.mp4")
+        for argv in commands(work):
+            if argv[0] == "features":  # the candidate project starts from the colour sprites
+                (work / "candidates").mkdir()
+                shutil.copy(work / "colour" / "sprites.h5", work / "candidates" / "sprites.h5")
+            err = io.StringIO()  # the tiny clip's path warnings are not the user's concern
+            with contextlib.redirect_stderr(err):
+                rc = cli.main([*argv, "-q"])
+            if rc:
+                raise VideoSpritesError(f"warm-up: vsprite {' '.join(argv)} failed: {err.getvalue()}")
+    return time.perf_counter() - t0
+

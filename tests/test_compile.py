@@ -1,0 +1,37 @@
+"""What numba compiles: one specialisation per kernel where the types are fixed
+(so that ``vsprite warmup`` covers what every command passes), and the warm-up's
+gray clip."""
+from __future__ import annotations
+
+import numpy as np
+
+from videosprites import _matte, warmup
+
+
+def test_difference_compiles_once_for_a_frame_and_a_box_of_it():
+    """A whole frame is C-contiguous, a box of it a strided view: both give the
+    numpy twin's result from one compiled specialisation per kernel."""
+    rng = np.random.default_rng(0)
+    for shape in ((40, 50, 3), (40, 50)):
+        image = rng.integers(0, 256, shape, dtype=np.uint8)
+        plate = rng.integers(0, 256, shape).astype(np.int16)
+        keep = rng.random(shape[:2]) < 0.8
+        lut = np.clip(np.arange(256) * 1.1, 0, 255).astype(np.uint8)
+        for box in (np.s_[:, :], np.s_[5:30, 7:41]):
+            got = _matte.difference(image[box], plate[box], keep[box], lut)
+            np.testing.assert_array_equal(got, _matte.difference_reference(image[box], plate[box],
+                                                                           keep[box], lut))
+    assert len(_matte._difference_kernel.signatures) == 1
+    assert len(_matte._difference_gray.signatures) == 1
+
+
+def test_warm_up_gray_clip_takes_extracts_gray_path(tmp_path):
+    """The warm-up's gray copy of the colour clip is matted by the gray kernels
+    (extract records ``gray``), the colour clip by the colour ones."""
+    from videosprites.extract import extract
+    from videosprites.synth import synthesize
+
+    synthesize(tmp_path / "fish.mp4", frames=30, size=(160, 120), seed=1)
+    warmup.gray_copy(tmp_path / "fish.mp4", tmp_path / "gray.mp4")
+    assert extract(tmp_path / "gray.mp4", tmp_path / "g").params["gray"] is True
+    assert extract(tmp_path / "fish.mp4", tmp_path / "c").params["gray"] is False
