@@ -1,5 +1,5 @@
 """Interactive control (§4): value tables on the mouse library (≈2330 samples)
-against a plain dense-numpy value iteration, and steering over a 10,000-frame
+against the same sparse value iteration with numpy sweeps, and steering over a 10,000-frame
 random command script with and without the response delay.
 
 The mouse project is built once with ``vsprite make`` into
@@ -30,31 +30,16 @@ def mouse_project() -> Path | None:
     return CACHE if proc.returncode == 0 and (CACHE / "transitions.h5").is_file() else None
 
 
-def dense_tables(graph, velocity, names, *, w1, alpha, lead_steps, tol, min_speed):
-    """Reference: the unconstrained table and those of ``names`` (with lead-ins)
-    by value iteration on a dense (N, N) matrix."""
-    from videosprites.control import angle_cost, unit_vector
+def numpy_tables(graph, velocity):
+    """Reference: the same tables by the same sparse value iteration with each
+    Bellman sweep done by numpy (``control.sweep_numpy``, ``np.minimum.reduceat``
+    over the CSR rows) instead of the numba kernel: the best simple alternative."""
+    from unittest import mock
 
-    T = np.full((graph.n, graph.n), np.inf)
-    T[np.repeat(np.arange(graph.n), np.diff(graph.indptr)), graph.indices] = graph.cost
+    from videosprites import control
 
-    def solve(bias):
-        v = np.zeros(graph.n)
-        while True:
-            new = (T + (bias + alpha * v)[None, :]).min(1)
-            ok = np.isfinite(new)
-            done = np.abs(new[ok] - v[ok]).max() / max(np.abs(new[ok]).max(), 1e-12) < tol
-            v = new
-            if done:
-                return v
-
-    out = [solve(np.zeros(graph.n))]
-    for name in names:
-        vs = [solve(w1 * angle_cost(velocity, unit_vector(name), min_speed=min_speed))]
-        for _ in range(lead_steps):
-            vs.append((T + alpha * vs[-1][None, :]).min(1))
-        out.append(np.stack(vs))
-    return out
+    with mock.patch.object(control, "sweep", control.sweep_numpy):
+        return control.build_tables(graph, velocity)
 
 
 def _tables_job(folder: str) -> float:
@@ -96,16 +81,16 @@ def run(quick: bool) -> list[dict]:
     ours, _ = median_time(lambda: build_tables(graph, lib.velocity), repeat=1 if quick else 3)
     _, _, peak = in_child("benchmarks.bench_control:_tables_job", folder=str(folder))
     p = tables.params
-    t0 = time.perf_counter()  # dense is ~0.08 s a sweep: time 2 of the 9 tables and scale
-    dense = dense_tables(graph, lib.velocity, ("E",), w1=p["w1"], alpha=p["alpha"],
-                         lead_steps=p["lead_in"], tol=p["tol"], min_speed=p["min_speed"])
-    ref = (time.perf_counter() - t0) * 9 / 2
+    ref, _ = median_time(lambda: numpy_tables(graph, lib.velocity), repeat=1 if quick else 3)
+    reference = numpy_tables(graph, lib.velocity)
     ok = np.isfinite(tables.free)
-    diff = max(np.abs(dense[0][ok] - tables.free[ok]).max(), np.abs(dense[1][:, ok] - tables.value[0][:, ok]).max())
+    diff = max(np.abs(reference.free[ok] - tables.free[ok]).max(),
+               np.abs(reference.value[:, :, ok] - tables.value[:, :, ok]).max())
     rows = [row("control", f"mouse {lib.n} samples, {graph.n_edges} edges: 8 dirs × (1+5) vectors + free",
-                f"{ours:.3f} s", f"{ref:.0f} s dense numpy (2 of 9 tables timed, ×4.5)", f"{ref / ours:.0f}×", peak,
+                f"{ours:.3f} s", f"{ref:.3f} s, same sparse value iteration, numpy sweeps "
+                "(np.minimum.reduceat)", f"{ref / ours:.1f}×", peak,
                 f"target ≤ 5 s; {max(tables.info['sweeps'].values())} sweeps, α={p['alpha']}, "
-                f"w1={p['w1']:.2f} (auto); max |ours − dense| {diff:.1e} (free, E)")]
+                f"w1={p['w1']:.2f} (auto); max |ours − numpy| {diff:.1e} (all tables)")]
     frames = 2000 if quick else 10_000
     for k in (5, 0):
         m = _steering(lib, trained, graph, frames, k)
