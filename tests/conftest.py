@@ -95,3 +95,36 @@ def page(browser):
     yield pg
     ctx.close()
     assert not errors, f"JavaScript errors: {errors}"
+
+
+# ---------------------------------------------------------------- the synthetic fish
+
+@pytest.fixture(scope="session")
+def synthetic_fish(tmp_path_factory):
+    """Factory ``synthetic_fish(frames=600, size=(320, 240), seed=0)`` → a folder
+    holding ``fish.mp4``, its ground-truth ``fish.pose.csv`` and the extracted
+    ``sprites.h5`` (extract's defaults), made once per session for each parameter
+    set, so test modules asking for the same clip share it. Read-only: copy it
+    with :func:`project_copy` before a stage writes into it."""
+    made: dict[tuple, Path] = {}
+
+    def make(frames: int = 600, size: tuple[int, int] = (320, 240), seed: int = 0) -> Path:
+        key = (frames, tuple(size), seed)
+        if key not in made:
+            from videosprites.extract import extract
+            from videosprites.synth import synthesize
+
+            folder = tmp_path_factory.mktemp(f"fish{frames}")
+            synthesize(folder / "fish.mp4", frames=frames, size=size, seed=seed)
+            extract(folder / "fish.mp4", folder)
+            made[key] = folder
+        return made[key]
+    return make
+
+
+def project_copy(src: Path, dst: Path) -> Path:
+    """A private copy of the project folder ``src`` at ``dst`` (which must not exist)."""
+    import shutil
+
+    shutil.copytree(src, dst)
+    return dst

@@ -354,21 +354,19 @@ def test_self_transitions_are_dropped_for_control():
 # ---------------------------------------------------------------- the synthetic creature
 
 @pytest.fixture(scope="module")
-def creature_folder(tmp_path_factory):
-    """A short synthetic fish clip through the whole chain: synth → extract →
-    features → truth labels → train → control tables."""
+def creature_folder(tmp_path_factory, synthetic_fish):
+    """The demo's 600-frame synthetic fish (every heading is covered) through the
+    whole chain: synth → extract → features → truth labels → train → control tables."""
     from videosprites.session import make_tables
-    from videosprites.extract import extract
     from videosprites.features import compute_features
     from videosprites.labels import label_folder
     from videosprites.metric import train
-    from videosprites.synth import synthesize
 
-    folder = tmp_path_factory.mktemp("fish")
-    pose = synthesize(folder / "fish.mp4", frames=600)  # the demo clip: every heading is covered
-    extract(folder / "fish.mp4", folder)
+    from conftest import project_copy
+
+    folder = project_copy(synthetic_fish(600), tmp_path_factory.mktemp("fish") / "p")
     compute_features(folder)
-    label_folder(folder, truth=pose)
+    label_folder(folder, truth=folder / "fish.pose.csv")
     train(folder)
     make_tables(folder)
     return folder

@@ -200,21 +200,19 @@ def test_transition_graph_rejects_bad_shapes():
 # ---------------------------------------------------------------- the synthetic creature
 
 @pytest.fixture(scope="module")
-def fish(tmp_path_factory):
+def fish(tmp_path_factory, synthetic_fish):
     """A short synthetic clip → sprites → features → truth labels → train, once.
     At 320×240 the fish is 48 px long; at 160×120 its ~1 px tail beat, hence the
     body phase that the truth labels compare, is barely visible."""
-    from videosprites.extract import extract
     from videosprites.features import compute_features
     from videosprites.labels import label_folder
     from videosprites.metric import train
-    from videosprites.synth import synthesize
 
-    folder = tmp_path_factory.mktemp("fish")
-    csv = synthesize(folder / "fish.mp4", frames=300, size=(320, 240), seed=0)
-    extract(folder / "fish.mp4", folder)
+    from conftest import project_copy
+
+    folder = project_copy(synthetic_fish(300, (320, 240), seed=0), tmp_path_factory.mktemp("fish") / "p")
     compute_features(folder)
-    label_folder(folder, truth=csv, seed=0)
+    label_folder(folder, truth=folder / "fish.pose.csv", seed=0)
     return folder, train(folder)
 
 

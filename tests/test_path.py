@@ -191,7 +191,8 @@ def build_project(folder, video, *, truth=None):
     from videosprites.labels import label_folder
     from videosprites.metric import train
 
-    extract(video, folder)
+    if not (folder / "sprites.h5").exists():    # a copy of the shared synthetic fish has it
+        extract(video, folder)
     compute_features(folder)
     label_folder(folder, truth=truth)
     train(folder)
@@ -199,11 +200,10 @@ def build_project(folder, video, *, truth=None):
 
 
 @pytest.fixture(scope="module")
-def fish_project(tmp_path_factory):
-    from videosprites.synth import synthesize
+def fish_project(tmp_path_factory, synthetic_fish):
+    from conftest import project_copy
 
-    folder = tmp_path_factory.mktemp("fish")
-    synthesize(folder / "fish.mp4", frames=600)
+    folder = project_copy(synthetic_fish(600), tmp_path_factory.mktemp("fish") / "p")
     return build_project(folder, folder / "fish.mp4")
 
 

@@ -71,17 +71,16 @@ def test_descriptor_candidates_skip_the_natural_successor():
 # ---------------------------------------------------------------- a synthetic clip, dense vs pruned
 
 @pytest.fixture(scope="module")
-def clip(tmp_path_factory):
+def clip(tmp_path_factory, synthetic_fish):
     """A 500-frame synthetic fish with dense features, candidate features (K = 60)
     and truth labels."""
-    from videosprites.extract import extract
     from videosprites.features import compute_features
     from videosprites.labels import label_folder
-    from videosprites.synth import synthesize
 
-    folder = tmp_path_factory.mktemp("clip")
-    csv = synthesize(folder / "fish.mp4", frames=500, size=(160, 120), seed=3)
-    extract(folder / "fish.mp4", folder)
+    from conftest import project_copy
+
+    folder = project_copy(synthetic_fish(500, (160, 120), seed=3), tmp_path_factory.mktemp("clip") / "p")
+    csv = folder / "fish.pose.csv"
     compute_features(folder)
     sparse.compute_candidates(folder, k=60, block=128)
     label_folder(folder, truth=csv, n_pairs=2000, seed=0)
