@@ -145,7 +145,8 @@ def test_vsprite_path_and_render(tmp_path):
     # runs of 4 frames cannot give runs of footage ≥ 8: the only warning says so
     assert len(doc["warnings"]) == 1 and "jumps every" in doc["warnings"][0]
     assert [f["segment"] for f in doc["frames"]][-1] == 5
-    assert (tmp_path / "p" / "out" / "path.png").stat().st_size > 10_000
+    assert (tmp_path / "seq.png").stat().st_size > 10_000  # the figure is named after -o
+    assert not (tmp_path / "p" / "out" / "path.png").exists()
     video = tmp_path / "path.mp4"
     proc = run_cli("render", tmp_path / "p", "--sequence", out, "-o", video, "--overlay", "-q")
     assert proc.returncode == 0, proc.stderr
@@ -197,7 +198,8 @@ def build_project(folder, video, *, truth=None):
     from videosprites.labels import label_folder
     from videosprites.metric import train
 
-    extract(video, folder)
+    if not (folder / "sprites.h5").exists():    # a copy of the shared synthetic fish has it
+        extract(video, folder)
     compute_features(folder)
     label_folder(folder, truth=truth)
     train(folder)
@@ -205,11 +207,10 @@ def build_project(folder, video, *, truth=None):
 
 
 @pytest.fixture(scope="module")
-def fish_project(tmp_path_factory):
-    from videosprites.synth import synthesize
+def fish_project(tmp_path_factory, synthetic_fish):
+    from conftest import project_copy
 
-    folder = tmp_path_factory.mktemp("fish")
-    synthesize(folder / "fish.mp4", frames=600)
+    folder = project_copy(synthetic_fish(600), tmp_path_factory.mktemp("fish") / "p")
     return build_project(folder, folder / "fish.mp4")
 
 
