@@ -177,13 +177,14 @@ def _offer(waiting: queue.Queue, item, timeout: float = 0.05) -> bool:
 
 
 def _check_found(got: _Samples, path) -> None:
-    n, total = int(np.sum(np.array(got.flags, int) == 0)), got.total
-    if got.n == 0:
+    """Refuse a video without the object, or with it in fewer than half the
+    frames (flagged samples count: the object was found, merged or cut off)."""
+    n, total = got.n, got.total
+    if n == 0:
         raise ExtractionError(f"no foreground found in any frame of {path}: the video looks static; "
                               "try a lower --threshold, --key or --background")
     if n < 0.5 * total:
-        extra = f" ({got.n - n} more are flagged: merged, partial or at the frame border)" if got.n > n else ""
-        raise ExtractionError(f"the object was found in only {n} of {total} frames of {path}{extra}: "
+        raise ExtractionError(f"the object was found in only {n} of {total} frames of {path}: "
                               "try --threshold, --pick, --ignore or --background")
 
 
