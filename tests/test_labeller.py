@@ -40,7 +40,9 @@ def project(tmp_path_factory) -> Path:
     rough-estimator labels (as `vsprite label DIR --estimate` writes them)."""
     root = tmp_path_factory.mktemp("toy")
     synthesize(root / "fish.mp4", frames=60, size=(160, 120), seed=3)
-    extract(root / "fish.mp4", root / "project")
+    # keep_flagged: this tiny clip gets false merged/partial flags (issue 13 follow-up),
+    # and these tests are about the labeller, which needs every sample's natural successor
+    extract(root / "fish.mp4", root / "project", keep_flagged=True)
     compute_features(root / "project")
     assert label_folder(root / "project", n_pairs=ESTIMATES)["written"] == ESTIMATES
     return root / "project"
