@@ -58,11 +58,11 @@ def search(folder: str, maze: str, beam: int, selection: str, jump_cost: float |
 
     import numpy as np
 
-    from videosprites.beam import beam_search, default_weights, load_scripting_project
-    from videosprites.graph import synthesis_graph
-    from videosprites.path import load_path
-    from videosprites.quality import body_length, path_measures
-    from videosprites.render import source_size
+    from videosprites.motion.beam import beam_search, default_weights, load_scripting_project
+    from videosprites.similarity.graph import synthesis_graph
+    from videosprites.motion.path import load_path
+    from videosprites.motion.quality import body_length, path_measures
+    from videosprites.render.compose import source_size
 
     lib, trained = load_scripting_project(folder)
     graph = trained if jump_cost is None else synthesis_graph(trained, lib.has_next(), jump_cost=jump_cost)
@@ -91,7 +91,7 @@ def selection_row(n: int, k: int) -> dict:
     import numba
     import numpy as np
 
-    from videosprites.beam import select_argpartition, select_threshold
+    from videosprites.motion.beam import select_argpartition, select_threshold
 
     cost = np.random.default_rng(0).gamma(4.0, 10.0, n)
     cost[::50] = np.inf  # candidates that finished
@@ -128,9 +128,9 @@ def blend_row(folder: Path, samples: list) -> dict:
     step of the jump and its fade above the 95th percentile of natural steps)."""
     import numpy as np
 
-    from videosprites.beam import load_scripting_project
-    from videosprites.blend import DEFAULT_BLEND, blend_plan, fade_steps
-    from videosprites.quality import natural_l2_threshold, natural_steps
+    from videosprites.motion.beam import load_scripting_project
+    from videosprites.render.blend import DEFAULT_BLEND, blend_plan, fade_steps
+    from videosprites.motion.quality import natural_l2_threshold, natural_steps
 
     lib, _ = load_scripting_project(folder)
     s = np.asarray(samples)

@@ -28,15 +28,15 @@ def numpy_tables(graph, velocity):
     over the CSR rows) instead of the numba kernel: the best simple alternative."""
     from unittest import mock
 
-    from videosprites import control
+    from videosprites.motion import control
 
     with mock.patch.object(control, "sweep", control.sweep_numpy):
         return control.build_tables(graph, velocity)
 
 
 def _tables_job(folder: str) -> float:
-    from videosprites.control import build_tables
-    from videosprites.session import load_project
+    from videosprites.motion.control import build_tables
+    from videosprites.motion.session import load_project
 
     lib, graph = load_project(folder)
     t0 = time.perf_counter()
@@ -46,9 +46,9 @@ def _tables_job(folder: str) -> float:
 
 def _steering(lib, trained, graph, script, lead_steps: int = 5) -> dict:
     """Measures (rendered positions, T as ``trained``) of ``script`` steered on ``graph``."""
-    from videosprites.control import Controller, build_tables
-    from videosprites.session import run_commands
-    from videosprites.steer_quality import steering_measures
+    from videosprites.motion.control import Controller, build_tables
+    from videosprites.motion.session import run_commands
+    from videosprites.motion.steer_quality import steering_measures
 
     tables = build_tables(graph, lib.velocity, lead_steps=lead_steps)
     ctl = Controller(lib, graph, tables)
@@ -64,7 +64,7 @@ def _steer_text(m: dict) -> str:
 
 def compass_rows(lib, trained) -> list[dict]:
     """The 8 × 45-frame session on the trained graph as it is and over the band."""
-    from videosprites.graph import synthesis_graph
+    from videosprites.similarity.graph import synthesis_graph
 
     out = []
     old = _steering(lib, trained, trained, COMPASS_SCRIPT)
@@ -79,9 +79,9 @@ def compass_rows(lib, trained) -> list[dict]:
 
 
 def run(quick: bool) -> list[dict]:
-    from videosprites.beam import load_scripting_project
-    from videosprites.control import build_tables
-    from videosprites.session import load_project, random_commands
+    from videosprites.motion.beam import load_scripting_project
+    from videosprites.motion.control import build_tables
+    from videosprites.motion.session import load_project, random_commands
 
     folder = mouse_project()
     if folder is None:

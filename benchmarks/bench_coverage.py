@@ -70,8 +70,8 @@ class Truth:
     """Ground-truth labels of a project: near pairs (lowest L2) and random ones."""
 
     def __init__(self, project: Path, csv: Path):
-        from videosprites import labels as L
-        from videosprites.features import load_features
+        from videosprites.similarity import labels as L
+        from videosprites.similarity.features import load_features
         from videosprites.library import SpriteLibrary
         from videosprites.synth import load_pose
 
@@ -87,7 +87,7 @@ class Truth:
         self.near = (l2 <= np.quantile(l2, 0.05))[clear]
 
     def close(self, i, j, scale: float = 1.0) -> np.ndarray:
-        from videosprites.labels import PoseTolerance, pose_close
+        from videosprites.similarity.labels import PoseTolerance, pose_close
 
         t = PoseTolerance().scaled(scale)
         return pose_close(self.pose, self.row[i], self.row[j - 1], t) & pose_close(
@@ -111,7 +111,7 @@ def pose_jumps(truth: Truth, samples: np.ndarray) -> float:
     """Share of the transitions a→b of a sequence (b ≠ a+1) whose shown pose b is
     not close to a+1's, the pose the natural step would have shown, within the
     truth tolerance widened by the labels' margin (1.5×)."""
-    from videosprites.labels import PoseTolerance, pose_close
+    from videosprites.similarity.labels import PoseTolerance, pose_close
 
     a, b = samples[:-1], samples[1:]
     jump = b != a + 1
@@ -124,8 +124,8 @@ def _auc(truth: Truth, test: np.ndarray, project: Path) -> tuple[float, float]:
     """ROC AUC against the true pose of the trained metric and of L2 alone."""
     from sklearn.metrics import roc_auc_score
 
-    from videosprites.labels import transition_features
-    from videosprites.metric import TransitionClassifier
+    from videosprites.similarity.labels import transition_features
+    from videosprites.similarity.metric import TransitionClassifier
 
     doc = json.loads((project / "metric.json").read_text())
     clf = TransitionClassifier.from_json(doc)
@@ -146,13 +146,13 @@ def _use(project: Path, folder: Path) -> Path:
 def _drive(truth: Truth, folder: Path) -> dict:
     """Train ``folder``, follow a figure-eight and steer: coverage and quality."""
     from videosprites._store import write_json
-    from videosprites.beam import script_path
-    from videosprites.control import Controller, build_tables
-    from videosprites.metric import train
-    from videosprites.path import figure_eight
-    from videosprites.quality import steering_measures
-    from videosprites.render import source_size
-    from videosprites.session import load_project, random_commands, run_commands
+    from videosprites.motion.beam import script_path
+    from videosprites.motion.control import Controller, build_tables
+    from videosprites.similarity.metric import train
+    from videosprites.motion.path import figure_eight
+    from videosprites.motion.quality import steering_measures
+    from videosprites.render.compose import source_size
+    from videosprites.motion.session import load_project, random_commands, run_commands
 
     report = train(folder)
     canvas = source_size(truth.lib)
@@ -177,7 +177,7 @@ def say(r: dict) -> dict:
 
 
 def creature_rows(creature: str, root: Path) -> list[dict]:
-    from videosprites.labels import Labels, LabelStore, label_folder
+    from videosprites.similarity.labels import Labels, LabelStore, label_folder
 
     project, csv = prepare(creature)
     truth = Truth(project, csv)

@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from videosprites.extract import extract
+from videosprites.extraction.extract import extract
 from videosprites.video import iter_frames
 
 from ._harness import DATA, in_child, row
@@ -76,7 +76,7 @@ def replay_psnr(path: str) -> dict:
     should copy, which caps the first number near 19 dB."""
     from scipy import ndimage
 
-    from videosprites.render import render_project
+    from videosprites.render.compose import render_project
 
     with tempfile.TemporaryDirectory() as out:
         lib = extract(path, out)

@@ -52,7 +52,7 @@ def time_pair_features(folder: str | None, n: int, repeat: int) -> dict:
     """Child process: wall times of ``pair_features`` (after one warm-up call),
     each right after a measurement of the sgemm rate (flop/s), so that both see
     the same share of the shared machine."""
-    from videosprites.features import pair_features
+    from videosprites.similarity.features import pair_features
 
     stack, velocity, area = _arrays(folder, n)
     pair_features(stack[:64], velocity[:64], area[:64])
@@ -65,7 +65,7 @@ def time_pair_features(folder: str | None, n: int, repeat: int) -> dict:
 
 def _overlap(stack: np.ndarray) -> float:
     """Mean fraction of the canvas in the alpha-support overlap of the kernel's tile pairs."""
-    from videosprites import _kernels
+    from videosprites.similarity import kernels as _kernels
 
     spans = _kernels.tile_spans(_kernels.alpha_spans(stack[..., 3].reshape(len(stack), -1)),
                                 _kernels.TILE)
@@ -77,7 +77,7 @@ def _overlap(stack: np.ndarray) -> float:
 
 def time_compute_features(folder: str) -> float:
     """Child process: ``compute_features`` end to end (features, L2, HDF5 writes)."""
-    from videosprites.features import compute_features
+    from videosprites.similarity.features import compute_features
 
     t0 = time.perf_counter()
     compute_features(folder)
@@ -94,7 +94,7 @@ def sgemm_rate(repeat: int = 3) -> float:
 
 def oracle_seconds(n: int, rows: int = ORACLE_ROWS) -> float:
     """The numpy oracle on ``rows`` rows × n columns of a random stack, scaled to n rows."""
-    from videosprites import _kernels, features
+    from videosprites.similarity import kernels as _kernels, features
 
     stack, velocity, area = _arrays(None, n)
     x = features.planes(stack)

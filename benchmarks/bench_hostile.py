@@ -106,7 +106,7 @@ def corpus_rows(quick: bool) -> list[dict]:
 
 
 def labels_rows(quick: bool) -> list[dict]:
-    from videosprites._labelstore import LabelStore
+    from videosprites.similarity.labelstore import LabelStore
 
     m = 100_000 if quick else 1_000_000
     folder = Path(tempfile.mkdtemp())

@@ -83,8 +83,8 @@ def _imsave_png(image) -> bytes:
 
 
 def run(quick: bool) -> list[dict]:
-    from videosprites.labels import LabelStore
-    from videosprites.metric import train
+    from videosprites.similarity.labels import LabelStore
+    from videosprites.similarity.metric import train
     from videosprites.web.preview import png_bytes
 
     with tempfile.TemporaryDirectory() as folder:

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from videosprites.extract import extract
+from videosprites.extraction.extract import extract
 from videosprites.library import SpriteLibrary
-from videosprites.render import MP4_CRF, _Stage, make_background, render_sequence
+from videosprites.render.compose import MP4_CRF, _Stage, make_background, render_sequence
 from videosprites.synth import synthesize
 from videosprites.video import VideoWriter
 

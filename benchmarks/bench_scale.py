@@ -70,10 +70,10 @@ def pipeline(folder: str, dense: bool, truth: str | None = None, k_best: int | N
     """features (dense or k candidates) → labels (truth, else rough estimator) →
     train, then T alone again from the trained classifier; seconds per stage
     (run in a child)."""
-    from videosprites.features import compute_features
-    from videosprites.labels import label_folder
-    from videosprites.metric import train
-    from videosprites.sparse import compute_candidates
+    from videosprites.similarity.features import compute_features
+    from videosprites.similarity.labels import label_folder
+    from videosprites.similarity.metric import train
+    from videosprites.similarity.candidates import compute_candidates
 
     t = [time.perf_counter()]
     compute_features(folder) if dense else compute_candidates(folder, k=k)
@@ -101,10 +101,10 @@ def _k_used(folder: str) -> int:
 def build_t(folder: str, dense: bool, k_best: int | None):
     """D and T from the folder's features and trained classifier, as ``train`` builds them."""
     from videosprites._store import read_json
-    from videosprites.features import load_features
+    from videosprites.similarity.features import load_features
     from videosprites.library import SpriteLibrary
-    from videosprites.metric import TransitionClassifier, distance, transition_graph
-    from videosprites.candidate_graph import SparseSource
+    from videosprites.similarity.metric import TransitionClassifier, distance, transition_graph
+    from videosprites.similarity.candidate_graph import SparseSource
 
     clf = TransitionClassifier.from_json(read_json(Path(folder) / "metric.json"))
     lib = SpriteLibrary.load(Path(folder) / "sprites.h5", stack=False)
@@ -117,11 +117,11 @@ def agreement(dense_folder: Path, pruned_folder: Path) -> float:
     """Share of the dense T's best-50 transitions per row that the candidates keep,
     both graphs made with the dense run's classifier."""
     from videosprites._store import read_json
-    from videosprites.graph import TransitionGraph
+    from videosprites.similarity.graph import TransitionGraph
     from videosprites.library import SpriteLibrary
-    from videosprites.metric import TransitionClassifier
-    from videosprites.candidate_graph import agreement as share, transition_graph
-    from videosprites.sparse import open_candidates
+    from videosprites.similarity.metric import TransitionClassifier
+    from videosprites.similarity.candidate_graph import agreement as share, transition_graph
+    from videosprites.similarity.candidates import open_candidates
 
     clf = TransitionClassifier.from_json(read_json(dense_folder / "metric.json"))
     lib = SpriteLibrary.load(pruned_folder / "sprites.h5", stack=False)
@@ -132,7 +132,7 @@ def agreement(dense_folder: Path, pruned_folder: Path) -> float:
 
 def dense_rate(folder: str, rows: int = 512) -> float:
     """Unordered pairs/s of the dense feature kernel on ``rows`` rows × all samples."""
-    from videosprites.features import pair_features_block
+    from videosprites.similarity.features import pair_features_block
     from videosprites.library import SpriteLibrary
 
     lib = SpriteLibrary.load(Path(folder) / "sprites.h5")
@@ -195,7 +195,7 @@ def _large(src: Path, truth: str) -> tuple[list[dict], Path]:
 def _timed_runs(src: Path, name: str, repeat: int, **options) -> tuple[list[float], Path]:
     """Wall seconds of ``repeat`` compute_candidates runs, each on a fresh copy
     (copied outside the clock), and the last folder."""
-    from videosprites.sparse import compute_candidates
+    from videosprites.similarity.candidates import compute_candidates
 
     times = []
     for _ in range(repeat):
@@ -212,7 +212,7 @@ def dask_rows(src: Path, repeat: int = 3) -> list[dict]:
     the fresh workers and is reported apart."""
     from distributed import Client, LocalCluster
 
-    from videosprites.sparse import load_candidates
+    from videosprites.similarity.candidates import load_candidates
 
     block = 512
     local, local_dir = _timed_runs(src, "dask-local", repeat, k=K, block=block)

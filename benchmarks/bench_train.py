@@ -38,10 +38,10 @@ def prepare(folder: str, quick: bool) -> str:
 
 
 def _inputs(folder: str):
-    from videosprites.features import load_features
-    from videosprites.labels import LabelStore, transition_features
+    from videosprites.similarity.features import load_features
+    from videosprites.similarity.labels import LabelStore, transition_features
     from videosprites.library import SpriteLibrary
-    from videosprites.metric import usable_labels
+    from videosprites.similarity.metric import usable_labels
 
     lib = SpriteLibrary.load(Path(folder) / "sprites.h5", stack=False)
     features, _ = load_features(folder)
@@ -51,7 +51,7 @@ def _inputs(folder: str):
 
 def fit_d_t(lib, features, X, y) -> int:
     """Ours: fit, D, T as ``vsprite train`` does; returns the number of edges."""
-    from videosprites.metric import TransitionClassifier, distance, transition_graph
+    from videosprites.similarity.metric import TransitionClassifier, distance, transition_graph
 
     clf = TransitionClassifier().fit(X, y)
     return transition_graph(lib, *distance(clf, features)).n_edges
@@ -59,8 +59,8 @@ def fit_d_t(lib, features, X, y) -> int:
 
 def dense_reference(lib, features, X, y) -> int:
     """The same D and T with dense numpy over all N² pairs (same fit)."""
-    from videosprites.graph import TransitionGraph, remove_dead_ends
-    from videosprites.metric import TransitionClassifier
+    from videosprites.similarity.graph import TransitionGraph, remove_dead_ends
+    from videosprites.similarity.metric import TransitionClassifier
 
     clf = TransitionClassifier().fit(X, y)
     n = features.shape[1]
@@ -86,7 +86,7 @@ def reference(folder: str) -> int:
 
 
 def train_command(folder: str) -> dict:
-    from videosprites.metric import train
+    from videosprites.similarity.metric import train
 
     return train(folder)
 

@@ -1,6 +1,6 @@
 """``python -m benchmarks.figure_blend``: docs/figures/blend.png, the frames
 around the most visible jump of the mouse maze rendered without a cross-fade
-and with ``--blend`` (:data:`videosprites.blend.DEFAULT_BLEND`), side by side."""
+and with ``--blend`` (:data:`videosprites.render.blend.DEFAULT_BLEND`), side by side."""
 from __future__ import annotations
 
 import tempfile
@@ -16,7 +16,7 @@ BEFORE, AFTER = 2, 5  # frames shown before and after the jump
 
 def strip(lib, samples, positions, blend: int, box) -> list[np.ndarray]:
     """Rendered RGB frames of ``samples`` cropped to ``box`` (x0, y0, x1, y1)."""
-    from videosprites.render import render_sequence
+    from videosprites.render.compose import render_sequence
     from videosprites.video import read_image_rgba
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -30,11 +30,11 @@ def main() -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from videosprites.beam import load_scripting_project
-    from videosprites.blend import DEFAULT_BLEND
-    from videosprites.path import evaluate, load_path
-    from videosprites.quality import aligned_l2, natural_steps
-    from videosprites.render import source_size
+    from videosprites.motion.beam import load_scripting_project
+    from videosprites.render.blend import DEFAULT_BLEND
+    from videosprites.motion.path import evaluate, load_path
+    from videosprites.motion.quality import aligned_l2, natural_steps
+    from videosprites.render.compose import source_size
 
     folder = mouse_project()
     lib, trained = load_scripting_project(folder)

@@ -12,7 +12,7 @@ from __future__ import annotations
 from _project import ensure, folder_argument
 
 import videosprites as vs
-from videosprites.render import render_project
+from videosprites.render.compose import render_project
 
 #: Corners of the path in output pixels (x right, y down) on the 320×240 canvas.
 RECTANGLE = "40,50 280,50 280,190 40,190 40,50"

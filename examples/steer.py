@@ -14,10 +14,10 @@ import numpy as np
 from _project import ensure, folder_argument
 
 import videosprites as vs
-from videosprites.blend import DEFAULT_BLEND
-from videosprites.graph import TransitionGraph, synthesis_graph
-from videosprites.render import render_sequence
-from videosprites.steer_quality import steering_measures
+from videosprites.render.blend import DEFAULT_BLEND
+from videosprites.similarity.graph import TransitionGraph, synthesis_graph
+from videosprites.render.compose import render_sequence
+from videosprites.motion.steer_quality import steering_measures
 
 #: The session: (command, frames); None = no command (the clip's own motion).
 SCRIPT = [("E", 60), ("N", 45), ("W", 60), (None, 30), ("SE", 60)]

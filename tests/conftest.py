@@ -111,7 +111,7 @@ def synthetic_fish(tmp_path_factory):
     def make(frames: int = 600, size: tuple[int, int] = (320, 240), seed: int = 0) -> Path:
         key = (frames, tuple(size), seed)
         if key not in made:
-            from videosprites.extract import extract
+            from videosprites.extraction.extract import extract
             from videosprites.synth import synthesize
 
             folder = tmp_path_factory.mktemp(f"fish{frames}")

@@ -15,11 +15,11 @@ STAGE_FILES = ("sprites.h5", "features.h5", "labels.jsonl", "metric.json", "tran
 
 @functools.lru_cache(maxsize=1)
 def _built() -> Path:
-    from videosprites.extract import extract
-    from videosprites.features import compute_features
-    from videosprites.labels import label_folder
-    from videosprites.metric import train
-    from videosprites.session import make_tables
+    from videosprites.extraction.extract import extract
+    from videosprites.similarity.features import compute_features
+    from videosprites.similarity.labels import label_folder
+    from videosprites.similarity.metric import train
+    from videosprites.motion.session import make_tables
     from videosprites.synth import synthesize
 
     root = Path(tempfile.mkdtemp(prefix="vsprite-hostile-"))

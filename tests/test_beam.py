@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from videosprites.beam import (_score, beam_search, default_max_steps, select_argpartition,
+from videosprites.motion.beam import (_score, beam_search, default_max_steps, select_argpartition,
                                select_threshold)
 from videosprites.errors import ParameterError
-from videosprites.graph import TransitionGraph
-from videosprites.path import advance, evaluate, heading_error, make_path
+from videosprites.similarity.graph import TransitionGraph
+from videosprites.motion.path import advance, evaluate, heading_error, make_path
 
 R, D = (10.0, 0.0), (0.0, 10.0)
 W1, W2 = 1.0, 0.01
@@ -196,7 +196,7 @@ def test_start_sample_and_bad_parameters():
 
 
 def test_merge_keeps_cheapest_per_cell_like_a_dict():
-    from videosprites.beam import _merge_keep
+    from videosprites.motion.beam import _merge_keep
 
     rng = np.random.default_rng(8)
     n = 5000

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from test_quality import toy_library
-from videosprites.blend import blend_plan, run_last
+from videosprites.render.blend import blend_plan, run_last
 from videosprites.errors import ParameterError
-from videosprites.render import _Stage, premultiply, render_sequence, to_rgba8
+from videosprites.render.compose import _Stage, premultiply, render_sequence, to_rgba8
 
 
 def test_plan_fades_out_the_footage_a_jump_left():

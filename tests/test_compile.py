@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from videosprites import _matte, warmup
+from videosprites.extraction import matte as _matte
+from videosprites import warmup
 
 
 def test_difference_compiles_once_for_a_frame_and_a_box_of_it():
@@ -28,7 +29,7 @@ def test_difference_compiles_once_for_a_frame_and_a_box_of_it():
 def test_warm_up_gray_clip_takes_extracts_gray_path(tmp_path):
     """The warm-up's gray copy of the colour clip is matted by the gray kernels
     (extract records ``gray``), the colour clip by the colour ones."""
-    from videosprites.extract import extract
+    from videosprites.extraction.extract import extract
     from videosprites.synth import synthesize
 
     synthesize(tmp_path / "fish.mp4", frames=30, size=(160, 120), seed=1)

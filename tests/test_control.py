@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 from conftest import assert_clean_error, run_cli
-from videosprites.control import (ControlTables, Controller, angle_cost, build_tables, compass,
+from videosprites.motion.control import (ControlTables, Controller, angle_cost, build_tables, compass,
                                   lead_in, sweep, sweep_numpy, unit_vector,
                                   value_iteration, wrap)
-from videosprites.session import parse_commands, random_commands, run_commands
+from videosprites.motion.session import parse_commands, random_commands, run_commands
 from videosprites.errors import InputError, ParameterError
-from videosprites.graph import TransitionGraph, remove_dead_ends, synthesis_graph
+from videosprites.similarity.graph import TransitionGraph, remove_dead_ends, synthesis_graph
 from videosprites.library import SpriteLibrary
 
 
@@ -320,7 +320,7 @@ def _rendered(lib, samples, start=(160.0, 120.0), canvas=(320, 240)):
 
 
 def test_steering_measures_known_answer():
-    from videosprites.steer_quality import steering_measures
+    from videosprites.motion.steer_quality import steering_measures
 
     lib, graph = toy_library(), toy_graph()
     unit = np.stack([unit_vector(n) for n in compass(8)])
@@ -342,7 +342,7 @@ def test_steering_measures_known_answer():
 
 
 def test_rendered_displacement_unwraps_the_seams():
-    from videosprites.steer_quality import rendered_displacement
+    from videosprites.motion.steer_quality import rendered_displacement
 
     pos = np.array([[318.0, 5.0], [1.0, 2.0], [3.0, 239.0]])
     got = rendered_displacement(pos, np.array([2.0, 0.0]), (320, 240))
@@ -365,10 +365,10 @@ def test_control_runs_on_the_synthesis_graph():
 def creature_folder(tmp_path_factory, synthetic_fish):
     """The demo's 600-frame synthetic fish (every heading is covered) through the
     whole chain: synth → extract → features → truth labels → train → control tables."""
-    from videosprites.session import make_tables
-    from videosprites.features import compute_features
-    from videosprites.labels import label_folder
-    from videosprites.metric import train
+    from videosprites.motion.session import make_tables
+    from videosprites.similarity.features import compute_features
+    from videosprites.similarity.labels import label_folder
+    from videosprites.similarity.metric import train
 
     from conftest import project_copy
 
@@ -382,7 +382,7 @@ def creature_folder(tmp_path_factory, synthetic_fish):
 
 @pytest.fixture(scope="module")
 def creature(creature_folder):
-    from videosprites.session import load_project, load_tables
+    from videosprites.motion.session import load_project, load_tables
 
     return (*load_project(creature_folder, stack=True), load_tables(creature_folder))
 
@@ -401,7 +401,7 @@ def test_control_and_steer_refuse_a_graph_older_than_its_labels(creature_folder,
 
 
 def _measures(lib, graph, tables, session):
-    from videosprites.steer_quality import steering_measures
+    from videosprites.motion.steer_quality import steering_measures
 
     return steering_measures(lib, graph, session.sample, session.position, session.command,
                              tables.unit, canvas=(lib.background.shape[1], lib.background.shape[0]),

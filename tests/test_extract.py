@@ -14,13 +14,13 @@ import pytest
 from scipy import ndimage
 
 from conftest import assert_clean_error, run_cli
-from videosprites import _canvas, _matte, _morph
-from videosprites._track import Tracker
+from videosprites.extraction import canvas as _canvas, matte as _matte, morph as _morph
+from videosprites.extraction.track import Tracker
 from videosprites.errors import ExtractionError, FormatError, ParameterError
 from videosprites.library import SpriteLibrary
 from videosprites.video import VideoInfo, VideoWriter, iter_frames
 
-E = sys.modules["videosprites.extract"]  # the package exports the function under the same name
+E = sys.modules["videosprites.extraction.extract"]  # the package exports the function under the same name
 
 
 # ------------------------------------------------------------ kernels vs twins
@@ -215,7 +215,7 @@ def _blob_frame(size=(96, 64), at=((30, 30), (70, 20)), radii=(8, 5), value=40, 
 
 
 def test_tracker_takes_largest_or_picked_and_follows_it():
-    from videosprites._track import FLAG_BORDER
+    from videosprites.extraction.track import FLAG_BORDER
 
     plate = np.full((64, 96), 200, np.uint8)
     largest = Tracker(plate, threshold=40, feather=2)
@@ -243,7 +243,7 @@ def _two_discs(size, a, b):
 
 
 def test_tracker_keeps_one_identity_through_a_crossing():
-    from videosprites._track import FLAG_MERGED, FLAG_PARTIAL
+    from videosprites.extraction.track import FLAG_MERGED, FLAG_PARTIAL
 
     tracker = Tracker(np.full((64, 160), 200, np.uint8), threshold=40, feather=2, pick=(20, 32))
     steps = [tracker.step(_two_discs((160, 64), (20 + 3 * k, 32), (140 - 3 * k, 32))) for k in range(40)]
@@ -549,7 +549,7 @@ def test_cli_no_foreground_fails_cleanly(tmp_path):
 
 
 def test_fit_light_finds_the_gain_despite_the_object():
-    from videosprites._plate import fit_light
+    from videosprites.extraction.plate import fit_light
 
     rng = np.random.default_rng(7)
     plate = np.clip(ndimage.uniform_filter(rng.normal(120, 60, (120, 160)), 5), 0, 255).astype(np.int16)  # g·B < 255
@@ -563,7 +563,7 @@ def test_fit_light_finds_the_gain_despite_the_object():
 
 
 def test_thin_faint_part_gets_closed_form_alpha():
-    from videosprites import _thin
+    from videosprites.extraction import thin as _thin
 
     rng = np.random.default_rng(8)
     plate = np.full((40, 60), 200, np.int16)

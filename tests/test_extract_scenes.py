@@ -10,9 +10,9 @@ import pytest
 from scipy import ndimage
 
 from videosprites import synth
-from videosprites.extract import extract
+from videosprites.extraction.extract import extract
 from videosprites.library import SpriteLibrary
-from videosprites._track import FLAG_MERGED, FLAG_PARTIAL
+from videosprites.extraction.track import FLAG_MERGED, FLAG_PARTIAL
 
 
 def _ours(lib: SpriteLibrary, i: int, shape) -> np.ndarray:

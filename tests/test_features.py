@@ -5,9 +5,9 @@ import h5py
 import numpy as np
 import pytest
 
-from videosprites import _kernels, features
+from videosprites.similarity import kernels as _kernels, features
 from videosprites.errors import ParameterError, StaleError
-from videosprites.features import (compute_features, l2_distance, load_features, pair_features,
+from videosprites.similarity.features import (compute_features, l2_distance, load_features, pair_features,
                                    pair_features_block)
 from videosprites.library import SpriteLibrary
 

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from videosprites.errors import FormatError, InputError
-from videosprites.graph import TransitionGraph, remove_dead_ends
+from videosprites.similarity.graph import TransitionGraph, remove_dead_ends
 
 
 def _brute_reachable_forever(cost: np.ndarray) -> np.ndarray:
@@ -80,7 +80,7 @@ def _edges(g):
 
 
 def test_synthesis_graph_drops_the_band_and_charges_jumps():
-    from videosprites.graph import synthesis_graph
+    from videosprites.similarity.graph import synthesis_graph
 
     # two runs 0…5 and 6…9; every transition offered at cost 1 + |j − (i+1)|/10, natural ones 0
     n = 10
@@ -101,7 +101,7 @@ def test_synthesis_graph_drops_the_band_and_charges_jumps():
 
 def test_synthesis_graph_rejects_bad_parameters():
     from videosprites.errors import ParameterError
-    from videosprites.graph import synthesis_graph
+    from videosprites.similarity.graph import synthesis_graph
 
     g = TransitionGraph.from_dense(np.zeros((3, 3)))
     for bad in ({"band": -1}, {"band": 1.5}, {"jump_cost": np.nan}, {"jump_cost": -1.0}):

@@ -20,13 +20,13 @@ import pytest
 
 from conftest import assert_clean_error, run_cli
 from videosprites.errors import ParameterError
-from videosprites.extract import extract
-from videosprites.features import compute_features, load_features
-from videosprites.graph import TransitionGraph
-from videosprites.labels import (CandidatePairs, LabelStore, RoughEstimator, candidate_pairs, label_folder,
+from videosprites.extraction.extract import extract
+from videosprites.similarity.features import compute_features, load_features
+from videosprites.similarity.graph import TransitionGraph
+from videosprites.similarity.labels import (CandidatePairs, LabelStore, RoughEstimator, candidate_pairs, label_folder,
                                  pair_values, rough_scores)
 from videosprites.library import SpriteLibrary
-from videosprites.sparse import features_stage, load_candidates
+from videosprites.similarity.candidates import features_stage, load_candidates
 from videosprites.synth import synthesize
 from videosprites.web import labeller, preview
 from videosprites.web.labeller import TOKEN_HEADER, LabelServer, RequestError

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from videosprites.errors import ParameterError
-from videosprites.labels import (DensePairs, LabelStore, Labels, PoseTolerance, RoughEstimator, candidate_pairs,
+from videosprites.similarity.labels import (DensePairs, LabelStore, Labels, PoseTolerance, RoughEstimator, candidate_pairs,
                                  classifier_scores, propose_pairs, rough_estimate, rough_scores,
                                  transition_features, truth_labels)
-from videosprites.metric import TransitionClassifier
+from videosprites.similarity.metric import TransitionClassifier
 
 
 class ToyLib:

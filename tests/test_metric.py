@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from videosprites.errors import ParameterError
-from videosprites.graph import TransitionGraph, remove_dead_ends
-from videosprites.metric import TransitionClassifier, distance, transition_graph
+from videosprites.similarity.graph import TransitionGraph, remove_dead_ends
+from videosprites.similarity.metric import TransitionClassifier, distance, transition_graph
 
 
 class Chain:
@@ -61,7 +61,7 @@ def test_monotone_fit_drops_features_that_favour_differences():
 
 
 def test_operating_point_caps_training_false_positives():
-    from videosprites.metric import fit_operating
+    from videosprites.similarity.metric import fit_operating
 
     X, y = _blobs(seed=4, m=2000)
     X = X + np.random.default_rng(1).normal(0, 0.8, X.shape) * X.std(0)    # overlapping classes
@@ -204,9 +204,9 @@ def fish(tmp_path_factory, synthetic_fish):
     """A short synthetic clip → sprites → features → truth labels → train, once.
     At 320×240 the fish is 48 px long; at 160×120 its ~1 px tail beat, hence the
     body phase that the truth labels compare, is barely visible."""
-    from videosprites.features import compute_features
-    from videosprites.labels import label_folder
-    from videosprites.metric import train
+    from videosprites.similarity.features import compute_features
+    from videosprites.similarity.labels import label_folder
+    from videosprites.similarity.metric import train
 
     from conftest import project_copy
 
@@ -300,7 +300,7 @@ def test_cli_train_on_an_empty_folder_names_the_first_stage(tmp_path, cli):
 
 
 def test_make_runs_every_stage_and_keeps_a_persons_labels(cstart, tmp_path, cli):
-    from videosprites.labels import LabelStore
+    from videosprites.similarity.labels import LabelStore
 
     proc = cli("make", cstart, "-o", tmp_path)
     assert proc.returncode == 0, proc.stderr

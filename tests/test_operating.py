@@ -7,9 +7,9 @@ import h5py
 import numpy as np
 import pytest
 
-from videosprites import operating
+from videosprites.similarity import operating
 from videosprites.errors import ParameterError
-from videosprites.graph import TransitionGraph, remove_dead_ends
+from videosprites.similarity.graph import TransitionGraph, remove_dead_ends
 
 
 def _random_case(n=120, seed=0):
@@ -100,8 +100,8 @@ def test_choose_threshold_keeps_the_fp_target_lowers_for_coverage_and_stops_at_f
 
 
 def test_candidate_margins_equal_the_direct_formula(tmp_path):
-    from videosprites.candidate_graph import candidate_margins
-    from videosprites.metric import TransitionClassifier
+    from videosprites.similarity.candidate_graph import candidate_margins
+    from videosprites.similarity.metric import TransitionClassifier
 
     rng = np.random.default_rng(2)
     n, k = 50, 6

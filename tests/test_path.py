@@ -11,8 +11,8 @@ from test_quality import toy_library
 
 from videosprites import cli
 from videosprites.errors import InputError, ParameterError
-from videosprites.graph import TransitionGraph
-from videosprites.path import (NEUTRAL_ANGLE, heading_error, line_distance, load_path, make_path,
+from videosprites.similarity.graph import TransitionGraph
+from videosprites.motion.path import (NEUTRAL_ANGLE, heading_error, line_distance, load_path, make_path,
                                polyline_distance, project_t, segment_angle, segment_distance,
                                svg_path_points)
 from videosprites.video import iter_frames
@@ -193,10 +193,10 @@ def test_missing_project_clean_error(tmp_path):
 def build_project(folder, video, *, truth=None):
     """sprites.h5 → features.h5 → labels.jsonl → transitions.h5 with the stages'
     defaults, as `vsprite make` does (rough-estimator labels unless ``truth``)."""
-    from videosprites.extract import extract
-    from videosprites.features import compute_features
-    from videosprites.labels import label_folder
-    from videosprites.metric import train
+    from videosprites.extraction.extract import extract
+    from videosprites.similarity.features import compute_features
+    from videosprites.similarity.labels import label_folder
+    from videosprites.similarity.metric import train
 
     if not (folder / "sprites.h5").exists():    # a copy of the shared synthetic fish has it
         extract(video, folder)
@@ -222,8 +222,8 @@ def mouse_project(tmp_path_factory):
 
 
 def follow_maze(folder, maze, tmp_path, *, beam):
-    from videosprites.beam import script_path
-    from videosprites.quality import naturalness_line
+    from videosprites.motion.beam import script_path
+    from videosprites.motion.quality import naturalness_line
 
     seq = tmp_path / "maze.json"
     doc = script_path(folder, maze, seq, beam=beam)
@@ -239,7 +239,7 @@ def follow_maze(folder, maze, tmp_path, *, beam):
 
 @pytest.mark.slow
 def test_synthetic_creature_follows_maze(fish_project, tmp_path):
-    from videosprites.render import render_project
+    from videosprites.render.compose import render_project
 
     # 6 segments, horizontal and vertical, on the 320×240 canvas (body ≈ 62 px)
     doc, seq = follow_maze(fish_project, "40,40 280,40 280,200 60,200 60,100 220,100 220,170",

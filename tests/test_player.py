@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from test_control import toy_graph, toy_library
-from videosprites.control import Controller, build_tables
-from videosprites.session import run_commands
+from videosprites.motion.control import Controller, build_tables
+from videosprites.motion.session import run_commands
 from videosprites.errors import ParameterError
 from videosprites.video import read_image_rgba
 from videosprites.web.player import export_player, pack_atlas
@@ -114,7 +114,7 @@ def test_screenshot_shows_the_sprite_over_the_plate(page, bundle, tmp_path):
 
 @pytest.mark.browser
 def test_js_controller_makes_the_same_choices_and_fades_as_python(page, bundle):
-    from videosprites.blend import DEFAULT_BLEND, blend_plan
+    from videosprites.render.blend import DEFAULT_BLEND, blend_plan
 
     lib, graph, tables, index = bundle
     _open(page, index)

@@ -7,10 +7,10 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from videosprites import _kernels, features
-from videosprites.control import value_iteration
-from videosprites.features import pair_features
-from videosprites.graph import TransitionGraph, remove_dead_ends
+from videosprites.similarity import kernels as _kernels, features
+from videosprites.motion.control import value_iteration
+from videosprites.similarity.features import pair_features
+from videosprites.similarity.graph import TransitionGraph, remove_dead_ends
 
 from test_control import _brute_force_values
 from test_features import max_rel_err, oracle

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from videosprites.library import SpriteLibrary
-from videosprites.path import make_path
-from videosprites.quality import (aligned_l2, back_steps, body_length, frozen_lengths, jump_visibility,
+from videosprites.motion.path import make_path
+from videosprites.motion.quality import (aligned_l2, back_steps, body_length, frozen_lengths, jump_visibility,
                                   loop_frames, major_axis_lengths, natural_steps, naturalness,
                                   naturalness_warnings, path_measures, pose_jumps, progress)
 
@@ -129,7 +129,7 @@ def test_naturalness_of_a_degenerate_and_a_natural_sequence():
 
 
 def test_pose_jumps_use_the_truth_label_definition():
-    from videosprites.labels import PoseTolerance
+    from videosprites.similarity.labels import PoseTolerance
 
     lib = toy_library(np.full((8, 2), 4.0), [0] * 4 + [1] * 4)
     pose = {"frame": np.arange(8), "speed": np.full(8, 2.0),

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from conftest import assert_clean_error, run_cli
 
-from videosprites import render
+from videosprites.render import compose as render
 from videosprites.library import SpriteLibrary
 from videosprites.video import read_video_rgba
 
@@ -251,7 +251,7 @@ def test_cli_render_errors(project, cli, case):
 @pytest.fixture(scope="module")
 def fish(tmp_path_factory):
     """A 90-frame synthetic clip, its extracted library and the pose CSV."""
-    from videosprites.extract import extract
+    from videosprites.extraction.extract import extract
     from videosprites.synth import synthesize
 
     folder = tmp_path_factory.mktemp("fish")
@@ -286,7 +286,7 @@ def test_original_replay_matches_the_source_in_the_object_region(fish, cli, name
 
 
 def test_demo_makes_every_output(tmp_path, monkeypatch):
-    from videosprites import pipeline
+    from videosprites.project import pipeline
 
     # A short clip whose transition graph keeps a cycle without self-transitions or
     # back-steps (graph.synthesis_graph); at 120 frames only one sample and its i→i were left.

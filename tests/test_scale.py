@@ -11,9 +11,9 @@ import h5py
 import numpy as np
 import pytest
 
-from videosprites import candidate_graph, prune, sparse
+from videosprites.similarity import candidate_graph, prune, candidates as sparse
 from videosprites.errors import InputError
-from videosprites.features import l2_distance, pair_features, prepare_side
+from videosprites.similarity.features import l2_distance, pair_features, prepare_side
 
 
 def _stack(rng, n=12, side=8):
@@ -74,8 +74,8 @@ def test_descriptor_candidates_skip_the_natural_successor():
 def clip(tmp_path_factory, synthetic_fish):
     """A 500-frame synthetic fish with dense features, candidate features (K = 60)
     and truth labels."""
-    from videosprites.features import compute_features
-    from videosprites.labels import label_folder
+    from videosprites.similarity.features import compute_features
+    from videosprites.similarity.labels import label_folder
 
     from conftest import project_copy
 
@@ -88,9 +88,9 @@ def clip(tmp_path_factory, synthetic_fish):
 
 
 def _fit(folder):
-    from videosprites.labels import LabelStore
+    from videosprites.similarity.labels import LabelStore
     from videosprites.library import SpriteLibrary
-    from videosprites.metric import DenseSource, fit_operating, usable_labels
+    from videosprites.similarity.metric import DenseSource, fit_operating, usable_labels
 
     lib = SpriteLibrary.load(folder / "sprites.h5", stack=False)
     i, j, y = usable_labels(lib, LabelStore(folder / "labels.jsonl", n=lib.n).read())
@@ -187,7 +187,7 @@ def test_a_block_on_a_dying_worker_is_recomputed_and_endless_deaths_stop_cleanly
     import cloudpickle
     import dask
 
-    from videosprites._dask import run_blocks
+    from videosprites.similarity.dask_blocks import run_blocks
 
     cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the workers cannot import tests/
     with dask.config.set({"distributed.scheduler.allowed-failures": 1}), \
@@ -223,7 +223,7 @@ def test_unreachable_scheduler_is_a_one_line_error_and_writes_nothing(clip, tmp_
 def test_missing_dask_gives_the_install_hint(monkeypatch):
     import sys
 
-    from videosprites import _dask
+    from videosprites.similarity import dask_blocks as _dask
 
     monkeypatch.setitem(sys.modules, "distributed", None)
     with pytest.raises(InputError, match=r"pip install videosprites\[dask\]"):
@@ -242,7 +242,7 @@ def test_cli_candidates_then_estimate_labels_then_train(clip, tmp_path, cli):
     assert cli("label", tmp_path, "--estimate", "--pairs", "600", "-q").returncode == 0
     proc = cli("train", tmp_path)
     assert proc.returncode == 0, proc.stderr
-    from videosprites.graph import TransitionGraph
+    from videosprites.similarity.graph import TransitionGraph
 
     graph = TransitionGraph.load(tmp_path / "transitions.h5")
     assert graph.info["candidates"] > 0 and graph.alive.sum() > 0.5 * graph.n

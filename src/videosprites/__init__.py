@@ -6,19 +6,19 @@ __version__ = "0.1.0"
 from .errors import (ExtractionError, FormatError, InputError, ParameterError, StaleError,
                      VideoSpritesError)
 from .library import SpriteLibrary
-from .extract import extract
-from .features import (compute_features, l2_distance, load_features, pair_features,
+from .extraction.extract import extract
+from .similarity.features import (compute_features, l2_distance, load_features, pair_features,
                        pair_features_block)
-from .labels import LabelStore, Labels, propose_pairs, rough_estimate, truth_labels
-from .metric import TransitionClassifier, distance, train, transition_graph
+from .similarity.labels import LabelStore, Labels, propose_pairs, rough_estimate, truth_labels
+from .similarity.metric import TransitionClassifier, distance, train, transition_graph
 from .synth import load_pose, synthesize, true_alpha
-from .control import ControlTables, Controller, build_tables
+from .motion.control import ControlTables, Controller, build_tables
 from .web.player import export_player
-from .path import figure_eight, load_path, make_path
-from .beam import beam_search, script_path
-from .quality import body_length, jump_visibility, path_measures
-from .prune import candidate_transitions, descriptors
-from .sparse import compute_candidates, features_stage, load_candidates
+from .motion.path import figure_eight, load_path, make_path
+from .motion.beam import beam_search, script_path
+from .motion.quality import body_length, jump_visibility, path_measures
+from .similarity.prune import candidate_transitions, descriptors
+from .similarity.candidates import compute_candidates, features_stage, load_candidates
 
 __all__ = [
     "compute_features",

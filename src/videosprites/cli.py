@@ -89,7 +89,7 @@ def _extract_options(p: argparse.ArgumentParser) -> None:
 @command("extract", "cut the moving object out of a video into sprites.h5 (soft alpha, "
          "position, velocity)", _extract_args)
 def _extract(args) -> int:
-    from .extract import extract, summary
+    from .extraction.extract import extract, summary
 
     lib = extract(args.video, args.output, quiet=args.quiet, **_extract_kwargs(args))
     _say(args, f"{summary(lib)}; wrote {Path(args.output) / 'sprites.h5'} and "
@@ -126,7 +126,7 @@ def _features_args(p: argparse.ArgumentParser) -> None:
 @command("features", "compute the six pair features and the L2 baseline into features.h5, or of "
          "candidate transitions into candidates.h5 (resumes an interrupted run)", _features_args)
 def _features(args) -> int:
-    from .sparse import features_stage
+    from .similarity.candidates import features_stage
 
     path = features_stage(args.folder, candidates=args.candidates, dense=args.dense, dask=args.dask,
                           block=args.block, l2_filter=args.l2_filter, quiet=args.quiet)
@@ -160,7 +160,7 @@ def _say_counts(args, counts: dict, skipped: int) -> None:
 @command("label", "label candidate transitions (web app, or --truth / --estimate)", _label_args)
 def _label(args) -> int:
     if args.truth or args.estimate:
-        from .labels import label_folder
+        from .similarity.labels import label_folder
 
         r = label_folder(args.folder, truth=args.truth, n_pairs=args.pairs, seed=args.seed)
         _say(args, f"wrote {r['written']} {r['source']} labels to {Path(args.folder) / 'labels.jsonl'}")
@@ -199,13 +199,13 @@ def _train_args(p: argparse.ArgumentParser) -> None:
 
 @command("train", "fit the transition classifier and write metric.json, transitions.h5", _train_args)
 def _train(args) -> int:
-    from .metric import train
+    from .similarity.metric import train
 
     r = train(args.folder, C=args.C, threshold=args.threshold, fp_target=args.fp_target,
               coverage=args.coverage or None, fp_max=args.fp_max, k_best=args.k_best, seed=args.seed,
               quiet=args.quiet)
     _say_counts(args, r["labels"], r["skipped_lines"])
-    from .operating import report_lines
+    from .similarity.operating import report_lines
 
     for line in report_lines(r, args.folder):
         _say(args, line)
@@ -233,10 +233,10 @@ def _render_args(p: argparse.ArgumentParser) -> None:
 
 @command("render", "composite sprites on a background to a video, GIF or PNG folder", _render_args)
 def _render(args) -> int:
-    from .render import render_project
+    from .render.compose import render_project
 
     _outputs.check_video(args.output, inputs=(args.sequence,))
-    from .blend import DEFAULT_BLEND
+    from .render.blend import DEFAULT_BLEND
 
     size = parse_size(args.size) if args.size else None
     blend = args.blend if args.blend is not None else (DEFAULT_BLEND if args.sequence else 0)
@@ -271,8 +271,8 @@ def _path_args(p: argparse.ArgumentParser) -> None:
 
 @command("path", "follow a path of line segments by beam search (eq. 1, §3)", _path_args)
 def _path(args) -> int:
-    from .beam import script_path
-    from .quality import naturalness_line
+    from .motion.beam import script_path
+    from .motion.quality import naturalness_line
 
     _outputs.check_file(args.output, inputs=(args.path,))
     doc = script_path(args.folder, args.path, args.output, beam=args.beam, w1=args.w1, w2=args.w2,
@@ -308,7 +308,7 @@ def _control_args(p: argparse.ArgumentParser) -> None:
 @command("control", "value tables for steering: compass directions with response delay (eq. 2, §4.1)",
          _control_args)
 def _control(args) -> int:
-    from .session import make_tables
+    from .motion.session import make_tables
 
     tables = make_tables(args.project, directions=args.directions, w1=args.w1, alpha=args.alpha,
                          lead_steps=args.lead_in, tol=args.tol, max_sweeps=args.max_sweeps,
@@ -338,8 +338,8 @@ def _steer_args(p: argparse.ArgumentParser) -> None:
 def _steer(args) -> int:
     import json
 
-    from .quality import naturalness_line
-    from .session import render_session, steer
+    from .motion.quality import naturalness_line
+    from .motion.session import render_session, steer
 
     out = Path(args.output) if args.output else Path(args.project) / "out" / "steer.mp4"
     _outputs.check_video(out)
@@ -416,10 +416,10 @@ def _make_args(p: argparse.ArgumentParser) -> None:
          "features, labels (rough estimator unless labels exist), train and control with defaults",
          _make_args)
 def _make(args) -> int:
-    from .pipeline import make
+    from .project.pipeline import make
 
-    from .quality import naturalness_line
-    from .session import COMPASS_CHECK, steer
+    from .motion.quality import naturalness_line
+    from .motion.session import COMPASS_CHECK, steer
 
     outputs = make(args.video, args.output, quiet=args.quiet, say=lambda line: _say(args, line),
                    **_extract_kwargs(args))
@@ -453,7 +453,7 @@ def _demo_args(p: argparse.ArgumentParser) -> None:
 
 @command("demo", "run the whole pipeline on the built-in synthetic fish", _demo_args)
 def _demo(args) -> int:
-    from .pipeline import demo
+    from .project.pipeline import demo
 
     outputs = demo(args.output, quiet=args.quiet)
     _say(args, f"demo outputs in {args.output}:")

@@ -48,7 +48,7 @@ class SpriteLibrary:
         Run id; a run is a stretch of consecutive frames with the object found,
         followed as one identity, all flagged or all unflagged.
     flags : (N,) uint8 ndarray
-        Quality bits (``videosprites._track.FLAG_*``): 1 area or 2 shape far
+        Quality bits (``videosprites.extraction.track.FLAG_*``): 1 area or 2 shape far
         from the run's median, 4 touches the frame border, 8 merged with
         another object, 16 partial (split or partly hidden). Flagged samples are
         kept but left out of the graph unless extraction kept them (:meth:`usable`).

@@ -45,8 +45,8 @@ import numpy as np
 
 from .. import _store
 from ..errors import ParameterError, VideoSpritesError
-from ..labels import SOURCES, LabelStore, classifier_scores, feature_pairs, propose_from, rough_scores
-from ..metric import TransitionClassifier, train
+from ..similarity.labels import SOURCES, LabelStore, classifier_scores, feature_pairs, propose_from, rough_scores
+from ..similarity.metric import TransitionClassifier, train
 from ..library import SpriteLibrary
 from ._http import HOST, IDLE_TIMEOUT_S, LocalServer, host_problem
 from .preview import png_bytes, preview_loop

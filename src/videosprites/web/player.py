@@ -9,7 +9,7 @@ Bundle contents:
 * ``vsprite-data.js`` — ``window.VSPRITE_DATA = {meta, arrays}``: the transition
   graph (CSR), per-sample atlas rectangles, centroid anchors and velocities, and
   the choice vectors of the value tables, the last sample of each sample's run
-  (for the cross-fade of jumps, :mod:`videosprites.blend`; ``meta.blend`` frames)
+  (for the cross-fade of jumps, :mod:`videosprites.render.blend`; ``meta.blend`` frames)
   as little-endian base64 (a script, not a ``fetch``, because Chromium blocks
   fetch from ``file://`` pages).
 
@@ -30,10 +30,10 @@ from pathlib import Path
 import numpy as np
 
 from .. import _outputs
-from ..blend import DEFAULT_BLEND, check_blend, run_last
-from ..control import ControlTables, default_start
+from ..render.blend import DEFAULT_BLEND, check_blend, run_last
+from ..motion.control import ControlTables, default_start
 from ..errors import ParameterError
-from ..graph import TransitionGraph
+from ..similarity.graph import TransitionGraph
 from ..video import _save_png
 from ._http import HOST, IDLE_TIMEOUT_S, LocalServer, host_problem
 
@@ -159,7 +159,7 @@ class _QuietHandler(http.server.SimpleHTTPRequestHandler):
 def export_project(folder: str | Path, out_dir: str | Path | None = None, *,
                    start: int | None = None) -> Path:
     """Export the player of a project folder (default ``DIR/out/player``); returns its index.html."""
-    from ..session import load_project, load_tables
+    from ..motion.session import load_project, load_tables
 
     folder = Path(folder)
     lib, graph = load_project(folder)

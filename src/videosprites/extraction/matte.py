@@ -1,0 +1,355 @@
+"""Per-frame matting kernels for :mod:`videosprites.extraction.extract`: the difference to
+the background plate, mask cleaning, the soft alpha matte and the un-mixed sprite
+colour (Schödl & Essa 2000, §2: sprites are cut out by background subtraction and
+kept with an alpha channel).
+
+Images are (h, w) uint8 (gray) or (h, w, 3) uint8 (RGB). Pixel (x, y) has its
+centre at integer coordinates (x, y), y down.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+from scipy import ndimage
+
+from . import thin as _thin
+from .morph import _square, square_filter
+
+
+@numba.njit(cache=True, nogil=True)
+def _difference_kernel(image, plate, keep, lut):  # pragma: no cover - numba
+    h, w, nc = image.shape
+    out = np.zeros((h, w), np.uint8)
+    for y in range(h):
+        for x in range(w):
+            if keep[y, x]:
+                m = 0
+                for c in range(nc):
+                    m = max(m, abs(np.int16(lut[image[y, x, c]]) - plate[y, x, c]))
+                out[y, x] = m
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _difference_gray(image, plate, keep, lut):  # pragma: no cover - numba
+    """Gray case of :func:`_difference_kernel`: contiguous, branch-free rows."""
+    h, w = image.shape
+    out = np.empty((h, w), np.uint8)
+    for y in range(h):
+        img, ref, ok, row = image[y], plate[y], keep[y], out[y]
+        for x in range(w):
+            row[x] = abs(np.int16(lut[img[x]]) - ref[x]) * ok[x]
+    return out
+
+
+_IDENTITY = np.arange(256, dtype=np.uint8)
+
+
+def difference(image: np.ndarray, plate: np.ndarray, keep: np.ndarray | None = None,
+               lut: np.ndarray | None = None) -> np.ndarray:
+    """Largest absolute channel difference to the plate, 0 where ``keep`` is False.
+
+    Parameters
+    ----------
+    image : (h, w) or (h, w, 3) uint8 ndarray
+    plate : (h, w) or (h, w, 3) int16 ndarray, same shape as ``image``.
+    keep : (h, w) bool ndarray or None (keep all).
+    lut : (256,) uint8 table applied to ``image`` first, or None.
+
+    Returns
+    -------
+    (h, w) uint8 ndarray.
+    """
+    if keep is None:
+        keep = np.ones(image.shape[:2], bool)
+    kernel = _difference_gray if image.ndim == 2 else _difference_kernel
+    # Contiguous inputs only (a box of a frame is a strided view; copying it costs
+    # microseconds): numba then compiles one specialisation, not one per layout.
+    image, plate, keep = (np.ascontiguousarray(a) for a in (image, plate, keep))
+    return kernel(image, plate, keep, _IDENTITY if lut is None else lut)
+
+
+def difference_reference(image: np.ndarray, plate: np.ndarray, keep: np.ndarray | None = None,
+                         lut: np.ndarray | None = None) -> np.ndarray:
+    """numpy twin of :func:`difference` (the test oracle)."""
+    d = np.abs((image if lut is None else lut[image]).astype(np.int16) - plate)
+    d = d.max(axis=2) if d.ndim == 3 else d
+    return (d if keep is None else d * keep).astype(np.uint8)
+
+
+def choose(labels: np.ndarray, ids: np.ndarray, sizes: np.ndarray, near: tuple[float, float] | None) -> int:
+    """Index into ``ids`` of the largest component, or with ``near`` = (x, y) of
+    the one with a pixel closest to that point."""
+    if near is None or len(ids) == 1:
+        return int(np.argmax(sizes))
+    y, x = np.nonzero(np.isin(labels, ids))
+    d2 = (x - near[0]) ** 2 + (y - near[1]) ** 2
+    return int(np.flatnonzero(ids == labels[y, x][np.argmin(d2)])[0])
+
+
+def smoothstep(d: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """0 below ``lo``, 1 above ``hi``, the cubic 3t² − 2t³ in between.
+    Any shape → float64 of the same shape."""
+    t = np.clip((d.astype(np.float64) - lo) / (hi - lo), 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+def local_contrast(d: np.ndarray, interior: np.ndarray, radius: int, mask: np.ndarray | None = None) -> np.ndarray:
+    """|F − B| near each pixel: the mean difference over the object's interior
+    pixels within a (2r+1)² window; where there are none (thin parts: a tail,
+    a leg), the largest difference of the ``mask`` pixels in the 3×3 window
+    (a part at least one pixel wide covers its middle pixel fully).
+
+    d : (h, w) uint8; interior, mask : (h, w) bool (mask None: the interior)
+    → (h, w) float64, ≥ 1.
+    """
+    size = 2 * radius + 1
+    inside = interior.astype(np.float64)
+    total = ndimage.uniform_filter(d * inside, size, mode="constant") * size ** 2
+    count = np.rint(ndimage.uniform_filter(inside, size, mode="constant") * size ** 2)
+    peak = ndimage.maximum_filter(d * (interior if mask is None else mask), 3, mode="constant")
+    c = np.where(count > 0, total / np.maximum(count, 1), peak)
+    return np.maximum(c, 1.0)
+
+
+def soft_alpha(d: np.ndarray, core: np.ndarray, lo: float, hi: float, feather: int,
+               seed: np.ndarray | None = None) -> np.ndarray:
+    """The soft matte of one object by difference matting.
+
+    With I = αF + (1 − α)B, |I − B| = α|F − B|, so α = d / C with C the local
+    contrast (:func:`local_contrast`). Inside the object's mask ``core`` (the
+    hysteresis-grown mask, :func:`videosprites.extraction.morph.grow`) α = min(1, d/C):
+    the mask already says these pixels belong to the object, however faint. In
+    the ring of ``feather`` px around it the same α is gated by the smoothstep
+    from ``lo`` to ``hi``, so that noise stays transparent. The interior is
+    opaque: the confident ``seed`` mask (default ``core``) eroded by one pixel,
+    and the grown mask eroded by two (its 3×3 mean reaches a pixel past the
+    edge; eroding it by one would make the partly covered edge opaque). Holes
+    are not filled, so background seen between legs stays transparent, while
+    a low-contrast patch inside the body (a stripe close to the floor's
+    colour) is opaque once it is two pixels inside.
+
+    Parameters
+    ----------
+    d : (h, w) uint8 ndarray, difference to the plate.
+    core : (h, w) bool ndarray, the object's mask.
+    lo, hi : gate, difference levels (hi is the mask threshold).
+    seed : (h, w) bool ndarray or None, the confident part of ``core``.
+
+    Returns
+    -------
+    (h, w) float64 ndarray in [0, 1].
+    """
+    interior = square_filter(core if seed is None else seed & core, 1, dilate=False) \
+        | square_filter(core, 2, dilate=False)
+    c = local_contrast(d, interior, feather + 1, core)
+    ring = square_filter(core, feather, dilate=True) & ~core
+    alpha = np.minimum(1.0, d / c) * np.where(ring, smoothstep(d, lo, hi), core)
+    alpha[interior] = 1.0
+    return alpha
+
+
+def unmix(image: np.ndarray, plate: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+    """Sprite colour F from I = αF + (1 − α)B, i.e. F = (I − (1 − α)B)/α,
+    clipped to [0, 255]; where α = 0 the image colour is kept.
+
+    Parameters
+    ----------
+    image, plate : (h, w) or (h, w, 3) uint8 / int16 ndarrays.
+    alpha : (h, w) float64 ndarray in [0, 1].
+
+    Returns
+    -------
+    (h, w) or (h, w, 3) uint8 ndarray.
+    """
+    a = alpha if image.ndim == 2 else alpha[..., None]
+    safe = np.maximum(a, 1.0 / 255.0)
+    f = (image - (1.0 - a) * plate) / safe
+    f = np.where(a > 0, f, image)
+    return np.clip(np.rint(f), 0, 255).astype(np.uint8)
+
+
+@dataclass
+class Cutout:
+    """One frame's object: RGBA crop, where it is, and its alpha moments.
+
+    ``origin`` is the crop's top-left (x, y) in frame pixels; ``centroid`` the
+    alpha-weighted centroid (x, y) in frame pixels; ``area`` the sum of alpha.
+    """
+
+    rgba: np.ndarray  # (h, w, 4) uint8, straight alpha
+    origin: tuple[int, int]
+    centroid: tuple[float, float]
+    area: float
+
+
+def cutout(image: np.ndarray, plate: np.ndarray, alpha: np.ndarray, origin: tuple[int, int]) -> Cutout:
+    """Crop the object to the bounding box of alpha > 0 and measure it.
+
+    Parameters
+    ----------
+    image : (h, w) or (h, w, 3) uint8 ndarray, the frame region.
+    plate : same shape int16 ndarray, the plate region.
+    alpha : (h, w) float64 ndarray, not all zero.
+    origin : (x, y) of the region's top-left in the frame.
+    """
+    ys, xs = np.nonzero(alpha.any(axis=1))[0], np.nonzero(alpha.any(axis=0))[0]
+    sl = (slice(ys[0], ys[-1] + 1), slice(xs[0], xs[-1] + 1))
+    a = alpha[sl]
+    rgb = unmix(image[sl], plate[sl], a)
+    if rgb.ndim == 2:
+        rgb = np.repeat(rgb[..., None], 3, axis=2)
+    rgba = np.concatenate([rgb, np.rint(a * 255)[..., None].astype(np.uint8)], axis=2)
+    col, row = a.sum(axis=0, dtype=np.float64), a.sum(axis=1, dtype=np.float64)
+    area = float(col.sum())
+    x0, y0 = origin[0] + int(xs[0]), origin[1] + int(ys[0])
+    cx, cy = x0 + float(col @ np.arange(len(col))) / area, y0 + float(row @ np.arange(len(row))) / area
+    return Cutout(rgba=rgba, origin=(x0, y0), centroid=(cx, cy), area=area)
+
+
+@numba.njit(cache=True, nogil=True)
+def _integral(values, interior):  # pragma: no cover - numba
+    """Summed-area tables (h+1, w+1) int64 of values·interior and of interior."""
+    h, w = values.shape
+    total = np.zeros((h + 1, w + 1), np.int64)
+    count = np.zeros((h + 1, w + 1), np.int64)
+    for y in range(h):
+        run_t = run_c = 0
+        for x in range(w):
+            inside = interior[y, x]
+            run_t += values[y, x] * inside
+            run_c += inside
+            total[y + 1, x + 1] = total[y, x + 1] + run_t
+            count[y + 1, x + 1] = count[y, x + 1] + run_c
+    return total, count
+
+
+@numba.njit(cache=True, nogil=True)
+def _contrast_at(total, count, d, mask, y, x, radius):  # pragma: no cover - numba
+    """:func:`local_contrast` at (y, x) from the summed-area tables."""
+    h, w = total.shape[0] - 1, total.shape[1] - 1
+    y0, y1, x0, x1 = max(0, y - radius), min(h, y + radius + 1), max(0, x - radius), min(w, x + radius + 1)
+    n = count[y1, x1] - count[y0, x1] - count[y1, x0] + count[y0, x0]
+    if n > 0:
+        return max((total[y1, x1] - total[y0, x1] - total[y1, x0] + total[y0, x0]) / n, 1.0)
+    peak = 1.0
+    for yy in range(max(0, y - 1), min(h, y + 2)):
+        for xx in range(max(0, x - 1), min(w, x + 2)):
+            if mask[yy, xx]:
+                peak = max(peak, float(d[yy, xx]))
+    return peak
+
+
+@numba.njit(cache=True, nogil=True)
+def _alpha_kernel(d, core, seed, lo, hi, feather):  # pragma: no cover - numba
+    """Soft alpha (h, w) float64 of :func:`soft_alpha` with its moments
+    (Σα, Σαx, Σαy) and the box (x0, y0, x1, y1) inclusive of α > 0; the band
+    (core dilated by ``feather``) and the interior (seed eroded by 1, core by 2) are made here."""
+    band, radius = _square(core, feather, True), feather + 1
+    interior = _square(seed & core, 1, False) | _square(core, 2, False)
+    h, w = d.shape
+    total, count = _integral(d, interior)
+    alpha = np.zeros((h, w))
+    moments = np.zeros(3)
+    box = np.array([w, h, -1, -1])
+    for y in range(h):
+        for x in range(w):
+            if interior[y, x]:
+                a = 1.0
+            elif core[y, x] and d[y, x] > 0:
+                a = min(1.0, d[y, x] / _contrast_at(total, count, d, core, y, x, radius))
+            elif band[y, x] and d[y, x] > lo:
+                t = min((d[y, x] - lo) / (hi - lo), 1.0)
+                a = min(1.0, d[y, x] / _contrast_at(total, count, d, core, y, x, radius)) * (t * t * (3.0 - 2.0 * t))
+            else:
+                continue
+            alpha[y, x] = a
+            moments[0] += a
+            moments[1] += a * x
+            moments[2] += a * y
+            box[0], box[1] = min(box[0], x), min(box[1], y)
+            box[2], box[3] = max(box[2], x), max(box[3], y)
+    return alpha, moments, box
+
+
+@numba.njit(cache=True, nogil=True)
+def _unmix_kernel(image, plate, alpha, lut, x0, y0, out):  # pragma: no cover - numba
+    """out (bh, bw, 4) uint8 = straight RGBA of :func:`unmix` for the
+    ``alpha`` pixels from (x0, y0) on; ``lut`` maps ``image`` first."""
+    bh, bw = out.shape[:2]
+    for v in range(bh):
+        y = y0 + v
+        for u in range(bw):
+            x, a = x0 + u, alpha[y0 + v, x0 + u]
+            out[v, u, 3] = np.uint8(np.rint(a * 255.0))
+            for c in range(3):
+                out[v, u, c] = _unmixed(lut[image[y, x, c]], plate[y, x, c], a)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _unmixed(i, b, a):  # pragma: no cover - numba
+    """F = (I − (1 − α)B)/α rounded and clipped to uint8; α = 1 gives I, α = 0 keeps I."""
+    if 0.0 < a < 1.0:
+        return np.uint8(min(max(np.rint((i - (1.0 - a) * b) / max(a, 1.0 / 255.0)), 0.0), 255.0))
+    return i
+
+
+@numba.njit(cache=True, nogil=True)
+def _unmix_gray(image, plate, alpha, lut, x0, y0, out):  # pragma: no cover - numba
+    """Gray case of :func:`_unmix_kernel` on (h, w) image and plate: F to R, G and B."""
+    bh, bw = out.shape[:2]
+    for v in range(bh):
+        img, ref, row, dst = image[y0 + v], plate[y0 + v], alpha[y0 + v], out[v]
+        for u in range(bw):
+            a = row[x0 + u]
+            f = _unmixed(lut[img[x0 + u]], ref[x0 + u], a)
+            dst[u, 0] = dst[u, 1] = dst[u, 2] = f
+            dst[u, 3] = np.uint8(np.rint(a * 255.0))
+
+
+def matte(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.ndarray, lo: float, hi: float,
+          feather: int, origin: tuple[int, int], *, lut: np.ndarray | None = None, out=None,
+          noise: float = 0.0, seed: np.ndarray | None = None) -> Cutout:
+    """Soft-matte one object and cut it out: :func:`soft_alpha`, :func:`unmix`
+    and :func:`cutout` in two numba passes (alpha and moments, then the RGBA
+    of the alpha's bounding box only). Faint thin parts get closed-form α
+    (:mod:`videosprites.extraction.thin`) when ``noise`` > 0 says they are faint.
+
+    Parameters
+    ----------
+    image : (h, w) or (h, w, 3) uint8 ndarray, the frame region.
+    plate : same shape int16 ndarray.
+    d : (h, w) uint8 ndarray, difference to the plate.
+    core : (h, w) bool ndarray, the object's mask (not empty, holes left open).
+    origin : (x, y) of the region's top-left in the frame.
+    lut : (256,) uint8 table applied to ``image`` first, or None.
+    out : callable (bh, bw) → (bh, bw, 4) uint8 array that receives the crop
+        (e.g. a view into a growing buffer), or None for a new array.
+    noise : the difference's noise σ (grey levels); 0 never solves thin parts.
+    seed : (h, w) bool ndarray or None (``core``): the confident part, whose
+        erosion is opaque (:func:`soft_alpha`).
+    """
+    core = np.ascontiguousarray(core, dtype=bool)
+    seed = core if seed is None else np.ascontiguousarray(seed, dtype=bool)
+    alpha, (area, mx, my), (x0, y0, x1, y1) = _alpha_kernel(d, core, seed, float(lo), float(hi), int(feather))
+    if noise > 0:
+        thin = _thin.thin_pixels(core, seed, feather)
+        if _thin.needed(d, thin, noise):
+            alpha = _thin.refine(image if lut is None else lut[image], alpha, core, thin)
+            (area, mx, my), (x0, y0, x1, y1) = _moments(alpha)
+    shape = (int(y1 - y0 + 1), int(x1 - x0 + 1))
+    rgba = np.empty((*shape, 4), np.uint8) if out is None else out(*shape)
+    unmix_kernel = _unmix_gray if image.ndim == 2 else _unmix_kernel
+    unmix_kernel(image, plate, alpha, _IDENTITY if lut is None else lut, int(x0), int(y0), rgba)
+    return Cutout(rgba=rgba, origin=(origin[0] + int(x0), origin[1] + int(y0)),
+                  centroid=(origin[0] + mx / area, origin[1] + my / area), area=float(area))
+
+
+def _moments(alpha: np.ndarray) -> tuple[tuple[float, float, float], tuple[int, int, int, int]]:
+    """(Σα, Σαx, Σαy) and the inclusive box (x0, y0, x1, y1) of α > 0, as :func:`_alpha_kernel` gives them."""
+    col, row = alpha.sum(axis=0), alpha.sum(axis=1)
+    xs, ys = np.flatnonzero(col > 0), np.flatnonzero(row > 0)
+    return ((float(col.sum()), float(col @ np.arange(len(col))), float(row @ np.arange(len(row)))),
+            (int(xs[0]), int(ys[0]), int(xs[-1]), int(ys[-1])))

@@ -1,0 +1,258 @@
+"""Binary morphology and connected components on the small search box of
+:mod:`videosprites.extraction.track`: square dilation/erosion, the opening + closing that
+cleans the foreground mask, hysteresis growth and 8-connected labelling, each one
+numba pass (the per-frame cost of extraction is a few of these on a box of
+~30 k pixels). The scipy.ndimage equivalents are the test oracles.
+
+Masks are (h, w) bool ndarrays; pixels outside the array count as background.
+"""
+from __future__ import annotations
+
+import numba
+import numpy as np
+from scipy import ndimage
+
+_SQUARE = np.ones((3, 3), bool)
+
+
+@numba.njit(cache=True, nogil=True)
+def _three(src, dst, dilate):  # pragma: no cover - numba
+    """dst = 3×3 dilation or erosion (outside counts as 0) of src, separable,
+    branch-free inner loops (vectorised)."""
+    h, w = src.shape
+    tmp = np.empty_like(src)
+    for y in range(h):
+        row, out = src[y], tmp[y]
+        if dilate:
+            for x in range(1, w - 1):
+                out[x] = row[x - 1] | row[x] | row[x + 1]
+            out[0], out[w - 1] = row[0] | row[min(1, w - 1)], row[w - 1] | row[max(w - 2, 0)]
+        else:
+            for x in range(1, w - 1):
+                out[x] = row[x - 1] & row[x] & row[x + 1]
+            out[0] = out[w - 1] = False
+    for y in range(h):
+        up, mid, down, out = tmp[max(y - 1, 0)], tmp[y], tmp[min(y + 1, h - 1)], dst[y]
+        if dilate:
+            for x in range(w):
+                out[x] = up[x] | mid[x] | down[x]
+        elif 0 < y < h - 1:
+            for x in range(w):
+                out[x] = up[x] & mid[x] & down[x]
+        else:
+            out[:] = False
+
+
+@numba.njit(cache=True, nogil=True)
+def _square(mask, radius, dilate):  # pragma: no cover - numba
+    """(2r+1)² square dilation or erosion of an (h, w) bool mask as r 3×3 steps
+    (a (2r+1)² square is the r-fold Minkowski sum of the 3×3 one)."""
+    out = mask
+    for _ in range(radius):
+        src, out = out, np.empty_like(mask)
+        _three(src, out, dilate)
+    return out
+
+
+def square_filter(mask: np.ndarray, radius: int, *, dilate: bool) -> np.ndarray:
+    """Binary dilation or erosion with a (2r+1)² square, outside pixels 0 (as
+    ``scipy.ndimage.binary_dilation/erosion(mask, np.ones((2r+1,)*2))``), as r
+    separable 3×3 steps. (h, w) bool → (h, w) bool."""
+    if radius == 0 or mask.size == 0:
+        return mask.copy()
+    return _square(np.ascontiguousarray(mask, dtype=bool), int(radius), bool(dilate))
+
+
+@numba.njit(cache=True, nogil=True)
+def _clean_kernel(mask):  # pragma: no cover - numba
+    opened = _square(_square(mask, 1, False), 1, True)
+    closed = _square(_square(opened, 1, True), 1, False)
+    return closed | opened
+
+
+def clean(mask: np.ndarray) -> np.ndarray:
+    """Opening then closing with a 3×3 square: drops isolated noise pixels and
+    bridges one-pixel gaps (closing is not allowed to erode the opened mask at
+    the image edge). (h, w) bool → (h, w) bool."""
+    if mask.size == 0:
+        return mask.copy()
+    return _clean_kernel(np.ascontiguousarray(mask, dtype=bool))
+
+
+def clean_reference(mask: np.ndarray) -> np.ndarray:
+    """scipy twin of :func:`clean` (the test oracle)."""
+    opened = ndimage.binary_opening(mask, _SQUARE)
+    return ndimage.binary_closing(opened, _SQUARE) | opened
+
+
+@numba.njit(cache=True, nogil=True)
+def _find_root(parent, r):  # pragma: no cover - numba
+    while parent[r] != r:
+        parent[r] = parent[parent[r]]
+        r = parent[r]
+    return r
+
+
+@numba.njit(cache=True, nogil=True)
+def _runs(mask, value):  # pragma: no cover - numba
+    """Horizontal runs of pixels equal to ``value``: (R, 3) int32 rows (y, x0, x1), x1 exclusive."""
+    h, w = mask.shape
+    runs = np.empty((h * ((w + 1) // 2) + 1, 3), np.int32)
+    n = 0
+    for y in range(h):
+        x = 0
+        while x < w:
+            if mask[y, x] != value:
+                x += 1
+                continue
+            x0 = x
+            while x < w and mask[y, x] == value:
+                x += 1
+            runs[n, 0], runs[n, 1], runs[n, 2] = y, x0, x
+            n += 1
+    return runs[:n]
+
+
+@numba.njit(cache=True, nogil=True)
+def _label_runs(mask, value, eight):  # pragma: no cover - numba
+    """Connected components of the pixels equal to ``value`` (8- or 4-connected)
+    by union-find over runs; labels 1..n in raster order of each component's
+    first pixel (as scipy.ndimage.label). Returns labels (h, w) int32, pixel
+    counts (n+1,) and boxes (n+1, 4) = (y0, x0, y1, x1) inclusive."""
+    h, w = mask.shape
+    runs = _runs(mask, value)
+    n = len(runs)
+    parent = np.arange(n)
+    reach = 1 if eight else 0
+    prev, cur = 0, 0  # first run of the previous row still to test, first of the current row
+    for r in range(n):
+        if r > 0 and runs[r, 0] != runs[r - 1, 0]:
+            prev, cur = (cur if runs[r, 0] == runs[r - 1, 0] + 1 else r), r
+        while prev < cur and runs[prev, 2] + reach <= runs[r, 1]:
+            prev += 1  # ends left of this run: cannot touch it or any later run
+        q = prev
+        while q < cur and runs[q, 1] < runs[r, 2] + reach:  # runs of row y - 1 touching this one
+            a, b = _find_root(parent, q), _find_root(parent, r)
+            parent[max(a, b)] = min(a, b)
+            q += 1
+    labels = np.zeros((h, w), np.int32)
+    final = np.zeros(n, np.int32)
+    sizes, boxes = np.zeros(n + 1, np.int64), np.zeros((n + 1, 4), np.int64)
+    k = 0
+    for r in range(n):
+        root = _find_root(parent, r)
+        if final[root] == 0:
+            k += 1
+            final[root] = k
+            boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3] = h, w, -1, -1
+        lab, y, x0, x1 = final[root], runs[r, 0], runs[r, 1], runs[r, 2]
+        labels[y, x0:x1] = lab
+        sizes[lab] += x1 - x0
+        boxes[lab, 0], boxes[lab, 1] = min(boxes[lab, 0], y), min(boxes[lab, 1], x0)
+        boxes[lab, 2], boxes[lab, 3] = max(boxes[lab, 2], y), max(boxes[lab, 3], x1 - 1)
+    return labels, sizes[:k + 1], boxes[:k + 1]
+
+
+@numba.njit(cache=True, nogil=True)
+def _box_sum3(d):  # pragma: no cover - numba
+    """(h, w) int32 sum of ``d`` over each pixel's 3×3 window (outside counts as 0)."""
+    h, w = d.shape
+    rows = np.zeros((h, w), np.int32)
+    for y in range(h):
+        for x in range(w):
+            rows[y, x] = np.int32(d[y, x]) + (np.int32(d[y, x - 1]) if x > 0 else 0) \
+                + (np.int32(d[y, x + 1]) if x < w - 1 else 0)
+    out = rows.copy()
+    for y in range(h):
+        if y > 0:
+            out[y] += rows[y - 1]
+        if y < h - 1:
+            out[y] += rows[y + 1]
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _grow_kernel(d, labels, seed, low9):  # pragma: no cover - numba
+    """Flood fill (8-connected) from the pixels labelled ``seed`` through pixels
+    whose 3×3 sum of ``d`` is ≥ ``low9`` and that no other component owns."""
+    h, w = d.shape
+    total = _box_sum3(d)
+    grown = np.zeros((h, w), np.bool_)
+    todo = np.empty(h * w, np.int64)
+    n = 0
+    for y in range(h):
+        for x in range(w):
+            if labels[y, x] == seed:
+                grown[y, x] = True
+                todo[n] = y * w + x
+                n += 1
+    while n > 0:
+        n -= 1
+        y, x = divmod(todo[n], w)
+        for yy in range(max(y - 1, 0), min(y + 2, h)):
+            for xx in range(max(x - 1, 0), min(x + 2, w)):
+                if not grown[yy, xx] and total[yy, xx] >= low9 and (labels[yy, xx] == 0 or labels[yy, xx] == seed):
+                    grown[yy, xx] = True
+                    todo[n] = yy * w + xx
+                    n += 1
+    return grown
+
+
+def grow(d: np.ndarray, labels: np.ndarray, seed: int, low: float) -> np.ndarray:
+    """Hysteresis: the component ``seed`` of ``labels`` grown into the faint
+    pixels connected to it (8-connected) whose 3×3 mean difference is ≥ ``low``,
+    never into another labelled component. The mean, not the pixel, is
+    thresholded so that sensor noise (σ) does not leak: a 3×3 mean of |noise|
+    has a third of its spread, while a 2-px-wide faint tail keeps ~⅔ of its
+    contrast.
+
+    Parameters
+    ----------
+    d : (h, w) uint8 ndarray, difference to the plate.
+    labels : (h, w) int32 ndarray, components of the confident mask.
+    seed : label of the object.
+    low : weak threshold on the 3×3 mean of ``d`` (grey levels).
+
+    Returns
+    -------
+    (h, w) bool ndarray, the object's mask (holes stay open).
+    """
+    return _grow_kernel(np.ascontiguousarray(d), np.ascontiguousarray(labels, dtype=np.int32), int(seed),
+                        int(np.ceil(9 * low)))
+
+
+def grow_reference(d: np.ndarray, labels: np.ndarray, seed: int, low: float) -> np.ndarray:
+    """scipy twin of :func:`grow` (the test oracle)."""
+    weak = ndimage.uniform_filter(d.astype(np.float64), 3, mode="constant") * 9 >= np.ceil(9 * low) - 1e-6
+    allowed = (weak & ((labels == 0) | (labels == seed))) | (labels == seed)
+    lab, _ = ndimage.label(allowed, np.ones((3, 3)))
+    return np.isin(lab, np.unique(lab[labels == seed]))
+
+
+def components(mask: np.ndarray, min_area: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
+    """8-connected components of at least ``min_area`` pixels.
+
+    Returns
+    -------
+    labels : (h, w) int32 ndarray, 1..n as ``scipy.ndimage.label(mask, ones((3, 3)))``.
+    ids : (K,) int64 ndarray of kept labels
+    sizes : (K,) int64 ndarray, their pixel counts
+    slices : list of K (slice, slice) bounding boxes.
+    """
+    return _kept(*_label_runs(np.ascontiguousarray(mask, dtype=bool), True, True), min_area)
+
+
+@numba.njit(cache=True, nogil=True)
+def _segment(d, threshold):  # pragma: no cover - numba
+    return _label_runs(_clean_kernel(d >= threshold), True, True)
+
+
+def segment(d: np.ndarray, threshold: float, min_area: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
+    """``components(clean(d >= threshold), min_area)`` in one numba call: the
+    per-frame foreground of :mod:`videosprites.extraction.track`. d : (h, w) uint8."""
+    return _kept(*_segment(np.ascontiguousarray(d), float(threshold)), min_area)
+
+
+def _kept(labels, sizes, boxes, min_area):
+    ids = np.flatnonzero(sizes[1:] >= min_area) + 1
+    return labels, ids, sizes[ids], [np.s_[b[0]:b[2] + 1, b[1]:b[3] + 1] for b in boxes[ids]]

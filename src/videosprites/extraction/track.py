@@ -1,0 +1,243 @@
+"""Following one object through a video for :mod:`videosprites.extraction.extract`: one
+identity per run. Each frame is searched in a box around the position predicted
+from the last motion; the component nearest the prediction is taken only while
+its size and appearance continue the run's. When the object merges with another,
+splits, or is lost, the run ends instead of switching to whatever is nearest;
+the object is then re-found, anywhere in the frame, by its size and appearance.
+
+Screen coordinates (x, y), y down, in source pixels.
+"""
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import matte as _matte, morph as _morph
+from .plate import fit_light
+
+MIN_AREA = 10        # px; smaller components are noise
+ROI_MARGIN = 8       # px searched around the predicted crop, plus 3 × the last displacement
+MERGE_RATIO = 1.4    # confident size over the reference above which another object has joined ...
+SPLIT_RATIO = 0.6    # ... below which the object split or is partly hidden
+SETTLED = 1.2        # a merge (split) lasts until the ratio is back under (over 1/) this
+MAX_FRACTION = 0.1   # a component covering more of the frame is never the object
+IMPLAUSIBLE = 3.0    # area over the reference above which a sample is not kept at all (lost)
+REFERENCE = 45       # recent samples within SETTLED of it whose median area and mean look are the reference
+LOOK_TOL = 30.0      # grey levels: largest channel difference of the mean colour still the same object
+                     # (20 lost two frames of the C-start, whose mean grey swings while it bends)
+GROW_SIGMA = 1.6     # hysteresis: weak threshold on the 3×3 mean difference, in noise σ ...
+GROW_FRACTION = 0.4  # ... and at least this fraction of the mask threshold
+
+#: Sample quality flags (bits of ``sprites.h5``'s ``flags``).
+FLAG_AREA, FLAG_SHAPE, FLAG_BORDER, FLAG_MERGED, FLAG_PARTIAL = 1, 2, 4, 8, 16
+FLAG_NAMES = {FLAG_AREA: "area", FLAG_SHAPE: "shape", FLAG_BORDER: "border",
+              FLAG_MERGED: "merged", FLAG_PARTIAL: "partial"}
+
+
+def keep_mask(ignore, height: int, width: int) -> np.ndarray | None:
+    """(H, W) bool, False inside the ``ignore`` box (x0, y0, x1, y1); None without one."""
+    if ignore is None:
+        return None
+    keep = np.ones((height, width), bool)
+    keep[ignore[1]:ignore[3], ignore[0]:ignore[2]] = False
+    return keep
+
+
+@dataclass
+class Step:
+    """What :meth:`Tracker.step` found in one frame.
+
+    ``cut`` is the object's cutout or None; ``flags`` its quality bits
+    (FLAG_*); ``new_run`` True when this sample may not continue the previous
+    one; ``event`` "merge", "split" or "lost" when the identity was broken
+    here, else None; ``light`` the frame's gain against the plate
+    (:func:`videosprites.extraction.plate.fit_light`).
+    """
+
+    cut: _matte.Cutout | None
+    flags: int
+    new_run: bool
+    event: str | None
+    light: float
+
+
+class Tracker:
+    """Follow one object frame after frame.
+
+    Parameters
+    ----------
+    plate : (H, W) or (H, W, 3) uint8 ndarray.
+    threshold : mask threshold on the difference (the confident core); alpha
+        at the edge is gated from threshold/2 (0) to threshold (1).
+    noise : robust noise σ of the difference, grey levels (sets the
+        hysteresis threshold, :func:`videosprites.extraction.morph.grow`).
+    feather : px around the mask within which alpha may be soft.
+    ignore : (x0, y0, x1, y1) region whose difference is set to zero, or None.
+    pick : (x, y) start point, or None for the largest component.
+    lut : (256,) uint8 table applied to each searched region first (raw luma
+        planes, see :func:`videosprites.video.luma_lut`), or None.
+    out : callable (h, w) → (h, w, 4) uint8 array that receives each crop, or None.
+    """
+
+    def __init__(self, plate: np.ndarray, *, threshold: float, noise: float = 0.0, feather: int,
+                 ignore=None, pick=None, lut: np.ndarray | None = None, out=None):
+        self.lut, self.out = lut, out
+        self.plate = plate.astype(np.int16)
+        self.height, self.width = plate.shape[:2]
+        self.full = (0, 0, self.width, self.height)
+        self.threshold, self.feather = threshold, feather
+        self.lo, self.hi = 0.5 * threshold, threshold
+        self.low, self.noise = max(GROW_SIGMA * noise, GROW_FRACTION * threshold), noise
+        self.keep = keep_mask(ignore, self.height, self.width)
+        self.pick = pick
+        self.max_area = MAX_FRACTION * self.width * self.height
+        self.last: _matte.Cutout | None = None   # last sample of the current run
+        self.shift = (0.0, 0.0)
+        self.areas: deque = deque(maxlen=REFERENCE)
+        self.looks: deque = deque(maxlen=REFERENCE)
+        self.sizes: deque = deque(maxlen=REFERENCE)   # their confident components' pixel counts
+        self.seen: tuple[float, float] | None = None   # where the object was last seen
+        self.light = 1.0
+        self.flags = 0   # flags of the last sample
+
+    # ------------------------------------------------------------ reference
+    @property
+    def reference(self) -> tuple[float, np.ndarray, float] | None:
+        """(median area, mean look, median confident size) of the recent
+        unflagged samples, or None."""
+        if len(self.areas) < 3:
+            return None
+        return float(np.median(self.areas)), np.mean(self.looks, axis=0), float(np.median(self.sizes))
+
+    def _box(self, grow: float) -> tuple[int, int, int, int]:
+        """Search box (x0, y0, x1, y1): the last crop moved by the last
+        displacement, widened by ``grow`` × the margin; the frame when lost."""
+        if self.last is None:
+            return self.full
+        h, w = self.last.rgba.shape[:2]
+        m = grow * (ROI_MARGIN + 3.0 * np.hypot(*self.shift))
+        x0, y0 = self.last.origin[0] + self.shift[0] - m, self.last.origin[1] + self.shift[1] - m
+        return (max(0, int(x0)), max(0, int(y0)), min(self.width, int(x0 + w + 2 * m) + 1),
+                min(self.height, int(y0 + h + 2 * m) + 1))
+
+    def _plate(self, y0: int, y1: int, x0: int, x1: int) -> np.ndarray:
+        """The plate region under this frame's light, int16."""
+        plate = self.plate[y0:y1, x0:x1]
+        if abs(self.light - 1.0) < 2e-3:
+            return plate
+        return np.clip(np.rint(self.light * plate), 0, 255).astype(np.int16)
+
+    def _look(self, region: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """(C,) mean colour of ``region`` under ``mask``, undone for the frame's light."""
+        px = (region if self.lut is None else self.lut[region])[mask].astype(np.float64)
+        return px.mean(axis=0, keepdims=px.ndim == 1) / self.light
+
+    def _choose(self, region, labels, ids, sizes, origin) -> int | None:
+        """Index into ``ids`` of the object: nearest the prediction while
+        tracking; nearest ``pick`` (else largest) at the start; after a loss the
+        one whose size and look match the reference, nearest where it was seen."""
+        ok = sizes <= self.max_area
+        if not ok.any():
+            return None
+        ids, sizes, index = ids[ok], sizes[ok], np.flatnonzero(ok)
+        ref = self.reference
+        if self.last is not None:
+            p = (self.last.centroid[0] + self.shift[0] - origin[0], self.last.centroid[1] + self.shift[1] - origin[1])
+            return int(index[_matte.choose(labels, ids, sizes, p)])
+        if ref is None:
+            near = None if self.pick is None else (self.pick[0] - origin[0], self.pick[1] - origin[1])
+            return int(index[_matte.choose(labels, ids, sizes, near)])
+        same = np.abs(np.log(sizes / ref[2])) < np.log(MERGE_RATIO)
+        for k in np.flatnonzero(same):
+            same[k] = np.abs(self._look(region, labels == ids[k]) - ref[1]).max() <= LOOK_TOL
+        if not same.any():
+            return None
+        ids, sizes, index = ids[same], sizes[same], index[same]
+        near = None if self.seen is None else (self.seen[0] - origin[0], self.seen[1] - origin[1])
+        return int(index[_matte.choose(labels, ids, sizes, near)])
+
+    def _find(self, image: np.ndarray, box) -> tuple[_matte.Cutout, np.ndarray, int] | None:
+        """The object's cutout in ``box``, its mean look and its confident size, or None."""
+        x0, y0, x1, y1 = box
+        region, plate = image[y0:y1, x0:x1], self._plate(y0, y1, x0, x1)
+        d = _matte.difference(region, plate, None if self.keep is None else self.keep[y0:y1, x0:x1], self.lut)
+        labels, ids, sizes, boxes = _morph.segment(d, self.threshold, MIN_AREA)
+        if len(ids) == 0:
+            return None
+        j = self._choose(region, labels, ids, sizes, (x0, y0))
+        if j is None:
+            return None
+        mask = _morph.grow(d, labels, ids[j], self.low)
+        ref = self.reference
+        if mask.sum() > (self.max_area if ref is None else IMPLAUSIBLE * ref[0]):
+            mask = labels == ids[j]  # leaked into a shadow or a lighting change: the core only
+        ys, xs = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+        pad = self.feather + 1
+        sl = (slice(max(0, ys[0] - pad), min(d.shape[0], ys[-1] + 1 + pad)),
+              slice(max(0, xs[0] - pad), min(d.shape[1], xs[-1] + 1 + pad)))
+        cut = _matte.matte(region[sl], plate[sl], d[sl], mask[sl], self.lo, self.hi, self.feather,
+                           (x0 + sl[1].start, y0 + sl[0].start), lut=self.lut, out=self.out,
+                           noise=self.noise, seed=labels[sl] == ids[j])
+        return cut, self._look(region[sl], labels[sl] == ids[j]), int(sizes[j])
+
+    def touches(self, cut: _matte.Cutout, box, *, inner: bool) -> bool:
+        """True when the crop reaches an edge of ``box`` = (x0, y0, x1, y1); with
+        ``inner`` only edges of the box that are not the frame's count."""
+        h, w = cut.rgba.shape[:2]
+        hit = (cut.origin[0] <= box[0], cut.origin[1] <= box[1], cut.origin[0] + w >= box[2],
+               cut.origin[1] + h >= box[3])
+        return any(edge and not (inner and b == f) for edge, b, f in zip(hit, box, self.full))
+
+    def _lose(self) -> None:
+        """End the run: the next frame is searched whole and re-found by look."""
+        self.last, self.shift, self.flags = None, (0.0, 0.0), 0
+
+    def step(self, image: np.ndarray) -> Step:
+        """Matte one (H, W[, 3]) uint8 frame (raw luma with ``lut``).
+
+        The box around the predicted position is tried, then one four times
+        wider, then the whole frame, until the object lies inside the box.
+        A sample whose confident size leaves [SPLIT_RATIO, MERGE_RATIO] × the reference
+        is kept but flagged merged or partial, and ends the run; the flag stays
+        until the area is back within SETTLED of the reference.
+        """
+        self.light = fit_light(image, self.plate, self.keep, self.lut)
+        was = self.last
+        for grow in (1.0, 4.0, None):
+            box = self.full if grow is None else self._box(grow)
+            found = self._find(image, box)
+            if box == self.full or (found is not None and not self.touches(found[0], box, inner=True)):
+                break
+        if found is None:
+            self._lose()
+            return Step(None, 0, True, "lost" if was is not None else None, self.light)
+        cut, look, size = found
+        ref = self.reference
+        # merged when the confident core or the grown matte (hysteresis can walk
+        # into a touching object's faint pixels) outgrows the reference; partial
+        # by the core alone (the grown faint parts are noisier)
+        ratio = 1.0 if ref is None else size / ref[2]
+        grown = 1.0 if ref is None else max(ratio, cut.area / ref[0])
+        if ref is not None and cut.area > IMPLAUSIBLE * ref[0]:  # no sprite far larger than the object
+            self._lose()
+            return Step(None, 0, True, "lost" if was is not None else None, self.light)
+        merged = grown > (SETTLED if self.flags & FLAG_MERGED else MERGE_RATIO)
+        partial = ratio < (1 / SETTLED if self.flags & FLAG_PARTIAL else SPLIT_RATIO)
+        if ref is not None and not (merged or partial) and np.abs(look - ref[1]).max() > LOOK_TOL:
+            self._lose()  # nearest, but not the same object: search anew next frame
+            return Step(None, 0, True, "lost" if was is not None else None, self.light)
+        flags = FLAG_BORDER * self.touches(cut, self.full, inner=False) | FLAG_MERGED * merged \
+            | FLAG_PARTIAL * partial
+        event = ("merge" if merged and not self.flags & FLAG_MERGED else
+                 "split" if partial and not self.flags & FLAG_PARTIAL else None)
+        new_run = was is None or event is not None or bool(flags) != bool(self.flags)
+        if was is not None:
+            self.shift = (cut.centroid[0] - was.centroid[0], cut.centroid[1] - was.centroid[1])
+        self.last, self.seen, self.flags = cut, cut.centroid, int(flags)
+        if not flags and 1 / SETTLED <= ratio and grown <= SETTLED:  # slow growth by a touching object is not learnt
+            self.areas.append(cut.area)
+            self.looks.append(look)
+            self.sizes.append(size)
+        return Step(cut, int(flags), new_run, event, self.light)

@@ -1,0 +1,481 @@
+"""Beam search along a path (§3 of the paper, eq. (1)).
+
+A sequence of samples i_0, i_1, … is drawn at positions p_0 = the path's start,
+p_k = p_{k−1} + v(i_k) (screen px, y down). Output frame k costs
+
+    C(k) = T_{i_{k−1}, i_k} + w1·|angle(v(i_k), l_k)| + w2·d(p_k, l_k)²
+
+(T = 0 and d = 0 for frame 0), where l_k is the current segment: it switches
+to the next one as soon as the orthogonal projection of p_k reaches or passes
+its end (t ≥ 1, so a sprite that lands exactly on a corner turns), and
+the sequence is complete when that happens on the last segment. d is the
+distance to the segment (see :mod:`videosprites.motion.path`), |angle| ∈ [0, π], with
+π/2 for samples slower than ``path.STILL_SPEED``.
+
+Every step expands all out-edges of all kept partial sequences, scores them in
+numba and keeps the ``beam`` cheapest with a threshold-select (no sort; see
+:mod:`videosprites.motion.select`); only int32 back-pointers and sample ids are stored
+per step. Ties are
+broken by candidate order (beam order, then edge order), so results are
+deterministic and equal to the numpy ``argpartition`` reference selection.
+"""
+from __future__ import annotations
+
+import pathlib
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+from numba import njit, prange
+
+from .. import _progress
+from .select import select_argpartition, select_threshold
+from ..errors import ParameterError
+from ..similarity.graph import JUMP_COST_TAU, TransitionGraph, synthesis_graph
+from .path import Path, evaluate, heading_error, load_path
+
+#: Default weights in units of τ, the median positive transition cost T of the
+#: graph (T is in the classifier's decision-function units, which vary with the
+#: labels): w1 = W1_TAU·τ per radian and w2 = W2_TAU·τ / L² per px² for body
+#: length L. So one radian of heading error costs two typical jumps per frame,
+#: and half a body length off the path costs sixteen. A w1 much below this
+#: makes walking backwards cheaper than rounding a corner (the search then
+#: dithers and never finishes); a smaller w2 lets sparse graphs wander off.
+#: Tuned on the synthetic creature (estimate and truth labels) and the mouse.
+W1_TAU = 2.0
+W2_TAU = 64.0
+#: Steps with fewer candidates than this run on one thread: waking a second
+#: thread costs more than it saves on small steps, and far more on a busy machine.
+PARALLEL_MIN = 1 << 20
+#: Default cell size (px) for merging near-identical partial sequences.
+MERGE_PX = 2.0
+
+
+def default_weights(graph: TransitionGraph, body_length: float) -> tuple[float, float]:
+    """(w1 per radian, w2 per px²) for a graph and a sprite ``body_length`` px
+    long: ``W1_TAU·τ`` and ``W2_TAU·τ / L²`` with τ = ``graph.tau``."""
+    tau = graph.tau
+    return W1_TAU * tau, W2_TAU * tau / max(float(body_length), 1.0) ** 2
+
+
+def default_max_steps(velocity: np.ndarray, alive: np.ndarray, path: Path) -> int:
+    """Step limit: 4 × path length / median speed of the alive samples + 100
+    (speed floored at 0.1 px/frame)."""
+    speed = np.hypot(*velocity[alive].T) if alive.any() else np.zeros(1)
+    return int(4 * path.length / max(float(np.median(speed)), 0.1)) + 100
+
+
+@dataclass
+class Result:
+    """Outcome of :func:`beam_search`.
+
+    Attributes
+    ----------
+    samples : (L,) int32 ndarray
+        Sample shown at each output frame.
+    cost : float
+        Total cost Σ_k C(k).
+    finished : bool
+        The sequence reached the end of the last segment; when False it is the
+        cheapest partial sequence at the step limit and should be treated as a warning.
+    steps : int
+        Search steps run.
+    stopped : str
+        ``"bound"`` (no partial sequence could beat the best finished one),
+        ``"step limit"`` or ``"no candidates"``.
+    frames : dict of (L,) ndarrays
+        Per-frame ``x``, ``y`` (centroid, screen px), ``segment``, and cost terms
+        ``T``, ``angle`` (radians), ``distance`` (px), ``cost`` (C(k)); see :func:`evaluate`.
+    """
+
+    samples: np.ndarray
+    cost: float
+    finished: bool
+    steps: int
+    stopped: str
+    frames: dict = field(default_factory=dict)
+
+
+# ---------------------------------------------------------------- numba kernels
+
+@njit(cache=True, inline="always")
+def _advance(x, y, seg, vx, vy, sx, sy, ex, ey):
+    """Move by (vx, vy) and switch segments by projection; return
+    (x, y, segment, finished, d²) with d the distance to the current segment."""
+    x += vx
+    y += vy
+    while True:
+        dx, dy = ex[seg] - sx[seg], ey[seg] - sy[seg]
+        t = ((x - sx[seg]) * dx + (y - sy[seg]) * dy) / (dx * dx + dy * dy)
+        if t < 1.0:
+            break
+        if seg == sx.shape[0] - 1:
+            return x, y, seg, True, (x - ex[seg]) ** 2 + (y - ey[seg]) ** 2
+        seg += 1
+    t = max(t, 0.0)
+    return x, y, seg, False, (x - sx[seg] - t * dx) ** 2 + (y - sy[seg] - t * dy) ** 2
+
+
+@njit(cache=True, parallel=True)
+def _score(bs, bx, by, bseg, bcost, offs, indptr, indices, tcost, vel, acost, geom, w1, w2,
+           out, done, done_at):
+    """Total cost of every candidate (beam b, edge e) into ``out`` (+inf for
+    those that finish the path); per beam, the least finishing cost in ``done``
+    and its candidate index in ``done_at``."""
+    sx, sy, ex, ey = geom[0], geom[1], geom[2], geom[3]
+    for b in prange(bs.shape[0]):
+        o, best, at = offs[b], np.inf, -1
+        for e in range(indptr[bs[b]], indptr[bs[b] + 1]):
+            j = indices[e]
+            _, _, seg, fin, d2 = _advance(bx[b], by[b], bseg[b], vel[j, 0], vel[j, 1], sx, sy, ex, ey)
+            c = bcost[b] + tcost[e] + w1 * acost[j, seg] + w2 * d2
+            out[o] = np.inf if fin else c
+            if fin and c < best:
+                best, at = c, o
+            o += 1
+        done[b], done_at[b] = best, at
+
+
+@njit(cache=True, parallel=True)
+def _expand(pick, beam_of, edge_of, bx, by, bseg, indices, vel, geom):
+    """New (sample, x, y, segment) of the picked candidates."""
+    n = pick.shape[0]
+    ns, nx, ny, nseg = (np.empty(n, np.int32), np.empty(n), np.empty(n), np.empty(n, np.int32))
+    for q in prange(n):
+        b, j = beam_of[q], indices[edge_of[q]]
+        x, y, seg, _, _ = _advance(bx[b], by[b], bseg[b], vel[j, 0], vel[j, 1],
+                                   geom[0], geom[1], geom[2], geom[3])
+        ns[q], nx[q], ny[q], nseg[q] = j, x, y, seg
+    return ns, nx, ny, nseg
+
+
+@njit(cache=True)
+def _merge_keep(sample, seg, x, y, cost, q):
+    """(n,) bool: the cheapest state of each (sample, segment, q-px position cell)
+    (ties: the earlier), by open addressing on a packed int64 key with a
+    Fibonacci hash (the high bits of key × 2^64/φ)."""
+    n = sample.shape[0]
+    size, bits = 1, 0
+    while size < 2 * n:
+        size, bits = size * 2, bits + 1
+    table = np.full((size, 2), -1, np.int64)  # (key, index) per slot
+    shift = np.uint64(64 - bits)
+    keep = np.zeros(n, np.bool_)
+    for i in range(n):
+        ix = min(max(int(np.floor(x[i] / q)) + 32768, 0), 65535)
+        iy = min(max(int(np.floor(y[i] / q)) + 32768, 0), 65535)
+        key = ((np.int64(sample[i]) * 1024 + seg[i]) << 32) | (ix << 16) | iy
+        h = np.int64((np.uint64(key) * np.uint64(0x9E3779B97F4A7C15)) >> shift)
+        while table[h, 1] != -1 and table[h, 0] != key:
+            h = (h + 1) & (size - 1)
+        j = table[h, 1]
+        if j == -1 or cost[i] < cost[j]:
+            table[h, 0], table[h, 1], keep[i] = key, i, True
+            if j != -1:
+                keep[j] = False
+    return keep
+
+
+_SELECT = {"threshold": select_threshold, "argpartition": select_argpartition}
+
+
+# ---------------------------------------------------------------- the search
+
+def _check(graph: TransitionGraph, velocity: np.ndarray, beam: int, w1: float, w2: float,
+           max_steps: int | None, selection: str, merge: float) -> None:
+    for name, value in (("w1", w1), ("w2", w2), ("merge", merge)):
+        if not (np.isfinite(value) and value >= 0):
+            raise ParameterError(f"{name} must be a finite number ≥ 0, got {value!r}")
+    if int(beam) != beam or beam < 1:
+        raise ParameterError(f"beam must be a whole number ≥ 1, got {beam!r}")
+    if max_steps is not None and (int(max_steps) != max_steps or max_steps < 1):
+        raise ParameterError(f"max_steps must be a whole number ≥ 1, got {max_steps!r}")
+    if velocity.shape != (graph.n, 2):
+        raise ParameterError(f"velocity must be ({graph.n}, 2) for this graph, got {velocity.shape}")
+    if selection not in _SELECT:
+        raise ParameterError(f"selection must be one of {sorted(_SELECT)}, got {selection!r}")
+    if not graph.alive.any():
+        raise ParameterError("the transition graph has no alive samples; rerun `vsprite train`")
+
+
+#: Most partial sequences (step limit × beam width) one search may score.
+MAX_WORK = 2_000_000_000
+
+
+def _check_work(limit: int, beam: int) -> None:
+    """Refuse a search whose step limit × beam width exceeds :data:`MAX_WORK`."""
+    if limit * beam > MAX_WORK:
+        raise ParameterError(f"this path allows {limit} steps × beam {beam} = {limit * beam:.3g} partial "
+                             f"sequences, more than {MAX_WORK:.0e}: use a shorter path, a smaller "
+                             "--beam or --max-steps")
+
+
+@dataclass
+class _Beams:
+    """The kept partial sequences of one step, each an (N_b,) array."""
+
+    sample: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    seg: np.ndarray
+    cost: np.ndarray
+
+
+def _seeds(graph: TransitionGraph, acost: np.ndarray, path: Path, w1: float, beam: int,
+           select) -> tuple[_Beams, np.ndarray]:
+    """Frame 0: every alive sample at the path's start (only the angle term)."""
+    start = np.flatnonzero(graph.alive)
+    cost = w1 * acost[start, 0]
+    pick = select(cost, beam)
+    n = pick.shape[0]
+    beams = _Beams(start[pick].astype(np.int32), np.full(n, path.points[0, 0]),
+                   np.full(n, path.points[0, 1]), np.zeros(n, np.int32), cost[pick])
+    return beams, np.full(n, -1, np.int32)
+
+
+def beam_search(graph: TransitionGraph, velocity: np.ndarray, path: Path, *, w1: float,
+                w2: float, beam: int = 50_000, max_steps: int | None = None,
+                start: int | None = None, merge: float = MERGE_PX, selection: str = "threshold",
+                quiet: bool = True) -> Result:
+    """Cheapest sample sequence following ``path`` under eq. (1) (§3 of the paper).
+
+    Parameters
+    ----------
+    graph : TransitionGraph over N samples (T ≥ 0).
+    velocity : (N, 2) float64, px/frame (x, y; y down).
+    path : Path in screen pixels.
+    w1 : cost per radian of heading error; w2 : cost per px² of squared
+        distance to the current segment (for users: :func:`default_weights`).
+    beam : partial sequences kept per step (the paper: 50,000).
+    max_steps : step limit; default :func:`default_max_steps`.
+    start : only seed from this sample (default: every alive sample).
+    merge : partial sequences showing the same sample on the same segment within
+        the same ``merge``-px cell are merged, keeping the cheapest (0: off, the
+        paper's plain beam). Their futures differ by less than ``merge`` px, so
+        the beam keeps distinct states instead of near-copies.
+    selection : ``"threshold"`` (numba) or ``"argpartition"`` (numpy reference).
+    quiet : hide the progress bar.
+
+    Returns
+    -------
+    Result
+        The finished sequence of least total cost, or with ``finished=False``
+        the cheapest partial one when nothing finished within the step limit.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from videosprites.similarity.graph import TransitionGraph
+    >>> from videosprites.motion.path import make_path
+    >>> g = TransitionGraph.from_dense(np.array([[0.0]]))
+    >>> r = beam_search(g, np.array([[5.0, 0.0]]), make_path([[0, 0], [20, 0]], (64, 64)),
+    ...                 w1=1.0, w2=0.01)
+    >>> r.samples.tolist(), r.finished, r.cost
+    ([0, 0, 0, 0, 0], True, 0.0)
+    """
+    velocity = np.ascontiguousarray(velocity, np.float64)
+    _check(graph, velocity, beam, w1, w2, max_steps, selection, merge)
+    if start is not None:
+        if not (0 <= start < graph.n and graph.alive[start]):
+            raise ParameterError(f"start must be an alive sample in 0..{graph.n - 1}, got {start!r}")
+        graph = TransitionGraph(graph.indptr, graph.indices, graph.cost,
+                                np.arange(graph.n) == start, graph.info)
+    limit = max_steps or default_max_steps(velocity, graph.alive, path)
+    _check_work(limit, int(beam))
+    acost = np.ascontiguousarray(heading_error(velocity[:, None, :], path.angles()[None, :]))
+    geom = np.ascontiguousarray(np.concatenate([path.starts.T, path.ends.T]))
+    result = _search(graph, velocity, acost, geom, path, float(w1), float(w2), int(beam), limit,
+                     _SELECT[selection], quiet, float(merge))
+    result.frames = evaluate(graph, velocity, path, result.samples, w1=w1, w2=w2)
+    return result
+
+
+def _search(graph, velocity, acost, geom, path, w1, w2, beam, limit, select, quiet, merge) -> Result:
+    threads = numba.get_num_threads()
+    try:
+        return _steps(graph, velocity, acost, geom, path, w1, w2, beam, limit, select, quiet, threads,
+                      merge)
+    finally:
+        numba.set_num_threads(threads)
+
+
+def _steps(graph, velocity, acost, geom, path, w1, w2, beam, limit, select, quiet, threads,
+           merge) -> Result:
+    beams, parent = _seeds(graph, acost, path, w1, beam, select)
+    buffer = np.empty(0)  # candidate costs, reused: fresh pages every step cost page faults
+    trail = [(parent, beams.sample)]
+    best = (np.inf, -1, -1, -1)  # (cost, step, parent beam, sample) of the best finished
+    stopped = "step limit"
+    tcost = graph.cost.astype(np.float64)
+    with _progress.bar(total=limit, desc="beam search", unit="step", quiet=quiet) as bar:
+        for step in range(1, limit + 1):
+            deg = (graph.indptr[beams.sample + 1] - graph.indptr[beams.sample])
+            offs = np.zeros(deg.shape[0] + 1, np.int64)
+            np.cumsum(deg, out=offs[1:])
+            numba.set_num_threads(threads if offs[-1] >= PARALLEL_MIN else 1)
+            if buffer.shape[0] < offs[-1]:
+                buffer = np.empty(int(offs[-1] * 1.25))
+            cand = buffer[:offs[-1]]
+            done, done_at = np.empty(deg.shape[0]), np.empty(deg.shape[0], np.int64)
+            _score(beams.sample, beams.x, beams.y, beams.seg, beams.cost, offs, graph.indptr,
+                   graph.indices, tcost, velocity, acost, geom, w1, w2, cand, done, done_at)
+            best = _best_finished(done, done_at, offs, beams, graph, step, best)
+            pick = select(cand, 2 * beam if merge > 0 else beam)
+            bar.update(1)
+            if pick.shape[0] == 0 or cand[pick].min() >= best[0]:
+                stopped = "bound" if best[1] >= 0 else "no candidates"
+                break
+            beams, parent = _next_beams(pick, cand, offs, beams, graph, velocity, geom, beam, merge,
+                                        select)
+            trail.append((parent, beams.sample))
+    return _finish(trail, best, beams, step, stopped)
+
+
+def _best_finished(done, done_at, offs, beams, graph, step, best):
+    """Update (cost, step, beam, sample) of the best finished sequence; ties keep
+    the earlier step and then the lower candidate index."""
+    b = int(np.argmin(done)) if done.shape[0] else 0
+    if done.shape[0] == 0 or not done[b] < best[0]:
+        return best
+    edge = graph.indptr[beams.sample[b]] + done_at[b] - offs[b]
+    return float(done[b]), step, b, int(graph.indices[edge])
+
+
+def _next_beams(pick, cand, offs, beams, graph, velocity, geom, beam, merge, select):
+    """The next step's beams from the picked candidates; with ``merge`` > 0 only
+    the cheapest of each (sample, segment, merge-px cell) is kept, then the
+    ``beam`` cheapest of those."""
+    beam_of = (np.searchsorted(offs, pick, side="right") - 1).astype(np.int32)
+    edge_of = graph.indptr[beams.sample[beam_of]] + pick - offs[beam_of]
+    s, x, y, seg = _expand(pick, beam_of, edge_of, beams.x, beams.y, beams.seg, graph.indices,
+                           velocity, geom)
+    cost = cand[pick]
+    if merge > 0:
+        keep = _merge_keep(s, seg, x, y, cost, merge)
+        sub = select(np.where(keep, cost, np.inf), beam)
+        s, x, y, seg, cost, beam_of = s[sub], x[sub], y[sub], seg[sub], cost[sub], beam_of[sub]
+    return _Beams(s, x, y, seg, cost), beam_of
+
+
+def _finish(trail, best, beams, step, stopped) -> Result:
+    """Follow back-pointers from the best finished (or cheapest partial) sequence."""
+    finished = best[1] >= 0
+    if finished:
+        cost, last, b, sample = best
+        out = [sample]
+        last -= 1
+    else:
+        b = int(np.argmin(beams.cost))
+        cost, last, out = float(beams.cost[b]), len(trail) - 1, []
+    for k in range(last, -1, -1):
+        parent, samples = trail[k]
+        out.append(int(samples[b]))
+        b = int(parent[b])
+    return Result(np.array(out[::-1], np.int32), cost, finished, step, stopped)
+
+
+# ---------------------------------------------------------------- project level
+
+#: Warn when the trajectory strays farther than this from the path (the paper's maze).
+WARN_DEVIATION_BL = 0.5
+
+
+def load_scripting_project(folder: str | pathlib.Path, *, stack: bool = True):
+    """(SpriteLibrary, TransitionGraph as trained) of a project folder, the
+    analysis stack only with ``stack``; raises when transitions.h5 is missing,
+    stale (its sprites, features or labels changed since ``vsprite train``) or
+    of another library."""
+    from .. import _store
+    from ..errors import InputError
+    from ..library import SpriteLibrary
+
+    folder = pathlib.Path(folder)
+    tpath = _store.require(folder / "transitions.h5")
+    graph = TransitionGraph.load(tpath)
+    with _store.open_checked(tpath, kind="transitions", format_version=1, datasets=()) as f:
+        _store.check_fresh(tpath, _store.inputs_of(f), folder)
+    lib = SpriteLibrary.load(folder / "sprites.h5", stack=stack)
+    if lib.n != graph.n:
+        raise InputError(f"{tpath} has {graph.n} samples but sprites.h5 has {lib.n}: "
+                         f"rerun `vsprite train {folder}`")
+    return lib, graph
+
+
+def sequence_json(lib, path: Path, result: Result, measures: dict, params: dict) -> dict:
+    """The Sequence JSON document (RULES.md) of a path-following result."""
+    fr = result.frames
+    frames = [{"sample": int(s), "x": round(float(x), 4), "y": round(float(y), 4),
+               "segment": int(g), "T": round(float(t), 6), "angle": round(float(a), 6),
+               "distance": round(float(d), 4), "cost": round(float(c), 6)}
+              for s, x, y, g, t, a, d, c in zip(result.samples, fr["x"], fr["y"], fr["segment"],
+                                                 fr["T"], fr["angle"], fr["distance"], fr["cost"])]
+    search = {"cost": result.cost, "finished": result.finished, "stopped": result.stopped,
+              "steps": result.steps}
+    return {"canvas": list(path.canvas), "fps": float(lib.fps), "frames": frames,
+            "path": path.to_json(), "measures": measures, "params": params, "search": search,
+            "warnings": path_warnings(result, measures)}
+
+
+def path_warnings(result: Result, measures: dict) -> list[str]:
+    """Sentences telling the user the path was followed poorly or the motion
+    does not look alive (empty when fine)."""
+    from .quality import naturalness_warnings
+
+    out = []
+    if not result.finished:
+        out.append(f"the path was not completed within the step limit ({result.steps} steps): the "
+                   f"best partial sequence covers {100 * measures['progress']:.0f} % of it — raise "
+                   "--max-steps or check the path")
+    if measures["max_deviation_bl"] > WARN_DEVIATION_BL:
+        out.append(f"the path is followed poorly: max deviation {measures['max_deviation_bl']:.2f} "
+                   f"body lengths (> {WARN_DEVIATION_BL}); the library may lack samples moving in "
+                   "some of its directions, or try a larger --w2")
+    return out + naturalness_warnings(measures)
+
+
+def script_path(folder: str | pathlib.Path, spec: str | pathlib.Path, out: str | pathlib.Path, *,
+                beam: int = 50_000, w1: float | None = None, w2: float | None = None,
+                max_steps: int | None = None, merge: float = MERGE_PX, jump_cost: float = JUMP_COST_TAU,
+                quiet: bool = True) -> dict:
+    """``vsprite path``: follow a path with the project's sprites (§3 of the paper).
+
+    Parameters
+    ----------
+    folder : project folder with ``sprites.h5`` and ``transitions.h5``.
+    spec : path file (.json / .svg) or inline points ``"x,y x,y ..."`` (screen px,
+        y down; canvas: the source video's size unless the file gives one).
+    out : Sequence JSON to write (atomically).
+    beam, max_steps, merge : see :func:`beam_search`.
+    w1 : cost per radian; w2 : cost per px² (defaults: :func:`default_weights`).
+    jump_cost : cost per non-natural transition in units of τ
+        (:func:`~videosprites.similarity.graph.synthesis_graph`, which the search runs on).
+
+    Returns
+    -------
+    The Sequence JSON document written to ``out``; its figure is written beside it
+    (``out`` with the suffix ``.png``).
+    """
+    from .. import _store
+    from ..plots import path_figure
+    from .quality import body_length, path_measures
+    from ..render.compose import source_size
+
+    folder = pathlib.Path(folder)
+    lib, trained = load_scripting_project(folder)
+    graph = synthesis_graph(trained, lib.has_next(), jump_cost=jump_cost)
+    path = load_path(spec, canvas=source_size(lib))
+    body = body_length(lib)
+    d1, d2 = default_weights(graph, body)
+    w1, w2 = (d1 if w1 is None else w1), (d2 if w2 is None else w2)
+    result = beam_search(graph, lib.velocity, path, w1=w1, w2=w2, beam=beam, max_steps=max_steps,
+                         merge=merge, quiet=quiet)
+    measures = path_measures(lib, path, dict(result.frames, sample=result.samples),
+                             finished=result.finished, body=body)
+    params = {"beam": beam, "merge_px": merge, "w1": w1, "w2": w2, "w2_body_length2": w2 * body ** 2,
+              "jump_cost": graph.info["jump_cost"], "band": graph.info["band"],
+              "max_steps": max_steps or default_max_steps(lib.velocity, graph.alive, path)}
+    doc = sequence_json(lib, path, result, measures, params)
+    _store.write_json(out, doc)
+    path_figure(path.points, path.canvas, result.frames, pathlib.Path(out).with_suffix(".png"),
+                w1=w1, w2=w2)
+    return doc

@@ -1,0 +1,1 @@
+"""The project-folder layer: whole-pipeline runs over a project folder."""

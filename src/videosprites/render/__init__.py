@@ -1,0 +1,1 @@
+"""Rendering: sprites composited on a background, to video files."""

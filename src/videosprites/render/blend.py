@@ -1,0 +1,104 @@
+"""Gentle jumps: a cross-fade of N frames after each non-natural transition
+(Video Textures, Schödl et al. 2000, §5), premultiplied-alpha correct.
+
+After a jump a → b at output frame k (frame k shows a, k+1 shows b), output
+frame k + m (m = 1 … N) shows the new footage b, b+1, … with weight m / (N + 1)
+and the old footage it left, a + m (held at the last frame of a's run), with
+the rest, both drawn with their centroids at the frame's position. The fade only
+looks back, so the web player, which cannot know the next jump, does exactly
+the same; a jump inside a fade starts a new one.
+
+The two sprites are mixed as premultiplied colours, L = w·P_b + (1 − w)·P_a,
+and the mix is composited over the background; mixing straight colours, or
+drawing one sprite "over" the other, would darken soft edges or let the
+background show through twice.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import ParameterError
+from ..motion.quality import natural_steps, run_ids
+
+#: Default cross-fade length (frames), chosen by measurement on the mouse
+#: (docs/how-it-works.md, "Rendering jumps"): 3 frames bring the largest
+#: frame-to-frame change at a jump near that of natural footage; longer fades
+#: only add ghosting.
+DEFAULT_BLEND = 3
+
+
+def run_last(has_next: np.ndarray) -> np.ndarray:
+    """(N,) int64 last sample of each sample's run."""
+    run = run_ids(has_next)
+    last = np.flatnonzero(np.r_[~np.asarray(has_next, bool)[:-1], True])
+    return last[run]
+
+
+def check_blend(frames) -> int:
+    """``frames`` as an int, or ParameterError unless it is a whole number ≥ 0."""
+    if isinstance(frames, bool) or int(frames) != frames or frames < 0:
+        raise ParameterError(f"--blend must be a whole number of frames ≥ 0, got {frames!r}")
+    return int(frames)
+
+
+def blend_plan(lib, samples: np.ndarray, frames: int) -> tuple[np.ndarray, np.ndarray]:
+    """The ghost of each output frame: the footage a jump left, fading out.
+
+    Parameters
+    ----------
+    lib : SpriteLibrary (``has_next``).
+    samples : (L,) int sample shown at each output frame.
+    frames : N ≥ 0, cross-fade length (0: no fade).
+
+    Returns
+    -------
+    ghost : (L,) int64 sample mixed in at each frame, −1 for none.
+    weight : (L,) float64 weight of the ghost, 1 − m / (N + 1) at the m-th
+        frame after a jump, 0 without a ghost.
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace
+    >>> lib = SimpleNamespace(has_next=lambda: np.array([True] * 9 + [False]))
+    >>> ghost, w = blend_plan(lib, np.array([0, 1, 7, 8, 9]), 2)
+    >>> ghost.tolist(), np.round(w, 3).tolist()
+    ([-1, -1, 2, 3, -1], [0.0, 0.0, 0.667, 0.333, 0.0])
+    """
+    check_blend(frames)
+    samples = np.asarray(samples, np.int64)
+    ghost, weight = np.full(samples.shape, -1, np.int64), np.zeros(samples.shape)
+    last = run_last(lib.has_next())
+    for k in np.flatnonzero(~natural_steps(lib, samples)):  # jump between frames k and k+1
+        m = np.arange(1, min(frames, samples.shape[0] - 1 - k) + 1)
+        ghost[k + m] = np.minimum(samples[k] + m, last[samples[k]])
+        weight[k + m] = 1 - m / (frames + 1)
+    return ghost, weight
+
+
+def add_at(layer: np.ndarray, src: np.ndarray, ix: int, iy: int, weight: float) -> None:
+    """In place ``layer += weight · src`` with ``src``'s top-left at integer (ix, iy),
+    clipped; both (·, ·, 4) float32 premultiplied."""
+    hh, ww = layer.shape[:2]
+    h, w = src.shape[:2]
+    x0, y0, x1, y1 = max(ix, 0), max(iy, 0), min(ix + w, ww), min(iy + h, hh)
+    if x0 < x1 and y0 < y1:
+        layer[y0:y1, x0:x1] += np.float32(weight) * src[y0 - iy:y1 - iy, x0 - ix:x1 - ix]
+
+
+def fade_steps(stack: np.ndarray, samples: np.ndarray, ghost: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """(L − 1,) float64 RMS change of the shown sprite from one output frame to
+    the next, on the centroid-aligned analysis stack (premultiplied RGBA in
+    [0, 1], as :func:`videosprites.motion.quality.aligned_l2`), with the ghosts of
+    :func:`blend_plan` mixed in: how abrupt each step looks after blending.
+
+    stack : (N, S, S, 4) uint8; samples, ghost : (L,) int; weight : (L,) float64.
+    """
+    from ..motion.quality import _premultiplied
+
+    samples, ghost = np.asarray(samples, np.int64), np.asarray(ghost, np.int64)
+    shown = _premultiplied(stack[samples])
+    mixed = ghost >= 0
+    if mixed.any():
+        w = np.asarray(weight, np.float32)[mixed, None, None, None]
+        shown[mixed] = (1 - w) * shown[mixed] + w * _premultiplied(stack[ghost[mixed]])
+    return np.sqrt(((shown[1:] - shown[:-1]) ** 2).mean(axis=(1, 2, 3))).astype(np.float64)

@@ -1,0 +1,498 @@
+"""Labels of candidate transitions i→j (§2 of the paper): the append-only store
+``labels.jsonl``, the rough estimator that proposes labels, and the ground-truth
+labeller for the synthetic creature.
+
+A label says whether showing sample j after sample i looks smooth: the paper
+judges transition i→j by comparing sample i with j−1 and sample i+1 with j, so a
+transition is a *candidate* only where i has a natural successor, j has a natural
+predecessor, and j ≠ i+1 (the natural successor itself needs no label).
+
+The store (:class:`LabelStore`, :class:`Labels`) lives in ``_labelstore.py``
+and is re-exported here.
+"""
+from __future__ import annotations
+
+import functools
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .labelstore import SOURCES, Labels, LabelStore
+from ..errors import ParameterError
+
+__all__ = ["SOURCES", "Labels", "LabelStore", "CandidatePairs", "DensePairs", "candidate_pairs",
+           "classifier_scores", "feature_pairs", "label_folder", "natural_steps", "pair_values", "pose_close", "propose_from",
+           "propose_pairs", "rough_scores", "rough_estimate", "rough_estimate_sparse", "transition_features",
+           "truth_labels", "PoseTolerance", "RoughEstimator"]
+
+#: Share of the clip's own natural steps that the rough estimator accepts as
+#: transitions (:meth:`RoughEstimator.from_steps`).
+ACCEPT_SHARE = 0.5
+#: Machine-made labels written per run. Both the class balance and the number
+#: matter: on the synthetic fish 6000 truth labels keep the held-out false-positive
+#: rate near 1 % (4000: up to 3 %).
+N_PAIRS = 6000
+
+
+# ---------------------------------------------------------------- candidate transitions
+
+def candidate_pairs(has_next: np.ndarray, *, rng: np.random.Generator,
+                    limit: int = 200_000) -> tuple[np.ndarray, np.ndarray]:
+    """Candidate transitions i→j: i has a natural successor, j a natural
+    predecessor, j ≠ i+1. All of them when there are at most ``limit``, else a
+    uniform random subset of about ``limit`` distinct pairs.
+
+    Parameters
+    ----------
+    has_next : (N,) bool ndarray
+        ``SpriteLibrary.has_next()``.
+    rng : numpy Generator
+    limit : int
+
+    Returns
+    -------
+    i, j : (M,) int64 ndarrays, sorted by (i, j).
+    """
+    rows = np.flatnonzero(has_next[:-1])
+    cols = rows + 1  # j has a natural predecessor j−1
+    if rows.size * cols.size <= limit:
+        i, j = (a.ravel() for a in np.meshgrid(rows, cols, indexing="ij"))
+    else:
+        i, j = rows[rng.integers(rows.size, size=limit)], cols[rng.integers(cols.size, size=limit)]
+        key = np.unique(i * has_next.size + j)
+        i, j = key // has_next.size, key % has_next.size
+    keep = j != i + 1
+    return i[keep].astype(np.int64), j[keep].astype(np.int64)
+
+
+def natural_steps(has_next: np.ndarray) -> np.ndarray:
+    """(K,) int64 samples a whose step a→a+1 is natural and continues (a+1 has a
+    successor too), so a→a+2 is a candidate transition whose first pair is the step."""
+    return np.flatnonzero(has_next[:-1] & has_next[1:]).astype(np.int64)
+
+
+def pair_values(arrays: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """The two sample pairs that judge transition i→j (§2): (2, F, M) array of
+    ``arrays[:, i, j−1]`` and ``arrays[:, i+1, j]`` for an (F, N, N) array."""
+    return np.stack([arrays[:, i, j - 1], arrays[:, i + 1, j]])
+
+
+def transition_features(features: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """(M, F) float64 features of transitions i→j: the mean of the pair features
+    of (i, j−1) and (i+1, j). A linear classifier on them scores a transition by
+    ½·D_i,j−1 + ½·D_i+1,j, the paper's T_ij.
+
+    Parameters
+    ----------
+    features : (F, N, N) float ndarray
+        Pair features (``features.h5``; pass ``l2[None]`` for the L2 baseline).
+    i, j : (M,) int ndarrays
+        Candidate transitions (see :func:`candidate_pairs`).
+    """
+    return pair_values(features, i, j).mean(axis=0, dtype=np.float64).T
+
+
+# ---------------------------------------------------------------- rough estimator
+
+@dataclass(frozen=True)
+class RoughEstimator:
+    """The paper's "rough estimator" of transition quality, calibrated on the clip
+    itself: transition i→j looks like a natural step when both of its pairs
+    (i, j−1) and (i+1, j) differ in each of the six pair features no more than
+    the clip's own natural steps a→a+1 do.
+
+    Feature k of a pair is divided by ``scale[k]``, the same quantile of feature k
+    over the natural steps for every k, chosen so that ``accept_share`` of the
+    natural steps themselves have all six ratios ≤ 1 (:meth:`from_steps`). A
+    transition's score is s = the largest of its 12 ratios (6 features × 2
+    pairs): s ≤ 1 is accepted, s ≥ ``reject`` rejected, anything between is left
+    for a person. No fixed threshold on L2 or angle: what a creature may change
+    between frames without being seen (speed, heading, shape, colour, area) is
+    what its clip shows it changing from one frame to the next.
+
+    Attributes
+    ----------
+    scale : (6,) tuple of float
+        Per-feature step size (:data:`features.FEATURE_NAMES` order), > 0.
+    reject : float
+        Score from which a transition is clearly bad.
+    """
+
+    scale: tuple
+    reject: float = 3.0
+
+    @classmethod
+    def fit(cls, has_next: np.ndarray, features: np.ndarray, **kwargs) -> "RoughEstimator":
+        """:meth:`from_steps` on the natural steps a→a+1 (:func:`natural_steps`) of
+        dense (6, N, N) ``features``."""
+        a = natural_steps(has_next)
+        return cls.from_steps(features[:, a, a + 1], **kwargs)
+
+    @classmethod
+    def from_steps(cls, steps: np.ndarray, *, accept_share: float = ACCEPT_SHARE,
+                   **kwargs) -> "RoughEstimator":
+        """Calibrate on the (6, K) features of the K natural steps a→a+1.
+
+        The common quantile level q ∈ [0.5, 1] is found by bisection so that
+        ``accept_share`` of the steps have every feature ≤ its q-quantile.
+        """
+        steps = np.asarray(steps, np.float64)
+        if steps.ndim != 2 or steps.shape[1] == 0:
+            raise ParameterError("the sprite library has no consecutive samples; "
+                                 "rerun `vsprite extract` on a longer video")
+        if not 0 < accept_share < 1:
+            raise ParameterError(f"accept_share must be in (0, 1), got {accept_share!r}")
+        floor = 1e-6 * max(float(steps.max()), 1e-12)
+
+        def scales(q: float) -> np.ndarray:
+            return np.maximum(np.quantile(steps, q, axis=1), floor)
+
+        lo, hi = accept_share, 1.0
+        for _ in range(30):
+            mid = 0.5 * (lo + hi)
+            inside = np.mean(np.all(steps <= scales(mid)[:, None], axis=0))
+            lo, hi = (mid, hi) if inside < accept_share else (lo, mid)
+        return cls(tuple(float(v) for v in scales(hi)), **kwargs)
+
+    def score(self, features: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+        """(M,) float64 score s of transitions i→j from dense (6, N, N) features."""
+        return self.score_pairs(pair_values(features, i, j))
+
+    def score_pairs(self, pair_features: np.ndarray) -> np.ndarray:
+        """(M,) float64 score s from the (2, 6, M) features of the two pairs
+        (i, j−1), (i+1, j) of each transition."""
+        ratio = np.asarray(pair_features, np.float64) / np.asarray(self.scale)[None, :, None]
+        return ratio.max(axis=(0, 1))
+
+    def to_json(self) -> dict:
+        return {"scale": list(self.scale), "reject": self.reject}
+
+
+def rough_estimate(lib, features: np.ndarray, *, n_pairs: int = N_PAIRS,
+                   seed: int = 0, estimator: RoughEstimator | None = None) -> Labels:
+    """Labels proposed by the rough estimator (source ``"estimate"``).
+
+    Parameters
+    ----------
+    lib : SpriteLibrary
+    features : (6, N, N) float32 ndarray
+    n_pairs : int
+        At most this many labels: up to half acceptable, the rest unacceptable,
+        drawn at random among the clear cases.
+    seed : int
+    estimator : RoughEstimator, optional
+        Default :meth:`RoughEstimator.fit` on ``lib`` and ``features``.
+
+    Returns
+    -------
+    Labels
+    """
+    rng = np.random.default_rng(seed)
+    has_next = lib.has_next()
+    est = estimator or RoughEstimator.fit(has_next, features)
+    i, j = candidate_pairs(has_next, rng=rng)
+    s = est.score(features, i, j)
+    good, bad = np.flatnonzero(s <= 1.0), np.flatnonzero(s >= est.reject)
+    return _balanced(i, j, good, bad, n_pairs, rng, "estimate")
+
+
+def rough_estimate_sparse(lib, source, *, n_pairs: int = N_PAIRS, seed: int = 0,
+                          pool: int = 15_000) -> Labels:
+    """:func:`rough_estimate` for a library with candidate features only
+    (``candidate_graph.SparseSource``). Acceptable labels come from up to ``pool``
+    candidate transitions (where nearly all acceptable ones are) and ``pool``
+    uniformly drawn ones; unacceptable labels only from the uniform draw, as in
+    :func:`rough_estimate`. Features and L2 of pairs that are not candidates are
+    computed on demand."""
+    rng = np.random.default_rng(seed)
+    pairs = CandidatePairs(lib, source)
+    ci, cj = pairs.draw(rng, pool)
+    ri, rj = candidate_pairs(pairs.has_next, rng=rng, limit=pool)
+    key, first = np.unique(np.r_[ri * lib.n + rj, ci * lib.n + cj], return_index=True)
+    i, j, uniform = key // lib.n, key % lib.n, first < ri.size
+    s = rough_scores(pairs, i, j)
+    return _balanced(i, j, np.flatnonzero(s <= 1.0), np.flatnonzero(uniform & (s >= pairs.rough.reject)),
+                     n_pairs, rng, "estimate")
+
+
+def _balanced(i, j, good, bad, n_pairs: int, rng: np.random.Generator, source: str) -> Labels:
+    """Up to n_pairs/2 of ``good`` (label 1) and the rest from ``bad`` (label 0)."""
+    good = rng.permutation(good)[:n_pairs // 2]
+    bad = rng.permutation(bad)[:n_pairs - good.size]
+    pick = np.concatenate([good, bad])
+    label = np.concatenate([np.ones(good.size, np.int8), np.zeros(bad.size, np.int8)])
+    order = np.argsort(pick, kind="stable")
+    return Labels.from_arrays(i[pick[order]], j[pick[order]], label[order], source)
+
+
+# ---------------------------------------------------------------- ground truth
+
+@dataclass(frozen=True)
+class PoseTolerance:
+    """How close two ground-truth poses must be to look alike.
+
+    Attributes
+    ----------
+    heading : float
+        Circular heading difference, rad (default 0.3 ≈ 17°).
+    speed : float
+        Speed difference, px/frame.
+    phase : float
+        Circular body-wave phase difference, rad (about one to two frames of
+        tail beat).
+    """
+
+    heading: float = 0.3
+    speed: float = 0.25
+    phase: float = 0.7
+
+    def scaled(self, factor: float) -> "PoseTolerance":
+        return PoseTolerance(self.heading * factor, self.speed * factor, self.phase * factor)
+
+
+def _circular(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """|a − b| on the circle, in [0, π]."""
+    return np.abs(np.angle(np.exp(1j * (a - b))))
+
+
+def pose_close(pose: dict, a: np.ndarray, b: np.ndarray, tol: PoseTolerance) -> np.ndarray:
+    """(M,) bool: pose rows a and b agree in heading, speed and phase within ``tol``."""
+    return ((_circular(pose["heading"][a], pose["heading"][b]) <= tol.heading)
+            & (np.abs(pose["speed"][a] - pose["speed"][b]) <= tol.speed)
+            & (_circular(pose["phase"][a], pose["phase"][b]) <= tol.phase))
+
+
+def truth_labels(lib, pose: dict, *, n_pairs: int = N_PAIRS, seed: int = 0,
+                 tol: PoseTolerance = PoseTolerance(), margin: float = 1.5) -> Labels:
+    """Ground-truth labels for the synthetic creature (source ``"truth"``).
+
+    Transition i→j is acceptable when the true poses of (i, j−1) and of (i+1, j)
+    are both close (:func:`pose_close`): the jump then looks like a natural step.
+    It is unacceptable when one of the two pairs is not close even within
+    ``margin`` × ``tol``; transitions in between are borderline and left
+    unlabelled (no image difference can tell a pose just inside a tolerance
+    from one just outside).
+
+    Parameters
+    ----------
+    lib : SpriteLibrary
+        Extracted from the synthetic video; ``lib.frame`` maps samples to pose rows.
+    pose : dict of (F,) ndarrays
+        ``synth.load_pose(csv)``: at least ``frame, heading, speed, phase``.
+    n_pairs : int
+        At most this many labels, up to half of them acceptable, drawn at random
+        from the candidate transitions (all of them for short clips).
+    seed : int
+    tol : PoseTolerance
+    margin : float
+        ≥ 1; width of the unlabelled band between the classes.
+
+    Returns
+    -------
+    Labels
+    """
+    if not margin >= 1:
+        raise ParameterError(f"margin must be ≥ 1, got {margin!r}")
+    row = _pose_rows(lib.frame, pose["frame"])
+    rng = np.random.default_rng(seed)
+    i, j = candidate_pairs(lib.has_next(), rng=rng)
+    def both(t: PoseTolerance) -> np.ndarray:
+        return pose_close(pose, row[i], row[j - 1], t) & pose_close(pose, row[i + 1], row[j], t)
+
+    good, near = both(tol), both(tol.scaled(margin))
+    return _balanced(i, j, np.flatnonzero(good), np.flatnonzero(~near), n_pairs, rng, "truth")
+
+
+def _pose_rows(frames: np.ndarray, pose_frames: np.ndarray) -> np.ndarray:
+    """(N,) int64 pose row of each sample's source frame."""
+    order = np.argsort(pose_frames)
+    pos = np.clip(np.searchsorted(pose_frames[order], frames), 0, order.size - 1)
+    row = order[pos]
+    if not np.array_equal(pose_frames[row], frames):
+        missing = int(np.setdiff1d(frames, pose_frames)[0])
+        raise ParameterError(f"the pose CSV has no row for source frame {missing}; "
+                             "pass the CSV written with this video by `vsprite synth`")
+    return row
+
+
+# ---------------------------------------------------------------- active learning
+
+class DensePairs:
+    """Transitions and the features of their two pairs (i, j−1), (i+1, j) from the
+    dense ``features.h5`` arrays, with the methods ``candidate_graph.SparseSource`` has
+    for ``candidates.h5`` (:class:`CandidatePairs`).
+
+    Parameters
+    ----------
+    lib : SpriteLibrary
+    features : (6, N, N) float32 ndarray
+    l2 : (N, N) float32 ndarray
+    """
+
+    def __init__(self, lib, features: np.ndarray, l2: np.ndarray):
+        self.has_next, self.features, self.l2 = lib.has_next(), features, l2
+
+    def pair_features(self, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+        """(2, 6, M) float32 features of (i, j−1) and (i+1, j)."""
+        return pair_values(self.features, i, j)
+
+    def pair_l2(self, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+        """(2, M) float32 L2 baseline of (i, j−1) and (i+1, j)."""
+        return pair_values(self.l2[None], i, j)[:, 0]
+
+    @functools.cached_property
+    def rough(self) -> RoughEstimator:
+        """:meth:`RoughEstimator.fit` on the natural steps' features."""
+        return RoughEstimator.fit(self.has_next, self.features)
+
+    def draw(self, rng: np.random.Generator, limit: int) -> tuple[np.ndarray, np.ndarray]:
+        """(M,) int64 i, j of about ``limit`` random candidate transitions (:func:`candidate_pairs`)."""
+        return candidate_pairs(self.has_next, rng=rng, limit=limit)
+
+
+class CandidatePairs:
+    """:class:`DensePairs` for a project with only ``candidates.h5``: transitions
+    are drawn from its candidate transitions, whose pair features it holds;
+    those of other transitions come from the per-pair kernel
+    (``candidate_graph.SparseSource.pair_features``). Memory O(N·K), never N².
+
+    Parameters
+    ----------
+    lib : SpriteLibrary
+    source : candidate_graph.SparseSource
+    """
+
+    def __init__(self, lib, source):
+        self.n, self.has_next, self.source = lib.n, lib.has_next(), source
+        self.pair_features, self.pair_l2 = source.pair_features, source.pair_l2
+
+    @functools.cached_property
+    def rough(self) -> RoughEstimator:
+        """:meth:`RoughEstimator.from_steps` on the natural steps a→a+1: the first
+        pair of transition a→a+2 (computed on demand where not a candidate)."""
+        a = natural_steps(self.has_next)
+        return RoughEstimator.from_steps(self.pair_features(a, a + 2)[0])
+
+    def draw(self, rng: np.random.Generator, limit: int) -> tuple[np.ndarray, np.ndarray]:
+        """(M,) int64 i, j of min(``limit``, E) distinct candidate transitions drawn uniformly."""
+        keys = self.source.keys
+        pick = keys[rng.choice(keys.size, min(keys.size, limit), replace=False)]
+        return pick // self.n, pick % self.n
+
+
+def feature_pairs(folder: str | os.PathLike, lib) -> DensePairs | CandidatePairs:
+    """The transitions and pair features of a project, from the file ``vsprite
+    train`` uses (``metric.feature_source``: ``candidates.h5`` when it is newer
+    than ``features.h5`` or that is missing)."""
+    from .metric import feature_source
+
+    source = feature_source(folder, lib)
+    if source.name == "candidates.h5":
+        return CandidatePairs(lib, source)
+    return DensePairs(lib, source.features, source.l2)
+
+
+def rough_scores(pairs: DensePairs | CandidatePairs, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """(M,) float64 rough-estimator score s of transitions i→j (:meth:`RoughEstimator.score`)."""
+    return pairs.rough.score_pairs(pairs.pair_features(i, j))
+
+
+def classifier_scores(pairs: DensePairs | CandidatePairs, clf, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """(M,) float64 ``clf.decision_function`` of transitions i→j (:func:`transition_features`)."""
+    return clf.decision_function(pairs.pair_features(i, j).mean(axis=0, dtype=np.float64).T)
+
+
+def propose_pairs(lib, features: np.ndarray, l2: np.ndarray, labels: Labels, clf=None, *,
+                  k: int = 10, rng: np.random.Generator, pool: int = 20_000) -> np.ndarray:
+    """The unlabelled candidate transitions to ask a person about next
+    (:func:`propose_from` on the dense features).
+
+    Parameters
+    ----------
+    lib : SpriteLibrary
+    features : (6, N, N) float32 ndarray
+    l2 : (N, N) float32 ndarray
+    labels, clf, k, rng, pool
+        As in :func:`propose_from`.
+
+    Returns
+    -------
+    (k', 2) int64 ndarray of (i, j), most uncertain first; k' ≤ k.
+    """
+    return propose_from(DensePairs(lib, features, l2), labels, clf, k=k, rng=rng, pool=pool)
+
+
+def propose_from(pairs: DensePairs | CandidatePairs, labels: Labels, clf=None, *, k: int = 10,
+                 rng: np.random.Generator, pool: int = 20_000) -> np.ndarray:
+    """The unlabelled transitions to ask a person about next: those the current
+    classifier is least sure of (|decision − threshold| smallest), or, before
+    any classifier exists, those nearest the rough estimator's boundary.
+
+    Parameters
+    ----------
+    pairs : DensePairs or CandidatePairs
+        Draws the pool of ``pool`` random transitions that are ranked (all
+        candidates, or those of ``candidates.h5``) and gives their features.
+    labels : Labels
+        Labels so far. Pairs a person (or the ground truth) labelled are never
+        proposed again; pairs labelled only by the rough estimator are, so a
+        person can correct the estimator (§2: "a rough estimator proposes, a
+        person corrects"); the page shows the machine's guess beside them.
+    clf : TransitionClassifier, optional
+        A fitted classifier (``decision_function``, ``threshold``).
+    k : int
+    rng : numpy Generator
+    pool : int
+
+    Returns
+    -------
+    (k', 2) int64 ndarray of (i, j), most uncertain first; k' ≤ k.
+    """
+    i, j = pairs.draw(rng, pool)
+    n = pairs.has_next.shape[0]
+    settled = labels.pair_keys(n)[labels.source != "estimate"]
+    fresh = ~np.isin(i * n + j, settled)
+    i, j = i[fresh], j[fresh]
+    if clf is None:
+        with np.errstate(divide="ignore"):  # score 0 (identical pairs) is far from the boundary
+            margin = np.abs(np.log(rough_scores(pairs, i, j)))
+    else:
+        margin = np.abs(classifier_scores(pairs, clf, i, j) - clf.threshold)
+    best = np.argsort(margin, kind="stable")[:k]
+    return np.stack([i[best], j[best]], axis=1)
+
+
+# ---------------------------------------------------------------- vsprite label --truth / --estimate
+
+def label_folder(folder: str | os.PathLike, *, truth: str | os.PathLike | None = None,
+                 n_pairs: int = N_PAIRS, seed: int = 0) -> dict:
+    """Append machine-made labels to ``DIR/labels.jsonl`` without a person:
+    ground truth from a synthetic pose CSV (``truth``), else the rough
+    estimator (needs ``features.h5`` or ``candidates.h5``). Pairs that already have a label are left
+    alone. Returns ``{"source", "written", "labels": counts, "skipped"}``."""
+    from .. import _store
+    from ..library import SpriteLibrary
+
+    folder = Path(folder)
+    if not (isinstance(n_pairs, int) and n_pairs >= 2):
+        raise ParameterError(f"--pairs must be a whole number ≥ 2, got {n_pairs!r}")
+    lib = SpriteLibrary.load(_store.require(folder / "sprites.h5"), stack=False)
+    if truth is not None:
+        from ..synth import load_pose
+
+        new = truth_labels(lib, load_pose(truth), n_pairs=n_pairs, seed=seed)
+    else:
+        from .metric import feature_source
+
+        source = feature_source(folder, lib)
+        if source.name == "candidates.h5":
+            new = rough_estimate_sparse(lib, source, n_pairs=n_pairs, seed=seed)
+        else:
+            new = rough_estimate(lib, source.features, n_pairs=n_pairs, seed=seed)
+    store = LabelStore(folder / "labels.jsonl", n=lib.n)
+    written = store.extend(new)
+    now = store.read()
+    return {"source": "truth" if truth is not None else "estimate", "written": written,
+            "labels": now.counts(), "skipped": now.skipped}
