@@ -70,10 +70,14 @@ def test_descriptor_candidates_skip_the_natural_successor():
 
 # ---------------------------------------------------------------- a synthetic clip, dense vs pruned
 
+CLIP_K = 80   # candidates per sample of the clip below
+
+
 @pytest.fixture(scope="module")
 def clip(tmp_path_factory, synthetic_fish):
-    """A 500-frame synthetic fish with dense features, candidate features (K = 60)
-    and truth labels."""
+    """A 500-frame synthetic fish with dense features, candidate features (K = 80)
+    and truth labels. (K = 60 kept 97.4 % of the dense best-50 transitions once
+    the matte kept faint soft edges (issue 13), K = 80 keeps 99.1 %.)"""
     from videosprites.similarity.features import compute_features
     from videosprites.similarity.labels import label_folder
 
@@ -82,7 +86,7 @@ def clip(tmp_path_factory, synthetic_fish):
     folder = project_copy(synthetic_fish(500, (160, 120), seed=3), tmp_path_factory.mktemp("clip") / "p")
     csv = folder / "fish.pose.csv"
     compute_features(folder)
-    sparse.compute_candidates(folder, k=60, block=128)
+    sparse.compute_candidates(folder, k=CLIP_K, block=128)
     label_folder(folder, truth=csv, n_pairs=2000, seed=0)
     return folder
 
@@ -140,12 +144,12 @@ class Interrupter:
 def test_resume_after_an_interruption_equals_an_uninterrupted_run(clip, tmp_path, monkeypatch):
     shutil.copy(clip / "sprites.h5", tmp_path / "sprites.h5")
     blocks = Interrupter(monkeypatch, sparse, "block_features")
-    blocks.run(2, sparse.compute_candidates, tmp_path, k=60, block=128)
+    blocks.run(2, sparse.compute_candidates, tmp_path, k=CLIP_K, block=128)
     assert not (tmp_path / "candidates.h5").exists()
     with h5py.File(tmp_path / "candidates.h5.partial") as f:
         done = f["done"][()]
     assert done.sum() == 2 and done.size > 2
-    blocks.run(None, sparse.compute_candidates, tmp_path, k=60, block=128)
+    blocks.run(None, sparse.compute_candidates, tmp_path, k=CLIP_K, block=128)
     assert blocks.calls == done.size - 2       # finished blocks are not recomputed
     ref, got = sparse.load_candidates(clip), sparse.load_candidates(tmp_path)
     for a, b in zip(ref, got):
@@ -155,7 +159,7 @@ def test_resume_after_an_interruption_equals_an_uninterrupted_run(clip, tmp_path
 def test_dask_local_cluster_equals_the_local_run(clip, tmp_path):
     pytest.importorskip("distributed")
     shutil.copy(clip / "sprites.h5", tmp_path / "sprites.h5")
-    sparse.compute_candidates(tmp_path, k=60, block=128, dask="local:2")
+    sparse.compute_candidates(tmp_path, k=CLIP_K, block=128, dask="local:2")
     ref, got = sparse.load_candidates(clip), sparse.load_candidates(tmp_path)
     assert np.array_equal(ref.indices, got.indices)
     np.testing.assert_allclose(got.features, ref.features, rtol=1e-6, atol=0)
