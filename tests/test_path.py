@@ -256,10 +256,6 @@ def test_synthetic_creature_follows_maze(fish_project, tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="issue 11, known: on the synthesis graph (no i→i, no jumps within 4 frames, "
-                   "2τ per jump) the mouse project without --ignore reaches 18 % of this maze within "
-                   "the step limit (beam 20,000); its graph is local, see docs/how-it-works.md, "
-                   "'Motion that looks alive'", strict=False)
 def test_mouse_follows_maze(mouse_project, tmp_path):
     # 6 segments, horizontal and vertical, on the 640×480 canvas (body ≈ 186 px with the tail)
     doc, _ = follow_maze(mouse_project, "120,120 520,120 520,220 120,220 120,330 520,330 520,420",
