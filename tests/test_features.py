@@ -336,6 +336,14 @@ def test_cli_writes_features(project):
     assert load_features(folder)[0].shape == (6, 23, 23)
 
 
+def test_l2_filter_on_the_candidate_path_is_a_clean_error(project):
+    folder, _ = project
+    before = sorted(p.name for p in folder.iterdir())
+    assert_clean_error(run_cli("features", folder, "--candidates", "5", "--l2-filter", "2"),
+                       "--l2-filter", "--dense")
+    assert sorted(p.name for p in folder.iterdir()) == before
+
+
 def test_cli_without_sprites_names_extract(tmp_path):
     assert_clean_error(run_cli("features", tmp_path), "sprites.h5", "vsprite extract")
 

@@ -92,6 +92,8 @@ def test_classifier_json_round_trip_and_validation():
     assert back.threshold == 0.3 and back.C == 0.5
     with pytest.raises(ParameterError, match="not fitted"):
         TransitionClassifier().decision_function(X)
+    with pytest.raises(ParameterError, match="not fitted"):
+        TransitionClassifier().to_json()
     with pytest.raises(ParameterError, match="both present"):
         TransitionClassifier().fit(X, np.ones(len(y)))
     with pytest.raises(ParameterError, match="C must be"):

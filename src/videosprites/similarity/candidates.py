@@ -339,6 +339,9 @@ def features_stage(folder: str | os.PathLike, *, candidates: int | None = None, 
     if dense and dask:
         raise ParameterError("--dask runs the candidate path; drop --dense (or --dask)")
     if dask or use_sparse(n, candidates=candidates, dense=dense):
+        if l2_filter:
+            raise ParameterError(f"--l2-filter works on the dense features only, and {n} samples take the "
+                                 "candidate path; add --dense or drop --l2-filter")
         return compute_candidates(folder, k=candidates,
                                   block=block or (DASK_BLOCK if dask else ROW_BLOCK), dask=dask,
                                   quiet=quiet)

@@ -109,9 +109,12 @@ class TransitionClassifier:
         """(M,) int64: 1 where ``decision_function >= threshold``."""
         return (self.decision_function(X) >= self.threshold).astype(np.int64)
 
-    def _check_x(self, X: np.ndarray) -> np.ndarray:
+    def _check_fitted(self) -> None:
         if not hasattr(self, "coef_"):
             raise ParameterError("the TransitionClassifier is not fitted: call fit(X, y) first")
+
+    def _check_x(self, X: np.ndarray) -> np.ndarray:
+        self._check_fitted()
         X = np.asarray(X, np.float64)
         if X.ndim != 2 or X.shape[1] != self.coef_.shape[1]:
             raise ParameterError(f"X must be (M, {self.coef_.shape[1]}), got shape {X.shape}")
@@ -119,7 +122,7 @@ class TransitionClassifier:
 
     def to_json(self) -> dict:
         """The parameters and learned weights as a JSON-ready dict."""
-        self._check_x(np.zeros((0, self.coef_.shape[1])))
+        self._check_fitted()
         return {"C": self.C, "class_weight": {str(k): v for k, v in (self.class_weight or FP_COST).items()},
                 "threshold": self.threshold, "monotone": self.monotone, "scaler": {"mean": self.mean_.tolist(),
                                                         "scale": self.scale_.tolist()},
