@@ -441,7 +441,7 @@ def _warmup(args) -> int:
 
     _say(args, "compiling the numba kernels into their cache (once per install) ...")
     sys.stdout.flush()
-    _say(args, f"done in {warm_up():.0f} s")
+    _say(args, f"done in {warm_up(main):.0f} s")
     return 0
 
 

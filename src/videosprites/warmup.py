@@ -20,6 +20,7 @@ import io
 import shutil
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 #: Frames and size of the warm-up clips: enough samples for every stage's checks.
@@ -58,14 +59,18 @@ def commands(work: Path) -> list[list[str]]:
     ]
 
 
-def warm_up() -> float:
+def warm_up(run: Callable[[list[str]], int]) -> float:
     """Run every command once on tiny clips in a temporary folder (removed after).
+
+    Parameters
+    ----------
+    run : the command-line entry point (``cli.main``): takes an argv list, returns
+        the exit code. Passed in, so that this module stays below the CLI.
 
     Returns
     -------
     float, wall seconds taken.
     """
-    from . import cli
     from .errors import VideoSpritesError
     from .synth import synthesize
 
@@ -80,7 +85,7 @@ def warm_up() -> float:
                 shutil.copy(work / "colour" / "sprites.h5", work / "candidates" / "sprites.h5")
             err = io.StringIO()  # the tiny clip's path warnings are not the user's concern
             with contextlib.redirect_stderr(err):
-                rc = cli.main([*argv, "-q"])
+                rc = run([*argv, "-q"])
             if rc:
                 raise VideoSpritesError(f"warm-up: vsprite {' '.join(argv)} failed: {err.getvalue()}")
     return time.perf_counter() - t0
