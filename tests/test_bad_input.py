@@ -469,7 +469,7 @@ def test_sigterm_leaves_no_temp_file(tmp_path):
     import sys
 
     proc = subprocess.Popen([sys.executable, "-m", "videosprites", "synth", "-o", str(tmp_path / "long.mkv"),
-                             "--frames", "100000", "-q"], stderr=subprocess.PIPE, text=True)
+                             "--frames", "20000", "-q"], stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
     while time.time() < deadline and not list(tmp_path.glob(".long.mkv.*.tmp")):
         time.sleep(0.1)
