@@ -283,9 +283,14 @@ def test_cli_label_truth_then_train(fish, tmp_path, cli):
     proc = cli("label", tmp_path, "--truth", tmp_path / "fish.pose.csv", "--pairs", "600")
     assert proc.returncode == 0, proc.stderr
     assert "wrote 600 truth labels" in proc.stdout and "1 bad line(s)" in proc.stdout
+    with open(tmp_path / "labels.jsonl", "a") as f:
+        f.write('{"i": 3, "j": 7, "lab')  # a labeller killed while writing
     proc = cli("train", tmp_path, "--k-best", "5")
     assert proc.returncode == 0, proc.stderr
     assert "ROC AUC" in proc.stdout and "graph keeps" in proc.stdout
+    assert [ln for ln in proc.stderr.splitlines() if "cut off" in ln] == [
+        f"vsprite train: warning: {tmp_path / 'labels.jsonl'}: the last line is cut off "
+        "(a labeller was killed while writing it); it is skipped"], proc.stderr
     assert "measured against the synthetic creature's true pose (" in proc.stdout
     g = TransitionGraph.load(tmp_path / "transitions.h5")
     assert np.diff(g.indptr).max() <= 6

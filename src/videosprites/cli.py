@@ -510,9 +510,21 @@ def _terminate_cleanly(signum, frame) -> None:
     raise SystemExit(128 + signum)
 
 
+def _one_line_warnings(command: str) -> None:
+    """Python warnings (a skipped torn label line, a library's deprecation) print
+    as one line in the CLI's own form, not as file:line plus the source line."""
+    import warnings
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        print(f"vsprite {command}: warning: {message}", file=file or sys.stderr)
+
+    warnings.showwarning = show
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     _quiet_hdf5_disk_full()
+    _one_line_warnings(args.command)
     if argv is None:  # the `vsprite` command itself, not a caller's process
         import signal
 
