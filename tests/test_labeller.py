@@ -99,6 +99,27 @@ def test_parse_label_refuses_bad_fields_and_non_candidates(body, words):
     assert labeller.parse_label({"i": 0, "j": 19, "label": 0}, has_next) == (0, 19, 0)
 
 
+def test_metric_report_is_shown_only_for_the_graph_it_describes(tmp_path, caplog):
+    from videosprites import _store
+    from videosprites.similarity.metric import TransitionClassifier
+    from videosprites.web.labeller import _load_metric
+
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(60, 6))
+    clf = TransitionClassifier().fit(X, (X[:, 0] < 0).astype(np.int64))  # small = acceptable
+    (tmp_path / "transitions.h5").write_bytes(b"the graph of this training")
+    doc = {**clf.to_json(), "report": {"auc": 0.9},
+           "inputs": {"transitions.h5": _store.sha256_file(tmp_path / "transitions.h5")}}
+    (tmp_path / "metric.json").write_text(json.dumps(doc))
+    got, report = _load_metric(tmp_path / "metric.json")
+    assert report == {"auc": 0.9}
+    np.testing.assert_allclose(got.decision_function(X), clf.decision_function(X))
+    (tmp_path / "transitions.h5").write_bytes(b"the graph of a later training")
+    got, report = _load_metric(tmp_path / "metric.json")
+    assert got is not None and report is None
+    assert "does not describe the transitions.h5" in caplog.text
+
+
 def test_png_bytes_round_trips_rgba(tmp_path):
     img = np.random.default_rng(1).integers(0, 256, (7, 5, 4), dtype=np.uint8)
     (tmp_path / "x.png").write_bytes(preview.png_bytes(img))

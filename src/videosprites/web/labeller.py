@@ -408,12 +408,20 @@ class LabelSession:
 def _load_metric(path: Path) -> tuple[object | None, dict | None]:
     """(classifier, training report) from ``metric.json``, or (None, None) before
     training. A damaged file only means no classifier: labelling goes on and the
-    next training rewrites it."""
+    next training rewrites it. The report (coverage of the graph) is given only
+    while the SHA-256 of ``transitions.h5`` recorded in it matches the file beside it."""
     if not path.is_file():
         return None, None
     try:
         doc = _store.read_json(path)
-        return TransitionClassifier.from_json(doc), doc.get("report")
+        clf = TransitionClassifier.from_json(doc)
     except (VideoSpritesError, AttributeError):
         _log.warning("%s is unreadable; proposing from the rough estimator until retrained", path)
         return None, None
+    graph = path.parent / "transitions.h5"
+    recorded = (doc.get("inputs") or {}).get("transitions.h5") if isinstance(doc, dict) else None
+    if not graph.is_file() or recorded != _store.sha256_file(graph):
+        _log.warning("%s does not describe the transitions.h5 beside it (a train was interrupted, or "
+                     "the file was replaced); its report is not shown until retrained", path)
+        return clf, None
+    return clf, doc.get("report")
