@@ -59,7 +59,7 @@ def test_tail_and_drift_in_the_alpha_and_light(crossing):
     lib, csv, _ = crossing
     ious = _iou(lib, csv)
     assert np.median(ious) >= 0.9 and np.percentile(ious, 10) >= 0.8
-    from videosprites.synth_scene import light
+    from videosprites.synth.scene import light
 
     truth = np.array([light(0.3, 300, int(k))[0] for k in lib.frame])
     # the gain is against the median plate (itself lit at the median gain), so it
@@ -69,7 +69,7 @@ def test_tail_and_drift_in_the_alpha_and_light(crossing):
     assert np.std(ratio) / np.mean(ratio) < 0.04 and np.ptp(truth) > 0.25
     tail_px = []  # the thin tail's true pixels are kept
     for i in np.flatnonzero(lib.flags == 0)[::10]:
-        from videosprites.synth_scene import tail as tail_layer
+        from videosprites.synth.scene import tail as tail_layer
 
         pose = {k: float(v[int(lib.frame[i])]) for k, v in synth.load_pose(csv).items()}
         layer = tail_layer(pose, 0.2 * 180, (240, 180), synth.SUPERSAMPLE)

@@ -7,6 +7,7 @@ import pytest
 from conftest import assert_clean_error, run_cli
 
 from videosprites import synth
+from videosprites.synth import body, fish
 from videosprites.errors import InputError
 from videosprites.video import iter_frames, read_video_rgba
 
@@ -22,10 +23,10 @@ def clip(tmp_path_factory):
 
 @pytest.mark.parametrize("seed", range(4))
 def test_motion_covers_all_headings_turns_and_speeds(seed):
-    pose, length = synth._pose(600, (320, 240), seed)
-    sectors = np.bincount(synth._sector(pose["heading"]), minlength=8)
+    pose, length = fish.pose(600, (320, 240), seed)
+    sectors = np.bincount(body.sector(pose["heading"]), minlength=8)
     assert sectors.min() >= 10, sectors
-    turn = synth._wrap(np.diff(pose["heading"]))
+    turn = body.wrap(np.diff(pose["heading"]))
     assert (turn > 0.03).sum() > 30 and (turn < -0.03).sum() > 30
     assert pose["speed"].min() == pytest.approx(0.3) and pose["speed"].max() == pytest.approx(0.06 * length)
 
@@ -33,19 +34,19 @@ def test_motion_covers_all_headings_turns_and_speeds(seed):
 @pytest.mark.parametrize("size, seed", [((320, 240), s) for s in range(6)]
                          + [(size, s) for size in ((640, 480), (96, 80), (400, 100), (100, 400)) for s in (0, 1)])
 def test_fish_never_touches_the_frame_border(size, seed):
-    pose, length = synth._pose(600, size, seed)
+    pose, length = fish.pose(600, size, seed)
     for k in range(0, 600, 3):
-        x0, y0, x1, y1 = synth._box(synth._frame_pose(pose, k), length, (10**6, 10**6))
+        x0, y0, x1, y1 = fish._box(body.frame_pose(pose, k), length, (10**6, 10**6))
         assert x0 > 0 and y0 > 0 and x1 < size[0] and y1 < size[1], (k, x0, y0, x1, y1)
 
 
 def test_pose_is_smooth_and_follows_its_own_kinematics():
-    pose, _ = synth._pose(300, (320, 240), 1)
+    pose, _ = fish.pose(300, (320, 240), 1)
     step = np.stack([np.diff(pose["x"]), np.diff(pose["y"])], 1)
     heading_next = pose["heading"][1:]
     expect = pose["speed"][:-1, None] * np.stack([np.cos(heading_next), np.sin(heading_next)], 1)
     np.testing.assert_allclose(step, expect, atol=1e-9)
-    assert np.abs(synth._wrap(np.diff(pose["heading"]))).max() <= 0.14 + 1e-12
+    assert np.abs(body.wrap(np.diff(pose["heading"]))).max() <= 0.14 + 1e-12
     assert np.abs(np.diff(pose["speed"])).max() < 0.2
 
 

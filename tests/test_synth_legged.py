@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 from conftest import assert_clean_error
 
-from videosprites import synth, synth_legged
+from videosprites import synth
+from videosprites.synth import body
+from videosprites.synth import legged as synth_legged
 from videosprites.video import read_video_rgba
 
 SIZE = (160, 120)
@@ -16,10 +18,10 @@ SIZE = (160, 120)
 @pytest.mark.parametrize("seed", range(4))
 def test_walk_covers_headings_with_stops_and_turns_on_the_spot(seed):
     pose, length = synth_legged.pose(600, (320, 240), seed)
-    assert np.bincount(synth._sector(pose["heading"]), minlength=8).min() >= 5
+    assert np.bincount(body.sector(pose["heading"]), minlength=8).min() >= 5
     still = pose["speed"] == 0
     assert 0.1 < still.mean() < 0.5
-    turn = synth._wrap(np.diff(pose["heading"]))
+    turn = body.wrap(np.diff(pose["heading"]))
     assert np.abs(turn[still[:-1]]).max() > 0.05  # turns while standing
     dphi = np.mod(np.diff(pose["phase"]), 2 * np.pi)  # legs step with distance walked and turned
     expect = synth_legged.PHASE_PER_PX * pose["speed"] + synth_legged.PHASE_PER_RAD * np.abs(pose["bend"] * length / 2)
@@ -41,7 +43,7 @@ def test_pose_follows_its_own_kinematics():
     step = np.stack([np.diff(pose["x"]), np.diff(pose["y"])], 1)
     h = pose["heading"][1:]
     np.testing.assert_allclose(step, pose["speed"][:-1, None] * np.stack([np.cos(h), np.sin(h)], 1), atol=1e-9)
-    assert np.abs(synth._wrap(np.diff(pose["heading"]))).max() <= synth_legged.SPOT_TURN + 1e-12
+    assert np.abs(body.wrap(np.diff(pose["heading"]))).max() <= synth_legged.SPOT_TURN + 1e-12
 
 
 def test_legs_move_with_the_gait_phase():

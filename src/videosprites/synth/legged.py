@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import synth
+from . import body
 
 _ABDOMEN = np.array([40, 120, 150], np.float32) / 255   # blue-green
 _BAND = np.array([230, 200, 60], np.float32) / 255      # yellow bands across the abdomen
@@ -43,34 +43,34 @@ def _walk(frames: int, size: tuple[int, int], length: float, rng: np.random.Gene
     px/frame, steer towards a waypoint (turn ≤ ``WALK_TURN``), stop 15–45 frames
     on reaching it or when the bout ends, turn on the spot (≤ ``SPOT_TURN``)
     towards the next waypoint, walk again. Waypoints are those of the fish
-    (``synth._waypoint``: least visited heading sector, ≥ 1.25·length from walls),
+    (``body.waypoint``: least visited heading sector, ≥ 1.25·length from walls),
     so the creature walks straight inside the canvas.
 
     Returns
     -------
     dict of (frames,) float64 arrays ``x, y, heading, speed, turn``.
     """
-    box = synth.waypoint_box(size, length, "legged creature")
+    box = body.waypoint_box(size, length, "legged creature")
     pos = rng.uniform(box[:2], box[2:])
     heading, turn, speed = rng.uniform(-np.pi, np.pi), 0.0, 0.0
     visits = np.zeros(8)
-    target = synth._waypoint(rng, box, pos, visits)
+    target = body.waypoint(rng, box, pos, visits)
     walking, left, bout_speed = False, int(rng.integers(5, 20)), 0.0
     out = np.empty((frames, 5))
     for k in range(frames):
         out[k] = (*pos, heading, speed, turn)
-        visits[synth._sector(heading)] += 1
+        visits[body.sector(heading)] += 1
         d = target - pos
-        err = synth._wrap(np.arctan2(d[1], d[0]) - heading)
+        err = body.wrap(np.arctan2(d[1], d[0]) - heading)
         if walking and (np.hypot(*d) < 0.4 * length or left <= 0):
             walking, left = False, int(rng.integers(15, 46))
-            target = synth._waypoint(rng, box, pos, visits)
+            target = body.waypoint(rng, box, pos, visits)
         elif not walking and left <= 0 and abs(err) < 0.2 and speed == 0.0:
             walking, left = True, int(rng.integers(60, 200))
             bout_speed = rng.uniform(0.3, 0.05 * length)
         limit = WALK_TURN if walking else (SPOT_TURN if speed == 0.0 else 0.0)
         turn += 0.35 * (float(np.clip(0.5 * err, -limit, limit)) - turn)
-        heading = synth._wrap(heading + turn)
+        heading = body.wrap(heading + turn)
         pos = pos + speed * np.array([np.cos(heading), np.sin(heading)])
         goal = bout_speed if walking else 0.0
         speed = float(np.clip(speed + np.clip(goal - speed, -0.2, 0.12), 0.0, None))
@@ -82,7 +82,7 @@ def pose(frames: int, size: tuple[int, int], seed: int) -> tuple[dict, float]:
     """Per-frame pose (x, y, heading, speed, phase, amplitude, bend) and body length
     (the same fraction of the canvas as the fish)."""
     rng = np.random.default_rng([seed, 2])
-    length = synth.LENGTH_FRACTION * min(size)
+    length = body.LENGTH_FRACTION * min(size)
     p = _walk(frames, size, length, rng)
     dphi = PHASE_PER_PX * p["speed"] + PHASE_PER_RAD * np.abs(p["turn"])
     p["phase"] = np.mod(rng.uniform(0, 2 * np.pi) + np.concatenate([[0], np.cumsum(dphi[:-1])]),
@@ -124,14 +124,14 @@ def _ellipse(u, v, centre: float, along: float, across: float):
 
 
 def render_legged(pose: dict, length: float, size: tuple[int, int]) -> tuple[tuple[int, int], np.ndarray, np.ndarray]:
-    """Anti-aliased beetle for one pose, supersampled ``synth.SUPERSAMPLE``² per
-    pixel; parameters and returns as :func:`videosprites.synth.render_fish`."""
+    """Anti-aliased beetle for one pose, supersampled ``body.SUPERSAMPLE``² per
+    pixel; parameters and returns as :func:`.fish.render_fish`."""
     r = 0.62 * length
     x0, y0 = max(int(np.floor(pose["x"] - r)), 0), max(int(np.floor(pose["y"] - r)), 0)
     x1 = min(int(np.ceil(pose["x"] + r)) + 1, size[0])
     y1 = min(int(np.ceil(pose["y"] + r)) + 1, size[1])
-    s = synth.SUPERSAMPLE
-    u, v = synth.body_frame(pose, (x0, y0, x1, y1))
+    s = body.SUPERSAMPLE
+    u, v = body.body_frame(pose, (x0, y0, x1, y1))
     vb = v - 0.5 * pose["bend"] * u * u
     abdomen = _ellipse(u, vb, -0.2 * length, 0.3 * length, 0.16 * length)
     thorax = _ellipse(u, v, 0.08 * length, 0.12 * length, 0.1 * length)

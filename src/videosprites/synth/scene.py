@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .fish import axis, centreline
+
 SECOND_PERIOD = 150.0   # frames per approach–overlap–retreat cycle of the second creature
 SECOND_SCALE = 0.75     # its length over the first's
 SECOND_COLOUR = np.array([70, 100, 150], np.float32) / 255  # grey-blue ...
@@ -56,8 +58,6 @@ def second_pose(first: dict, length: float) -> dict:
 def tail(pose: dict, length: float, size: tuple[int, int], supersample: int):
     """The thin faint tail of one pose: (origin, premult (h, w, 3), alpha (h, w)) float32, or None
     when it lies outside the canvas."""
-    from .synth import _axis, _centreline
-
     c, s = np.cos(pose["heading"]), np.sin(pose["heading"])
     u_tip, u_base = (-0.61 - 0.5) * length, (-0.16 - 0.5) * length
     ends = np.array([[pose["x"] + u * c, pose["y"] + u * s] for u in (u_tip, u_base)])
@@ -72,8 +72,8 @@ def tail(pose: dict, length: float, size: tuple[int, int], supersample: int):
     gy = ((np.arange(y0, y1)[:, None] + sub).ravel() - pose["y"])
     u = gx[None, :] * c + gy[:, None] * s
     v = gy[:, None] * c - gx[None, :] * s
-    v = v - _centreline(u, length, pose["phase"], pose["amplitude"], pose["bend"])
-    t = _axis(u, length)
+    v = v - centreline(u, length, pose["phase"], pose["amplitude"], pose["bend"])
+    t = axis(u, length)
     inside = (np.abs(v) < TAIL_HALF_WIDTH) & (t >= -0.61) & (t <= -0.1)
     h, w = y1 - y0, x1 - x0
     alpha = inside.reshape(h, supersample, w, supersample).mean(axis=(1, 3)).astype(np.float32)
