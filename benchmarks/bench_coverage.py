@@ -148,7 +148,7 @@ def _drive(truth: Truth, folder: Path) -> dict:
     from videosprites._store import write_json
     from videosprites.motion.beam import script_path
     from videosprites.motion.control import Controller, build_tables
-    from videosprites.similarity.metric import train
+    from videosprites.project.stages import train
     from videosprites.motion.path import figure_eight
     from videosprites.motion.quality import steering_measures
     from videosprites.render.compose import source_size
@@ -177,7 +177,8 @@ def say(r: dict) -> dict:
 
 
 def creature_rows(creature: str, root: Path) -> list[dict]:
-    from videosprites.similarity.labels import Labels, LabelStore, label_folder
+    from videosprites.project.stages import label_folder
+    from videosprites.similarity.labels import Labels, LabelStore
 
     project, csv = prepare(creature)
     truth = Truth(project, csv)

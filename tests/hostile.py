@@ -17,8 +17,8 @@ STAGE_FILES = ("sprites.h5", "features.h5", "labels.jsonl", "metric.json", "tran
 def _built() -> Path:
     from videosprites.extraction.extract import extract
     from videosprites.similarity.features import compute_features
-    from videosprites.similarity.labels import label_folder
-    from videosprites.similarity.metric import train
+    from videosprites.project.stages import label_folder
+    from videosprites.project.stages import train
     from videosprites.motion.session import make_tables
     from videosprites.synth import synthesize
 

@@ -367,8 +367,8 @@ def creature_folder(tmp_path_factory, synthetic_fish):
     whole chain: synth → extract → features → truth labels → train → control tables."""
     from videosprites.motion.session import make_tables
     from videosprites.similarity.features import compute_features
-    from videosprites.similarity.labels import label_folder
-    from videosprites.similarity.metric import train
+    from videosprites.project.stages import label_folder
+    from videosprites.project.stages import train
 
     from conftest import project_copy
 

@@ -23,8 +23,10 @@ from videosprites.errors import ParameterError
 from videosprites.extraction.extract import extract
 from videosprites.similarity.features import compute_features, load_features
 from videosprites.similarity.graph import TransitionGraph
-from videosprites.similarity.labels import (CandidatePairs, LabelStore, RoughEstimator, candidate_pairs, label_folder,
-                                 pair_values, rough_scores)
+from videosprites.project.stages import label_folder
+from videosprites.similarity.active import rough_scores
+from videosprites.similarity.candidate_graph import SparseSource
+from videosprites.similarity.labels import LabelStore, RoughEstimator, candidate_pairs, pair_values
 from videosprites.library import SpriteLibrary
 from videosprites.similarity.candidates import features_stage, load_candidates
 from videosprites.synth import synthesize
@@ -573,7 +575,7 @@ def pruned(project, tmp_path_factory) -> Path:
 
 def test_candidate_project_features_equal_candidates_h5_and_dense(pruned, project):
     session = labeller.LabelSession(pruned)
-    assert isinstance(session.pairs, CandidatePairs)
+    assert isinstance(session.pairs, SparseSource)
     cand = load_candidates(pruned)
     pos = np.random.default_rng(0).choice(cand.indices.size, 30, replace=False)
     ci, cj = cand.rows()[pos], cand.indices[pos].astype(np.int64)

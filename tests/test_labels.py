@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from videosprites.errors import ParameterError
-from videosprites.similarity.labels import (DensePairs, LabelStore, Labels, PoseTolerance, RoughEstimator, candidate_pairs,
-                                 classifier_scores, propose_pairs, rough_estimate, rough_scores,
-                                 transition_features, truth_labels)
+from videosprites.similarity.active import classifier_scores, propose_pairs, rough_scores
+from videosprites.similarity.labels import (LabelStore, Labels, PoseTolerance, RoughEstimator, candidate_pairs,
+                                 rough_estimate, transition_features, truth_labels)
+from videosprites.similarity.source import DenseSource
 from videosprites.similarity.metric import TransitionClassifier
 
 
@@ -196,7 +197,7 @@ def test_propose_pairs_picks_uncertain_unlabelled_candidates():
 def test_dense_pairs_scores_equal_the_dense_formulas():
     lib, f, l2, _ = _toy_features()
     i, j = candidate_pairs(lib.has_next(), rng=np.random.default_rng(0))
-    pairs = DensePairs(lib, f, l2)
+    pairs = DenseSource(lib, f, l2)
     est = RoughEstimator.fit(lib.has_next(), f)
     np.testing.assert_array_equal(rough_scores(pairs, i, j), est.score(f, i, j))
     clf = TransitionClassifier().fit(transition_features(f, i, j), (est.score(f, i, j) <= 1).astype(int))

@@ -195,8 +195,8 @@ def build_project(folder, video, *, truth=None):
     defaults, as `vsprite make` does (rough-estimator labels unless ``truth``)."""
     from videosprites.extraction.extract import extract
     from videosprites.similarity.features import compute_features
-    from videosprites.similarity.labels import label_folder
-    from videosprites.similarity.metric import train
+    from videosprites.project.stages import label_folder
+    from videosprites.project.stages import train
 
     if not (folder / "sprites.h5").exists():    # a copy of the shared synthetic fish has it
         extract(video, folder)

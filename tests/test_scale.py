@@ -79,7 +79,7 @@ def clip(tmp_path_factory, synthetic_fish):
     and truth labels. (K = 60 kept 97.4 % of the dense best-50 transitions once
     the matte kept faint soft edges (issue 13), K = 80 keeps 99.1 %.)"""
     from videosprites.similarity.features import compute_features
-    from videosprites.similarity.labels import label_folder
+    from videosprites.project.stages import label_folder
 
     from conftest import project_copy
 
@@ -94,11 +94,12 @@ def clip(tmp_path_factory, synthetic_fish):
 def _fit(folder):
     from videosprites.similarity.labels import LabelStore
     from videosprites.library import SpriteLibrary
-    from videosprites.similarity.metric import DenseSource, fit_operating, usable_labels
+    from videosprites.similarity.metric import fit_operating, usable_labels
+    from videosprites.similarity.source import DenseSource
 
     lib = SpriteLibrary.load(folder / "sprites.h5", stack=False)
     i, j, y = usable_labels(lib, LabelStore(folder / "labels.jsonl", n=lib.n).read())
-    dense = DenseSource(folder, lib)
+    dense = DenseSource.load(folder, lib)
     return lib, dense, fit_operating(dense.transition_features(i, j), y), (i, j)
 
 

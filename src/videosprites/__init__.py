@@ -9,8 +9,10 @@ from .library import SpriteLibrary
 from .extraction.extract import extract
 from .similarity.features import (compute_features, l2_distance, load_features, pair_features,
                        pair_features_block)
-from .similarity.labels import LabelStore, Labels, propose_pairs, rough_estimate, truth_labels
-from .similarity.metric import TransitionClassifier, distance, train, transition_graph
+from .similarity.active import propose_pairs
+from .similarity.labels import LabelStore, Labels, rough_estimate, truth_labels
+from .similarity.metric import TransitionClassifier, distance, transition_graph
+from .project.stages import label_folder, train
 from .synth import load_pose, synthesize, true_alpha
 from .motion.control import ControlTables, Controller, build_tables
 from .web.player import export_player
@@ -33,6 +35,7 @@ __all__ = [
     "distance",
     "propose_pairs",
     "rough_estimate",
+    "label_folder",
     "train",
     "transition_graph",
     "truth_labels",

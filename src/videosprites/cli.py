@@ -160,7 +160,7 @@ def _say_counts(args, counts: dict, skipped: int) -> None:
 @command("label", "label candidate transitions (web app, or --truth / --estimate)", _label_args)
 def _label(args) -> int:
     if args.truth or args.estimate:
-        from .similarity.labels import label_folder
+        from .project.stages import label_folder
 
         r = label_folder(args.folder, truth=args.truth, n_pairs=args.pairs, seed=args.seed)
         _say(args, f"wrote {r['written']} {r['source']} labels to {Path(args.folder) / 'labels.jsonl'}")
@@ -199,7 +199,7 @@ def _train_args(p: argparse.ArgumentParser) -> None:
 
 @command("train", "fit the transition classifier and write metric.json, transitions.h5", _train_args)
 def _train(args) -> int:
-    from .similarity.metric import train
+    from .project.stages import train
 
     r = train(args.folder, C=args.C, threshold=args.threshold, fp_target=args.fp_target,
               coverage=args.coverage or None, fp_max=args.fp_max, k_best=args.k_best, seed=args.seed,

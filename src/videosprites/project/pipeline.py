@@ -54,7 +54,7 @@ def _step_features(folder: Path, done: Outputs, *, quiet: bool, say: Say = _sile
 
 def _demo_truth(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
     """Labels from the synthetic fish's true pose instead of a person."""
-    from ..similarity.labels import label_folder
+    from .stages import label_folder
 
     label_folder(folder, truth=done["pose"])
     return {"labels": folder / "labels.jsonl"}
@@ -62,7 +62,8 @@ def _demo_truth(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
 
 def _make_estimate(folder: Path, done: Outputs, *, quiet: bool, say: Say = _silent) -> Outputs:
     """Rough-estimator labels, unless the folder has labels (a person's) already."""
-    from ..similarity.labels import LabelStore, label_folder
+    from ..similarity.labels import LabelStore
+    from .stages import label_folder
 
     path = folder / "labels.jsonl"
     if path.exists():
@@ -77,7 +78,7 @@ def _make_estimate(folder: Path, done: Outputs, *, quiet: bool, say: Say = _sile
 
 
 def _step_train(folder: Path, done: Outputs, *, quiet: bool, say: Say = _silent) -> Outputs:
-    from ..similarity.metric import train
+    from .stages import train
     from ..similarity.operating import coverage_warning, summary_line
 
     report = train(folder, quiet=quiet)

@@ -8,6 +8,7 @@ never N².
 """
 from __future__ import annotations
 
+import functools
 import json
 import os
 from pathlib import Path
@@ -18,6 +19,7 @@ import numpy as np
 from .. import _store
 from . import prune
 from .features import MIN_SPEED
+from .labels import RoughEstimator, natural_steps, rough_estimate_sparse
 from ..library import SpriteLibrary
 from .candidates import ROW_BLOCK, block_features, block_span, library_arrays, load_candidates, open_checked
 
@@ -170,14 +172,15 @@ def _read_columns(ds, pos: np.ndarray, step: int = 1 << 18) -> np.ndarray:
 
 
 class SparseSource:
-    """What ``vsprite train`` needs, from ``candidates.h5``: features of labelled
-    transitions (looked up, or computed on demand for pairs that are not
-    candidates), their L2 baseline, and the transition graph."""
+    """The feature interface of :mod:`.source` on ``candidates.h5``: features of
+    labelled transitions (looked up, or computed on demand for pairs that are not
+    candidates), their L2 baseline, the transition graph, the rough estimator and
+    draws from the candidate transitions. Memory O(N·K), never N²."""
 
     name = "candidates.h5"
 
     def __init__(self, folder: str | os.PathLike, lib: SpriteLibrary):
-        self.folder, self.has_next = Path(folder), lib.has_next()
+        self.folder, self.lib, self.n, self.has_next = Path(folder), lib, lib.n, lib.has_next()
         self.cand = load_candidates(folder, features=False)     # features read in blocks
         self.keys = self.cand.rows() * lib.n + self.cand.indices
 
@@ -217,9 +220,25 @@ class SparseSource:
         with open_checked(self.folder / self.name) as f:
             return candidate_margins(f, clf)
 
+    @functools.cached_property
+    def rough(self) -> RoughEstimator:
+        """:meth:`RoughEstimator.from_steps` on the natural steps a→a+1: the first
+        pair of transition a→a+2 (computed on demand where not a candidate)."""
+        a = natural_steps(self.has_next)
+        return RoughEstimator.from_steps(self.pair_features(a, a + 2)[0])
+
+    def rough_labels(self, n_pairs: int, seed: int):
+        """:func:`.labels.rough_estimate_sparse` on this source."""
+        return rough_estimate_sparse(self, n_pairs=n_pairs, seed=seed)
+
+    def draw(self, rng: np.random.Generator, limit: int) -> tuple[np.ndarray, np.ndarray]:
+        """(M,) int64 i, j of min(``limit``, E) distinct candidate transitions drawn uniformly."""
+        pick = self.keys[rng.choice(self.keys.size, min(self.keys.size, limit), replace=False)]
+        return pick // self.n, pick % self.n
+
     def graph(self, clf, k_best: int | None):
         """:func:`transition_graph`, resumable in ``DIR/transitions.h5.partial``
-        (``metric.train`` deletes it once ``transitions.h5`` is saved)."""
+        (``project.stages.train`` deletes it once ``transitions.h5`` is saved)."""
         with open_checked(self.folder / self.name) as f:
             return transition_graph(f, self.has_next, clf, k_best=k_best,
                                     partial=self.folder / "transitions.h5.partial")

@@ -12,20 +12,16 @@ and is re-exported here.
 """
 from __future__ import annotations
 
-import functools
-import os
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from .labelstore import SOURCES, Labels, LabelStore
 from ..errors import ParameterError
 
-__all__ = ["SOURCES", "Labels", "LabelStore", "CandidatePairs", "DensePairs", "candidate_pairs",
-           "classifier_scores", "feature_pairs", "label_folder", "natural_steps", "pair_values", "pose_close", "propose_from",
-           "propose_pairs", "rough_scores", "rough_estimate", "rough_estimate_sparse", "transition_features",
-           "truth_labels", "PoseTolerance", "RoughEstimator"]
+__all__ = ["SOURCES", "Labels", "LabelStore", "candidate_pairs", "natural_steps", "pair_values", "pose_close",
+           "rough_estimate", "rough_estimate_sparse", "transition_features", "truth_labels", "PoseTolerance",
+           "RoughEstimator"]
 
 #: Share of the clip's own natural steps that the rough estimator accepts as
 #: transitions (:meth:`RoughEstimator.from_steps`).
@@ -198,8 +194,7 @@ def rough_estimate(lib, features: np.ndarray, *, n_pairs: int = N_PAIRS,
     return _balanced(i, j, good, bad, n_pairs, rng, "estimate")
 
 
-def rough_estimate_sparse(lib, source, *, n_pairs: int = N_PAIRS, seed: int = 0,
-                          pool: int = 15_000) -> Labels:
+def rough_estimate_sparse(source, *, n_pairs: int = N_PAIRS, seed: int = 0, pool: int = 15_000) -> Labels:
     """:func:`rough_estimate` for a library with candidate features only
     (``candidate_graph.SparseSource``). Acceptable labels come from up to ``pool``
     candidate transitions (where nearly all acceptable ones are) and ``pool``
@@ -207,13 +202,13 @@ def rough_estimate_sparse(lib, source, *, n_pairs: int = N_PAIRS, seed: int = 0,
     :func:`rough_estimate`. Features and L2 of pairs that are not candidates are
     computed on demand."""
     rng = np.random.default_rng(seed)
-    pairs = CandidatePairs(lib, source)
-    ci, cj = pairs.draw(rng, pool)
-    ri, rj = candidate_pairs(pairs.has_next, rng=rng, limit=pool)
-    key, first = np.unique(np.r_[ri * lib.n + rj, ci * lib.n + cj], return_index=True)
-    i, j, uniform = key // lib.n, key % lib.n, first < ri.size
-    s = rough_scores(pairs, i, j)
-    return _balanced(i, j, np.flatnonzero(s <= 1.0), np.flatnonzero(uniform & (s >= pairs.rough.reject)),
+    n = source.n
+    ci, cj = source.draw(rng, pool)
+    ri, rj = candidate_pairs(source.has_next, rng=rng, limit=pool)
+    key, first = np.unique(np.r_[ri * n + rj, ci * n + cj], return_index=True)
+    i, j, uniform = key // n, key % n, first < ri.size
+    s = source.rough.score_pairs(source.pair_features(i, j))
+    return _balanced(i, j, np.flatnonzero(s <= 1.0), np.flatnonzero(uniform & (s >= source.rough.reject)),
                      n_pairs, rng, "estimate")
 
 
@@ -315,184 +310,3 @@ def _pose_rows(frames: np.ndarray, pose_frames: np.ndarray) -> np.ndarray:
         raise ParameterError(f"the pose CSV has no row for source frame {missing}; "
                              "pass the CSV written with this video by `vsprite synth`")
     return row
-
-
-# ---------------------------------------------------------------- active learning
-
-class DensePairs:
-    """Transitions and the features of their two pairs (i, j−1), (i+1, j) from the
-    dense ``features.h5`` arrays, with the methods ``candidate_graph.SparseSource`` has
-    for ``candidates.h5`` (:class:`CandidatePairs`).
-
-    Parameters
-    ----------
-    lib : SpriteLibrary
-    features : (6, N, N) float32 ndarray
-    l2 : (N, N) float32 ndarray
-    """
-
-    def __init__(self, lib, features: np.ndarray, l2: np.ndarray):
-        self.has_next, self.features, self.l2 = lib.has_next(), features, l2
-
-    def pair_features(self, i: np.ndarray, j: np.ndarray) -> np.ndarray:
-        """(2, 6, M) float32 features of (i, j−1) and (i+1, j)."""
-        return pair_values(self.features, i, j)
-
-    def pair_l2(self, i: np.ndarray, j: np.ndarray) -> np.ndarray:
-        """(2, M) float32 L2 baseline of (i, j−1) and (i+1, j)."""
-        return pair_values(self.l2[None], i, j)[:, 0]
-
-    @functools.cached_property
-    def rough(self) -> RoughEstimator:
-        """:meth:`RoughEstimator.fit` on the natural steps' features."""
-        return RoughEstimator.fit(self.has_next, self.features)
-
-    def draw(self, rng: np.random.Generator, limit: int) -> tuple[np.ndarray, np.ndarray]:
-        """(M,) int64 i, j of about ``limit`` random candidate transitions (:func:`candidate_pairs`)."""
-        return candidate_pairs(self.has_next, rng=rng, limit=limit)
-
-
-class CandidatePairs:
-    """:class:`DensePairs` for a project with only ``candidates.h5``: transitions
-    are drawn from its candidate transitions, whose pair features it holds;
-    those of other transitions come from the per-pair kernel
-    (``candidate_graph.SparseSource.pair_features``). Memory O(N·K), never N².
-
-    Parameters
-    ----------
-    lib : SpriteLibrary
-    source : candidate_graph.SparseSource
-    """
-
-    def __init__(self, lib, source):
-        self.n, self.has_next, self.source = lib.n, lib.has_next(), source
-        self.pair_features, self.pair_l2 = source.pair_features, source.pair_l2
-
-    @functools.cached_property
-    def rough(self) -> RoughEstimator:
-        """:meth:`RoughEstimator.from_steps` on the natural steps a→a+1: the first
-        pair of transition a→a+2 (computed on demand where not a candidate)."""
-        a = natural_steps(self.has_next)
-        return RoughEstimator.from_steps(self.pair_features(a, a + 2)[0])
-
-    def draw(self, rng: np.random.Generator, limit: int) -> tuple[np.ndarray, np.ndarray]:
-        """(M,) int64 i, j of min(``limit``, E) distinct candidate transitions drawn uniformly."""
-        keys = self.source.keys
-        pick = keys[rng.choice(keys.size, min(keys.size, limit), replace=False)]
-        return pick // self.n, pick % self.n
-
-
-def feature_pairs(folder: str | os.PathLike, lib) -> DensePairs | CandidatePairs:
-    """The transitions and pair features of a project, from the file ``vsprite
-    train`` uses (``metric.feature_source``: ``candidates.h5`` when it is newer
-    than ``features.h5`` or that is missing)."""
-    from .metric import feature_source
-
-    source = feature_source(folder, lib)
-    if source.name == "candidates.h5":
-        return CandidatePairs(lib, source)
-    return DensePairs(lib, source.features, source.l2)
-
-
-def rough_scores(pairs: DensePairs | CandidatePairs, i: np.ndarray, j: np.ndarray) -> np.ndarray:
-    """(M,) float64 rough-estimator score s of transitions i→j (:meth:`RoughEstimator.score`)."""
-    return pairs.rough.score_pairs(pairs.pair_features(i, j))
-
-
-def classifier_scores(pairs: DensePairs | CandidatePairs, clf, i: np.ndarray, j: np.ndarray) -> np.ndarray:
-    """(M,) float64 ``clf.decision_function`` of transitions i→j (:func:`transition_features`)."""
-    return clf.decision_function(pairs.pair_features(i, j).mean(axis=0, dtype=np.float64).T)
-
-
-def propose_pairs(lib, features: np.ndarray, l2: np.ndarray, labels: Labels, clf=None, *,
-                  k: int = 10, rng: np.random.Generator, pool: int = 20_000) -> np.ndarray:
-    """The unlabelled candidate transitions to ask a person about next
-    (:func:`propose_from` on the dense features).
-
-    Parameters
-    ----------
-    lib : SpriteLibrary
-    features : (6, N, N) float32 ndarray
-    l2 : (N, N) float32 ndarray
-    labels, clf, k, rng, pool
-        As in :func:`propose_from`.
-
-    Returns
-    -------
-    (k', 2) int64 ndarray of (i, j), most uncertain first; k' ≤ k.
-    """
-    return propose_from(DensePairs(lib, features, l2), labels, clf, k=k, rng=rng, pool=pool)
-
-
-def propose_from(pairs: DensePairs | CandidatePairs, labels: Labels, clf=None, *, k: int = 10,
-                 rng: np.random.Generator, pool: int = 20_000) -> np.ndarray:
-    """The unlabelled transitions to ask a person about next: those the current
-    classifier is least sure of (|decision − threshold| smallest), or, before
-    any classifier exists, those nearest the rough estimator's boundary.
-
-    Parameters
-    ----------
-    pairs : DensePairs or CandidatePairs
-        Draws the pool of ``pool`` random transitions that are ranked (all
-        candidates, or those of ``candidates.h5``) and gives their features.
-    labels : Labels
-        Labels so far. Pairs a person (or the ground truth) labelled are never
-        proposed again; pairs labelled only by the rough estimator are, so a
-        person can correct the estimator (§2: "a rough estimator proposes, a
-        person corrects"); the page shows the machine's guess beside them.
-    clf : TransitionClassifier, optional
-        A fitted classifier (``decision_function``, ``threshold``).
-    k : int
-    rng : numpy Generator
-    pool : int
-
-    Returns
-    -------
-    (k', 2) int64 ndarray of (i, j), most uncertain first; k' ≤ k.
-    """
-    i, j = pairs.draw(rng, pool)
-    n = pairs.has_next.shape[0]
-    settled = labels.pair_keys(n)[labels.source != "estimate"]
-    fresh = ~np.isin(i * n + j, settled)
-    i, j = i[fresh], j[fresh]
-    if clf is None:
-        with np.errstate(divide="ignore"):  # score 0 (identical pairs) is far from the boundary
-            margin = np.abs(np.log(rough_scores(pairs, i, j)))
-    else:
-        margin = np.abs(classifier_scores(pairs, clf, i, j) - clf.threshold)
-    best = np.argsort(margin, kind="stable")[:k]
-    return np.stack([i[best], j[best]], axis=1)
-
-
-# ---------------------------------------------------------------- vsprite label --truth / --estimate
-
-def label_folder(folder: str | os.PathLike, *, truth: str | os.PathLike | None = None,
-                 n_pairs: int = N_PAIRS, seed: int = 0) -> dict:
-    """Append machine-made labels to ``DIR/labels.jsonl`` without a person:
-    ground truth from a synthetic pose CSV (``truth``), else the rough
-    estimator (needs ``features.h5`` or ``candidates.h5``). Pairs that already have a label are left
-    alone. Returns ``{"source", "written", "labels": counts, "skipped"}``."""
-    from .. import _store
-    from ..library import SpriteLibrary
-
-    folder = Path(folder)
-    if not (isinstance(n_pairs, int) and n_pairs >= 2):
-        raise ParameterError(f"--pairs must be a whole number ≥ 2, got {n_pairs!r}")
-    lib = SpriteLibrary.load(_store.require(folder / "sprites.h5"), stack=False)
-    if truth is not None:
-        from ..synth import load_pose
-
-        new = truth_labels(lib, load_pose(truth), n_pairs=n_pairs, seed=seed)
-    else:
-        from .metric import feature_source
-
-        source = feature_source(folder, lib)
-        if source.name == "candidates.h5":
-            new = rough_estimate_sparse(lib, source, n_pairs=n_pairs, seed=seed)
-        else:
-            new = rough_estimate(lib, source.features, n_pairs=n_pairs, seed=seed)
-    store = LabelStore(folder / "labels.jsonl", n=lib.n)
-    written = store.extend(new)
-    now = store.read()
-    return {"source": "truth" if truth is not None else "estimate", "written": written,
-            "labels": now.counts(), "skipped": now.skipped}

@@ -10,7 +10,7 @@ the page in ``static/`` and a small JSON API:
 ``POST /api/label``       ``{"i", "j", "label"}``: appended and fsynced before the reply
 ``POST /api/undo``        undo the last human label; its pair is shown again
 ``POST /api/skip``        leave the current pair unlabelled for this session
-``POST /api/train``       retrain the classifier (``metric.train``); the state gains its report
+``POST /api/train``       retrain the classifier (``project.stages.train``); the state gains its report
 ``GET  /sprite/<i>.png``  sample i's RGBA crop
 ``GET  /plate.png``       the background plate
 ``GET  /out/roc.png``     the ROC curve written by training
@@ -25,7 +25,7 @@ page can label or train), 415 a POST not sent as JSON (cross-site forms), 405
 other methods, 409 training refused (too few labels), 500 a label that could not
 be written. Connections are bounded and quiet (:mod:`._http`). State lives in ``labels.jsonl``, so restarting the app resumes where
 it stopped. Features come from the file ``vsprite train`` reads
-(``labels.feature_pairs``): ``features.h5``, or in a large library
+(``similarity.source.feature_source``): ``features.h5``, or in a large library
 ``candidates.h5``, whose candidate transitions are then the ones proposed.
 Positions are screen coordinates (x, y), y down, in source pixels.
 """
@@ -45,8 +45,11 @@ import numpy as np
 
 from .. import _store
 from ..errors import ParameterError, VideoSpritesError
-from ..similarity.labels import SOURCES, LabelStore, classifier_scores, feature_pairs, propose_from, rough_scores
-from ..similarity.metric import TransitionClassifier, train
+from ..project.stages import train
+from ..similarity.active import classifier_scores, propose_from, rough_scores
+from ..similarity.labels import SOURCES, LabelStore
+from ..similarity.metric import TransitionClassifier
+from ..similarity.source import feature_source
 from ..library import SpriteLibrary
 from ._http import HOST, IDLE_TIMEOUT_S, LocalServer, host_problem
 from .preview import png_bytes, preview_loop
@@ -272,7 +275,7 @@ class LabelSession:
     def __init__(self, folder: str | Path, *, seed: int = 0):
         self.folder = Path(folder)
         self.lib = SpriteLibrary.load(self.folder / "sprites.h5", stack=False)
-        self.pairs = feature_pairs(self.folder, self.lib)   # features.h5 or candidates.h5, as train
+        self.pairs = feature_source(self.folder, self.lib)   # features.h5 or candidates.h5, as train
         self.store = LabelStore(self.folder / "labels.jsonl", n=self.lib.n)
         self.roc_path = self.folder / "out" / "roc.png"
         self.plate_png = png_bytes(self.lib.background)
