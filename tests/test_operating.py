@@ -59,9 +59,9 @@ def test_coverage_threshold_is_the_highest_that_keeps_the_target(seed):
     has_next, score = _random_case(seed=seed)
     rows, cols, m = operating.dense_margins(score, has_next, k=12)
 
-    def share(theta):
+    def share(theta):          # of the usable samples (those with a natural successor)
         keep = m >= theta
-        return operating.alive(has_next, rows[keep], cols[keep]).mean()
+        return operating.alive(has_next, rows[keep], cols[keep]).sum() / has_next.sum()
 
     for target in (0.5, 0.8, 0.9):
         theta = operating.coverage_threshold(has_next, rows, cols, m, coverage=target)
@@ -122,10 +122,24 @@ def test_candidate_margins_equal_the_direct_formula(tmp_path):
     assert np.all(np.isin(cols, indices))
 
 
+def test_coverage_counts_only_usable_samples():
+    # 0→1→2→0 is a loop; samples 3…9 are flagged (no natural successor, no transition):
+    # 0, 1, 2 are all the samples that can be alive, so 0.9 coverage is reachable.
+    has_next = np.array([True, True, False] + [False] * 7)
+    rows, cols, m = np.array([2, 0, 1]), np.array([0, 2, 0]), np.array([3.0, 2.0, 1.0])
+    assert operating.usable_count(has_next) == 2
+    assert operating.coverage_threshold(has_next, rows, cols, m, coverage=0.9) == 1.0
+    assert operating.coverage_threshold(has_next, rows, cols, m, coverage=0.5) == 2.0
+
+
 def test_warning_names_the_remedy_only_below_the_warning_share():
     report = {"graph": {"samples": 1000, "samples_kept": 700, "samples_alive": 650},
               "operating_point": {"chosen_by": "fp_max", "fp_rate_train": 0.25}}
     line = operating.coverage_warning(report, "proj")
     assert "\n" not in line and "700 of 1000" in line and "vsprite label proj" in line and "--fp-max" in line
     report["graph"].update(samples_kept=950, samples_alive=900)
+    assert operating.coverage_warning(report) is None
+    report["graph"].update(samples_usable=900, samples_alive=700)   # 100 flagged: 78 % of the usable
+    assert "700 (78 % of the 900 usable)" in operating.coverage_warning(report)
+    report["graph"].update(samples_alive=750)
     assert operating.coverage_warning(report) is None

@@ -15,7 +15,7 @@ from numba import njit, prange
 
 from ..errors import FormatError, ParameterError
 from .graph import TransitionGraph, remove_dead_ends
-from .operating import COVERAGE, FP_MAX, choose_threshold
+from .operating import COVERAGE, FP_MAX, choose_threshold, usable_count
 
 #: A false positive (accepting a bad transition) costs 10× a false negative.
 FP_COST = {0: 10, 1: 1}
@@ -484,7 +484,7 @@ def train(folder, *, C: float = 1.0, threshold: float = 0.0, fp_target: float | 
         graph, accepted = source.graph(clf, k_best)
         progress.update()
         _checks.usable_graph(graph, folder, op["threshold"])
-        report = _report(labels, y, held, graph, accepted, op)
+        report = _report(labels, y, held, graph, accepted, op, usable_count(lib.has_next()))
         inputs = {name: _store.sha256_file(paths[name]) for name in (source.name, "labels.jsonl")}
         params = {"C": C, "threshold": threshold, "fp_target": fp_target, "coverage": coverage,
                   "fp_max": fp_max, "k_best": k_best, "test_size": test_size, "seed": seed}
@@ -498,8 +498,10 @@ def train(folder, *, C: float = 1.0, threshold: float = 0.0, fp_target: float | 
     return report
 
 
-def _report(labels, y: np.ndarray, held: dict, graph: TransitionGraph, accepted: float, op: dict) -> dict:
-    """The training report of ``metric.json`` (ROC curves left out)."""
+def _report(labels, y: np.ndarray, held: dict, graph: TransitionGraph, accepted: float, op: dict,
+            usable: int) -> dict:
+    """The training report of ``metric.json`` (ROC curves left out); ``usable``:
+    ``operating.usable_count`` of the library."""
     strip = {name: {k: v for k, v in held[name].items() if k not in ("fpr", "tpr")}
              for name in ("learned", "l2")}
     deg = np.diff(graph.indptr)
@@ -508,6 +510,6 @@ def _report(labels, y: np.ndarray, held: dict, graph: TransitionGraph, accepted:
             "unusable": int(len(labels) - y.size),
             "held_out": {k: v for k, v in held.items() if k not in ("learned", "l2")} | strip,
             "operating_point": op, "accepted_pair_fraction": accepted,
-            "graph": {"samples": graph.n, "samples_kept": int(graph.alive.sum()),
+            "graph": {"samples": graph.n, "samples_usable": usable, "samples_kept": int(graph.alive.sum()),
                       "samples_alive": int(np.sum(graph.alive & (deg >= op["min_successors"]))),
                       "dead_ends_removed": graph.info["dead_ends_removed"], "edges": graph.n_edges}}

@@ -8,8 +8,9 @@ when its *margin* m_ij = min(decision(x_i,j−1), decision(x_i+1,j)) ≥ θ. Low
 only adds transitions, so the share of samples the graph keeps (the largest
 strongly connected part, :func:`graph.remove_dead_ends`, counting only samples
 with at least ``min_successors`` successors in it) never shrinks: the highest θ
-that keeps ``coverage`` of the samples is found by bisection over the sorted
-margins. The paper fixes neither the threshold nor what "enough transitions"
+that keeps ``coverage`` of the *usable* samples (:func:`usable_count`: those with
+a natural successor; flagged samples and run ends can have no transition) is
+found by bisection over the sorted margins. The paper fixes neither the threshold nor what "enough transitions"
 means; docs/how-it-works.md gives the choice.
 """
 from __future__ import annotations
@@ -81,6 +82,14 @@ def dense_margins(score: np.ndarray, has_next: np.ndarray, *, k: int = TOP_K, bl
         np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
 
 
+def usable_count(has_next: np.ndarray) -> int:
+    """Samples that can be alive at all: those with a natural successor ((N,) bool
+    ``has_next``). A flagged sample (``SpriteLibrary.has_next``), its predecessor
+    and the last sample of a run have no transition out, so no threshold can keep
+    them; the coverage target counts only the others."""
+    return int(np.count_nonzero(has_next))
+
+
 def alive(has_next: np.ndarray, rows: np.ndarray, cols: np.ndarray, *,
           min_successors: int = MIN_SUCCESSORS) -> np.ndarray:
     """(N,) bool: samples of the graph of transitions (rows → cols) plus every
@@ -97,13 +106,13 @@ def alive(has_next: np.ndarray, rows: np.ndarray, cols: np.ndarray, *,
 def coverage_threshold(has_next: np.ndarray, rows: np.ndarray, cols: np.ndarray, margin: np.ndarray, *,
                        coverage: float = COVERAGE, min_successors: int = MIN_SUCCESSORS) -> float:
     """The highest threshold θ at which the transitions with margin ≥ θ keep at
-    least ``coverage`` of the samples :func:`alive`; −inf when even all of them
-    do not."""
+    least ``coverage`` of the usable samples (:func:`usable_count`) :func:`alive`;
+    −inf when even all of them do not."""
     if not 0 < coverage <= 1:
         raise ParameterError(f"coverage must be in (0, 1], got {coverage!r}")
     order = np.argsort(-margin, kind="stable")
     rows, cols, margin = rows[order], cols[order], margin[order]
-    need = coverage * has_next.size
+    need = coverage * usable_count(has_next)
 
     def enough(count: int) -> bool:
         return alive(has_next, rows[:count], cols[:count], min_successors=min_successors).sum() >= need
@@ -160,19 +169,29 @@ def choose_threshold(neg_scores: np.ndarray, has_next: np.ndarray, rows: np.ndar
             "coverage_target": coverage, "min_successors": min_successors}
 
 
+def usable_of(graph: dict) -> int:
+    """Usable samples of a training report's ``graph`` (reports before
+    ``samples_usable`` existed: all samples)."""
+    return int(graph.get("samples_usable", graph["samples"]))
+
+
 def coverage_line(graph: dict) -> str:
-    """'graph keeps N of M samples (X %)' of a training report's ``graph``."""
-    n = max(graph["samples"], 1)
+    """'graph keeps N of M samples (X %)' of a training report's ``graph``, and
+    the share of the usable samples with a choice of successor."""
+    n, usable = max(graph["samples"], 1), usable_of(graph)
+    left_out = "" if usable == graph["samples"] else (
+        f"; {graph['samples'] - usable} flagged or run ends can have no transition")
     return (f"graph keeps {graph['samples_kept']} of {graph['samples']} samples "
             f"({100 * graph['samples_kept'] / n:.0f} %), {graph['samples_alive']} "
-            f"({100 * graph['samples_alive'] / n:.0f} %) with a choice of successor")
+            f"({100 * graph['samples_alive'] / max(usable, 1):.0f} % of the {usable} usable) "
+            f"with a choice of successor{left_out}")
 
 
 def coverage_warning(report: dict, folder="DIR") -> str | None:
     """One line with the remedy when the graph keeps fewer than WARN_COVERAGE
-    of the samples, else None."""
+    of the usable samples alive, else None."""
     g, op = report["graph"], report["operating_point"]
-    if g["samples_alive"] >= WARN_COVERAGE * g["samples"]:
+    if g["samples_alive"] >= WARN_COVERAGE * usable_of(g):
         return None
     why = (f"even accepting {100 * op['fp_rate_train']:.0f} % of the bad training transitions"
            if op["chosen_by"] == "fp_max" else "at this operating point")

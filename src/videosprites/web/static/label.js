@@ -123,8 +123,8 @@ function showReport(report) {
     `${held.n[0] + held.n[1]} held-out transitions; trained on ${report.used[0]} unacceptable ` +
     `and ${report.used[1]} acceptable, measured against ${held.against ?? "labels of unknown source (train again)"}. ` +
     `The graph keeps ${g.samples_kept} of ${g.samples} samples (${pct(g.samples_kept / g.samples)}), ` +
-    `${g.samples_alive} with a choice of successor` +
-    (g.samples_alive < 0.8 * g.samples ? ": label more pairs, then train again." : ".");
+    `${g.samples_alive} of the ${g.samples_usable ?? g.samples} usable with a choice of successor` +
+    (g.samples_alive < 0.8 * (g.samples_usable ?? g.samples) ? ": label more pairs, then train again." : ".");
   const key = JSON.stringify(report);
   if (ui.reportShown !== key) {  // a new training: reload the curve past the cache
     $("roc").src = `/out/roc.png?v=${Date.now()}`;
