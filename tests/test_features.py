@@ -7,8 +7,9 @@ import pytest
 
 from videosprites.similarity import kernels as _kernels, features
 from videosprites.errors import ParameterError, StaleError
-from videosprites.similarity.features import (compute_features, l2_distance, load_features, pair_features,
-                                   pair_features_block)
+from videosprites.similarity.align import heading_aligned
+from videosprites.similarity.features import (MIN_SPEED, compute_features, l2_distance, load_features,
+                                              pair_features, pair_features_block)
 from videosprites.library import SpriteLibrary
 
 from conftest import assert_clean_error, run_cli
@@ -276,7 +277,8 @@ def test_compute_and_load_round_trip(project):
     folder, lib = project
     path = compute_features(folder, block=5, l2_filter=1)
     f, l2 = load_features(folder)
-    np.testing.assert_array_equal(f, pair_features(lib.stack, lib.velocity, lib.area))
+    np.testing.assert_array_equal(f, pair_features(heading_aligned(lib.stack, lib.velocity, min_speed=MIN_SPEED),
+                                                   lib.velocity, lib.area))
     np.testing.assert_allclose(l2, l2_distance(lib.stack, has_next=lib.has_next(), m=1), atol=1e-5)
     with h5py.File(path) as h5:
         assert h5.attrs["kind"] == "features" and "done" not in h5
@@ -316,7 +318,8 @@ def test_partial_with_other_parameters_is_started_afresh(project, monkeypatch):
         compute_features(folder, block=4)
     monkeypatch.undo()
     compute_features(folder, block=6)
-    np.testing.assert_array_equal(load_features(folder)[0], pair_features(lib.stack, lib.velocity, lib.area))
+    np.testing.assert_array_equal(load_features(folder)[0], pair_features(
+        heading_aligned(lib.stack, lib.velocity, min_speed=MIN_SPEED), lib.velocity, lib.area))
 
 
 def test_changed_sprites_make_features_stale(project):
@@ -361,3 +364,21 @@ def test_pair_list_equals_the_dense_entries():
     np.testing.assert_allclose(got, dense[:, i, j], rtol=1e-6, atol=1e-6)
     with pytest.raises(ParameterError, match="sample indices"):
         features.pair_features_pairs(lib.stack, lib.velocity, lib.area, [0, 45], [1, 2])
+
+
+@pytest.mark.parametrize("vx, vy", [(1.0, 0.0), (0.0, 2.0), (-1.5, 1.5), (-0.3, -1.0)])
+def test_heading_alignment_turns_the_velocity_to_plus_x(vx, vy):
+    # A bar from the centre along the velocity (image coordinates, y down) ends
+    # along +x; a resting sample (speed below MIN_SPEED) is left as it was.
+    size, c = 41, 20
+    bar = np.zeros((size, size, 4), np.uint8)
+    d = np.array([vx, vy]) / np.hypot(vx, vy)
+    for r in np.linspace(0, 15, 60):
+        x, y = np.rint(c + r * d).astype(int)
+        bar[y, x] = (200, 100, 50, 255)
+    stack = np.stack([bar, bar])
+    out = heading_aligned(stack, np.array([[vx, vy], [0.5 * MIN_SPEED, 0.0]]), min_speed=MIN_SPEED)
+    ys, xs = np.nonzero(out[0, ..., 3] > 100)
+    assert np.all(np.abs(ys - c) <= 1) and xs.min() >= c - 1 and xs.max() >= c + 13
+    np.testing.assert_array_equal(out[1], bar)
+    assert out.dtype == np.uint8 and out.shape == stack.shape

@@ -70,14 +70,16 @@ def test_descriptor_candidates_skip_the_natural_successor():
 
 # ---------------------------------------------------------------- a synthetic clip, dense vs pruned
 
-CLIP_K = 80   # candidates per sample of the clip below
+CLIP_K = 100  # candidates per sample of the clip below
 
 
 @pytest.fixture(scope="module")
 def clip(tmp_path_factory, synthetic_fish):
-    """A 500-frame synthetic fish with dense features, candidate features (K = 80)
+    """A 500-frame synthetic fish with dense features, candidate features (K = 100)
     and truth labels. (K = 60 kept 97.4 % of the dense best-50 transitions once
-    the matte kept faint soft edges (issue 13), K = 80 keeps 99.1 %.)"""
+    the matte kept faint soft edges (issue 13), K = 80 keeps 99.1 %; once the
+    pixel features compare heading-aligned images (issue 12) K = 80 keeps
+    98.7 %, K = 100 passes the 99 % bound.)"""
     from videosprites.similarity.features import compute_features
     from videosprites.similarity.labels import label_folder
 

@@ -30,7 +30,9 @@ from .. import _store
 from . import prune
 from .._progress import bar
 from ..errors import InputError, ParameterError
-from .features import MIN_SPEED, Side, hashing, prepare_side, side_pair_features
+from .features import MIN_SPEED, Side, hashing, side_pair_features
+from .features import library_side as library_side_of
+from .align import ALIGN
 from ..library import FORMAT_VERSION as SPRITES_VERSION, successors_in
 
 FORMAT_VERSION = 1
@@ -108,11 +110,11 @@ def library_arrays(path: str | os.PathLike) -> Arrays:
 @functools.lru_cache(maxsize=1)
 def _library_side(path: str, mtime_ns: int) -> Side:
     lib = _library_arrays(path, mtime_ns)
-    return prepare_side(lib.stack, lib.velocity, lib.area)
+    return library_side_of(lib.stack, lib.velocity, lib.area)
 
 
 def library_side(path: str | os.PathLike) -> Side:
-    """``features.prepare_side`` of ``sprites.h5`` (the kernels' planes, 16 bytes
+    """``features.library_side`` of ``sprites.h5`` (the kernels' planes, 16 bytes
     per canvas pixel and sample), made once per process for all row blocks."""
     return _library_side(str(path), os.stat(path).st_mtime_ns)
 
@@ -276,7 +278,7 @@ def compute_candidates(folder: str | os.PathLike, *, k: int | None = None, block
                 raise InputError(f"{src} has fewer than 2 samples; rerun `vsprite extract` with other settings")
             k = default_k(lib.area.shape[0]) if k is None else k
             params = {"k": int(k), "block": int(block), "min_speed": float(min_speed), "thumb": prune.THUMB,
-                      "components": prune.COMPONENTS, "weights": list(prune.WEIGHTS)}
+                      "components": prune.COMPONENTS, "weights": list(prune.WEIGHTS), "align": ALIGN}
             lists = _search(lib, params)    # deterministic: equal to a partial file's lists
             if client is None:
                 library_side(src)           # the kernels' inputs, made while the file is hashed

@@ -33,6 +33,7 @@ import numpy as np
 from scipy.special import comb
 
 from . import kernels as _kernels
+from .align import ALIGN, heading_aligned
 from .. import _store
 from .._progress import bar
 from ..errors import InputError, ParameterError
@@ -93,6 +94,14 @@ def prepare_side(stack: np.ndarray, velocity: np.ndarray, area: np.ndarray, name
                              f"{velocity.shape} and {area.shape}; pass the same samples as the stack")
     pixels, mean_rgb = _kernels.prepare_stack(stack)
     return Side(pixels, velocity, mean_rgb, area)
+
+
+def library_side(stack: np.ndarray, velocity: np.ndarray, area: np.ndarray, *,
+                 min_speed: float = MIN_SPEED) -> Side:
+    """:func:`prepare_side` of a library's images as the pixel features compare
+    them: centroid-aligned and turned to a common heading
+    (:func:`align.heading_aligned`)."""
+    return prepare_side(heading_aligned(stack, velocity, min_speed=min_speed), velocity, area)
 
 
 def _block(x: Side, y: Side, rows: np.ndarray, cols: np.ndarray, *, min_speed: float,
@@ -429,10 +438,11 @@ def compute_features(folder: str | os.PathLike, *, block: int = BLOCK, l2_filter
         lib = SpriteLibrary.load(src)
         if lib.n == 0:
             raise InputError(f"{src} has no samples; rerun `vsprite extract` with other settings")
-        side = prepare_side(lib.stack, lib.velocity, lib.area)
+        side = library_side(lib.stack, lib.velocity, lib.area, min_speed=min_speed)
         inputs = {"sprites.h5": digest.result()}
     params = {"block": int(block), "l2_filter": int(l2_filter), "min_speed": float(min_speed),
-              "features": list(FEATURE_NAMES), "l2": "premultiplied RGBA in [0, 1]"}
+              "features": list(FEATURE_NAMES), "align": ALIGN,
+              "l2": "premultiplied RGBA in [0, 1]"}
     partial, out = folder / "features.h5.partial", folder / "features.h5"
     with _open_partial(partial, lib.n, params, inputs) as f:
         _fill(f, lib, side, params, quiet)
