@@ -7,8 +7,8 @@ import pytest
 
 from videosprites.similarity import kernels as _kernels, features
 from videosprites.errors import ParameterError, StaleError
-from videosprites.similarity.align import heading_aligned
-from videosprites.similarity.features import (MIN_SPEED, compute_features, l2_distance, load_features,
+from videosprites.similarity.align import ALIGN_SPEED, heading_aligned
+from videosprites.similarity.features import (compute_features, l2_distance, load_features,
                                               pair_features, pair_features_block)
 from videosprites.library import SpriteLibrary
 
@@ -277,7 +277,7 @@ def test_compute_and_load_round_trip(project):
     folder, lib = project
     path = compute_features(folder, block=5, l2_filter=1)
     f, l2 = load_features(folder)
-    np.testing.assert_array_equal(f, pair_features(heading_aligned(lib.stack, lib.velocity, min_speed=MIN_SPEED),
+    np.testing.assert_array_equal(f, pair_features(heading_aligned(lib.stack, lib.velocity),
                                                    lib.velocity, lib.area))
     np.testing.assert_allclose(l2, l2_distance(lib.stack, has_next=lib.has_next(), m=1), atol=1e-5)
     with h5py.File(path) as h5:
@@ -319,7 +319,7 @@ def test_partial_with_other_parameters_is_started_afresh(project, monkeypatch):
     monkeypatch.undo()
     compute_features(folder, block=6)
     np.testing.assert_array_equal(load_features(folder)[0], pair_features(
-        heading_aligned(lib.stack, lib.velocity, min_speed=MIN_SPEED), lib.velocity, lib.area))
+        heading_aligned(lib.stack, lib.velocity), lib.velocity, lib.area))
 
 
 def test_changed_sprites_make_features_stale(project):
@@ -369,7 +369,7 @@ def test_pair_list_equals_the_dense_entries():
 @pytest.mark.parametrize("vx, vy", [(1.0, 0.0), (0.0, 2.0), (-1.5, 1.5), (-0.3, -1.0)])
 def test_heading_alignment_turns_the_velocity_to_plus_x(vx, vy):
     # A bar from the centre along the velocity (image coordinates, y down) ends
-    # along +x; a resting sample (speed below MIN_SPEED) is left as it was.
+    # along +x; a slow sample (speed below ALIGN_SPEED) is left as it was.
     size, c = 41, 20
     bar = np.zeros((size, size, 4), np.uint8)
     d = np.array([vx, vy]) / np.hypot(vx, vy)
@@ -377,7 +377,7 @@ def test_heading_alignment_turns_the_velocity_to_plus_x(vx, vy):
         x, y = np.rint(c + r * d).astype(int)
         bar[y, x] = (200, 100, 50, 255)
     stack = np.stack([bar, bar])
-    out = heading_aligned(stack, np.array([[vx, vy], [0.5 * MIN_SPEED, 0.0]]), min_speed=MIN_SPEED)
+    out = heading_aligned(stack, np.array([[vx, vy], [0.9 * ALIGN_SPEED, 0.0]]))
     ys, xs = np.nonzero(out[0, ..., 3] > 100)
     assert np.all(np.abs(ys - c) <= 1) and xs.min() >= c - 1 and xs.max() >= c + 13
     np.testing.assert_array_equal(out[1], bar)

@@ -11,19 +11,25 @@ its jumps, measured against the true pose). Heading is what feature 1 (the
 velocity angle) measures; with the images turned to a common heading the
 silhouette terms measure the body's shape: the best jump per sample breaks
 the true phase half as often (29 % → 13 % on the fish, with true labels).
-A sample slower than ``min_speed`` has no direction and is compared as it
-was extracted.
+A sample slower than :data:`ALIGN_SPEED` is compared as it was extracted:
+its velocity direction is noise (on the legged creature, which stands still
+a quarter of the time, the direction of a sample at 0.1–0.3 px/frame is off
+its true heading by 1.55 rad in the median, at 0.3–0.6 by 0.34, at 0.6–1 by
+0.07), and turning its image by it would throw away the heading that only the
+image still shows.
 """
 from __future__ import annotations
 
 import numpy as np
 from scipy import ndimage
 
+#: Speed (source px/frame) from which a sample's image is turned to its velocity.
+ALIGN_SPEED = 0.5
 #: ``features.h5``/``candidates.h5`` parameter naming how the images are aligned.
-ALIGN = "centroid, velocity along +x"
+ALIGN = f"centroid; velocity along +x from {ALIGN_SPEED} px/frame"
 
 
-def heading_aligned(stack: np.ndarray, velocity: np.ndarray, *, min_speed: float) -> np.ndarray:
+def heading_aligned(stack: np.ndarray, velocity: np.ndarray, *, min_speed: float = ALIGN_SPEED) -> np.ndarray:
     """Each analysis image turned about the canvas centre (the centroid) by its
     velocity angle, so that the velocity points along +x.
 

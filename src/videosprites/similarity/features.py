@@ -96,12 +96,11 @@ def prepare_side(stack: np.ndarray, velocity: np.ndarray, area: np.ndarray, name
     return Side(pixels, velocity, mean_rgb, area)
 
 
-def library_side(stack: np.ndarray, velocity: np.ndarray, area: np.ndarray, *,
-                 min_speed: float = MIN_SPEED) -> Side:
+def library_side(stack: np.ndarray, velocity: np.ndarray, area: np.ndarray) -> Side:
     """:func:`prepare_side` of a library's images as the pixel features compare
     them: centroid-aligned and turned to a common heading
     (:func:`align.heading_aligned`)."""
-    return prepare_side(heading_aligned(stack, velocity, min_speed=min_speed), velocity, area)
+    return prepare_side(heading_aligned(stack, velocity), velocity, area)
 
 
 def _block(x: Side, y: Side, rows: np.ndarray, cols: np.ndarray, *, min_speed: float,
@@ -438,7 +437,7 @@ def compute_features(folder: str | os.PathLike, *, block: int = BLOCK, l2_filter
         lib = SpriteLibrary.load(src)
         if lib.n == 0:
             raise InputError(f"{src} has no samples; rerun `vsprite extract` with other settings")
-        side = library_side(lib.stack, lib.velocity, lib.area, min_speed=min_speed)
+        side = library_side(lib.stack, lib.velocity, lib.area)
         inputs = {"sprites.h5": digest.result()}
     params = {"block": int(block), "l2_filter": int(l2_filter), "min_speed": float(min_speed),
               "features": list(FEATURE_NAMES), "align": ALIGN,
