@@ -15,8 +15,11 @@ Per creature (N = 2000 frames, 320×240, built with the CLI):
   pairs, half random, subsampled to that share (as a person labelling proposals
   would meet them): samples alive, path completed, steering cosine.
 
-Mouse: ``vsprite make`` as a fresh process, samples the graph keeps; reference: the
-same command of the code before issue 12 (``BASE_SRC``) when given.
+Mouse: ``vsprite make --ignore 0,0,640,45`` as a fresh process (warm compile
+cache), its wall and CPU time and the load average beside it, and the share of
+the usable samples (those with a natural successor; flagged ones have no
+transition) the graph keeps alive; reference: the same command of the code
+before issue 12 (``BASE_SRC``) when given.
 """
 from __future__ import annotations
 
@@ -39,6 +42,8 @@ FRAMES, SIZE = 2000, "320x240"
 TEST_LABELS, TRAIN_LABELS = 3000, 3000
 SHARES = (0.10, 0.25, 0.50)
 BEAM, STEER_FRAMES = 5000, 2000
+#: The mouse clip's caption band, left out of extraction (as in README's demo).
+MOUSE_IGNORE = "0,0,640,45"
 #: Source tree of the code before issue 12, for the mouse reference timing (optional).
 BASE_SRC = os.environ.get("VSPRITES_BASE_SRC")
 
@@ -165,7 +170,7 @@ def _drive(truth: Truth, folder: Path) -> dict:
     session = run_commands(Controller(lib, graph, tables), random_commands(STEER_FRAMES, 8, seed=0))
     m = steering_measures(lib, graph, session.sample, session.command, tables.unit, names=tables.directions)
     g = report["graph"]
-    return {"report": report, "alive": g["samples_alive"] / g["samples"], "kept": g["samples_kept"] / g["samples"],
+    return {"report": report, "alive": g["samples_alive"] / g["samples_usable"], "kept": g["samples_kept"] / g["samples"],
             "finished": doc["search"]["finished"], "path_jumps": pose_jumps(truth, path_samples),
             "cosine": m["mean_cosine_after_delay"], "steer_jumps": pose_jumps(truth, np.asarray(session.sample))}
 
@@ -224,7 +229,7 @@ def _make_time(video: Path, out: Path, src: str | None) -> tuple[float, float, s
     env = dict(os.environ, **({"PYTHONPATH": src} if src else {}))
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    proc = _cli("make", video, "-o", out, env=env)
+    proc = _cli("make", video, "--ignore", MOUSE_IGNORE, "-o", out, env=env)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime), proc.stdout
@@ -247,9 +252,11 @@ def mouse_rows(root: Path) -> list[dict]:
     line = next((ln for ln in out.splitlines() if ln.startswith("train:")), "")
     return [row(STAGE, "mouse: `vsprite make` as a fresh process", f"{t_new:.1f} s wall, {cpu_new:.1f} s CPU",
                 ref, ratio,
-                notes=f"graph keeps {g['samples_kept']} of {g['samples']} samples "
-                      f"({100 * g['samples_kept'] / g['samples']:.0f} %), {g['samples_alive']} alive with a choice; "
-                      f"targets ≥ 90 %, ≤ 60 s; make says: {line}")]
+                notes=f"--ignore {MOUSE_IGNORE}; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores "
+                      f"after the run; graph keeps {g['samples_kept']} of {g['samples']} samples "
+                      f"({100 * g['samples_kept'] / g['samples']:.0f} %), {g['samples_alive']} alive with a choice "
+                      f"({100 * g['samples_alive'] / g['samples_usable']:.0f} % of the {g['samples_usable']} usable; "
+                      f"the others are flagged by extract or end a run); targets ≥ 90 %, ≤ 60 s; make says: {line}")]
 
 
 def run(quick: bool) -> list[dict]:
