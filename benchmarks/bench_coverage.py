@@ -155,7 +155,8 @@ def _drive(truth: Truth, folder: Path) -> dict:
     from videosprites.motion.control import Controller, build_tables
     from videosprites.similarity.metric import train
     from videosprites.motion.path import figure_eight
-    from videosprites.motion.quality import steering_measures
+    from videosprites.motion.steer_quality import steering_measures
+    from videosprites.similarity.graph import TransitionGraph
     from videosprites.render.compose import source_size
     from videosprites.motion.session import load_project, random_commands, run_commands
 
@@ -167,12 +168,14 @@ def _drive(truth: Truth, folder: Path) -> dict:
     path_samples = np.array([f["sample"] for f in doc["frames"]])
     lib, graph = load_project(folder, stack=True)
     tables = build_tables(graph, lib.velocity)
-    session = run_commands(Controller(lib, graph, tables), random_commands(STEER_FRAMES, 8, seed=0))
-    m = steering_measures(lib, graph, session.sample, session.command, tables.unit, names=tables.directions)
+    ctl = Controller(lib, graph, tables)
+    session = run_commands(ctl, random_commands(STEER_FRAMES, 8, seed=0))
+    m = steering_measures(lib, TransitionGraph.load(folder / "transitions.h5"), session.sample, session.position,
+                          session.command, tables.unit, canvas=ctl.canvas, names=tables.directions)
     g = report["graph"]
     return {"report": report, "alive": g["samples_alive"] / g["samples_usable"], "kept": g["samples_kept"] / g["samples"],
             "finished": doc["search"]["finished"], "path_jumps": pose_jumps(truth, path_samples),
-            "cosine": m["mean_cosine_after_delay"], "steer_jumps": pose_jumps(truth, np.asarray(session.sample))}
+            "cosine": m["mean_cosine"], "steer_jumps": pose_jumps(truth, np.asarray(session.sample))}
 
 
 def say(r: dict) -> dict:
