@@ -16,7 +16,7 @@ from ..similarity.graph import TransitionGraph
 from ..similarity.labels import N_PAIRS, LabelStore, truth_labels
 from ..similarity.metric import (TransitionClassifier, check_label_counts, held_out_report, source_of,
                                  usable_labels)
-from ..similarity.operating import COVERAGE, FP_MAX, choose_threshold
+from ..similarity.operating import COVERAGE, FP_MAX, choose_threshold, usable_count
 from ..similarity.source import feature_source
 
 
@@ -95,7 +95,7 @@ def train(folder, *, C: float = 1.0, threshold: float = 0.0, fp_target: float | 
         graph, accepted = source.graph(clf, k_best)
         progress.update()
         _checks.usable_graph(graph, folder, op["threshold"])
-        report = _report(labels, y, held, graph, accepted, op)
+        report = _report(labels, y, held, graph, accepted, op, usable_count(lib.has_next()))
         inputs = {name: _store.sha256_file(paths[name]) for name in (source.name, "labels.jsonl")}
         params = {"C": C, "threshold": threshold, "fp_target": fp_target, "coverage": coverage,
                   "fp_max": fp_max, "k_best": k_best, "test_size": test_size, "seed": seed}
@@ -109,8 +109,10 @@ def train(folder, *, C: float = 1.0, threshold: float = 0.0, fp_target: float | 
     return report
 
 
-def _report(labels, y: np.ndarray, held: dict, graph: TransitionGraph, accepted: float, op: dict) -> dict:
-    """The training report of ``metric.json`` (ROC curves left out)."""
+def _report(labels, y: np.ndarray, held: dict, graph: TransitionGraph, accepted: float, op: dict,
+            usable: int) -> dict:
+    """The training report of ``metric.json`` (ROC curves left out); ``usable``:
+    ``operating.usable_count`` of the library."""
     strip = {name: {k: v for k, v in held[name].items() if k not in ("fpr", "tpr")}
              for name in ("learned", "l2")}
     deg = np.diff(graph.indptr)
@@ -119,6 +121,6 @@ def _report(labels, y: np.ndarray, held: dict, graph: TransitionGraph, accepted:
             "unusable": int(len(labels) - y.size),
             "held_out": {k: v for k, v in held.items() if k not in ("learned", "l2")} | strip,
             "operating_point": op, "accepted_pair_fraction": accepted,
-            "graph": {"samples": graph.n, "samples_kept": int(graph.alive.sum()),
+            "graph": {"samples": graph.n, "samples_usable": usable, "samples_kept": int(graph.alive.sum()),
                       "samples_alive": int(np.sum(graph.alive & (deg >= op["min_successors"]))),
                       "dead_ends_removed": graph.info["dead_ends_removed"], "edges": graph.n_edges}}
