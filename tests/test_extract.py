@@ -392,7 +392,10 @@ def test_cstart_fish(cstart, cstart_project):
 def test_stytra_fish(stytra, tmp_path):
     lib = E.extract(stytra, tmp_path / "p")
     assert lib.frame.min() >= 5  # frames 0-4 are empty background
-    _check_real(lib, np.arange(5, 385), *_reference(stytra, 25, lib))
+    # the fish drifts slowly: the median plate held a faint ghost of it (164 px, ~16 grey levels),
+    # which the mode plate removes, so more of the faint tail is kept and the centroid sits
+    # ~8.7 px from the threshold-25 blob's (which loses that tail)
+    _check_real(lib, np.arange(5, 385), *_reference(stytra, 25, lib), far=10.0)
     assert lib.position[:, 0][-20:].mean() > lib.position[:, 0][:20].mean() + 20  # drifts right
 
 

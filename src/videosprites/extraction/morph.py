@@ -256,3 +256,43 @@ def segment(d: np.ndarray, threshold: float, min_area: int) -> tuple[np.ndarray,
 def _kept(labels, sizes, boxes, min_area):
     ids = np.flatnonzero(sizes[1:] >= min_area) + 1
     return labels, ids, sizes[ids], [np.s_[b[0]:b[2] + 1, b[1]:b[3] + 1] for b in boxes[ids]]
+
+
+def keep_edges_and_thin_parts(grown: np.ndarray, strong: np.ndarray, core: np.ndarray, edge: int,
+                              broad: int) -> np.ndarray:
+    """Limit a hysteresis-grown mask to what the object can be: its strong
+    pixels, a soft edge of ``edge`` px around them, thin parts (a tail, a leg)
+    and low-contrast patches the object encloses — but not a *broad* faint
+    band open to the outside, which is a shadow or a reflection (the mouse's
+    soft shadow is a 10–15 px band at ~⅓ of its contrast along the body).
+
+    A faint pixel (``grown`` but more than ``edge`` px from ``strong``, and
+    not in a thin part of ``core``) is broad when it survives an opening with
+    a (2·broad+1)² square, i.e. lies in a faint region at least that wide. Broad regions that touch a pixel
+    outside ``grown`` are dropped, with whatever is then cut off from the
+    confident ``core`` (a tail over the threshold whose base lies in the
+    shadow stays; the tail's own fainter shadow goes).
+
+    Parameters
+    ----------
+    grown : (h, w) bool ndarray, :func:`grow`'s mask.
+    strong : (h, w) bool ndarray, the object's high-contrast pixels (⊂ core).
+    core : (h, w) bool ndarray, its pixels over the mask threshold (⊂ grown).
+    edge, broad : radii in px.
+
+    Returns
+    -------
+    (h, w) bool ndarray ⊂ grown, ⊇ strong.
+    """
+    def opened(mask):
+        return square_filter(square_filter(mask, broad, dilate=False), broad, dilate=True) & mask
+
+    faint = grown & ~square_filter(strong, edge, dilate=True) & ~(core & ~opened(core))  # thin core parts stay
+    wide = opened(faint)
+    if not wide.any():
+        return grown
+    labels, ids, _, _ = components(wide, 1)
+    open_ids = np.unique(labels[square_filter(~grown, 1, dilate=True) & wide])
+    keep = grown & ~np.isin(labels, open_ids[open_ids > 0])
+    parts, kept, _, _ = components(keep, 1)
+    return np.isin(parts, np.unique(parts[core & keep]))

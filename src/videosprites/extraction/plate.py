@@ -103,10 +103,85 @@ def background_plate(path, info: VideoInfo, *, key: tuple[int, int, int] | None 
             raise InputError(f"background plate {background} is {plate.shape[1]}×{plate.shape[0]} "
                              f"but the video is {info.width}×{info.height}: give a plate of the same size")
         return plate, samples
-    if is_gray(samples):  # one channel's median, a third of the work
-        gray = np.median(samples[..., 0], axis=0).round().astype(np.uint8)
-        return np.repeat(gray[..., None], 3, axis=2), samples
-    return np.median(samples, axis=0).round().astype(np.uint8), samples
+    gray = is_gray(samples)
+    work = samples[..., :1] if gray else samples  # one channel's median, a third of the work
+    plate = mode_plate(work, np.median(work, axis=0).round().astype(np.uint8))
+    return (np.repeat(plate, 3, axis=2) if gray else plate), samples
+
+
+MODE_SIGMA = 3.0   # half-width, in noise σ, of the window of values taken as one background value ...
+MODE_FLOOR = 10.0  # ... and at least this many grey levels (compression noise)
+
+
+@numba.njit(cache=True, nogil=True)
+def _mode_kernel(samples, median, gain, tol):  # pragma: no cover - numba
+    """:func:`mode_plate` on (K, H, W, C) uint8 samples, (H, W, C) median, (K,) gains."""
+    k, h, w, nc = samples.shape
+    out = median.copy()
+    v = np.empty((k, nc))
+    near = np.empty(k, np.bool_)
+    for y in range(h):
+        for x in range(w):
+            count = 0
+            for i in range(k):
+                m = 0.0
+                for c in range(nc):
+                    v[i, c] = samples[i, y, x, c] / gain[i]
+                    m = max(m, abs(v[i, c] - median[y, x, c]))
+                count += m <= tol
+            if 2 * count > k:
+                continue  # the median lies in the majority: it is the background
+            best, centre = -1, 0
+            for j in range(k):
+                n = 0
+                for i in range(k):
+                    m = 0.0
+                    for c in range(nc):
+                        m = max(m, abs(v[i, c] - v[j, c]))
+                    n += m <= tol
+                if n > best:
+                    best, centre = n, j
+            for i in range(k):
+                m = 0.0
+                for c in range(nc):
+                    m = max(m, abs(v[i, c] - v[centre, c]))
+                near[i] = m <= tol
+            for c in range(nc):
+                out[y, x, c] = np.uint8(min(255.0, np.rint(np.median(v[near, c]))))
+    return out
+
+
+def mode_plate(samples: np.ndarray, median: np.ndarray) -> np.ndarray:
+    """The background as the most frequent value of each pixel, not its median.
+
+    The temporal median is the background only where the object covers a
+    pixel in fewer than half the samples; an animal that rests for half a
+    short clip leaves its ghost in it, and every frame then shows that ghost
+    as foreground joined to the animal (a false merge) or the animal over its
+    own ghost with holes (a false split). Where fewer than half the samples
+    lie within the tolerance τ of the median, the plate is instead the median
+    of the largest set of samples within τ of one sample (a mode): the
+    background repeats one value up to noise while a moving, bending animal
+    shows many. Each sample is divided by its light (:func:`fit_light`
+    against the median) first, so a lighting drift is not taken for an
+    object. τ = max(:data:`MODE_SIGMA` σ, :data:`MODE_FLOOR`) with σ the
+    robust noise of the samples against the median (:func:`noise_level`).
+
+    Parameters
+    ----------
+    samples : (K, H, W, C) uint8 ndarray, the sampled frames (C = 1 or 3).
+    median : (H, W, C) uint8 ndarray, their temporal median.
+
+    Returns
+    -------
+    (H, W, C) uint8 ndarray.
+    """
+    frames, ref = (samples, median) if samples.shape[-1] == 3 else (samples[..., 0], median[..., 0])
+    full = ref.astype(np.int16)
+    gain = np.array([fit_light(f, full) for f in frames])
+    sigma = noise_level(sample_differences(frames, ref))
+    return _mode_kernel(np.ascontiguousarray(samples), np.ascontiguousarray(median), gain,
+                        max(MODE_SIGMA * sigma, MODE_FLOOR))
 
 
 def is_gray(*images: np.ndarray) -> bool:

@@ -19,7 +19,7 @@ from .plate import fit_light
 
 MIN_AREA = 10        # px; smaller components are noise
 ROI_MARGIN = 8       # px searched around the predicted crop, plus 3 × the last displacement
-MERGE_RATIO = 1.4    # confident size over the reference above which another object has joined ...
+MERGE_RATIO = 1.4    # strong size over the reference above which another object has joined ...
 SPLIT_RATIO = 0.6    # ... below which the object split or is partly hidden
 SETTLED = 1.2        # a merge (split) lasts until the ratio is back under (over 1/) this
 MAX_FRACTION = 0.1   # a component covering more of the frame is never the object
@@ -29,6 +29,8 @@ LOOK_TOL = 30.0      # grey levels: largest channel difference of the mean colou
                      # (20 lost two frames of the C-start, whose mean grey swings while it bends)
 GROW_SIGMA = 1.6     # hysteresis: weak threshold on the 3×3 mean difference, in noise σ ...
 GROW_FRACTION = 0.4  # ... and at least this fraction of the mask threshold
+STRONG = 0.5         # strong pixels: difference ≥ this × the core's median difference (and the threshold)
+BROAD = 3            # px: a faint band open to the outside wider than 2·BROAD+1 is a shadow, not the object
 
 #: Sample quality flags (bits of ``sprites.h5``'s ``flags``).
 FLAG_AREA, FLAG_SHAPE, FLAG_BORDER, FLAG_MERGED, FLAG_PARTIAL = 1, 2, 4, 8, 16
@@ -97,7 +99,7 @@ class Tracker:
         self.shift = (0.0, 0.0)
         self.areas: deque = deque(maxlen=REFERENCE)
         self.looks: deque = deque(maxlen=REFERENCE)
-        self.sizes: deque = deque(maxlen=REFERENCE)   # their confident components' pixel counts
+        self.sizes: deque = deque(maxlen=REFERENCE)   # their strong pixel counts (:meth:`_strong`)
         self.seen: tuple[float, float] | None = None   # where the object was last seen
         self.light = 1.0
         self.flags = 0   # flags of the last sample
@@ -105,7 +107,7 @@ class Tracker:
     # ------------------------------------------------------------ reference
     @property
     def reference(self) -> tuple[float, np.ndarray, float] | None:
-        """(median area, mean look, median confident size) of the recent
+        """(median area, mean look, median strong size) of the recent
         unflagged samples, or None."""
         if len(self.areas) < 3:
             return None
@@ -134,7 +136,15 @@ class Tracker:
         px = (region if self.lut is None else self.lut[region])[mask].astype(np.float64)
         return px.mean(axis=0, keepdims=px.ndim == 1) / self.light
 
-    def _choose(self, region, labels, ids, sizes, origin) -> int | None:
+    def _strong(self, d: np.ndarray, core: np.ndarray) -> np.ndarray:
+        """(h, w) bool: the pixels of the component ``core`` whose difference is
+        at least :data:`STRONG` × its median (and the threshold): the object
+        without the soft shadow a dark animal casts (about a third of its
+        contrast), whose size swings near a wall. Their count is the size the
+        merge and split tests compare."""
+        return core & (d >= max(self.threshold, STRONG * float(np.median(d[core]))))
+
+    def _choose(self, d, region, labels, ids, sizes, origin) -> int | None:
         """Index into ``ids`` of the object: nearest the prediction while
         tracking; nearest ``pick`` (else largest) at the start; after a loss the
         one whose size and look match the reference, nearest where it was seen."""
@@ -149,9 +159,11 @@ class Tracker:
         if ref is None:
             near = None if self.pick is None else (self.pick[0] - origin[0], self.pick[1] - origin[1])
             return int(index[_matte.choose(labels, ids, sizes, near)])
-        same = np.abs(np.log(sizes / ref[2])) < np.log(MERGE_RATIO)
-        for k in np.flatnonzero(same):
-            same[k] = np.abs(self._look(region, labels == ids[k]) - ref[1]).max() <= LOOK_TOL
+        same = np.zeros(len(ids), bool)
+        for k in range(len(ids)):
+            comp = labels == ids[k]
+            same[k] = (abs(np.log(self._strong(d, comp).sum() / ref[2])) < np.log(MERGE_RATIO)
+                       and np.abs(self._look(region, comp) - ref[1]).max() <= LOOK_TOL)
         if not same.any():
             return None
         ids, sizes, index = ids[same], sizes[same], index[same]
@@ -159,28 +171,32 @@ class Tracker:
         return int(index[_matte.choose(labels, ids, sizes, near)])
 
     def _find(self, image: np.ndarray, box) -> tuple[_matte.Cutout, np.ndarray, int] | None:
-        """The object's cutout in ``box``, its mean look and its confident size, or None."""
+        """The object's cutout in ``box``, its mean look and its strong size, or None."""
         x0, y0, x1, y1 = box
         region, plate = image[y0:y1, x0:x1], self._plate(y0, y1, x0, x1)
         d = _matte.difference(region, plate, None if self.keep is None else self.keep[y0:y1, x0:x1], self.lut)
         labels, ids, sizes, boxes = _morph.segment(d, self.threshold, MIN_AREA)
         if len(ids) == 0:
             return None
-        j = self._choose(region, labels, ids, sizes, (x0, y0))
+        j = self._choose(d, region, labels, ids, sizes, (x0, y0))
         if j is None:
             return None
-        mask = _morph.grow(d, labels, ids[j], self.low)
+        core = labels == ids[j]
+        strong = self._strong(d, core)
+        mask = _morph.keep_edges_and_thin_parts(_morph.grow(d, labels, ids[j], self.low), strong, core,
+                                                self.feather, BROAD)
         ref = self.reference
         if mask.sum() > (self.max_area if ref is None else IMPLAUSIBLE * ref[0]):
-            mask = labels == ids[j]  # leaked into a shadow or a lighting change: the core only
+            mask = core  # leaked into a shadow or a lighting change: the core only
+            strong = core
         ys, xs = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
         pad = self.feather + 1
         sl = (slice(max(0, ys[0] - pad), min(d.shape[0], ys[-1] + 1 + pad)),
               slice(max(0, xs[0] - pad), min(d.shape[1], xs[-1] + 1 + pad)))
         cut = _matte.matte(region[sl], plate[sl], d[sl], mask[sl], self.lo, self.hi, self.feather,
                            (x0 + sl[1].start, y0 + sl[0].start), lut=self.lut, out=self.out,
-                           noise=self.noise, seed=labels[sl] == ids[j])
-        return cut, self._look(region[sl], labels[sl] == ids[j]), int(sizes[j])
+                           noise=self.noise, seed=strong[sl])
+        return cut, self._look(region[sl], labels[sl] == ids[j]), int(strong.sum())
 
     def touches(self, cut: _matte.Cutout, box, *, inner: bool) -> bool:
         """True when the crop reaches an edge of ``box`` = (x0, y0, x1, y1); with
@@ -199,7 +215,7 @@ class Tracker:
 
         The box around the predicted position is tried, then one four times
         wider, then the whole frame, until the object lies inside the box.
-        A sample whose confident size leaves [SPLIT_RATIO, MERGE_RATIO] × the reference
+        A sample whose strong size leaves [SPLIT_RATIO, MERGE_RATIO] × the reference
         is kept but flagged merged or partial, and ends the run; the flag stays
         until the area is back within SETTLED of the reference.
         """
@@ -215,9 +231,9 @@ class Tracker:
             return Step(None, 0, True, "lost" if was is not None else None, self.light)
         cut, look, size = found
         ref = self.reference
-        # merged when the confident core or the grown matte (hysteresis can walk
+        # merged when the strong size or the grown matte (hysteresis can walk
         # into a touching object's faint pixels) outgrows the reference; partial
-        # by the core alone (the grown faint parts are noisier)
+        # by the strong size alone (the grown faint parts are noisier)
         ratio = 1.0 if ref is None else size / ref[2]
         grown = 1.0 if ref is None else max(ratio, cut.area / ref[0])
         if ref is not None and cut.area > IMPLAUSIBLE * ref[0]:  # no sprite far larger than the object
