@@ -110,3 +110,54 @@ def test_flagged_samples_leave_the_graph_and_old_files_read(tmp_path):
         f.attrs["format_version"] = 1
     old = SpriteLibrary.load(tmp_path / "sprites.h5")
     assert old.flags.tolist() == [0, 0, 0, 0] and old.light.tolist() == [1, 1, 1, 1]
+
+
+def test_mode_plate_removes_the_ghost_of_a_resting_animal():
+    from videosprites.extraction.plate import mode_plate
+
+    rng = np.random.default_rng(0)
+    k, h, w = 21, 96, 128
+    gain = np.linspace(1.0, 0.8, k)  # a lighting drift is not an object
+    frames = 150 * gain[:, None, None] + rng.normal(0, 2, (k, h, w))
+    rest = np.zeros((h, w), bool)
+    rest[30:50, 40:70] = True
+    # the animal lies there in 12 of 21 frames, bending: its grey changes frame to frame
+    frames[:12, rest] = rng.uniform(30, 110, (12, 1))
+    samples = np.clip(np.rint(frames), 0, 255).astype(np.uint8)[..., None]
+    median = np.median(samples, axis=0).round().astype(np.uint8)
+    plate = mode_plate(samples, median)[..., 0].astype(float)
+    background = 150 * np.median(gain)  # the floor under the median frame's light
+    assert np.abs(median[..., 0][rest] - background).min() > 20  # the median holds the ghost
+    assert np.abs(plate[rest] - background).max() < 6  # the mode: the floor, each sample's light undone
+    assert np.array_equal(plate[~rest], median[..., 0][~rest])  # elsewhere the median stays
+
+
+def test_growth_drops_a_broad_shadow_and_keeps_the_tail_and_an_enclosed_patch():
+    from videosprites.extraction import morph
+
+    d = np.zeros((60, 80), np.uint8)
+    yy, xx = np.mgrid[:60, :80]
+    body = (yy - 30) ** 2 / 12 ** 2 + (xx - 30) ** 2 / 16 ** 2 <= 1
+    shadow = ((yy - 30) ** 2 / 22 ** 2 + (xx - 30) ** 2 / 26 ** 2 <= 1) & ~body & (xx < 30)  # 10 px band
+    tail = (np.abs(yy - 30) <= 1) & (xx > 44) & (xx < 75)   # 3 px wide, as faint as the shadow
+    patch = (np.abs(yy - 30) <= 4) & (np.abs(xx - 30) <= 4)  # a low-contrast mark inside the body
+    d[shadow], d[body], d[tail], d[patch] = 50, 150, 50, 50
+    labels, ids, sizes, _ = morph.segment(d, 40, 10)
+    core = labels == ids[np.argmax(sizes)]
+    grown = morph.grow(d, labels, ids[np.argmax(sizes)], 16)
+    strong = core & (d >= 75)
+    kept = morph.keep_edges_and_thin_parts(grown, strong, core, 3, 3)
+    edge = morph.square_filter(strong, 3, dilate=True)
+    assert not (kept & shadow & ~edge).any() and (kept & shadow).sum() < 0.4 * shadow.sum()
+    assert kept[tail].all() and kept[patch].all() and kept[body].all()
+
+
+def test_a_short_clip_with_a_resting_fish_is_one_clean_run(tmp_path):
+    """The 60-frame 160×120 clip (seed 3) whose fish rests for its second half:
+    with a median plate 41 of 60 samples were flagged merged/partial (its ghost)."""
+    csv = synth.synthesize(tmp_path / "f.mp4", frames=60, size=(160, 120), seed=3)
+    lib = extract(tmp_path / "f.mp4", tmp_path / "p")
+    truth = synth.load_pose(csv)
+    err = np.hypot(lib.position[:, 0] - truth["cx"][lib.frame], lib.position[:, 1] - truth["cy"][lib.frame])
+    assert lib.n == 60 and not lib.flags.any() and len(np.unique(lib.run)) == 1 and not lib.events
+    assert np.median(err) < 1.0 and err.max() < 3.0

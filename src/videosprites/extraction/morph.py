@@ -291,8 +291,10 @@ def keep_edges_and_thin_parts(grown: np.ndarray, strong: np.ndarray, core: np.nd
     wide = opened(faint)
     if not wide.any():
         return grown
-    labels, ids, _, _ = components(wide, 1)
+    labels, _, _, _ = components(wide, 1)
     open_ids = np.unique(labels[square_filter(~grown, 1, dilate=True) & wide])
-    keep = grown & ~np.isin(labels, open_ids[open_ids > 0])
+    bands, _, _, _ = components(faint, 1)  # a band's narrower ends go with it
+    drop = np.unique(bands[np.isin(labels, open_ids[open_ids > 0])])
+    keep = grown & ~np.isin(bands, drop[drop > 0])
     parts, kept, _, _ = components(keep, 1)
     return np.isin(parts, np.unique(parts[core & keep]))
