@@ -35,8 +35,8 @@ from .options import Options, check_options
 from .plate import auto_threshold, background_plate, is_gray, noise_level, sample_differences
 from .._progress import bar
 from .runs import AREA_FAR, SHAPE_FAR, VELOCITY_HALF, far_from_run, runs, summary, velocity
-from .track import (FLAG_AREA, FLAG_SHAPE, GROW_FRACTION, GROW_SIGMA, MERGE_RATIO, MIN_AREA, SPLIT_RATIO,
-                     Step, Tracker, keep_mask)
+from .track import (BROAD, FLAG_AREA, FLAG_SHAPE, GROW_FRACTION, GROW_SIGMA, MERGE_RATIO, MIN_AREA, SPLIT_RATIO,
+                     STRONG, Step, Tracker, keep_mask)
 from ..errors import ExtractionError
 from ..library import SpriteLibrary, SpritesWriter
 from ..video import VideoInfo, iter_frames, luma_lut, probe
@@ -306,7 +306,7 @@ def _params(opts: Options, threshold: float, noise: float, plate_frames: int, gr
                 feather=opts.feather, plate_frames=plate_frames, gray=gray, min_area=MIN_AREA,
                 keep_flagged=opts.keep_flagged, noise=noise,
                 grow_low=max(GROW_SIGMA * noise, GROW_FRACTION * threshold), merge_ratio=MERGE_RATIO,
-                split_ratio=SPLIT_RATIO, area_far=AREA_FAR, shape_far=SHAPE_FAR,
+                split_ratio=SPLIT_RATIO, strong=STRONG, broad=BROAD, area_far=AREA_FAR, shape_far=SHAPE_FAR,
                 velocity_half=VELOCITY_HALF, stack_margin=STACK_MARGIN,
                 stack_percentile=STACK_PERCENTILE, stack_mass=STACK_MASS)
 
