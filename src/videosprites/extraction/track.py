@@ -160,7 +160,7 @@ class Tracker:
             near = None if self.pick is None else (self.pick[0] - origin[0], self.pick[1] - origin[1])
             return int(index[_matte.choose(labels, ids, sizes, near)])
         same = np.zeros(len(ids), bool)
-        for k in range(len(ids)):
+        for k in np.flatnonzero(sizes > ref[2] / MERGE_RATIO):  # the strong pixels are a subset
             comp = labels == ids[k]
             same[k] = (abs(np.log(self._strong(d, comp).sum() / ref[2])) < np.log(MERGE_RATIO)
                        and np.abs(self._look(region, comp) - ref[1]).max() <= LOOK_TOL)
