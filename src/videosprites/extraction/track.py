@@ -19,7 +19,7 @@ from .plate import fit_light
 
 MIN_AREA = 10        # px; smaller components are noise
 ROI_MARGIN = 8       # px searched around the predicted crop, plus 3 × the last displacement
-MERGE_RATIO = 1.4    # strong size over the reference above which another object has joined ...
+MERGE_RATIO = 1.4    # kept confident size over the reference above which another object has joined ...
 SPLIT_RATIO = 0.6    # ... below which the object split or is partly hidden
 SETTLED = 1.2        # a merge (split) lasts until the ratio is back under (over 1/) this
 MAX_FRACTION = 0.1   # a component covering more of the frame is never the object
@@ -99,7 +99,7 @@ class Tracker:
         self.shift = (0.0, 0.0)
         self.areas: deque = deque(maxlen=REFERENCE)
         self.looks: deque = deque(maxlen=REFERENCE)
-        self.sizes: deque = deque(maxlen=REFERENCE)   # their strong pixel counts (:meth:`_strong`)
+        self.sizes: deque = deque(maxlen=REFERENCE)   # their kept confident pixel counts
         self.seen: tuple[float, float] | None = None   # where the object was last seen
         self.light = 1.0
         self.flags = 0   # flags of the last sample
@@ -107,7 +107,7 @@ class Tracker:
     # ------------------------------------------------------------ reference
     @property
     def reference(self) -> tuple[float, np.ndarray, float] | None:
-        """(median area, mean look, median strong size) of the recent
+        """(median area, mean look, median kept confident size) of the recent
         unflagged samples, or None."""
         if len(self.areas) < 3:
             return None
@@ -140,11 +140,12 @@ class Tracker:
         """(h, w) bool: the pixels of the component ``core`` whose difference is
         at least :data:`STRONG` × its median (and the threshold): the object
         without the soft shadow a dark animal casts (about a third of its
-        contrast), whose size swings near a wall. Their count is the size the
-        merge and split tests compare."""
+        contrast). Their erosion is the opaque interior, and what lies beyond
+        a few px of them may be dropped as a shadow
+        (:func:`videosprites.extraction.morph.keep_edges_and_thin_parts`)."""
         return core & (d >= max(self.threshold, STRONG * float(np.median(d[core]))))
 
-    def _choose(self, d, region, labels, ids, sizes, origin) -> int | None:
+    def _choose(self, region, labels, ids, sizes, origin) -> int | None:
         """Index into ``ids`` of the object: nearest the prediction while
         tracking; nearest ``pick`` (else largest) at the start; after a loss the
         one whose size and look match the reference, nearest where it was seen."""
@@ -159,11 +160,9 @@ class Tracker:
         if ref is None:
             near = None if self.pick is None else (self.pick[0] - origin[0], self.pick[1] - origin[1])
             return int(index[_matte.choose(labels, ids, sizes, near)])
-        same = np.zeros(len(ids), bool)
-        for k in np.flatnonzero(sizes > ref[2] / MERGE_RATIO):  # the strong pixels are a subset
-            comp = labels == ids[k]
-            same[k] = (abs(np.log(self._strong(d, comp).sum() / ref[2])) < np.log(MERGE_RATIO)
-                       and np.abs(self._look(region, comp) - ref[1]).max() <= LOOK_TOL)
+        same = np.abs(np.log(sizes / ref[2])) < np.log(MERGE_RATIO)
+        for k in np.flatnonzero(same):
+            same[k] = np.abs(self._look(region, labels == ids[k]) - ref[1]).max() <= LOOK_TOL
         if not same.any():
             return None
         ids, sizes, index = ids[same], sizes[same], index[same]
@@ -171,14 +170,16 @@ class Tracker:
         return int(index[_matte.choose(labels, ids, sizes, near)])
 
     def _find(self, image: np.ndarray, box) -> tuple[_matte.Cutout, np.ndarray, int] | None:
-        """The object's cutout in ``box``, its mean look and its strong size, or None."""
+        """The object's cutout in ``box``, its mean look and its kept confident
+        size (its pixels over the threshold that the growth limit kept: a
+        shadow's are not counted), or None."""
         x0, y0, x1, y1 = box
         region, plate = image[y0:y1, x0:x1], self._plate(y0, y1, x0, x1)
         d = _matte.difference(region, plate, None if self.keep is None else self.keep[y0:y1, x0:x1], self.lut)
         labels, ids, sizes, boxes = _morph.segment(d, self.threshold, MIN_AREA)
         if len(ids) == 0:
             return None
-        j = self._choose(d, region, labels, ids, sizes, (x0, y0))
+        j = self._choose(region, labels, ids, sizes, (x0, y0))
         if j is None:
             return None
         core = labels == ids[j]
@@ -196,7 +197,7 @@ class Tracker:
         cut = _matte.matte(region[sl], plate[sl], d[sl], mask[sl], self.lo, self.hi, self.feather,
                            (x0 + sl[1].start, y0 + sl[0].start), lut=self.lut, out=self.out,
                            noise=self.noise, seed=strong[sl])
-        return cut, self._look(region[sl], labels[sl] == ids[j]), int(strong.sum())
+        return cut, self._look(region[sl], labels[sl] == ids[j]), int((core & mask).sum())
 
     def touches(self, cut: _matte.Cutout, box, *, inner: bool) -> bool:
         """True when the crop reaches an edge of ``box`` = (x0, y0, x1, y1); with
@@ -215,7 +216,7 @@ class Tracker:
 
         The box around the predicted position is tried, then one four times
         wider, then the whole frame, until the object lies inside the box.
-        A sample whose strong size leaves [SPLIT_RATIO, MERGE_RATIO] × the reference
+        A sample whose kept confident size leaves [SPLIT_RATIO, MERGE_RATIO] × the reference
         is kept but flagged merged or partial, and ends the run; the flag stays
         until the area is back within SETTLED of the reference.
         """
@@ -231,9 +232,9 @@ class Tracker:
             return Step(None, 0, True, "lost" if was is not None else None, self.light)
         cut, look, size = found
         ref = self.reference
-        # merged when the strong size or the grown matte (hysteresis can walk
+        # merged when the kept confident size or the grown matte (hysteresis can walk
         # into a touching object's faint pixels) outgrows the reference; partial
-        # by the strong size alone (the grown faint parts are noisier)
+        # by the kept confident size alone (the grown faint parts are noisier)
         ratio = 1.0 if ref is None else size / ref[2]
         grown = 1.0 if ref is None else max(ratio, cut.area / ref[0])
         if ref is not None and cut.area > IMPLAUSIBLE * ref[0]:  # no sprite far larger than the object
