@@ -83,7 +83,8 @@ STRING_OPTIONS = [
       for v in ("0x0", "100000x100", "axb", "-5x5", "1x1", "10", "1e9x2", "nanxnan")],
     *[(cmd, opt, v) for cmd in ("extract", "make") for opt, vals in
       (("--pick", ("nan,1", "1", "a,b", "1e400,1", "1e9,1e9,1")), ("--ignore", ("inf,inf,1,1", "1,2,3", "x")),
-       ("--key", ("purple", "#12", "#gggggg")), ("--background", ("{T}/missing.png",))) for v in vals],
+       ("--key", ("purple", "#12", "#gggggg")), ("--background", ("{T}/missing.png",)),
+       ("--symmetry", ("rotate", "", "TOPDOWN"))) for v in vals],
     *[("steer", "--commands", v) for v in ("E:99999999999999999999", "E:0", "E:100001", "Q:5", "", " ",
                                           "E:5;N:3", "E:50000,N:50001", "E", ":5", "E:-5", "E:5,,N:2")],
     *[("render", "--background", v) for v in ("#zzzzzz", "{T}/missing.png", "#12345")],

@@ -32,16 +32,16 @@ def sprites(path: Path, arrays: dict, fps: float, stack_scale: float) -> None:
     arrays : dict of name → ndarray: crops (P,), crop_offsets (N + 1,),
         crop_shapes (N, 2), crop_origin (N, 2), frame (N,), position (N, 2),
         velocity (N, 2), area (N,), run (N,), background (H, W, 3), stack (N | 0, S, S, 4);
-        since format_version 2 also flags (N,) and light (N,).
+        since format_version 2 also flags (N,) and light (N,), since 3 variant (N,).
     """
     maker = f"vsprite extract VIDEO -o {path.parent}"
     n = arrays["frame"].shape[0] if arrays["frame"].ndim == 1 else -1
     shapes = {"crops": (None,), "crop_offsets": (n + 1,), "crop_shapes": (n, 2), "crop_origin": (n, 2),
               "frame": (n,), "position": (n, 2), "velocity": (n, 2), "area": (n,), "run": (n,),
               "background": (None, None, 3), "stack": (None, None, None, 4),
-              "flags": (n,), "light": (n,)}
+              "flags": (n,), "light": (n,), "variant": (n,)}
     for name, shape in shapes.items():
-        if name not in arrays:      # flags and light: since format_version 2
+        if name not in arrays:      # flags and light: since format_version 2, variant: 3
             continue
         if not _shape_ok(arrays[name], shape) or not _finite(arrays[name]):
             raise _fail(path, f"{name} has shape {arrays[name].shape} or non-finite values", maker)

@@ -84,6 +84,9 @@ def _extract_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--canvas", type=whole(8, 512), default=64, help="analysis canvas side in px (default 64)")
     p.add_argument("--keep-flagged", action="store_true", help="let flagged samples (merged, partial, "
                    "at the border, odd area or shape) into features and the graph")
+    p.add_argument("--symmetry", choices=("none", "mirror", "topdown"), default="none",
+                   help="add symmetric variants of every sample: mirror (flipped, for side views) or "
+                   "topdown (the 8 rotations and flips, for footage filmed from above); default none")
 
 
 @command("extract", "cut the moving object out of a video into sprites.h5 (soft alpha, "
@@ -102,7 +105,7 @@ def _extract_kwargs(args) -> dict:
     return dict(background=args.background, key=args.key, threshold=args.threshold,
                 pick=numbers(args.pick, name="--pick", count=2, form="X,Y"),
                 ignore=numbers(args.ignore, name="--ignore", count=4, form="x0,y0,x1,y1"),
-                canvas=args.canvas, keep_flagged=args.keep_flagged)
+                canvas=args.canvas, keep_flagged=args.keep_flagged, symmetry=args.symmetry)
 
 # (other stages' subcommands go between synth and render, in pipeline order)
 

@@ -15,11 +15,12 @@ import numpy as np
 
 from . import _checks, _store
 
-FORMAT_VERSION = 2  # 2: per-sample ``flags`` and ``light``, ``events`` attribute (1 reads as unflagged)
+FORMAT_VERSION = 3  # 2: per-sample ``flags`` and ``light``, ``events`` attribute (1 reads as unflagged);
+                    # 3: per-sample ``variant`` (symmetric variants; 1 and 2 read as variant 0)
 CROP_CHUNK = 1 << 20  # bytes per HDF5 chunk of ``crops``
 _PER_SAMPLE = ("crop_offsets", "crop_shapes", "crop_origin", "frame", "position",
                "velocity", "area", "run")
-_ADDED = ("flags", "light")  # per-sample, since format_version 2
+_ADDED = ("flags", "light", "variant")  # per-sample, since format_version 2 (variant: 3)
 
 
 @dataclass
@@ -54,6 +55,10 @@ class SpriteLibrary:
         kept but left out of the graph unless extraction kept them (:meth:`usable`).
     light : (N,) float32 ndarray
         The frame's light against the plate: the gain g with I ≈ g·B.
+    variant : (N,) uint8 ndarray
+        Symmetric variant of the sample (``videosprites.extraction.symmetry.VARIANTS``):
+        0 the footage as filmed; a variant's crop, stack and velocity are stored
+        transformed and its runs have their own ids.
     background : (H, W, 3) uint8 ndarray
         Background plate.
     stack : (N, S, S, 4) uint8 ndarray
@@ -88,6 +93,7 @@ class SpriteLibrary:
     params: dict = field(default_factory=dict)
     flags: np.ndarray | None = None
     light: np.ndarray | None = None
+    variant: np.ndarray | None = None
     events: list = field(default_factory=list)
 
     def __post_init__(self):
@@ -96,6 +102,8 @@ class SpriteLibrary:
             self.flags = np.zeros(n, np.uint8)
         if self.light is None:
             self.light = np.ones(n, np.float32)
+        if self.variant is None:
+            self.variant = np.zeros(n, np.uint8)
 
     @property
     def n(self) -> int:

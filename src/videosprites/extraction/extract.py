@@ -35,6 +35,7 @@ from .options import Options, check_options
 from .plate import auto_threshold, background_plate, is_gray, noise_level, sample_differences
 from .._progress import bar
 from .runs import AREA_FAR, SHAPE_FAR, VELOCITY_HALF, far_from_run, runs, summary, velocity
+from .symmetry import add_variants, check_symmetry
 from .track import (FLAG_AREA, FLAG_SHAPE, GROW_FRACTION, GROW_SIGMA, MERGE_RATIO, MIN_AREA, SPLIT_RATIO,
                      Step, Tracker, keep_mask)
 from ..errors import ExtractionError
@@ -221,7 +222,7 @@ def _library(got: _Samples, plate: np.ndarray, info: VideoInfo, opts: Options, p
 def extract(video: str | os.PathLike, out_dir: str | os.PathLike, *, background: str | None = None,
             key: str | None = None, threshold: float | None = None, pick=None, ignore=None,
             canvas: int = 64, feather: int = 3, plate_frames: int = 60, keep_flagged: bool = False,
-            quiet: bool = True) -> SpriteLibrary:
+            symmetry: str = "none", quiet: bool = True) -> SpriteLibrary:
     """Extract the moving object of ``video`` into a sprite library.
 
     Writes ``out_dir/sprites.h5`` and the check picture ``out_dir/out/extract.png``
@@ -250,6 +251,8 @@ def extract(video: str | os.PathLike, out_dir: str | os.PathLike, *, background:
     keep_flagged : let flagged samples (merged, partial, at the border, area or
         shape far from their run's) into features and the graph; by default
         they are kept in sprites.h5 only (:meth:`SpriteLibrary.usable`).
+    symmetry : "none", "mirror" or "topdown": append the symmetric variants of
+        every sample (:func:`videosprites.extraction.symmetry.add_variants`).
     quiet : no progress bar.
 
     Returns
@@ -280,6 +283,7 @@ def extract(video: str | os.PathLike, out_dir: str | os.PathLike, *, background:
     opts = check_options(info, background=background, key=key, threshold=threshold, pick=pick,
                          ignore=ignore, canvas=canvas, feather=feather, plate_frames=plate_frames,
                          keep_flagged=keep_flagged)
+    check_symmetry(symmetry)
     plate, samples = background_plate(video, info, key=opts.key, background=opts.background,
                                       count=opts.plate_frames)
     gray = opts.key is None and is_gray(plate, samples)
@@ -295,6 +299,7 @@ def extract(video: str | os.PathLike, out_dir: str | os.PathLike, *, background:
         _check_found(got, video)
         lib, fill_stack = _library(got, plate, info, opts, _params(opts, thr, noise_level(diffs), len(samples), gray),
                                    _source(video, info, got))
+        lib, fill_stack = add_variants(lib, symmetry, fill_stack=fill_stack)
         _write(lib, fill_stack, writer, h5_tmp, png_tmp)
     return lib
 

@@ -94,6 +94,9 @@ def summary(lib: SpriteLibrary) -> str:
     text = (f"{lib.n} sprites from {lib.source.get('frames', lib.n)} frames in {len(np.unique(lib.run))} run(s); "
             f"{events.count('merge')} suspected merge(s), {events.count('split') + events.count('lost')} "
             f"identity break(s) ({events.count('split')} split, {events.count('lost')} lost)")
+    variants = len(np.unique(lib.variant))
+    if variants > 1:
+        text += f"; each sample in {variants} symmetric variants ({lib.params.get('symmetry')})"
     flagged = lib.flags != 0
     if not flagged.any():
         return text + "; no sample flagged"

@@ -1,0 +1,112 @@
+"""Symmetric variants (issue 15, item 1): exact pixel flips and rotations of the
+crops and the stack, velocities under the same matrix, natural successors
+inside a variant, the sprites.h5 format, against the synthetic creature's truth."""
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pytest
+
+from videosprites.errors import ParameterError
+from videosprites.extraction.canvas import resample_stack
+from videosprites.extraction.symmetry import VARIANTS, add_variants, matrix, transform_image
+from videosprites.library import SpriteLibrary
+from videosprites.synth import load_pose
+
+
+@pytest.fixture(scope="module")
+def clip(synthetic_fish):
+    folder = synthetic_fish(300)
+    return folder, SpriteLibrary.load(folder / "sprites.h5")
+
+
+@pytest.fixture(scope="module")
+def topdown(clip):
+    lib, fill = add_variants(clip[1], "topdown")
+    fill()
+    return lib
+
+
+def _alpha_centroid(crop: np.ndarray) -> np.ndarray:
+    """(x, y) of the alpha-weighted centroid of an (h, w, 4) crop, from its pixels."""
+    a = crop[..., 3].astype(np.float64)
+    y, x = np.mgrid[:a.shape[0], :a.shape[1]]
+    return np.array([(a * x).sum(), (a * y).sum()]) / a.sum()
+
+
+def test_the_matrices_are_the_square_group_and_match_the_pixel_operation():
+    rng = np.random.default_rng(0)
+    mats = [matrix(k) for k in range(8)]
+    assert len({tuple(m.ravel()) for m in mats}) == 8
+    for m in mats:
+        assert any(np.array_equal(m @ m2, mats[0]) for m2 in mats)  # closed under inverse
+    img = np.zeros((5, 7, 1))
+    img[1, 5, 0] = 1.0  # pixel (x, y) = (5, 1); centre (3, 2)
+    for k in range(8):
+        out = transform_image(img, k)
+        y, x = np.argwhere(out[..., 0])[0]
+        centre_out = (np.array(out.shape[1::-1]) - 1) / 2
+        np.testing.assert_allclose([x, y], mats[k] @ (np.array([5, 1]) - [3, 2]) + centre_out)
+    stack = rng.integers(0, 255, (3, 6, 6, 4), dtype=np.uint8)
+    assert all(np.array_equal(transform_image(stack, k)[1], transform_image(stack[1], k)) for k in range(8))
+
+
+def test_variant_velocities_are_the_transformed_truth(clip, topdown):
+    folder, lib = clip
+    pose = load_pose(folder / "fish.pose.csv")
+    truth = np.c_[pose["vx"], pose["vy"]][np.searchsorted(pose["frame"], lib.frame)]
+    base_error = np.linalg.norm(lib.velocity - truth, axis=1)
+    n = lib.n
+    for k in range(8):
+        block = slice(k * n, (k + 1) * n)
+        assert (topdown.variant[block] == k).all()
+        np.testing.assert_allclose(np.linalg.norm(topdown.velocity[block] - truth @ matrix(k).T, axis=1),
+                                   base_error, atol=1e-9)
+    assert np.median(base_error) < 0.2 * np.median(np.hypot(*truth.T))  # the truth is met at all
+
+
+def test_crops_are_placed_at_their_centroid_and_the_stack_is_the_resampled_crop(clip, topdown):
+    lib = clip[1]
+    n, rng = lib.n, np.random.default_rng(1)
+    picks = rng.choice(topdown.n, 40, replace=False)
+    for i in picks:
+        crop = topdown.crop(i)
+        np.testing.assert_allclose(_alpha_centroid(crop) + topdown.crop_origin[i], topdown.position[i], atol=0.02)
+        assert np.abs(topdown.position[i] - lib.position[i % n]).max() <= 0.5 + 1e-9
+        assert np.array_equal(crop, transform_image(lib.crop(i % n), int(topdown.variant[i])))
+    centres = topdown.position[picks] - topdown.crop_origin[picks]
+    offsets = np.r_[0, np.cumsum([topdown.crop(i).size for i in picks])]
+    crops = np.concatenate([topdown.crop(i).ravel() for i in picks])
+    again = resample_stack(crops, offsets, topdown.crop_shapes[picks], centres, lib.stack_scale, lib.stack.shape[1])
+    diff = np.abs(again.astype(int) - topdown.stack[picks].astype(int))
+    assert diff.max() <= 2 and (diff == 0).mean() > 0.99
+
+
+def test_natural_successors_stay_inside_a_variant(clip):
+    lib = clip[1]
+    mirror, _ = add_variants(lib, "mirror")
+    nxt = mirror.has_next()
+    assert nxt.sum() == 2 * lib.has_next().sum()
+    i = np.flatnonzero(nxt)
+    assert (mirror.variant[i] == mirror.variant[i + 1]).all()
+    assert not nxt[lib.n - 1]
+    assert mirror.params["symmetry"] == "mirror" and len(np.unique(mirror.run)) == 2 * len(np.unique(lib.run))
+
+
+def test_sprites_h5_keeps_the_variant_and_reads_old_files_as_variant_0(clip, tmp_path):
+    lib = clip[1]
+    mirror, fill = add_variants(lib, "mirror")
+    fill()
+    mirror.save(tmp_path / "sprites.h5")
+    back = SpriteLibrary.load(tmp_path / "sprites.h5")
+    assert np.array_equal(back.variant, mirror.variant) and np.array_equal(back.stack, mirror.stack)
+    assert np.array_equal(back.crops, mirror.crops)
+    with h5py.File(tmp_path / "sprites.h5", "a") as f:  # a format_version 2 file: no variant
+        del f["variant"], f.attrs["checksums"]
+        f.attrs["format_version"] = 2
+    assert (SpriteLibrary.load(tmp_path / "sprites.h5", stack=False).variant == 0).all()
+    with pytest.raises(ParameterError, match="variants already"):
+        add_variants(back, "mirror")
+    with pytest.raises(ParameterError, match="--symmetry"):
+        add_variants(lib, "sideways")
+    assert len(VARIANTS) == 8
