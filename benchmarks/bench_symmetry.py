@@ -1,0 +1,111 @@
+"""Symmetric variants (issue 15, item 1) on the mouse library (``--ignore
+0,0,640,45``, shared with bench_beam): the 8 topdown variants appended to the
+cached extraction, then features (the candidate path: above 4000 samples),
+rough-estimator labels, train and control with defaults, against the same
+stages on the library as filmed; storage and feature time of both; and the 8
+compass commands for 45 frames each, cosine per direction from the rendered
+positions after the fixed 15-frame delay, with every naturalness measure.
+"""
+from __future__ import annotations
+
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ._harness import median_time, row
+from .bench_beam import mouse_project, naturalness_text
+from .bench_control import COMPASS_SCRIPT
+
+ROOT = Path("/tmp/vsprites-bench")
+
+
+def per_direction_cosine(lib, samples, positions, command, unit, canvas, delay: int) -> list[float]:
+    """Mean cosine of each command segment's rendered displacement to its
+    command, frames ≥ ``delay`` after the change (as ``mean_cosine``)."""
+    from videosprites.motion.steer_quality import command_segments, frame_cosine, rendered_displacement
+
+    disp = rendered_displacement(positions, lib.velocity[samples[0]], canvas)
+    cos = frame_cosine(disp, np.asarray(command), unit)
+    return [round(float(cos[s + delay:e].mean()), 3) for s, e in zip(*command_segments(np.asarray(command)))]
+
+
+def build(folder: Path, base: Path, symmetry: str) -> dict:
+    """``folder`` made from ``base``'s sprites.h5 with ``symmetry``, then every
+    later stage; seconds per stage and bytes of sprites.h5."""
+    from videosprites.extraction.symmetry import add_variants
+    from videosprites.library import SpriteLibrary
+    from videosprites.project import pipeline
+
+    if folder.exists():
+        shutil.rmtree(folder)
+    folder.mkdir(parents=True)
+    took = {}
+    t0 = time.perf_counter()
+    lib, fill = add_variants(SpriteLibrary.load(base / "sprites.h5"), symmetry)
+    fill()
+    took["variants"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    lib.save(folder / "sprites.h5")
+    took["save"] = time.perf_counter() - t0
+    for step in pipeline.MAKE_STEPS:
+        t0 = time.perf_counter()
+        step(folder, {}, quiet=True)
+        took[step.__name__.split("_")[-1]] = time.perf_counter() - t0
+    return {"seconds": took, "bytes": (folder / "sprites.h5").stat().st_size, "n": lib.n}
+
+
+def steer_compass(folder: Path) -> dict:
+    """The compass session's measures, with ``per_direction`` cosines."""
+    from videosprites.motion.beam import load_scripting_project
+    from videosprites.motion.control import Controller, build_tables
+    from videosprites.motion.session import load_project, run_commands
+    from videosprites.motion.steer_quality import FIXED_DELAY, steering_measures
+
+    lib, graph = load_project(folder, stack=True)
+    trained = load_scripting_project(folder)[1]
+    tables = build_tables(graph, lib.velocity)
+    ctl = Controller(lib, graph, tables)
+    s = run_commands(ctl, COMPASS_SCRIPT)
+    m = steering_measures(lib, trained, s.sample, s.position, s.command, tables.unit, canvas=ctl.canvas,
+                          names=tables.directions)
+    m["per_direction"] = dict(zip(tables.directions, per_direction_cosine(
+        lib, s.sample, s.position, s.command, tables.unit, ctl.canvas, FIXED_DELAY)))
+    m["variants_shown"] = int(len(np.unique(lib.variant[s.sample])))
+    m["edges"] = int(graph.n_edges)
+    return m
+
+
+def _steer_text(m: dict) -> str:
+    return (f"mean cos {m['mean_cosine']:.3f}, min {min(m['per_direction'].values()):.2f} "
+            f"({', '.join(f'{k} {v:.2f}' for k, v in m['per_direction'].items())})")
+
+
+def run(quick: bool) -> list[dict]:
+    base = mouse_project()
+    if base is None:
+        print("bench_symmetry: skipped, the mouse project could not be built (../shared/data absent?)")
+        return []
+    made = {sym: build(ROOT / f"mouse-{sym}", base, sym) for sym in ("none", "topdown")}
+    plain, sym = made["none"], made["topdown"]
+    feat = {k: v["seconds"]["features"] for k, v in made.items()}
+    rows = [row("symmetry", f"mouse --symmetry topdown: {sym['n']} samples ({plain['n']} × 8)",
+                f"sprites.h5 {sym['bytes'] / 2**20:.0f} MiB; variants {sym['seconds']['variants']:.1f} s "
+                f"+ write {sym['seconds']['save']:.1f} s",
+                f"{plain['bytes'] / 2**20:.0f} MiB as filmed", f"{sym['bytes'] / plain['bytes']:.1f}× storage",
+                notes="crops and stack stored transformed (exact flips/transposes)"),
+            row("symmetry", f"features stage, mouse topdown N={sym['n']} (candidates, default K) vs N={plain['n']} "
+                "as filmed (dense)", f"{feat['topdown']:.1f} s", f"{feat['none']:.1f} s",
+                f"{feat['topdown'] / feat['none']:.1f}× time for 8× samples (64× pairs)",
+                notes="labels {:.1f} s vs {:.1f} s, train {:.1f} s vs {:.1f} s, control {:.1f} s vs {:.1f} s".format(
+                    sym["seconds"]["estimate"], plain["seconds"]["estimate"], sym["seconds"]["train"],
+                    plain["seconds"]["train"], sym["seconds"]["control"], plain["seconds"]["control"]))]
+    ours, ref = steer_compass(ROOT / "mouse-topdown"), steer_compass(ROOT / "mouse-none")
+    rows.append(row("symmetry", "steer 8 directions × 45 frames, mouse, rendered positions after 15 frames",
+                    _steer_text(ours), "as filmed: " + _steer_text(ref), "",
+                    notes=f"topdown: {naturalness_text(ours)}, {ours['variants_shown']} variants shown, "
+                          f"{ours['edges']} edges, {ours['segments_stalled']}/8 stalled; as filmed: "
+                          f"{naturalness_text(ref)}, {ref['edges']} edges; targets mean cos ≥ 0.85, every "
+                          "direction ≥ 0.7, loops ≤ 2 %, back-steps ≤ 1 %, natural run ≥ 8"))
+    return rows
