@@ -49,7 +49,8 @@ BASE = {"synth": ("-o", "{T}/x.mp4"), "extract": ("{V}", "-o", "{T}/E"), "featur
         "label": ("{P}", "--estimate"), "train": ("{P}",), "render": ("{P}", "--original", "-o", "{T}/r.mp4"),
         "path": ("{P}", "--path", "10,10 100,10", "-o", "{T}/s.json"), "control": ("{P}",),
         "steer": ("{P}", "--commands", "E:5", "-o", "{T}/s.mp4"), "export": ("{P}", "-o", "{T}/b"),
-        "play": ("{P}", "--no-browser"), "make": ("{V}", "-o", "{T}/M"), "demo": ("-o", "{T}/demo")}
+        "play": ("{P}", "--no-browser"), "make": ("{V}", "-o", "{T}/M"), "demo": ("-o", "{T}/demo"),
+        "animate": ("{P}", "--script", "{T}/script.json", "-o", "{T}/a.json")}
 
 
 # ---------------------------------------------------------------- 1. option values
@@ -151,6 +152,15 @@ def _with_route(setup):
     """Write the --path file route.json, then the target's own setup."""
     def both(t: Path) -> None:
         (t / "route.json").write_text(ROUTE)
+        if setup is not None:
+            setup(t)
+    return both
+
+
+def _with_script(setup):
+    """Write a good --script file script.json, then the target's own setup."""
+    def both(t: Path) -> None:
+        (t / "script.json").write_text('{"frames": 10, "terms": [{"type": "speed", "speed": 1}]}')
         if setup is not None:
             setup(t)
     return both
@@ -354,6 +364,19 @@ MISC = [
         ("features", ()), ("train", ()), ("control", ()), ("label", ("--estimate",)),
         ("path", ("--path", "1,1 9,9", "-o", "{T}/s.json")), ("steer", ("--commands", "E:3")), ("export", ()),
         ("render", ("--original", "-o", "{T}/r.mp4")))],
+    *[Case(f"animate --script {what}", ("animate", "{P}", "--script", "{T}/script.json", "-o", "{T}/a.json", "-q"),
+           setup) for what, setup in (
+        ("missing", None), ("garbage", _file("script.json", "{")), ("deep JSON", lambda t: _deep_json(t, "script.json")),
+        ("a list", _file("script.json", "[1, 2]")),
+        ("binary", lambda t: (t / "script.json").write_bytes(b"\xff\xfe\x00" * 100)),
+        ("no terms", _file("script.json", '{"frames": 10, "terms": []}')),
+        ("NaN location", _file("script.json", '{"frames": 10, "terms": [{"type": "location", "at": [NaN, 1]}]}')),
+        ("1e12 frames", _file("script.json", '{"frames": 1e12, "terms": [{"type": "speed", "speed": 1}]}')),
+        ("unknown type", _file("script.json", '{"frames": 10, "terms": [{"type": "jump"}]}')),
+        ("inverted window", _file("script.json", '{"frames": 10, "terms": [{"type": "speed", "speed": 1, '
+                                                 '"from": 8, "to": 2}]}')))],
+    *[Case(f"animate -o {target}", ("animate", "{P}", "--script", "{T}/script.json", "-o", out, "-q"),
+           _with_script(setup)) for target, (out, setup) in FILE_TARGETS.items() if target != "its own --path"],
     Case("play --port in use", ("play", "{P}", "--no-browser", "--port", "{BUSY}")),
     Case("features --dask at a port where no scheduler listens", ("features", "{P}", "--dask", "tcp://127.0.0.1:{BUSY}")),
     Case("features --dask at an HTTP server", ("features", "{P}", "--dask", "tcp://127.0.0.1:{HTTP}")),

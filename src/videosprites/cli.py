@@ -295,6 +295,39 @@ def _path(args) -> int:
     return 0
 
 
+# -- animate (issue 15: the SCA 2002 optimiser)
+
+def _animate_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("folder", help="project folder with sprites.h5 and transitions.h5")
+    p.add_argument("--script", required=True, help="script JSON: {\"frames\": L, \"start\": [x, y], "
+                   "\"terms\": [{\"type\": \"location\", \"at\": [x, y], \"from\": 0, \"to\": 120}, ...]}; "
+                   "types path, location, direction, speed, avoid (docs/file-formats.md)")
+    p.add_argument("-o", "--output", required=True, help="Sequence JSON to write (render it with "
+                   "`vsprite render DIR --sequence OUT.json`)")
+    p.add_argument("--time", type=real(0, 86_400), default=10.0, help="seconds of subsequence replacement "
+                   "after the beam search (default 10)")
+    p.add_argument("--beam", type=whole(1, 1_000_000), default=2000, help="beam width of the start (default 2000)")
+    p.add_argument("--seed", type=SEED, default=0, help="random seed of the replacement moves")
+
+
+@command("animate", "optimise a script of cost terms (path, location, direction, speed, avoid) by "
+         "beam search then subsequence replacement (SCA 2002)", _animate_args)
+def _animate(args) -> int:
+    from .motion.animate import animate
+    from .motion.quality import naturalness_line
+
+    _outputs.check_file(args.output, inputs=(args.script,))
+    doc = animate(args.folder, args.script, args.output, seconds=args.time, beam=args.beam, seed=args.seed,
+                  quiet=args.quiet)
+    s = doc["search"]
+    _say(args, f"wrote {args.output}: {len(doc['frames'])} frames, cost {s['beam_cost']:.2f} after the beam "
+               f"({s['beam_seconds']:.1f} s) → {s['cost']:.2f} after {s['accepted']} of {s['moves']} moves")
+    _say(args, naturalness_line(doc["measures"]))
+    for warning in doc["warnings"]:
+        print(f"vsprite animate: warning: {warning}", file=sys.stderr)
+    return 0
+
+
 def _control_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("project", help="project folder with sprites.h5 and transitions.h5")
     p.add_argument("--directions", type=int, default=8, choices=(4, 8, 16),
@@ -404,39 +437,6 @@ def _play(args) -> int:
     finally:
         server.shutdown()
         server.server_close()
-    return 0
-
-
-# -- animate (issue 15: the SCA 2002 optimiser)
-
-def _animate_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("folder", help="project folder with sprites.h5 and transitions.h5")
-    p.add_argument("--script", required=True, help="script JSON: {\"frames\": L, \"start\": [x, y], "
-                   "\"terms\": [{\"type\": \"location\", \"at\": [x, y], \"from\": 0, \"to\": 120}, ...]}; "
-                   "types path, location, direction, speed, avoid (docs/file-formats.md)")
-    p.add_argument("-o", "--output", required=True, help="Sequence JSON to write (render it with "
-                   "`vsprite render DIR --sequence OUT.json`)")
-    p.add_argument("--time", type=real(0, 86_400), default=10.0, help="seconds of subsequence replacement "
-                   "after the beam search (default 10)")
-    p.add_argument("--beam", type=whole(1, 1_000_000), default=2000, help="beam width of the start (default 2000)")
-    p.add_argument("--seed", type=SEED, default=0, help="random seed of the replacement moves")
-
-
-@command("animate", "optimise a script of cost terms (path, location, direction, speed, avoid) by "
-         "beam search then subsequence replacement (SCA 2002)", _animate_args)
-def _animate(args) -> int:
-    from .motion.animate import animate
-    from .motion.quality import naturalness_line
-
-    _outputs.check_file(args.output, inputs=(args.script,))
-    doc = animate(args.folder, args.script, args.output, seconds=args.time, beam=args.beam, seed=args.seed,
-                  quiet=args.quiet)
-    s = doc["search"]
-    _say(args, f"wrote {args.output}: {len(doc['frames'])} frames, cost {s['beam_cost']:.2f} after the beam "
-               f"({s['beam_seconds']:.1f} s) → {s['cost']:.2f} after {s['accepted']} of {s['moves']} moves")
-    _say(args, naturalness_line(doc["measures"]))
-    for warning in doc["warnings"]:
-        print(f"vsprite animate: warning: {warning}", file=sys.stderr)
     return 0
 
 
