@@ -1,8 +1,9 @@
 """The SCA 2002 optimiser (issue 15, item 2) on the mouse library (``--ignore
 0,0,640,45``, shared with bench_beam) with a script beam search handles badly
 (SCA 2002 Example 2: the target location changes 4 s in): beam search on the
-same objective at growing widths (the reference: its cost for the time it
-takes) against beam 2000 + subsequence replacement given the same total time;
+same objective at growing widths (the reference: the widest, its cost for the
+time it takes) against beam 10,000 + subsequence replacement given the same
+total time;
 the cost over time is plotted in docs/figures/animate.png.
 """
 from __future__ import annotations
@@ -18,8 +19,9 @@ from .bench_beam import mouse_project, naturalness_text
 SCRIPT = {"frames": 300, "start": [320, 260], "terms": [
     {"type": "location", "at": [140, 380], "from": 0, "to": 120},
     {"type": "location", "at": [520, 120], "from": 120, "to": 300}]}
-WIDTHS = (2000, 10_000, 50_000)
-START = 2000
+WIDTHS = (2000, 10_000, 30_000)
+#: The optimiser starts from this width's sequence (its time counts).
+START = 10_000
 FIGURE = ROOT / "docs" / "figures" / "animate.png"
 
 
@@ -54,7 +56,7 @@ def figure(beams: list, start_s: float, history: list, out) -> None:
 
 
 def run(quick: bool) -> list[dict]:
-    from videosprites.motion.animate import load_script
+    from videosprites.motion.animate import load_scripts
     from videosprites.motion.beam import load_scripting_project
     from videosprites.motion.quality import naturalness
     from videosprites.motion.replace import optimise
@@ -68,14 +70,14 @@ def run(quick: bool) -> list[dict]:
     graph = synthesis_graph(trained, lib.has_next())
     spec = folder.parent / "example2.json"
     spec.write_text(__import__("json").dumps(SCRIPT))
-    obj = load_script(spec, lib, graph)
+    obj = load_scripts(spec, lib, graph)[0]
     _timed_beam(graph, lib.velocity, obj, 100)  # warm-up
     beams = []
-    for width in WIDTHS[:2] if quick else WIDTHS:
+    for width in WIDTHS[:2] if quick else WIDTHS:  # quick: START is the reference
         s, secs = _timed_beam(graph, lib.velocity, obj, width)
         beams.append((width, secs, float(obj.costs(graph, lib.velocity, s).sum()), s))
     ref_width, ref_s, ref_cost, ref_seq = beams[-1]
-    start, start_s = _timed_beam(graph, lib.velocity, obj, START)
+    _, start_s, _, start = next(b for b in beams if b[0] == START)
     out = optimise(graph, lib.velocity, obj, start, seconds=max(ref_s - start_s, 1.0), seed=0)
     figure([b[:3] for b in beams], start_s, out.history, FIGURE)
     gain = [(c0 - c1) / max(t1 - t0, 1e-9) for (t0, c0), (t1, c1) in zip(out.history, out.history[1:])]

@@ -15,9 +15,18 @@ from conftest import assert_clean_error
 from videosprites.errors import ParameterError
 from videosprites.motion.objective import Scale, parse_script
 from videosprites.motion.replace import Edges, Replacer, candidates, objective_beam, optimise
+from videosprites.motion.several import alpha_overlap, optimise_several
+from videosprites.render.depth import depth_order
 from videosprites.similarity.graph import TransitionGraph
 
 SCALE = Scale(tau=1.0, body=20.0, speed=2.0)
+
+
+@pytest.fixture(scope="module")
+def clip_lib(synthetic_fish):
+    from videosprites.library import SpriteLibrary
+
+    return SpriteLibrary.load(synthetic_fish(300) / "sprites.h5", stack=False)
 
 
 def toy_graph(n: int = 40, run: int = 8, jumps: int = 3, seed: int = 0) -> tuple[TransitionGraph, np.ndarray]:
@@ -162,3 +171,57 @@ def test_cli_animate_writes_a_sequence_render_takes(tmp_path, cli):
     bad.write_text('{"frames": 60, "terms": [{"type": "location"}]}')
     assert_clean_error(cli("animate", str(folder), "--script", str(bad), "-o", str(tmp_path / "b.json")), "at")
     assert not (tmp_path / "b.json").exists()
+
+
+def test_alpha_overlap_against_full_frame_masks(clip_lib):
+    lib = clip_lib
+    rng = np.random.default_rng(5)
+    samples = [rng.integers(0, lib.n, 12), rng.integers(0, lib.n, 12)]
+    positions = [rng.uniform(40, 120, (12, 2)), rng.uniform(40, 120, (12, 2))]
+    got = alpha_overlap(lib, samples, positions)
+    for k in range(12):
+        masks = []
+        for s, p in zip(samples, positions):
+            m = np.zeros((400, 400), bool)
+            crop = lib.crop(int(s[k]))[..., 3] > 0
+            x0, y0 = np.round(p[k] - lib.centroid_in_crop(int(s[k]))).astype(int) + 100
+            m[y0:y0 + crop.shape[0], x0:x0 + crop.shape[1]] = crop
+            masks.append(m)
+        assert got[k] == np.count_nonzero(masks[0] & masks[1])
+    assert got.max() > 0 and (got == 0).any()
+
+
+def test_two_sprites_crossing_paths_keep_apart_and_both_reach_their_goals():
+    graph, vel = toy_graph(n=80, run=10, jumps=12, seed=6)
+    radius = np.full(graph.n, 6.0)
+    goals = (([20, 50], [80, 50]), ([80, 50], [20, 50]))
+    objs = [parse_script({"frames": 60, "start": a, "terms": [{"type": "location", "at": b, "from": 40}]},
+                         scale=SCALE, canvas=(100, 100)) for a, b in goals]
+    ticks = iter(np.arange(0, 10_000) * 0.01)
+    seqs = optimise_several(graph, vel, radius, objs, seconds=4.0, beam=400, clock=lambda: next(ticks))
+    pos = [o.positions(vel, s) for o, s in zip(objs, seqs)]
+    assert np.linalg.norm(pos[0] - pos[1], axis=1).min() >= 12.0       # the discs never meet
+    for p, (a, b) in zip(pos, goals):
+        assert np.linalg.norm(p[40:] - b, axis=1).mean() < 0.3 * np.linalg.norm(np.subtract(a, b))
+
+
+def test_two_sprites_crossing_paths_never_overlap_and_render_in_depth_order(tmp_path, cli):
+    folder = hostile.project_copy(tmp_path / "P")
+    goals = (([30, 50], [130, 70]), ([130, 70], [30, 50]))
+    two = [{"frames": 90, "start": a, "terms": [{"type": "location", "at": b, "from": 60}]} for a, b in goals]
+    spec = tmp_path / "two.json"
+    spec.write_text(json.dumps({"sprites": two}))
+    proc = cli("animate", str(folder), "--script", str(spec), "-o", str(tmp_path / "two.out.json"),
+               "--time", "2", "--beam", "300")
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads((tmp_path / "two.out.json").read_text())
+    assert doc["overlap"] == {"frames": 0, "max_pixels": 0} and len(doc["sprites"]) == 2
+    proc = cli("render", str(folder), "--sequence", str(tmp_path / "two.out.json"), "-o", str(tmp_path / "two.mp4"), "-q")
+    assert proc.returncode == 0, proc.stderr
+    from videosprites.video import probe
+    assert probe(tmp_path / "two.mp4").frames == 90
+
+
+def test_depth_order_draws_the_lower_sprite_last():
+    positions = [np.array([[0.0, 50.0]]), np.array([[0.0, 10.0]]), np.array([[5.0, 50.0]])]
+    assert depth_order(positions, 0) == [1, 0, 2]

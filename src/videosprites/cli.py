@@ -306,7 +306,8 @@ def _animate_args(p: argparse.ArgumentParser) -> None:
                    "`vsprite render DIR --sequence OUT.json`)")
     p.add_argument("--time", type=real(0, 86_400), default=10.0, help="seconds of subsequence replacement "
                    "after the beam search (default 10)")
-    p.add_argument("--beam", type=whole(1, 1_000_000), default=2000, help="beam width of the start (default 2000)")
+    p.add_argument("--beam", type=whole(1, 1_000_000), default=10_000, help="beam width of the start "
+                   "(default 10000)")
     p.add_argument("--seed", type=SEED, default=0, help="random seed of the replacement moves")
 
 
@@ -320,8 +321,12 @@ def _animate(args) -> int:
     doc = animate(args.folder, args.script, args.output, seconds=args.time, beam=args.beam, seed=args.seed,
                   quiet=args.quiet)
     s = doc["search"]
-    _say(args, f"wrote {args.output}: {len(doc['frames'])} frames, cost {s['beam_cost']:.2f} after the beam "
-               f"({s['beam_seconds']:.1f} s) → {s['cost']:.2f} after {s['accepted']} of {s['moves']} moves")
+    if "sprites" in doc:
+        _say(args, f"wrote {args.output}: {len(doc['sprites'])} sprites × {len(doc['frames'])} frames, cost "
+                   f"{s['cost']:.2f}, alpha overlap in {doc['overlap']['frames']} frames")
+    else:
+        _say(args, f"wrote {args.output}: {len(doc['frames'])} frames, cost {s['beam_cost']:.2f} after the beam "
+                   f"({s['beam_seconds']:.1f} s) → {s['cost']:.2f} after {s['accepted']} of {s['moves']} moves")
     _say(args, naturalness_line(doc["measures"]))
     for warning in doc["warnings"]:
         print(f"vsprite animate: warning: {warning}", file=sys.stderr)

@@ -12,7 +12,7 @@ import time
 import numpy as np
 
 from .. import _store
-from ..errors import FormatError
+from ..errors import FormatError, ParameterError
 from ..similarity.graph import synthesis_graph
 from .beam import load_scripting_project
 from .objective import Objective, Scale, parse_script
@@ -20,22 +20,33 @@ from .quality import body_length, naturalness, naturalness_warnings, source_pose
 from .replace import objective_beam, optimise
 
 #: Default beam width of the start (small: the replacement moves do the rest).
-START_BEAM = 2000
+START_BEAM = 10_000
 
 
-def load_script(spec: str | pathlib.Path, lib, graph) -> Objective:
-    """The script file ``spec`` (JSON) as an :class:`Objective` in the units of
-    ``lib`` (body length, median speed) and ``graph`` (τ)."""
+#: Most sprites one script may animate.
+MAX_SPRITES = 8
+
+
+def load_scripts(spec: str | pathlib.Path, lib, graph) -> list[Objective]:
+    """The script file ``spec`` (JSON) as one :class:`Objective` per sprite (a
+    script with ``"sprites": [script, …]`` has several, of equal ``frames``) in
+    the units of ``lib`` (body length, median speed) and ``graph`` (τ)."""
     from ..render.compose import source_size
 
     try:
         doc = _store.read_json(spec)
-    except (ValueError, RecursionError) as exc:
-        raise FormatError(f"{spec} is not a script JSON file ({type(exc).__name__}); see "
+    except RecursionError:
+        raise FormatError(f"{spec} is nested too deeply to be a script JSON file; see "
                           "docs/file-formats.md \"Script JSON\"") from None
     speed = np.hypot(*lib.velocity[graph.alive].T) if graph.alive.any() else np.ones(1)
     scale = Scale(tau=graph.tau, body=body_length(lib), speed=max(float(np.median(speed)), 0.1))
-    return parse_script(doc, scale=scale, canvas=source_size(lib))
+    parts = doc.get("sprites") if isinstance(doc, dict) and "sprites" in doc else [doc]
+    if not isinstance(parts, list) or not 1 <= len(parts) <= MAX_SPRITES:
+        raise ParameterError(f"script \"sprites\" must be a list of 1 to {MAX_SPRITES} scripts")
+    objs = [parse_script(p, scale=scale, canvas=source_size(lib)) for p in parts]
+    if len({o.frames for o in objs}) != 1:
+        raise ParameterError("every sprite's script needs the same \"frames\"")
+    return objs
 
 
 def sequence_doc(lib, obj: Objective, samples: np.ndarray, costs: np.ndarray, search: dict, params: dict) -> dict:
@@ -72,7 +83,12 @@ def animate(folder: str | pathlib.Path, script: str | pathlib.Path, out: str | p
     """
     lib, trained = load_scripting_project(folder)
     graph = synthesis_graph(trained, lib.has_next())
-    obj = load_script(script, lib, graph)
+    objs = load_scripts(script, lib, graph)
+    if len(objs) > 1:
+        doc = animate_several(lib, graph, objs, seconds=seconds, beam=beam, seed=seed, quiet=quiet)
+        _store.write_json(out, doc)
+        return doc
+    obj = objs[0]
     t0 = time.perf_counter()
     start = objective_beam(graph, lib.velocity, obj, beam=beam)
     beam_s = time.perf_counter() - t0
@@ -85,4 +101,24 @@ def animate(folder: str | pathlib.Path, script: str | pathlib.Path, out: str | p
               "body_length": obj.scale.body, "median_speed": obj.scale.speed}
     doc = sequence_doc(lib, obj, result.samples, costs, search, params)
     _store.write_json(out, doc)
+    return doc
+
+
+def animate_several(lib, graph, objs: list[Objective], *, seconds: float, beam: int, seed: int,
+                    quiet: bool) -> dict:
+    """The Sequence JSON of several sprites (:mod:`videosprites.motion.several`):
+    sprite 0's document with ``sprites`` (each sprite's ``frames``, ``measures``,
+    ``path``) and ``overlap`` (frames whose alpha overlap, most pixels)."""
+    from .several import alpha_overlap, optimise_several, sprite_radius
+
+    seqs = optimise_several(graph, lib.velocity, sprite_radius(lib), objs, seconds=seconds, beam=beam,
+                            seed=seed, quiet=quiet)
+    params = {"beam": beam, "seconds": seconds, "seed": seed, "sprites": len(objs)}
+    docs = [sequence_doc(lib, o, s, o.costs(graph, lib.velocity, s), {}, params) for o, s in zip(objs, seqs)]
+    overlap = alpha_overlap(lib, seqs, [o.positions(lib.velocity, s) for o, s in zip(objs, seqs)])
+    doc = {**docs[0], "sprites": [{k: d[k] for k in ("frames", "measures", "path") if k in d} for d in docs],
+           "overlap": {"frames": int(np.count_nonzero(overlap)), "max_pixels": int(overlap.max(initial=0))}}
+    doc["search"] = {"cost": float(sum(d["measures"]["cost"] for d in docs))}
+    if doc["overlap"]["frames"]:
+        doc["warnings"] = [*doc["warnings"], f"the sprites overlap in {doc['overlap']['frames']} frames"]
     return doc

@@ -86,6 +86,17 @@ class Term:
             depth = np.minimum(np.minimum(p[..., 0] - x0, x1 - p[..., 0]), np.minimum(p[..., 1] - y0, y1 - p[..., 1]))
         return np.where(depth > 0, 1.0 + depth / scale.body, 0.0)
 
+    def _apart(self, k, p, v, scale):
+        """Other sprites (``motion.several``): Σ_t 1 + (reach − d) / L where the
+        centroids are closer than ``reach`` (t's radius at frame k + ours)."""
+        kk = np.clip(k, 0, self.data["reach"].shape[1] - 1)
+        lead = (1,) * max(p.ndim - 1 - kk.ndim, 0)   # others (S, *lead, *k.shape) against p (..., 2)
+        s = self.data["reach"].shape[0]
+        others = self.data["others"][:, kk].reshape(s, *lead, *kk.shape, 2)
+        reach = self.data["reach"][:, kk].reshape(s, *lead, *kk.shape)
+        d = np.linalg.norm(p[None] - others, axis=-1)
+        return np.where(d < reach, 1.0 + (reach - d) / scale.body, 0.0).sum(0)
+
 
 @dataclass
 class Scale:

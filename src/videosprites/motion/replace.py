@@ -33,6 +33,9 @@ MAX_STRETCH = 60
 TAIL_SHARE = 0.25
 #: Most candidate pairs (first run, second run) a two-run move evaluates.
 MAX_PAIRS = 2048
+#: Share of moves that plan the tail again from a random frame, and their beam width.
+REPLAN_SHARE = 0.05
+REPLAN_BEAM = 256
 
 
 @dataclass
@@ -171,22 +174,32 @@ class Replacer:
         return total
 
     def step(self, rng: np.random.Generator) -> bool:
-        """Try one move (a random stretch, every candidate); keep the best when it
+        """Try one move (a random stretch, every candidate; or, in
+        :data:`REPLAN_SHARE` of the moves, the whole tail from a random frame
+        planned again by a beam of :data:`REPLAN_BEAM`); keep the best when it
         lowers the total cost. Returns whether it did."""
         n = self.samples.shape[0]
         a = int(rng.integers(1, n))
+        if rng.random() < REPLAN_SHARE:
+            tail = objective_beam(self.edges.graph, self.velocity, self.obj, beam=REPLAN_BEAM,
+                                  after=(a, int(self.samples[a - 1]), self.positions[a - 1]))
+            return self._keep(a, tail[None], self.evaluate(a, tail[None]))
         longest = min(MAX_STRETCH, n - a)
         m = n - a if rng.random() < TAIL_SHARE and n - a <= MAX_STRETCH else int(rng.integers(1, longest + 1))
         w = None if a + m == n else int(self.samples[a + m])
         cand = candidates(self.edges, int(self.samples[a - 1]), w, m, rng)
         if cand.shape[0] == 0:
             return False
-        new = self.evaluate(a, cand)
+        return self._keep(a, cand, self.evaluate(a, cand))
+
+    def _keep(self, a: int, cand: np.ndarray, new: np.ndarray) -> bool:
+        """Replace frames a … a+m−1 by the row of ``cand`` ((C, m)) of least
+        ``new`` cost when that lowers the cost of frames a … L−1."""
         best = int(np.argmin(new))
         if not new[best] < self.frame_cost[a:].sum() - 1e-9 * max(1.0, abs(self.cost)):
             return False
         samples = self.samples.copy()
-        samples[a:a + m] = cand[best]
+        samples[a:a + cand.shape[1]] = cand[best]
         self.set(samples)
         return True
 
@@ -219,28 +232,36 @@ def optimise(graph: TransitionGraph, velocity: np.ndarray, objective: Objective,
 
 
 def objective_beam(graph: TransitionGraph, velocity: np.ndarray, objective: Objective, *, beam: int,
-                   merge: float = 2.0) -> np.ndarray:
-    """(L,) int64 sequence by beam search on the objective: at each frame every
-    kept partial sequence is extended by every out-edge, states with the same
-    sample within ``merge`` px are merged (the cheapest kept) and the ``beam``
-    cheapest survive (the start of the optimiser; SCA 2002 §4.2)."""
-    edges, vel, n = Edges(graph), np.asarray(velocity, np.float64), objective.frames
-    deg = np.diff(graph.indptr)
-    s = np.flatnonzero(graph.alive & (deg > 0))
-    if s.size == 0:
-        raise InputError("the transition graph has no sample with a successor: rerun `vsprite train`")
-    p = np.broadcast_to(objective.start, (s.size, 2)).copy()
-    cost = objective.frame_costs(np.zeros(s.size, np.int64), p, vel[s])
-    keep = np.argsort(cost, kind="stable")[:beam]
-    s, p, cost = s[keep], p[keep], cost[keep]
-    trail = [(np.full(s.size, -1), s)]
-    for k in range(1, n):
+                   merge: float = 2.0, after: tuple | None = None) -> np.ndarray:
+    """Sequence by beam search on the objective: at each frame every kept
+    partial sequence is extended by every out-edge, states with the same sample
+    within ``merge`` px are merged (the cheapest kept) and the ``beam`` cheapest
+    survive (the start of the optimiser; SCA 2002 §4.2).
+
+    ``after`` = (a, u, p): plan frames a … L−1 only, after frame a − 1 showed
+    sample u at p ((2,) float64), returning (L − a,) int64; None: (L,) int64
+    from frame 0 at the script's start."""
+    vel, n, deg = np.asarray(velocity, np.float64), objective.frames, np.diff(graph.indptr)
+    if after is None:
+        s, first = np.flatnonzero(graph.alive & (deg > 0)), 1
+        if s.size == 0:
+            raise InputError("the transition graph has no sample with a successor: rerun `vsprite train`")
+        p = np.broadcast_to(objective.start, (s.size, 2)).copy()
+        cost = objective.frame_costs(np.zeros(s.size, np.int64), p, vel[s])
+        keep = np.argsort(cost, kind="stable")[:beam]
+        s, p, cost = s[keep], p[keep], cost[keep]
+        trail = [(np.full(s.size, -1), s)]
+    else:
+        first, u, p0 = after
+        s, p, cost, trail = np.array([u], np.int64), np.asarray(p0, np.float64).reshape(1, 2), np.zeros(1), []
+    tcost = graph.cost.astype(np.float64)
+    for k in range(first, n):
         d = deg[s]
         parent = np.repeat(np.arange(s.size), d)
         e = np.repeat(graph.indptr[s], d) + np.arange(parent.size) - np.repeat(np.cumsum(d) - d, d)
         j = graph.indices[e].astype(np.int64)
         q = p[parent] + vel[j]
-        c = cost[parent] + edges.cost[e] + objective.frame_costs(np.full(j.size, k), q, vel[j])
+        c = cost[parent] + tcost[e] + objective.frame_costs(np.full(j.size, k), q, vel[j])
         pick = _merged_best(j, q, c, beam, merge)
         s, p, cost = j[pick], q[pick], c[pick]
         trail.append((parent[pick], s))
@@ -253,14 +274,14 @@ def objective_beam(graph: TransitionGraph, velocity: np.ndarray, objective: Obje
 
 def _merged_best(j: np.ndarray, q: np.ndarray, c: np.ndarray, beam: int, merge: float) -> np.ndarray:
     """Indices of the ``beam`` cheapest states after keeping one (the cheapest)
-    per (sample, ``merge``-px cell)."""
+    per (sample, ``merge``-px cell): one key j·2⁴⁰ + cell x·2²⁰ + cell y (cells
+    offset to stay positive below 2²⁰), first occurrence in cost order."""
     if merge <= 0:
         return np.argpartition(c, beam - 1)[:beam] if c.size > beam else np.arange(c.size)
-    cell = np.floor(q / merge).astype(np.int64)
-    order = np.lexsort((c, cell[:, 1], cell[:, 0], j))
-    key = np.stack([j[order], cell[order, 0], cell[order, 1]], 1)
-    first = np.r_[True, np.any(key[1:] != key[:-1], axis=1)]
-    idx = order[first]
+    cell = np.clip(np.floor(q / merge).astype(np.int64) + (1 << 19), 0, (1 << 20) - 1)
+    order = np.argsort(c, kind="stable")
+    key = (j[order] << 40) | (cell[order, 0] << 20) | cell[order, 1]
+    idx = order[np.unique(key, return_index=True)[1]]
     if idx.size > beam:
         idx = idx[np.argpartition(c[idx], beam - 1)[:beam]]
     return idx

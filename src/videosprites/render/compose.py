@@ -13,7 +13,6 @@ crop exactly, a fractional one shifts the premultiplied crop bilinearly.
 """
 from __future__ import annotations
 
-import json
 import math
 import os
 from pathlib import Path
@@ -23,9 +22,10 @@ import numpy as np
 from .._progress import bar
 from .blend import add_at, blend_plan
 from .._store import require
-from ..errors import FormatError, InputError, ParameterError
+from ..errors import InputError, ParameterError
 from ..library import SpriteLibrary
 from ..video import WRITERS, VideoWriter, read_image
+from .sequence_file import read_sequence
 
 #: Overlay colours (straight RGB in [0, 1]) and line width (px).
 PATH_COLOUR = np.array([0.15, 0.45, 1.0], np.float32)
@@ -367,33 +367,6 @@ def render_sequence(lib: SpriteLibrary, samples, positions, out_path: str | os.P
     return out_path
 
 
-def read_sequence(path: str | os.PathLike) -> dict:
-    """Read a Sequence JSON file (RULES.md "Sequence JSON").
-
-    Returns
-    -------
-    dict with ``samples`` (K,) int64, ``positions`` (K, 2) float64 (x, y, screen
-    px, y down), ``canvas`` (W, H) or None, ``fps`` float or None, ``path``
-    (M, 2) float64 or None.
-    """
-    try:
-        doc = json.loads(Path(path).read_text())
-        frames = doc["frames"]
-        samples = np.array([int(f["sample"]) for f in frames], np.int64)
-        positions = np.array([[float(f["x"]), float(f["y"])] for f in frames], np.float64).reshape(-1, 2)
-        canvas = tuple(int(v) for v in doc["canvas"]) if "canvas" in doc else None
-        fps = float(doc["fps"]) if "fps" in doc else None
-        track = np.asarray(doc["path"], np.float64).reshape(-1, 2) if "path" in doc else None
-    except (KeyError, TypeError, ValueError, RecursionError) as exc:  # ValueError: also bad UTF-8
-        raise FormatError(f"{path} is not a sequence file ({type(exc).__name__}: {str(exc)[:80]}); "
-                          "make one with `vsprite path` or `vsprite steer`") from None
-    if not frames or (canvas is not None and (len(canvas) != 2 or not all(2 <= v <= 8192 for v in canvas))) \
-            or (fps is not None and not 0 < fps <= 1000) or (track is not None and not np.isfinite(track).all()):
-        raise FormatError(f"{path} has no frames, a canvas outside 2..8192 px, a bad fps or a "
-                          "non-finite path; make it with `vsprite path`")
-    return {"samples": samples, "positions": positions, "canvas": canvas, "fps": fps, "path": track}
-
-
 def render_project(folder: str | os.PathLike, out_path: str | os.PathLike, *, sequence=None,
                    background: str = "plate", size=None, fps=None, overlay: bool = False,
                    blend: int = 0, quiet: bool = True) -> Path:
@@ -409,6 +382,10 @@ def render_project(folder: str | os.PathLike, out_path: str | os.PathLike, *, se
         if not Path(sequence).is_file():
             raise InputError(f"{sequence} does not exist: make a sequence with `vsprite path`")
         seq = read_sequence(sequence)
+        if seq["sprites"]:  # several sprites (vsprite animate): composited in depth order
+            from .depth import render_sprites
+            return render_sprites(lib, *zip(*seq["sprites"]), out_path, background=background,
+                                  size=size or seq["canvas"], fps=fps or seq["fps"], quiet=quiet)
     track = None
     if overlay:  # the path when the sequence has one; the trajectory always
         track = seq["path"] if seq["path"] is not None else np.empty((0, 2))
