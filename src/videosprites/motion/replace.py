@@ -7,7 +7,8 @@ every replacement of the same length made of original footage joined by few
 transitions: from i_{a−1} jump to j, play j, j+1, … (natural successors), and,
 for an interior stretch, jump into i_b; either one run (two transitions) or
 two runs (three). A stretch reaching the end of the sequence (a tail) has no
-join. A replacement changes the displacement of the stretch, so the positions
+join; a few moves (:data:`REPLAN_SHARE`) plan the whole tail after a random
+frame again with a small beam search on the objective. A replacement changes the displacement of the stretch, so the positions
 of the remaining tail are re-integrated (shifted by the difference) and its
 frames re-costed; the cheapest candidate is kept when it lowers the total
 cost C of the objective. So C never increases, and the search is anytime:
