@@ -33,7 +33,7 @@ def _timed_beam(graph, velocity, obj, width):
     return s, time.perf_counter() - t0
 
 
-def figure(beams: list, start_s: float, history: list, out) -> None:
+def figure(beams: list, start_s: float, history: list, budget: float, out) -> None:
     """Total cost against seconds: beam search at each width (points) and
     beam START + replacement (line, from the end of its beam)."""
     import matplotlib
@@ -41,12 +41,13 @@ def figure(beams: list, start_s: float, history: list, out) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=120)
-    t, c = np.array(history).T
+    t, c = np.array([*history, (budget, history[-1][1])]).T
     ax.step(start_s + t, c, where="post", label=f"beam {START} + subsequence replacement")
+    ax.set_yscale("log")
     for width, secs, cost in beams:
         ax.plot(secs, cost, "o", color="C1")
         ax.annotate(f"beam {width}", (secs, cost), textcoords="offset points", xytext=(4, 4), fontsize=8)
-    ax.set(xlabel="seconds (2 shared cores)", ylabel="total cost C", title="SCA 2002 Example 2 on the mouse: "
+    ax.set(xlabel="seconds (2 shared cores)", ylabel="total cost C (log)", title="SCA 2002 Example 2 on the mouse: "
            "target changes 4 s in")
     ax.legend(fontsize=8)
     fig.tight_layout()
@@ -78,8 +79,9 @@ def run(quick: bool) -> list[dict]:
         beams.append((width, secs, float(obj.costs(graph, lib.velocity, s).sum()), s))
     ref_width, ref_s, ref_cost, ref_seq = beams[-1]
     _, start_s, _, start = next(b for b in beams if b[0] == START)
-    out = optimise(graph, lib.velocity, obj, start, seconds=max(ref_s - start_s, 1.0), seed=0)
-    figure([b[:3] for b in beams], start_s, out.history, FIGURE)
+    budget = max(ref_s - start_s, 1.0)
+    out = optimise(graph, lib.velocity, obj, start, seconds=budget, seed=0)
+    figure([b[:3] for b in beams], start_s, out.history, budget, FIGURE)
     gain = [(c0 - c1) / max(t1 - t0, 1e-9) for (t0, c0), (t1, c1) in zip(out.history, out.history[1:])]
     per_s = (out.history[0][1] - out.cost) / max(out.history[-1][0], 1e-9)
     return [row("animate", f"mouse, target location changes 4 s in (SCA 2002 Ex. 2), 300 frames; "
