@@ -84,6 +84,9 @@ def _extract_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--canvas", type=whole(8, 512), default=64, help="analysis canvas side in px (default 64)")
     p.add_argument("--keep-flagged", action="store_true", help="let flagged samples (merged, partial, "
                    "at the border, odd area or shape) into features and the graph")
+    p.add_argument("--symmetry", choices=("none", "mirror", "topdown"), default="none",
+                   help="add symmetric variants of every sample: mirror (flipped, for side views) or "
+                   "topdown (the 8 rotations and flips, for footage filmed from above); default none")
 
 
 @command("extract", "cut the moving object out of a video into sprites.h5 (soft alpha, "
@@ -102,7 +105,7 @@ def _extract_kwargs(args) -> dict:
     return dict(background=args.background, key=args.key, threshold=args.threshold,
                 pick=numbers(args.pick, name="--pick", count=2, form="X,Y"),
                 ignore=numbers(args.ignore, name="--ignore", count=4, form="x0,y0,x1,y1"),
-                canvas=args.canvas, keep_flagged=args.keep_flagged)
+                canvas=args.canvas, keep_flagged=args.keep_flagged, symmetry=args.symmetry)
 
 # (other stages' subcommands go between synth and render, in pipeline order)
 
@@ -289,6 +292,44 @@ def _path(args) -> int:
     _say(args, naturalness_line(m))
     for warning in doc["warnings"]:
         print(f"vsprite path: warning: {warning}", file=sys.stderr)
+    return 0
+
+
+# -- animate (issue 15: the SCA 2002 optimiser)
+
+def _animate_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("folder", help="project folder with sprites.h5 and transitions.h5")
+    p.add_argument("--script", required=True, help="script JSON: {\"frames\": L, \"start\": [x, y], "
+                   "\"terms\": [{\"type\": \"location\", \"at\": [x, y], \"from\": 0, \"to\": 120}, ...]}; "
+                   "types path, location, direction, speed, avoid (docs/file-formats.md)")
+    p.add_argument("-o", "--output", required=True, help="Sequence JSON to write (render it with "
+                   "`vsprite render DIR --sequence OUT.json`)")
+    p.add_argument("--time", type=real(0, 86_400), default=10.0, help="seconds of subsequence replacement "
+                   "after the beam search (default 10)")
+    p.add_argument("--beam", type=whole(1, 1_000_000), default=10_000, help="beam width of the start "
+                   "(default 10000)")
+    p.add_argument("--seed", type=SEED, default=0, help="random seed of the replacement moves")
+
+
+@command("animate", "optimise a script of cost terms (path, location, direction, speed, avoid) by "
+         "beam search then subsequence replacement (SCA 2002)", _animate_args)
+def _animate(args) -> int:
+    from .motion.animate import animate
+    from .motion.quality import naturalness_line
+
+    _outputs.check_file(args.output, inputs=(args.script,))
+    doc = animate(args.folder, args.script, args.output, seconds=args.time, beam=args.beam, seed=args.seed,
+                  quiet=args.quiet)
+    s = doc["search"]
+    if "sprites" in doc:
+        _say(args, f"wrote {args.output}: {len(doc['sprites'])} sprites × {len(doc['frames'])} frames, cost "
+                   f"{s['cost']:.2f}, alpha overlap in {doc['overlap']['frames']} frames")
+    else:
+        _say(args, f"wrote {args.output}: {len(doc['frames'])} frames, cost {s['beam_cost']:.2f} after the beam "
+                   f"({s['beam_seconds']:.1f} s) → {s['cost']:.2f} after {s['accepted']} of {s['moves']} moves")
+    _say(args, naturalness_line(doc["measures"]))
+    for warning in doc["warnings"]:
+        print(f"vsprite animate: warning: {warning}", file=sys.stderr)
     return 0
 
 
