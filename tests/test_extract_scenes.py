@@ -69,10 +69,11 @@ def test_tail_and_drift_in_the_alpha_and_light(crossing):
     assert np.std(ratio) / np.mean(ratio) < 0.04 and np.ptp(truth) > 0.25
     tail_px = []  # the thin tail's true pixels are kept
     for i in np.flatnonzero(lib.flags == 0)[::10]:
+        from videosprites.synth.body import SUPERSAMPLE
         from videosprites.synth.scene import tail as tail_layer
 
         pose = {k: float(v[int(lib.frame[i])]) for k, v in synth.load_pose(csv).items()}
-        layer = tail_layer(pose, 0.2 * 180, (240, 180), synth.SUPERSAMPLE)
+        layer = tail_layer(pose, 0.2 * 180, (240, 180), SUPERSAMPLE)
         (x0, y0), _, a = layer
         ours = _ours(lib, i, (180, 240))[y0:y0 + a.shape[0], x0:x0 + a.shape[1]]
         tail_px.append((ours[a > 0.5] > 0.25).mean())
