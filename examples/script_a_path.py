@@ -12,7 +12,6 @@ from __future__ import annotations
 from _project import ensure, folder_argument
 
 import videosprites as vs
-from videosprites.render.compose import render_project
 
 #: Corners of the path in output pixels (x right, y down) on the 320×240 canvas.
 RECTANGLE = "40,50 280,50 280,190 40,190 40,50"
@@ -29,7 +28,7 @@ def main() -> None:
           f"{m['non_natural']} jumps, {100 * m['jump_visibility']:.0f} % of them visible")
     for warning in doc["warnings"]:
         print("warning:", warning)
-    video = render_project(folder, folder / "out" / "rectangle.mp4", sequence=sequence, overlay=True)
+    video = vs.render_project(folder, folder / "out" / "rectangle.mp4", sequence=sequence, overlay=True)
     print(f"wrote {sequence}, {sequence.with_suffix('.png')} and {video}")
 
 

@@ -239,7 +239,7 @@ def follow_maze(folder, maze, tmp_path, *, beam):
 
 @pytest.mark.slow
 def test_synthetic_creature_follows_maze(fish_project, tmp_path):
-    from videosprites.render.compose import render_project
+    from videosprites.project.stages import render_project
 
     # 6 segments, horizontal and vertical, on the 320×240 canvas (body ≈ 62 px)
     doc, seq = follow_maze(fish_project, "40,40 280,40 280,200 60,200 60,100 220,100 220,170",

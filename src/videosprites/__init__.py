@@ -12,7 +12,7 @@ from .similarity.features import (compute_features, l2_distance, load_features, 
 from .similarity.active import propose_pairs
 from .similarity.labels import LabelStore, Labels, rough_estimate, truth_labels
 from .similarity.metric import TransitionClassifier, distance, transition_graph
-from .project.stages import label_folder, train
+from .project.stages import label_folder, render_project, train
 from .synth import load_pose, synthesize, true_alpha
 from .motion.control import ControlTables, Controller, build_tables
 from .web.player import export_player
@@ -36,6 +36,7 @@ __all__ = [
     "propose_pairs",
     "rough_estimate",
     "label_folder",
+    "render_project",
     "train",
     "transition_graph",
     "truth_labels",

@@ -236,7 +236,7 @@ def _render_args(p: argparse.ArgumentParser) -> None:
 
 @command("render", "composite sprites on a background to a video, GIF or PNG folder", _render_args)
 def _render(args) -> int:
-    from .render.compose import render_project
+    from .project.stages import render_project
 
     _outputs.check_video(args.output, inputs=(args.sequence,))
     from .render.blend import DEFAULT_BLEND

@@ -39,7 +39,7 @@ def _demo_extract(folder: Path, done: Outputs, *, quiet: bool, say: Say = _silen
 
 
 def _demo_original(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
-    from ..render.compose import render_project
+    from .stages import render_project
 
     return {"replay": render_project(folder, folder / "out" / "original.mp4", quiet=quiet)}
 
@@ -100,7 +100,8 @@ def _demo_path(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
     from ..motion.beam import script_path
     from ..library import SpriteLibrary
     from ..motion.path import figure_eight
-    from ..render.compose import render_project, source_size
+    from ..render.compose import source_size
+    from .stages import render_project
 
     canvas = source_size(SpriteLibrary.load(folder / "sprites.h5", stack=False))
     spec, seq = folder / "out" / "figure8.json", folder / "out" / "path.json"

@@ -1,7 +1,8 @@
-"""The folder layer of the learning stage: ``vsprite label --truth/--estimate``
-(:func:`label_folder`) and ``vsprite train`` (:func:`train`). They read and
-write the project files; the algorithms they call (``similarity.labels``,
-``.metric``, ``.operating``, ``.source``) take and return arrays."""
+"""The folder layer: ``vsprite label --truth/--estimate`` (:func:`label_folder`),
+``vsprite train`` (:func:`train`) and ``vsprite render`` (:func:`render_project`).
+They read and write the project files; the algorithms they call
+(``similarity.labels``, ``.metric``, ``.operating``, ``.source``,
+``render.compose``, ``render.depth``) take and return arrays."""
 from __future__ import annotations
 
 import os
@@ -10,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import _store
-from ..errors import ParameterError
+from ..errors import InputError, ParameterError
 from ..library import SpriteLibrary
 from ..similarity.graph import TransitionGraph
 from ..similarity.labels import N_PAIRS, LabelStore, truth_labels
@@ -18,6 +19,9 @@ from ..similarity.metric import (TransitionClassifier, check_label_counts, held_
                                  usable_labels)
 from ..similarity.operating import COVERAGE, FP_MAX, choose_threshold, usable_count
 from ..similarity.source import feature_source
+from ..render.compose import check_output, render_sequence
+from ..render.depth import render_sprites
+from ..render.sequence_file import read_sequence
 
 
 # ---------------------------------------------------------------- vsprite label --truth / --estimate
@@ -124,3 +128,31 @@ def _report(labels, y: np.ndarray, held: dict, graph: TransitionGraph, accepted:
             "graph": {"samples": graph.n, "samples_usable": usable, "samples_kept": int(graph.alive.sum()),
                       "samples_alive": int(np.sum(graph.alive & (deg >= op["min_successors"]))),
                       "dead_ends_removed": graph.info["dead_ends_removed"], "edges": graph.n_edges}}
+
+
+# ---------------------------------------------------------------- vsprite render
+
+def render_project(folder: str | os.PathLike, out_path: str | os.PathLike, *, sequence=None,
+                   background: str = "plate", size=None, fps=None, overlay: bool = False,
+                   blend: int = 0, quiet: bool = True) -> Path:
+    """``vsprite render``: a Sequence JSON file, or with ``sequence=None`` the
+    original samples in video order at their recorded positions, from
+    ``folder/sprites.h5`` (see :func:`.render.compose.render_sequence` for the options)."""
+    check_output(out_path)
+    lib = SpriteLibrary.load(_store.require(Path(folder) / "sprites.h5"), stack=False)
+    if sequence is None:
+        seq = {"samples": np.arange(lib.n), "positions": lib.position, "canvas": None,
+               "fps": None, "path": None}
+    else:
+        if not Path(sequence).is_file():
+            raise InputError(f"{sequence} does not exist: make a sequence with `vsprite path`")
+        seq = read_sequence(sequence)
+        if seq["sprites"]:  # several sprites (vsprite animate): composited in depth order
+            return render_sprites(lib, *zip(*seq["sprites"]), out_path, background=background,
+                                  size=size or seq["canvas"], fps=fps or seq["fps"], quiet=quiet)
+    track = None
+    if overlay:  # the path when the sequence has one; the trajectory always
+        track = seq["path"] if seq["path"] is not None else np.empty((0, 2))
+    return render_sequence(lib, seq["samples"], seq["positions"], out_path, background=background,
+                           size=size or seq["canvas"], fps=fps or seq["fps"], overlay_path=track,
+                           blend=blend, quiet=quiet)

@@ -21,11 +21,9 @@ import numpy as np
 
 from .._progress import bar
 from .blend import add_at, blend_plan
-from .._store import require
-from ..errors import InputError, ParameterError
+from ..errors import ParameterError
 from ..library import SpriteLibrary
 from ..video import WRITERS, VideoWriter, read_image
-from .sequence_file import read_sequence
 
 #: Overlay colours (straight RGB in [0, 1]) and line width (px).
 PATH_COLOUR = np.array([0.15, 0.45, 1.0], np.float32)
@@ -365,30 +363,3 @@ def render_sequence(lib: SpriteLibrary, samples, positions, out_path: str | os.P
             g = None if ghost[k] < 0 else (lib.crop(int(ghost[k])), *ghost_corner[k], weight[k])
             out.write(stage.frame(lib.crop(int(samples[k])), *corner[k], g))
     return out_path
-
-
-def render_project(folder: str | os.PathLike, out_path: str | os.PathLike, *, sequence=None,
-                   background: str = "plate", size=None, fps=None, overlay: bool = False,
-                   blend: int = 0, quiet: bool = True) -> Path:
-    """``vsprite render``: a Sequence JSON file, or with ``sequence=None`` the
-    original samples in video order at their recorded positions, from
-    ``folder/sprites.h5`` (see :func:`render_sequence` for the options)."""
-    check_output(out_path)
-    lib = SpriteLibrary.load(require(Path(folder) / "sprites.h5"), stack=False)
-    if sequence is None:
-        seq = {"samples": np.arange(lib.n), "positions": lib.position, "canvas": None,
-               "fps": None, "path": None}
-    else:
-        if not Path(sequence).is_file():
-            raise InputError(f"{sequence} does not exist: make a sequence with `vsprite path`")
-        seq = read_sequence(sequence)
-        if seq["sprites"]:  # several sprites (vsprite animate): composited in depth order
-            from .depth import render_sprites
-            return render_sprites(lib, *zip(*seq["sprites"]), out_path, background=background,
-                                  size=size or seq["canvas"], fps=fps or seq["fps"], quiet=quiet)
-    track = None
-    if overlay:  # the path when the sequence has one; the trajectory always
-        track = seq["path"] if seq["path"] is not None else np.empty((0, 2))
-    return render_sequence(lib, seq["samples"], seq["positions"], out_path, background=background,
-                           size=size or seq["canvas"], fps=fps or seq["fps"], overlay_path=track,
-                           blend=blend, quiet=quiet)
