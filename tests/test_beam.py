@@ -219,3 +219,44 @@ def test_plain_beam_without_merging_finds_the_same_known_best():
     assert r.samples.tolist() == [6, 7, 8, 9, 10, 3, 4, 5, 11]
     with pytest.raises(ParameterError, match="merge"):
         beam_search(graph, velocity, path, w1=W1, w2=W2, merge=-1.0)
+
+
+def cycle_toy():
+    """A cheap 3-frame cycle 0→1→2→0 (T = 0.1 back) and, for T = 2, a way out
+    into a long run 3…39 (39 → 3 closes it); everything moves right."""
+    edges = {(0, 1): 0.0, (1, 2): 0.0, (2, 0): 0.1, (2, 3): 2.0, (39, 3): 0.1,
+             **{(i, i + 1): 0.0 for i in range(3, 39)}}
+    rows, cols = np.array(list(edges)).T
+    graph = TransitionGraph.from_edges(rows, cols, np.array(list(edges.values())), n=40)
+    return graph, np.tile(R, (40, 1)), make_path([[0, 0], [300, 0]], (400, 64))
+
+
+def test_revisit_cost_leaves_a_cheap_cycle_for_new_footage():
+    from videosprites.motion.quality import revisits
+
+    graph, velocity, path = cycle_toy()
+    plain = beam_search(graph, velocity, path, w1=W1, w2=W2, beam=100, start=0)
+    assert revisits(plain.samples, 60).sum() > 20  # the paper's eq. (1) replays the cycle
+    rho = 1.0
+    r = beam_search(graph, velocity, path, w1=W1, w2=W2, beam=100, start=0, revisit=rho, window=60)
+    assert r.finished and r.samples.tolist() == list(range(31))
+    replayed = revisits(r.samples, 60).sum()
+    assert replayed == 0 and r.cost == pytest.approx(r.frames["cost"].sum() + rho * replayed)
+    short = beam_search(graph, velocity, path, w1=W1, w2=W2, beam=100, start=0, revisit=rho, window=2)
+    assert short.samples.tolist() == plain.samples.tolist()  # a 3-cycle is not seen within 2 frames
+    with pytest.raises(ParameterError, match="revisit"):
+        beam_search(graph, velocity, path, w1=W1, w2=W2, revisit=-1.0)
+
+
+def test_revisited_kernel_matches_numpy_twin():
+    from videosprites.motion.revisit import advance_history, revisited, revisited_numpy, seed_history
+
+    rng = np.random.default_rng(5)
+    history = rng.integers(-1, 50, (300, 17)).astype(np.int32)
+    beam_of = rng.integers(0, 300, 5000).astype(np.int32)
+    sample = rng.integers(0, 50, 5000).astype(np.int32)
+    assert revisited(history, beam_of, sample).tolist() == revisited_numpy(history, beam_of, sample).tolist()
+    ring = seed_history(np.array([7], np.int32), 3)
+    for step, s in enumerate([8, 9, 10], start=1):  # the oldest (7) is overwritten at step 3
+        ring = advance_history(ring, np.zeros(1, np.int32), np.array([s], np.int32), step)
+    assert sorted(ring[0].tolist()) == [8, 9, 10]

@@ -427,3 +427,24 @@ def test_creature_random_session_meets_the_steering_targets(creature):
     assert m["mean_cosine"] >= 0.8 and m["response_delay_median"] <= 20, m
     print({k: m[k] for k in ("mean_natural_run", "loop_frame_share", "distinct_samples")})
     assert m["mean_natural_run"] >= 4 and m["loop_frame_share"] <= 0.02, m
+
+
+def test_revisit_cost_stops_the_controller_cycling_on_a_few_samples():
+    from videosprites.motion.quality import revisits
+    from videosprites.motion.revisit import RecentSamples
+
+    lib, graph = toy_library(), toy_graph()
+    tables = build_tables(graph, lib.velocity, w1=1.0, alpha=0.9)
+    east = [(tables.index("E"), 150)]
+    plain = run_commands(Controller(lib, graph, tables), east)
+    assert revisits(plain.sample, 10).mean() > 0.5  # the Markov policy shuttles near east
+    ctl = Controller(lib, graph, tables, revisit=10.0, window=10)
+    session = run_commands(ctl, east)
+    assert revisits(session.sample, 10).mean() == 0.0
+    v = lib.velocity[session.sample]
+    cos = v @ tables.unit[tables.index("E")] / np.hypot(*v.T)
+    assert cos.mean() > 0.8  # still east: the samples within ±45° of it take turns
+    recent = RecentSamples(5, 2)
+    for s in (1, 2, 3):
+        recent.push(s)
+    assert recent.shown(np.arange(5)).tolist() == [False, False, True, True, False]

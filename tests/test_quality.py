@@ -9,7 +9,8 @@ from videosprites.library import SpriteLibrary
 from videosprites.motion.path import make_path
 from videosprites.motion.quality import (aligned_l2, back_steps, body_length, frozen_lengths, jump_visibility,
                                   loop_frames, major_axis_lengths, natural_steps, naturalness,
-                                  naturalness_warnings, path_measures, pose_jumps, progress)
+                                  naturalness_warnings, path_measures, pose_jumps, progress, revisit_window,
+                                  revisits)
 
 S = 32  # analysis canvas
 SCALE = 0.5  # analysis px per source px
@@ -121,11 +122,27 @@ def test_naturalness_of_a_degenerate_and_a_natural_sequence():
     loop = naturalness(lib, [0, 1, 2] * 10)  # every step 2→0 goes back two frames
     assert loop["back_step_share"] == pytest.approx(9 / 29, abs=1e-4) and loop["loop_frame_share"] == 1.0
     assert loop["mean_natural_run"] == pytest.approx(30 / 10)
-    good = naturalness(lib, list(range(0, 20)) + list(range(5, 25)))  # one jump back 15 frames
+    good = naturalness(lib, list(range(0, 20)) + list(range(30, 40)))  # one jump forward 10 frames
     assert good == {"repeated_share": 0.0, "longest_frozen": 1, "loop_frame_share": 0.0,
-                    "back_step_share": 0.0, "mean_natural_run": 20.0, "jumps": 1, "distinct_samples": 25}
+                    "back_step_share": 0.0, "mean_natural_run": 15.0, "jumps": 1, "revisit_share": 0.0,
+                    "distinct_samples": 30}
     assert naturalness_warnings(good) == []
-    assert len(naturalness_warnings(frozen)) == 3 and len(naturalness_warnings(loop)) == 2
+    assert len(naturalness_warnings(frozen)) == 4 and len(naturalness_warnings(loop)) == 3
+    replay = naturalness(lib, list(range(0, 20)) + list(range(5, 25)))  # back 15 frames: 5…19 again
+    assert replay["revisit_share"] == pytest.approx(15 / 40) and replay["loop_frame_share"] == 0.0
+    assert any("replays" in w for w in naturalness_warnings(replay))
+
+
+def test_revisits_see_long_cycles_that_short_loops_miss():
+    cycle = list(range(10, 16)) * 4  # a 6-frame cycle shown 4 times (the steering sheet's 1247–1252)
+    assert not loop_frames(cycle).any()  # 6 distinct samples in every window of 12: invisible there
+    assert revisits(cycle, 60).tolist() == [False] * 6 + [True] * 18
+    assert not revisits(cycle, 5).any()  # each sample comes back after 6 frames
+    samples = np.random.default_rng(0).integers(0, 30, 200)
+    for window in (1, 7, 40):  # against the definition, frame by frame
+        want = [samples[k] in samples[max(k - window, 0):k] for k in range(200)]
+        assert revisits(samples, window).tolist() == want
+    assert revisit_window(toy_library(np.zeros((2, 2)), [0, 0])) == 60  # 2 s at 30 fps
 
 
 def test_pose_jumps_use_the_truth_label_definition():

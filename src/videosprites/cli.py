@@ -267,6 +267,9 @@ def _path_args(p: argparse.ArgumentParser) -> None:
                    "same sample within this many px (default 2; 0 = the paper's plain beam)")
     p.add_argument("--jump-cost", type=float, default=2.0, help="cost of each jump between "
                    "non-consecutive frames, in τ (default 2; higher: longer runs of footage)")
+    p.add_argument("--revisit-cost", type=real(0, 1e6), default=6.0, help="cost of each frame that "
+                   "shows a sample already shown in the last 2 s, in τ (default 6; 0 = off: cycles "
+                   "of footage may repeat)")
 
 
 @command("path", "follow a path of line segments by beam search (eq. 1, §3)", _path_args)
@@ -277,7 +280,7 @@ def _path(args) -> int:
     _outputs.check_file(args.output, inputs=(args.path,))
     doc = script_path(args.folder, args.path, args.output, beam=args.beam, w1=args.w1, w2=args.w2,
                       max_steps=args.max_steps, merge=args.merge, jump_cost=args.jump_cost,
-                      quiet=args.quiet)
+                      revisit_cost=args.revisit_cost, quiet=args.quiet)
     m = doc["measures"]
     _say(args, f"wrote {args.output}: {m['frames']} frames, cost {doc['search']['cost']:.3f}; "
                f"{Path(args.output).with_suffix('.png')}")
@@ -296,7 +299,7 @@ def _control_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("project", help="project folder with sprites.h5 and transitions.h5")
     p.add_argument("--directions", type=int, default=8, choices=(4, 8, 16),
                    help="compass directions (default 8)")
-    p.add_argument("--w1", type=real(0, 1e6), help="weight of the angle cost per radian (default: 6 × the "
+    p.add_argument("--w1", type=real(0, 1e6), help="weight of the angle cost per radian (default: 1.5 × the "
                    "median non-zero transition cost)")
     p.add_argument("--alpha", type=real(0, 1, low_open=True, high_open=True), default=0.97, help="discount α in (0, 1) (default 0.97)")
     p.add_argument("--lead-in", type=whole(0, 300), default=5,
@@ -332,6 +335,8 @@ def _steer_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--temperature", type=real(0, 1e6, low_open=True), default=1.0, help="softmax temperature")
     p.add_argument("--seed", type=SEED, default=0, help="random seed for softmax sampling")
     p.add_argument("--start", type=whole(0, 2 ** 31 - 1), help="first sample (default: the cheapest)")
+    p.add_argument("--revisit-cost", type=real(0, 1e6), default=6.0, help="cost of choosing a frame "
+                   "shown in the last 2 s, in τ (default 6; 0 = off: the tables' policy may cycle)")
 
 
 @command("steer", "render a scripted steering session and print its measures", _steer_args)
@@ -346,7 +351,8 @@ def _steer(args) -> int:
     for side in (out.with_suffix(".json"), out.with_suffix(".measures.json")):
         _outputs.check_file(side)
     seq, measures = steer(args.project, args.commands, sampling=args.sampling,
-                          temperature=args.temperature, seed=args.seed, start=args.start)
+                          temperature=args.temperature, seed=args.seed, start=args.start,
+                          revisit_cost=args.revisit_cost)
     render_session(args.project, seq, out, quiet=args.quiet)
     _store.write_json(out.with_suffix(".json"), seq)
     _store.write_json(out.with_suffix(".measures.json"), measures)

@@ -33,6 +33,7 @@ from .select import select_argpartition, select_threshold
 from ..errors import ParameterError
 from ..similarity.graph import JUMP_COST_TAU, TransitionGraph, synthesis_graph
 from .path import Path, evaluate, heading_error, load_path
+from .revisit import REVISIT_COST_TAU, advance_history, revisited, seed_history
 
 #: Default weights in units of τ, the median positive transition cost T of the
 #: graph (T is in the classifier's decision-function units, which vary with the
@@ -212,31 +213,34 @@ def _check_work(limit: int, beam: int) -> None:
 
 @dataclass
 class _Beams:
-    """The kept partial sequences of one step, each an (N_b,) array."""
+    """The kept partial sequences of one step, each an (N_b,) array, and
+    ``history`` (N_b, W) int32, the last W samples of each (:mod:`.revisit`)."""
 
     sample: np.ndarray
     x: np.ndarray
     y: np.ndarray
     seg: np.ndarray
     cost: np.ndarray
+    history: np.ndarray
 
 
 def _seeds(graph: TransitionGraph, acost: np.ndarray, path: Path, w1: float, beam: int,
-           select) -> tuple[_Beams, np.ndarray]:
+           select, window: int) -> tuple[_Beams, np.ndarray]:
     """Frame 0: every alive sample at the path's start (only the angle term)."""
     start = np.flatnonzero(graph.alive)
     cost = w1 * acost[start, 0]
     pick = select(cost, beam)
     n = pick.shape[0]
-    beams = _Beams(start[pick].astype(np.int32), np.full(n, path.points[0, 0]),
-                   np.full(n, path.points[0, 1]), np.zeros(n, np.int32), cost[pick])
+    sample = start[pick].astype(np.int32)
+    beams = _Beams(sample, np.full(n, path.points[0, 0]), np.full(n, path.points[0, 1]),
+                   np.zeros(n, np.int32), cost[pick], seed_history(sample, window))
     return beams, np.full(n, -1, np.int32)
 
 
 def beam_search(graph: TransitionGraph, velocity: np.ndarray, path: Path, *, w1: float,
                 w2: float, beam: int = 50_000, max_steps: int | None = None,
-                start: int | None = None, merge: float = MERGE_PX, selection: str = "threshold",
-                quiet: bool = True) -> Result:
+                start: int | None = None, merge: float = MERGE_PX, revisit: float = 0.0,
+                window: int = 60, selection: str = "threshold", quiet: bool = True) -> Result:
     """Cheapest sample sequence following ``path`` under eq. (1) (§3 of the paper).
 
     Parameters
@@ -253,6 +257,11 @@ def beam_search(graph: TransitionGraph, velocity: np.ndarray, path: Path, *, w1:
         the same ``merge``-px cell are merged, keeping the cheapest (0: off, the
         paper's plain beam). Their futures differ by less than ``merge`` px, so
         the beam keeps distinct states instead of near-copies.
+    revisit : ρ, cost of each output frame that shows a sample already shown in
+        the ``window`` frames before it (:mod:`videosprites.motion.revisit`; 0:
+        off, the paper's eq. (1)). It is added to the 2·``beam`` cheapest
+        candidates of a step before the ``beam`` best are kept, so the scoring
+        kernel stays Markov.
     selection : ``"threshold"`` (numba) or ``"argpartition"`` (numpy reference).
     quiet : hide the progress bar.
 
@@ -275,6 +284,9 @@ def beam_search(graph: TransitionGraph, velocity: np.ndarray, path: Path, *, w1:
     """
     velocity = np.ascontiguousarray(velocity, np.float64)
     _check(graph, velocity, beam, w1, w2, max_steps, selection, merge)
+    if not (np.isfinite(revisit) and revisit >= 0) or int(window) != window or window < 1:
+        raise ParameterError(f"revisit must be a number ≥ 0 and window a whole number ≥ 1, "
+                             f"got {revisit!r}, {window!r}")
     if start is not None:
         if not (0 <= start < graph.n and graph.alive[start]):
             raise ParameterError(f"start must be an alive sample in 0..{graph.n - 1}, got {start!r}")
@@ -285,7 +297,7 @@ def beam_search(graph: TransitionGraph, velocity: np.ndarray, path: Path, *, w1:
     acost = np.ascontiguousarray(heading_error(velocity[:, None, :], path.angles()[None, :]))
     geom = np.ascontiguousarray(np.concatenate([path.starts.T, path.ends.T]))
     result = _search(graph, velocity, acost, geom, path, float(w1), float(w2), int(beam), limit,
-                     _SELECT[selection], quiet, float(merge))
+                     _SELECT[selection], quiet, (float(merge), float(revisit), int(window)))
     result.frames = evaluate(graph, velocity, path, result.samples, w1=w1, w2=w2)
     return result
 
@@ -300,8 +312,10 @@ def _search(graph, velocity, acost, geom, path, w1, w2, beam, limit, select, qui
 
 
 def _steps(graph, velocity, acost, geom, path, w1, w2, beam, limit, select, quiet, threads,
-           merge) -> Result:
-    beams, parent = _seeds(graph, acost, path, w1, beam, select)
+           keep) -> Result:
+    """The search loop; ``keep`` = (merge px, revisit cost ρ, window W)."""
+    merge, revisit, window = keep
+    beams, parent = _seeds(graph, acost, path, w1, beam, select, window if revisit > 0 else 1)
     buffer = np.empty(0)  # candidate costs, reused: fresh pages every step cost page faults
     trail = [(parent, beams.sample)]
     best = (np.inf, -1, -1, -1)  # (cost, step, parent beam, sample) of the best finished
@@ -320,13 +334,13 @@ def _steps(graph, velocity, acost, geom, path, w1, w2, beam, limit, select, quie
             _score(beams.sample, beams.x, beams.y, beams.seg, beams.cost, offs, graph.indptr,
                    graph.indices, tcost, velocity, acost, geom, w1, w2, cand, done, done_at)
             best = _best_finished(done, done_at, offs, beams, graph, step, best)
-            pick = select(cand, 2 * beam if merge > 0 else beam)
+            pick = select(cand, 2 * beam if merge > 0 or revisit > 0 else beam)
             bar.update(1)
             if pick.shape[0] == 0 or cand[pick].min() >= best[0]:
                 stopped = "bound" if best[1] >= 0 else "no candidates"
                 break
-            beams, parent = _next_beams(pick, cand, offs, beams, graph, velocity, geom, beam, merge,
-                                        select)
+            beams, parent = _next_beams(pick, cand, offs, beams, graph, velocity, geom, beam, keep,
+                                        select, step)
             trail.append((parent, beams.sample))
     return _finish(trail, best, beams, step, stopped)
 
@@ -341,20 +355,24 @@ def _best_finished(done, done_at, offs, beams, graph, step, best):
     return float(done[b]), step, b, int(graph.indices[edge])
 
 
-def _next_beams(pick, cand, offs, beams, graph, velocity, geom, beam, merge, select):
-    """The next step's beams from the picked candidates; with ``merge`` > 0 only
-    the cheapest of each (sample, segment, merge-px cell) is kept, then the
+def _next_beams(pick, cand, offs, beams, graph, velocity, geom, beam, keep, select, step):
+    """The next step's beams from the picked candidates: with a revisit cost ρ > 0
+    each that shows a sample of its parent's history pays ρ; with ``merge`` > 0
+    only the cheapest of each (sample, segment, merge-px cell) is kept; then the
     ``beam`` cheapest of those."""
+    merge, revisit, _ = keep
     beam_of = (np.searchsorted(offs, pick, side="right") - 1).astype(np.int32)
     edge_of = graph.indptr[beams.sample[beam_of]] + pick - offs[beam_of]
     s, x, y, seg = _expand(pick, beam_of, edge_of, beams.x, beams.y, beams.seg, graph.indices,
                            velocity, geom)
     cost = cand[pick]
-    if merge > 0:
-        keep = _merge_keep(s, seg, x, y, cost, merge)
-        sub = select(np.where(keep, cost, np.inf), beam)
+    if revisit > 0:
+        cost = cost + revisit * revisited(beams.history, beam_of, s)
+    if merge > 0 or revisit > 0:
+        ok = _merge_keep(s, seg, x, y, cost, merge) if merge > 0 else np.ones(s.shape[0], bool)
+        sub = select(np.where(ok, cost, np.inf), beam)
         s, x, y, seg, cost, beam_of = s[sub], x[sub], y[sub], seg[sub], cost[sub], beam_of[sub]
-    return _Beams(s, x, y, seg, cost), beam_of
+    return _Beams(s, x, y, seg, cost, advance_history(beams.history, beam_of, s, step)), beam_of
 
 
 def _finish(trail, best, beams, step, stopped) -> Result:
@@ -436,7 +454,7 @@ def path_warnings(result: Result, measures: dict) -> list[str]:
 def script_path(folder: str | pathlib.Path, spec: str | pathlib.Path, out: str | pathlib.Path, *,
                 beam: int = 50_000, w1: float | None = None, w2: float | None = None,
                 max_steps: int | None = None, merge: float = MERGE_PX, jump_cost: float = JUMP_COST_TAU,
-                quiet: bool = True) -> dict:
+                revisit_cost: float = REVISIT_COST_TAU, quiet: bool = True) -> dict:
     """``vsprite path``: follow a path with the project's sprites (§3 of the paper).
 
     Parameters
@@ -449,6 +467,8 @@ def script_path(folder: str | pathlib.Path, spec: str | pathlib.Path, out: str |
     w1 : cost per radian; w2 : cost per px² (defaults: :func:`default_weights`).
     jump_cost : cost per non-natural transition in units of τ
         (:func:`~videosprites.similarity.graph.synthesis_graph`, which the search runs on).
+    revisit_cost : ρ in units of τ, the cost of each frame that shows a sample
+        already shown in the last ``quality.REVISIT_SECONDS`` (:mod:`.revisit`).
 
     Returns
     -------
@@ -457,7 +477,7 @@ def script_path(folder: str | pathlib.Path, spec: str | pathlib.Path, out: str |
     """
     from .. import _store
     from ..plots import path_figure
-    from .quality import body_length, path_measures
+    from .quality import body_length, path_measures, revisit_window
     from ..render.compose import source_size
 
     folder = pathlib.Path(folder)
@@ -467,12 +487,16 @@ def script_path(folder: str | pathlib.Path, spec: str | pathlib.Path, out: str |
     body = body_length(lib)
     d1, d2 = default_weights(graph, body)
     w1, w2 = (d1 if w1 is None else w1), (d2 if w2 is None else w2)
+    if not (np.isfinite(revisit_cost) and revisit_cost >= 0):
+        raise ParameterError(f"--revisit-cost must be a number ≥ 0, got {revisit_cost!r}")
+    rho, window = revisit_cost * graph.tau, revisit_window(lib)
     result = beam_search(graph, lib.velocity, path, w1=w1, w2=w2, beam=beam, max_steps=max_steps,
-                         merge=merge, quiet=quiet)
+                         merge=merge, revisit=rho, window=window, quiet=quiet)
     measures = path_measures(lib, path, dict(result.frames, sample=result.samples),
                              finished=result.finished, body=body)
     params = {"beam": beam, "merge_px": merge, "w1": w1, "w2": w2, "w2_body_length2": w2 * body ** 2,
               "jump_cost": graph.info["jump_cost"], "band": graph.info["band"],
+              "revisit_cost": rho, "revisit_window": window,
               "max_steps": max_steps or default_max_steps(lib.velocity, graph.alive, path)}
     doc = sequence_json(lib, path, result, measures, params)
     _store.write_json(out, doc)

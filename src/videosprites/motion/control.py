@@ -43,6 +43,7 @@ from .. import _checks, _store
 from .._progress import bar
 from ..errors import InputError, ParameterError
 from ..similarity.graph import TransitionGraph
+from .revisit import RecentSamples
 
 FORMAT_VERSION = 1
 #: Compass names counter-clockwise on screen from east, 22.5° apart.
@@ -54,7 +55,11 @@ FREE_NAMES = ("-", "NONE", "FREE")
 NEUTRAL_ANGLE = math.pi / 2
 #: Default w1, in median non-zero transition costs per radian (T's scale is the
 #: learned classifier's, so a fixed w1 would mean different things per video).
-W1_PER_MEDIAN_T = 6.0
+#: 1.5: a heading 40° off costs one jump (2τ) per frame, so the sprite keeps
+#: playing footage that wanders a little rather than jumping at every wiggle;
+#: on the mouse check (8 × 45 frames) w1 = 6τ gave cosine 0.99 but a natural
+#: run of 7.5 frames, 1.5τ gives cosine 0.98 and a run of 12 (docs/how-it-works.md).
+W1_PER_MEDIAN_T = 1.5
 
 
 def compass(count: int = 8) -> tuple[str, ...]:
@@ -354,6 +359,10 @@ class Controller:
         ties to the lowest index); drawn at its source position.
     sampling : "greedy" (argmin, ties to the first successor in row order) or
         "softmax" (p ∝ exp(−(F − min F)/temperature), with ``seed``).
+    revisit : ρ, added at run time to the choice of every successor shown in the
+        last ``window`` frames (:mod:`videosprites.motion.revisit`; 0: off, the
+        paper's policy). The tables are Markov and cannot see it, so it only
+        decides among choices within about ρ of each other.
 
     Examples
     --------
@@ -362,7 +371,8 @@ class Controller:
     """
 
     def __init__(self, lib, graph: TransitionGraph, tables: ControlTables, *, start: int | None = None,
-                 sampling: str = "greedy", temperature: float = 1.0, seed: int | None = None):
+                 sampling: str = "greedy", temperature: float = 1.0, seed: int | None = None,
+                 revisit: float = 0.0, window: int = 60):
         if sampling not in ("greedy", "softmax") or not temperature > 0:
             raise ParameterError(f"sampling must be 'greedy' or 'softmax' with temperature > 0, "
                                  f"got {sampling!r}, {temperature!r}")
@@ -382,6 +392,8 @@ class Controller:
             raise ParameterError(f"start sample {start!r} has no successors: choose an alive sample")
         self.sample, self.position = self.start, np.array(lib.position[self.start], np.float64)
         self.direction, self.free_left = -1, 0
+        self.revisit, self.recent = float(revisit), RecentSamples(graph.n, window if revisit > 0 else 0)
+        self.recent.push(self.start)
 
     def _vector(self, direction: int) -> np.ndarray:
         if direction != self.direction:
@@ -404,7 +416,11 @@ class Controller:
         c = self._vector(d)
         idx, cost = self.graph.successors(self.sample)
         assert idx.shape[0] > 0, "dead end reached; the graph must come from remove_dead_ends"
-        j = int(idx[self._choose(cost.astype(np.float64) + c[idx])])
+        scores = cost.astype(np.float64) + c[idx]
+        if self.revisit > 0:
+            scores += self.revisit * self.recent.shown(idx)
+        j = int(idx[self._choose(scores)])
+        self.recent.push(j)
         self.free_left = max(self.free_left - 1, 0)
         vx, vy = self.velocity[j]
         self.position = np.array([wrap(self.position[0] + vx, self.canvas[0]),

@@ -25,10 +25,13 @@ LOOP_WINDOW = 12
 LOOP_DISTINCT = 3
 #: A back-step: the next sample is 1…BACK_STEP_MAX frames earlier in the same run.
 BACK_STEP_MAX = 3
+#: A revisit: an output frame whose sample was already shown within the last
+#: REVISIT_SECONDS (a replayed cycle, however long, as a viewer sees it).
+REVISIT_SECONDS = 2.0
 #: Limits a viewer agrees with (issue 11): past one, :func:`naturalness_warnings` warns.
 #: ``mean_natural_run`` is a lower limit, the others upper limits.
 LIMITS = {"repeated_share": 0.01, "longest_frozen": 2, "loop_frame_share": 0.02,
-          "back_step_share": 0.01, "mean_natural_run": 8.0}
+          "back_step_share": 0.01, "mean_natural_run": 8.0, "revisit_share": 0.05}
 
 
 def major_axis_lengths(stack: np.ndarray, scale: float) -> np.ndarray:
@@ -104,6 +107,26 @@ def loop_frames(samples: np.ndarray, *, window: int = LOOP_WINDOW,
     return cover[:samples.shape[0]] > 0
 
 
+def revisits(samples: np.ndarray, window: int) -> np.ndarray:
+    """(L,) bool: output frame k shows a sample that was already shown at one of
+    the ``window`` frames before it (k − window … k − 1): a cycle of any length
+    up to ``window`` replayed, which the short-loop window cannot see.
+
+    samples : (L,) int sample per output frame; window : frames (≥ 1) looked back.
+    """
+    samples = np.asarray(samples, np.int64)
+    order = np.lexsort((np.arange(samples.shape[0]), samples))  # by sample, then frame
+    same = samples[order[1:]] == samples[order[:-1]]
+    out = np.zeros(samples.shape[0], bool)
+    out[order[1:]] = same & (order[1:] - order[:-1] <= window)
+    return out
+
+
+def revisit_window(lib: SpriteLibrary) -> int:
+    """Frames in :data:`REVISIT_SECONDS` at the library's frame rate (at least 1)."""
+    return max(int(round(REVISIT_SECONDS * float(lib.fps))), 1)
+
+
 def back_steps(lib: SpriteLibrary, samples: np.ndarray, *, most: int = BACK_STEP_MAX) -> np.ndarray:
     """(L − 1,) bool: step k → k+1 goes 1…``most`` frames back within the run of
     ``samples[k]`` (footage played backwards or replayed at once; a repeat is
@@ -129,7 +152,8 @@ def naturalness(lib: SpriteLibrary, samples: np.ndarray, *, pose: dict | None = 
     ``longest_frozen`` (most consecutive frames on one sample), ``loop_frame_share``
     (frames in :func:`loop_frames`, of L), ``back_step_share`` (:func:`back_steps`,
     of L − 1), ``mean_natural_run`` (L / (jumps + 1): output frames of original
-    footage between two non-natural transitions), ``jumps``, ``distinct_samples``;
+    footage between two non-natural transitions), ``revisit_share`` (frames in
+    :func:`revisits` within :func:`revisit_window`, of L), ``jumps``, ``distinct_samples``;
     with the ground-truth ``pose`` (:func:`source_pose`) also ``pose_jump_share``
     (:func:`pose_jumps`, of L − 1).
     """
@@ -141,6 +165,7 @@ def naturalness(lib: SpriteLibrary, samples: np.ndarray, *, pose: dict | None = 
             "loop_frame_share": round(float(loop_frames(samples).mean()) if samples.size else 0.0, 4),
             "back_step_share": round(float(np.count_nonzero(back_steps(lib, samples))) / steps, 4),
             "mean_natural_run": round(samples.shape[0] / (jumps + 1), 3), "jumps": jumps,
+            "revisit_share": round(float(revisits(samples, revisit_window(lib)).mean()) if samples.size else 0.0, 4),
             "distinct_samples": int(np.unique(samples).size),
             **({} if pose is None else
                {"pose_jump_share": round(float(np.count_nonzero(pose_jumps(lib, pose, samples))) / steps, 4)})}
@@ -178,6 +203,10 @@ def naturalness_warnings(measures: dict) -> list[str]:
                    f"in short loops, {100 * m['back_step_share']:.0f} % of the steps 1–{BACK_STEP_MAX} "
                    f"frames back (limits {100 * lim['loop_frame_share']:.0f} %, "
                    f"{100 * lim['back_step_share']:.0f} %)")
+    if m["revisit_share"] > lim["revisit_share"]:
+        out.append(f"the sprite replays what it just showed: {100 * m['revisit_share']:.0f} % of the frames "
+                   f"show a sample already shown in the last {REVISIT_SECONDS:g} s (limit "
+                   f"{100 * lim['revisit_share']:.0f} %)")
     if m["mean_natural_run"] < lim["mean_natural_run"]:
         out.append(f"the sprite jumps every {m['mean_natural_run']:.1f} frames on average (limit: "
                    f"runs of ≥ {lim['mean_natural_run']:.0f} frames of footage); the library may be "
@@ -190,7 +219,8 @@ def naturalness_line(m: dict) -> str:
     return (f"  naturalness: {100 * m['repeated_share']:.1f} % repeated frames (longest frozen "
             f"{m['longest_frozen']}), {100 * m['loop_frame_share']:.1f} % in short loops, "
             f"{100 * m['back_step_share']:.1f} % back-steps, mean natural run {m['mean_natural_run']:.1f} "
-            f"frames, {m['distinct_samples']} distinct samples"
+            f"frames, {100 * m['revisit_share']:.1f} % replayed within {REVISIT_SECONDS:g} s, "
+            f"{m['distinct_samples']} distinct samples"
             + (f", {100 * m['pose_jump_share']:.1f} % true-pose jumps" if "pose_jump_share" in m else ""))
 
 

@@ -18,6 +18,7 @@ from .. import _store
 from .control import FORMAT_VERSION, ControlTables, Controller, build_tables
 from ..errors import ParameterError
 from ..similarity.graph import synthesis_graph
+from .revisit import REVISIT_COST_TAU
 
 
 # ---------------------------------------------------------------- scripted sessions
@@ -125,18 +126,21 @@ def make_tables(folder: str | Path, *, quiet: bool = True, **options) -> Control
 
 
 def steer(folder: str | Path, commands: str, *, sampling: str = "greedy", temperature: float = 1.0,
-          seed: int | None = 0, start: int | None = None) -> tuple[dict, dict]:
+          seed: int | None = 0, start: int | None = None,
+          revisit_cost: float = REVISIT_COST_TAU) -> tuple[dict, dict]:
     """Run a scripted session on a project: returns (sequence JSON with a
-    ``"measures"`` entry, measures). Nothing is written."""
+    ``"measures"`` entry, measures). Nothing is written. ``revisit_cost``: ρ in
+    units of τ (:class:`~videosprites.motion.control.Controller`)."""
     from .beam import load_scripting_project
-    from .quality import naturalness_warnings
+    from .quality import naturalness_warnings, revisit_window
     from .steer_quality import steering_measures, steering_warnings
 
     tables = load_tables(folder)
     script = parse_commands(commands, tables)
     lib, trained = load_scripting_project(folder, stack=True)  # jump visibility compares aligned sprites
-    ctl = Controller(lib, synthesis_graph(trained, lib.has_next()), tables, start=start,
-                     sampling=sampling, temperature=temperature, seed=seed)
+    graph = synthesis_graph(trained, lib.has_next())
+    ctl = Controller(lib, graph, tables, start=start, sampling=sampling, temperature=temperature,
+                     seed=seed, revisit=revisit_cost * graph.tau, window=revisit_window(lib))
     session = run_commands(ctl, script)
     measures = steering_measures(lib, trained, session.sample, session.position, session.command,
                                  tables.unit, canvas=ctl.canvas, names=tables.directions)  # T as trained
