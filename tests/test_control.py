@@ -437,13 +437,13 @@ def test_revisit_cost_stops_the_controller_cycling_on_a_few_samples():
     tables = build_tables(graph, lib.velocity, w1=1.0, alpha=0.9)
     east = [(tables.index("E"), 150)]
     plain = run_commands(Controller(lib, graph, tables), east)
-    assert revisits(plain.sample, 10).mean() > 0.5  # the Markov policy shuttles near east
-    ctl = Controller(lib, graph, tables, revisit=10.0, window=10)
+    assert revisits(plain.sample, 6).mean() > 0.5  # the Markov policy shuttles near east
+    ctl = Controller(lib, graph, tables, revisit=10.0, window=6)
     session = run_commands(ctl, east)
-    assert revisits(session.sample, 10).mean() == 0.0
+    assert revisits(session.sample, 6).mean() == 0.0
     v = lib.velocity[session.sample]
     cos = v @ tables.unit[tables.index("E")] / np.hypot(*v.T)
-    assert cos.mean() > 0.8  # still east: the samples within ±45° of it take turns
+    assert cos.mean() > 0.8  # still east: 7 samples within ±30° of it take turns
     recent = RecentSamples(5, 2)
     for s in (1, 2, 3):
         recent.push(s)
