@@ -57,7 +57,7 @@ def test_mixing_is_in_premultiplied_colour():
 def test_render_with_blend_writes_every_frame(tmp_path):
     from videosprites.video import read_video_rgba
 
-    ang = np.linspace(0, 3, 10)  # every sample a different sprite
+    ang = np.linspace(0, 0.63, 10)  # every sample a different sprite, jumps turn < 30° (faded)
     lib = toy_library(np.stack([np.cos(ang), np.sin(ang)], 1), [0] * 10)
     samples = [0, 1, 2, 7, 8, 9, 3, 4]
     pos = np.tile([100.0, 100.0], (8, 1))
@@ -67,3 +67,12 @@ def test_render_with_blend_writes_every_frame(tmp_path):
     assert len(frames) == 8
     same = [np.array_equal(a, b) for a, b in zip(frames, plain)]
     assert same == [True, True, True, False, False, True, False, False]  # frames after a jump are mixed
+
+
+def test_a_jump_that_turns_the_body_is_cut_not_faded():
+    ang = np.r_[np.zeros(5), np.full(5, np.pi / 2)]  # run 0…4 points east, run 5…9 south
+    lib = toy_library(np.stack([np.cos(ang), np.sin(ang)], 1), [0] * 5 + [1] * 5)
+    seq = [0, 1, 3, 4, 6, 7, 8]  # 1→3 keeps the heading, 4→6 turns 90°
+    ghost, _ = blend_plan(lib, seq, 2)
+    assert ghost.tolist() == [-1, -1, 2, 3, -1, -1, -1]
+    assert blend_plan(lib, seq, 2, max_turn=None)[0].tolist() == [-1, -1, 2, 3, 4, 4, -1]

@@ -125,6 +125,7 @@ def test_naturalness_of_a_degenerate_and_a_natural_sequence():
     good = naturalness(lib, list(range(0, 20)) + list(range(30, 40)))  # one jump forward 10 frames
     assert good == {"repeated_share": 0.0, "longest_frozen": 1, "loop_frame_share": 0.0,
                     "back_step_share": 0.0, "mean_natural_run": 15.0, "jumps": 1, "revisit_share": 0.0,
+                    "turning_jump_share": 0.0,
                     "distinct_samples": 30}
     assert naturalness_warnings(good) == []
     assert len(naturalness_warnings(frozen)) == 4 and len(naturalness_warnings(loop)) == 3

@@ -31,8 +31,9 @@ from numba import njit, prange
 from .. import _progress
 from .select import select_argpartition, select_threshold
 from ..errors import ParameterError
-from ..similarity.graph import JUMP_COST_TAU, TransitionGraph, synthesis_graph
+from ..similarity.graph import JUMP_COST_TAU, TransitionGraph
 from .path import Path, evaluate, heading_error, load_path
+from .turns import library_graph
 from .revisit import REVISIT_COST_TAU, advance_history, revisited, seed_history
 
 #: Default weights in units of τ, the median positive transition cost T of the
@@ -482,7 +483,7 @@ def script_path(folder: str | pathlib.Path, spec: str | pathlib.Path, out: str |
 
     folder = pathlib.Path(folder)
     lib, trained = load_scripting_project(folder)
-    graph = synthesis_graph(trained, lib.has_next(), jump_cost=jump_cost)
+    graph = library_graph(trained, lib, jump_cost=jump_cost)
     path = load_path(spec, canvas=source_size(lib))
     body = body_length(lib)
     d1, d2 = default_weights(graph, body)
@@ -496,7 +497,7 @@ def script_path(folder: str | pathlib.Path, spec: str | pathlib.Path, out: str |
                              finished=result.finished, body=body)
     params = {"beam": beam, "merge_px": merge, "w1": w1, "w2": w2, "w2_body_length2": w2 * body ** 2,
               "jump_cost": graph.info["jump_cost"], "band": graph.info["band"],
-              "revisit_cost": rho, "revisit_window": window,
+              "turn_cost": graph.info["turn_cost"], "revisit_cost": rho, "revisit_window": window,
               "max_steps": max_steps or default_max_steps(lib.velocity, graph.alive, path)}
     doc = sequence_json(lib, path, result, measures, params)
     _store.write_json(out, doc)

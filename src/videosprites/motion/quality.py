@@ -122,6 +122,15 @@ def revisits(samples: np.ndarray, window: int) -> np.ndarray:
     return out
 
 
+def turning_jump_share(lib: SpriteLibrary, samples: np.ndarray) -> float:
+    """Share of the jumps of ``samples`` that turn the body axis by more than
+    ``turns.BLEND_MAX_TURN`` (:func:`videosprites.motion.turns.jump_turns`; 0 without jumps)."""
+    from .turns import BLEND_MAX_TURN, jump_turns
+
+    turns = jump_turns(lib, samples)
+    return float((turns > BLEND_MAX_TURN).mean()) if turns.size else 0.0
+
+
 def revisit_window(lib: SpriteLibrary) -> int:
     """Frames in :data:`REVISIT_SECONDS` at the library's frame rate (at least 1)."""
     return max(int(round(REVISIT_SECONDS * float(lib.fps))), 1)
@@ -153,7 +162,8 @@ def naturalness(lib: SpriteLibrary, samples: np.ndarray, *, pose: dict | None = 
     (frames in :func:`loop_frames`, of L), ``back_step_share`` (:func:`back_steps`,
     of L − 1), ``mean_natural_run`` (L / (jumps + 1): output frames of original
     footage between two non-natural transitions), ``revisit_share`` (frames in
-    :func:`revisits` within :func:`revisit_window`, of L), ``jumps``, ``distinct_samples``;
+    :func:`revisits` within :func:`revisit_window`, of L), ``turning_jump_share``
+    (:func:`turning_jump_share`), ``jumps``, ``distinct_samples``;
     with the ground-truth ``pose`` (:func:`source_pose`) also ``pose_jump_share``
     (:func:`pose_jumps`, of L − 1).
     """
@@ -166,6 +176,7 @@ def naturalness(lib: SpriteLibrary, samples: np.ndarray, *, pose: dict | None = 
             "back_step_share": round(float(np.count_nonzero(back_steps(lib, samples))) / steps, 4),
             "mean_natural_run": round(samples.shape[0] / (jumps + 1), 3), "jumps": jumps,
             "revisit_share": round(float(revisits(samples, revisit_window(lib)).mean()) if samples.size else 0.0, 4),
+            "turning_jump_share": round(turning_jump_share(lib, samples), 4),
             "distinct_samples": int(np.unique(samples).size),
             **({} if pose is None else
                {"pose_jump_share": round(float(np.count_nonzero(pose_jumps(lib, pose, samples))) / steps, 4)})}
@@ -220,6 +231,7 @@ def naturalness_line(m: dict) -> str:
             f"{m['longest_frozen']}), {100 * m['loop_frame_share']:.1f} % in short loops, "
             f"{100 * m['back_step_share']:.1f} % back-steps, mean natural run {m['mean_natural_run']:.1f} "
             f"frames, {100 * m['revisit_share']:.1f} % replayed within {REVISIT_SECONDS:g} s, "
+            f"{100 * m['turning_jump_share']:.0f} % of jumps turn the body > 30°, "
             f"{m['distinct_samples']} distinct samples"
             + (f", {100 * m['pose_jump_share']:.1f} % true-pose jumps" if "pose_jump_share" in m else ""))
 

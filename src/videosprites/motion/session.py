@@ -17,7 +17,7 @@ import numpy as np
 from .. import _store
 from .control import FORMAT_VERSION, ControlTables, Controller, build_tables
 from ..errors import ParameterError
-from ..similarity.graph import synthesis_graph
+from .turns import library_graph
 from .revisit import REVISIT_COST_TAU
 
 
@@ -97,7 +97,7 @@ def load_project(folder: str | Path, *, stack: bool = False):
     from .beam import load_scripting_project
 
     lib, graph = load_scripting_project(folder, stack=stack)
-    return lib, synthesis_graph(graph, lib.has_next())
+    return lib, library_graph(graph, lib)
 
 
 def control_inputs(folder: Path) -> dict[str, str]:
@@ -138,7 +138,7 @@ def steer(folder: str | Path, commands: str, *, sampling: str = "greedy", temper
     tables = load_tables(folder)
     script = parse_commands(commands, tables)
     lib, trained = load_scripting_project(folder, stack=True)  # jump visibility compares aligned sprites
-    graph = synthesis_graph(trained, lib.has_next())
+    graph = library_graph(trained, lib)
     ctl = Controller(lib, graph, tables, start=start, sampling=sampling, temperature=temperature,
                      seed=seed, revisit=revisit_cost * graph.tau, window=revisit_window(lib))
     session = run_commands(ctl, script)

@@ -148,7 +148,8 @@ JUMP_COST_TAU = 2.0
 
 
 def synthesis_graph(graph: TransitionGraph, has_next: np.ndarray, *, band: int = NEAR_BAND,
-                    jump_cost: float = JUMP_COST_TAU) -> TransitionGraph:
+                    jump_cost: float = JUMP_COST_TAU, turn: np.ndarray | None = None,
+                    turn_cost: float = 0.0) -> TransitionGraph:
     """The graph beam search (§3) and control (§4) run on: ``graph`` as trained
     without self-transitions i→i and without the band of jumps i→j landing
     within ``band`` frames of the natural successor i+1 in its run
@@ -162,17 +163,22 @@ def synthesis_graph(graph: TransitionGraph, has_next: np.ndarray, *, band: int =
     has_next : (N,) bool ``SpriteLibrary.has_next()``.
     band : frames either side of the natural successor that are not offered (0: only i→i).
     jump_cost : cost per jump in units of τ (:attr:`TransitionGraph.tau`).
+    turn : (E,) float64 radians, how far each edge of ``graph`` turns the body
+        axis (:func:`videosprites.motion.turns.edge_turns`), or None.
+    turn_cost : cost per radian of ``turn`` in units of τ, added to every jump
+        (the trained T of a jump need not see a 90° turn of the body).
 
     Returns
     -------
     TransitionGraph with ``info`` keys ``tau`` (of ``graph``), ``band``,
-    ``jump_cost`` (in T units), ``band_removed`` (edges) and ``dead_ends_removed``.
+    ``jump_cost`` and ``turn_cost`` (in T units), ``band_removed`` (edges) and
+    ``dead_ends_removed``.
     A sequence on it never shows a sample twice in a row nor plays 1…band−1
     frames back.
     """
-    if int(band) != band or band < 0 or not (np.isfinite(jump_cost) and jump_cost >= 0):
-        raise ParameterError(f"band must be a whole number ≥ 0 and jump_cost a number ≥ 0, "
-                             f"got {band!r}, {jump_cost!r}")
+    if int(band) != band or band < 0 or not all(np.isfinite(c) and c >= 0 for c in (jump_cost, turn_cost)):
+        raise ParameterError(f"band must be a whole number ≥ 0 and jump_cost, turn_cost numbers ≥ 0, "
+                             f"got {band!r}, {jump_cost!r}, {turn_cost!r}")
     has_next = np.asarray(has_next, bool)
     run = np.r_[0, np.cumsum(~has_next[:-1])]
     rows = np.repeat(np.arange(graph.n), np.diff(graph.indptr))
@@ -182,7 +188,10 @@ def synthesis_graph(graph: TransitionGraph, has_next: np.ndarray, *, band: int =
     keep = ~near & (cols != rows)
     tau = graph.tau
     added = float(jump_cost * tau)
-    cost = graph.cost[keep] + np.float32(added) * ~natural[keep]
+    extra = np.full(rows.shape[0], added)
+    if turn is not None:
+        extra += turn_cost * tau * np.asarray(turn, np.float64)
+    cost = graph.cost[keep] + (extra[keep] * ~natural[keep]).astype(np.float32)
     out = remove_dead_ends(TransitionGraph.from_edges(rows[keep], cols[keep], cost, n=graph.n,
                                                       **graph.info))
     out.alive &= graph.alive
@@ -190,5 +199,6 @@ def synthesis_graph(graph: TransitionGraph, has_next: np.ndarray, *, band: int =
         raise InputError(f"no sequence can be made: without self-transitions and jumps within {band} "
                          "frames of the natural successor the transition graph has no cycle left; "
                          "use a longer clip or label more transitions, then rerun `vsprite train`")
-    out.info.update(tau=tau, band=int(band), jump_cost=added, band_removed=int((~keep).sum()))
+    out.info.update(tau=tau, band=int(band), jump_cost=added, band_removed=int((~keep).sum()),
+                    turn_cost=float(turn_cost * tau) if turn is not None else 0.0)
     return out
