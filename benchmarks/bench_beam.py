@@ -1,10 +1,10 @@
 """Beam search (§3, eq. (1)) on the mouse library (``--ignore 0,0,640,45``):
 beam 50,000 along a maze with 4 turns, numba threshold-select against the same
 search with numpy argpartition selection, each in a fresh process (peak
-memory), with every naturalness measure (issue 11); the trade-off of the jump
-cost (deviation against naturalness, beam 10,000) against the trained graph as
-it is (self-transitions and small jumps offered, the old behaviour); and the
-cross-fade of jumps (``--blend N``) against no fade.
+memory), with every naturalness measure (issue 11); the trade-off of the jump,
+turn and revisit costs (deviation against naturalness, beam 10,000) against the
+trained graph as it is (self-transitions and small jumps offered, the old
+behaviour); and the cross-fade of jumps (``--blend N``) against no fade.
 
 The mouse project is built once with ``vsprite make --ignore 0,0,640,45`` into
 ``/tmp/vsprites-bench/mouse-ignore`` and reused (bench_control shares it).
@@ -23,11 +23,14 @@ IGNORE = "0,0,640,45"
 MAZE = "120,120 420,120 420,220 220,220 220,340 480,340"
 QUICK_MAZE = "120,120 420,120 420,220"
 REPEAT = 3  # timed searches per selection; the median is reported
-#: Jump costs (in τ) of the trade-off rows; None: the trained graph as it is.
-TRADE_OFF = (None, 0.0, 1.0, 2.0, 4.0)
+#: (jump cost, turn cost per radian, revisit cost), in τ, of the trade-off rows;
+#: a jump cost of None: the trained graph as it is. The last but one is the default.
+TRADE_OFF = ((None, 0.0, 0.0), (0.0, 0.0, 0.0), (2.0, 0.0, 0.0), (4.0, 0.0, 0.0), (2.0, 0.0, 6.0),
+             (2.0, 4.0, 3.0), (2.0, 4.0, 6.0), (2.0, 8.0, 6.0))
 BLENDS = (0, 1, 2, 3, 4, 6, 8)
 NATURAL = ("repeated_share", "longest_frozen", "loop_frame_share", "back_step_share",
-           "mean_natural_run", "distinct_samples", "progress")
+           "mean_natural_run", "distinct_samples", "progress", "revisit_share", "turning_jump_share",
+           "jump_visibility")
 
 
 def mouse_project() -> Path | None:
@@ -47,25 +50,30 @@ def naturalness_text(m: dict) -> str:
     """The naturalness measures of a path or steering measures dict, for a notes cell."""
     return (f"repeated {100 * m['repeated_share']:.1f} %, longest frozen {m['longest_frozen']}, "
             f"short loops {100 * m['loop_frame_share']:.1f} %, back-steps {100 * m['back_step_share']:.1f} %, "
-            f"mean natural run {m['mean_natural_run']:.1f}, {m['distinct_samples']} distinct samples")
+            f"mean natural run {m['mean_natural_run']:.1f}, {m['distinct_samples']} distinct samples, "
+            f"replayed within 5 s {100 * m['revisit_share']:.1f} %, jumps turning > 30° "
+            f"{100 * m['turning_jump_share']:.0f} %, visible jumps {100 * m['jump_visibility']:.0f} %")
 
 
 def search(folder: str, maze: str, beam: int, selection: str, jump_cost: float | None = 2.0,
-           repeat: int = REPEAT) -> dict:
+           turn_cost: float = 4.0, revisit: float = 6.0, repeat: int = REPEAT) -> dict:
     """``repeat`` searches (run in a child process) on the synthesis graph with
-    ``jump_cost`` (None: the trained graph): median compute seconds and the outcome."""
+    ``jump_cost`` and ``turn_cost`` (None: the trained graph) and the revisit
+    cost ``revisit`` (all in τ): median compute seconds and the outcome."""
     import time
 
     import numpy as np
 
     from videosprites.motion.beam import beam_search, default_weights, load_scripting_project
-    from videosprites.similarity.graph import synthesis_graph
     from videosprites.motion.path import load_path
-    from videosprites.motion.quality import body_length, path_measures
+    from videosprites.motion.quality import body_length, path_measures, revisit_window
+    from videosprites.motion.turns import library_graph
     from videosprites.render.compose import source_size
 
     lib, trained = load_scripting_project(folder)
-    graph = trained if jump_cost is None else synthesis_graph(trained, lib.has_next(), jump_cost=jump_cost)
+    graph = trained if jump_cost is None else library_graph(trained, lib, jump_cost=jump_cost,
+                                                               turn_cost=turn_cost)
+    opts = dict(revisit=revisit * graph.tau, window=revisit_window(lib))
     path = load_path(maze, canvas=source_size(lib))
     body = body_length(lib)
     w1, w2 = default_weights(graph, body)
@@ -75,7 +83,7 @@ def search(folder: str, maze: str, beam: int, selection: str, jump_cost: float |
     runs = []
     for _ in range(repeat):
         t0 = time.perf_counter()
-        r = beam_search(graph, lib.velocity, path, w1=w1, w2=w2, beam=beam, selection=selection)
+        r = beam_search(graph, lib.velocity, path, w1=w1, w2=w2, beam=beam, selection=selection, **opts)
         runs.append(time.perf_counter() - t0)
     m = path_measures(lib, path, dict(r.frames, sample=r.samples), finished=r.finished, body=body)
     return {"seconds": float(np.median(runs)), "frames": int(r.samples.size), "finished": r.finished,
@@ -109,13 +117,14 @@ def selection_row(n: int, k: int) -> dict:
 
 
 def trade_off_rows(folder: Path, maze: str, beam: int) -> list[dict]:
-    """Deviation against naturalness over the jump cost (one search each)."""
+    """Deviation against naturalness over the jump, turn and revisit costs (one search each)."""
     out = []
-    for cost in TRADE_OFF:
+    for cost, turn, revisit in TRADE_OFF:
         r, _, _ = in_child("benchmarks.bench_beam:search", folder=str(folder), maze=maze, beam=beam,
-                           selection="threshold", jump_cost=cost, repeat=1)
+                           selection="threshold", jump_cost=cost, turn_cost=turn, revisit=revisit, repeat=1)
         name = "trained graph as it is (i→i and small jumps offered)" if cost is None else \
-            f"synthesis graph, jump cost {cost:g}τ"
+            f"synthesis graph, jump cost {cost:g}τ, turn cost {turn:g}τ/rad"
+        name += f", revisit cost {revisit:g}τ" + (" (default)" if (cost, turn, revisit) == (2.0, 4.0, 6.0) else "")
         out.append(row("beam", f"trade-off, beam {beam:,}: {name}",
                        f"max deviation {r['max_dev']:.2f} (mean {r['mean_dev']:.2f}) body lengths, "
                        f"finished {r['finished']}, progress {100 * r['progress']:.0f} %",

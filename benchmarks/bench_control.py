@@ -2,9 +2,9 @@
 0,0,640,45``) against the same sparse value iteration with numpy sweeps; the 8 compass
 commands for 45 frames each, measured from the rendered positions after a
 fixed 15-frame delay with every naturalness measure, against the trained graph
-as it is (self-transitions and small jumps offered) and over the band of small
-jumps removed; and a 10,000-frame random command script with and without the
-response delay.
+as it is (self-transitions and small jumps offered) and over the steering
+choices of issue 11 (w1, turn cost, revisit cost); and a 10,000-frame random
+command script with and without the response delay.
 
 The mouse project is shared with the path benchmark (``bench_beam.mouse_project``)."""
 from __future__ import annotations
@@ -18,8 +18,9 @@ from .bench_beam import mouse_project, naturalness_text
 
 #: The issue's session: each of the 8 directions for 45 frames.
 COMPASS_SCRIPT = [(d, 45) for d in range(8)]
-#: Bands of the trade-off rows (frames either side of the natural successor removed).
-BANDS = (0, 1, 2, 3, 4)
+#: (w1, turn cost per radian, revisit cost), in τ, of the trade-off rows; the last is the default.
+CHOICES = ((6.0, 0.0, 0.0), (6.0, 0.0, 6.0), (1.5, 0.0, 0.0), (1.5, 0.0, 6.0), (1.5, 4.0, 3.0),
+           (1.5, 4.0, 6.0))
 
 
 def numpy_tables(graph, velocity):
@@ -44,14 +45,17 @@ def _tables_job(folder: str) -> float:
     return time.perf_counter() - t0
 
 
-def _steering(lib, trained, graph, script, lead_steps: int = 5) -> dict:
-    """Measures (rendered positions, T as ``trained``) of ``script`` steered on ``graph``."""
+def _steering(lib, trained, graph, script, lead_steps: int = 5, w1: float | None = None,
+              revisit: float = 6.0) -> dict:
+    """Measures (rendered positions, T as ``trained``) of ``script`` steered on
+    ``graph`` (w1 and the revisit cost in τ; None: the default w1)."""
     from videosprites.motion.control import Controller, build_tables
+    from videosprites.motion.quality import revisit_window
     from videosprites.motion.session import run_commands
     from videosprites.motion.steer_quality import steering_measures
 
-    tables = build_tables(graph, lib.velocity, lead_steps=lead_steps)
-    ctl = Controller(lib, graph, tables)
+    tables = build_tables(graph, lib.velocity, lead_steps=lead_steps, w1=None if w1 is None else w1 * graph.tau)
+    ctl = Controller(lib, graph, tables, revisit=revisit * graph.tau, window=revisit_window(lib))
     s = run_commands(ctl, script)
     return steering_measures(lib, trained, s.sample, s.position, s.command, tables.unit,
                              canvas=ctl.canvas, names=tables.directions)
@@ -63,15 +67,18 @@ def _steer_text(m: dict) -> str:
 
 
 def compass_rows(lib, trained) -> list[dict]:
-    """The 8 × 45-frame session on the trained graph as it is and over the band."""
-    from videosprites.similarity.graph import synthesis_graph
+    """The 8 × 45-frame session on the trained graph as it is and over the steering choices."""
+    from videosprites.motion.turns import body_axes, library_graph
 
     out = []
-    old = _steering(lib, trained, trained, COMPASS_SCRIPT)
-    for band in BANDS:
-        m = _steering(lib, trained, synthesis_graph(trained, lib.has_next(), band=band), COMPASS_SCRIPT)
-        out.append(row("control", f"steer 8 directions × 45 frames, synthesis graph, band {band}"
-                       + (" (default)" if band == 4 else ""), _steer_text(m),
+    old = _steering(lib, trained, trained, COMPASS_SCRIPT, w1=6.0, revisit=0.0)
+    axes = body_axes(lib)
+    for w1, turn, revisit in CHOICES:
+        m = _steering(lib, trained, library_graph(trained, lib, turn_cost=turn, axes=axes), COMPASS_SCRIPT,
+                      w1=w1, revisit=revisit)
+        out.append(row("control", f"steer 8 directions × 45 frames, synthesis graph, w1 {w1:g}τ, turn cost "
+                       f"{turn:g}τ/rad, revisit cost {revisit:g}τ"
+                       + (" (default)" if (w1, turn, revisit) == CHOICES[-1] else ""), _steer_text(m),
                        f"trained graph as it is: {_steer_text(old)}; {naturalness_text(old)}",
                        notes=f"{naturalness_text(m)}; per segment {m['segment_progress']}; targets cos ≥ 0.8, "
                              "loops ≤ 2 %, back-steps ≤ 1 %, natural run ≥ 8"))

@@ -76,3 +76,5 @@ def test_a_jump_that_turns_the_body_is_cut_not_faded():
     ghost, _ = blend_plan(lib, seq, 2)
     assert ghost.tolist() == [-1, -1, 2, 3, -1, -1, -1]
     assert blend_plan(lib, seq, 2, max_turn=None)[0].tolist() == [-1, -1, 2, 3, 4, 4, -1]
+    ghost, w = blend_plan(lib, [0, 2, 6, 7, 8], 3)  # 0→2 fades, 2→6 turns inside that fade: cut
+    assert ghost.tolist() == [-1, 1, -1, -1, -1] and w.tolist() == [0, 0.75, 0, 0, 0]

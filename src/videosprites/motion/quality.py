@@ -27,7 +27,7 @@ LOOP_DISTINCT = 3
 BACK_STEP_MAX = 3
 #: A revisit: an output frame whose sample was already shown within the last
 #: REVISIT_SECONDS (a replayed cycle, however long, as a viewer sees it).
-REVISIT_SECONDS = 2.0
+REVISIT_SECONDS = 5.0
 #: Limits a viewer agrees with (issue 11): past one, :func:`naturalness_warnings` warns.
 #: ``mean_natural_run`` is a lower limit, the others upper limits.
 LIMITS = {"repeated_share": 0.01, "longest_frozen": 2, "loop_frame_share": 0.02,

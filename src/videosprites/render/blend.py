@@ -7,7 +7,8 @@ and the old footage it left, a + m (held at the last frame of a's run), with
 the rest, both drawn with their centroids at the frame's position. The fade only
 looks back, so the web player, which cannot know the next jump, does exactly
 the same; a jump inside a fade starts a new one. A jump that turns the body
-axis by more than ``turns.BLEND_MAX_TURN`` is cut, not faded: two sprites
+axis by more than ``turns.BLEND_MAX_TURN`` is cut, not faded (and ends a fade
+in progress): two sprites
 pointing different ways mixed over each other read as two animals (a ghost).
 
 The two sprites are mixed as premultiplied colours, L = w·P_b + (1 − w)·P_a,
@@ -77,6 +78,7 @@ def blend_plan(lib, samples: np.ndarray, frames: int, *,
     last = run_last(lib.has_next())
     for k in np.flatnonzero(~natural_steps(lib, samples)):  # jump between frames k and k+1
         if max_turn is not None and _turn(lib, samples[k], samples[k + 1], last) > max_turn:
+            ghost[k + 1:k + 1 + frames], weight[k + 1:k + 1 + frames] = -1, 0.0  # a cut ends any fade
             continue
         m = np.arange(1, min(frames, samples.shape[0] - 1 - k) + 1)
         ghost[k + m] = np.minimum(samples[k] + m, last[samples[k]])
