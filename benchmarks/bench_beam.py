@@ -7,17 +7,21 @@ trained graph as it is (self-transitions and small jumps offered, the old
 behaviour); and the cross-fade of jumps (``--blend N``) against no fade.
 
 The mouse project is built once with ``vsprite make --ignore 0,0,640,45`` into
-``/tmp/vsprites-bench/mouse-ignore`` and reused (bench_control shares it).
+``/tmp/vsprites-bench/mouse-ignore`` and reused (bench_control shares it);
+``VSPRITES_BENCH_MOUSE=DIR`` names another project folder instead.
 """
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
 
 from ._harness import DATA, fmt_mem, in_child, median_time, row
 
-CACHE = Path("/tmp/vsprites-bench/mouse-ignore")
+#: The project, or the folder named by $VSPRITES_BENCH_MOUSE (a project made by
+#: the current code, when the shared cache was built by an older one).
+CACHE = Path(os.environ.get("VSPRITES_BENCH_MOUSE", "/tmp/vsprites-bench/mouse-ignore"))
 IGNORE = "0,0,640,45"
 #: 5 segments, 4 turns, 980 px (5.7 body lengths of 173 px).
 MAZE = "120,120 420,120 420,220 220,220 220,340 480,340"

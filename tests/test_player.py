@@ -121,7 +121,10 @@ def test_js_controller_makes_the_same_choices_and_fades_as_python(page, bundle):
     js = page.evaluate("(s) => { vsprite.pause(); vsprite.reset(); const g = []; const out = vsprite.run(s, g);"
                        " return {samples: out, x: vsprite.x, y: vsprite.y, ghosts: g}; }",
                        [[d, n] for d, n in SCRIPT])
-    ctl = Controller(lib, graph, tables)
+    from videosprites.motion.quality import revisit_window
+    from videosprites.motion.revisit import REVISIT_COST_TAU
+
+    ctl = Controller(lib, graph, tables, revisit=REVISIT_COST_TAU * graph.tau, window=revisit_window(lib))
     py = run_commands(ctl, [(tables.index(d), n) for d, n in SCRIPT])
     assert js["samples"] == py.sample.tolist()
     assert (js["x"], js["y"]) == tuple(py.position[-1])

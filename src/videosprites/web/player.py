@@ -31,6 +31,9 @@ import numpy as np
 
 from .. import _outputs
 from ..render.blend import DEFAULT_BLEND, check_blend, run_last
+from ..motion.quality import revisit_window
+from ..motion.revisit import REVISIT_COST_TAU
+from ..motion.turns import BLEND_MAX_TURN, body_axes
 from ..motion.control import ControlTables, default_start
 from ..errors import ParameterError
 from ..similarity.graph import TransitionGraph
@@ -74,8 +77,10 @@ def _b64(a: np.ndarray, dtype: str) -> dict:
 
 
 def bundle_data(lib, graph: TransitionGraph, tables: ControlTables, rects: np.ndarray, *,
-                start: int | None = None, blend: int = DEFAULT_BLEND) -> dict:
-    """The ``VSPRITE_DATA`` object: ``meta`` (JSON) and ``arrays`` (base64)."""
+                start: int | None = None, blend: int = DEFAULT_BLEND,
+                revisit_cost: float = REVISIT_COST_TAU) -> dict:
+    """The ``VSPRITE_DATA`` object: ``meta`` (JSON) and ``arrays`` (base64);
+    ``revisit_cost`` in τ as :func:`videosprites.motion.session.steer` uses it."""
     blend = check_blend(blend)
     constrained, free = tables.choice_vectors()
     start = default_start(graph, tables) if start is None else int(start)
@@ -84,12 +89,14 @@ def bundle_data(lib, graph: TransitionGraph, tables: ControlTables, rects: np.nd
             int(lib.background.shape[0])], "directions": list(tables.directions),
             "unit": tables.unit.tolist(), "lead_in": tables.lead_in, "start": start,
             "start_position": [float(v) for v in lib.position[start]], "edges": "wrap",
-            "atlas": "atlas.png", "plate": "plate.png", "params": tables.params, "blend": int(blend)}
+            "atlas": "atlas.png", "plate": "plate.png", "params": tables.params, "blend": int(blend),
+            "blend_max_turn": float(BLEND_MAX_TURN), "revisit": float(revisit_cost * graph.tau),
+            "revisit_window": revisit_window(lib)}
     arrays = {"indptr": _b64(graph.indptr, "<i4"), "indices": _b64(graph.indices, "<i4"),
               "cost": _b64(graph.cost, "<f4"), "rect": _b64(rects, "<i4"),
               "anchor": _b64(anchor, "<f8"), "velocity": _b64(lib.velocity, "<f8"),
               "choice": _b64(constrained, "<f8"), "free": _b64(free, "<f8"),
-              "last": _b64(run_last(lib.has_next()), "<i4")}
+              "last": _b64(run_last(lib.has_next()), "<i4"), "axis": _b64(body_axes(lib), "<f8")}
     return {"meta": meta, "arrays": arrays}
 
 

@@ -13,6 +13,10 @@
  * w·P(ghost) + (1 − w)·P(sample) in premultiplied colour (canvas "lighter" on a
  * cleared layer, then "source-over" onto the plate), ghost = min(a + m, last
  * sample of a's run), w = 1 − m / (blend + 1); a jump inside a fade starts anew.
+ * A jump whose body axis (A.axis, radians mod π) turns more than
+ * M.blend_max_turn from min(a + 1, last[a]) to b is cut: no ghost until the next jump.
+ * Like Controller(revisit=M.revisit, window=M.revisit_window), a successor shown
+ * in the last revisit_window frames costs M.revisit more (videosprites.motion.revisit).
  *
  * Test hooks on window.vsprite: state fields (x, y, dx, dy, sample, direction,
  * frame, freeLeft, mode, ready, ghost, ghostWeight) and pause(), resume(), reset(), step(name|null),
@@ -66,11 +70,29 @@
     state.dx = 0; state.dy = 0; state.frame = 0;
     state._d = -1; state.direction = null; state.freeLeft = 0;
     state.ghost = -1; state.ghostWeight = 0; state._left = -1; state._m = 0;
+    recent.fill(-1); seen.fill(0); recentAt = 0; remember(state.sample);
+  }
+
+  /* The last M.revisit_window samples shown: a ring and a count per sample. */
+  const recent = new Int32Array(Math.max(M.revisit > 0 ? M.revisit_window : 0, 1)).fill(-1);
+  const seen = new Int32Array(N);
+  let recentAt = 0;
+  function remember(j) {
+    if (!(M.revisit > 0)) return;
+    if (recent[recentAt] >= 0) seen[recent[recentAt]] -= 1;
+    recent[recentAt] = j; seen[j] += 1;
+    recentAt = (recentAt + 1) % recent.length;
+  }
+
+  function turn(a, j) {
+    const would = Math.min(a + 1, A.last[a]);
+    const d = (((A.axis[would] - A.axis[j]) % Math.PI) + Math.PI) % Math.PI;
+    return Math.min(d, Math.PI - d);
   }
 
   /* The ghost after stepping from sample a to j (see the header). */
   function fade(a, j) {
-    if (!(j === a + 1 && a + 1 <= A.last[a])) { state._left = a; state._m = 0; }
+    if (!(j === a + 1 && a + 1 <= A.last[a])) { state._left = turn(a, j) > M.blend_max_turn ? -1 : a; state._m = 0; }
     state._m += 1;
     if (state._left < 0 || state._m > M.blend) { state.ghost = -1; state.ghostWeight = 0; return; }
     state.ghost = Math.min(state._left + state._m, A.last[state._left]);
@@ -89,7 +111,7 @@
     if (hi <= lo) throw new Error("dead end at sample " + state.sample);
     let best = Infinity, pick = A.indices[lo];
     for (let e = lo; e < hi; e++) {
-      const s = A.cost[e] + c[off + A.indices[e]];
+      const s = A.cost[e] + c[off + A.indices[e]] + (M.revisit > 0 && seen[A.indices[e]] > 0 ? M.revisit : 0);
       if (s < best) { best = s; pick = A.indices[e]; }
     }
     return pick;
@@ -102,6 +124,7 @@
     state.x = wrap(state.x + vx, W); state.y = wrap(state.y + vy, H);
     state.dx += vx; state.dy += vy;
     fade(state.sample, j);
+    remember(j);
     state.sample = j; state.frame += 1;
     return j;
   }
