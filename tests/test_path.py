@@ -142,8 +142,9 @@ def test_vsprite_path_and_render(tmp_path):
     m = doc["measures"]
     assert doc["search"]["finished"] and m["max_deviation_bl"] <= 0.5
     assert m["repeated_share"] == 0 and m["back_step_share"] == 0 and m["progress"] == 1.0
-    # runs of 4 frames cannot give runs of footage ≥ 8: the only warning says so
-    assert len(doc["warnings"]) == 1 and "jumps every" in doc["warnings"][0]
+    # runs of 4 frames cannot give runs of footage ≥ 8, and a few dozen samples
+    # cannot fill this 880-px maze without replaying them within 5 s: the warnings say so
+    assert len(doc["warnings"]) == 2 and "replays" in doc["warnings"][0] and "jumps every" in doc["warnings"][1]
     assert [f["segment"] for f in doc["frames"]][-1] == 5
     assert (tmp_path / "seq.png").stat().st_size > 10_000  # the figure is named after -o
     assert not (tmp_path / "p" / "out" / "path.png").exists()
