@@ -143,7 +143,7 @@ def test_revisits_see_long_cycles_that_short_loops_miss():
     for window in (1, 7, 40):  # against the definition, frame by frame
         want = [samples[k] in samples[max(k - window, 0):k] for k in range(200)]
         assert revisits(samples, window).tolist() == want
-    assert revisit_window(toy_library(np.zeros((2, 2)), [0, 0])) == 60  # 2 s at 30 fps
+    assert revisit_window(toy_library(np.zeros((2, 2)), [0, 0])) == 150  # 5 s at 30 fps
 
 
 def test_pose_jumps_use_the_truth_label_definition():
