@@ -143,7 +143,8 @@ def blend_row(folder: Path, samples: list) -> dict:
 
     from videosprites.motion.beam import load_scripting_project
     from videosprites.render.blend import DEFAULT_BLEND, blend_plan, fade_steps
-    from videosprites.motion.quality import natural_l2_threshold, natural_steps
+    from videosprites.motion.quality import natural_l2_threshold
+    from videosprites.motion.steps import natural_steps
 
     lib, _ = load_scripting_project(folder)
     s = np.asarray(samples)

@@ -33,7 +33,8 @@ def main() -> Path:
     from videosprites.motion.beam import load_scripting_project
     from videosprites.render.blend import DEFAULT_BLEND
     from videosprites.motion.path import evaluate, load_path
-    from videosprites.motion.quality import aligned_l2, natural_steps
+    from videosprites.motion.quality import aligned_l2
+    from videosprites.motion.steps import natural_steps
     from videosprites.render.compose import source_size
 
     folder = mouse_project()

@@ -7,8 +7,9 @@ import pytest
 
 from videosprites.library import SpriteLibrary
 from videosprites.motion.path import make_path
+from videosprites.motion.steps import natural_steps
 from videosprites.motion.quality import (aligned_l2, back_steps, body_length, frozen_lengths, jump_visibility,
-                                  loop_frames, major_axis_lengths, natural_steps, naturalness,
+                                  loop_frames, major_axis_lengths, naturalness,
                                   naturalness_warnings, path_measures, pose_jumps, progress, revisit_window,
                                   revisits)
 

@@ -5,7 +5,7 @@ samples are, and the sprite's body length that makes distances comparable
 across videos.
 
 Shared helpers for every stage that makes sequences: :func:`body_length`,
-:func:`natural_steps`, :func:`naturalness`, :func:`aligned_l2`,
+:func:`naturalness`, :func:`aligned_l2`,
 :func:`jump_visibility`; on synthetic clips :func:`pose_jumps` (ground truth).
 The steering measures (§4) are in :mod:`videosprites.motion.steer_quality`.
 """
@@ -15,6 +15,7 @@ import numpy as np
 
 from ..library import SpriteLibrary
 from .path import STILL_SPEED, Path
+from .steps import natural_steps, run_ids
 
 #: Rows of the analysis stack processed at once (bounds float32 scratch memory).
 _CHUNK = 256
@@ -69,19 +70,6 @@ def body_length(lib: SpriteLibrary) -> float:
     lengths = major_axis_lengths(lib.stack, lib.stack_scale)
     lengths = lengths[lengths > 0]
     return float(np.median(lengths)) if lengths.size else 1.0
-
-
-def natural_steps(lib: SpriteLibrary, samples: np.ndarray) -> np.ndarray:
-    """(L − 1,) bool: step k → k+1 of a sequence is the natural successor
-    (``samples[k+1] == samples[k] + 1`` and ``lib.has_next()[samples[k]]``)."""
-    samples = np.asarray(samples, np.int64)
-    return (samples[1:] == samples[:-1] + 1) & lib.has_next()[samples[:-1]]
-
-
-def run_ids(has_next: np.ndarray) -> np.ndarray:
-    """(N,) int64 run id of each sample: a new run starts after every sample
-    without a natural successor (``has_next`` (N,) bool)."""
-    return np.r_[0, np.cumsum(~np.asarray(has_next, bool)[:-1])].astype(np.int64)
 
 
 def frozen_lengths(samples: np.ndarray) -> np.ndarray:

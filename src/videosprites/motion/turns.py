@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .steps import natural_steps
+
 #: Cost of a jump's turn, in units of τ per radian of body-axis change: a 90°
 #: turn costs about three jumps more than a jump that keeps the heading
 #: (docs/how-it-works.md, "Turning jumps"; measured on the mouse maze).
@@ -61,8 +63,6 @@ def edge_turns(axes: np.ndarray, has_next: np.ndarray, rows: np.ndarray, cols: n
 
 def jump_turns(lib, samples: np.ndarray, axes: np.ndarray | None = None) -> np.ndarray:
     """(J,) float64 turn (radians) of each non-natural step of ``samples``, in order."""
-    from .quality import natural_steps
-
     samples = np.asarray(samples, np.int64)
     k = np.flatnonzero(~natural_steps(lib, samples))
     if axes is None:  # only the samples these jumps involve

@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ParameterError
-from ..motion.quality import natural_steps, run_ids
+from ..motion.steps import natural_steps, run_ids
 from ..motion.turns import BLEND_MAX_TURN, axis_angle, axis_difference
 
 #: Default cross-fade length (frames), chosen by measurement on the mouse
