@@ -270,8 +270,8 @@ def _path_args(p: argparse.ArgumentParser) -> None:
                    "same sample within this many px (default 2; 0 = the paper's plain beam)")
     p.add_argument("--jump-cost", type=float, default=2.0, help="cost of each jump between "
                    "non-consecutive frames, in τ (default 2; higher: longer runs of footage)")
-    p.add_argument("--revisit-cost", type=real(0, 1e6), default=6.0, help="cost of each frame that "
-                   "shows a sample already shown in the last 2 s, in τ (default 6; 0 = off: cycles "
+    p.add_argument("--revisit-cost", type=real(0, 1e6), default=3.0, help="cost of each frame that "
+                   "shows a sample already shown in the last 5 s, in τ (default 3; 0 = off: cycles "
                    "of footage may repeat)")
 
 
@@ -377,7 +377,7 @@ def _steer_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=SEED, default=0, help="random seed for softmax sampling")
     p.add_argument("--start", type=whole(0, 2 ** 31 - 1), help="first sample (default: the cheapest)")
     p.add_argument("--revisit-cost", type=real(0, 1e6), default=6.0, help="cost of choosing a frame "
-                   "shown in the last 2 s, in τ (default 6; 0 = off: the tables' policy may cycle)")
+                   "shown in the last 5 s, in τ (default 6; 0 = off: the tables' policy may cycle)")
 
 
 @command("steer", "render a scripted steering session and print its measures", _steer_args)

@@ -34,7 +34,7 @@ from ..errors import ParameterError
 from ..similarity.graph import JUMP_COST_TAU, TransitionGraph
 from .path import Path, evaluate, heading_error, load_path
 from .turns import library_graph
-from .revisit import REVISIT_COST_TAU, advance_history, revisited, seed_history
+from .revisit import PATH_REVISIT_COST_TAU, advance_history, revisited, seed_history
 
 #: Default weights in units of τ, the median positive transition cost T of the
 #: graph (T is in the classifier's decision-function units, which vary with the
@@ -455,7 +455,7 @@ def path_warnings(result: Result, measures: dict) -> list[str]:
 def script_path(folder: str | pathlib.Path, spec: str | pathlib.Path, out: str | pathlib.Path, *,
                 beam: int = 50_000, w1: float | None = None, w2: float | None = None,
                 max_steps: int | None = None, merge: float = MERGE_PX, jump_cost: float = JUMP_COST_TAU,
-                revisit_cost: float = REVISIT_COST_TAU, quiet: bool = True) -> dict:
+                revisit_cost: float = PATH_REVISIT_COST_TAU, quiet: bool = True) -> dict:
     """``vsprite path``: follow a path with the project's sprites (§3 of the paper).
 
     Parameters

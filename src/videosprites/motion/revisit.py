@@ -25,6 +25,13 @@ from numba import njit
 #: and the 8-direction steering check show no revisit at all, at 3τ steering
 #: still replays 5 % of its frames.
 REVISIT_COST_TAU = 6.0
+#: ρ of path synthesis (``vsprite path``), lower than steering's: the path
+#: term d² is the user's constraint and must win over variety. On the 500-sample
+#: synthetic fish a 420-frame rectangle is followed to 0.29 body lengths at 3τ
+#: and only to 0.97 at 6τ (both replay ~12–20 % within 5 s: the library is
+#: small); on the mouse maze both give 0 revisits and 0.05 body lengths, while
+#: steering at 3τ replays 11 % of its frames (6τ: 0 %).
+PATH_REVISIT_COST_TAU = 3.0
 
 
 @njit(cache=True)
