@@ -17,7 +17,7 @@ controller keeps one ring and a count per sample.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 #: Default ρ, the cost of a revisit per output frame, in units of τ: three
 #: jumps, so leaving a cycle for new footage is always cheaper than replaying
@@ -34,7 +34,7 @@ REVISIT_COST_TAU = 6.0
 PATH_REVISIT_COST_TAU = 3.0
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def revisited(history: np.ndarray, beam_of: np.ndarray, sample: np.ndarray) -> np.ndarray:
     """(n,) bool: ``sample[q]`` is among the recent samples ``history[beam_of[q]]``.
 
@@ -42,7 +42,7 @@ def revisited(history: np.ndarray, beam_of: np.ndarray, sample: np.ndarray) -> n
     sample : (n,) int32 candidate sample.
     """
     out = np.zeros(sample.shape[0], np.bool_)
-    for q in range(sample.shape[0]):
+    for q in prange(sample.shape[0]):
         row, s = beam_of[q], sample[q]
         for c in range(history.shape[1]):
             if history[row, c] == s:
