@@ -58,7 +58,7 @@ def figure(beams: list, start_s: float, history: list, budget: float, out) -> No
 
 def run(quick: bool) -> list[dict]:
     from videosprites.motion.animate import load_scripts
-    from videosprites.motion.beam import load_scripting_project
+    from videosprites.project.script import load_scripting_project
     from videosprites.motion.quality import naturalness
     from videosprites.motion.replace import optimise
     from videosprites.similarity.graph import synthesis_graph

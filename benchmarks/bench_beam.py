@@ -68,7 +68,8 @@ def search(folder: str, maze: str, beam: int, selection: str, jump_cost: float |
 
     import numpy as np
 
-    from videosprites.motion.beam import beam_search, default_weights, load_scripting_project
+    from videosprites.motion.beam import beam_search, default_weights
+    from videosprites.project.script import load_scripting_project
     from videosprites.motion.path import load_path
     from videosprites.motion.quality import body_length, path_measures, revisit_window
     from videosprites.motion.turns import library_graph
@@ -141,7 +142,7 @@ def blend_row(folder: Path, samples: list) -> dict:
     step of the jump and its fade above the 95th percentile of natural steps)."""
     import numpy as np
 
-    from videosprites.motion.beam import load_scripting_project
+    from videosprites.project.script import load_scripting_project
     from videosprites.render.blend import DEFAULT_BLEND, blend_plan, fade_steps
     from videosprites.motion.quality import natural_l2_threshold
     from videosprites.motion.steps import natural_steps

@@ -37,7 +37,7 @@ def numpy_tables(graph, velocity):
 
 def _tables_job(folder: str) -> float:
     from videosprites.motion.control import build_tables
-    from videosprites.motion.session import load_project
+    from videosprites.project.control import load_project
 
     lib, graph = load_project(folder)
     t0 = time.perf_counter()
@@ -86,9 +86,10 @@ def compass_rows(lib, trained) -> list[dict]:
 
 
 def run(quick: bool) -> list[dict]:
-    from videosprites.motion.beam import load_scripting_project
+    from videosprites.project.script import load_scripting_project
     from videosprites.motion.control import build_tables
-    from videosprites.motion.session import load_project, random_commands
+    from videosprites.motion.session import random_commands
+    from videosprites.project.control import load_project
 
     folder = mouse_project()
     if folder is None:

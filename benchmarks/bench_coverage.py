@@ -151,14 +151,15 @@ def _use(project: Path, folder: Path) -> Path:
 def _drive(truth: Truth, folder: Path) -> dict:
     """Train ``folder``, follow a figure-eight and steer: coverage and quality."""
     from videosprites._store import write_json
-    from videosprites.motion.beam import script_path
+    from videosprites.project.script import script_path
     from videosprites.motion.control import Controller, build_tables
-    from videosprites.project.stages import train
+    from videosprites.project.learn import train
     from videosprites.motion.path import figure_eight
     from videosprites.motion.steer_quality import steering_measures
     from videosprites.similarity.graph import TransitionGraph
     from videosprites.render.compose import source_size
-    from videosprites.motion.session import load_project, random_commands, run_commands
+    from videosprites.motion.session import random_commands, run_commands
+    from videosprites.project.control import load_project
 
     report = train(folder)
     canvas = source_size(truth.lib)
@@ -185,7 +186,7 @@ def say(r: dict) -> dict:
 
 
 def creature_rows(creature: str, root: Path) -> list[dict]:
-    from videosprites.project.stages import label_folder
+    from videosprites.project.learn import label_folder
     from videosprites.similarity.labels import Labels, LabelStore
 
     project, csv = prepare(creature)

@@ -76,7 +76,7 @@ def replay_psnr(path: str) -> dict:
     should copy, which caps the first number near 19 dB."""
     from scipy import ndimage
 
-    from videosprites.project.stages import render_project
+    from videosprites.project.render import render_project
 
     with tempfile.TemporaryDirectory() as out:
         lib = extract(path, out)

@@ -6,7 +6,7 @@ Ours: HTTP round trips to :class:`videosprites.web.labeller.LabelServer` (a
 key press: POST /api/label → append + fsync → next proposed pair and its
 preview; a sprite tile: GET /sprite/<i>.png encoded with PyAV; "Train now").
 References: the floor under each — ``LabelStore.append`` alone (write +
-fsync), matplotlib's ``imsave`` of the same crop to memory, ``project.stages.train``
+fsync), matplotlib's ``imsave`` of the same crop to memory, ``project.learn.train``
 called directly.
 """
 from __future__ import annotations
@@ -84,7 +84,7 @@ def _imsave_png(image) -> bytes:
 
 def run(quick: bool) -> list[dict]:
     from videosprites.similarity.labels import LabelStore
-    from videosprites.project.stages import train
+    from videosprites.project.learn import train
     from videosprites.web.preview import png_bytes
 
     with tempfile.TemporaryDirectory() as folder:
@@ -117,7 +117,7 @@ def run(quick: bool) -> list[dict]:
             f"{t_imsave / t_encode:.1f}×", notes=f"median of 30; a first GET /sprite/<i>.png round trip "
             f"(encode + HTTP) takes {1e3 * t_sprite:.2f} ms, median of 30 distinct samples"),
         row(STAGE, f"Train now: POST /api/train; {what}", f"{t_train:.2f} s",
-            f"{t_direct:.2f} s (project.stages.train called directly)", f"{t_train / t_direct:.2f}× the direct call",
+            f"{t_direct:.2f} s (project.learn.train called directly)", f"{t_train / t_direct:.2f}× the direct call",
             notes="median of 3, interleaved with the direct calls; the app trains on the library and "
                   "features it holds, the direct call reads them from disk first"),
     ]

@@ -71,8 +71,8 @@ def pipeline(folder: str, dense: bool, truth: str | None = None, k_best: int | N
     train, then T alone again from the trained classifier; seconds per stage
     (run in a child)."""
     from videosprites.similarity.features import compute_features
-    from videosprites.project.stages import label_folder
-    from videosprites.project.stages import train
+    from videosprites.project.learn import label_folder
+    from videosprites.project.learn import train
     from videosprites.similarity.candidates import compute_candidates
 
     t = [time.perf_counter()]

@@ -58,9 +58,10 @@ def build(folder: Path, base: Path, symmetry: str) -> dict:
 
 def steer_compass(folder: Path) -> dict:
     """The compass session's measures, with ``per_direction`` cosines."""
-    from videosprites.motion.beam import load_scripting_project
+    from videosprites.project.script import load_scripting_project
     from videosprites.motion.control import Controller, build_tables
-    from videosprites.motion.session import load_project, run_commands
+    from videosprites.motion.session import run_commands
+    from videosprites.project.control import load_project
     from videosprites.motion.steer_quality import FIXED_DELAY, steering_measures
 
     lib, graph = load_project(folder, stack=True)

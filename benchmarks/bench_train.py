@@ -86,7 +86,7 @@ def reference(folder: str) -> int:
 
 
 def train_command(folder: str) -> dict:
-    from videosprites.project.stages import train
+    from videosprites.project.learn import train
 
     return train(folder)
 

@@ -30,7 +30,7 @@ def main() -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from videosprites.motion.beam import load_scripting_project
+    from videosprites.project.script import load_scripting_project
     from videosprites.render.blend import DEFAULT_BLEND
     from videosprites.motion.path import evaluate, load_path
     from videosprites.motion.quality import aligned_l2

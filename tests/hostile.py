@@ -17,9 +17,9 @@ STAGE_FILES = ("sprites.h5", "features.h5", "labels.jsonl", "metric.json", "tran
 def _built() -> Path:
     from videosprites.extraction.extract import extract
     from videosprites.similarity.features import compute_features
-    from videosprites.project.stages import label_folder
-    from videosprites.project.stages import train
-    from videosprites.motion.session import make_tables
+    from videosprites.project.learn import label_folder
+    from videosprites.project.learn import train
+    from videosprites.project.control import make_tables
     from videosprites.synth import synthesize
 
     root = Path(tempfile.mkdtemp(prefix="vsprite-hostile-"))

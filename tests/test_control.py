@@ -365,10 +365,10 @@ def test_control_runs_on_the_synthesis_graph():
 def creature_folder(tmp_path_factory, synthetic_fish):
     """The demo's 600-frame synthetic fish (every heading is covered) through the
     whole chain: synth → extract → features → truth labels → train → control tables."""
-    from videosprites.motion.session import make_tables
+    from videosprites.project.control import make_tables
     from videosprites.similarity.features import compute_features
-    from videosprites.project.stages import label_folder
-    from videosprites.project.stages import train
+    from videosprites.project.learn import label_folder
+    from videosprites.project.learn import train
 
     from conftest import project_copy
 
@@ -382,7 +382,7 @@ def creature_folder(tmp_path_factory, synthetic_fish):
 
 @pytest.fixture(scope="module")
 def creature(creature_folder):
-    from videosprites.motion.session import load_project, load_tables
+    from videosprites.project.control import load_project, load_tables
 
     return (*load_project(creature_folder, stack=True), load_tables(creature_folder))
 

@@ -23,12 +23,13 @@ from videosprites.errors import ParameterError
 from videosprites.extraction.extract import extract
 from videosprites.similarity.features import compute_features, load_features
 from videosprites.similarity.graph import TransitionGraph
-from videosprites.project.stages import label_folder
+from videosprites.project.learn import label_folder
 from videosprites.similarity.active import rough_scores
 from videosprites.similarity.candidate_graph import SparseSource
 from videosprites.similarity.labels import LabelStore, RoughEstimator, candidate_pairs, pair_values
 from videosprites.library import SpriteLibrary
-from videosprites.similarity.candidates import features_stage, load_candidates
+from videosprites.project.learn import features_stage
+from videosprites.similarity.candidates import load_candidates
 from videosprites.synth import synthesize
 from videosprites.web import labeller, preview
 from videosprites.web.labeller import TOKEN_HEADER, LabelServer, RequestError

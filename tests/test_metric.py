@@ -207,8 +207,8 @@ def fish(tmp_path_factory, synthetic_fish):
     At 320×240 the fish is 48 px long; at 160×120 its ~1 px tail beat, hence the
     body phase that the truth labels compare, is barely visible."""
     from videosprites.similarity.features import compute_features
-    from videosprites.project.stages import label_folder
-    from videosprites.project.stages import train
+    from videosprites.project.learn import label_folder
+    from videosprites.project.learn import train
 
     from conftest import project_copy
 

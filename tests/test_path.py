@@ -196,8 +196,8 @@ def build_project(folder, video, *, truth=None):
     defaults, as `vsprite make` does (rough-estimator labels unless ``truth``)."""
     from videosprites.extraction.extract import extract
     from videosprites.similarity.features import compute_features
-    from videosprites.project.stages import label_folder
-    from videosprites.project.stages import train
+    from videosprites.project.learn import label_folder
+    from videosprites.project.learn import train
 
     if not (folder / "sprites.h5").exists():    # a copy of the shared synthetic fish has it
         extract(video, folder)
@@ -223,7 +223,7 @@ def mouse_project(tmp_path_factory):
 
 
 def follow_maze(folder, maze, tmp_path, *, beam):
-    from videosprites.motion.beam import script_path
+    from videosprites.project.script import script_path
     from videosprites.motion.quality import naturalness_line
 
     seq = tmp_path / "maze.json"
@@ -240,7 +240,7 @@ def follow_maze(folder, maze, tmp_path, *, beam):
 
 @pytest.mark.slow
 def test_synthetic_creature_follows_maze(fish_project, tmp_path):
-    from videosprites.project.stages import render_project
+    from videosprites.project.render import render_project
 
     # 6 segments, horizontal and vertical, on the 320×240 canvas (body ≈ 62 px)
     doc, seq = follow_maze(fish_project, "40,40 280,40 280,200 60,200 60,100 220,100 220,170",

@@ -190,7 +190,7 @@ def test_overlay_draws_path_and_trajectory(tmp_path, project):
     seq = {"canvas": [W, H], "fps": 10.0, "path": [[2, 35], [45, 35]],
            "frames": [{"sample": i % lib.n, "x": 8.0 + 4 * i, "y": 12.0} for i in range(8)]}
     (folder / "seq.json").write_text(json.dumps(seq))
-    from videosprites.project.stages import render_project
+    from videosprites.project.render import render_project
 
     out = render_project(folder, folder / "ov", sequence=folder / "seq.json",
                                 background="#000000", overlay=True)

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from videosprites.similarity import candidate_graph, prune, candidates as sparse
+from videosprites.project import learn
 from videosprites.errors import InputError
 from videosprites.similarity.features import l2_distance, pair_features, prepare_side
 
@@ -81,7 +82,7 @@ def clip(tmp_path_factory, synthetic_fish):
     pixel features compare heading-aligned images (issue 12) K = 80 keeps
     98.7 %, K = 100 passes the 99 % bound.)"""
     from videosprites.similarity.features import compute_features
-    from videosprites.project.stages import label_folder
+    from videosprites.project.learn import label_folder
 
     from conftest import project_copy
 
@@ -274,12 +275,12 @@ def test_sparse_t_in_row_blocks_resumes_and_equals_one_block(clip, tmp_path, mon
 
 def test_features_stage_takes_the_candidate_path_above_the_threshold(clip, tmp_path, monkeypatch):
     shutil.copy(clip / "sprites.h5", tmp_path / "sprites.h5")
-    assert not sparse.use_sparse(sparse.SPARSE_ABOVE) and sparse.use_sparse(sparse.SPARSE_ABOVE + 1)
-    assert not sparse.use_sparse(10 ** 6, dense=True) and sparse.use_sparse(10, candidates=5)
+    assert not learn.use_sparse(sparse.SPARSE_ABOVE) and learn.use_sparse(sparse.SPARSE_ABOVE + 1)
+    assert not learn.use_sparse(10 ** 6, dense=True) and learn.use_sparse(10, candidates=5)
     monkeypatch.setattr(sparse, "SPARSE_ABOVE", 100)
     assert [sparse.default_k(n) for n in (100, 2314, 20_000)] == [sparse.MIN_K, 144, sparse.DEFAULT_K]
     monkeypatch.setattr(sparse, "MIN_K", 20)
     monkeypatch.setattr(sparse, "K_SHARE", 10 ** 6)
-    assert sparse.features_stage(tmp_path).name == "candidates.h5"
+    assert learn.features_stage(tmp_path).name == "candidates.h5"
     cand = sparse.load_candidates(tmp_path)
     assert set(np.diff(cand.indptr)) == {0, 20}          # K per sample with a successor

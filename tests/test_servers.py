@@ -18,7 +18,8 @@ import pytest
 import hostile
 from videosprites.web import _http
 from videosprites.web.labeller import TOKEN_HEADER, LabelServer
-from videosprites.web.player import export_project, serve
+from videosprites.project.control import export_project
+from videosprites.web.player import serve
 
 
 @pytest.fixture(scope="module")

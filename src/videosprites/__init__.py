@@ -12,15 +12,17 @@ from .similarity.features import (compute_features, l2_distance, load_features, 
 from .similarity.active import propose_pairs
 from .similarity.labels import LabelStore, Labels, rough_estimate, truth_labels
 from .similarity.metric import TransitionClassifier, distance, transition_graph
-from .project.stages import label_folder, render_project, train
+from .project.learn import features_stage, label_folder, train
+from .project.render import render_project
+from .project.script import script_path
 from .synth import load_pose, synthesize, true_alpha
 from .motion.control import ControlTables, Controller, build_tables
 from .web.player import export_player
 from .motion.path import figure_eight, load_path, make_path
-from .motion.beam import beam_search, script_path
+from .motion.beam import beam_search
 from .motion.quality import body_length, jump_visibility, path_measures
 from .similarity.prune import candidate_transitions, descriptors
-from .similarity.candidates import compute_candidates, features_stage, load_candidates
+from .similarity.candidates import compute_candidates, load_candidates
 
 __all__ = [
     "compute_features",

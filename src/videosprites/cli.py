@@ -129,7 +129,7 @@ def _features_args(p: argparse.ArgumentParser) -> None:
 @command("features", "compute the six pair features and the L2 baseline into features.h5, or of "
          "candidate transitions into candidates.h5 (resumes an interrupted run)", _features_args)
 def _features(args) -> int:
-    from .similarity.candidates import features_stage
+    from .project.learn import features_stage
 
     path = features_stage(args.folder, candidates=args.candidates, dense=args.dense, dask=args.dask,
                           block=args.block, l2_filter=args.l2_filter, quiet=args.quiet)
@@ -163,7 +163,7 @@ def _say_counts(args, counts: dict, skipped: int) -> None:
 @command("label", "label candidate transitions (web app, or --truth / --estimate)", _label_args)
 def _label(args) -> int:
     if args.truth or args.estimate:
-        from .project.stages import label_folder
+        from .project.learn import label_folder
 
         r = label_folder(args.folder, truth=args.truth, n_pairs=args.pairs, seed=args.seed)
         _say(args, f"wrote {r['written']} {r['source']} labels to {Path(args.folder) / 'labels.jsonl'}")
@@ -202,7 +202,7 @@ def _train_args(p: argparse.ArgumentParser) -> None:
 
 @command("train", "fit the transition classifier and write metric.json, transitions.h5", _train_args)
 def _train(args) -> int:
-    from .project.stages import train
+    from .project.learn import train
 
     r = train(args.folder, C=args.C, threshold=args.threshold, fp_target=args.fp_target,
               coverage=args.coverage or None, fp_max=args.fp_max, k_best=args.k_best, seed=args.seed,
@@ -236,7 +236,7 @@ def _render_args(p: argparse.ArgumentParser) -> None:
 
 @command("render", "composite sprites on a background to a video, GIF or PNG folder", _render_args)
 def _render(args) -> int:
-    from .project.stages import render_project
+    from .project.render import render_project
 
     _outputs.check_video(args.output, inputs=(args.sequence,))
     from .render.blend import DEFAULT_BLEND
@@ -277,7 +277,7 @@ def _path_args(p: argparse.ArgumentParser) -> None:
 
 @command("path", "follow a path of line segments by beam search (eq. 1, §3)", _path_args)
 def _path(args) -> int:
-    from .motion.beam import script_path
+    from .project.script import script_path
     from .motion.quality import naturalness_line
 
     _outputs.check_file(args.output, inputs=(args.path,))
@@ -317,7 +317,7 @@ def _animate_args(p: argparse.ArgumentParser) -> None:
 @command("animate", "optimise a script of cost terms (path, location, direction, speed, avoid) by "
          "beam search then subsequence replacement (SCA 2002)", _animate_args)
 def _animate(args) -> int:
-    from .motion.animate import animate
+    from .project.script import animate
     from .motion.quality import naturalness_line
 
     _outputs.check_file(args.output, inputs=(args.script,))
@@ -352,7 +352,7 @@ def _control_args(p: argparse.ArgumentParser) -> None:
 @command("control", "value tables for steering: compass directions with response delay (eq. 2, §4.1)",
          _control_args)
 def _control(args) -> int:
-    from .motion.session import make_tables
+    from .project.control import make_tables
 
     tables = make_tables(args.project, directions=args.directions, w1=args.w1, alpha=args.alpha,
                          lead_steps=args.lead_in, tol=args.tol, max_sweeps=args.max_sweeps,
@@ -385,7 +385,7 @@ def _steer(args) -> int:
     import json
 
     from .motion.quality import naturalness_line
-    from .motion.session import render_session, steer
+    from .project.control import render_session, steer
 
     out = Path(args.output) if args.output else Path(args.project) / "out" / "steer.mp4"
     _outputs.check_video(out)
@@ -413,7 +413,7 @@ def _export_args(p: argparse.ArgumentParser) -> None:
 
 @command("export", "write the self-contained web player (open its index.html)", _export_args)
 def _export(args) -> int:
-    from .web.player import export_project
+    from .project.control import export_project
 
     index = export_project(args.project, args.output)
     _say(args, f"wrote {index.parent}/: open {index.resolve().as_uri()} in a browser "
@@ -432,7 +432,8 @@ def _play(args) -> int:
     import time
     import webbrowser
 
-    from .web.player import export_project, serve
+    from .project.control import export_project
+    from .web.player import serve
 
     server = serve(Path(args.project) / "out" / "player", port=args.port)  # a busy port fails first
     try:
@@ -466,7 +467,8 @@ def _make(args) -> int:
     from .project.pipeline import make
 
     from .motion.quality import naturalness_line
-    from .motion.session import COMPASS_CHECK, steer
+    from .motion.session import COMPASS_CHECK
+    from .project.control import steer
 
     outputs = make(args.video, args.output, quiet=args.quiet, say=lambda line: _say(args, line),
                    **_extract_kwargs(args))

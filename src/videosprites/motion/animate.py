@@ -1,4 +1,4 @@
-"""``vsprite animate``: a script of cost terms (:mod:`videosprites.motion.objective`)
+"""The scripts of ``vsprite animate`` (:func:`videosprites.project.script.animate`): a script of cost terms (:mod:`videosprites.motion.objective`)
 optimised by beam search then subsequence replacement (:mod:`videosprites.motion.replace`),
 written as a Sequence JSON that ``vsprite render --sequence`` takes (SCA 2002).
 
@@ -7,17 +7,13 @@ Positions are screen coordinates (x, y) with y down, in source-video pixels.
 from __future__ import annotations
 
 import pathlib
-import time
 
 import numpy as np
 
 from .. import _store
 from ..errors import FormatError, ParameterError
-from ..similarity.graph import synthesis_graph
-from .beam import load_scripting_project
 from .objective import Objective, Scale, parse_script
 from .quality import body_length, naturalness, naturalness_warnings, source_pose
-from .replace import objective_beam, optimise
 
 #: Default beam width of the start (small: the replacement moves do the rest).
 START_BEAM = 10_000
@@ -60,47 +56,6 @@ def sequence_doc(lib, obj: Objective, samples: np.ndarray, costs: np.ndarray, se
            "warnings": naturalness_warnings(measures)}
     if obj.polyline() is not None:
         doc["path"] = obj.polyline().tolist()
-    return doc
-
-
-def animate(folder: str | pathlib.Path, script: str | pathlib.Path, out: str | pathlib.Path, *,
-            seconds: float = 10.0, beam: int = START_BEAM, seed: int = 0, quiet: bool = True) -> dict:
-    """``vsprite animate``: optimise a script on a project's sprites and write
-    the Sequence JSON ``out`` (atomically).
-
-    Parameters
-    ----------
-    folder : project folder with ``sprites.h5`` and ``transitions.h5``.
-    script : script JSON (see :mod:`videosprites.motion.objective`).
-    out : Sequence JSON to write.
-    seconds : time budget of the replacement moves after the beam search.
-    beam : beam width of the start; seed : random seed of the moves.
-
-    Returns
-    -------
-    The document written; ``search`` holds the beam's cost, the final cost and
-    the history [(seconds, cost), …].
-    """
-    lib, trained = load_scripting_project(folder)
-    graph = synthesis_graph(trained, lib.has_next())
-    objs = load_scripts(script, lib, graph)
-    if len(objs) > 1:
-        doc = animate_several(lib, graph, objs, seconds=seconds, beam=beam, seed=seed, quiet=quiet)
-        _store.write_json(out, doc)
-        return doc
-    obj = objs[0]
-    t0 = time.perf_counter()
-    start = objective_beam(graph, lib.velocity, obj, beam=beam)
-    beam_s = time.perf_counter() - t0
-    result = optimise(graph, lib.velocity, obj, start, seconds=seconds, seed=seed, quiet=quiet)
-    costs = obj.costs(graph, lib.velocity, result.samples)
-    search = {"beam_cost": result.history[0][1], "beam_seconds": round(beam_s, 3), "cost": result.cost,
-              "moves": result.moves, "accepted": result.accepted,
-              "history": [[round(t, 3), round(c, 4)] for t, c in result.history]}
-    params = {"beam": beam, "seconds": seconds, "seed": seed, "tau": obj.scale.tau,
-              "body_length": obj.scale.body, "median_speed": obj.scale.speed}
-    doc = sequence_doc(lib, obj, result.samples, costs, search, params)
-    _store.write_json(out, doc)
     return doc
 
 

@@ -21,7 +21,6 @@ deterministic and equal to the numpy ``argpartition`` reference selection.
 """
 from __future__ import annotations
 
-import pathlib
 from dataclasses import dataclass, field
 
 import numba
@@ -31,10 +30,9 @@ from numba import njit, prange
 from .. import _progress
 from .select import select_argpartition, select_threshold
 from ..errors import ParameterError
-from ..similarity.graph import JUMP_COST_TAU, TransitionGraph
-from .path import Path, evaluate, heading_error, load_path
-from .turns import library_graph
-from .revisit import REVISIT_COST_TAU, advance_history, revisited, seed_history
+from ..similarity.graph import TransitionGraph
+from .path import Path, evaluate, heading_error
+from .revisit import advance_history, revisited, seed_history
 
 #: Default weights in units of τ, the median positive transition cost T of the
 #: graph (T is in the classifier's decision-function units, which vary with the
@@ -391,116 +389,3 @@ def _finish(trail, best, beams, step, stopped) -> Result:
         out.append(int(samples[b]))
         b = int(parent[b])
     return Result(np.array(out[::-1], np.int32), cost, finished, step, stopped)
-
-
-# ---------------------------------------------------------------- project level
-
-#: Warn when the trajectory strays farther than this from the path (the paper's maze).
-WARN_DEVIATION_BL = 0.5
-
-
-def load_scripting_project(folder: str | pathlib.Path, *, stack: bool = True):
-    """(SpriteLibrary, TransitionGraph as trained) of a project folder, the
-    analysis stack only with ``stack``; raises when transitions.h5 is missing,
-    stale (its sprites, features or labels changed since ``vsprite train``) or
-    of another library."""
-    from .. import _store
-    from ..errors import InputError
-    from ..library import SpriteLibrary
-
-    folder = pathlib.Path(folder)
-    tpath = _store.require(folder / "transitions.h5")
-    graph = TransitionGraph.load(tpath)
-    with _store.open_checked(tpath, kind="transitions", format_version=1, datasets=()) as f:
-        _store.check_fresh(tpath, _store.inputs_of(f), folder)
-    lib = SpriteLibrary.load(folder / "sprites.h5", stack=stack)
-    if lib.n != graph.n:
-        raise InputError(f"{tpath} has {graph.n} samples but sprites.h5 has {lib.n}: "
-                         f"rerun `vsprite train {folder}`")
-    return lib, graph
-
-
-def sequence_json(lib, path: Path, result: Result, measures: dict, params: dict) -> dict:
-    """The Sequence JSON document (RULES.md) of a path-following result."""
-    fr = result.frames
-    frames = [{"sample": int(s), "x": round(float(x), 4), "y": round(float(y), 4),
-               "segment": int(g), "T": round(float(t), 6), "angle": round(float(a), 6),
-               "distance": round(float(d), 4), "cost": round(float(c), 6)}
-              for s, x, y, g, t, a, d, c in zip(result.samples, fr["x"], fr["y"], fr["segment"],
-                                                 fr["T"], fr["angle"], fr["distance"], fr["cost"])]
-    search = {"cost": result.cost, "finished": result.finished, "stopped": result.stopped,
-              "steps": result.steps}
-    return {"canvas": list(path.canvas), "fps": float(lib.fps), "frames": frames,
-            "path": path.to_json(), "measures": measures, "params": params, "search": search,
-            "warnings": path_warnings(result, measures)}
-
-
-def path_warnings(result: Result, measures: dict) -> list[str]:
-    """Sentences telling the user the path was followed poorly or the motion
-    does not look alive (empty when fine)."""
-    from .quality import naturalness_warnings
-
-    out = []
-    if not result.finished:
-        out.append(f"the path was not completed within the step limit ({result.steps} steps): the "
-                   f"best partial sequence covers {100 * measures['progress']:.0f} % of it — raise "
-                   "--max-steps or check the path")
-    if measures["max_deviation_bl"] > WARN_DEVIATION_BL:
-        out.append(f"the path is followed poorly: max deviation {measures['max_deviation_bl']:.2f} "
-                   f"body lengths (> {WARN_DEVIATION_BL}); the library may lack samples moving in "
-                   "some of its directions, or try a larger --w2")
-    return out + naturalness_warnings(measures)
-
-
-def script_path(folder: str | pathlib.Path, spec: str | pathlib.Path, out: str | pathlib.Path, *,
-                beam: int = 50_000, w1: float | None = None, w2: float | None = None,
-                max_steps: int | None = None, merge: float = MERGE_PX, jump_cost: float = JUMP_COST_TAU,
-                revisit_cost: float = REVISIT_COST_TAU, quiet: bool = True) -> dict:
-    """``vsprite path``: follow a path with the project's sprites (§3 of the paper).
-
-    Parameters
-    ----------
-    folder : project folder with ``sprites.h5`` and ``transitions.h5``.
-    spec : path file (.json / .svg) or inline points ``"x,y x,y ..."`` (screen px,
-        y down; canvas: the source video's size unless the file gives one).
-    out : Sequence JSON to write (atomically).
-    beam, max_steps, merge : see :func:`beam_search`.
-    w1 : cost per radian; w2 : cost per px² (defaults: :func:`default_weights`).
-    jump_cost : cost per non-natural transition in units of τ
-        (:func:`~videosprites.similarity.graph.synthesis_graph`, which the search runs on).
-    revisit_cost : ρ in units of τ, the cost of each frame that shows a sample
-        already shown in the last ``quality.REVISIT_SECONDS`` (:mod:`.revisit`).
-
-    Returns
-    -------
-    The Sequence JSON document written to ``out``; its figure is written beside it
-    (``out`` with the suffix ``.png``).
-    """
-    from .. import _store
-    from ..plots import path_figure
-    from .quality import body_length, path_measures, revisit_window
-    from ..render.compose import source_size
-
-    folder = pathlib.Path(folder)
-    lib, trained = load_scripting_project(folder)
-    graph = library_graph(trained, lib, jump_cost=jump_cost)
-    path = load_path(spec, canvas=source_size(lib))
-    body = body_length(lib)
-    d1, d2 = default_weights(graph, body)
-    w1, w2 = (d1 if w1 is None else w1), (d2 if w2 is None else w2)
-    if not (np.isfinite(revisit_cost) and revisit_cost >= 0):
-        raise ParameterError(f"--revisit-cost must be a number ≥ 0, got {revisit_cost!r}")
-    rho, window = revisit_cost * graph.tau, revisit_window(lib)
-    result = beam_search(graph, lib.velocity, path, w1=w1, w2=w2, beam=beam, max_steps=max_steps,
-                         merge=merge, revisit=rho, window=window, quiet=quiet)
-    measures = path_measures(lib, path, dict(result.frames, sample=result.samples),
-                             finished=result.finished, body=body)
-    params = {"beam": beam, "merge_px": merge, "w1": w1, "w2": w2, "w2_body_length2": w2 * body ** 2,
-              "jump_cost": graph.info["jump_cost"], "band": graph.info["band"],
-              "turn_cost": graph.info["turn_cost"], "revisit_cost": rho, "revisit_window": window,
-              "max_steps": max_steps or default_max_steps(lib.velocity, graph.alive, path)}
-    doc = sequence_json(lib, path, result, measures, params)
-    _store.write_json(out, doc)
-    path_figure(path.points, path.canvas, result.frames, pathlib.Path(out).with_suffix(".png"),
-                w1=w1, w2=w2)
-    return doc

@@ -39,13 +39,13 @@ def _demo_extract(folder: Path, done: Outputs, *, quiet: bool, say: Say = _silen
 
 
 def _demo_original(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
-    from .stages import render_project
+    from .render import render_project
 
     return {"replay": render_project(folder, folder / "out" / "original.mp4", quiet=quiet)}
 
 
 def _step_features(folder: Path, done: Outputs, *, quiet: bool, say: Say = _silent) -> Outputs:
-    from ..similarity.candidates import features_stage  # dense features.h5, or candidates.h5 above 4000 samples
+    from .learn import features_stage  # dense features.h5, or candidates.h5 above 4000 samples
 
     path = features_stage(folder, quiet=quiet)
     say(f"features: {path.name} ({'all pairs' if path.name == 'features.h5' else 'candidate pairs only'})")
@@ -54,7 +54,7 @@ def _step_features(folder: Path, done: Outputs, *, quiet: bool, say: Say = _sile
 
 def _demo_truth(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
     """Labels from the synthetic fish's true pose instead of a person."""
-    from .stages import label_folder
+    from .learn import label_folder
 
     label_folder(folder, truth=done["pose"])
     return {"labels": folder / "labels.jsonl"}
@@ -63,7 +63,7 @@ def _demo_truth(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
 def _make_estimate(folder: Path, done: Outputs, *, quiet: bool, say: Say = _silent) -> Outputs:
     """Rough-estimator labels, unless the folder has labels (a person's) already."""
     from ..similarity.labels import LabelStore
-    from .stages import label_folder
+    from .learn import label_folder
 
     path = folder / "labels.jsonl"
     if path.exists():
@@ -78,7 +78,7 @@ def _make_estimate(folder: Path, done: Outputs, *, quiet: bool, say: Say = _sile
 
 
 def _step_train(folder: Path, done: Outputs, *, quiet: bool, say: Say = _silent) -> Outputs:
-    from .stages import train
+    from .learn import train
     from ..similarity.operating import coverage_warning, summary_line
 
     report = train(folder, quiet=quiet)
@@ -97,11 +97,11 @@ DEMO_BEAM = 20_000
 def _demo_path(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
     """A figure-eight path followed by beam search (§3), rendered with its overlay."""
     from .._store import write_json
-    from ..motion.beam import script_path
+    from .script import script_path
     from ..library import SpriteLibrary
     from ..motion.path import figure_eight
     from ..render.compose import source_size
-    from .stages import render_project
+    from .render import render_project
 
     canvas = source_size(SpriteLibrary.load(folder / "sprites.h5", stack=False))
     spec, seq = folder / "out" / "figure8.json", folder / "out" / "path.json"
@@ -113,7 +113,7 @@ def _demo_path(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
 
 
 def _step_control(folder: Path, done: Outputs, *, quiet: bool, say: Say = _silent) -> Outputs:
-    from ..motion.session import make_tables
+    from .control import make_tables
 
     sweeps = make_tables(folder, quiet=quiet).info["sweeps"].values()
     say(f"control: value tables converged in {min(sweeps)}–{max(sweeps)} sweeps")
@@ -122,7 +122,7 @@ def _step_control(folder: Path, done: Outputs, *, quiet: bool, say: Say = _silen
 
 def _demo_player(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
     """The web player: open its index.html from disk, or run ``vsprite play DIR``."""
-    from ..web.player import export_project
+    from .control import export_project
 
     return {"web player (open in a browser, or `vsprite play DIR`)": export_project(folder)}
 

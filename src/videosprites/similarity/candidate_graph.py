@@ -238,7 +238,7 @@ class SparseSource:
 
     def graph(self, clf, k_best: int | None):
         """:func:`transition_graph`, resumable in ``DIR/transitions.h5.partial``
-        (``project.stages.train`` deletes it once ``transitions.h5`` is saved)."""
+        (``project.learn.train`` deletes it once ``transitions.h5`` is saved)."""
         with open_checked(self.folder / self.name) as f:
             return transition_graph(f, self.has_next, clf, k_best=k_best,
                                     partial=self.folder / "transitions.h5.partial")

@@ -316,35 +316,3 @@ def load_candidates(folder: str | os.PathLike, *, features: bool = True) -> Cand
     only the lists (``Candidates.features`` is None)."""
     with open_candidates(folder) as f:
         return Candidates(f["indptr"][()], f["indices"][()], f["features"][()] if features else None)
-
-
-def use_sparse(n: int, *, candidates: int | None = None, dense: bool = False) -> bool:
-    """Whether ``vsprite features`` takes the candidate path: ``--candidates K``
-    forces it, ``--dense`` forbids it, else above :data:`SPARSE_ABOVE` samples."""
-    if dense and candidates is not None:
-        raise ParameterError("--dense and --candidates exclude each other; pass one of them")
-    return candidates is not None or (not dense and n > SPARSE_ABOVE)
-
-
-def features_stage(folder: str | os.PathLike, *, candidates: int | None = None, dense: bool = False,
-                   dask: str | None = None, block: int | None = None, l2_filter: int = 0,
-                   quiet: bool = True) -> Path:
-    """``vsprite features DIR``: the dense ``features.h5`` for small libraries, the
-    candidate path (``candidates.h5``, :func:`compute_candidates`) above
-    :data:`SPARSE_ABOVE` samples, with ``candidates`` (K) or with ``dask``
-    (which farms out candidate blocks); ``dense`` forces ``features.h5``."""
-    from .features import BLOCK, compute_features
-
-    with _store.open_checked(Path(folder) / "sprites.h5", kind="sprites", format_version=SPRITES_VERSION,
-                             datasets=("frame",)) as f:
-        n = int(f["frame"].shape[0])
-    if dense and dask:
-        raise ParameterError("--dask runs the candidate path; drop --dense (or --dask)")
-    if dask or use_sparse(n, candidates=candidates, dense=dense):
-        if l2_filter:
-            raise ParameterError(f"--l2-filter works on the dense features only, and {n} samples take the "
-                                 "candidate path; add --dense or drop --l2-filter")
-        return compute_candidates(folder, k=candidates,
-                                  block=block or (DASK_BLOCK if dask else ROW_BLOCK), dask=dask,
-                                  quiet=quiet)
-    return compute_features(folder, block=block or BLOCK, l2_filter=l2_filter, quiet=quiet)

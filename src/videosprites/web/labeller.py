@@ -10,7 +10,7 @@ the page in ``static/`` and a small JSON API:
 ``POST /api/label``       ``{"i", "j", "label"}``: appended and fsynced before the reply
 ``POST /api/undo``        undo the last human label; its pair is shown again
 ``POST /api/skip``        leave the current pair unlabelled for this session
-``POST /api/train``       retrain the classifier (``project.stages.train``); the state gains its report
+``POST /api/train``       retrain the classifier (``project.learn.train``); the state gains its report
 ``GET  /sprite/<i>.png``  sample i's RGBA crop
 ``GET  /plate.png``       the background plate
 ``GET  /out/roc.png``     the ROC curve written by training
@@ -45,7 +45,7 @@ import numpy as np
 
 from .. import _store
 from ..errors import ParameterError, VideoSpritesError
-from ..project.stages import train
+from ..project.learn import train
 from ..similarity.active import classifier_scores, propose_from, rough_scores
 from ..similarity.labels import SOURCES, LabelStore
 from ..similarity.metric import TransitionClassifier

@@ -80,7 +80,7 @@ def bundle_data(lib, graph: TransitionGraph, tables: ControlTables, rects: np.nd
                 start: int | None = None, blend: int = DEFAULT_BLEND,
                 revisit_cost: float = REVISIT_COST_TAU) -> dict:
     """The ``VSPRITE_DATA`` object: ``meta`` (JSON) and ``arrays`` (base64);
-    ``revisit_cost`` in τ as :func:`videosprites.motion.session.steer` uses it."""
+    ``revisit_cost`` in τ as :func:`videosprites.project.control.steer` uses it."""
     blend = check_blend(blend)
     constrained, free = tables.choice_vectors()
     start = default_start(graph, tables) if start is None else int(start)
@@ -161,15 +161,3 @@ class _QuietHandler(http.server.SimpleHTTPRequestHandler):
 
     def log_message(self, format, *args):  # the CLI prints the URL; no request log
         pass
-
-
-def export_project(folder: str | Path, out_dir: str | Path | None = None, *,
-                   start: int | None = None) -> Path:
-    """Export the player of a project folder (default ``DIR/out/player``); returns its index.html."""
-    from ..motion.session import load_project, load_tables
-
-    folder = Path(folder)
-    lib, graph = load_project(folder)
-    tables = load_tables(folder)
-    return export_player(lib, graph, tables, Path(out_dir) if out_dir else folder / "out" / "player",
-                         start=start)

@@ -1,8 +1,8 @@
-"""The folder layer: ``vsprite label --truth/--estimate`` (:func:`label_folder`),
-``vsprite train`` (:func:`train`) and ``vsprite render`` (:func:`render_project`).
-They read and write the project files; the algorithms they call
-(``similarity.labels``, ``.metric``, ``.operating``, ``.source``,
-``render.compose``, ``render.depth``) take and return arrays."""
+"""The learning stages over a project folder: ``vsprite features``
+(:func:`features_stage`), ``vsprite label --truth/--estimate`` (:func:`label_folder`)
+and ``vsprite train`` (:func:`train`). They read and write the project files; the
+algorithms they call (``similarity.features``, ``.candidates``, ``.labels``,
+``.metric``, ``.operating``, ``.source``) take and return arrays."""
 from __future__ import annotations
 
 import os
@@ -11,17 +11,49 @@ from pathlib import Path
 import numpy as np
 
 from .. import _store
-from ..errors import InputError, ParameterError
-from ..library import SpriteLibrary
+from ..errors import ParameterError
+from ..library import FORMAT_VERSION as SPRITES_VERSION, SpriteLibrary
+from ..similarity import candidates as candidates_mod
+from ..similarity.candidates import compute_candidates
+from ..similarity.features import BLOCK, compute_features
 from ..similarity.graph import TransitionGraph
 from ..similarity.labels import N_PAIRS, LabelStore, truth_labels
 from ..similarity.metric import (TransitionClassifier, check_label_counts, held_out_report, source_of,
                                  usable_labels)
 from ..similarity.operating import COVERAGE, FP_MAX, choose_threshold, usable_count
 from ..similarity.source import feature_source
-from ..render.compose import check_output, render_sequence
-from ..render.depth import render_sprites
-from ..render.sequence_file import read_sequence
+
+
+# ---------------------------------------------------------------- vsprite features
+
+def use_sparse(n: int, *, candidates: int | None = None, dense: bool = False) -> bool:
+    """Whether ``vsprite features`` takes the candidate path: ``--candidates K``
+    forces it, ``--dense`` forbids it, else above :data:`~videosprites.similarity.candidates.SPARSE_ABOVE` samples."""
+    if dense and candidates is not None:
+        raise ParameterError("--dense and --candidates exclude each other; pass one of them")
+    return candidates is not None or (not dense and n > candidates_mod.SPARSE_ABOVE)
+
+
+def features_stage(folder: str | os.PathLike, *, candidates: int | None = None, dense: bool = False,
+                   dask: str | None = None, block: int | None = None, l2_filter: int = 0,
+                   quiet: bool = True) -> Path:
+    """``vsprite features DIR``: the dense ``features.h5`` for small libraries, the
+    candidate path (``candidates.h5``, :func:`~videosprites.similarity.candidates.compute_candidates`) above
+    :data:`~videosprites.similarity.candidates.SPARSE_ABOVE` samples, with ``candidates`` (K) or with ``dask``
+    (which farms out candidate blocks); ``dense`` forces ``features.h5``."""
+    with _store.open_checked(Path(folder) / "sprites.h5", kind="sprites", format_version=SPRITES_VERSION,
+                             datasets=("frame",)) as f:
+        n = int(f["frame"].shape[0])
+    if dense and dask:
+        raise ParameterError("--dask runs the candidate path; drop --dense (or --dask)")
+    if dask or use_sparse(n, candidates=candidates, dense=dense):
+        if l2_filter:
+            raise ParameterError(f"--l2-filter works on the dense features only, and {n} samples take the "
+                                 "candidate path; add --dense or drop --l2-filter")
+        return compute_candidates(folder, k=candidates,
+                                  block=block or (candidates_mod.DASK_BLOCK if dask else candidates_mod.ROW_BLOCK), dask=dask,
+                                  quiet=quiet)
+    return compute_features(folder, block=block or BLOCK, l2_filter=l2_filter, quiet=quiet)
 
 
 # ---------------------------------------------------------------- vsprite label --truth / --estimate
@@ -128,31 +160,3 @@ def _report(labels, y: np.ndarray, held: dict, graph: TransitionGraph, accepted:
             "graph": {"samples": graph.n, "samples_usable": usable, "samples_kept": int(graph.alive.sum()),
                       "samples_alive": int(np.sum(graph.alive & (deg >= op["min_successors"]))),
                       "dead_ends_removed": graph.info["dead_ends_removed"], "edges": graph.n_edges}}
-
-
-# ---------------------------------------------------------------- vsprite render
-
-def render_project(folder: str | os.PathLike, out_path: str | os.PathLike, *, sequence=None,
-                   background: str = "plate", size=None, fps=None, overlay: bool = False,
-                   blend: int = 0, quiet: bool = True) -> Path:
-    """``vsprite render``: a Sequence JSON file, or with ``sequence=None`` the
-    original samples in video order at their recorded positions, from
-    ``folder/sprites.h5`` (see :func:`.render.compose.render_sequence` for the options)."""
-    check_output(out_path)
-    lib = SpriteLibrary.load(_store.require(Path(folder) / "sprites.h5"), stack=False)
-    if sequence is None:
-        seq = {"samples": np.arange(lib.n), "positions": lib.position, "canvas": None,
-               "fps": None, "path": None}
-    else:
-        if not Path(sequence).is_file():
-            raise InputError(f"{sequence} does not exist: make a sequence with `vsprite path`")
-        seq = read_sequence(sequence)
-        if seq["sprites"]:  # several sprites (vsprite animate): composited in depth order
-            return render_sprites(lib, *zip(*seq["sprites"]), out_path, background=background,
-                                  size=size or seq["canvas"], fps=fps or seq["fps"], quiet=quiet)
-    track = None
-    if overlay:  # the path when the sequence has one; the trajectory always
-        track = seq["path"] if seq["path"] is not None else np.empty((0, 2))
-    return render_sequence(lib, seq["samples"], seq["positions"], out_path, background=background,
-                           size=size or seq["canvas"], fps=fps or seq["fps"], overlay_path=track,
-                           blend=blend, quiet=quiet)
