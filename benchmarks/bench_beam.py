@@ -70,7 +70,7 @@ def search(folder: str, maze: str, beam: int, selection: str, jump_cost: float |
 
     from videosprites.motion.beam import beam_search, default_weights
     from videosprites.project.script import load_scripting_project
-    from videosprites.motion.path import load_path
+    from videosprites.motion.path_files import load_path
     from videosprites.motion.quality import body_length, path_measures, revisit_window
     from videosprites.motion.turns import library_graph
     from videosprites.render.compose import source_size

@@ -25,13 +25,13 @@ CHOICES = ((6.0, 0.0, 0.0), (6.0, 0.0, 6.0), (1.5, 0.0, 0.0), (1.5, 0.0, 6.0), (
 
 def numpy_tables(graph, velocity):
     """Reference: the same tables by the same sparse value iteration with each
-    Bellman sweep done by numpy (``control.sweep_numpy``, ``np.minimum.reduceat``
+    Bellman sweep done by numpy (``bellman.sweep_numpy``, ``np.minimum.reduceat``
     over the CSR rows) instead of the numba kernel: the best simple alternative."""
     from unittest import mock
 
-    from videosprites.motion import control
+    from videosprites.motion import bellman, control
 
-    with mock.patch.object(control, "sweep", control.sweep_numpy):
+    with mock.patch.object(bellman, "sweep", bellman.sweep_numpy):
         return control.build_tables(graph, velocity)
 
 

@@ -94,15 +94,15 @@ def sgemm_rate(repeat: int = 3) -> float:
 
 def oracle_seconds(n: int, rows: int = ORACLE_ROWS) -> float:
     """The numpy oracle on ``rows`` rows × n columns of a random stack, scaled to n rows."""
-    from videosprites.similarity import kernels as _kernels, features
+    from videosprites.similarity import features, kernels as _kernels, pair_kernels as _pair_kernels
 
     stack, velocity, area = _arrays(None, n)
     x = features.planes(stack)
-    side = (velocity, _kernels.mean_colour_numpy(stack), area)
+    side = (velocity, _pair_kernels.mean_colour_numpy(stack), area)
     head = tuple(a[:rows] for a in side)
     t0 = time.perf_counter()
     _kernels.pixel_terms_numpy(x[:rows], x)
-    _kernels.sample_terms_numpy(head, side, min_speed=0.1, neutral=np.pi / 2)
+    _pair_kernels.sample_terms_numpy(head, side, min_speed=0.1, neutral=np.pi / 2)
     return (time.perf_counter() - t0) * n / rows
 
 

@@ -32,7 +32,8 @@ def main() -> Path:
 
     from videosprites.project.script import load_scripting_project
     from videosprites.render.blend import DEFAULT_BLEND
-    from videosprites.motion.path import evaluate, load_path
+    from videosprites.motion.path import evaluate
+    from videosprites.motion.path_files import load_path
     from videosprites.motion.quality import aligned_l2
     from videosprites.motion.steps import natural_steps
     from videosprites.render.compose import source_size

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from conftest import assert_clean_error, run_cli
+from videosprites.motion.bellman import lead_in, sweep, sweep_numpy, value_iteration
 from videosprites.motion.control import (ControlTables, Controller, angle_cost, build_tables, compass,
-                                  lead_in, sweep, sweep_numpy, unit_vector,
-                                  value_iteration, wrap)
+                                         unit_vector, wrap)
 from videosprites.motion.session import parse_commands, random_commands, run_commands
 from videosprites.errors import InputError, ParameterError
 from videosprites.similarity.graph import TransitionGraph, remove_dead_ends, synthesis_graph

@@ -5,11 +5,11 @@ import h5py
 import numpy as np
 import pytest
 
-from videosprites.similarity import kernels as _kernels, features
+from videosprites.similarity import kernels as _kernels, features, l2, pair_kernels as _pair_kernels
 from videosprites.errors import ParameterError, StaleError
 from videosprites.similarity.align import ALIGN_SPEED, heading_aligned
-from videosprites.similarity.features import (compute_features, l2_distance, load_features,
-                                              pair_features, pair_features_block)
+from videosprites.similarity.features import compute_features, load_features, pair_features, pair_features_block
+from videosprites.similarity.l2 import l2_distance
 from videosprites.library import SpriteLibrary
 
 from conftest import assert_clean_error, run_cli
@@ -49,8 +49,8 @@ def make_library(n: int, *, size: int = 12, seed: int = 0, runs: int = 3) -> Spr
 
 def oracle(stack, velocity, area, *, min_speed=features.MIN_SPEED) -> np.ndarray:
     """(6, N, N) float64 features from the plain-numpy twins."""
-    side = (np.asarray(velocity, float), _kernels.mean_colour_numpy(stack), np.asarray(area, float))
-    cheap = _kernels.sample_terms_numpy(side, side, min_speed=min_speed, neutral=np.pi / 2)
+    side = (np.asarray(velocity, float), _pair_kernels.mean_colour_numpy(stack), np.asarray(area, float))
+    cheap = _pair_kernels.sample_terms_numpy(side, side, min_speed=min_speed, neutral=np.pi / 2)
     pixels = _kernels.pixel_terms_numpy(features.planes(stack), features.planes(stack))
     return np.stack([cheap[0], cheap[1], pixels[0], pixels[1], cheap[2], cheap[3]])
 
@@ -119,11 +119,11 @@ def test_prepare_stack_equals_numpy_planes_and_mean_colour_and_handles_no_alpha(
     stack = random_stack(np.random.default_rng(3), 10)
     stack[4, ..., 3] = 0
     stack[6, 2:5, :, 3] = 0                      # empty canvas rows: span (S, 0)
-    planes, mean = _kernels.prepare_stack(stack)
+    planes, mean = _pair_kernels.prepare_stack(stack)
     ref = _kernels.prepare(features.planes(stack))
     assert np.array_equal(planes.data, ref.data) and np.array_equal(planes.sums, ref.sums)
     assert np.array_equal(planes.spans, ref.spans)
-    np.testing.assert_allclose(mean, _kernels.mean_colour_numpy(stack), rtol=1e-12)
+    np.testing.assert_allclose(mean, _pair_kernels.mean_colour_numpy(stack), rtol=1e-12)
     assert np.all(mean[4] == 0)
 
 
@@ -132,13 +132,13 @@ def test_per_pair_kernel_matches_numpy_oracle(make):
     rng = np.random.default_rng(21)
     stack = make(rng, 30)
     stack[3, ..., 3] = 0
-    samples = (rng.normal(size=(30, 2)), _kernels.mean_colour_numpy(stack), rng.random(30) * 100)
+    samples = (rng.normal(size=(30, 2)), _pair_kernels.mean_colour_numpy(stack), rng.random(30) * 100)
     samples[0][::5] *= 0.01                      # below min_speed: neutral angles
     a, b = rng.integers(0, 30, 200), rng.integers(0, 30, 200)
     a[:4] = b[:4] = 3                            # an empty sprite with itself
-    planes, _ = _kernels.prepare_stack(stack)
-    got = _kernels.pair_terms(planes, samples, a, b, min_speed=0.1, neutral=np.pi / 2)
-    ref = _kernels.pair_terms_numpy(planes.data, samples, a, b, min_speed=0.1, neutral=np.pi / 2)
+    planes, _ = _pair_kernels.prepare_stack(stack)
+    got = _pair_kernels.pair_terms(planes, samples, a, b, min_speed=0.1, neutral=np.pi / 2)
+    ref = _pair_kernels.pair_terms_numpy(planes.data, samples, a, b, min_speed=0.1, neutral=np.pi / 2)
     assert got.shape == (6, 200) and got.dtype == np.float32
     for k in range(6):
         assert max_rel_err(got[k], ref[k]) <= 1e-5, features.FEATURE_NAMES[k]
@@ -228,7 +228,7 @@ def l2_reference(stack, has_next, m) -> np.ndarray:
     d = np.sqrt(((x[:, None] - x[None]) ** 2).sum(axis=2))
     if m == 0:
         return d
-    w = features.binomial_weights(m)
+    w = l2.binomial_weights(m)
 
     def exists(i, k):   # i+k reached from i through natural successors
         lo, hi = min(i, i + k), max(i, i + k)
@@ -259,8 +259,8 @@ def test_l2_ignores_colour_under_zero_alpha():
 
 
 def test_binomial_weights_and_chain_extent():
-    np.testing.assert_allclose(features.binomial_weights(2), [1 / 8, 3 / 8, 3 / 8, 1 / 8])
-    back, ahead = features.chain_extent(np.array([1, 1, 0, 0, 1, 0], bool))
+    np.testing.assert_allclose(l2.binomial_weights(2), [1 / 8, 3 / 8, 3 / 8, 1 / 8])
+    back, ahead = l2.chain_extent(np.array([1, 1, 0, 0, 1, 0], bool))
     assert back.tolist() == [0, 1, 2, 0, 0, 1] and ahead.tolist() == [2, 1, 0, 0, 1, 0]
 
 
@@ -313,7 +313,7 @@ def test_resume_after_interruption_gives_identical_output(project, tmp_path_fact
 
 def test_partial_with_other_parameters_is_started_afresh(project, monkeypatch):
     folder, lib = project
-    monkeypatch.setattr(features, "_l2_rows", lambda *a: (_ for _ in ()).throw(KeyboardInterrupt))
+    monkeypatch.setattr(features, "l2_rows", lambda *a: (_ for _ in ()).throw(KeyboardInterrupt))
     with pytest.raises(KeyboardInterrupt):
         compute_features(folder, block=4)
     monkeypatch.undo()

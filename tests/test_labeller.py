@@ -31,7 +31,7 @@ from videosprites.library import SpriteLibrary
 from videosprites.project.learn import features_stage
 from videosprites.similarity.candidates import load_candidates
 from videosprites.synth import synthesize
-from videosprites.web import labeller, preview
+from videosprites.web import label_session, labeller, preview
 from videosprites.web.labeller import TOKEN_HEADER, LabelServer, RequestError
 
 ESTIMATES = 200  # rough-estimator labels the project starts with
@@ -105,7 +105,7 @@ def test_parse_label_refuses_bad_fields_and_non_candidates(body, words):
 def test_metric_report_is_shown_only_for_the_graph_it_describes(tmp_path, caplog):
     from videosprites import _store
     from videosprites.similarity.metric import TransitionClassifier
-    from videosprites.web.labeller import _load_metric
+    from videosprites.web.label_session import _load_metric
 
     rng = np.random.default_rng(0)
     X = rng.normal(size=(60, 6))
@@ -218,7 +218,7 @@ def test_estimator_labels_are_proposed_for_correction_most_uncertain_first(folde
     """Pairs only the rough estimator labelled are proposed again, nearest its
     boundary first, with its stored label shown; a person's label replaces it
     and is never proposed again."""
-    session = labeller.LabelSession(folder)
+    session = label_session.LabelSession(folder)
     labels = LabelStore(folder / "labels.jsonl").read()
     stored = dict(zip(zip(labels.i.tolist(), labels.j.tolist()), labels.label.tolist()))
     shown = []
@@ -233,7 +233,7 @@ def test_estimator_labels_are_proposed_for_correction_most_uncertain_first(folde
     assert again, "no estimator-labelled pair was proposed"
     for p in again:
         assert p["guess"]["estimate"] == stored[(p["i"], p["j"])]
-    fresh = labeller.LabelSession(folder)
+    fresh = label_session.LabelSession(folder)
     p = again[0]
     fresh.label(p["i"], p["j"], 1 - stored[(p["i"], p["j"])])
     now = LabelStore(folder / "labels.jsonl").read()
@@ -575,7 +575,7 @@ def pruned(project, tmp_path_factory) -> Path:
 
 
 def test_candidate_project_features_equal_candidates_h5_and_dense(pruned, project):
-    session = labeller.LabelSession(pruned)
+    session = label_session.LabelSession(pruned)
     assert isinstance(session.pairs, SparseSource)
     cand = load_candidates(pruned)
     pos = np.random.default_rng(0).choice(cand.indices.size, 30, replace=False)

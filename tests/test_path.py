@@ -12,9 +12,9 @@ from test_quality import toy_library
 from videosprites import cli
 from videosprites.errors import InputError, ParameterError
 from videosprites.similarity.graph import TransitionGraph
-from videosprites.motion.path import (NEUTRAL_ANGLE, heading_error, line_distance, load_path, make_path,
-                               polyline_distance, project_t, segment_angle, segment_distance,
-                               svg_path_points)
+from videosprites.motion.path import (NEUTRAL_ANGLE, heading_error, line_distance, make_path,
+                                      polyline_distance, project_t, segment_angle, segment_distance)
+from videosprites.motion.path_files import load_path, svg_path_points
 from videosprites.video import iter_frames
 
 CANVAS = (640, 480)

@@ -11,7 +11,7 @@ from videosprites.motion.control import Controller, build_tables
 from videosprites.motion.session import run_commands
 from videosprites.errors import ParameterError
 from videosprites.video import read_image_rgba
-from videosprites.web.player import export_player, pack_atlas
+from videosprites.render.player_bundle import export_player, pack_atlas
 
 SCRIPT = [("E", 40), ("N", 30), (None, 20), ("SW", 45), ("SE", 25), ("W", 7), ("NE", 33)]
 

@@ -7,8 +7,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from videosprites.similarity import kernels as _kernels, features
-from videosprites.motion.control import value_iteration
+from videosprites.similarity import kernels as _kernels, features, pair_kernels as _pair_kernels
+from videosprites.motion.bellman import value_iteration
 from videosprites.similarity.features import pair_features
 from videosprites.similarity.graph import TransitionGraph, remove_dead_ends
 
@@ -91,8 +91,8 @@ def test_pixel_kernel_with_any_tile_and_listed_pairs_equals_the_oracle(case, til
     assert max_rel_err(dense, ref) <= 1e-5
     rng = np.random.default_rng(seed)
     a, b = rng.integers(0, len(area), 50), rng.integers(0, len(area), 50)
-    planes, mean = _kernels.prepare_stack(stack)
-    pairs = _kernels.pair_terms(planes, (velocity, mean, area), a, b, min_speed=features.MIN_SPEED,
+    planes, mean = _pair_kernels.prepare_stack(stack)
+    pairs = _pair_kernels.pair_terms(planes, (velocity, mean, area), a, b, min_speed=features.MIN_SPEED,
                                 neutral=features.NEUTRAL_ANGLE)
     assert max_rel_err(pairs[2:4], ref[:, a, b]) <= 1e-5
 

@@ -14,7 +14,8 @@ import pytest
 from videosprites.similarity import candidate_graph, prune, candidates as sparse
 from videosprites.project import learn
 from videosprites.errors import InputError
-from videosprites.similarity.features import l2_distance, pair_features, prepare_side
+from videosprites.similarity.features import pair_features, prepare_side
+from videosprites.similarity.l2 import l2_distance
 
 
 def _stack(rng, n=12, side=8):

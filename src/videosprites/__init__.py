@@ -7,8 +7,8 @@ from .errors import (ExtractionError, FormatError, InputError, ParameterError, S
                      VideoSpritesError)
 from .library import SpriteLibrary
 from .extraction.extract import extract
-from .similarity.features import (compute_features, l2_distance, load_features, pair_features,
-                       pair_features_block)
+from .similarity.features import compute_features, load_features, pair_features, pair_features_block
+from .similarity.l2 import l2_distance
 from .similarity.active import propose_pairs
 from .similarity.labels import LabelStore, Labels, rough_estimate, truth_labels
 from .similarity.metric import TransitionClassifier, distance, transition_graph
@@ -17,8 +17,9 @@ from .project.render import render_project
 from .project.script import script_path
 from .synth import load_pose, synthesize, true_alpha
 from .motion.control import ControlTables, Controller, build_tables
-from .web.player import export_player
-from .motion.path import figure_eight, load_path, make_path
+from .render.player_bundle import export_player
+from .motion.path import figure_eight, make_path
+from .motion.path_files import load_path
 from .motion.beam import beam_search
 from .motion.quality import body_length, jump_visibility, path_measures
 from .similarity.prune import candidate_transitions, descriptors

@@ -16,7 +16,7 @@ import re
 import shutil
 from pathlib import Path
 
-from . import _store
+from . import _disk, _store
 from .errors import ParameterError
 
 #: kind → (marker file, pattern of the only names such a folder may hold, name).
@@ -87,7 +87,7 @@ def publish_folder(tmp: Path, path: Path, kind: str) -> None:
         old = _store.temp_name(path)
         os.replace(path, old)
     os.replace(tmp, path)
-    _store.fsync_dir(path.parent)
+    _disk.fsync_dir(path.parent)
     if old is not None:
         shutil.rmtree(old)
 

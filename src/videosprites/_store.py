@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import errno
 import glob
 import hashlib
 import io
@@ -19,6 +18,7 @@ from typing import Iterator
 import h5py
 import numpy as np
 
+from ._disk import check_space, disk_full_message, fsync_dir, fsync_file, is_disk_full
 from .errors import DiskFullError, FormatError, InputError, ParameterError, VideoSpritesError
 
 #: Names of the files of a project folder and the command that makes each.
@@ -56,65 +56,11 @@ def sha256_file(path: str | os.PathLike) -> str:
     return _DIGESTS[key]
 
 
-#: Bytes kept free beyond what a write is expected to need (HDF5 metadata, the
-#: file system's own blocks).
-MARGIN = 1 << 20
 _TMP_NAME = re.compile(r"\.(?P<name>.+)\.(?P<pid>\d+)-[0-9a-f]{8}\.tmp")
 _LEGACY_TMP = re.compile(r"\.(?P<name>.+)\.[a-z0-9_]{8}\.tmp")  # mkstemp's, before pids
 LEGACY_TMP_AGE_S = 600
 #: What h5py and the readers of attributes raise on damaged content.
 _DAMAGE = (OSError, RuntimeError, KeyError, IndexError, ValueError, TypeError)
-
-
-def fsync_file(path: str | os.PathLike) -> None:
-    """Flush a file's data to disk (it may be open elsewhere, e.g. by h5py)."""
-    with open(path, "rb+") as f:
-        os.fsync(f.fileno())
-
-
-def fsync_dir(folder: str | os.PathLike) -> None:
-    fd = os.open(folder, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def _mount_point(path: Path) -> Path:
-    path = Path(os.path.abspath(path))
-    while not os.path.ismount(path) and path != path.parent:
-        path = path.parent
-    return path
-
-
-def _mb(nbytes: int) -> str:
-    return f"{nbytes / 2 ** 20:.1f} MB"
-
-
-def disk_full_message(target: str | os.PathLike, *, free: int | None = None, need: int | None = None,
-                      kept: Path | None = None) -> str:
-    """The one line for a full disk: where, how much, and that nothing changed
-    (``kept``: the resumable partial file of the finished blocks, which stays)."""
-    target = Path(target)
-    room = "" if free is None else f" ({_mb(free)} free, about {_mb(need or 0)} needed)"
-    again = f"; the finished blocks stay in {kept.name}: free some space and rerun to resume" if kept \
-        else ": free some space and rerun"
-    return f"no space left on {_mount_point(target.parent)} for {target}{room}; nothing was changed{again}"
-
-
-def is_disk_full(exc: BaseException) -> bool:
-    """True for ENOSPC/EDQUOT, also when HDF5 reports it inside its own message."""
-    return (getattr(exc, "errno", None) in (errno.ENOSPC, errno.EDQUOT)
-            or "errno = 28" in str(exc) or "No space left on device" in str(exc))
-
-
-def check_space(target: str | os.PathLike, need: int) -> None:
-    """Raise DiskFullError unless the file system of ``target``'s folder has
-    ``need`` + :data:`MARGIN` bytes free."""
-    target = Path(target)
-    free = shutil.disk_usage(target.parent).free
-    if free < need + MARGIN:
-        raise DiskFullError(disk_full_message(target, free=free, need=need + MARGIN))
 
 
 def _pid_alive(pid: int) -> bool:
@@ -168,7 +114,7 @@ def atomic_path(path: str | os.PathLike, *, need: int | None = None) -> Iterator
 
     The write protocol: orphans of earlier killed writes are removed
     (:func:`clean_orphans`); the folder must have ``need`` bytes (default: the
-    size of the file replaced) plus :data:`MARGIN` free, else DiskFullError
+    size of the file replaced) plus :data:`._disk.MARGIN` free, else DiskFullError
     before anything is written; a full disk while writing becomes DiskFullError
     too, with the old file untouched."""
     path = Path(path)

@@ -1,4 +1,4 @@
-"""Exception types. The library raises these; only ``cli.py`` turns them into a
+"""Exception types. The library raises these; only ``videosprites.cli`` turns them into a
 one-line message and exit code 2."""
 
 

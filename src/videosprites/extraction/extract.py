@@ -30,7 +30,7 @@ import h5py
 import numpy as np
 
 from . import canvas as _canvas
-from .. import _store
+from .. import _disk, _store
 from .options import Options, check_options
 from .plate import auto_threshold, background_plate, is_gray, noise_level, sample_differences
 from .._progress import bar
@@ -359,7 +359,7 @@ def _write(lib: SpriteLibrary, fill_stack: Callable[[], np.ndarray], writer: Spr
     def finish() -> None:
         writer.finish(lib, stack_ready=filled.result)
         writer.f.flush()
-        _store.fsync_file(h5_tmp)
+        _disk.fsync_file(h5_tmp)
 
     with ThreadPoolExecutor(1) as pool:
         saved = pool.submit(finish)

@@ -19,7 +19,7 @@ from ..motion.steer_quality import steering_measures, steering_warnings
 from ..motion.turns import library_graph
 from ..render.blend import DEFAULT_BLEND
 from ..render.compose import render_sequence
-from ..web.player import export_player
+from ..render.player_bundle import export_player
 from .script import load_scripting_project
 
 

@@ -13,8 +13,7 @@ import numpy as np
 from .. import _store
 from ..errors import ParameterError
 from ..library import FORMAT_VERSION as SPRITES_VERSION, SpriteLibrary
-from ..similarity import candidates as candidates_mod
-from ..similarity.candidates import compute_candidates
+from ..similarity import candidates as sparse
 from ..similarity.features import BLOCK, compute_features
 from ..similarity.graph import TransitionGraph
 from ..similarity.labels import N_PAIRS, LabelStore, truth_labels
@@ -28,18 +27,20 @@ from ..similarity.source import feature_source
 
 def use_sparse(n: int, *, candidates: int | None = None, dense: bool = False) -> bool:
     """Whether ``vsprite features`` takes the candidate path: ``--candidates K``
-    forces it, ``--dense`` forbids it, else above :data:`~videosprites.similarity.candidates.SPARSE_ABOVE` samples."""
+    forces it, ``--dense`` forbids it, else above
+    :data:`~videosprites.similarity.candidates.SPARSE_ABOVE` samples."""
     if dense and candidates is not None:
         raise ParameterError("--dense and --candidates exclude each other; pass one of them")
-    return candidates is not None or (not dense and n > candidates_mod.SPARSE_ABOVE)
+    return candidates is not None or (not dense and n > sparse.SPARSE_ABOVE)
 
 
 def features_stage(folder: str | os.PathLike, *, candidates: int | None = None, dense: bool = False,
                    dask: str | None = None, block: int | None = None, l2_filter: int = 0,
                    quiet: bool = True) -> Path:
-    """``vsprite features DIR``: the dense ``features.h5`` for small libraries, the
-    candidate path (``candidates.h5``, :func:`~videosprites.similarity.candidates.compute_candidates`) above
-    :data:`~videosprites.similarity.candidates.SPARSE_ABOVE` samples, with ``candidates`` (K) or with ``dask``
+    """``vsprite features DIR``: the dense ``features.h5`` for small libraries
+    (:func:`~videosprites.similarity.features.compute_features`), the candidate
+    path (``candidates.h5``, :func:`~videosprites.similarity.candidates.compute_candidates`)
+    above :func:`use_sparse`'s threshold, with ``candidates`` (K) or with ``dask``
     (which farms out candidate blocks); ``dense`` forces ``features.h5``."""
     with _store.open_checked(Path(folder) / "sprites.h5", kind="sprites", format_version=SPRITES_VERSION,
                              datasets=("frame",)) as f:
@@ -50,9 +51,8 @@ def features_stage(folder: str | os.PathLike, *, candidates: int | None = None, 
         if l2_filter:
             raise ParameterError(f"--l2-filter works on the dense features only, and {n} samples take the "
                                  "candidate path; add --dense or drop --l2-filter")
-        return compute_candidates(folder, k=candidates,
-                                  block=block or (candidates_mod.DASK_BLOCK if dask else candidates_mod.ROW_BLOCK), dask=dask,
-                                  quiet=quiet)
+        return sparse.compute_candidates(folder, k=candidates, dask=dask, quiet=quiet,
+                                         block=block or (sparse.DASK_BLOCK if dask else sparse.ROW_BLOCK))
     return compute_features(folder, block=block or BLOCK, l2_filter=l2_filter, quiet=quiet)
 
 

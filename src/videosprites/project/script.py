@@ -15,7 +15,8 @@ from ..errors import InputError, ParameterError
 from ..library import SpriteLibrary
 from ..motion.animate import START_BEAM, animate_several, load_scripts, sequence_doc
 from ..motion.beam import MERGE_PX, Result, beam_search, default_max_steps, default_weights
-from ..motion.path import Path, load_path
+from ..motion.path import Path
+from ..motion.path_files import load_path
 from ..motion.quality import body_length, naturalness_warnings, path_measures, revisit_window
 from ..motion.replace import objective_beam, optimise
 from ..motion.revisit import REVISIT_COST_TAU

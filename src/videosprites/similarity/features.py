@@ -1,5 +1,5 @@
-"""The six pair features of §2 of Schödl & Essa (NIPS 2000) and the L2 baseline of
-Video Textures (Schödl et al., SIGGRAPH 2000, §3.1), and their file ``features.h5``.
+"""The six pair features of §2 of Schödl & Essa (NIPS 2000), and ``features.h5``,
+which holds them and the L2 baseline of :mod:`videosprites.similarity.l2`.
 
 For samples i and j of the aligned analysis stack (straight RGB and alpha scaled
 to [0, 1], P = S·S canvas pixels), the features are, in this order:
@@ -30,10 +30,10 @@ from typing import NamedTuple
 
 import h5py
 import numpy as np
-from scipy.special import comb
 
-from . import kernels as _kernels
+from . import kernels as _kernels, pair_kernels as _pair_kernels
 from .align import ALIGN, heading_aligned
+from .l2 import chain_extent, l2_rows, l2_vectors
 from .. import _store
 from .._progress import bar
 from ..errors import InputError, ParameterError
@@ -92,7 +92,7 @@ def prepare_side(stack: np.ndarray, velocity: np.ndarray, area: np.ndarray, name
     if velocity.shape != (n, 2) or area.shape != (n,):
         raise ParameterError(f"velocity_{name} must be ({n}, 2) and area_{name} ({n},), got "
                              f"{velocity.shape} and {area.shape}; pass the same samples as the stack")
-    pixels, mean_rgb = _kernels.prepare_stack(stack)
+    pixels, mean_rgb = _pair_kernels.prepare_stack(stack)
     return Side(pixels, velocity, mean_rgb, area)
 
 
@@ -111,7 +111,7 @@ def _block(x: Side, y: Side, rows: np.ndarray, cols: np.ndarray, *, min_speed: f
         raise ParameterError(f"row and column stacks must have the same canvas, got "
                              f"{x.planes.data.shape[2]} and {y.planes.data.shape[2]} pixels")
     out = np.empty((6, rows.shape[0], cols.shape[0]), np.float32)
-    _kernels.sample_terms(tuple(a[rows] for a in x[1:]), tuple(a[cols] for a in y[1:]),
+    _pair_kernels.sample_terms(tuple(a[rows] for a in x[1:]), tuple(a[cols] for a in y[1:]),
                           min_speed=min_speed, neutral=NEUTRAL_ANGLE, out=out)
     _kernels.pixel_terms(x.planes, y.planes, rows=rows, cols=cols, upper=upper, out=out[2:4])
     return out
@@ -203,12 +203,12 @@ def pair_features_pairs(stack: np.ndarray, velocity: np.ndarray, area: np.ndarra
 
 def side_pair_features(side: Side, i: np.ndarray, j: np.ndarray, *, min_speed: float) -> np.ndarray:
     """:func:`pair_features_pairs` on a prepared library (:func:`prepare_side`):
-    each unordered pair once, by the per-pair kernel ``_kernels.pair_terms`` (issue 6)."""
+    each unordered pair once, by the per-pair kernel ``_pair_kernels.pair_terms`` (issue 6)."""
     n = side.area.shape[0]
     i, j = _pair_indices(i, j, n)
     keys, back = np.unique(np.minimum(i, j) * n + np.maximum(i, j), return_inverse=True)
     a, b = np.divmod(keys, n)                   # a ascending: row samples stay in cache
-    values = _kernels.pair_terms(side.planes, side[1:], a, b, min_speed=min_speed, neutral=NEUTRAL_ANGLE)
+    values = _pair_kernels.pair_terms(side.planes, side[1:], a, b, min_speed=min_speed, neutral=NEUTRAL_ANGLE)
     return values[:, back.reshape(-1)]
 
 
@@ -219,130 +219,6 @@ def _pair_indices(i, j, n: int) -> tuple[np.ndarray, np.ndarray]:
         raise ParameterError(f"i and j must be (K,) sample indices in [0, {n}) of equal length, "
                              f"got shapes {i.shape} and {j.shape}; pass candidate pair lists")
     return i, j
-
-
-def premultiplied(stack: np.ndarray) -> np.ndarray:
-    """The vectors of the L2 baseline: an (N, S, S, 4) uint8 straight-alpha stack
-    as (N, 4·S·S) float32 premultiplied (α·r, α·g, α·b, α) per pixel in [0, 1], so
-    fully transparent pixels are 0 whatever their stored colour."""
-    px = stack.reshape(stack.shape[0], -1, 4).astype(np.float32) * np.float32(1 / 255)
-    px[..., :3] *= px[..., 3:]
-    return px.reshape(stack.shape[0], -1)
-
-
-def _l2_vectors(stack: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(N, D) float32 :func:`premultiplied` vectors less their mean (which leaves
-    distances unchanged and shrinks rounding), and their (N,) float64 ‖x‖²; the
-    D ≤ 4·S·S dimensions are those not 0 in every sample (the others add nothing)."""
-    x = premultiplied(stack)
-    x = x[:, x.any(axis=0)]
-    x -= x.mean(axis=0)
-    return x, np.einsum("ij,ij->i", x, x, dtype=np.float64)
-
-
-def _sq_dist(vectors: tuple[np.ndarray, np.ndarray], rows: slice, cols: slice) -> np.ndarray:
-    """(R, C) float64 ‖a − b‖² by BLAS, ‖a‖² + ‖b‖² − 2a·b, clipped at 0."""
-    x, norms = vectors
-    return np.maximum(norms[rows, None] + norms[None, cols] - 2.0 * (x[rows] @ x[cols].T), 0.0)
-
-
-def chain_extent(has_next: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """How far each sample's chain of natural successors reaches.
-
-    Parameters
-    ----------
-    has_next : (N,) bool ndarray
-        ``SpriteLibrary.has_next()``: i+1 is i's natural successor.
-
-    Returns
-    -------
-    back, ahead : (N,) int64 ndarrays
-        Samples i−back[i] … i+ahead[i] are consecutive frames of i's run, so the
-        shift i+k exists for −back[i] ≤ k ≤ ahead[i].
-    """
-    n = has_next.shape[0]
-    idx = np.arange(n)
-    link = np.asarray(has_next, bool).copy()
-    link[-1:] = False
-    start = np.maximum.accumulate(np.where(np.r_[True, ~link[:-1]], idx, 0))
-    end = np.minimum.accumulate(np.where(~link, idx, n - 1)[::-1])[::-1]
-    return idx - start, end - idx
-
-
-def binomial_weights(m: int) -> np.ndarray:
-    """(2m,) float64 weights w_k, k = −m … m−1, of the dynamics filter: binomial
-    coefficients C(2m−1, k+m) / 2^(2m−1) (Schödl et al. 2000, §3.2)."""
-    return comb(2 * m - 1, np.arange(2 * m)) / 2.0 ** (2 * m - 1)
-
-
-def _shift_ok(back: np.ndarray, ahead: np.ndarray, idx: np.ndarray, k: int) -> np.ndarray:
-    return (-back[idx] <= k) & (k <= ahead[idx])
-
-
-def _filtered(d: np.ndarray, origin: tuple[int, int], rows: np.ndarray, cols: np.ndarray,
-              extent: tuple[np.ndarray, np.ndarray], m: int) -> np.ndarray:
-    """D'_ij = Σ_k w_k D_{i+k, j+k} / Σ_k w_k over the shifts k = −m … m−1 where both
-    i+k and j+k lie in the chains of i and j (k = 0 always does).
-
-    ``d`` holds D for samples origin[0] + (0 … d.shape[0]−1) × origin[1] + (…);
-    ``rows`` and ``cols`` are the global sample indices wanted, and every shift of
-    them that exists must lie inside ``d``.
-    """
-    num = np.zeros((rows.shape[0], cols.shape[0]))
-    den = np.zeros_like(num)
-    for k, w in zip(range(-m, m), binomial_weights(m)):
-        ok = _shift_ok(*extent, rows, k)[:, None] & _shift_ok(*extent, cols, k)[None, :]
-        ri = np.clip(rows + k - origin[0], 0, d.shape[0] - 1)
-        ci = np.clip(cols + k - origin[1], 0, d.shape[1] - 1)
-        num += np.where(ok, w * d[np.ix_(ri, ci)], 0.0)
-        den += np.where(ok, w, 0.0)
-    return num / den
-
-
-def _l2_rows(vectors: tuple, lo: int, hi: int, extent, m: int) -> np.ndarray:
-    """(hi−lo, N−lo) float32 L2 baseline of rows lo:hi × columns lo:N (upper part),
-    from :func:`_l2_vectors`."""
-    n = vectors[1].shape[0]
-    h_lo, h_hi, c_lo = max(lo - m, 0), min(hi + m, n), max(lo - m, 0)
-    d = np.sqrt(_sq_dist(vectors, slice(h_lo, h_hi), slice(c_lo, None)))
-    rows, cols = np.arange(lo, hi), np.arange(lo, n)
-    if m > 0:
-        d = _filtered(d, (h_lo, c_lo), rows, cols, extent, m)
-    else:
-        d = d[lo - h_lo:hi - h_lo, lo - c_lo:]
-    d[rows[:, None] == cols[None, :]] = 0.0
-    return d.astype(np.float32)
-
-
-def l2_distance(stack: np.ndarray, *, has_next: np.ndarray | None = None, m: int = 0) -> np.ndarray:
-    """The L2 baseline of Video Textures: distance of the aligned premultiplied RGBA.
-
-    Parameters
-    ----------
-    stack : (N, S, S, 4) uint8 ndarray
-        Straight-alpha analysis stack; compared as :func:`premultiplied` vectors.
-    has_next : (N,) bool ndarray, optional
-        ``SpriteLibrary.has_next()``; needed for ``m > 0``.
-    m : int
-        Dynamics filter half-width: D'_ij = Σ_{k=−m}^{m−1} w_k D_{i+k,j+k} with
-        binomial weights (:func:`binomial_weights`), renormalised over the shifts
-        that stay inside the runs of both i and j. 0: no filter.
-
-    Returns
-    -------
-    (N, N) float32 ndarray
-        Symmetric, 0 on the diagonal. Computed with float32 BLAS: other entries
-        are accurate to about 1e-3 × ‖x‖.
-
-    References
-    ----------
-    Schödl, Szeliski, Salesin & Essa, "Video Textures", SIGGRAPH 2000, §3.1–3.2.
-    """
-    n = stack.shape[0]
-    if m < 0 or (m > 0 and (has_next is None or np.shape(has_next) != (n,))):
-        raise ParameterError(f"m must be ≥ 0 and m > 0 needs has_next of shape ({n},), got m={m}; "
-                             "pass has_next=library.has_next()")
-    return _l2_rows(_l2_vectors(stack), 0, n, chain_extent(has_next if m else np.zeros(n, bool)), m)
 
 
 def _write_upper(ds: h5py.Dataset, lo: int, hi: int, upper: np.ndarray) -> None:
@@ -369,7 +245,7 @@ def _open_partial(path: Path, n: int, params: dict, inputs: dict) -> h5py.File:
 def _fill(f: h5py.File, lib: SpriteLibrary, side: Side, params: dict, quiet: bool) -> None:
     """Compute and write every row block not yet marked done, in order."""
     n, b, m = lib.n, params["block"], params["l2_filter"]
-    vectors, extent = _l2_vectors(lib.stack), chain_extent(lib.has_next())
+    vectors, extent = l2_vectors(lib.stack), chain_extent(lib.has_next())
     done = f["done"]
     pairs = [(n - k * b) * min(b, n - k * b) for k in range(done.shape[0])]
     with bar(total=sum(pairs), desc="features", unit="pair", quiet=quiet) as progress:
@@ -379,7 +255,7 @@ def _fill(f: h5py.File, lib: SpriteLibrary, side: Side, params: dict, quiet: boo
                 feats = _block(side, side, np.arange(lo, hi), np.arange(lo, n),
                                min_speed=params["min_speed"], upper=True)
                 _write_upper(f["features"], lo, hi, feats)
-                _write_upper(f["l2"], lo, hi, _l2_rows(vectors, lo, hi, extent, m))
+                _write_upper(f["l2"], lo, hi, l2_rows(vectors, lo, hi, extent, m))
                 done[k] = True
                 f.flush()
             progress.update(pairs[k])
@@ -419,7 +295,7 @@ def compute_features(folder: str | os.PathLike, *, block: int = BLOCK, l2_filter
     block : int
         Rows per block (memory grows as 6·block·N float32).
     l2_filter : int
-        Dynamics filter half-width m of the L2 baseline (:func:`l2_distance`).
+        Dynamics filter half-width m of the L2 baseline (:func:`.l2.l2_distance`).
     min_speed : float
         Speed (px/frame) below which a velocity has no direction (feature 1).
     quiet : bool

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import _store
+from .. import _disk
 from ..errors import DiskFullError, ParameterError
 
 SOURCES = ("human", "estimate", "truth")
@@ -160,7 +160,7 @@ class LabelStore:
             return
         self.path.parent.mkdir(parents=True, exist_ok=True)
         data = "".join(json.dumps(r) + "\n" for r in records).encode()
-        _store.check_space(self.path, len(data) + 1)
+        _disk.check_space(self.path, len(data) + 1)
         before = _stat_key(self.path)
         fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
         try:
@@ -250,8 +250,8 @@ def _append_all(fd: int, data: bytes, start: int, path: Path) -> None:
         os.fsync(fd)
     except OSError as exc:
         os.ftruncate(fd, start)
-        if _store.is_disk_full(exc):
-            raise DiskFullError(_store.disk_full_message(path)) from None
+        if _disk.is_disk_full(exc):
+            raise DiskFullError(_disk.disk_full_message(path)) from None
         raise
 
 

@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit, prange
 
 from ..errors import ParameterError
-from .features import premultiplied
+from .l2 import premultiplied
 
 #: Side of the thumbnail (px) the descriptor is made from.
 THUMB = 16
@@ -62,7 +62,7 @@ def thumbnails(stack: np.ndarray, *, side: int = THUMB) -> np.ndarray:
     Returns
     -------
     (N, t'·t'·4) float32 ndarray with t' = S // f: block means of
-    :func:`features.premultiplied`, values in [0, 1].
+    :func:`l2.premultiplied`, values in [0, 1].
     """
     n, s = stack.shape[0], stack.shape[1]
     f = max(1, s // side)
@@ -246,7 +246,7 @@ def _pair_l2(px, i, j, out):
 
 
 def pair_l2(stack: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
-    """The L2 baseline (``features.l2_distance``, m = 0) of the given pairs only.
+    """The L2 baseline (``l2.l2_distance``, m = 0) of the given pairs only.
 
     Parameters
     ----------

@@ -1,1 +1,1 @@
-"""Web front ends: the labelling app (``vsprite label DIR``) and the player export."""
+"""Web front ends: the labelling app (``vsprite label DIR``) and the player's server (``vsprite play``)."""
