@@ -25,19 +25,19 @@ CHOICES = ((6.0, 0.0, 0.0), (6.0, 0.0, 6.0), (1.5, 0.0, 0.0), (1.5, 0.0, 6.0), (
 
 def numpy_tables(graph, velocity):
     """Reference: the same tables by the same sparse value iteration with each
-    Bellman sweep done by numpy (``control.sweep_numpy``, ``np.minimum.reduceat``
+    Bellman sweep done by numpy (``bellman.sweep_numpy``, ``np.minimum.reduceat``
     over the CSR rows) instead of the numba kernel: the best simple alternative."""
     from unittest import mock
 
-    from videosprites.motion import control
+    from videosprites.motion import bellman, control
 
-    with mock.patch.object(control, "sweep", control.sweep_numpy):
+    with mock.patch.object(bellman, "sweep", bellman.sweep_numpy):
         return control.build_tables(graph, velocity)
 
 
 def _tables_job(folder: str) -> float:
     from videosprites.motion.control import build_tables
-    from videosprites.motion.session import load_project
+    from videosprites.project.control import load_project
 
     lib, graph = load_project(folder)
     t0 = time.perf_counter()
@@ -86,9 +86,10 @@ def compass_rows(lib, trained) -> list[dict]:
 
 
 def run(quick: bool) -> list[dict]:
-    from videosprites.motion.beam import load_scripting_project
+    from videosprites.project.script import load_scripting_project
     from videosprites.motion.control import build_tables
-    from videosprites.motion.session import load_project, random_commands
+    from videosprites.motion.session import random_commands
+    from videosprites.project.control import load_project
 
     folder = mouse_project()
     if folder is None:

@@ -12,9 +12,9 @@ from test_quality import toy_library
 from videosprites import cli
 from videosprites.errors import InputError, ParameterError
 from videosprites.similarity.graph import TransitionGraph
-from videosprites.motion.path import (NEUTRAL_ANGLE, heading_error, line_distance, load_path, make_path,
-                               polyline_distance, project_t, segment_angle, segment_distance,
-                               svg_path_points)
+from videosprites.motion.path import (NEUTRAL_ANGLE, heading_error, line_distance, make_path,
+                                      polyline_distance, project_t, segment_angle, segment_distance)
+from videosprites.motion.path_files import load_path, svg_path_points
 from videosprites.video import iter_frames
 
 CANVAS = (640, 480)
@@ -196,8 +196,8 @@ def build_project(folder, video, *, truth=None):
     defaults, as `vsprite make` does (rough-estimator labels unless ``truth``)."""
     from videosprites.extraction.extract import extract
     from videosprites.similarity.features import compute_features
-    from videosprites.project.stages import label_folder
-    from videosprites.project.stages import train
+    from videosprites.project.learn import label_folder
+    from videosprites.project.learn import train
 
     if not (folder / "sprites.h5").exists():    # a copy of the shared synthetic fish has it
         extract(video, folder)
@@ -223,7 +223,7 @@ def mouse_project(tmp_path_factory):
 
 
 def follow_maze(folder, maze, tmp_path, *, beam):
-    from videosprites.motion.beam import script_path
+    from videosprites.project.script import script_path
     from videosprites.motion.quality import naturalness_line
 
     seq = tmp_path / "maze.json"
@@ -240,7 +240,7 @@ def follow_maze(folder, maze, tmp_path, *, beam):
 
 @pytest.mark.slow
 def test_synthetic_creature_follows_maze(fish_project, tmp_path):
-    from videosprites.project.stages import render_project
+    from videosprites.project.render import render_project
 
     # 6 segments, horizontal and vertical, on the 320×240 canvas (body ≈ 62 px)
     doc, seq = follow_maze(fish_project, "40,40 280,40 280,200 60,200 60,100 220,100 220,170",
