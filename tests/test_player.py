@@ -75,11 +75,14 @@ def test_arrow_keys_move_the_sprite_right_then_up(page, bundle):
     state = lambda: page.evaluate("({dx: vsprite.dx, dy: vsprite.dy, d: vsprite.direction})")
     s0 = state()
     page.keyboard.down("ArrowRight")
-    _until(page, "vsprite.dx - a > 40", s0["dx"])
+    # 80 px of net motion: with the revisit cost the 48-sample toy circle cannot
+    # show only its eastward samples for 5 s, so it weaves; over 40 px the weave
+    # was 22 px sideways, over 80 px the net motion is clearly along the key
+    _until(page, "vsprite.dx - a > 80", s0["dx"])
     s1 = state()
     page.keyboard.up("ArrowRight")
     page.keyboard.down("ArrowUp")
-    _until(page, "a - vsprite.dy > 40", s1["dy"])
+    _until(page, "a - vsprite.dy > 80", s1["dy"])
     s2 = state()
     page.keyboard.up("ArrowUp")
     right, up = (s1["dx"] - s0["dx"], s1["dy"] - s0["dy"]), (s2["dx"] - s1["dx"], s2["dy"] - s1["dy"])
