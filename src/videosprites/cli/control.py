@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from .. import _outputs, _store
 from .._options import PORT, SEED, real, whole
-from .registry import command, say as _say
+from .registry import announce, command, say as _say, warn
 
 
 def _control_args(p: argparse.ArgumentParser) -> None:
@@ -76,8 +75,7 @@ def _steer(args) -> int:
     cos = measures["mean_cosine"]
     _say(args, f"  mean cosine {'n/a' if cos is None else f'{cos:.2f}'} from {measures['fixed_delay']} "
                f"frames after each change\n{naturalness_line(measures)}")
-    for warning in seq["warnings"]:
-        print(f"vsprite steer: warning: {warning}", file=sys.stderr)
+    warn("steer", seq["warnings"])
     return 0
 
 
@@ -114,7 +112,7 @@ def _play(args) -> int:
     try:
         index = export_project(args.project, None)
         url = f"http://127.0.0.1:{server.server_address[1]}/index.html"
-        print(f"serving {index.parent} at {url} (Ctrl-C stops)", flush=True)
+        announce(f"serving {index.parent} at {url} (Ctrl-C stops)")
         if not args.no_browser:
             webbrowser.open(url)
         while True:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from .. import _disk
 from ..errors import DiskFullError, VideoSpritesError
-from .registry import COMMANDS, Parser
+from .registry import COMMANDS, Parser, report
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -64,7 +64,7 @@ def _one_line_warnings(command: str) -> None:
     import warnings
 
     def show(message, category, filename, lineno, file=None, line=None):
-        print(f"vsprite {command}: warning: {message}", file=file or sys.stderr)
+        report(command, "warning", str(message), file)
 
     warnings.showwarning = show
 
@@ -80,10 +80,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
-        print(f"vsprite {args.command}: interrupted", file=sys.stderr)
+        report(args.command, "interrupted", "")
         return 130
     except (VideoSpritesError, OSError, MemoryError) as exc:
-        print(f"vsprite {args.command}: error: {_failure(exc)}", file=sys.stderr)
+        report(args.command, "error", _failure(exc))
         if argv is None and (isinstance(exc, DiskFullError) or _disk.is_disk_full(exc)):
             _exit_now(2)
         return 2

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import Callable
 
 COMMANDS: list[tuple[str, str, Callable, Callable]] = []
@@ -26,3 +27,22 @@ def say(args, message: str) -> None:
     """Print ``message`` unless the command runs with ``--quiet``."""
     if not getattr(args, "quiet", False):
         print(message)
+
+
+def announce(message: str) -> None:
+    """Print ``message`` on stdout now, even with ``--quiet`` (a server's URL,
+    which a pipe must see before the command ends)."""
+    print(message, flush=True)
+
+
+def report(command: str, kind: str, message: str, file=None) -> None:
+    """One stderr line ``vsprite COMMAND: KIND: MESSAGE`` (kind: error, warning,
+    interrupted…); every warning and error of the CLI goes through here."""
+    print(f"vsprite {command}: {kind}: {message}" if message else f"vsprite {command}: {kind}",
+          file=file or sys.stderr)
+
+
+def warn(command: str, warnings: list[str]) -> None:
+    """The warnings of a Sequence JSON (``doc["warnings"]``), one line each."""
+    for warning in warnings:
+        report(command, "warning", warning)

@@ -5,7 +5,7 @@ import argparse
 import sys
 
 from .learn import extract_kwargs, extract_options
-from .registry import command, say as _say
+from .registry import command, say as _say, warn
 
 
 # -- make (every stage with defaults on a user's video)
@@ -32,8 +32,7 @@ def _make(args) -> int:
     _say(args, f"made {made}")
     seq, m = steer(args.output, COMPASS_CHECK)
     _say(args, f"check, steering {COMPASS_CHECK}: mean cosine {m['mean_cosine']:.2f}\n{naturalness_line(m)}")
-    for warning in seq["warnings"]:
-        print(f"vsprite make: warning: {warning}", file=sys.stderr)
+    warn("make", seq["warnings"])
     return 0
 
 

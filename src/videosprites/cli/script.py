@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from .. import _outputs
 from .._options import FPS, MAX_FRAMES, MAX_SIDE, SEED, parse_size, real, whole
-from .registry import command, say as _say
+from .registry import command, say as _say, warn
 
 
 def _render_args(p: argparse.ArgumentParser) -> None:
@@ -85,8 +84,7 @@ def _path(args) -> int:
                f"transitions, {100 * m['jump_visibility']:.0f} % of them visible; "
                f"{100 * m['progress']:.0f} % of the path covered")
     _say(args, naturalness_line(m))
-    for warning in doc["warnings"]:
-        print(f"vsprite path: warning: {warning}", file=sys.stderr)
+    warn("path", doc["warnings"])
     return 0
 
 
@@ -123,6 +121,5 @@ def _animate(args) -> int:
         _say(args, f"wrote {args.output}: {len(doc['frames'])} frames, cost {s['beam_cost']:.2f} after the beam "
                    f"({s['beam_seconds']:.1f} s) → {s['cost']:.2f} after {s['accepted']} of {s['moves']} moves")
     _say(args, naturalness_line(doc["measures"]))
-    for warning in doc["warnings"]:
-        print(f"vsprite animate: warning: {warning}", file=sys.stderr)
+    warn("animate", doc["warnings"])
     return 0
