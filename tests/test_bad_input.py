@@ -23,6 +23,7 @@ import pytest
 
 import hostile
 from conftest import assert_clean_error, run_cli
+from waits import wait_until
 from videosprites import _store
 from videosprites.cli import build_parser
 
@@ -494,10 +495,7 @@ def test_sigterm_leaves_no_temp_file(tmp_path):
 
     proc = subprocess.Popen([sys.executable, "-m", "videosprites", "synth", "-o", str(tmp_path / "long.mkv"),
                              "--frames", "20000", "-q"], stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 120
-    while time.time() < deadline and not list(tmp_path.glob(".long.mkv.*.tmp")):
-        time.sleep(0.1)
-    assert list(tmp_path.glob(".long.mkv.*.tmp")), "the writer never started"
+    wait_until(lambda: bool(list(tmp_path.glob(".long.mkv.*.tmp"))), 120, "the writer to start")
     proc.send_signal(signal.SIGTERM)
     assert proc.wait(60) == 128 + signal.SIGTERM
     assert list(tmp_path.iterdir()) == []

@@ -16,6 +16,7 @@ from concurrent.futures import ThreadPoolExecutor
 import pytest
 
 import hostile
+from waits import wait_until
 from videosprites.web import _http
 from videosprites.web.labeller import TOKEN_HEADER, LabelServer
 from videosprites.project.control import export_project
@@ -148,7 +149,7 @@ def test_crafted_bodies_get_400_and_store_nothing(labeller, name):
 
 
 def test_client_disconnects_print_nothing(labeller, capfd):
-    port = labeller.server_address[1]
+    port, served = labeller.server_address[1], labeller.served
     for payload in (b"POST /api/label HTTP/1.1\r\nHost: 127.0.0.1:%d\r\nContent-Length: 500\r\n"
                     b"Content-Type: application/json\r\n\r\n{\"i\": 1" % port,
                     b"GET /plate.png HTTP/1.1\r\nHost: 127.0.0.1:%d\r\n\r\n" % port, b"GARBAGE\r\n\r\n",
@@ -157,7 +158,7 @@ def test_client_disconnects_print_nothing(labeller, capfd):
         s.sendall(payload)
         s.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, b"\x01\0\0\0\0\0\0\0")  # reset on close
         s.close()
-    time.sleep(0.5)
+    wait_until(lambda: labeller.served >= served + 4, 20, "the server to finish the 4 hung-up connections")
     assert request(labeller, "GET", "/api/state")[0] == 200  # still serving
     out, err = capfd.readouterr()
     assert "Traceback" not in err and "Traceback" not in out, err
@@ -178,15 +179,14 @@ def test_idle_sockets_do_not_each_get_a_thread(labeller):
     base = threading.active_count()
     port = labeller.server_address[1]
     socks = [socket.create_connection(("127.0.0.1", port)) for _ in range(300)]
-    try:
-        time.sleep(1.0)
+    try:  # the server takes connections until every slot is held, then they wait in the queue
+        wait_until(lambda: labeller.handling >= _http.MAX_CONNECTIONS, 20, "every connection slot to be taken")
+        assert labeller.handling == _http.MAX_CONNECTIONS
         assert threading.active_count() - base <= _http.MAX_CONNECTIONS + 2
     finally:
         for s in socks:
             s.close()
-    deadline = time.time() + 20
-    while time.time() < deadline and request(labeller, "GET", "/api/state")[0] != 200:
-        time.sleep(0.2)
+    wait_until(lambda: labeller.handling == 0, 30, "the closed connections to be let go")
     assert request(labeller, "GET", "/api/state")[0] == 200
 
 

@@ -48,15 +48,34 @@ class LocalServer(ThreadingHTTPServer):
 
     def __init__(self, address, handler):
         self._slots = threading.BoundedSemaphore(MAX_CONNECTIONS)
+        self._count_lock = threading.Lock()
+        self._handling = self._served = 0
         super().__init__(address, handler)
+
+    @property
+    def handling(self) -> int:
+        """Connections being served now (handler threads alive), 0 … :data:`MAX_CONNECTIONS`."""
+        return self._handling
+
+    @property
+    def served(self) -> int:
+        """Connections served to their end since the server started."""
+        return self._served
+
+    def _count(self, step: int) -> None:
+        with self._count_lock:
+            self._handling += step
+            self._served += step < 0
 
     def process_request(self, request, client_address):
         if not self._slots.acquire(timeout=SLOT_WAIT_S):
             self.shutdown_request(request)
             return
+        self._count(1)
         try:
             super().process_request(request, client_address)
         except Exception:  # the thread did not start: give its slot back
+            self._count(-1)
             self._slots.release()
             raise
 
@@ -64,6 +83,7 @@ class LocalServer(ThreadingHTTPServer):
         try:
             super().process_request_thread(request, client_address)
         finally:
+            self._count(-1)
             self._slots.release()
 
     def handle_error(self, request, client_address) -> None:
