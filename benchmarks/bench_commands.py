@@ -1,8 +1,9 @@
 """The commands as a user runs them: each ``vsprite`` command as a fresh process,
 first with an empty numba cache (``NUMBA_CACHE_DIR`` pointed at a new folder: the
 first run after an install without ``vsprite warmup``), then again with what that
-run put there (every run after ``make``'s install, whose warm-up compiles what the
-commands use; the warm-up itself is timed last). Beside them the in-process figure of the other benchmarks
+run put there (every later run). Then what ``make``'s install gives: the warm-up
+timed into an empty cache, and the 800-frame ``make`` + ``steer`` run first after
+it and again (the cold-start target: first ≤ 2× later). Beside them the in-process figure of the other benchmarks
 (``cli.main`` called twice in one process: the second call has every kernel
 loaded, so it is the library's own time; the first adds the cache loads).
 
@@ -115,6 +116,26 @@ def cases(tmp: Path, quick: bool) -> Iterator[tuple[str, list[str], list[str]]]:
     yield "mouse, 2330 frames", make_mouse, [str(mouse)]
 
 
+def after_install(fish: Path, project: Path, cache: Path) -> list[dict]:
+    """Rows for what a user meets after ``make``'s install: ``vsprite warmup``
+    into the empty cache ``cache`` (timed), then ``make`` + ``steer`` on the clip
+    as fresh processes twice: the first run is the first after the install (every
+    kernel compiled by the warm-up, none yet loaded for this clip's data); the
+    second is every later run."""
+    took = run_process(["warmup", "-q"], cache)
+    pair = (["make", str(fish), "-o", str(project), "-q"], ["steer", str(project), "--commands", STEER, "-q"])
+    runs = []
+    for _ in range(2):
+        clean([str(project)])
+        runs.append(sum(run_process(argv, cache) for argv in pair))
+    first, later = runs
+    return [row("commands", "`vsprite warmup` (make's install step): process, empty numba cache",
+                f"{took:.1f} s", notes="runs every command on tiny synthetic clips"),
+            row("commands", "`vsprite make` + `vsprite steer`, 800-frame synthetic fish: processes, first run "
+                "after make's install vs a later run", f"{first:.1f} s", f"{later:.1f} s", f"{first / later:.2f}x",
+                notes="target: cold ≤ 2× warm; the install's `vsprite warmup` filled the cache")]
+
+
 def run(quick: bool = False) -> list[dict]:
     """All rows; each finished command's rows are saved at once (``results/commands.json``)."""
     rows, pair = [], []
@@ -131,13 +152,12 @@ def run(quick: bool = False) -> list[dict]:
                 cold, warm = (sum(t) for t in zip(*pair))
                 rows.append(row("commands", "`vsprite make` + `vsprite steer`, 800-frame synthetic fish: "
                                 "processes, empty vs warm numba cache", f"{cold:.1f} s", f"{warm:.1f} s",
-                                f"{cold / warm:.2f}x", notes="target: cold ≤ 2× warm"))
+                                f"{cold / warm:.2f}x", notes="no warm-up at all (an install by pip alone); "
+                                "the install by `make` is the next row pair"))
                 pair.append(None)
             if not quick:
                 save_rows("commands", rows)
+        rows += after_install(tmp / "fish800.mp4", tmp / "p800_installed", tmp / "numba_cache_installed")
         if not quick:
-            took = run_process(["warmup", "-q"], tmp / "numba_cache_warmup")
-            rows.append(row("commands", "`vsprite warmup` (make's install step): process, empty numba cache",
-                            f"{took:.1f} s", notes="runs every command on tiny synthetic clips"))
             save_rows("commands", rows)
     return rows

@@ -495,7 +495,11 @@ def test_sigterm_leaves_no_temp_file(tmp_path):
 
     proc = subprocess.Popen([sys.executable, "-m", "videosprites", "synth", "-o", str(tmp_path / "long.mkv"),
                              "--frames", "20000", "-q"], stderr=subprocess.PIPE, text=True)
-    wait_until(lambda: bool(list(tmp_path.glob(".long.mkv.*.tmp"))), 120, "the writer to start")
-    proc.send_signal(signal.SIGTERM)
-    assert proc.wait(60) == 128 + signal.SIGTERM
+    try:
+        wait_until(lambda: bool(list(tmp_path.glob(".long.mkv.*.tmp"))), 120, "the writer to start")
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(60) == 128 + signal.SIGTERM
+    finally:  # a failed wait must not leave a 20,000-frame writer running
+        proc.kill()
+        proc.wait()
     assert list(tmp_path.iterdir()) == []
