@@ -293,6 +293,9 @@ def test_demo_makes_every_output(tmp_path, monkeypatch):
     # A short clip whose transition graph keeps a cycle without self-transitions or
     # back-steps (graph.synthesis_graph); at 120 frames only one sample and its i→i were left.
     monkeypatch.setattr(pipeline, "DEMO_FRAMES", 240)
+    # The demo's 20,000 beams are three quarters of this test's time; what the beam
+    # width buys is measured in test_beam and bench_beam, here every output must exist.
+    monkeypatch.setattr(pipeline, "DEMO_BEAM", 2000)
     outputs = pipeline.demo(tmp_path / "demo")
     assert {"video", "pose", "sprites", "extract figure", "replay", "features", "labels", "metric",
             "transitions", "ROC figure", "path sequence", "path figure", "path video",
