@@ -53,8 +53,9 @@ def _cli(*args, env=None) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, env=env)
 
 
-#: Synthetic projects are built once here (like the mouse of bench_control).
-CACHE = Path("/tmp/vsprites-bench")
+#: Synthetic projects are built once here (like the mouse of bench_control);
+#: ``VSPRITES_BENCH_CACHE`` names another folder (a fresh build from current code).
+CACHE = Path(os.environ.get("VSPRITES_BENCH_CACHE", "/tmp/vsprites-bench"))
 
 
 def prepare(creature: str) -> tuple[Path, Path]:

@@ -200,8 +200,11 @@ def test_colour_terms_of_solid_sprites():
     ([[2, 0], [0, 3]], 1, np.pi / 2),            # perpendicular
     ([[1, 1], [-2, -2]], np.sqrt(2), np.pi),     # opposite
     ([[0, -1], [0, -4]], 3, 0),                  # same direction
-    ([[0.01, 0], [0, 3]], 2.99, np.pi / 2),      # one below min_speed: neutral
+    ([[0.01, 0], [0, 3]], 2.99, np.pi / 2 * 0.02),  # one below min_speed: neutral, weight 0.01 / 0.5
     ([[0, 0], [0.05, 0]], 0.05, 0),              # both resting
+    ([[0.25, 0], [0, 3]], 2.75, np.pi / 2 * 0.5),   # slower one at half the full-weight speed 0.5
+    ([[0.3, 0], [-1, 0]], 0.7, np.pi * 0.6),     # opposite, weight 0.3 / 0.5
+    ([[0.5, 0], [0, -0.5]], 0, np.pi / 2),       # both at the full-weight speed
 ])
 def test_velocity_features(v, speed, angle):
     stack = np.stack([solid((9, 9, 9), 200)] * 2)

@@ -33,6 +33,7 @@ from ..errors import InputError, ParameterError
 from .features import MIN_SPEED, Side, hashing, side_pair_features
 from .features import library_side as library_side_of
 from .align import ALIGN
+from .pair_kernels import ANGLE
 from ..library import FORMAT_VERSION as SPRITES_VERSION, successors_in
 
 FORMAT_VERSION = 1
@@ -278,7 +279,8 @@ def compute_candidates(folder: str | os.PathLike, *, k: int | None = None, block
                 raise InputError(f"{src} has fewer than 2 samples; rerun `vsprite extract` with other settings")
             k = default_k(lib.area.shape[0]) if k is None else k
             params = {"k": int(k), "block": int(block), "min_speed": float(min_speed), "thumb": prune.THUMB,
-                      "components": prune.COMPONENTS, "weights": list(prune.WEIGHTS), "align": ALIGN}
+                      "components": prune.COMPONENTS, "weights": list(prune.WEIGHTS), "align": ALIGN,
+                      "angle": ANGLE}
             lists = _search(lib, params)    # deterministic: equal to a partial file's lists
             if client is None:
                 library_side(src)           # the kernels' inputs, made while the file is hashed

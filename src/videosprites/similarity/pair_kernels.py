@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from .align import ALIGN_SPEED
 from .kernels import Planes, pixel_acc, pixel_terms_numpy
 
 
@@ -74,22 +75,43 @@ def mean_colour_numpy(stack: np.ndarray) -> np.ndarray:
     return np.einsum("npc,np->nc", px[..., :3], px[..., 3]) / np.maximum(weight, 1)[:, None] / 255
 
 
+#: Speed (source px/frame) from which a velocity's direction counts in full in
+#: feature 1; below it the angle is scaled by slower speed / this (:func:`angle_weight`).
+#: That of the image alignment: slower directions are mostly noise (``align``).
+ANGLE_FULL_SPEED = ALIGN_SPEED
+#: ``features.h5``/``candidates.h5`` parameter naming how feature 1 is weighted.
+ANGLE = f"x min(1, slower speed / {ANGLE_FULL_SPEED} px/frame)"
+
+
 @njit(inline="always")
-def _angle(ax, ay, bx, by, slow_a, slow_b, neutral):
-    if slow_a and slow_b:
+def _angle(ax, ay, bx, by, sa, sb, min_speed, neutral, full):
+    """Feature 1 of one pair: the angle between the velocities (neutral/0 rule
+    below ``min_speed``) times :func:`angle_weight` (``full``: its speed)."""
+    if sa < min_speed and sb < min_speed:
         return 0.0
-    if slow_a or slow_b:
-        return neutral
-    return np.arctan2(abs(ax * by - ay * bx), ax * bx + ay * by)
+    if sa < min_speed or sb < min_speed:
+        base = neutral
+    else:
+        base = np.arctan2(abs(ax * by - ay * bx), ax * bx + ay * by)
+    return base * min(1.0, min(sa, sb) / full)
+
+
+def angle_weight(sa: np.ndarray, sb: np.ndarray) -> np.ndarray:
+    """Weight w = min(1, min(‖v_a‖, ‖v_b‖) / :data:`ANGLE_FULL_SPEED`) of feature 1
+    for broadcastable speed arrays (px/frame): the angle between two velocities
+    is only as trustworthy as the slower one's direction. On the legged creature
+    (a quarter of its samples at rest) the slow samples' noisy directions made
+    the angle the classifier's main term and cost true-pose AUC (0.924 → 0.940
+    with w, estimator route; fish unchanged, 0.969)."""
+    return np.minimum(1.0, np.minimum(sa, sb) / ANGLE_FULL_SPEED)
 
 
 @njit(parallel=True, cache=True)
-def _sample_terms(va, vb, sa, sb, ma, mb, aa, ab, min_speed, neutral, speed, angle, colour, area):
+def _sample_terms(va, vb, sa, sb, ma, mb, aa, ab, min_speed, neutral, full, speed, angle, colour, area):
     for i in prange(va.shape[0]):
         for j in range(vb.shape[0]):
             speed[i, j] = abs(sa[i] - sb[j])
-            angle[i, j] = _angle(va[i, 0], va[i, 1], vb[j, 0], vb[j, 1], sa[i] < min_speed,
-                                 sb[j] < min_speed, neutral)
+            angle[i, j] = _angle(va[i, 0], va[i, 1], vb[j, 0], vb[j, 1], sa[i], sb[j], min_speed, neutral, full)
             dr, dg, db = ma[i, 0] - mb[j, 0], ma[i, 1] - mb[j, 1], ma[i, 2] - mb[j, 2]
             colour[i, j] = np.sqrt(dr * dr + dg * dg + db * db)
             area[i, j] = abs(aa[i] - ab[j])
@@ -105,12 +127,13 @@ def sample_terms(rows: tuple, cols: tuple, *, min_speed: float, neutral: float, 
         Velocity (px/frame), mean colour and area of the row and column samples.
     min_speed, neutral : float
         Speed below which a velocity has no direction, and the angle of a pair
-        with exactly one such velocity (two give 0).
+        with exactly one such velocity (two give 0); every angle is then scaled
+        by :func:`angle_weight`.
     out : (6, R, C) float32 ndarray
     """
     (va, ma, aa), (vb, mb, ab) = rows, cols
     _sample_terms(va, vb, np.hypot(*va.T), np.hypot(*vb.T), ma, mb, aa, ab, float(min_speed),
-                  float(neutral), out[0], out[1], out[4], out[5])
+                  float(neutral), float(ANGLE_FULL_SPEED), out[0], out[1], out[4], out[5])
 
 
 def sample_terms_numpy(rows: tuple, cols: tuple, *, min_speed: float, neutral: float) -> np.ndarray:
@@ -121,13 +144,13 @@ def sample_terms_numpy(rows: tuple, cols: tuple, *, min_speed: float, neutral: f
     cross = va[:, None, 0] * vb[None, :, 1] - va[:, None, 1] * vb[None, :, 0]
     angle = np.arctan2(np.abs(cross), va @ vb.T)
     slow_a, slow_b = sa < min_speed, sb < min_speed
-    angle = np.where(slow_a | slow_b, np.where(slow_a & slow_b, 0.0, neutral), angle)
+    angle = np.where(slow_a | slow_b, np.where(slow_a & slow_b, 0.0, neutral), angle) * angle_weight(sa, sb)
     colour = np.sqrt(((ma[:, None, :] - mb[None, :, :]) ** 2).sum(axis=2))
     return np.stack([np.abs(sa - sb), angle, colour, np.abs(aa[:, None] - ab[None, :])])
 
 
 @njit(parallel=True, fastmath=True, cache=True)
-def _pair_terms(x, spans, sums, velocity, speed, mean, area, a, b, min_speed, neutral, out):
+def _pair_terms(x, spans, sums, velocity, speed, mean, area, a, b, min_speed, neutral, full, out):
     side = spans.shape[2]
     for k in prange(a.shape[0]):
         i, j = a[k], b[k]
@@ -139,7 +162,7 @@ def _pair_terms(x, spans, sums, velocity, speed, mean, area, a, b, min_speed, ne
                                       x[j, 0, p], x[j, 1, p], x[j, 2, p], x[j, 3, p])
         out[0, k] = abs(speed[i] - speed[j])
         out[1, k] = _angle(velocity[i, 0], velocity[i, 1], velocity[j, 0], velocity[j, 1],
-                           speed[i] < min_speed, speed[j] < min_speed, neutral)
+                           speed[i], speed[j], min_speed, neutral, full)
         out[2, k] = colour / np.float32(255)
         out[3, k] = (sums[i] + sums[j] - 2 * shared) / np.float32(255)
         dr, dg, db = mean[i, 0] - mean[j, 0], mean[i, 1] - mean[j, 1], mean[i, 2] - mean[j, 2]
@@ -174,7 +197,7 @@ def pair_terms(x: Planes, samples: tuple, a: np.ndarray, b: np.ndarray, *, min_s
     out = np.empty((6, np.shape(a)[0]), np.float32)
     _pair_terms(x.data, x.spans, x.sums, velocity, np.hypot(*velocity.T), mean, area,
                 np.ascontiguousarray(a, np.int64), np.ascontiguousarray(b, np.int64), float(min_speed),
-                float(neutral), out)
+                float(neutral), float(ANGLE_FULL_SPEED), out)
     return out
 
 
