@@ -200,7 +200,7 @@ def test_colour_terms_of_solid_sprites():
     ([[2, 0], [0, 3]], 1, np.pi / 2),            # perpendicular
     ([[1, 1], [-2, -2]], np.sqrt(2), np.pi),     # opposite
     ([[0, -1], [0, -4]], 3, 0),                  # same direction
-    ([[0.01, 0], [0, 3]], 2.99, np.pi / 2 * 0.02),  # one below min_speed: neutral, weight 0.01 / 0.5
+    ([[0.01, 0], [0, 3]], 2.99, np.pi / 2),      # one below min_speed: neutral (not weighted)
     ([[0, 0], [0.05, 0]], 0.05, 0),              # both resting
     ([[0.25, 0], [0, 3]], 2.75, np.pi / 2 * 0.5),   # slower one at half the full-weight speed 0.5
     ([[0.3, 0], [-1, 0]], 0.7, np.pi * 0.6),     # opposite, weight 0.3 / 0.5
@@ -375,6 +375,24 @@ def test_pair_list_equals_the_dense_entries():
     np.testing.assert_allclose(got, dense[:, i, j], rtol=1e-6, atol=1e-6)
     with pytest.raises(ParameterError, match="sample indices"):
         features.pair_features_pairs(lib.stack, lib.velocity, lib.area, [0, 45], [1, 2])
+
+
+def test_heading_alignment_kernel_matches_scipy_rotate():
+    # Oracle: scipy.ndimage.rotate, bilinear, same canvas, per image.
+    from scipy import ndimage
+
+    rng = np.random.default_rng(11)
+    stack = rng.integers(0, 256, (24, 33, 33, 4), dtype=np.uint8)
+    velocity = rng.normal(size=(24, 2)) * 2
+    velocity[:4] *= 0.01                                  # slow: left as they are
+    got = heading_aligned(stack, velocity)
+    ref = stack.copy()
+    for k in np.flatnonzero(np.hypot(*velocity.T) >= ALIGN_SPEED):
+        ndimage.rotate(stack[k], np.degrees(np.arctan2(velocity[k, 1], velocity[k, 0])), axes=(1, 0),
+                       reshape=False, order=1, output=ref[k])
+    diff = np.abs(got.astype(int) - ref.astype(int))
+    assert diff.max() <= 1 and np.mean(diff > 0) < 1e-3      # rounding at exact halves only
+    np.testing.assert_array_equal(got[:4], stack[:4])
 
 
 @pytest.mark.parametrize("vx, vy", [(1.0, 0.0), (0.0, 2.0), (-1.5, 1.5), (-0.3, -1.0)])

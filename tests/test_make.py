@@ -24,6 +24,9 @@ def test_make_passes_the_extract_options(cstart, tmp_path, cli):
     est = report["labels"]["estimate"]
     assert f"{est['1']} acceptable + {est['0']} unacceptable by estimate" in said["labels"]
     assert "sweeps" in said["control"]
+    took = dict(part.rsplit(" ", 2)[:2] for part in said["stages"].split(": ", 1)[1].split(", "))
+    assert list(took) == ["extract", "features", "estimate", "train", "control"]
+    assert all(float(t) >= 0 for t in took.values())
     assert "check, steering E:45" in proc.stdout and "naturalness:" in proc.stdout  # issue 11
 
 

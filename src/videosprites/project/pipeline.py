@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 from typing import Callable
 
@@ -167,7 +168,9 @@ def make(video: str | os.PathLike, out_dir: str | os.PathLike, *, quiet: bool = 
     :func:`videosprites.extraction.extract.extract`) → features → rough-estimator labels
     (unless ``labels.jsonl`` exists) → train → control tables, each with defaults.
     ``say`` receives each stage's one-line summary (samples, labels, held-out
-    AUC and against which labels, samples the graph keeps, table sweeps).
+    AUC and against which labels, samples the graph keeps, table sweeps), then
+    ``stages: extract 20.1 s, features 3.2 s, estimate ..., train ..., control ...``:
+    each stage's wall time.
 
     Returns
     -------
@@ -175,7 +178,11 @@ def make(video: str | os.PathLike, out_dir: str | os.PathLike, *, quiet: bool = 
     """
     folder = Path(out_dir)
     done: Outputs = {"video": Path(video)}
-    done.update(_demo_extract(folder, done, quiet=quiet, say=say, **extract_options))
-    for step in MAKE_STEPS:
-        done.update(step(folder, done, quiet=quiet, say=say))
+    seconds = {}   # by the last word of each step's name: extract, features, estimate, train, control
+    for step in [_demo_extract, *MAKE_STEPS]:
+        start = time.perf_counter()
+        options = extract_options if step is _demo_extract else {}
+        done.update(step(folder, done, quiet=quiet, say=say, **options))
+        seconds[step.__name__.split("_")[-1]] = time.perf_counter() - start
+    say("stages: " + ", ".join(f"{name} {t:.1f} s" for name, t in seconds.items()))
     return done

@@ -8,10 +8,10 @@ to [0, 1], P = S·S canvas pixels), the features are, in this order:
 1. the angle between v_i and v_j in [0, π] (rad). Below ``min_speed`` a
    velocity's direction is noise: when exactly one of the two speeds is below it
    the angle is the neutral π/2 (the mean angle between independent random
-   directions), when both are, 0 (two resting samples agree); never NaN. The
-   angle is then scaled by w = min(1, min(‖v_i‖, ‖v_j‖) / 0.5 px/frame)
-   (``pair_kernels.angle_weight``, ours): a slow velocity's direction is mostly
-   noise, so the angle counts only as much as the slower one is sure;
+   directions), when both are, 0 (two resting samples agree); never NaN. An
+   angle measured between two faster velocities is scaled by
+   w = min(1, min(‖v_i‖, ‖v_j‖) / 0.5 px/frame) (``pair_kernels.angle_weight``,
+   ours): a slow velocity's direction is mostly noise;
 2. Σ_p min(α_i[p], α_j[p])·‖rgb_i[p] − rgb_j[p]‖₂, colour L2 weighted by the
    smaller alpha (canvas pixels × colour distance in [0, √3]);
 3. Σ_p |α_i[p] − α_j[p]|, alpha difference (canvas pixels);

@@ -76,24 +76,22 @@ def mean_colour_numpy(stack: np.ndarray) -> np.ndarray:
 
 
 #: Speed (source px/frame) from which a velocity's direction counts in full in
-#: feature 1; below it the angle is scaled by slower speed / this (:func:`angle_weight`).
+#: feature 1; below it a measured angle is scaled by slower speed / this (:func:`angle_weight`).
 #: That of the image alignment: slower directions are mostly noise (``align``).
 ANGLE_FULL_SPEED = ALIGN_SPEED
 #: ``features.h5``/``candidates.h5`` parameter naming how feature 1 is weighted.
-ANGLE = f"x min(1, slower speed / {ANGLE_FULL_SPEED} px/frame)"
+ANGLE = f"measured angle x min(1, slower speed / {ANGLE_FULL_SPEED} px/frame)"
 
 
 @njit(inline="always")
 def _angle(ax, ay, bx, by, sa, sb, min_speed, neutral, full):
-    """Feature 1 of one pair: the angle between the velocities (neutral/0 rule
-    below ``min_speed``) times :func:`angle_weight` (``full``: its speed)."""
+    """Feature 1 of one pair: 0 or ``neutral`` below ``min_speed``, else the angle
+    between the velocities times :func:`angle_weight` (``full``: its speed)."""
     if sa < min_speed and sb < min_speed:
         return 0.0
     if sa < min_speed or sb < min_speed:
-        base = neutral
-    else:
-        base = np.arctan2(abs(ax * by - ay * bx), ax * bx + ay * by)
-    return base * min(1.0, min(sa, sb) / full)
+        return neutral
+    return np.arctan2(abs(ax * by - ay * bx), ax * bx + ay * by) * min(1.0, min(sa, sb) / full)
 
 
 def angle_weight(sa: np.ndarray, sb: np.ndarray) -> np.ndarray:
@@ -127,8 +125,8 @@ def sample_terms(rows: tuple, cols: tuple, *, min_speed: float, neutral: float, 
         Velocity (px/frame), mean colour and area of the row and column samples.
     min_speed, neutral : float
         Speed below which a velocity has no direction, and the angle of a pair
-        with exactly one such velocity (two give 0); every angle is then scaled
-        by :func:`angle_weight`.
+        with exactly one such velocity (two give 0); an angle measured between
+        two faster velocities is scaled by :func:`angle_weight`.
     out : (6, R, C) float32 ndarray
     """
     (va, ma, aa), (vb, mb, ab) = rows, cols
@@ -144,7 +142,7 @@ def sample_terms_numpy(rows: tuple, cols: tuple, *, min_speed: float, neutral: f
     cross = va[:, None, 0] * vb[None, :, 1] - va[:, None, 1] * vb[None, :, 0]
     angle = np.arctan2(np.abs(cross), va @ vb.T)
     slow_a, slow_b = sa < min_speed, sb < min_speed
-    angle = np.where(slow_a | slow_b, np.where(slow_a & slow_b, 0.0, neutral), angle) * angle_weight(sa, sb)
+    angle = np.where(slow_a | slow_b, np.where(slow_a & slow_b, 0.0, neutral), angle * angle_weight(sa, sb))
     colour = np.sqrt(((ma[:, None, :] - mb[None, :, :]) ** 2).sum(axis=2))
     return np.stack([np.abs(sa - sb), angle, colour, np.abs(aa[:, None] - ab[None, :])])
 
