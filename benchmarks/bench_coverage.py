@@ -16,7 +16,8 @@ Per creature (N = 2000 frames, 320×240, built with the CLI):
   would meet them): samples alive, path completed, steering cosine.
 
 Mouse: ``vsprite make --ignore 0,0,640,45`` as a fresh process (warm compile
-cache), its wall and CPU time and the load average beside it, and the share of
+cache), median of MAKE_REPEAT runs alternating with the reference, its wall and
+CPU time, each run's stage seconds and load average beside it, and the share of
 the usable samples (those with a natural successor; flagged ones have no
 transition) the graph keeps alive; reference: the same command of the code
 before issue 12 (``BASE_SRC``) when given.
@@ -27,6 +28,7 @@ import json
 import os
 import resource
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -241,28 +243,44 @@ def _make_time(video: Path, out: Path, src: str | None) -> tuple[float, float, s
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime), proc.stdout
 
 
+#: ``vsprite make`` runs per code version (alternating), for medians.
+MAKE_REPEAT = 2
+
+
 def mouse_rows(root: Path) -> list[dict]:
     video = DATA / "mouse_openfield_dlc.mp4"
     if not video.is_file():
         print("bench_coverage: mouse skipped, ../shared/data absent")
         return []
-    t_new, cpu_new, out = _make_time(video, root / "mouse", None)
-    g = json.loads((root / "mouse" / "metric.json").read_text())["report"]["graph"]
+    versions = {"new": None, **({"base": BASE_SRC} if BASE_SRC else {})}
+    runs = {name: [] for name in versions}
+    for k in range(MAKE_REPEAT):
+        for name, src in versions.items():
+            out = root / f"mouse_{name}{k}"
+            wall, cpu, text = _make_time(video, out, src)
+            stages = next((ln for ln in text.splitlines() if ln.startswith("stages:")), "")
+            runs[name].append({"wall": wall, "cpu": cpu, "load": os.getloadavg()[0], "stages": stages,
+                               "graph": json.loads((out / "metric.json").read_text())["report"]["graph"]})
+            shutil.rmtree(out)
+    med = {name: (statistics.median(r["wall"] for r in v), statistics.median(r["cpu"] for r in v))
+           for name, v in runs.items()}
+
+    def each(name: str) -> str:
+        return "; ".join(f"{r['wall']:.1f} s (CPU {r['cpu']:.1f}, load {r['load']:.1f})" for r in runs[name])
+
+    g = runs["new"][-1]["graph"]
     ref, ratio = "", ""
     if BASE_SRC:
-        t_base, cpu_base, _ = _make_time(video, root / "mouse_base", BASE_SRC)
-        base = json.loads((root / "mouse_base" / "metric.json").read_text())["report"]["graph"]
-        ref = (f"{t_base:.1f} s wall, {cpu_base:.1f} s CPU before issue 12 (kept {base['samples_kept']} "
-               f"of {base['samples']})")
-        ratio = f"{cpu_base / cpu_new:.2f}× CPU"
-    line = next((ln for ln in out.splitlines() if ln.startswith("train:")), "")
-    return [row(STAGE, "mouse: `vsprite make` as a fresh process", f"{t_new:.1f} s wall, {cpu_new:.1f} s CPU",
-                ref, ratio,
-                notes=f"--ignore {MOUSE_IGNORE}; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores "
-                      f"after the run; graph keeps {g['samples_kept']} of {g['samples']} samples "
-                      f"({100 * g['samples_kept'] / g['samples']:.0f} %), {g['samples_alive']} alive with a choice "
-                      f"({100 * g['samples_alive'] / g['samples_usable']:.0f} % of the {g['samples_usable']} usable; "
-                      f"the others are flagged by extract or end a run); targets ≥ 90 %, ≤ 60 s; make says: {line}")]
+        ref = f"{med['base'][0]:.1f} s wall, {med['base'][1]:.1f} s CPU before ({BASE_SRC})"
+        ratio = f"{med['base'][1] / med['new'][1]:.2f}× CPU"
+    return [row(STAGE, f"mouse: `vsprite make` as a fresh process, median of {MAKE_REPEAT}",
+                f"{med['new'][0]:.1f} s wall, {med['new'][1]:.1f} s CPU", ref, ratio,
+                notes=f"--ignore {MOUSE_IGNORE}; alternating, warm compile caches, {os.cpu_count()} cores (load "
+                      f"average after each run beside it); new: {each('new')}"
+                      + (f"; base: {each('base')}" if BASE_SRC else "")
+                      + f"; {runs['new'][-1]['stages']}; graph keeps {g['samples_kept']} of {g['samples']} samples, "
+                        f"{g['samples_alive']} alive with a choice ({100 * g['samples_alive'] / g['samples_usable']:.0f} % "
+                        f"of the {g['samples_usable']} usable); targets ≥ 90 %, ≤ 60 s on a quiet machine")]
 
 
 def run(quick: bool) -> list[dict]:
