@@ -99,8 +99,9 @@ def angle_weight(sa: np.ndarray, sb: np.ndarray) -> np.ndarray:
     for broadcastable speed arrays (px/frame): the angle between two velocities
     is only as trustworthy as the slower one's direction. On the legged creature
     (a quarter of its samples at rest) the slow samples' noisy directions made
-    the angle the classifier's main term and cost true-pose AUC (0.924 → 0.940
-    with w, estimator route; fish unchanged, 0.969)."""
+    the angle the classifier's main term and cost true-pose AUC (0.931 → 0.937
+    with w, estimator route; true labels 0.949 → 0.977; fish unchanged, 0.969;
+    how-it-works "The six features")."""
     return np.minimum(1.0, np.minimum(sa, sb) / ANGLE_FULL_SPEED)
 
 
