@@ -14,7 +14,7 @@ import pytest
 from scipy import ndimage
 
 from conftest import assert_clean_error, run_cli
-from videosprites.extraction import canvas as _canvas, matte as _matte, morph as _morph
+from videosprites.extraction import alpha as _alpha, canvas as _canvas, matte as _matte, morph as _morph
 from videosprites.extraction.track import Tracker
 from videosprites.errors import ExtractionError, FormatError, ParameterError
 from videosprites.library import SpriteLibrary
@@ -97,7 +97,7 @@ def test_difference_and_fused_matte_match_numpy_twins():
             continue
         tested += 1
         got = _matte.matte(image, plate, d, core, 45, 90, 2, (3, 4))
-        ref = _matte.cutout(image, plate, _matte.soft_alpha(image, plate, d, core, 45, 90, 2), (3, 4))
+        ref = _matte.cutout(image, plate, _alpha.soft_alpha(image, plate, d, core, 45, 90, 2), (3, 4))
         assert got.origin == ref.origin and got.rgba.shape == ref.rgba.shape
         assert np.abs(got.rgba.astype(int) - ref.rgba).max() <= 1
         assert np.allclose(got.centroid, ref.centroid) and np.isclose(got.area, ref.area, rtol=1e-5)
@@ -141,7 +141,7 @@ def test_soft_alpha_is_the_coverage_of_a_half_covered_edge():
     plate = np.full((12, 12), 200, np.int16)
     d = _matte.difference(image, plate)
     core = d >= 40
-    alpha = _matte.soft_alpha(image, plate, d, core, 20, 40, 2)
+    alpha = _alpha.soft_alpha(image, plate, d, core, 20, 40, 2)
     assert np.all(alpha[4:8, 4:7] == 1.0)
     assert np.allclose(alpha[4:8, 8], 0.5, atol=0.01)
     assert alpha[:, 10:].max() == 0 and alpha[0].max() == 0

@@ -12,10 +12,9 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-from scipy import ndimage
 
 from . import thin as _thin
-from .morph import _square, square_filter
+from .alpha import soft_alpha_moments
 
 
 @numba.njit(cache=True, nogil=True)
@@ -45,16 +44,6 @@ def _difference_gray(image, plate, keep, lut):  # pragma: no cover - numba
 
 
 _IDENTITY = np.arange(256, dtype=np.uint8)
-NEAR = (1, 2)  # px: an edge pixel is un-mixed against the mean interior colour within these radii
-               # first (the nearest interior pixels: a striped or shaded body changes colour within a
-               # few px; radius 2 biased the synthetic fish's edge α by −0.05, radius 1 by −0.03), else feather + 1
-
-
-def _channels(a: np.ndarray) -> np.ndarray:
-    """(h, w, C) view of an (h, w) or (h, w, C) array."""
-    return a[..., None] if a.ndim == 2 else a
-
-
 def difference(image: np.ndarray, plate: np.ndarray, keep: np.ndarray | None = None,
                lut: np.ndarray | None = None) -> np.ndarray:
     """Largest absolute channel difference to the plate, 0 where ``keep`` is False.
@@ -95,116 +84,6 @@ def choose(labels: np.ndarray, ids: np.ndarray, sizes: np.ndarray, near: tuple[f
     y, x = np.nonzero(np.isin(labels, ids))
     d2 = (x - near[0]) ** 2 + (y - near[1]) ** 2
     return int(np.flatnonzero(ids == labels[y, x][np.argmin(d2)])[0])
-
-
-def smoothstep(d: np.ndarray, lo: float, hi: float) -> np.ndarray:
-    """0 below ``lo``, 1 above ``hi``, the cubic 3t² − 2t³ in between.
-    Any shape → float64 of the same shape."""
-    t = np.clip((d.astype(np.float64) - lo) / (hi - lo), 0.0, 1.0)
-    return t * t * (3.0 - 2.0 * t)
-
-
-def local_contrast(d: np.ndarray, interior: np.ndarray, radius: int, mask: np.ndarray | None = None) -> np.ndarray:
-    """|F − B| near each pixel: the mean difference over the object's interior
-    pixels within a (2r+1)² window; where there are none (thin parts: a tail,
-    a leg), the largest difference of the ``mask`` pixels in the 3×3 window
-    (a part at least one pixel wide covers its middle pixel fully).
-
-    d : (h, w) uint8; interior, mask : (h, w) bool (mask None: the interior)
-    → (h, w) float64, ≥ 1.
-    """
-    size = 2 * radius + 1
-    inside = interior.astype(np.float64)
-    total = ndimage.uniform_filter(d * inside, size, mode="constant") * size ** 2
-    count = np.rint(ndimage.uniform_filter(inside, size, mode="constant") * size ** 2)
-    peak = ndimage.maximum_filter(d * (interior if mask is None else mask), 3, mode="constant")
-    c = np.where(count > 0, total / np.maximum(count, 1), peak)
-    return np.maximum(c, 1.0)
-
-
-def _box_sum(a: np.ndarray, radius: int) -> np.ndarray:
-    """(h, w) int64: the sum of ``a`` over the (2r+1)² window around each pixel, outside counting 0."""
-    h, w = a.shape
-    t = np.zeros((h + 1, w + 1), np.int64)
-    t[1:, 1:] = a.astype(np.int64).cumsum(0).cumsum(1)
-    y0, x0 = np.clip(np.arange(h) - radius, 0, h), np.clip(np.arange(w) - radius, 0, w)
-    y1, x1 = np.clip(np.arange(h) + radius + 1, 0, h), np.clip(np.arange(w) + radius + 1, 0, w)
-    return t[y1][:, x1] - t[y0][:, x1] - t[y1][:, x0] + t[y0][:, x0]
-
-
-def projected_alpha(image: np.ndarray, plate: np.ndarray, interior: np.ndarray, radius: int,
-                    least: float) -> np.ndarray:
-    """α from the colour line of the local foreground and the plate.
-
-    With I = αF + (1 − α)B in every channel, α = (I − B)·(F − B) / |F − B|²
-    (the projection of I onto the segment B→F), F the mean colour of the
-    object's interior pixels within a (2r+1)² window and B the plate.
-
-    image : (h, w) or (h, w, C) uint8 (through the luma table); plate: same
-    shape int16; interior : (h, w) bool → (h, w) float64 in [0, 1], NaN where
-    the window holds no interior pixel or |F − B|² < ``least``.
-    """
-    img, b = _channels(image).astype(np.float64), _channels(plate).astype(np.float64)
-    n = _box_sum(interior, radius)
-    f = np.stack([_box_sum(img[..., c] * interior, radius) for c in range(img.shape[2])], -1) \
-        / np.maximum(n, 1)[..., None] - b
-    num, den = ((img - b) * f).sum(-1), (f * f).sum(-1)
-    a = np.clip(num / np.maximum(den, 1e-9), 0.0, 1.0)
-    return np.where((n > 0) & (den >= least), a, np.nan)
-
-
-def soft_alpha(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.ndarray, lo: float, hi: float,
-               feather: int, seed: np.ndarray | None = None) -> np.ndarray:
-    """The soft matte of one object by difference matting against the local
-    foreground colour (the numpy twin of :func:`matte`'s kernel).
-
-    With I = αF + (1 − α)B, α = (I − B)·(F − B)/|F − B|²
-    (:func:`projected_alpha`): F is the mean colour of the object's interior
-    within 1 px, else 2 (:data:`NEAR`), else ``feather`` + 1 px. A single contrast
-    C = |F − B| for the whole neighbourhood (α = d / C, the largest channel)
-    makes the edge of a pale part next to a dark stripe too transparent and
-    lets colour the object does not have count; the projection uses all
-    channels and the sign of I − B. Where no interior pixel is near (thin
-    parts: a tail, a leg) or F ≈ B, α = min(1, d / C) with C the largest
-    difference of the mask in the 3×3 window (:func:`local_contrast`).
-    Inside the object's mask ``core`` (the hysteresis-grown mask,
-    :func:`videosprites.extraction.morph.grow`) that α is used as is: the mask
-    already says these pixels belong to the object, however faint. In the
-    ring of ``feather`` px around it the same α is gated by the smoothstep
-    from ``lo`` to ``hi``, so that noise stays transparent. The interior is
-    opaque: the confident ``seed`` mask (default ``core``) eroded by one pixel,
-    and the grown mask eroded by two (its 3×3 mean reaches a pixel past the
-    edge; eroding it by one would make the partly covered edge opaque). Holes
-    are not filled, so background seen between legs stays transparent, while
-    a low-contrast patch inside the body (a stripe close to the floor's
-    colour) is opaque once it is two pixels inside.
-
-    Parameters
-    ----------
-    image : (h, w) or (h, w, 3) uint8 ndarray (through the luma table).
-    plate : same shape int16 ndarray.
-    d : (h, w) uint8 ndarray, difference to the plate.
-    core : (h, w) bool ndarray, the object's mask.
-    lo, hi : gate, difference levels (hi is the mask threshold).
-    seed : (h, w) bool ndarray or None, the confident part of ``core``.
-
-    Returns
-    -------
-    (h, w) float64 ndarray in [0, 1].
-    """
-    interior = square_filter(core if seed is None else seed & core, 1, dilate=False) \
-        | square_filter(core, 2, dilate=False)
-    a = np.full(d.shape, np.nan)
-    for r in NEAR:
-        a = np.where(np.isnan(a), projected_alpha(image, plate, interior, r, lo * lo), a)
-    a = np.where(np.isnan(a) & ~core, projected_alpha(image, plate, interior, feather + 1, lo * lo), a)
-    thin = local_contrast(d, interior, 0, core)  # in the mask: the part's own contrast
-    c = np.where(core, thin, local_contrast(d, interior, feather + 1, core))
-    a = np.where(np.isnan(a), np.minimum(1.0, d / c), a)
-    ring = square_filter(core, feather, dilate=True) & ~core
-    alpha = a * np.where(ring, smoothstep(d, lo, hi), core & (d > 0))
-    alpha[interior] = 1.0
-    return alpha
 
 
 def unmix(image: np.ndarray, plate: np.ndarray, alpha: np.ndarray) -> np.ndarray:
@@ -266,126 +145,6 @@ def cutout(image: np.ndarray, plate: np.ndarray, alpha: np.ndarray, origin: tupl
 
 
 @numba.njit(cache=True, nogil=True)
-def _integral(values, interior):  # pragma: no cover - numba
-    """Summed-area tables (h+1, w+1) int64 of values·interior and of interior."""
-    h, w = values.shape
-    total = np.zeros((h + 1, w + 1), np.int64)
-    count = np.zeros((h + 1, w + 1), np.int64)
-    for y in range(h):
-        run_t = run_c = 0
-        for x in range(w):
-            inside = interior[y, x]
-            run_t += values[y, x] * inside
-            run_c += inside
-            total[y + 1, x + 1] = total[y, x + 1] + run_t
-            count[y + 1, x + 1] = count[y, x + 1] + run_c
-    return total, count
-
-
-@numba.njit(cache=True, nogil=True)
-def _colour_integral(image, lut, interior):  # pragma: no cover - numba
-    """Summed-area table (h+1, w+1, C) int64 of the (lut-mapped) colour of the interior pixels."""
-    h, w, nc = image.shape
-    total = np.zeros((h + 1, w + 1, nc), np.int64)
-    run = np.zeros(nc, np.int64)
-    for y in range(h):
-        run[:] = 0
-        for x in range(w):
-            if interior[y, x]:
-                for c in range(nc):
-                    run[c] += lut[image[y, x, c]]
-            for c in range(nc):
-                total[y + 1, x + 1, c] = total[y, x + 1, c] + run[c]
-    return total
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _box(table, y0, y1, x0, x1):  # pragma: no cover - numba
-    return table[y1, x1] - table[y0, x1] - table[y1, x0] + table[y0, x0]
-
-
-@numba.njit(cache=True, nogil=True)
-def _contrast_at(total, count, d, mask, y, x, radius):  # pragma: no cover - numba
-    """:func:`local_contrast` at (y, x) from the summed-area tables."""
-    h, w = total.shape[0] - 1, total.shape[1] - 1
-    y0, y1, x0, x1 = max(0, y - radius), min(h, y + radius + 1), max(0, x - radius), min(w, x + radius + 1)
-    n = _box(count, y0, y1, x0, x1)
-    if n > 0:
-        return max(_box(total, y0, y1, x0, x1) / n, 1.0)
-    peak = 1.0
-    for yy in range(max(0, y - 1), min(h, y + 2)):
-        for xx in range(max(0, x - 1), min(w, x + 2)):
-            if mask[yy, xx]:
-                peak = max(peak, float(d[yy, xx]))
-    return peak
-
-
-@numba.njit(cache=True, nogil=True)
-def _projected_at(colour, count, image, plate, lut, y, x, radius, least):  # pragma: no cover - numba
-    """:func:`projected_alpha` at (y, x): α = (I − B)·(F − B) / |F − B|² with F
-    the mean interior colour within ``radius``, clipped to [0, 1]; −1 where
-    there is no interior pixel or |F − B|² < ``least``."""
-    h, w = count.shape[0] - 1, count.shape[1] - 1
-    y0, y1, x0, x1 = max(0, y - radius), min(h, y + radius + 1), max(0, x - radius), min(w, x + radius + 1)
-    n = _box(count, y0, y1, x0, x1)
-    if n == 0:
-        return -1.0
-    num = den = 0.0
-    for c in range(image.shape[2]):
-        b = float(plate[y, x, c])
-        f = _box(colour[:, :, c], y0, y1, x0, x1) / n - b
-        num += (lut[image[y, x, c]] - b) * f
-        den += f * f
-    if den < least:
-        return -1.0
-    return min(max(num / den, 0.0), 1.0)
-
-
-@numba.njit(cache=True, nogil=True)
-def _alpha_kernel(d, image, plate, lut, core, seed, lo, hi, feather):  # pragma: no cover - numba
-    """Soft alpha (h, w) float64 of :func:`soft_alpha` with its moments
-    (Σα, Σαx, Σαy) and the box (x0, y0, x1, y1) inclusive of α > 0; the band
-    (core dilated by ``feather``) and the interior (seed eroded by 1, core by 2)
-    are made here. ``image`` and ``plate`` are (h, w, C)."""
-    band, radius = _square(core, feather, True), feather + 1
-    interior = _square(seed & core, 1, False) | _square(core, 2, False)
-    h, w = d.shape
-    total, count = _integral(d, interior)
-    colour = _colour_integral(image, lut, interior)
-    least = lo * lo
-    alpha = np.zeros((h, w))
-    moments = np.zeros(3)
-    box = np.array([w, h, -1, -1])
-    for y in range(h):
-        for x in range(w):
-            if interior[y, x]:
-                a = 1.0
-            else:
-                inside = core[y, x] and d[y, x] > 0
-                if not inside and not (band[y, x] and d[y, x] > lo):
-                    continue
-                a = _projected_at(colour, count, image, plate, lut, y, x, NEAR[0], least)
-                if a < 0.0:
-                    a = _projected_at(colour, count, image, plate, lut, y, x, NEAR[1], least)
-                if a < 0.0 and not inside:
-                    a = _projected_at(colour, count, image, plate, lut, y, x, radius, least)
-                if a < 0.0:  # thin part (in the mask) or F ≈ B: the contrast of the part itself
-                    a = min(1.0, d[y, x] / _contrast_at(total, count, d, core, y, x, 0 if inside else radius))
-                if not inside:
-                    t = min((d[y, x] - lo) / (hi - lo), 1.0)
-                    a *= t * t * (3.0 - 2.0 * t)
-                if a <= 0.0:
-                    continue
-            alpha[y, x] = a
-            moments[0] += a
-            moments[1] += a * x
-            moments[2] += a * y
-            box[0], box[1] = min(box[0], x), min(box[1], y)
-            box[2], box[3] = max(box[2], x), max(box[3], y)
-    return alpha, moments, box
-
-
-@numba.njit(cache=True, nogil=True)
 def _unmix_kernel(image, plate, alpha, lut, x0, y0, out):  # pragma: no cover - numba
     """out (bh, bw, 4) uint8 = straight RGBA of :func:`unmix` for the
     ``alpha`` pixels from (x0, y0) on; ``lut`` maps ``image`` first."""
@@ -423,7 +182,7 @@ def _unmix_gray(image, plate, alpha, lut, x0, y0, out):  # pragma: no cover - nu
 def matte(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.ndarray, lo: float, hi: float,
           feather: int, origin: tuple[int, int], *, lut: np.ndarray | None = None, out=None,
           noise: float = 0.0, seed: np.ndarray | None = None) -> Cutout:
-    """Soft-matte one object and cut it out: :func:`soft_alpha`, :func:`unmix`
+    """Soft-matte one object and cut it out: :func:`videosprites.extraction.alpha.soft_alpha`, :func:`unmix`
     and :func:`cutout` in two numba passes (alpha and moments, then the RGBA
     of the alpha's bounding box only). Faint thin parts get closed-form α
     (:mod:`videosprites.extraction.thin`) when ``noise`` > 0 says they are faint.
@@ -440,13 +199,11 @@ def matte(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.ndarray,
         (e.g. a view into a growing buffer), or None for a new array.
     noise : the difference's noise σ (grey levels); 0 never solves thin parts.
     seed : (h, w) bool ndarray or None (``core``): the confident part, whose
-        erosion is opaque (:func:`soft_alpha`).
+        erosion is opaque (:func:`videosprites.extraction.alpha.soft_alpha`).
     """
     core = np.ascontiguousarray(core, dtype=bool)
     seed = core if seed is None else np.ascontiguousarray(seed, dtype=bool)
-    table = _IDENTITY if lut is None else lut
-    alpha, (area, mx, my), (x0, y0, x1, y1) = _alpha_kernel(d, _channels(image), _channels(plate), table, core, seed,
-                                                            float(lo), float(hi), int(feather))
+    alpha, (area, mx, my), (x0, y0, x1, y1) = soft_alpha_moments(image, plate, d, core, seed, lo, hi, feather, lut)
     if noise > 0:
         thin = _thin.thin_pixels(core, seed, feather)
         if _thin.needed(d, thin, noise):

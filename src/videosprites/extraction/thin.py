@@ -25,7 +25,7 @@ SURE = 0.95     # difference-matting α at or above which a pixel is a known for
 
 def thin_pixels(core: np.ndarray, seed: np.ndarray, feather: int) -> np.ndarray:
     """(h, w) bool: pixels of the object's mask ``core`` with no interior pixel
-    (:func:`videosprites.extraction.matte.soft_alpha`'s) within ``feather`` + 1 px: its thin parts."""
+    (:func:`videosprites.extraction.alpha.soft_alpha`'s) within ``feather`` + 1 px: its thin parts."""
     interior = square_filter(seed & core, 1, dilate=False) | square_filter(core, 2, dilate=False)
     return core & ~square_filter(interior, feather + 1, dilate=True)
 

@@ -19,8 +19,13 @@ from .plate import fit_light
 
 MIN_AREA = 10        # px; smaller components are noise
 ROI_MARGIN = 8       # px searched around the predicted crop, plus 3 × the last displacement
-MERGE_RATIO = 1.4    # kept confident size over the reference above which another object has joined ...
-SPLIT_RATIO = 0.6    # ... below which the object split or is partly hidden
+MERGE_RATIO = 1.4    # area (Σα) over the reference above which another object has joined (a mouse
+                     # stretching reaches 1.3) ...
+MERGE_SPREAD = 4.0   # ... or above 1 + this × the relative robust spread of the reference areas, if more ...
+JUMP_RATIO = 1.2     # ... or above this when it also grew by JUMP in one frame (an object touching:
+JUMP = 1.15          # the crossing synth's area 1.05 → 1.36 ×; the mouse's own changes are gradual)
+SPLIT_RATIO = 0.6    # kept confident size over the reference below which the object split or is partly hidden
+REFIND_RATIO = 1.4   # confident size within this factor of the reference's: a candidate when re-finding
 SETTLED = 1.2        # a merge (split) lasts until the ratio is back under (over 1/) this
 MAX_FRACTION = 0.1   # a component covering more of the frame is never the object
 IMPLAUSIBLE = 3.0    # area over the reference above which a sample is not kept at all (lost)
@@ -113,6 +118,15 @@ class Tracker:
             return None
         return float(np.median(self.areas)), np.mean(self.looks, axis=0), float(np.median(self.sizes))
 
+    def _merge_ratio(self) -> float:
+        """Area over the reference above which a sample is merged: :data:`MERGE_RATIO`,
+        or more for an object whose own area swings more (legs stretching, motion
+        blur): :data:`MERGE_SPREAD` × the relative robust σ (1.4826 MAD / median)
+        of the reference areas."""
+        a = np.asarray(self.areas)
+        med = float(np.median(a))
+        return max(MERGE_RATIO, 1.0 + MERGE_SPREAD * 1.4826 * float(np.median(np.abs(a - med))) / med)
+
     def _box(self, grow: float) -> tuple[int, int, int, int]:
         """Search box (x0, y0, x1, y1): the last crop moved by the last
         displacement, widened by ``grow`` × the margin; the frame when lost."""
@@ -160,7 +174,7 @@ class Tracker:
         if ref is None:
             near = None if self.pick is None else (self.pick[0] - origin[0], self.pick[1] - origin[1])
             return int(index[_matte.choose(labels, ids, sizes, near)])
-        same = np.abs(np.log(sizes / ref[2])) < np.log(MERGE_RATIO)
+        same = np.abs(np.log(sizes / ref[2])) < np.log(REFIND_RATIO)
         for k in np.flatnonzero(same):
             same[k] = np.abs(self._look(region, labels == ids[k]) - ref[1]).max() <= LOOK_TOL
         if not same.any():
@@ -216,9 +230,11 @@ class Tracker:
 
         The box around the predicted position is tried, then one four times
         wider, then the whole frame, until the object lies inside the box.
-        A sample whose kept confident size leaves [SPLIT_RATIO, MERGE_RATIO] × the reference
-        is kept but flagged merged or partial, and ends the run; the flag stays
-        until the area is back within SETTLED of the reference.
+        A sample whose area exceeds MERGE_RATIO × the reference (or JUMP_RATIO
+        after growing by JUMP since the last frame), or whose kept
+        confident size falls below SPLIT_RATIO × the reference, is kept but
+        flagged merged or partial, and ends the run; the flag stays until the
+        ratio is back within SETTLED of the reference.
         """
         self.light = fit_light(image, self.plate, self.keep, self.lut)
         was = self.last
@@ -232,15 +248,20 @@ class Tracker:
             return Step(None, 0, True, "lost" if was is not None else None, self.light)
         cut, look, size = found
         ref = self.reference
-        # merged when the kept confident size or the grown matte (hysteresis can walk
-        # into a touching object's faint pixels) outgrows the reference; partial
-        # by the kept confident size alone (the grown faint parts are noisier)
+        # merged when the matte's area (Σα) outgrows the reference: a touching object
+        # adds to it even when it lies under this one and only its faint pixels are
+        # grown into (the crossing synth: area 1.45×, confident size 1.05×); not the kept
+        # confident size, which for thin legs near the threshold swings by 40 % from
+        # frame to frame at a steady area (the spider: 37 false merges). Partial by the
+        # kept confident size alone (the grown faint parts are noisier)
         ratio = 1.0 if ref is None else size / ref[2]
-        grown = 1.0 if ref is None else max(ratio, cut.area / ref[0])
+        area = 1.0 if ref is None else cut.area / ref[0]
+        grown = max(ratio, area)
         if ref is not None and cut.area > IMPLAUSIBLE * ref[0]:  # no sprite far larger than the object
             self._lose()
             return Step(None, 0, True, "lost" if was is not None else None, self.light)
-        merged = grown > (SETTLED if self.flags & FLAG_MERGED else MERGE_RATIO)
+        jumped = was is not None and cut.area > JUMP * was.area and area > JUMP_RATIO
+        merged = ref is not None and (area > (SETTLED if self.flags & FLAG_MERGED else self._merge_ratio()) or jumped)
         partial = ratio < (1 / SETTLED if self.flags & FLAG_PARTIAL else SPLIT_RATIO)
         if ref is not None and not (merged or partial) and np.abs(look - ref[1]).max() > LOOK_TOL:
             self._lose()  # nearest, but not the same object: search anew next frame
