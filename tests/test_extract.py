@@ -147,6 +147,25 @@ def test_soft_alpha_is_the_coverage_of_a_half_covered_edge():
     assert alpha[:, 10:].max() == 0 and alpha[0].max() == 0
 
 
+def test_soft_alpha_unmixes_an_edge_against_the_nearest_foreground_colour():
+    # a dark stripe (d = 180) and a 2-px pale part (d = 50) on a floor of 200; the pale
+    # part's outer column is half covered (175). Against the mean interior difference of
+    # the 7×7 window (α = d / C) it came out 0.27; against the pale colour beside it, 0.5
+    image = np.full((14, 16), 200, np.uint8)
+    image[3:11, 3:10], image[3:11, 10:12], image[3:11, 12] = 20, 150, 175
+    plate = np.full((14, 16), 200, np.int16)
+    d = _matte.difference(image, plate)
+    alpha = _alpha.soft_alpha(image, plate, d, d >= 20, 10, 20, 2)
+    assert np.allclose(alpha[4:10, 12], 0.5, atol=0.01)
+    assert np.all(alpha[4:10, 4:12] == 1.0) and alpha[:, 14:].max() == 0
+    # RGB, with channels that differ from the floor in different directions: all of them count
+    colour = np.full((14, 16, 3), 200, np.uint8)
+    colour[3:11, 3:10], colour[3:11, 10:12], colour[3:11, 12] = (20, 60, 230), (150, 190, 120), (175, 195, 160)
+    floor = np.full((14, 16, 3), 200, np.int16)
+    rgb = _alpha.soft_alpha(colour, floor, _matte.difference(colour, floor), d >= 20, 10, 20, 2)
+    assert np.allclose(rgb[4:10, 12], 0.5, atol=0.01)
+
+
 def test_velocity_is_exact_for_uniform_motion_and_respects_runs():
     pos = np.stack([np.arange(10) * 1.5, 20 - np.arange(10) * 0.5], 1)
     run = np.array([0] * 6 + [1] * 3 + [2])

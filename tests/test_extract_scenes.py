@@ -58,7 +58,9 @@ def test_one_identity_through_crossings(crossing):
 def test_tail_and_drift_in_the_alpha_and_light(crossing):
     lib, csv, _ = crossing
     ious = _iou(lib, csv)
-    assert np.median(ious) >= 0.9 and np.percentile(ious, 10) >= 0.8
+    # 0.916 / 0.794 (p5) before the edge was un-mixed against the nearest interior colour and
+    # merges were judged by the matte's area: a creature half under the first went unflagged
+    assert np.median(ious) >= 0.925 and np.percentile(ious, 10) >= 0.86
     from videosprites.synth.scene import light
 
     truth = np.array([light(0.3, 300, int(k))[0] for k in lib.frame])
