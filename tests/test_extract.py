@@ -14,7 +14,7 @@ import pytest
 from scipy import ndimage
 
 from conftest import assert_clean_error, run_cli
-from videosprites.extraction import canvas as _canvas, matte as _matte, morph as _morph
+from videosprites.extraction import alpha as _alpha, canvas as _canvas, matte as _matte, morph as _morph
 from videosprites.extraction.track import Tracker
 from videosprites.errors import ExtractionError, FormatError, ParameterError
 from videosprites.library import SpriteLibrary
@@ -97,7 +97,7 @@ def test_difference_and_fused_matte_match_numpy_twins():
             continue
         tested += 1
         got = _matte.matte(image, plate, d, core, 45, 90, 2, (3, 4))
-        ref = _matte.cutout(image, plate, _matte.soft_alpha(d, core, 45, 90, 2), (3, 4))
+        ref = _matte.cutout(image, plate, _alpha.soft_alpha(image, plate, d, core, 45, 90, 2), (3, 4))
         assert got.origin == ref.origin and got.rgba.shape == ref.rgba.shape
         assert np.abs(got.rgba.astype(int) - ref.rgba).max() <= 1
         assert np.allclose(got.centroid, ref.centroid) and np.isclose(got.area, ref.area, rtol=1e-5)
@@ -135,14 +135,35 @@ def test_unmix_recovers_foreground_colour():
 
 def test_soft_alpha_is_the_coverage_of_a_half_covered_edge():
     # a dark square on white, with one column half covered: d = 100 inside, 50 there
-    d = np.zeros((12, 12), np.uint8)
-    d[3:9, 3:8] = 100
-    d[3:9, 8] = 50
+    image = np.full((12, 12), 200, np.uint8)
+    image[3:9, 3:8] = 100
+    image[3:9, 8] = 150
+    plate = np.full((12, 12), 200, np.int16)
+    d = _matte.difference(image, plate)
     core = d >= 40
-    alpha = _matte.soft_alpha(d, core, 20, 40, 2)
+    alpha = _alpha.soft_alpha(image, plate, d, core, 20, 40, 2)
     assert np.all(alpha[4:8, 4:7] == 1.0)
     assert np.allclose(alpha[4:8, 8], 0.5, atol=0.01)
     assert alpha[:, 10:].max() == 0 and alpha[0].max() == 0
+
+
+def test_soft_alpha_unmixes_an_edge_against_the_nearest_foreground_colour():
+    # a dark stripe (d = 180) and a 2-px pale part (d = 50) on a floor of 200; the pale
+    # part's outer column is half covered (175). Against the mean interior difference of
+    # the 7×7 window (α = d / C) it came out 0.27; against the pale colour beside it, 0.5
+    image = np.full((14, 16), 200, np.uint8)
+    image[3:11, 3:10], image[3:11, 10:12], image[3:11, 12] = 20, 150, 175
+    plate = np.full((14, 16), 200, np.int16)
+    d = _matte.difference(image, plate)
+    alpha = _alpha.soft_alpha(image, plate, d, d >= 20, 10, 20, 2)
+    assert np.allclose(alpha[4:10, 12], 0.5, atol=0.01)
+    assert np.all(alpha[4:10, 4:12] == 1.0) and alpha[:, 14:].max() == 0
+    # RGB, with channels that differ from the floor in different directions: all of them count
+    colour = np.full((14, 16, 3), 200, np.uint8)
+    colour[3:11, 3:10], colour[3:11, 10:12], colour[3:11, 12] = (20, 60, 230), (150, 190, 120), (175, 195, 160)
+    floor = np.full((14, 16, 3), 200, np.int16)
+    rgb = _alpha.soft_alpha(colour, floor, _matte.difference(colour, floor), d >= 20, 10, 20, 2)
+    assert np.allclose(rgb[4:10, 12], 0.5, atol=0.01)
 
 
 def test_velocity_is_exact_for_uniform_motion_and_respects_runs():
