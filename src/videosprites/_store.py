@@ -159,7 +159,7 @@ def _digest(ds: h5py.Dataset) -> str:
         return h.hexdigest()
     rows = max(1, (16 << 20) // max(1, ds.dtype.itemsize * (ds.size // ds.shape[0])))
     for start in range(0, ds.shape[0], rows):
-        h.update(np.ascontiguousarray(ds[start:start + rows]).tobytes())
+        h.update(np.ascontiguousarray(ds[start:start + rows]).data)  # the slice's bytes, not a copy
     return h.hexdigest()
 
 
