@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from videosprites.motion.beam import (_score, beam_search, default_max_steps, select_argpartition,
+from videosprites.motion.beam import (beam_search, default_max_steps, select_argpartition,
                                select_threshold)
 from videosprites.errors import ParameterError
 from videosprites.similarity.graph import TransitionGraph
@@ -124,9 +124,11 @@ def test_threshold_select_matches_argpartition():
             assert got.shape[0] == min(k, finite.sum())
 
 
-def test_numba_scoring_matches_numpy_twin():
-    rng = np.random.default_rng(5)
-    n, nb = 40, 300
+def random_step(rng, n=40, nb=300):
+    """A random scoring step: graph, velocities, path, beams; and the numpy
+    twin's cost and finished flag of every candidate (beam-major, edge order)."""
+    from videosprites.motion.beam_kernels import Step
+
     dense = np.where(rng.random((n, n)) < 0.3, rng.random((n, n)), np.inf)
     graph = TransitionGraph.from_dense(dense)
     velocity = rng.normal(0, 4, (n, 2))
@@ -137,22 +139,54 @@ def test_numba_scoring_matches_numpy_twin():
     bseg = rng.integers(0, path.n_segments, nb).astype(np.int32)
     bcost = rng.random(nb)
     deg = np.diff(graph.indptr)[bs]
-    offs = np.concatenate([[0], np.cumsum(deg)])
+    offs = np.concatenate([[0], np.cumsum(deg)]).astype(np.int64)
     acost = heading_error(velocity[:, None], path.angles()[None])
     geom = np.ascontiguousarray(np.concatenate([path.starts.T, path.ends.T]))
-    out, done, at = np.empty(offs[-1]), np.empty(nb), np.empty(nb, np.int64)
-    _score(bs, bx, by, bseg, bcost, offs, graph.indptr, graph.indices, graph.cost.astype(float),
-           velocity, acost, geom, W1, W2, out, done, at)
+    step = Step(bs, bx, by, bseg, bcost, offs, (graph.indptr, graph.indices, graph.cost.astype(float),
+                                                velocity, acost, geom, W1, W2))
     b = np.repeat(np.arange(nb), deg)
     e = np.concatenate([np.arange(graph.indptr[s], graph.indptr[s + 1]) for s in bs])
     j = graph.indices[e]
     _, _, seg, fin, d = advance(bx[b], by[b], bseg[b], velocity[j], path)
-    want = bcost[b] + graph.cost[e] + W1 * acost[j, seg] + W2 * d ** 2
-    np.testing.assert_allclose(np.where(fin, np.inf, want), out, rtol=1e-9, atol=1e-9)
+    return step, bcost[b] + graph.cost[e] + W1 * acost[j, seg] + W2 * d ** 2, fin, b
+
+
+def test_numba_scoring_matches_numpy_twin():
+    from videosprites.motion.beam_kernels import _compact, score
+
+    step, want, fin, b = random_step(np.random.default_rng(5))
     assert fin.any() and (~fin).any()
-    for q in range(nb):
-        mine = np.where(fin & (b == q), want, np.inf)
-        assert done[q] == pytest.approx(mine.min()) if np.isfinite(mine.min()) else done[q] == np.inf
+    nb, n = step.sample.shape[0], step.offs[-1]
+    for bound, chunks in ((np.inf, 1), (np.inf, 7), (np.median(want), 5)):
+        out, at, count = np.empty(n), np.empty(n, np.int64), np.empty(chunks, np.int64)
+        done, done_at = np.empty(nb), np.empty(nb, np.int64)
+        score(step.sample, step.x, step.y, step.seg, step.cost, step.offs, *step.problem, bound, chunks,
+              out, at, count, done, done_at)
+        cost, idx = _compact(out, at, count, step.offs, chunks)
+        kept = np.flatnonzero(~fin & (want <= bound))  # the fast path may differ by rounding only
+        assert np.array_equal(idx, kept)
+        np.testing.assert_allclose(cost, want[kept], rtol=1e-9, atol=1e-9)
+        for q in range(nb):
+            mine = np.where(fin & (b == q), want, np.inf)
+            assert done[q] == pytest.approx(mine.min()) if np.isfinite(mine.min()) else done[q] == np.inf
+            assert done_at[q] == (np.argmin(mine) if np.isfinite(mine.min()) else -1)
+
+
+def test_bounded_cheapest_equals_the_reference_also_when_the_pilot_misses(monkeypatch):
+    from videosprites.motion import beam_kernels
+
+    step, want, fin, _ = random_step(np.random.default_rng(9), nb=3000)
+    buffers = (np.empty(step.offs[-1]), np.empty(step.offs[-1], np.int64))
+    ref = beam_kernels.cheapest(step, 500, 1, True, buffers)
+    unfinished = np.flatnonzero(~fin)
+    by_cost = unfinished[np.argsort(want[unfinished], kind="stable")]  # ties: lower index first
+    assert np.array_equal(ref[0], np.sort(by_cost[:500]))
+    for pilot in (None, 0.0):  # the pilot's bound, then one far too low: rescored unbounded
+        if pilot is not None:
+            monkeypatch.setattr(beam_kernels, "_pilot_bound", lambda *a: pilot)
+        got = beam_kernels.cheapest(step, 500, 4, False, buffers)
+        assert np.array_equal(got[0], ref[0]) and np.array_equal(got[1], ref[1])
+        assert np.array_equal(got[2], ref[2]) and np.array_equal(got[3], ref[3])
 
 
 def test_search_selections_agree_on_random_graph():
@@ -196,7 +230,7 @@ def test_start_sample_and_bad_parameters():
 
 
 def test_merge_keeps_cheapest_per_cell_like_a_dict():
-    from videosprites.motion.beam import _merge_keep
+    from videosprites.motion.beam_kernels import merge_keep as _merge_keep
 
     rng = np.random.default_rng(8)
     n = 5000
@@ -248,15 +282,25 @@ def test_revisit_cost_leaves_a_cheap_cycle_for_new_footage():
         beam_search(graph, velocity, path, w1=W1, w2=W2, revisit=-1.0)
 
 
-def test_revisited_kernel_matches_numpy_twin():
-    from videosprites.motion.revisit import advance_history, revisited, revisited_numpy, seed_history
+def test_revisit_runs_match_the_numpy_ring_on_random_sequences():
+    """Random beams (parents, natural steps, jumps, repeats) for 40 frames:
+    the run history answers every revisit test like the ring of W samples."""
+    from videosprites.motion.revisit import RingHistory, RunHistory
 
     rng = np.random.default_rng(5)
-    history = rng.integers(-1, 50, (300, 17)).astype(np.int32)
-    beam_of = rng.integers(0, 300, 5000).astype(np.int32)
-    sample = rng.integers(0, 50, 5000).astype(np.int32)
-    assert revisited(history, beam_of, sample).tolist() == revisited_numpy(history, beam_of, sample).tolist()
-    ring = seed_history(np.array([7], np.int32), 3)
-    for step, s in enumerate([8, 9, 10], start=1):  # the oldest (7) is overwritten at step 3
-        ring = advance_history(ring, np.zeros(1, np.int32), np.array([s], np.int32), step)
-    assert sorted(ring[0].tolist()) == [8, 9, 10]
+    for window in (1, 3, 17):
+        sample = rng.integers(0, 60, 200).astype(np.int32)
+        runs, ring = RunHistory.seed(sample, window), RingHistory.seed(sample, window)
+        for step in range(1, 25):
+            beam_of = np.sort(rng.integers(0, sample.shape[0], 300)).astype(np.int32)
+            move = rng.choice([1, 0, -2, 5], beam_of.shape[0], p=[0.7, 0.1, 0.1, 0.1])
+            child = np.where(rng.random(beam_of.shape[0]) < 0.1, rng.integers(0, 60, beam_of.shape[0]),
+                             (sample[beam_of] + move) % 60).astype(np.int32)  # ids ≥ 0
+            got, want = runs.revisited(beam_of, child, step), ring.revisited(beam_of, child, step)
+            assert np.array_equal(got, want), (window, step)
+            keep = np.sort(rng.choice(beam_of.shape[0], 200, replace=False))
+            runs = runs.advance(beam_of[keep], child[keep], step)
+            ring = ring.advance(beam_of[keep], child[keep], step)
+            sample = child[keep]
+        assert 0.05 < got.mean() < 0.95  # both answers occur
+        assert np.diff(runs.ptr).max() <= window  # at most W runs kept per sequence

@@ -13,9 +13,11 @@ distance to the segment (see :mod:`videosprites.motion.path`), |angle| ∈ [0, �
 π/2 for samples slower than ``path.STILL_SPEED``.
 
 Every step expands all out-edges of all kept partial sequences, scores them in
-numba and keeps the ``beam`` cheapest with a threshold-select (no sort; see
-:mod:`videosprites.motion.select`); only int32 back-pointers and sample ids are stored
-per step. Ties are
+numba and keeps the ``beam`` cheapest: a pilot on a few beams bounds the cost
+of the ``beam``-th, the scoring kernel keeps only candidates under the bound,
+and a threshold-select (no sort; see :mod:`videosprites.motion.select`) picks
+among those (:mod:`videosprites.motion.beam_kernels`); only int32 back-pointers
+and sample ids are stored per step. Ties are
 broken by candidate order (beam order, then edge order), so results are
 deterministic and equal to the numpy ``argpartition`` reference selection.
 """
@@ -25,14 +27,14 @@ from dataclasses import dataclass, field
 
 import numba
 import numpy as np
-from numba import njit, prange
 
 from .. import _progress
+from .beam_kernels import Step, cheapest, expand, merge_keep, owners
 from .select import select_argpartition, select_threshold
 from ..errors import ParameterError
 from ..similarity.graph import TransitionGraph
 from .path import Path, evaluate, heading_error
-from .revisit import advance_history, revisited, seed_history
+from .revisit import RingHistory, RunHistory
 
 #: Default weights in units of τ, the median positive transition cost T of the
 #: graph (T is in the classifier's decision-function units, which vary with the
@@ -96,87 +98,9 @@ class Result:
     frames: dict = field(default_factory=dict)
 
 
-# ---------------------------------------------------------------- numba kernels
-
-@njit(cache=True, inline="always")
-def _advance(x, y, seg, vx, vy, sx, sy, ex, ey):
-    """Move by (vx, vy) and switch segments by projection; return
-    (x, y, segment, finished, d²) with d the distance to the current segment."""
-    x += vx
-    y += vy
-    while True:
-        dx, dy = ex[seg] - sx[seg], ey[seg] - sy[seg]
-        t = ((x - sx[seg]) * dx + (y - sy[seg]) * dy) / (dx * dx + dy * dy)
-        if t < 1.0:
-            break
-        if seg == sx.shape[0] - 1:
-            return x, y, seg, True, (x - ex[seg]) ** 2 + (y - ey[seg]) ** 2
-        seg += 1
-    t = max(t, 0.0)
-    return x, y, seg, False, (x - sx[seg] - t * dx) ** 2 + (y - sy[seg] - t * dy) ** 2
-
-
-@njit(cache=True, parallel=True)
-def _score(bs, bx, by, bseg, bcost, offs, indptr, indices, tcost, vel, acost, geom, w1, w2,
-           out, done, done_at):
-    """Total cost of every candidate (beam b, edge e) into ``out`` (+inf for
-    those that finish the path); per beam, the least finishing cost in ``done``
-    and its candidate index in ``done_at``."""
-    sx, sy, ex, ey = geom[0], geom[1], geom[2], geom[3]
-    for b in prange(bs.shape[0]):
-        o, best, at = offs[b], np.inf, -1
-        for e in range(indptr[bs[b]], indptr[bs[b] + 1]):
-            j = indices[e]
-            _, _, seg, fin, d2 = _advance(bx[b], by[b], bseg[b], vel[j, 0], vel[j, 1], sx, sy, ex, ey)
-            c = bcost[b] + tcost[e] + w1 * acost[j, seg] + w2 * d2
-            out[o] = np.inf if fin else c
-            if fin and c < best:
-                best, at = c, o
-            o += 1
-        done[b], done_at[b] = best, at
-
-
-@njit(cache=True, parallel=True)
-def _expand(pick, beam_of, edge_of, bx, by, bseg, indices, vel, geom):
-    """New (sample, x, y, segment) of the picked candidates."""
-    n = pick.shape[0]
-    ns, nx, ny, nseg = (np.empty(n, np.int32), np.empty(n), np.empty(n), np.empty(n, np.int32))
-    for q in prange(n):
-        b, j = beam_of[q], indices[edge_of[q]]
-        x, y, seg, _, _ = _advance(bx[b], by[b], bseg[b], vel[j, 0], vel[j, 1],
-                                   geom[0], geom[1], geom[2], geom[3])
-        ns[q], nx[q], ny[q], nseg[q] = j, x, y, seg
-    return ns, nx, ny, nseg
-
-
-@njit(cache=True)
-def _merge_keep(sample, seg, x, y, cost, q):
-    """(n,) bool: the cheapest state of each (sample, segment, q-px position cell)
-    (ties: the earlier), by open addressing on a packed int64 key with a
-    Fibonacci hash (the high bits of key × 2^64/φ)."""
-    n = sample.shape[0]
-    size, bits = 1, 0
-    while size < 2 * n:
-        size, bits = size * 2, bits + 1
-    table = np.full((size, 2), -1, np.int64)  # (key, index) per slot
-    shift = np.uint64(64 - bits)
-    keep = np.zeros(n, np.bool_)
-    for i in range(n):
-        ix = min(max(int(np.floor(x[i] / q)) + 32768, 0), 65535)
-        iy = min(max(int(np.floor(y[i] / q)) + 32768, 0), 65535)
-        key = ((np.int64(sample[i]) * 1024 + seg[i]) << 32) | (ix << 16) | iy
-        h = np.int64((np.uint64(key) * np.uint64(0x9E3779B97F4A7C15)) >> shift)
-        while table[h, 1] != -1 and table[h, 0] != key:
-            h = (h + 1) & (size - 1)
-        j = table[h, 1]
-        if j == -1 or cost[i] < cost[j]:
-            table[h, 0], table[h, 1], keep[i] = key, i, True
-            if j != -1:
-                keep[j] = False
-    return keep
-
-
-_SELECT = {"threshold": select_threshold, "argpartition": select_argpartition}
+#: selection → (k-cheapest selection, revisit history): the numba kernels or
+#: their plain-numpy references.
+_KERNELS = {"threshold": (select_threshold, RunHistory), "argpartition": (select_argpartition, RingHistory)}
 
 
 # ---------------------------------------------------------------- the search
@@ -192,8 +116,8 @@ def _check(graph: TransitionGraph, velocity: np.ndarray, beam: int, w1: float, w
         raise ParameterError(f"max_steps must be a whole number ≥ 1, got {max_steps!r}")
     if velocity.shape != (graph.n, 2):
         raise ParameterError(f"velocity must be ({graph.n}, 2) for this graph, got {velocity.shape}")
-    if selection not in _SELECT:
-        raise ParameterError(f"selection must be one of {sorted(_SELECT)}, got {selection!r}")
+    if selection not in _KERNELS:
+        raise ParameterError(f"selection must be one of {sorted(_KERNELS)}, got {selection!r}")
     if not graph.alive.any():
         raise ParameterError("the transition graph has no alive samples; rerun `vsprite train`")
 
@@ -213,26 +137,29 @@ def _check_work(limit: int, beam: int) -> None:
 @dataclass
 class _Beams:
     """The kept partial sequences of one step, each an (N_b,) array, and
-    ``history`` (N_b, W) int32, the last W samples of each (:mod:`.revisit`)."""
+    ``history``, the last W samples of each (:mod:`.revisit`; None without a
+    revisit cost)."""
 
     sample: np.ndarray
     x: np.ndarray
     y: np.ndarray
     seg: np.ndarray
     cost: np.ndarray
-    history: np.ndarray
+    history: RunHistory | RingHistory | None
 
 
 def _seeds(graph: TransitionGraph, acost: np.ndarray, path: Path, w1: float, beam: int,
-           select, window: int) -> tuple[_Beams, np.ndarray]:
-    """Frame 0: every alive sample at the path's start (only the angle term)."""
+           kernels, keep) -> tuple[_Beams, np.ndarray]:
+    """Frame 0: every alive sample at the path's start (only the angle term);
+    ``kernels`` = (selection, history class), ``keep`` = (merge, ρ, W)."""
+    select, history = kernels
     start = np.flatnonzero(graph.alive)
     cost = w1 * acost[start, 0]
     pick = select(cost, beam)
     n = pick.shape[0]
     sample = start[pick].astype(np.int32)
     beams = _Beams(sample, np.full(n, path.points[0, 0]), np.full(n, path.points[0, 1]),
-                   np.zeros(n, np.int32), cost[pick], seed_history(sample, window))
+                   np.zeros(n, np.int32), cost[pick], history.seed(sample, keep[2]) if keep[1] > 0 else None)
     return beams, np.full(n, -1, np.int32)
 
 
@@ -261,7 +188,9 @@ def beam_search(graph: TransitionGraph, velocity: np.ndarray, path: Path, *, w1:
         off, the paper's eq. (1)). It is added to the 2·``beam`` cheapest
         candidates of a step before the ``beam`` best are kept, so the scoring
         kernel stays Markov.
-    selection : ``"threshold"`` (numba) or ``"argpartition"`` (numpy reference).
+    selection : ``"threshold"`` (numba selection, revisit test on runs) or
+        ``"argpartition"`` (their numpy references: ``np.argpartition`` and a
+        ring of W samples per sequence); both give the same result.
     quiet : hide the progress bar.
 
     Returns
@@ -296,50 +225,52 @@ def beam_search(graph: TransitionGraph, velocity: np.ndarray, path: Path, *, w1:
     acost = np.ascontiguousarray(heading_error(velocity[:, None, :], path.angles()[None, :]))
     geom = np.ascontiguousarray(np.concatenate([path.starts.T, path.ends.T]))
     result = _search(graph, velocity, acost, geom, path, float(w1), float(w2), int(beam), limit,
-                     _SELECT[selection], quiet, (float(merge), float(revisit), int(window)))
+                     _KERNELS[selection], quiet, (float(merge), float(revisit), int(window)))
     result.frames = evaluate(graph, velocity, path, result.samples, w1=w1, w2=w2)
     return result
 
 
-def _search(graph, velocity, acost, geom, path, w1, w2, beam, limit, select, quiet, merge) -> Result:
+def _search(graph, velocity, acost, geom, path, w1, w2, beam, limit, kernels, quiet, keep) -> Result:
     threads = numba.get_num_threads()
     try:
-        return _steps(graph, velocity, acost, geom, path, w1, w2, beam, limit, select, quiet, threads,
-                      merge)
+        return _steps(graph, velocity, acost, geom, path, w1, w2, beam, limit, kernels, quiet, threads,
+                      keep)
     finally:
         numba.set_num_threads(threads)
 
 
-def _steps(graph, velocity, acost, geom, path, w1, w2, beam, limit, select, quiet, threads,
+def _steps(graph, velocity, acost, geom, path, w1, w2, beam, limit, kernels, quiet, threads,
            keep) -> Result:
-    """The search loop; ``keep`` = (merge px, revisit cost ρ, window W)."""
-    merge, revisit, window = keep
-    beams, parent = _seeds(graph, acost, path, w1, beam, select, window if revisit > 0 else 1)
-    buffer = np.empty(0)  # candidate costs, reused: fresh pages every step cost page faults
+    """The search loop; ``kernels`` = (selection, history class), ``keep`` =
+    (merge px, revisit cost ρ, window W)."""
+    merge, revisit, _ = keep
+    beams, parent = _seeds(graph, acost, path, w1, beam, kernels, keep)
+    # kept candidates' (cost, index), reused: fresh pages every step cost page faults
+    buffers = (np.empty(0), np.empty(0, np.int64))
     trail = [(parent, beams.sample)]
     best = (np.inf, -1, -1, -1)  # (cost, step, parent beam, sample) of the best finished
     stopped = "step limit"
-    tcost = graph.cost.astype(np.float64)
+    problem = (graph.indptr, graph.indices, graph.cost.astype(np.float64), velocity, acost, geom, w1, w2)
     with _progress.bar(total=limit, desc="beam search", unit="step", quiet=quiet) as bar:
         for step in range(1, limit + 1):
             deg = (graph.indptr[beams.sample + 1] - graph.indptr[beams.sample])
             offs = np.zeros(deg.shape[0] + 1, np.int64)
             np.cumsum(deg, out=offs[1:])
             numba.set_num_threads(threads if offs[-1] >= PARALLEL_MIN else 1)
-            if buffer.shape[0] < offs[-1]:
-                buffer = np.empty(int(offs[-1] * 1.25))
-            cand = buffer[:offs[-1]]
-            done, done_at = np.empty(deg.shape[0]), np.empty(deg.shape[0], np.int64)
-            _score(beams.sample, beams.x, beams.y, beams.seg, beams.cost, offs, graph.indptr,
-                   graph.indices, tcost, velocity, acost, geom, w1, w2, cand, done, done_at)
+            if buffers[0].shape[0] < offs[-1]:
+                size = int(offs[-1] * 1.25)
+                buffers = (np.empty(size), np.empty(size, np.int64))
+            pick, cost, done, done_at = cheapest(
+                Step(beams.sample, beams.x, beams.y, beams.seg, beams.cost, offs, problem),
+                2 * beam if merge > 0 or revisit > 0 else beam, 4 * numba.get_num_threads(),
+                kernels[0] is select_argpartition, buffers)
             best = _best_finished(done, done_at, offs, beams, graph, step, best)
-            pick = select(cand, 2 * beam if merge > 0 or revisit > 0 else beam)
             bar.update(1)
-            if pick.shape[0] == 0 or cand[pick].min() >= best[0]:
+            if pick.shape[0] == 0 or cost.min() >= best[0]:
                 stopped = "bound" if best[1] >= 0 else "no candidates"
                 break
-            beams, parent = _next_beams(pick, cand, offs, beams, graph, velocity, geom, beam, keep,
-                                        select, step)
+            beams, parent = _next_beams(pick, cost, offs, beams, graph, velocity, geom, beam, keep,
+                                        kernels[0], step)
             trail.append((parent, beams.sample))
     return _finish(trail, best, beams, step, stopped)
 
@@ -354,24 +285,25 @@ def _best_finished(done, done_at, offs, beams, graph, step, best):
     return float(done[b]), step, b, int(graph.indices[edge])
 
 
-def _next_beams(pick, cand, offs, beams, graph, velocity, geom, beam, keep, select, step):
-    """The next step's beams from the picked candidates: with a revisit cost ρ > 0
+def _next_beams(pick, cost, offs, beams, graph, velocity, geom, beam, keep, select, step):
+    """The next step's beams from the picked candidates (indices ``pick``,
+    costs ``cost``): with a revisit cost ρ > 0
     each that shows a sample of its parent's history pays ρ; with ``merge`` > 0
     only the cheapest of each (sample, segment, merge-px cell) is kept; then the
     ``beam`` cheapest of those."""
     merge, revisit, _ = keep
-    beam_of = (np.searchsorted(offs, pick, side="right") - 1).astype(np.int32)
+    beam_of = owners(pick, offs)
     edge_of = graph.indptr[beams.sample[beam_of]] + pick - offs[beam_of]
-    s, x, y, seg = _expand(pick, beam_of, edge_of, beams.x, beams.y, beams.seg, graph.indices,
+    s, x, y, seg = expand(pick, beam_of, edge_of, beams.x, beams.y, beams.seg, graph.indices,
                            velocity, geom)
-    cost = cand[pick]
     if revisit > 0:
-        cost = cost + revisit * revisited(beams.history, beam_of, s)
+        cost = cost + revisit * beams.history.revisited(beam_of, s, step)
     if merge > 0 or revisit > 0:
-        ok = _merge_keep(s, seg, x, y, cost, merge) if merge > 0 else np.ones(s.shape[0], bool)
+        ok = merge_keep(s, seg, x, y, cost, merge) if merge > 0 else np.ones(s.shape[0], bool)
         sub = select(np.where(ok, cost, np.inf), beam)
         s, x, y, seg, cost, beam_of = s[sub], x[sub], y[sub], seg[sub], cost[sub], beam_of[sub]
-    return _Beams(s, x, y, seg, cost, advance_history(beams.history, beam_of, s, step)), beam_of
+    history = beams.history.advance(beam_of, s, step) if revisit > 0 else None
+    return _Beams(s, x, y, seg, cost, history), beam_of
 
 
 def _finish(trail, best, beams, step, stopped) -> Result:

@@ -11,8 +11,9 @@ sees it at once. The paper leaves this open; we add, per output frame k,
 with ρ in units of τ (:data:`REVISIT_COST_TAU`) and W the frames of
 :data:`videosprites.motion.quality.REVISIT_SECONDS` — the same definition as the
 ``revisit_share`` measure. In the beam search each partial sequence carries its
-last W samples as a ring (column k mod W holds i_k); in a steering session the
-controller keeps one ring and a count per sample.
+last W samples as runs of natural playback (:class:`RunHistory`; a ring of W
+samples per sequence, :class:`RingHistory`, is the numpy reference); in a
+steering session the controller keeps one ring and a count per sample.
 """
 from __future__ import annotations
 
@@ -34,41 +35,124 @@ REVISIT_COST_TAU = 6.0
 PATH_REVISIT_COST_TAU = 3.0
 
 
-@njit(cache=True, parallel=True)
-def revisited(history: np.ndarray, beam_of: np.ndarray, sample: np.ndarray) -> np.ndarray:
-    """(n,) bool: ``sample[q]`` is among the recent samples ``history[beam_of[q]]``.
+@njit(cache=True, inline="always")
+def _run_end(frame, r, last, step, continued):
+    """Last frame of run r of a beam whose runs end at index ``last``: the frame
+    before the next run starts; for the newest run, the frame ``step`` of the
+    child when it ``continued`` the run, else ``step − 1``."""
+    if r < last:
+        return frame[r + 1] - 1
+    return step if continued else step - 1
 
-    history : (B, W) int32, −1 for empty slots; beam_of : (n,) int32 parent row;
-    sample : (n,) int32 candidate sample.
+
+@njit(cache=True, parallel=True)
+def revisited_runs(ptr, start, frame, beam_of, sample, step, window):
+    """(n,) bool: candidate q (``sample[q]`` at frame ``step`` after beam
+    ``beam_of[q]``) shows a sample of the frames step − W … step − 1 of its beam.
+
+    ptr : (B + 1,) int64 CSR offsets; start, frame : (M,) int32 first sample and
+    first frame of each run, oldest first; beam_of, sample : (n,) int32.
     """
     out = np.zeros(sample.shape[0], np.bool_)
+    lo = step - window
     for q in prange(sample.shape[0]):
-        row, s = beam_of[q], sample[q]
-        for c in range(history.shape[1]):
-            if history[row, c] == s:
+        b, s = beam_of[q], sample[q]
+        last = ptr[b + 1] - 1
+        for r in range(last, ptr[b] - 1, -1):
+            end = _run_end(frame, r, last, step, False)
+            if end < lo:
+                break
+            off = s - start[r]
+            if 0 <= off <= end - frame[r] and frame[r] + off >= lo:
                 out[q] = True
                 break
     return out
 
 
-def revisited_numpy(history: np.ndarray, beam_of: np.ndarray, sample: np.ndarray) -> np.ndarray:
-    """Plain-numpy twin of :func:`revisited`."""
-    return (history[beam_of] == np.asarray(sample)[:, None]).any(axis=1)
+@njit(cache=True, parallel=True)
+def advance_runs(ptr, start, frame, parent_sample, beam_of, sample, step, window):
+    """The children's runs (ptr, start, frame) after ``sample[q]`` (n,) int32 is
+    shown at frame ``step`` after beam ``beam_of[q]`` (whose newest sample is
+    ``parent_sample[beam_of[q]]``): the parent's runs still inside the next
+    window (frames ≥ step + 1 − W), the newest one extended when
+    ``sample[q]`` is its natural successor, else a new run (sample[q], step)."""
+    n, lo = sample.shape[0], step + 1 - window
+    first, count = np.empty(n, np.int64), np.empty(n, np.int64)
+    for q in prange(n):
+        b = beam_of[q]
+        cont = sample[q] == parent_sample[b] + 1
+        last, r = ptr[b + 1] - 1, ptr[b + 1] - 1
+        while r >= ptr[b] and _run_end(frame, r, last, step, cont) >= lo:
+            r -= 1
+        first[q], count[q] = r + 1, last - r + (0 if cont else 1)
+    out_ptr = np.zeros(n + 1, np.int64)
+    out_ptr[1:] = np.cumsum(count)
+    out_start, out_frame = np.empty(out_ptr[n], np.int32), np.empty(out_ptr[n], np.int32)
+    for q in prange(n):
+        b, o = beam_of[q], out_ptr[q]
+        for r in range(first[q], ptr[b + 1]):
+            out_start[o], out_frame[o] = start[r], frame[r]
+            o += 1
+        if o < out_ptr[q + 1]:
+            out_start[o], out_frame[o] = sample[q], step
+    return out_ptr, out_start, out_frame
 
 
-def seed_history(sample: np.ndarray, window: int) -> np.ndarray:
-    """(B, W) int32 ring of seeds showing ``sample`` (B,) at frame 0 (column 0)."""
-    out = np.full((sample.shape[0], max(window, 1)), -1, np.int32)
-    out[:, 0] = sample
-    return out
+class RunHistory:
+    """The last W samples of each of B partial sequences as runs of natural
+    playback (i, i+1, …), CSR: beam b's runs are ``start[ptr[b]:ptr[b+1]]``
+    (first sample) and ``frame[…]`` (first output frame), oldest first; a run
+    lasts until the next one starts. A sequence of mean natural run r holds
+    about W / r runs, so the test and the copy per child cost that, not W.
+
+    Parameters
+    ----------
+    ptr : (B + 1,) int64; start, frame : (M,) int32; sample : (B,) int32 the
+    newest sample of each beam; window : W.
+    """
+
+    def __init__(self, ptr, start, frame, sample, window: int):
+        self.ptr, self.start, self.frame, self.sample, self.window = ptr, start, frame, sample, int(window)
+
+    @classmethod
+    def seed(cls, sample: np.ndarray, window: int) -> "RunHistory":
+        """Sequences showing ``sample`` (B,) int32 at frame 0."""
+        n = sample.shape[0]
+        return cls(np.arange(n + 1, dtype=np.int64), sample.astype(np.int32), np.zeros(n, np.int32),
+                   sample, window)
+
+    def revisited(self, beam_of: np.ndarray, sample: np.ndarray, step: int) -> np.ndarray:
+        """(n,) bool: ``sample[q]`` (n,) int32 at frame ``step`` after beam
+        ``beam_of[q]`` repeats one of that beam's last W samples."""
+        return revisited_runs(self.ptr, self.start, self.frame, beam_of, sample, step, self.window)
+
+    def advance(self, beam_of: np.ndarray, sample: np.ndarray, step: int) -> "RunHistory":
+        """The histories of the children ``sample`` (n,) int32 of beams ``beam_of`` at frame ``step``."""
+        ptr, start, frame = advance_runs(self.ptr, self.start, self.frame, self.sample, beam_of, sample,
+                                         step, self.window)
+        return RunHistory(ptr, start, frame, sample, self.window)
 
 
-def advance_history(history: np.ndarray, beam_of: np.ndarray, sample: np.ndarray, step: int) -> np.ndarray:
-    """(n, W) int32 rings of the children: the parent's ring with column
-    ``step`` mod W overwritten by the child's ``sample`` (n,)."""
-    out = history[beam_of]
-    out[:, step % history.shape[1]] = sample
-    return out
+class RingHistory:
+    """Plain-numpy reference for :class:`RunHistory`: (B, W) int32 ring, column
+    k mod W holding the sample of frame k (−1: empty); same methods."""
+
+    def __init__(self, ring: np.ndarray):
+        self.ring = ring
+
+    @classmethod
+    def seed(cls, sample: np.ndarray, window: int) -> "RingHistory":
+        ring = np.full((sample.shape[0], max(int(window), 1)), -1, np.int32)
+        ring[:, 0] = sample
+        return cls(ring)
+
+    def revisited(self, beam_of: np.ndarray, sample: np.ndarray, step: int) -> np.ndarray:
+        return (self.ring[beam_of] == np.asarray(sample)[:, None]).any(axis=1)
+
+    def advance(self, beam_of: np.ndarray, sample: np.ndarray, step: int) -> "RingHistory":
+        ring = self.ring[beam_of]
+        ring[:, step % ring.shape[1]] = sample
+        return RingHistory(ring)
 
 
 class RecentSamples:
