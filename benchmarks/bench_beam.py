@@ -1,7 +1,8 @@
 """Beam search (§3, eq. (1)) on the mouse library (``--ignore 0,0,640,45``):
-beam 50,000 along a maze with 4 turns, numba threshold-select against the same
-search with numpy argpartition selection, each in a fresh process (peak
-memory), with every naturalness measure (issue 11); the trade-off of the jump,
+beam 50,000 along a maze with 4 turns, the numba kernels (pilot-bounded
+scoring, threshold-select, revisit test on runs) against the same search with
+their numpy references (all candidates kept, ``np.argpartition``, a ring of W
+samples per sequence), each in a fresh process (peak memory), with every naturalness measure (issue 11); the trade-off of the jump,
 turn and revisit costs (deviation against naturalness, beam 10,000) against the
 trained graph as it is (self-transitions and small jumps offered, the old
 behaviour); and the cross-fade of jumps (``--blend N``) against no fade.
@@ -181,7 +182,8 @@ def run(quick: bool) -> list[dict]:
                 f"({out_s:.1f} s at 30 fps)",
                 f"{ours['seconds']:.2f} s = {ours['frames'] / ours['seconds']:.0f} frames/s "
                 f"({out_s / ours['seconds']:.1f}× real time)",
-                f"argpartition selection {ref['seconds']:.2f} s = {ref['frames'] / ref['seconds']:.0f} "
+                f"numpy references (argpartition, revisit ring) {ref['seconds']:.2f} s = "
+                f"{ref['frames'] / ref['seconds']:.0f} "
                 f"frames/s, peak {fmt_mem(ref_mem)}",
                 f"{ref['seconds'] / ours['seconds']:.2f}×", mem,
                 f"max deviation {ours['max_dev']:.2f} body lengths, finished {ours['finished']}, "
