@@ -68,13 +68,13 @@ def _steer_text(m: dict) -> str:
 
 def compass_rows(lib, trained) -> list[dict]:
     """The 8 × 45-frame session on the trained graph as it is and over the steering choices."""
-    from videosprites.motion.turns import body_axes, library_graph
+    from videosprites.motion.turns import body_headings, library_graph
 
     out = []
     old = _steering(lib, trained, trained, COMPASS_SCRIPT, w1=6.0, revisit=0.0)
-    axes = body_axes(lib)
+    heads = body_headings(lib)
     for w1, turn, revisit in CHOICES:
-        m = _steering(lib, trained, library_graph(trained, lib, turn_cost=turn, axes=axes), COMPASS_SCRIPT,
+        m = _steering(lib, trained, library_graph(trained, lib, turn_cost=turn, heads=heads), COMPASS_SCRIPT,
                       w1=w1, revisit=revisit)
         out.append(row("control", f"steer 8 directions × 45 frames, synthesis graph, w1 {w1:g}τ, turn cost "
                        f"{turn:g}τ/rad, revisit cost {revisit:g}τ"

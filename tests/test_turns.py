@@ -1,33 +1,77 @@
-"""Body axis from alpha moments and the turn of jumps (issue 11), on ellipses
-of known orientation."""
+"""Body axis and heading from alpha moments and motion, and the turn of jumps
+(issue 11), on ellipses of known orientation and head."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
 from test_quality import ellipse, toy_library
-from videosprites.motion.turns import (axis_angle, axis_difference, body_axes, edge_turns, jump_turns,
-                                       library_graph)
+from videosprites.motion.turns import (axis_angle, axis_moments, body_headings, edge_turns,
+                                       heading_difference, jump_turns, library_graph, orient_run)
 from videosprites.similarity.graph import TransitionGraph, synthesis_graph
 
 
 @pytest.mark.parametrize("angle", [0.0, 0.4, np.pi / 2, 2.5, np.pi + 0.3])
 def test_axis_of_an_ellipse_is_its_orientation_modulo_pi(angle):
     got = axis_angle(ellipse(angle)[..., 3])  # y down: angle measured clockwise on screen
-    assert axis_difference(got, angle) == pytest.approx(0.0, abs=0.05)  # a 32-px hard-edged ellipse
+    d = np.mod(got - angle, np.pi)
+    assert min(d, np.pi - d) == pytest.approx(0.0, abs=0.05)  # a 32-px hard-edged ellipse
     assert axis_angle(np.zeros((5, 5))) == 0.0
 
 
-def test_axis_difference_folds_into_a_quarter_turn():
-    got = axis_difference(np.array([0.1, 3.0, 0.0, 1.0]), np.array([3.0, 0.1, np.pi / 2, 1.0]))
-    np.testing.assert_allclose(got, [np.pi - 2.9, np.pi - 2.9, np.pi / 2, 0.0])
+def test_heading_difference_folds_into_half_a_turn():
+    got = heading_difference(np.array([0.1, 3.0, 0.0, 1.0, 6.2]), np.array([3.0, 0.1, np.pi / 2, 1.0, 0.1]))
+    np.testing.assert_allclose(got, [2.9, 2.9, np.pi / 2, 0.0, 2 * np.pi - 6.1])
+
+
+def fish(heading: float, size: int = 48) -> np.ndarray:
+    """(size, size) uint8 alpha of a fish facing ``heading`` (x right, y down):
+    an ellipse body (semi-axes 9, 4 px) and a thin tail (10 × 1.5 px) behind it."""
+    yy, xx = np.mgrid[0:size, 0:size] - (size - 1) / 2
+    u = xx * np.cos(heading) + yy * np.sin(heading)
+    v = -xx * np.sin(heading) + yy * np.cos(heading)
+    body = (u / 9) ** 2 + (v / 4) ** 2 <= 1
+    tail = (u < -7) & (u > -19) & (np.abs(v) <= 1.5)
+    return 255 * (body | tail).astype(np.uint8)
+
+
+def test_skew_is_negative_toward_the_head():
+    for heading in (0.3, 2.0, 4.0):
+        angle, skew = axis_moments(fish(heading))
+        toward = np.cos(angle - heading) > 0  # the axis angle points at the head
+        assert (skew < 0) == toward and abs(skew) > 0.3
+
+
+@pytest.mark.parametrize("moving", [True, False])
+def test_headings_of_a_turning_run_follow_the_known_head(moving):
+    """A fish turning through a full circle (10° a frame): its headings are the
+    truth modulo 2π, from its motion, or, standing still, from its tail."""
+    truth = np.mod(np.radians(10.0) * np.arange(40) + 1.0, 2 * np.pi)
+    mom = np.array([axis_moments(fish(h)) for h in truth])
+    velocity = (2.0 if moving else 0.0) * np.stack([np.cos(truth), np.sin(truth)], 1)
+    got = orient_run(mom[:, 0], mom[:, 1], velocity)
+    assert heading_difference(got, truth).max() < 0.1
+    backwards = orient_run(mom[:, 0], mom[:, 1], -velocity)  # motion wins over the tail when it moves
+    assert heading_difference(backwards, truth).min() > np.pi - 0.1 if moving else \
+        heading_difference(backwards, truth).max() < 0.1
+
+
+def test_a_jump_that_reverses_the_heading_turns_half_a_circle():
+    """East-moving run 0…3, west-moving run 4…7: the same body axis, opposite
+    heads; the jump 1 → 5 turns π (an axis modulo π would read it as 0)."""
+    velocity = np.r_[np.tile([2.0, 0.0], (4, 1)), np.tile([-2.0, 0.0], (4, 1))]
+    lib = toy_library(velocity, [0] * 4 + [1] * 4)
+    heads = body_headings(lib)
+    np.testing.assert_allclose(heading_difference(heads, np.r_[np.zeros(4), np.full(4, np.pi)]), 0, atol=0.05)
+    np.testing.assert_allclose(jump_turns(lib, [0, 1, 5, 6]), [np.pi], atol=0.05)
+    assert np.isnan(body_headings(lib, [5])[:4]).all()  # only the runs asked for
 
 
 def test_turns_of_edges_and_jumps_against_the_known_headings():
     ang = np.r_[np.zeros(4), np.full(4, np.pi / 3)]  # run 0…3 east, run 4…7 at 60°
     lib = toy_library(np.stack([np.cos(ang), np.sin(ang)], 1), [0] * 4 + [1] * 4)
-    axes = body_axes(lib)
-    turns = edge_turns(axes, lib.has_next(), np.array([0, 0, 3, 5]), np.array([2, 5, 6, 7]))
+    heads = body_headings(lib)
+    turns = edge_turns(heads, lib.has_next(), np.array([0, 0, 3, 5]), np.array([2, 5, 6, 7]))
     np.testing.assert_allclose(turns, [0, np.pi / 3, np.pi / 3, 0], atol=0.05)  # 3 ends its run
     np.testing.assert_allclose(jump_turns(lib, [0, 1, 5, 6, 2]), [np.pi / 3, np.pi / 3], atol=0.05)
 

@@ -1,86 +1,162 @@
-"""The sprite's body axis and how far a jump turns it (issue 11): a jump whose
+"""The sprite's heading and how far a jump turns it (issue 11): a jump whose
 two sprites point different ways is the most visible kind, and a cross-fade
 across it shows two animals (a ghost).
 
 The body axis of a sample is the major axis of its alpha's second moments
 (the orientation of the equivalent ellipse, as
 :func:`videosprites.motion.quality.major_axis_lengths` measures its length),
-an angle modulo π. The turn of a jump a → b is the axis change from the frame
+an angle modulo π: it cannot tell a sprite facing east from one facing west,
+so a jump that reverses the heading would read as no turn. The heading
+(modulo 2π) orients it (:func:`body_headings`), per run of footage: each frame
+faces the end of its axis it moves toward (v·u > 0 for velocity v and unit
+heading u), the heading changes little from frame to frame (an animal does
+not flip 180° in 1/30 s), and a sprite that does not move faces away from its
+alpha's thin end — the third central moment of the alpha along the axis is
+negative toward the head (a tail or a fin is a long thin tail of the mass
+distribution); :func:`orient_run` weighs the three by Viterbi over the run. The turn of a jump a → b is the heading change from the frame
 the footage would have shown, a + 1 (a itself at the end of its run), to b,
-folded into [0, π/2].
+in [0, π].
 """
 from __future__ import annotations
 
 import numpy as np
 
-from .steps import natural_steps
+from .steps import natural_steps, run_ids
 
-#: Cost of a jump's turn, in units of τ per radian of body-axis change: a 90°
+#: Cost of a jump's turn, in units of τ per radian of heading change: a 90°
 #: turn costs about three jumps more than a jump that keeps the heading
 #: (docs/how-it-works.md, "Turning jumps"; measured on the mouse maze).
 TURN_COST_TAU = 4.0
-#: A jump turning the body axis more than this is not cross-faded (a cut
+#: A jump turning the heading more than this is not cross-faded (a cut
 #: instead of a ghost; :func:`videosprites.render.blend.blend_plan`).
 BLEND_MAX_TURN = np.radians(30.0)
+#: Cost (in px/frame of motion along the axis) per radian of heading change
+#: between consecutive frames of a run (:func:`orient_run`): a flip (π)
+#: costs about 25, so about four frames moving 3 px/frame against the
+#: heading are needed to turn it round.
+TURN_WEIGHT = 8.0
+#: Weight of the alpha's skew (a standardised third moment, ~0.5 for a thin
+#: tail) against motion in px/frame: it decides only for a sprite that does not move.
+SKEW_WEIGHT = 0.5
 
 
-def axis_angle(alpha: np.ndarray) -> float:
-    """Orientation in [0, π) (x right, y down) of the major axis of an alpha
-    image's second moments: ½·atan2(2·μ11, μ20 − μ02); 0 for an empty alpha.
+def axis_moments(alpha: np.ndarray) -> tuple[float, float]:
+    """Body axis and skew of an alpha image.
 
     alpha : (h, w) uint8 or float alpha.
+
+    Returns
+    -------
+    (angle, skew) : the orientation in [0, π) (x right, y down) of the major
+    axis of the second moments, ½·atan2(2·μ11, μ20 − μ02), and the
+    standardised third moment of the alpha along the direction of that angle,
+    E[u³] / E[u²]^{3/2} (negative when the mass tapers away toward −u);
+    (0, 0) for an empty alpha.
     """
     a = np.asarray(alpha, np.float64)
     m0 = a.sum()
     if m0 <= 0:
-        return 0.0
+        return 0.0, 0.0
     yy, xx = np.mgrid[0:a.shape[0], 0:a.shape[1]]
     mx, my = (a * xx).sum() / m0, (a * yy).sum() / m0
     dx, dy = xx - mx, yy - my
     mu20, mu02, mu11 = (a * dx * dx).sum() / m0, (a * dy * dy).sum() / m0, (a * dx * dy).sum() / m0
-    return float(np.mod(0.5 * np.arctan2(2 * mu11, mu20 - mu02), np.pi))
+    angle = float(np.mod(0.5 * np.arctan2(2 * mu11, mu20 - mu02), np.pi))
+    u = dx * np.cos(angle) + dy * np.sin(angle)
+    var = (a * u * u).sum() / m0
+    return angle, float((a * u ** 3).sum() / m0 / max(var, 1e-12) ** 1.5)
 
 
-def body_axes(lib) -> np.ndarray:
-    """(N,) float64 body-axis angle of every sample of a SpriteLibrary, from its crop's alpha."""
-    return np.array([axis_angle(lib.crop(i)[..., 3]) for i in range(lib.n)])
+def axis_angle(alpha: np.ndarray) -> float:
+    """Body axis of an alpha image in [0, π) (see :func:`axis_moments`)."""
+    return axis_moments(alpha)[0]
 
 
-def axis_difference(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Unsigned difference of axis angles (modulo π) folded into [0, π/2]; any shapes that broadcast."""
-    d = np.mod(np.asarray(a, np.float64) - np.asarray(b, np.float64), np.pi)
-    return np.minimum(d, np.pi - d)
+def orient_run(axes: np.ndarray, skew: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+    """(n,) float64 headings in [0, 2π) of one run's n consecutive frames.
+
+    axes : (n,) body axes modulo π; skew : (n,) skew along each axis
+    (:func:`axis_moments`); velocity : (n, 2) px/frame.
+
+    Each frame faces one end of its axis, u_k(s) for s ∈ {0, 1} (s = 1: the
+    angle + π); the ends are chosen together by Viterbi over the run,
+    minimising Σ_k [−v_k·u_k(s_k) + :data:`SKEW_WEIGHT`·(±skew_k)] +
+    :data:`TURN_WEIGHT`·Σ_k |heading change k−1 → k|: a frame faces the way it
+    moves and away from its thin end, and the heading does not flip between
+    frames unless several frames of motion say so.
+    """
+    axes = np.asarray(axes, np.float64)
+    n = axes.shape[0]
+    ang = axes[:, None] + np.pi * np.arange(2)[None, :]  # (n, 2) the two ends
+    unit = np.stack([np.cos(ang), np.sin(ang)], 2)  # (n, 2, 2)
+    emit = -(unit * np.asarray(velocity, np.float64)[:, None, :]).sum(axis=2) \
+        + SKEW_WEIGHT * np.asarray(skew, np.float64)[:, None] * np.array([1.0, -1.0])
+    total, back = emit[0].copy(), np.zeros((n, 2), np.int64)
+    for k in range(1, n):
+        step = total[:, None] + TURN_WEIGHT * heading_difference(ang[k - 1][:, None], ang[k][None, :])
+        back[k] = np.argmin(step, axis=0)
+        total = step[back[k], np.arange(2)] + emit[k]
+    end = np.empty(n, np.int64)
+    end[-1] = np.argmin(total)
+    for k in range(n - 1, 0, -1):
+        end[k - 1] = back[k, end[k]]
+    return np.mod(ang[np.arange(n), end], 2 * np.pi)
 
 
-def edge_turns(axes: np.ndarray, has_next: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-    """(E,) float64 turn of each transition rows[e] → cols[e]: the axis change
+def body_headings(lib, samples=None) -> np.ndarray:
+    """(N,) float64 heading in [0, 2π) (x right, y down) of the samples of a
+    SpriteLibrary (:func:`orient_run` on each run, from the crops' alpha and
+    ``lib.velocity``); only the runs holding ``samples`` are computed when
+    given (NaN elsewhere)."""
+    run = run_ids(lib.has_next())
+    out = np.full(lib.n, np.nan)
+    todo = np.unique(run if samples is None else run[np.asarray(samples, np.int64)])
+    for r in todo:
+        idx = np.flatnonzero(run == r)
+        mom = np.array([axis_moments(lib.crop(int(i))[..., 3]) for i in idx]).reshape(-1, 2)
+        out[idx] = orient_run(mom[:, 0], mom[:, 1], lib.velocity[idx])
+    return out
+
+
+def heading_difference(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Unsigned difference of headings (modulo 2π) in [0, π]; any shapes that broadcast."""
+    d = np.mod(np.asarray(a, np.float64) - np.asarray(b, np.float64), 2 * np.pi)
+    return np.minimum(d, 2 * np.pi - d)
+
+
+def edge_turns(heads: np.ndarray, has_next: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """(E,) float64 turn of each transition rows[e] → cols[e]: the heading change
     from the sample the footage would show next (row + 1, or the row at the end
-    of its run) to cols[e]. axes, has_next : (N,); rows, cols : (E,) int."""
+    of its run) to cols[e]. heads, has_next : (N,); rows, cols : (E,) int."""
     rows = np.asarray(rows, np.int64)
     would = np.where(np.asarray(has_next, bool)[rows], rows + 1, rows)
-    return axis_difference(axes[would], axes[np.asarray(cols, np.int64)])
+    return heading_difference(heads[would], heads[np.asarray(cols, np.int64)])
 
 
-def jump_turns(lib, samples: np.ndarray, axes: np.ndarray | None = None) -> np.ndarray:
-    """(J,) float64 turn (radians) of each non-natural step of ``samples``, in order."""
+def jump_samples(lib, samples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(from, to) samples (J,) int64 of each non-natural step of ``samples``:
+    the sample the footage would have shown (a + 1, or a at the end of its run) and b."""
     samples = np.asarray(samples, np.int64)
     k = np.flatnonzero(~natural_steps(lib, samples))
-    if axes is None:  # only the samples these jumps involve
-        nxt = lib.has_next()
-        need = np.unique(np.r_[samples[k], np.where(nxt[samples[k]], samples[k] + 1, samples[k]), samples[k + 1]])
-        axes = np.zeros(lib.n)
-        axes[need] = [axis_angle(lib.crop(int(i))[..., 3]) for i in need]
-    return edge_turns(axes, lib.has_next(), samples[k], samples[k + 1])
+    return np.where(lib.has_next()[samples[k]], samples[k] + 1, samples[k]), samples[k + 1]
+
+
+def jump_turns(lib, samples: np.ndarray, heads: np.ndarray | None = None) -> np.ndarray:
+    """(J,) float64 turn (radians, [0, π]) of each non-natural step of ``samples``, in order."""
+    would, to = jump_samples(lib, samples)
+    if heads is None:  # only the runs these jumps involve
+        heads = body_headings(lib, np.r_[would, to])
+    return heading_difference(heads[would], heads[to])
 
 
 def library_graph(trained, lib, *, jump_cost: float | None = None, turn_cost: float = TURN_COST_TAU,
-                  axes: np.ndarray | None = None):
+                  heads: np.ndarray | None = None):
     """:func:`~videosprites.similarity.graph.synthesis_graph` of a library's trained
-    graph with every jump's turn priced at ``turn_cost`` τ per radian — the graph
+    graph with every jump's turn (heading change, :func:`edge_turns`) priced at ``turn_cost`` τ per radian — the graph
     path synthesis (§3) and steering (§4) run on."""
     from ..similarity.graph import JUMP_COST_TAU, synthesis_graph
 
     rows = np.repeat(np.arange(trained.n), np.diff(trained.indptr))
-    turn = edge_turns(body_axes(lib) if axes is None else axes, lib.has_next(), rows, trained.indices)
+    turn = edge_turns(body_headings(lib) if heads is None else heads, lib.has_next(), rows, trained.indices)
     return synthesis_graph(trained, lib.has_next(), jump_cost=JUMP_COST_TAU if jump_cost is None else jump_cost,
                            turn=turn, turn_cost=turn_cost)

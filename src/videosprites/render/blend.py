@@ -6,10 +6,11 @@ frame k + m (m = 1 … N) shows the new footage b, b+1, … with weight m / (N +
 and the old footage it left, a + m (held at the last frame of a's run), with
 the rest, both drawn with their centroids at the frame's position. The fade only
 looks back, so the web player, which cannot know the next jump, does exactly
-the same; a jump inside a fade starts a new one. A jump that turns the body
-axis by more than ``turns.BLEND_MAX_TURN`` is cut, not faded (and ends a fade
-in progress): two sprites
-pointing different ways mixed over each other read as two animals (a ghost).
+the same; a jump inside a fade starts a new one. A jump that turns the heading
+(modulo 2π, :func:`videosprites.motion.turns.body_headings`) by more than
+``turns.BLEND_MAX_TURN`` is cut, not faded (and ends a fade in progress): two
+sprites pointing different ways mixed over each other read as two animals (a
+ghost).
 
 The two sprites are mixed as premultiplied colours, L = w·P_b + (1 − w)·P_a,
 and the mix is composited over the background; mixing straight colours, or
@@ -22,7 +23,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..motion.steps import natural_steps, run_ids
-from ..motion.turns import BLEND_MAX_TURN, axis_angle, axis_difference
+from ..motion.turns import BLEND_MAX_TURN, body_headings, heading_difference, jump_samples
 
 #: Default cross-fade length (frames), chosen by measurement on the mouse
 #: (docs/how-it-works.md, "Rendering jumps"): 3 frames bring the largest
@@ -54,9 +55,9 @@ def blend_plan(lib, samples: np.ndarray, frames: int, *,
     lib : SpriteLibrary (``has_next``).
     samples : (L,) int sample shown at each output frame.
     frames : N ≥ 0, cross-fade length (0: no fade).
-    max_turn : radians; a jump a → b whose body axis turns more than this from
-        a + 1 to b (:mod:`videosprites.motion.turns`, from ``lib.crop``) is not
-        faded. None: fade every jump.
+    max_turn : radians; a jump a → b whose heading turns more than this from
+        a + 1 to b (:mod:`videosprites.motion.turns`, from ``lib.crop`` and
+        ``lib.velocity``) is not faded. None: fade every jump.
 
     Returns
     -------
@@ -76,20 +77,19 @@ def blend_plan(lib, samples: np.ndarray, frames: int, *,
     samples = np.asarray(samples, np.int64)
     ghost, weight = np.full(samples.shape, -1, np.int64), np.zeros(samples.shape)
     last = run_last(lib.has_next())
-    for k in np.flatnonzero(~natural_steps(lib, samples)):  # jump between frames k and k+1
-        if max_turn is not None and _turn(lib, samples[k], samples[k + 1], last) > max_turn:
+    jumps = np.flatnonzero(~natural_steps(lib, samples))
+    if max_turn is not None and jumps.size:
+        would, to = jump_samples(lib, samples)
+        heads = body_headings(lib, np.r_[would, to])
+        cut = heading_difference(heads[would], heads[to]) > max_turn
+    for q, k in enumerate(jumps):  # jump between frames k and k+1
+        if max_turn is not None and cut[q]:
             ghost[k + 1:k + 1 + frames], weight[k + 1:k + 1 + frames] = -1, 0.0  # a cut ends any fade
             continue
         m = np.arange(1, min(frames, samples.shape[0] - 1 - k) + 1)
         ghost[k + m] = np.minimum(samples[k] + m, last[samples[k]])
         weight[k + m] = 1 - m / (frames + 1)
     return ghost, weight
-
-
-def _turn(lib, a: int, b: int, last: np.ndarray) -> float:
-    """Body-axis turn (radians) of the jump a → b: from a + 1 (a at its run's end) to b."""
-    would = min(a + 1, int(last[a]))
-    return float(axis_difference(axis_angle(lib.crop(would)[..., 3]), axis_angle(lib.crop(b)[..., 3])))
 
 
 def add_at(layer: np.ndarray, src: np.ndarray, ix: int, iy: int, weight: float) -> None:

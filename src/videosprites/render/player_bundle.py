@@ -30,7 +30,7 @@ from .. import _outputs
 from .blend import DEFAULT_BLEND, check_blend, run_last
 from ..motion.quality import revisit_window
 from ..motion.revisit import REVISIT_COST_TAU
-from ..motion.turns import BLEND_MAX_TURN, body_axes
+from ..motion.turns import BLEND_MAX_TURN, body_headings
 from ..motion.control import ControlTables, default_start
 from ..similarity.graph import TransitionGraph
 from ..video import _save_png
@@ -92,7 +92,7 @@ def bundle_data(lib, graph: TransitionGraph, tables: ControlTables, rects: np.nd
               "cost": _b64(graph.cost, "<f4"), "rect": _b64(rects, "<i4"),
               "anchor": _b64(anchor, "<f8"), "velocity": _b64(lib.velocity, "<f8"),
               "choice": _b64(constrained, "<f8"), "free": _b64(free, "<f8"),
-              "last": _b64(run_last(lib.has_next()), "<i4"), "axis": _b64(body_axes(lib), "<f8")}
+              "last": _b64(run_last(lib.has_next()), "<i4"), "heading": _b64(body_headings(lib), "<f8")}
     return {"meta": meta, "arrays": arrays}
 
 

@@ -13,8 +13,9 @@
  * w·P(ghost) + (1 − w)·P(sample) in premultiplied colour (canvas "lighter" on a
  * cleared layer, then "source-over" onto the plate), ghost = min(a + m, last
  * sample of a's run), w = 1 − m / (blend + 1); a jump inside a fade starts anew.
- * A jump whose body axis (A.axis, radians mod π) turns more than
- * M.blend_max_turn from min(a + 1, last[a]) to b is cut: no ghost until the next jump.
+ * A jump whose heading (A.heading, radians mod 2π, videosprites.motion.turns)
+ * turns more than M.blend_max_turn from min(a + 1, last[a]) to b is cut: no
+ * ghost until the next jump.
  * Like Controller(revisit=M.revisit, window=M.revisit_window), a successor shown
  * in the last revisit_window frames costs M.revisit more (videosprites.motion.revisit).
  *
@@ -86,8 +87,8 @@
 
   function turn(a, j) {
     const would = Math.min(a + 1, A.last[a]);
-    const d = (((A.axis[would] - A.axis[j]) % Math.PI) + Math.PI) % Math.PI;
-    return Math.min(d, Math.PI - d);
+    const d = (((A.heading[would] - A.heading[j]) % (2 * Math.PI)) + 2 * Math.PI) % (2 * Math.PI);
+    return Math.min(d, 2 * Math.PI - d);
   }
 
   /* The ghost after stepping from sample a to j (see the header). */
