@@ -85,7 +85,7 @@ def render_session(folder: str | Path, seq: dict, out: str | Path, *, blend: int
     samples = np.array([f["sample"] for f in seq["frames"]], np.int64)
     positions = np.array([[f["x"], f["y"]] for f in seq["frames"]], np.float64)
     render_sequence(lib, samples, positions, out, blend=DEFAULT_BLEND if blend is None else blend,
-                    quiet=quiet)
+                    wrap=seq.get("edges") == "wrap", quiet=quiet)
     return Path(out)
 
 

@@ -12,6 +12,7 @@ from ..errors import InputError
 from ..library import SpriteLibrary
 from ..render.compose import check_output, render_sequence
 from ..render.depth import render_sprites
+from ..render.placing import FEATHER_PX
 from ..render.sequence_file import read_sequence
 
 
@@ -38,4 +39,5 @@ def render_project(folder: str | os.PathLike, out_path: str | os.PathLike, *, se
         track = seq["path"] if seq["path"] is not None else np.empty((0, 2))
     return render_sequence(lib, seq["samples"], seq["positions"], out_path, background=background,
                            size=size or seq["canvas"], fps=fps or seq["fps"], overlay_path=track,
-                           blend=blend, quiet=quiet)
+                           blend=blend, wrap=seq.get("edges") == "wrap",
+                           feather=0 if sequence is None else FEATHER_PX, quiet=quiet)

@@ -10,7 +10,8 @@ the same; a jump inside a fade starts a new one. A jump that turns the heading
 (modulo 2π, :func:`videosprites.motion.turns.body_headings`) by more than
 ``turns.BLEND_MAX_TURN`` is cut, not faded (and ends a fade in progress): two
 sprites pointing different ways mixed over each other read as two animals (a
-ghost).
+ghost). So does a jump whose sprites do not overlap well when drawn at one
+centroid (a tail swung the other way, legs elsewhere; :data:`BLEND_MIN_OVERLAP`).
 
 The two sprites are mixed as premultiplied colours, L = w·P_b + (1 − w)·P_a,
 and the mix is composited over the background; mixing straight colours, or
@@ -30,6 +31,12 @@ from ..motion.turns import BLEND_MAX_TURN, body_headings, heading_difference, ju
 #: frame-to-frame change at a jump near that of natural footage; longer fades
 #: only add ghosting.
 DEFAULT_BLEND = 3
+#: A jump whose two sprites, drawn at one centroid, overlap less than this
+#: (:func:`alpha_overlap`) is cut, not faded: about the 1st percentile of the
+#: mouse's natural frame-to-frame steps (5th: 0.79, median 0.89). On the
+#: 8-direction steering check the two ghosts seen on a contact sheet (turns of
+#: 17° and 22°, under the 30° limit) overlapped 0.59 and 0.57.
+BLEND_MIN_OVERLAP = 0.7
 
 
 def run_last(has_next: np.ndarray) -> np.ndarray:
@@ -46,8 +53,8 @@ def check_blend(frames) -> int:
     return int(frames)
 
 
-def blend_plan(lib, samples: np.ndarray, frames: int, *,
-               max_turn: float | None = BLEND_MAX_TURN) -> tuple[np.ndarray, np.ndarray]:
+def blend_plan(lib, samples: np.ndarray, frames: int, *, max_turn: float | None = BLEND_MAX_TURN,
+               min_overlap: float = BLEND_MIN_OVERLAP) -> tuple[np.ndarray, np.ndarray]:
     """The ghost of each output frame: the footage a jump left, fading out.
 
     Parameters
@@ -57,7 +64,8 @@ def blend_plan(lib, samples: np.ndarray, frames: int, *,
     frames : N ≥ 0, cross-fade length (0: no fade).
     max_turn : radians; a jump a → b whose heading turns more than this from
         a + 1 to b (:mod:`videosprites.motion.turns`, from ``lib.crop`` and
-        ``lib.velocity``) is not faded. None: fade every jump.
+        ``lib.velocity``) or whose sprites overlap less than ``min_overlap``
+        (:func:`alpha_overlap` of a + 1 and b) is not faded. None: fade every jump.
 
     Returns
     -------
@@ -82,6 +90,7 @@ def blend_plan(lib, samples: np.ndarray, frames: int, *,
         would, to = jump_samples(lib, samples)
         heads = body_headings(lib, np.r_[would, to])
         cut = heading_difference(heads[would], heads[to]) > max_turn
+        cut |= np.array([alpha_overlap(lib, a, b) < min_overlap for a, b in zip(would, to)])
     for q, k in enumerate(jumps):  # jump between frames k and k+1
         if max_turn is not None and cut[q]:
             ghost[k + 1:k + 1 + frames], weight[k + 1:k + 1 + frames] = -1, 0.0  # a cut ends any fade
@@ -90,6 +99,23 @@ def blend_plan(lib, samples: np.ndarray, frames: int, *,
         ghost[k + m] = np.minimum(samples[k] + m, last[samples[k]])
         weight[k + m] = 1 - m / (frames + 1)
     return ghost, weight
+
+
+def alpha_overlap(lib, a: int, b: int) -> float:
+    """Overlap of two samples' sprites drawn at the same centroid, as the blend
+    draws them: Σ min(α_a, α_b) / Σ max(α_a, α_b) over their crops' alpha
+    (centroids aligned to the nearest px); 1 for identical shapes, 0 for
+    disjoint ones (or an empty alpha)."""
+    ca, cb = lib.crop(int(a))[..., 3], lib.crop(int(b))[..., 3]
+    oa, ob = np.rint(lib.centroid_in_crop(int(a))).astype(int), np.rint(lib.centroid_in_crop(int(b))).astype(int)
+    lo = np.minimum(-oa, -ob)  # canvas corner relative to the common centroid (x, y)
+    hi = np.maximum(np.array(ca.shape[::-1]) - oa, np.array(cb.shape[::-1]) - ob)
+    layers = np.zeros((2, hi[1] - lo[1], hi[0] - lo[0]), np.float64)
+    for layer, c, o in ((layers[0], ca, oa), (layers[1], cb, ob)):
+        x0, y0 = -o - lo
+        layer[y0:y0 + c.shape[0], x0:x0 + c.shape[1]] = c
+    union = layers.max(axis=0).sum()
+    return float(layers.min(axis=0).sum() / union) if union > 0 else 0.0
 
 
 def add_at(layer: np.ndarray, src: np.ndarray, ix: int, iy: int, weight: float) -> None:

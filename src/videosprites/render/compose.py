@@ -21,6 +21,7 @@ import numpy as np
 
 from .._progress import bar
 from .blend import add_at, blend_plan
+from .placing import FEATHER_PX, placed
 from ..errors import ParameterError
 from ..library import SpriteLibrary
 from ..video import WRITERS, VideoWriter, read_image
@@ -33,7 +34,6 @@ LINE_WIDTH = 1.5
 #: still matches its 4:2:0 source at ≥ 30 dB in the object region.
 MP4_CRF = 10
 _SNAP = 1e-6
-
 
 # ---------------------------------------------------------------- compositing
 
@@ -258,19 +258,19 @@ class _Stage:
             self.base[y0:y1, x0:x1] = _paint(cov[..., 0], TRAIL_COLOUR) + self.plain[y0:y1, x0:x1] * (1 - cov)
             self.base8[y0:y1, x0:x1] = to_rgba8(self.base[y0:y1, x0:x1])
 
-    def frame(self, crop: np.ndarray, x: float, y: float, ghost=None) -> np.ndarray:
-        """(H, W, 4) uint8 straight RGBA: ``crop`` with its top-left at (x, y) over
-        the stage; with ``ghost`` = (crop, x, y, weight) the two are mixed as
-        premultiplied colours first (:mod:`videosprites.render.blend`)."""
+    def frame(self, parts) -> np.ndarray:
+        """(H, W, 4) uint8 straight RGBA: the ``parts`` [(crop, x, y, weight), …]
+        (straight-RGBA crops with their top-left at (x, y)) mixed as
+        premultiplied colours (:mod:`videosprites.render.blend`; one part of
+        weight 1: plain "over"), over the stage."""
         out = self.base8.copy()
-        parts = [(crop, x, y, 1.0)] if ghost is None else [(crop, x, y, 1.0 - ghost[3]), ghost]
         boxes = [b for b in (paste_box(c.shape[:2], cx, cy, self.size) for c, cx, cy, _ in parts) if b]
         if boxes:
             x0, y0 = min(b[0] for b in boxes), min(b[1] for b in boxes)
             x1, y1 = max(b[2] for b in boxes), max(b[3] for b in boxes)
             region = self.base[y0:y1, x0:x1].copy()
-            if ghost is None:
-                composite(region, crop, x - x0, y - y0)
+            if len(parts) == 1:
+                composite(region, parts[0][0], parts[0][1] - x0, parts[0][2] - y0)
             else:
                 over_at(region, _mix(parts, x0, y0, region.shape), 0, 0)
             out[y0:y1, x0:x1] = to_rgba8(region)
@@ -324,7 +324,7 @@ def source_size(lib: SpriteLibrary) -> tuple[int, int]:
 def render_sequence(lib: SpriteLibrary, samples, positions, out_path: str | os.PathLike, *,
                     background: str = "plate", size: tuple[int, int] | None = None,
                     fps: float | None = None, overlay_path=None, blend: int = 0,
-                    quiet: bool = True) -> Path:
+                    wrap: bool = False, feather: int = FEATHER_PX, quiet: bool = True) -> Path:
     """Render a sprite sequence to a video file or PNG folder.
 
     Parameters
@@ -343,6 +343,10 @@ def render_sequence(lib: SpriteLibrary, samples, positions, out_path: str | os.P
         with it; an empty (0, 2) array draws the trajectory alone; None: no overlay.
     blend : cross-fade this many frames after each non-natural transition
         (:func:`videosprites.render.blend.blend_plan`; 0: none).
+    wrap : the canvas edges wrap (a steering session, ``"edges": "wrap"``): a
+        sprite over an edge is drawn on both sides (:func:`videosprites.render.placing.wrap_copies`).
+    feather : fade alpha over this many px at each crop's edges
+        (:func:`videosprites.render.placing.feather_edges`; 0 for an exact replay).
 
     Returns
     -------
@@ -360,6 +364,9 @@ def render_sequence(lib: SpriteLibrary, samples, positions, out_path: str | os.P
         for k in bar(range(len(samples)), desc="render", unit="frame", quiet=quiet):
             if path is not None:
                 stage.extend_trail(positions[max(k - 1, 0)], positions[k])
-            g = None if ghost[k] < 0 else (lib.crop(int(ghost[k])), *ghost_corner[k], weight[k])
-            out.write(stage.frame(lib.crop(int(samples[k])), *corner[k], g))
+            parts = [(lib.crop(int(samples[k])), *corner[k], 1.0 - weight[k])]
+            if ghost[k] >= 0:
+                parts.append((lib.crop(int(ghost[k])), *ghost_corner[k], weight[k]))
+            out.write(stage.frame(placed(parts, size, wrap, feather)))
     return out_path
+

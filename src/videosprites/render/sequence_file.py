@@ -43,7 +43,7 @@ def read_sequence(path: str | os.PathLike) -> dict:
     if any(len(s) != len(samples) for s, _ in sprites):
         raise FormatError(f"{path}: every sprite needs as many frames as the first")
     return {"samples": samples, "positions": positions, "canvas": canvas, "fps": fps, "path": track,
-            "sprites": sprites}
+            "sprites": sprites, "edges": doc.get("edges")}
 
 
 def _frames(frames: list) -> tuple[np.ndarray, np.ndarray]:
