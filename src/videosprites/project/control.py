@@ -19,6 +19,7 @@ from ..motion.steer_quality import steering_measures, steering_warnings
 from ..motion.turns import library_graph
 from ..render.blend import DEFAULT_BLEND
 from ..render.compose import render_sequence
+from ..render.placing import FEATHER_PX
 from ..render.player_bundle import export_player
 from .script import load_scripting_project
 
@@ -85,7 +86,7 @@ def render_session(folder: str | Path, seq: dict, out: str | Path, *, blend: int
     samples = np.array([f["sample"] for f in seq["frames"]], np.int64)
     positions = np.array([[f["x"], f["y"]] for f in seq["frames"]], np.float64)
     render_sequence(lib, samples, positions, out, blend=DEFAULT_BLEND if blend is None else blend,
-                    wrap=seq.get("edges") == "wrap", quiet=quiet)
+                    wrap=seq.get("edges") == "wrap", feather=FEATHER_PX, quiet=quiet)
     return Path(out)
 
 

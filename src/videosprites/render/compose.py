@@ -21,7 +21,7 @@ import numpy as np
 
 from .._progress import bar
 from .blend import add_at, blend_plan
-from .placing import FEATHER_PX, placed
+from .placing import placed
 from ..errors import ParameterError
 from ..library import SpriteLibrary
 from ..video import WRITERS, VideoWriter, read_image
@@ -324,7 +324,7 @@ def source_size(lib: SpriteLibrary) -> tuple[int, int]:
 def render_sequence(lib: SpriteLibrary, samples, positions, out_path: str | os.PathLike, *,
                     background: str = "plate", size: tuple[int, int] | None = None,
                     fps: float | None = None, overlay_path=None, blend: int = 0,
-                    wrap: bool = False, feather: int = FEATHER_PX, quiet: bool = True) -> Path:
+                    wrap: bool = False, feather: int = 0, quiet: bool = True) -> Path:
     """Render a sprite sequence to a video file or PNG folder.
 
     Parameters
@@ -346,7 +346,8 @@ def render_sequence(lib: SpriteLibrary, samples, positions, out_path: str | os.P
     wrap : the canvas edges wrap (a steering session, ``"edges": "wrap"``): a
         sprite over an edge is drawn on both sides (:func:`videosprites.render.placing.wrap_copies`).
     feather : fade alpha over this many px at each crop's edges
-        (:func:`videosprites.render.placing.feather_edges`; 0 for an exact replay).
+        (:func:`videosprites.render.placing.feather_edges`, e.g.
+        ``placing.FEATHER_PX`` for a synthesised sequence; 0: the crops as they are).
 
     Returns
     -------
