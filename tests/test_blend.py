@@ -124,8 +124,8 @@ def test_a_jump_between_sprites_that_do_not_overlap_is_cut():
         lib.crops[lib.crop_offsets[i]:lib.crop_offsets[i + 1]] = ellipse(0.0, a=3.0, b=3.0).reshape(-1)
     assert alpha_overlap(lib, 1, 2) == pytest.approx(1.0)
     assert alpha_overlap(lib, 1, 6) < BLEND_MIN_OVERLAP < 0.9 and alpha_overlap(lib, 1, 6) == alpha_overlap(lib, 6, 1)
-    ghost, _ = blend_plan(lib, np.array([0, 1, 6, 7, 8]), 2)
+    ghost, _ = blend_plan(lib, np.array([0, 1, 6, 7, 8]), 2, min_overlap=BLEND_MIN_OVERLAP)
     assert (ghost == -1).all()
-    ghost, _ = blend_plan(lib, np.array([0, 1, 6, 7, 8]), 2, min_overlap=0.0)
+    ghost, _ = blend_plan(lib, np.array([0, 1, 6, 7, 8]), 2)  # the player's rule: heading only
     assert ghost.tolist() == [-1, -1, 2, 3, -1]
     assert S == lib.crop(6).shape[0]

@@ -54,7 +54,7 @@ def check_blend(frames) -> int:
 
 
 def blend_plan(lib, samples: np.ndarray, frames: int, *, max_turn: float | None = BLEND_MAX_TURN,
-               min_overlap: float = BLEND_MIN_OVERLAP) -> tuple[np.ndarray, np.ndarray]:
+               min_overlap: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The ghost of each output frame: the footage a jump left, fading out.
 
     Parameters
@@ -64,8 +64,10 @@ def blend_plan(lib, samples: np.ndarray, frames: int, *, max_turn: float | None 
     frames : N ≥ 0, cross-fade length (0: no fade).
     max_turn : radians; a jump a → b whose heading turns more than this from
         a + 1 to b (:mod:`videosprites.motion.turns`, from ``lib.crop`` and
-        ``lib.velocity``) or whose sprites overlap less than ``min_overlap``
-        (:func:`alpha_overlap` of a + 1 and b) is not faded. None: fade every jump.
+        ``lib.velocity``) is not faded; None: fade every jump.
+    min_overlap : with ``max_turn``, neither is a jump whose sprites overlap
+        less than this (:func:`alpha_overlap` of a + 1 and b; rendered files
+        use :data:`BLEND_MIN_OVERLAP`); None: no such test (the web player's rule).
 
     Returns
     -------
@@ -90,7 +92,8 @@ def blend_plan(lib, samples: np.ndarray, frames: int, *, max_turn: float | None 
         would, to = jump_samples(lib, samples)
         heads = body_headings(lib, np.r_[would, to])
         cut = heading_difference(heads[would], heads[to]) > max_turn
-        cut |= np.array([alpha_overlap(lib, a, b) < min_overlap for a, b in zip(would, to)])
+        if min_overlap is not None:
+            cut |= np.array([alpha_overlap(lib, a, b) < min_overlap for a, b in zip(would, to)])
     for q, k in enumerate(jumps):  # jump between frames k and k+1
         if max_turn is not None and cut[q]:
             ghost[k + 1:k + 1 + frames], weight[k + 1:k + 1 + frames] = -1, 0.0  # a cut ends any fade

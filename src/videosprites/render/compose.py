@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from .._progress import bar
-from .blend import add_at, blend_plan
+from .blend import BLEND_MIN_OVERLAP, add_at, blend_plan
 from .placing import placed
 from ..errors import ParameterError
 from ..library import SpriteLibrary
@@ -342,7 +342,8 @@ def render_sequence(lib: SpriteLibrary, samples, positions, out_path: str | os.P
     overlay_path : (M, 2) float path vertices to draw, and the achieved trajectory
         with it; an empty (0, 2) array draws the trajectory alone; None: no overlay.
     blend : cross-fade this many frames after each non-natural transition
-        (:func:`videosprites.render.blend.blend_plan`; 0: none).
+        (:func:`videosprites.render.blend.blend_plan`; 0: none), except across
+        a turn or between sprites that overlap less than ``blend.BLEND_MIN_OVERLAP``.
     wrap : the canvas edges wrap (a steering session, ``"edges": "wrap"``): a
         sprite over an edge is drawn on both sides (:func:`videosprites.render.placing.wrap_copies`).
     feather : fade alpha over this many px at each crop's edges
@@ -358,7 +359,7 @@ def render_sequence(lib: SpriteLibrary, samples, positions, out_path: str | os.P
     size = tuple(size) if size is not None else source_size(lib)
     path = None if overlay_path is None else np.asarray(overlay_path, np.float64).reshape(-1, 2)
     stage = _Stage(make_background(background, lib, size), path)
-    ghost, weight = blend_plan(lib, samples, blend)
+    ghost, weight = blend_plan(lib, samples, blend, min_overlap=BLEND_MIN_OVERLAP)
     corner = positions - (lib.position[samples] - lib.crop_origin[samples])
     ghost_corner = positions - (lib.position[ghost] - lib.crop_origin[ghost])
     with VideoWriter(out_path, fps=fps or lib.fps, width=size[0], height=size[1], crf=MP4_CRF) as out:
