@@ -152,16 +152,19 @@ def blend_row(folder: Path, samples: list) -> dict:
     s = np.asarray(samples)
     thr = natural_l2_threshold(lib)
     jumps = np.flatnonzero(~natural_steps(lib, s))
-    cells = []
+    cells, medians, visible = [], [], []
     for n in BLENDS:
         ghost, w = blend_plan(lib, s, n)
         d = fade_steps(lib.stack, s, ghost, w)
         worst = np.array([d[k:k + n + 1].max() for k in jumps]) if jumps.size else np.zeros(1)
-        cells.append(f"N={n}: {100 * (worst > thr).mean():.0f} % visible, median largest step "
-                     f"{np.median(worst):.4f}, {100 * (ghost >= 0).mean():.0f} % frames mixed")
-    return row("beam", f"--blend N on the maze sequence ({jumps.size} jumps)", cells[DEFAULT_BLEND],
-               cells[0], notes="; ".join(cells) + f"; natural 95th percentile step {thr:.4f}; default "
-               f"N={DEFAULT_BLEND}: the smallest median largest step, longer fades only mix more frames")
+        medians.append(float(np.median(worst)))
+        visible.append(float((worst > thr).mean()))
+        cells.append(f"N={n}: {100 * visible[-1]:.0f} % visible, median largest step "
+                     f"{medians[-1]:.4f}, {100 * (ghost >= 0).mean():.0f} % frames mixed")
+    return row("beam", f"--blend N on the maze sequence ({jumps.size} jumps)", cells[BLENDS.index(DEFAULT_BLEND)],
+               cells[0], notes="; ".join(cells) + f"; natural 95th percentile step {thr:.4f}; smallest "
+               f"median largest step at N={BLENDS[int(np.argmin(medians))]}, fewest visible jumps at "
+               f"N={BLENDS[int(np.argmin(visible))]}; default N={DEFAULT_BLEND}")
 
 
 def run(quick: bool) -> list[dict]:
