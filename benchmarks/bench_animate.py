@@ -4,7 +4,10 @@
 same objective at growing widths (the reference: the widest, its cost for the
 time it takes) against beam 10,000 + subsequence replacement given the same
 total time;
-the cost over time is plotted in docs/figures/animate.png.
+the cost over time is plotted in docs/figures/animate.png. And two mice
+crossing paths (issue 15, item 3): ``vsprite animate`` on a two-sprite script,
+each sprite's deviation from its path, distance from its end, the frames whose
+alpha overlap, replays and natural runs.
 """
 from __future__ import annotations
 
@@ -23,6 +26,16 @@ WIDTHS = (2000, 10_000, 30_000)
 #: The optimiser starts from this width's sequence (its time counts).
 START = 10_000
 FIGURE = ROOT / "docs" / "figures" / "animate.png"
+#: Two mice crossing paths at the centre at the same time (8 s; each path
+#: takes about 5.5 s at the median speed, then the mouse stays at its end).
+CROSSING = {"sprites": [
+    {"frames": 240, "start": [130, 130], "terms": [{"type": "path", "points": [[130, 130], [510, 370]]},
+                                                  {"type": "arrive"}]},
+    {"frames": 240, "start": [510, 130], "terms": [{"type": "path", "points": [[510, 130], [130, 370]]},
+                                                  {"type": "arrive"}]}]}
+#: Replacement seconds and start beam of the crossing (beam 10,000 takes
+#: minutes per sprite on 2 shared cores; the moves repair a narrow start).
+CROSSING_SECONDS, CROSSING_BEAM = 40.0, 2000
 
 
 def _timed_beam(graph, velocity, obj, width):
@@ -54,6 +67,46 @@ def figure(beams: list, start_s: float, history: list, budget: float, out) -> No
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out)
     plt.close(fig)
+
+
+def path_deviation(xy: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(L,) float64 distance (px) of each position (L, 2) to the polyline ``points`` (M, 2)."""
+    a, b = points[:-1], points[1:]
+    ab = b - a
+    t = np.clip(np.einsum("lmi,mi->lm", xy[:, None] - a, ab) / np.maximum((ab ** 2).sum(1), 1e-12), 0, 1)
+    return np.linalg.norm(xy[:, None] - (a + t[..., None] * ab), axis=-1).min(1)
+
+
+def crossing(folder, out_json) -> tuple[dict, float]:
+    """``vsprite animate`` of :data:`CROSSING` on ``folder`` into ``out_json``:
+    (the Sequence JSON, seconds)."""
+    from videosprites.project.script import animate
+
+    spec = out_json.with_name("crossing.script.json")
+    spec.write_text(__import__("json").dumps(CROSSING))
+    t0 = time.perf_counter()
+    doc = animate(folder, spec, out_json, seconds=CROSSING_SECONDS, beam=CROSSING_BEAM)
+    return doc, time.perf_counter() - t0
+
+
+def crossing_row(folder, body: float) -> dict:
+    """The bench row of :func:`crossing` (body: body length, px)."""
+    doc, secs = crossing(folder, folder.parent / "crossing.out.json")
+    parts = []
+    for n, (sp, script) in enumerate(zip(doc["sprites"], CROSSING["sprites"])):
+        xy = np.array([[f["x"], f["y"]] for f in sp["frames"]])
+        pts = np.array(script["terms"][0]["points"], np.float64)
+        dev = path_deviation(xy, pts) / body
+        end = np.linalg.norm(xy[-1] - pts[-1]) / body
+        m = sp["measures"]
+        parts.append(f"{'AB'[n]}: path deviation mean {dev.mean():.2f} max {dev.max():.2f} bl, end "
+                     f"{end:.2f} bl off (at {xy[-1, 0]:.0f},{xy[-1, 1]:.0f}), replayed {100 * m['revisit_share']:.0f} %, "
+                     f"natural run {m['mean_natural_run']:.1f}")
+    return row("animate", f"two mice crossing paths, {CROSSING['sprites'][0]['frames']} frames (vsprite animate, "
+               f"--beam {CROSSING_BEAM} --time {CROSSING_SECONDS:g})", f"{doc['overlap']['frames']} overlap frames",
+               "target 0 overlap, both paths followed to their end", f"{secs:.0f} s",
+               notes="; ".join(parts) + "; positions of the Sequence JSON, body length "
+                     f"{body:.1f} px, deviation from the polyline")
 
 
 def run(quick: bool) -> list[dict]:

@@ -66,7 +66,7 @@ def valid(graph: TransitionGraph, samples: np.ndarray) -> bool:
 def test_terms_against_hand_computed_values():
     obj = parse_script(script(10), scale=SCALE, canvas=(100, 100))
     k, p, v = np.array([0, 7]), np.array([[80.0, 40.0], [20.0, 70.0]]), np.array([[0.0, 3.0], [-3.0, 0.0]])
-    loc1, loc2, direction, speed, avoid, path = (t.cost(k, p, v, SCALE) for t in obj.terms)
+    loc1, loc2, direction, speed, avoid, path = (t.cost(k, p, v, SCALE) for t in obj.terms[:6])
     np.testing.assert_allclose(loc1, [0.0, 0.0])                      # window [0, 5)
     np.testing.assert_allclose(loc2, [0.0, 1.0])                      # window [5, 10); (20, 70) is 1 L from (20, 90)
     np.testing.assert_allclose(direction, [0.0, np.pi / 2])           # south vs west
@@ -191,14 +191,27 @@ def test_alpha_overlap_against_full_frame_masks(clip_lib):
     assert got.max() > 0 and (got == 0).any()
 
 
+def test_sprite_discs_cover_every_alpha_pixel_and_hug_the_body(clip_lib):
+    from videosprites.motion.several import sprite_discs
+
+    offset, radius = sprite_discs(clip_lib)
+    for i in range(0, clip_lib.n, 15):
+        y, x = np.nonzero(clip_lib.crop(i)[..., 3])
+        xy = np.stack([x, y], axis=1) - clip_lib.centroid_in_crop(i)
+        gap = np.linalg.norm(xy[:, None] - offset[i][None], axis=-1) - radius[i][None]
+        assert (gap.min(1) <= -1.0 + 1e-9).all()                       # every pixel inside a disc, 1 px in
+        single = np.linalg.norm(xy, axis=1).max() + 1.0                  # the one disc about the centroid
+        assert radius[i].max() < 0.8 * single
+
+
 def test_two_sprites_crossing_paths_keep_apart_and_both_reach_their_goals():
     graph, vel = toy_graph(n=80, run=10, jumps=12, seed=6)
-    radius = np.full(graph.n, 6.0)
+    discs = (np.zeros((graph.n, 1, 2)), np.full((graph.n, 1), 6.0))   # one disc of 6 px about the centroid
     goals = (([20, 50], [80, 50]), ([80, 50], [20, 50]))
     objs = [parse_script({"frames": 60, "start": a, "terms": [{"type": "location", "at": b, "from": 40}]},
                          scale=SCALE, canvas=(100, 100)) for a, b in goals]
     ticks = iter(np.arange(0, 10_000) * 0.01)
-    seqs = optimise_several(graph, vel, radius, objs, seconds=4.0, beam=400, clock=lambda: next(ticks))
+    seqs = optimise_several(graph, vel, discs, objs, seconds=4.0, beam=400, clock=lambda: next(ticks))
     pos = [o.positions(vel, s) for o, s in zip(objs, seqs)]
     assert np.linalg.norm(pos[0] - pos[1], axis=1).min() >= 12.0       # the discs never meet
     for p, (a, b) in zip(pos, goals):

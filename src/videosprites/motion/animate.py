@@ -13,7 +13,7 @@ import numpy as np
 from .. import _store
 from ..errors import FormatError, ParameterError
 from .objective import Objective, Scale, parse_script
-from .quality import body_length, naturalness, naturalness_warnings, source_pose
+from .quality import body_length, naturalness, naturalness_warnings, revisit_window, source_pose
 
 #: Default beam width of the start (small: the replacement moves do the rest).
 START_BEAM = 10_000
@@ -35,7 +35,8 @@ def load_scripts(spec: str | pathlib.Path, lib, graph) -> list[Objective]:
         raise FormatError(f"{spec} is nested too deeply to be a script JSON file; see "
                           "docs/file-formats.md \"Script JSON\"") from None
     speed = np.hypot(*lib.velocity[graph.alive].T) if graph.alive.any() else np.ones(1)
-    scale = Scale(tau=graph.tau, body=body_length(lib), speed=max(float(np.median(speed)), 0.1))
+    scale = Scale(tau=graph.tau, body=body_length(lib), speed=max(float(np.median(speed)), 0.1),
+                  window=revisit_window(lib))
     parts = doc.get("sprites") if isinstance(doc, dict) and "sprites" in doc else [doc]
     if not isinstance(parts, list) or not 1 <= len(parts) <= MAX_SPRITES:
         raise ParameterError(f"script \"sprites\" must be a list of 1 to {MAX_SPRITES} scripts")
@@ -64,9 +65,9 @@ def animate_several(lib, graph, objs: list[Objective], *, seconds: float, beam: 
     """The Sequence JSON of several sprites (:mod:`videosprites.motion.several`):
     sprite 0's document with ``sprites`` (each sprite's ``frames``, ``measures``,
     ``path``) and ``overlap`` (frames whose alpha overlap, most pixels)."""
-    from .several import alpha_overlap, optimise_several, sprite_radius
+    from .several import alpha_overlap, optimise_several, sprite_discs
 
-    seqs = optimise_several(graph, lib.velocity, sprite_radius(lib), objs, seconds=seconds, beam=beam,
+    seqs = optimise_several(graph, lib.velocity, sprite_discs(lib), objs, seconds=seconds, beam=beam,
                             seed=seed, quiet=quiet)
     params = {"beam": beam, "seconds": seconds, "seed": seed, "sprites": len(objs)}
     docs = [sequence_doc(lib, o, s, o.costs(graph, lib.velocity, s), {}, params) for o, s in zip(objs, seqs)]

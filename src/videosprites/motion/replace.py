@@ -8,10 +8,12 @@ transitions: from i_{a−1} jump to j, play j, j+1, … (natural successors), an
 for an interior stretch, jump into i_b; either one run (two transitions) or
 two runs (three). A stretch reaching the end of the sequence (a tail) has no
 join; a few moves (:data:`REPLAN_SHARE`) plan the whole tail after a random
-frame again with a small beam search on the objective. A replacement changes the displacement of the stretch, so the positions
-of the remaining tail are re-integrated (shifted by the difference) and its
-frames re-costed; the cheapest candidate is kept when it lowers the total
-cost C of the objective. So C never increases, and the search is anytime:
+frame again with a small beam search on the objective. A replacement changes
+the displacement of the stretch, so the positions of the remaining tail are
+re-integrated (shifted by the difference) and its frames re-costed; the
+revisit term is re-scored on the stretch and the W frames after it
+(:mod:`videosprites.motion.replay`). The cheapest candidate is kept when it
+lowers the total cost C of the objective. So C never increases, and the search is anytime:
 stop it whenever (a time budget) and the sequence is valid.
 
 Positions are screen coordinates (x, y) with y down, in source-video pixels.
@@ -21,12 +23,16 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from .. import _progress
 from ..errors import InputError
 from ..similarity.graph import TransitionGraph
+from .beam import PARALLEL_MIN
 from .objective import Objective
+from .replay import stretch_revisits
+from .revisit import advance_history, revisited
 
 #: Longest stretch a move replaces, frames.
 MAX_STRETCH = 60
@@ -150,8 +156,9 @@ class Replacer:
         self.transition = np.r_[0.0, self.edges.lookup(samples[:-1], samples[1:])]
         if not np.isfinite(self.transition).all():
             raise InputError("the sequence uses a transition the graph does not offer")
-        self.frame_cost = self.transition + self.obj.frame_costs(np.arange(samples.shape[0]), self.positions,
-                                                                 self.velocity[samples])
+        self.replay = self.obj.replay_costs(samples)
+        self.frame_cost = self.transition + self.replay + self.obj.frame_costs(
+            np.arange(samples.shape[0]), self.positions, self.velocity[samples], samples)
 
     @property
     def cost(self) -> float:
@@ -166,13 +173,26 @@ class Replacer:
         newp = p[a - 1] + np.cumsum(v, axis=1)
         chain = np.concatenate([np.full((cand.shape[0], 1), s[a - 1]), cand], axis=1)
         total = self.edges.lookup(chain[:, :-1], chain[:, 1:]).sum(1)
-        total += obj.frame_costs(np.arange(a, b), newp, v).sum(1)
+        total += obj.frame_costs(np.arange(a, b), newp, v, cand).sum(1)
         if b < n:
             shift = newp[:, -1] - p[b - 1]
             total += self.edges.lookup(cand[:, -1], s[b])
-            total += obj.frame_costs(np.arange(b, n), p[b:] + shift[:, None], self.velocity[s[b:]]).sum(1)
+            total += obj.frame_costs(np.arange(b, n), p[b:] + shift[:, None], self.velocity[s[b:]], s[b:]).sum(1)
             total += self.transition[b + 1:].sum()
-        return total
+        return total + self._replay(a, cand)
+
+    def _replay(self, a: int, cand: np.ndarray) -> np.ndarray:
+        """(C,) float64 revisit cost of frames a … L−1 with frames a … a+m−1
+        replaced by each row of ``cand`` ((C, m) int): re-scored up to W frames
+        past the stretch, the same beyond."""
+        if self.obj.replay is None:
+            return np.zeros(cand.shape[0])
+        rho, window, lo, hi = self.obj.replay
+        s, b = self.samples, a + cand.shape[1]
+        end = min(b + window, s.shape[0])
+        hit = stretch_revisits(s[max(a - window, 0):a], cand, s[b:end], window, self.edges.graph.n)
+        k = np.arange(a, end)
+        return rho * hit[:, (k >= lo) & (k < hi)].sum(1) + self.replay[end:].sum()
 
     def step(self, rng: np.random.Generator) -> bool:
         """Try one move (a random stretch, every candidate; or, in
@@ -183,7 +203,7 @@ class Replacer:
         a = int(rng.integers(1, n))
         if rng.random() < REPLAN_SHARE:
             tail = objective_beam(self.edges.graph, self.velocity, self.obj, beam=REPLAN_BEAM,
-                                  after=(a, int(self.samples[a - 1]), self.positions[a - 1]))
+                                  after=(a, self.samples[:a], self.positions[a - 1]))
             return self._keep(a, tail[None], self.evaluate(a, tail[None]))
         longest = min(MAX_STRETCH, n - a)
         m = n - a if rng.random() < TAIL_SHARE and n - a <= MAX_STRETCH else int(rng.integers(1, longest + 1))
@@ -239,22 +259,26 @@ def objective_beam(graph: TransitionGraph, velocity: np.ndarray, objective: Obje
     within ``merge`` px are merged (the cheapest kept) and the ``beam`` cheapest
     survive (the start of the optimiser; SCA 2002 §4.2).
 
-    ``after`` = (a, u, p): plan frames a … L−1 only, after frame a − 1 showed
-    sample u at p ((2,) float64), returning (L − a,) int64; None: (L,) int64
-    from frame 0 at the script's start."""
+    ``after`` = (a, shown, p): plan frames a … L−1 only, after frames 0 … a−1
+    showed ``shown`` ((a,) int), the last at p ((2,) float64), returning
+    (L − a,) int64; None: (L,) int64 from frame 0 at the script's start. The
+    revisit term is carried as each state's ring of its last W samples
+    (:mod:`videosprites.motion.revisit`, as in beam search)."""
     vel, n, deg = np.asarray(velocity, np.float64), objective.frames, np.diff(graph.indptr)
+    rho, window, lo, hi = objective.replay or (0.0, 1, 0, 0)
     if after is None:
         s, first = np.flatnonzero(graph.alive & (deg > 0)), 1
         if s.size == 0:
             raise InputError("the transition graph has no sample with a successor: rerun `vsprite train`")
         p = np.broadcast_to(objective.start, (s.size, 2)).copy()
-        cost = objective.frame_costs(np.zeros(s.size, np.int64), p, vel[s])
+        cost = objective.frame_costs(np.zeros(s.size, np.int64), p, vel[s], s)
         keep = np.argsort(cost, kind="stable")[:beam]
         s, p, cost = s[keep], p[keep], cost[keep]
-        trail = [(np.full(s.size, -1), s)]
+        trail, ring = [(np.full(s.size, -1), s)], _ring(s[:, None], 0, window)
     else:
-        first, u, p0 = after
-        s, p, cost, trail = np.array([u], np.int64), np.asarray(p0, np.float64).reshape(1, 2), np.zeros(1), []
+        first, shown, p0 = after
+        s, p, cost, trail = np.array([shown[-1]], np.int64), np.asarray(p0, np.float64).reshape(1, 2), np.zeros(1), []
+        ring = _ring(np.asarray(shown, np.int64)[None, max(first - window, 0):], max(first - window, 0), window)
     tcost = graph.cost.astype(np.float64)
     for k in range(first, n):
         d = deg[s]
@@ -262,15 +286,39 @@ def objective_beam(graph: TransitionGraph, velocity: np.ndarray, objective: Obje
         e = np.repeat(graph.indptr[s], d) + np.arange(parent.size) - np.repeat(np.cumsum(d) - d, d)
         j = graph.indices[e].astype(np.int64)
         q = p[parent] + vel[j]
-        c = cost[parent] + tcost[e] + objective.frame_costs(np.full(j.size, k), q, vel[j])
+        c = cost[parent] + tcost[e] + objective.frame_costs(np.full(j.size, k), q, vel[j], j)
+        if rho > 0 and lo <= k < hi:
+            c += rho * _revisited(ring, parent, j)
         pick = _merged_best(j, q, c, beam, merge)
         s, p, cost = j[pick], q[pick], c[pick]
+        ring = advance_history(ring, parent[pick].astype(np.int32), s.astype(np.int32), k) if rho > 0 else ring
         trail.append((parent[pick], s))
     b, out = int(np.argmin(cost)), []
     for parent, samples in trail[::-1]:
         out.append(int(samples[b]))
         b = int(parent[b])
     return np.array(out[::-1], np.int64)
+
+
+def _revisited(ring: np.ndarray, parent: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """(n,) bool :func:`~videosprites.motion.revisit.revisited` of children ``j``
+    of rows ``parent`` ((n,) int), on one thread below ``beam.PARALLEL_MIN``
+    children (waking threads costs more than small steps take)."""
+    threads = numba.get_num_threads()
+    numba.set_num_threads(threads if j.size >= PARALLEL_MIN else 1)
+    try:
+        return revisited(ring, parent.astype(np.int32), j.astype(np.int32))
+    finally:
+        numba.set_num_threads(threads)
+
+
+def _ring(shown: np.ndarray, k0: int, window: int) -> np.ndarray:
+    """(B, W) int32 rings (:mod:`videosprites.motion.revisit`) of sequences whose
+    frames k0 … k0+M−1 showed ``shown`` ((B, M) int, M ≤ W): column k mod W
+    holds frame k's sample, −1 where nothing was shown."""
+    out = np.full((shown.shape[0], window), -1, np.int32)
+    out[:, (k0 + np.arange(shown.shape[1])) % window] = shown
+    return out
 
 
 def _merged_best(j: np.ndarray, q: np.ndarray, c: np.ndarray, beam: int, merge: float) -> np.ndarray:

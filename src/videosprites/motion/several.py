@@ -2,12 +2,14 @@
 Essa, "Controlled Animation of Video Sprites", SCA 2002: two hamsters).
 
 Each sprite has its own script (:mod:`videosprites.motion.objective`) on the
-same library. Sprite s adds an ``apart`` term: at frame k it pays
-1 + (reach − d) / L whenever its centroid is closer than reach = r_s + r_t(k)
-to sprite t's centroid, with r_t(k) the radius of the disc about the centroid
-that holds every pixel of the sample t shows (:func:`sprite_radius`) and r_s
-the largest such radius of the library. Discs that do not meet cannot
-overlap, so a sequence whose apart terms are all zero has no alpha overlap.
+same library. Every sample's alpha is covered by :data:`DISCS` discs along its
+body axis (:func:`sprite_discs`: a mouse's body and its tail). Sprite s adds
+an ``apart`` term: at frame k it pays 1 + depth / L whenever one of the discs
+of the sample it shows overlaps one of the discs of the sample sprite t shows
+there, by ``depth`` px at most. Discs that do not meet cannot overlap, so a
+sequence whose apart terms are all zero has no alpha overlap; one disc about
+the centroid would be as safe but, for a mouse whose tail reaches 160 px from
+its centroid, would keep the two 320 px apart: more than half the canvas.
 The sprites start from beam searches in turn (each seeing those before it),
 then take turns of subsequence replacement (:func:`videosprites.motion.replace.optimise`)
 against the others' current positions.
@@ -27,50 +29,69 @@ from .replace import objective_beam, optimise
 APART_WEIGHT = 64.0
 #: Turns of replacement per sprite.
 ROUNDS = 2
+#: Discs per sample of the apart term (:func:`sprite_discs`).
+DISCS = 4
 
 
-def sprite_radius(lib) -> np.ndarray:
-    """(N,) float64: distance from each sample's centroid to its farthest pixel
-    with alpha > 0, plus one pixel (px)."""
-    out = np.zeros(lib.n)
+def sprite_discs(lib, count: int = DISCS) -> tuple[np.ndarray, np.ndarray]:
+    """Discs that cover each sample's alpha: its pixels with alpha > 0 split
+    into ``count`` bins of equal size along their major axis, each bin's disc
+    centred at its mean with radius its farthest pixel plus one pixel (the
+    rounding of both sprites' placement).
+
+    Returns
+    -------
+    offset : (N, count, 2) float64 disc centres (x, y) relative to the centroid, px.
+    radius : (N, count) float64 px (0 for a sample without alpha).
+    """
+    offset, radius = np.zeros((lib.n, count, 2)), np.zeros((lib.n, count))
     for i in range(lib.n):
         y, x = np.nonzero(lib.crop(i)[..., 3])
-        c = lib.centroid_in_crop(i)
-        out[i] = np.sqrt(((x - c[0]) ** 2 + (y - c[1]) ** 2).max(initial=0.0)) + 1.0
-    return out
+        if x.size == 0:
+            continue
+        xy = np.stack([x, y], axis=1) - lib.centroid_in_crop(i)
+        axis = np.linalg.eigh(np.cov(xy.T) if x.size > 1 else np.eye(2))[1][:, -1]
+        for q, part in enumerate(np.array_split(np.argsort(xy @ axis, kind="stable"), count)):
+            if part.size:
+                offset[i, q] = xy[part].mean(0)
+                radius[i, q] = np.linalg.norm(xy[part] - offset[i, q], axis=1).max() + 1.0
+            else:   # fewer pixels than discs: repeat the first
+                offset[i, q], radius[i, q] = offset[i, 0], radius[i, 0]
+    return offset, radius
 
 
-def with_apart(obj: Objective, others: list[tuple[np.ndarray, np.ndarray]], own_radius: float,
+def with_apart(obj: Objective, others: list[tuple[np.ndarray, np.ndarray]], discs: tuple[np.ndarray, np.ndarray],
                weight: float = APART_WEIGHT) -> Objective:
-    """``obj`` plus the apart term against ``others``: [(positions (L, 2), radius (L,)), …]."""
+    """``obj`` plus the apart term against ``others``: [(positions (L, 2),
+    samples (L,)), …], with ``discs`` = :func:`sprite_discs`."""
     if not others:
         return obj
-    pos = np.stack([p for p, _ in others])
-    reach = np.stack([r for _, r in others]) + own_radius
-    term = Term("apart", weight, 0, obj.frames, {"others": pos, "reach": reach})
+    offset, radius = discs
+    centres = np.stack([p[:, None] + offset[q] for p, q in others])
+    radii = np.stack([radius[q] for _, q in others])
+    term = Term("apart", weight, 0, obj.frames, {"centres": centres, "radii": radii, "offset": offset,
+                                                  "radius": radius})
     return dataclasses.replace(obj, terms=[*obj.terms, term])
 
 
-def optimise_several(graph, velocity: np.ndarray, radius: np.ndarray, objectives: list[Objective], *,
-                     seconds: float, beam: int, seed: int = 0, rounds: int = ROUNDS,
+def optimise_several(graph, velocity: np.ndarray, discs: tuple[np.ndarray, np.ndarray], objectives: list[Objective],
+                     *, seconds: float, beam: int, seed: int = 0, rounds: int = ROUNDS,
                      quiet: bool = True, clock=None) -> list[np.ndarray]:
     """(L,) int64 sequences, one per objective, optimised in turns (module notes).
 
-    radius : (N,) float64 :func:`sprite_radius`; seconds : total replacement
-    time; clock : as :func:`~videosprites.motion.replace.optimise` (None: wall time).
+    discs : :func:`sprite_discs`; seconds : total replacement time; clock : as
+    :func:`~videosprites.motion.replace.optimise` (None: wall time).
     """
     timing = {} if clock is None else {"clock": clock}
-    own = float(radius[graph.alive].max()) if graph.alive.any() else float(radius.max())
     seqs: list[np.ndarray] = []
     for obj in objectives:
-        placed = [(o.positions(velocity, s), radius[s]) for o, s in zip(objectives, seqs)]
-        seqs.append(objective_beam(graph, velocity, with_apart(obj, placed, own), beam=beam))
+        placed = [(o.positions(velocity, s), s) for o, s in zip(objectives, seqs)]
+        seqs.append(objective_beam(graph, velocity, with_apart(obj, placed, discs), beam=beam))
     share = seconds / max(rounds * len(objectives), 1)
     for r in range(rounds):
         for s, obj in enumerate(objectives):
-            placed = [(o.positions(velocity, q), radius[q]) for t, (o, q) in enumerate(zip(objectives, seqs))
-                      if t != s]
-            seqs[s] = optimise(graph, velocity, with_apart(obj, placed, own), seqs[s], seconds=share,
+            placed = [(o.positions(velocity, q), q) for t, (o, q) in enumerate(zip(objectives, seqs)) if t != s]
+            seqs[s] = optimise(graph, velocity, with_apart(obj, placed, discs), seqs[s], seconds=share,
                                seed=seed + r * len(objectives) + s, quiet=quiet, **timing).samples
     return seqs
 
