@@ -26,7 +26,7 @@ from .objective import Objective, Term
 from .replace import objective_beam, optimise
 
 #: Weight of the apart term (units of τ per frame, see objective).
-APART_WEIGHT = 64.0
+APART_WEIGHT = 1024.0
 #: Turns of replacement per sprite.
 ROUNDS = 2
 #: Discs per sample of the apart term (:func:`sprite_discs`).
