@@ -23,16 +23,14 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-import numba
 import numpy as np
 
 from .. import _progress
 from ..errors import InputError
 from ..similarity.graph import TransitionGraph
-from .beam import PARALLEL_MIN
 from .objective import Objective
 from .replay import stretch_revisits
-from .revisit import advance_history, revisited
+from .revisit import RingHistory
 
 #: Longest stretch a move replaces, frames.
 MAX_STRETCH = 60
@@ -263,7 +261,7 @@ def objective_beam(graph: TransitionGraph, velocity: np.ndarray, objective: Obje
     showed ``shown`` ((a,) int), the last at p ((2,) float64), returning
     (L − a,) int64; None: (L,) int64 from frame 0 at the script's start. The
     revisit term is carried as each state's ring of its last W samples
-    (:mod:`videosprites.motion.revisit`, as in beam search)."""
+    (:class:`~videosprites.motion.revisit.RingHistory`)."""
     vel, n, deg = np.asarray(velocity, np.float64), objective.frames, np.diff(graph.indptr)
     rho, window, lo, hi = objective.replay or (0.0, 1, 0, 0)
     if after is None:
@@ -274,11 +272,12 @@ def objective_beam(graph: TransitionGraph, velocity: np.ndarray, objective: Obje
         cost = objective.frame_costs(np.zeros(s.size, np.int64), p, vel[s], s)
         keep = np.argsort(cost, kind="stable")[:beam]
         s, p, cost = s[keep], p[keep], cost[keep]
-        trail, ring = [(np.full(s.size, -1), s)], _ring(s[:, None], 0, window)
+        trail, ring = [(np.full(s.size, -1), s)], RingHistory(_ring(s[:, None], 0, window))
     else:
         first, shown, p0 = after
         s, p, cost, trail = np.array([shown[-1]], np.int64), np.asarray(p0, np.float64).reshape(1, 2), np.zeros(1), []
-        ring = _ring(np.asarray(shown, np.int64)[None, max(first - window, 0):], max(first - window, 0), window)
+        ring = RingHistory(_ring(np.asarray(shown, np.int64)[None, max(first - window, 0):],
+                                 max(first - window, 0), window))
     tcost = graph.cost.astype(np.float64)
     for k in range(first, n):
         d = deg[s]
@@ -288,28 +287,16 @@ def objective_beam(graph: TransitionGraph, velocity: np.ndarray, objective: Obje
         q = p[parent] + vel[j]
         c = cost[parent] + tcost[e] + objective.frame_costs(np.full(j.size, k), q, vel[j], j)
         if rho > 0 and lo <= k < hi:
-            c += rho * _revisited(ring, parent, j)
+            c += rho * ring.revisited(parent, j, k)
         pick = _merged_best(j, q, c, beam, merge)
         s, p, cost = j[pick], q[pick], c[pick]
-        ring = advance_history(ring, parent[pick].astype(np.int32), s.astype(np.int32), k) if rho > 0 else ring
+        ring = ring.advance(parent[pick], s.astype(np.int32), k) if rho > 0 else ring
         trail.append((parent[pick], s))
     b, out = int(np.argmin(cost)), []
     for parent, samples in trail[::-1]:
         out.append(int(samples[b]))
         b = int(parent[b])
     return np.array(out[::-1], np.int64)
-
-
-def _revisited(ring: np.ndarray, parent: np.ndarray, j: np.ndarray) -> np.ndarray:
-    """(n,) bool :func:`~videosprites.motion.revisit.revisited` of children ``j``
-    of rows ``parent`` ((n,) int), on one thread below ``beam.PARALLEL_MIN``
-    children (waking threads costs more than small steps take)."""
-    threads = numba.get_num_threads()
-    numba.set_num_threads(threads if j.size >= PARALLEL_MIN else 1)
-    try:
-        return revisited(ring, parent.astype(np.int32), j.astype(np.int32))
-    finally:
-        numba.set_num_threads(threads)
 
 
 def _ring(shown: np.ndarray, k0: int, window: int) -> np.ndarray:
