@@ -6,8 +6,11 @@ import numpy as np
 import pytest
 
 from test_quality import ellipse, toy_library
+from types import SimpleNamespace
+
 from videosprites.motion.turns import (axis_angle, axis_moments, body_headings, edge_turns,
-                                       heading_difference, jump_turns, library_graph, orient_run)
+                                       heading_difference, jump_turns, library_graph, library_moments,
+                                       orient_run)
 from videosprites.similarity.graph import TransitionGraph, synthesis_graph
 
 
@@ -33,6 +36,23 @@ def fish(heading: float, size: int = 48) -> np.ndarray:
     body = (u / 9) ** 2 + (v / 4) ** 2 <= 1
     tail = (u < -7) & (u > -19) & (np.abs(v) <= 1.5)
     return 255 * (body | tail).astype(np.uint8)
+
+
+def test_library_moments_kernel_equals_axis_moments_on_random_crops():
+    rng = np.random.default_rng(7)
+    crops = [rng.integers(0, 256, (rng.integers(1, 40), rng.integers(1, 40), 4)).astype(np.uint8)
+             for _ in range(30)]
+    for c in crops[::3]:
+        c[..., 3][rng.random(c.shape[:2]) < 0.6] = 0
+    crops[4][..., 3] = 0  # an empty alpha: (0, 0)
+    crops += [np.dstack([np.zeros((48, 48, 3), np.uint8), fish(h)]) for h in (0.3, 2.0, 4.0)]
+    lib = SimpleNamespace(crops=np.concatenate([c.ravel() for c in crops]),
+                          crop_offsets=np.r_[0, np.cumsum([c.size for c in crops])],
+                          crop_shapes=np.array([c.shape[:2] for c in crops]))
+    pick = rng.permutation(len(crops))
+    got = library_moments(lib, pick)
+    ref = np.array([axis_moments(crops[i][..., 3]) for i in pick])
+    np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-9)
 
 
 def test_skew_is_negative_toward_the_head():

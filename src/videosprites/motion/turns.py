@@ -19,6 +19,7 @@ in [0, π].
 """
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from .steps import natural_steps, run_ids
@@ -67,6 +68,57 @@ def axis_moments(alpha: np.ndarray) -> tuple[float, float]:
     return angle, float((a * u ** 3).sum() / m0 / max(var, 1e-12) ** 1.5)
 
 
+@numba.njit(cache=True, nogil=True)
+def _moments_kernel(crops, offsets, shapes, pick, out):  # pragma: no cover - numba
+    """out[k] = :func:`axis_moments` of sample pick[k]'s alpha: the mean in one
+    pass, the central moments up to third order in a second; the skew along
+    the axis u = (cos θ, sin θ) is E[u³] = c³μ30 + 3c²sμ21 + 3cs²μ12 + s³μ03."""
+    for k in range(pick.shape[0]):
+        i = pick[k]
+        h, w, base = shapes[i, 0], shapes[i, 1], offsets[i]
+        m0 = mx = my = 0.0
+        for y in range(h):
+            for x in range(w):
+                a = float(crops[base + (y * w + x) * 4 + 3])
+                m0 += a
+                mx += a * x
+                my += a * y
+        if m0 <= 0:
+            out[k, 0] = out[k, 1] = 0.0
+            continue
+        mx, my = mx / m0, my / m0
+        m20 = m02 = m11 = m30 = m21 = m12 = m03 = 0.0
+        for y in range(h):
+            dy = y - my
+            for x in range(w):
+                a = float(crops[base + (y * w + x) * 4 + 3])
+                if a == 0.0:
+                    continue
+                dx = x - mx
+                m20 += a * dx * dx
+                m02 += a * dy * dy
+                m11 += a * dx * dy
+                m30 += a * dx * dx * dx
+                m21 += a * dx * dx * dy
+                m12 += a * dx * dy * dy
+                m03 += a * dy * dy * dy
+        angle = np.mod(0.5 * np.arctan2(2 * m11 / m0, (m20 - m02) / m0), np.pi)
+        c, s = np.cos(angle), np.sin(angle)
+        var = (c * c * m20 + 2 * c * s * m11 + s * s * m02) / m0
+        third = (c ** 3 * m30 + 3 * c * c * s * m21 + 3 * c * s * s * m12 + s ** 3 * m03) / m0
+        out[k, 0], out[k, 1] = angle, third / max(var, 1e-12) ** 1.5
+
+
+def library_moments(lib, pick: np.ndarray) -> np.ndarray:
+    """(K, 2) float64 (axis, skew) of :func:`axis_moments` for the samples
+    ``pick`` (K,) int of a SpriteLibrary, from its crops in one numba pass."""
+    pick = np.asarray(pick, np.int64)
+    out = np.empty((pick.shape[0], 2))
+    _moments_kernel(lib.crops, np.asarray(lib.crop_offsets, np.int64), np.asarray(lib.crop_shapes, np.int64),
+                    pick, out)
+    return out
+
+
 def axis_angle(alpha: np.ndarray) -> float:
     """Body axis of an alpha image in [0, π) (see :func:`axis_moments`)."""
     return axis_moments(alpha)[0]
@@ -111,10 +163,12 @@ def body_headings(lib, samples=None) -> np.ndarray:
     run = run_ids(lib.has_next())
     out = np.full(lib.n, np.nan)
     todo = np.unique(run if samples is None else run[np.asarray(samples, np.int64)])
+    idx = np.flatnonzero(np.isin(run, todo))
+    mom = np.full((lib.n, 2), np.nan)
+    mom[idx] = library_moments(lib, idx)
     for r in todo:
         idx = np.flatnonzero(run == r)
-        mom = np.array([axis_moments(lib.crop(int(i))[..., 3]) for i in idx]).reshape(-1, 2)
-        out[idx] = orient_run(mom[:, 0], mom[:, 1], lib.velocity[idx])
+        out[idx] = orient_run(mom[idx, 0], mom[idx, 1], lib.velocity[idx])
     return out
 
 
