@@ -122,9 +122,10 @@ def test_resample_equals_its_numpy_twin_within_one_level(case, scale, size):
 @given(SIDES, SIDES, st.integers(0, 2**32 - 1), st.booleans(), st.booleans())
 def test_difference_equals_its_numpy_twin(h, w, seed, gray, with_keep):
     rng = np.random.default_rng(seed)
-    image, plate = (rng.integers(0, 256, (h, w, 3), dtype=np.uint8) for _ in range(2))
+    image = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
+    plate = rng.integers(0, 256, (h, w, 3)).astype(np.int16)  # the plate's dtype by contract
     if gray:
-        image, plate = (np.repeat(x[..., :1], 3, axis=2) for x in (image, plate))
+        image, plate = image[..., 0], plate[..., 0]
     keep = rng.random((h, w)) < 0.7 if with_keep else None
     got = matte.difference(image, plate, keep)
     assert got.dtype == np.uint8 and got.shape == (h, w)

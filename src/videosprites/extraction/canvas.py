@@ -63,6 +63,8 @@ def mass_radius(crops: np.ndarray, offsets: np.ndarray, shapes: np.ndarray, cent
 def mass_radius_reference(crop: np.ndarray, centre: np.ndarray, fraction: float = 0.95) -> float:
     """numpy twin of :func:`mass_radius` for one (h, w, 4) uint8 crop (the test oracle)."""
     y, x = np.nonzero(crop[..., 3])
+    if y.size == 0:  # no mass: the first bin, as the kernel gives
+        return RADIUS_BIN
     bins = (np.hypot(x - centre[0], y - centre[1]) / RADIUS_BIN).astype(int)
     cum = np.cumsum(np.bincount(bins, weights=crop[y, x, 3].astype(float)))
     return float((np.searchsorted(cum, fraction * cum[-1]) + 1) * RADIUS_BIN)
