@@ -42,14 +42,19 @@ def version() -> str:
 _DIGESTS: dict[tuple, str] = {}
 
 
+def _file_key(path: str | os.PathLike) -> tuple:
+    """(real path, inode, size, mtime): a file's identity while it is not rewritten."""
+    st = os.stat(path)
+    return os.path.realpath(path), st.st_ino, st.st_size, st.st_mtime_ns
+
+
 def sha256_file(path: str | os.PathLike) -> str:
     """Hex SHA-256 of a file's bytes (``hashlib.file_digest``: one reused
     buffer, ~1.3 GB/s here); remembered for the life of the process while the
     file keeps its inode, size and mtime (project files are replaced by
     rename, so a rewrite changes the inode), since one command may check the
     same input several times."""
-    st = os.stat(path)
-    key = (os.path.realpath(path), st.st_ino, st.st_size, st.st_mtime_ns)
+    key = _file_key(path)
     if key not in _DIGESTS:
         with open(path, "rb") as f:
             _DIGESTS[key] = hashlib.file_digest(f, "sha256").hexdigest()
@@ -183,8 +188,7 @@ def verify(f: h5py.File, path: Path) -> None:
     recorded by :func:`seal` (files written before checksums pass); once per
     process for a file that keeps its inode, size and mtime."""
     recorded = f.attrs.get("checksums")
-    st = os.stat(path)
-    key = (os.path.realpath(path), st.st_ino, st.st_size, st.st_mtime_ns)
+    key = _file_key(path)
     if recorded is None or key in _VERIFIED:
         return
     try:
@@ -340,6 +344,9 @@ def check_fresh(path: Path, recorded: dict[str, str], folder: Path, *, _seen: se
         seen.add(name)
         if sha256_file(src) != digest:
             raise StaleError(f"{src} changed after {path.name} was made: rerun `{maker(path)}`")
+        # byte for byte the file the stage that made ``path`` read, and verified
+        # then: its datasets need not be hashed again in this process
+        _VERIFIED.add(_file_key(src))
         if src.suffix == ".h5":
             with contextlib.suppress(OSError, ValueError):
                 with h5py.File(src, "r") as f:
