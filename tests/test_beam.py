@@ -304,3 +304,24 @@ def test_revisit_runs_match_the_numpy_ring_on_random_sequences():
             sample = child[keep]
         assert 0.05 < got.mean() < 0.95  # both answers occur
         assert np.diff(runs.ptr).max() <= window  # at most W runs kept per sequence
+
+
+def test_run_history_of_a_shown_prefix_answers_like_the_ring_of_it():
+    """RunHistory.of_shown (the optimiser's replanned tail starts after a shown
+    prefix): the same revisit answers as a ring filled with that prefix."""
+    from videosprites.motion.revisit import RingHistory, RunHistory
+
+    rng = np.random.default_rng(8)
+    for window, k0, m in ((1, 0, 1), (5, 3, 5), (17, 40, 12), (30, 7, 30)):
+        start = int(rng.integers(0, 50))
+        shown = np.where(rng.random(m) < 0.7, start + np.arange(m), rng.integers(0, 60, m)).astype(np.int32)
+        ring = np.full((1, window), -1, np.int32)
+        ring[0, (k0 + np.arange(m)) % window] = shown
+        runs, ref = RunHistory.of_shown(shown, k0, window), RingHistory(ring)
+        child = np.arange(0, 80, dtype=np.int32)
+        beam_of = np.zeros(child.shape[0], np.int32)
+        step = k0 + m
+        assert np.array_equal(runs.revisited(beam_of, child, step), ref.revisited(beam_of, child, step))
+        nxt = np.array([shown[-1] + 1], np.int32)  # one natural step more, then the test again
+        runs, ref = runs.advance(beam_of[:1], nxt, step), ref.advance(beam_of[:1], nxt, step)
+        assert np.array_equal(runs.revisited(beam_of, child, step + 1), ref.revisited(beam_of, child, step + 1))

@@ -30,7 +30,7 @@ from ..errors import InputError
 from ..similarity.graph import TransitionGraph
 from .objective import Objective
 from .replay import stretch_revisits
-from .revisit import RingHistory
+from .revisit import RunHistory
 
 #: Longest stretch a move replaces, frames.
 MAX_STRETCH = 60
@@ -260,8 +260,8 @@ def objective_beam(graph: TransitionGraph, velocity: np.ndarray, objective: Obje
     ``after`` = (a, shown, p): plan frames a … L−1 only, after frames 0 … a−1
     showed ``shown`` ((a,) int), the last at p ((2,) float64), returning
     (L − a,) int64; None: (L,) int64 from frame 0 at the script's start. The
-    revisit term is carried as each state's ring of its last W samples
-    (:class:`~videosprites.motion.revisit.RingHistory`)."""
+    revisit term is carried as each state's last W samples
+    (:class:`~videosprites.motion.revisit.RunHistory`, as in beam search)."""
     vel, n, deg = np.asarray(velocity, np.float64), objective.frames, np.diff(graph.indptr)
     rho, window, lo, hi = objective.replay or (0.0, 1, 0, 0)
     if after is None:
@@ -272,12 +272,12 @@ def objective_beam(graph: TransitionGraph, velocity: np.ndarray, objective: Obje
         cost = objective.frame_costs(np.zeros(s.size, np.int64), p, vel[s], s)
         keep = np.argsort(cost, kind="stable")[:beam]
         s, p, cost = s[keep], p[keep], cost[keep]
-        trail, ring = [(np.full(s.size, -1), s)], RingHistory(_ring(s[:, None], 0, window))
+        trail, recent = [(np.full(s.size, -1), s)], RunHistory.seed(s.astype(np.int32), window)
     else:
         first, shown, p0 = after
         s, p, cost, trail = np.array([shown[-1]], np.int64), np.asarray(p0, np.float64).reshape(1, 2), np.zeros(1), []
-        ring = RingHistory(_ring(np.asarray(shown, np.int64)[None, max(first - window, 0):],
-                                 max(first - window, 0), window))
+        k0 = max(first - window, 0)
+        recent = RunHistory.of_shown(np.asarray(shown)[k0:], k0, window)
     tcost = graph.cost.astype(np.float64)
     for k in range(first, n):
         d = deg[s]
@@ -287,25 +287,16 @@ def objective_beam(graph: TransitionGraph, velocity: np.ndarray, objective: Obje
         q = p[parent] + vel[j]
         c = cost[parent] + tcost[e] + objective.frame_costs(np.full(j.size, k), q, vel[j], j)
         if rho > 0 and lo <= k < hi:
-            c += rho * ring.revisited(parent, j, k)
+            c += rho * recent.revisited(parent.astype(np.int32), j.astype(np.int32), k)
         pick = _merged_best(j, q, c, beam, merge)
         s, p, cost = j[pick], q[pick], c[pick]
-        ring = ring.advance(parent[pick], s.astype(np.int32), k) if rho > 0 else ring
+        recent = recent.advance(parent[pick].astype(np.int32), s.astype(np.int32), k) if rho > 0 else recent
         trail.append((parent[pick], s))
     b, out = int(np.argmin(cost)), []
     for parent, samples in trail[::-1]:
         out.append(int(samples[b]))
         b = int(parent[b])
     return np.array(out[::-1], np.int64)
-
-
-def _ring(shown: np.ndarray, k0: int, window: int) -> np.ndarray:
-    """(B, W) int32 rings (:mod:`videosprites.motion.revisit`) of sequences whose
-    frames k0 … k0+M−1 showed ``shown`` ((B, M) int, M ≤ W): column k mod W
-    holds frame k's sample, −1 where nothing was shown."""
-    out = np.full((shown.shape[0], window), -1, np.int32)
-    out[:, (k0 + np.arange(shown.shape[1])) % window] = shown
-    return out
 
 
 def _merged_best(j: np.ndarray, q: np.ndarray, c: np.ndarray, beam: int, merge: float) -> np.ndarray:

@@ -121,6 +121,14 @@ class RunHistory:
         return cls(np.arange(n + 1, dtype=np.int64), sample.astype(np.int32), np.zeros(n, np.int32),
                    sample, window)
 
+    @classmethod
+    def of_shown(cls, shown: np.ndarray, k0: int, window: int) -> "RunHistory":
+        """One sequence that showed ``shown`` ((M,) int, M ≥ 1) at frames k0 … k0+M−1."""
+        shown = np.asarray(shown, np.int64)
+        new = np.flatnonzero(np.r_[True, shown[1:] != shown[:-1] + 1])  # first frame of each run
+        return cls(np.array([0, new.size], np.int64), shown[new].astype(np.int32),
+                   (k0 + new).astype(np.int32), shown[-1:].astype(np.int32), window)
+
     def revisited(self, beam_of: np.ndarray, sample: np.ndarray, step: int) -> np.ndarray:
         """(n,) bool: ``sample[q]`` (n,) int32 at frame ``step`` after beam
         ``beam_of[q]`` repeats one of that beam's last W samples."""

@@ -63,9 +63,11 @@ class LocalServer(ThreadingHTTPServer):
         return self._served
 
     def _count(self, step: int) -> None:
+        """A connection starts (+1) or ends (−1)."""
         with self._count_lock:
             self._handling += step
-            self._served += step < 0
+            if step < 0:
+                self._served += 1
 
     def process_request(self, request, client_address):
         if not self._slots.acquire(timeout=SLOT_WAIT_S):
