@@ -124,3 +124,16 @@ def test_labels_survive_a_full_disk_byte_for_byte(full):
     assert_clean_error(proc, "no space left")
     assert (folder / "labels.jsonl").read_bytes() == labels
     assert os.stat(folder / "labels.jsonl").st_size == len(labels)
+
+
+def test_an_output_is_refused_before_the_work(full):
+    """``-o`` is checked for room when the command starts (here a file and a
+    folder output in folders that do not exist yet), not after a long search."""
+    from videosprites import _outputs
+    from videosprites.errors import DiskFullError
+
+    folder = full(0)
+    for check in (lambda p: _outputs.check_file(p / "s.json"), lambda p: _outputs.check_folder(p, "frames")):
+        with pytest.raises(DiskFullError, match="no space left.*nothing was changed"):
+            check(folder / "new" / "deeper")
+    assert not (folder / "new").exists()

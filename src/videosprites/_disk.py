@@ -57,9 +57,12 @@ def is_disk_full(exc: BaseException) -> bool:
 
 
 def check_space(target: str | os.PathLike, need: int) -> None:
-    """Raise DiskFullError unless the file system of ``target``'s folder has
-    ``need`` + :data:`MARGIN` bytes free."""
+    """Raise DiskFullError unless the file system of ``target``'s folder (or
+    its nearest existing ancestor) has ``need`` + :data:`MARGIN` bytes free."""
     target = Path(target)
-    free = shutil.disk_usage(target.parent).free
+    folder = Path(os.path.abspath(target.parent))
+    while not folder.exists() and folder != folder.parent:  # a folder -o is yet to make
+        folder = folder.parent
+    free = shutil.disk_usage(folder).free
     if free < need + MARGIN:
         raise DiskFullError(disk_full_message(target, free=free, need=need + MARGIN))

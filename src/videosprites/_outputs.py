@@ -8,6 +8,9 @@ did not make (docs/how-it-works.md, "Outputs").
 * A **folder** output (PNG frames, the player bundle) may be new, an empty
   folder, or a folder that carries the marker of its kind and holds nothing but
   the files of that kind; it is built beside the target and swapped in.
+
+Either is refused at once, before any work, where its file system has less than
+:data:`_disk.MARGIN` free (the write itself checks again as it goes).
 """
 from __future__ import annotations
 
@@ -33,7 +36,8 @@ def _refuse(path: Path, why: str) -> ParameterError:
 
 
 def check_file(path: str | os.PathLike, *, inputs=()) -> Path:
-    """``path`` if a file output may be written there, else ParameterError."""
+    """``path`` if a file output may be written there and its file system has
+    room to start, else ParameterError or DiskFullError."""
     path = Path(path)
     if path.is_dir():
         raise _refuse(path, "is a folder, not a file")
@@ -44,13 +48,20 @@ def check_file(path: str | os.PathLike, *, inputs=()) -> Path:
     for src in inputs:
         if src is not None and Path(src).exists() and path.exists() and os.path.samefile(src, path):
             raise _refuse(path, "is an input of this command")
+    _disk.check_space(path, 0)
     return path
 
 
 def check_folder(path: str | os.PathLike, kind: str) -> Path:
     """``path`` if a ``kind`` folder (see :data:`FOLDER_KINDS`) may be put
-    there, else ParameterError."""
-    path = Path(path)
+    there and its file system has room to start, else ParameterError or
+    DiskFullError."""
+    path = _folder_rule(Path(path), kind)
+    _disk.check_space(path, 0)
+    return path
+
+
+def _folder_rule(path: Path, kind: str) -> Path:
     if path.is_symlink() or (path.exists() and not path.is_dir()):
         raise _refuse(path, "exists and is not a folder")
     if path.exists() and Path.cwd().resolve().is_relative_to(path.resolve()):
@@ -81,7 +92,7 @@ def publish_folder(tmp: Path, path: Path, kind: str) -> None:
     marker = FOLDER_KINDS[kind][0]
     path = Path(os.path.abspath(path))
     (tmp / marker).touch()
-    check_folder(path, kind)
+    _folder_rule(path, kind)
     old = None
     if path.exists():
         old = _store.temp_name(path)
