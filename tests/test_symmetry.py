@@ -9,7 +9,7 @@ import pytest
 
 from videosprites.errors import ParameterError
 from videosprites.extraction.canvas import resample_stack
-from videosprites.extraction.symmetry import VARIANTS, add_variants, matrix, transform_image
+from videosprites.extraction.symmetry import VARIANTS, add_variants, matrix, transform_crops, transform_image
 from videosprites.library import SpriteLibrary
 from videosprites.synth import load_pose
 
@@ -49,6 +49,20 @@ def test_the_matrices_are_the_square_group_and_match_the_pixel_operation():
         np.testing.assert_allclose([x, y], mats[k] @ (np.array([5, 1]) - [3, 2]) + centre_out)
     stack = rng.integers(0, 255, (3, 6, 6, 4), dtype=np.uint8)
     assert all(np.array_equal(transform_image(stack, k)[1], transform_image(stack[1], k)) for k in range(8))
+
+
+def test_transform_crops_equals_transform_image_of_each_crop_on_random_shapes():
+    rng = np.random.default_rng(3)
+    shapes = rng.integers(1, 9, (30, 2))
+    crops = [rng.integers(0, 256, (h, w, 4), dtype=np.uint8) for h, w in shapes]
+    offsets = np.r_[0, np.cumsum([c.size for c in crops])]
+    flat = np.concatenate([c.ravel() for c in crops])
+    for k in range(8):
+        want = np.concatenate([transform_image(c, k).ravel() for c in crops])
+        assert np.array_equal(transform_crops(flat, offsets, shapes, k), want)
+    block = np.zeros(2 * flat.size, np.uint8)
+    transform_crops(flat, offsets, shapes, 5, out=block[flat.size:])
+    assert not block[:flat.size].any() and np.array_equal(block[flat.size:], transform_crops(flat, offsets, shapes, 5))
 
 
 def test_variant_velocities_are_the_transformed_truth(clip, topdown):

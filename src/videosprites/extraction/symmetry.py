@@ -25,6 +25,7 @@ import dataclasses
 from typing import Callable
 
 import numpy as np
+from numba import njit, prange
 
 from ..errors import ParameterError
 from ..library import SpriteLibrary
@@ -87,11 +88,42 @@ def transform_centre(centre: np.ndarray, shape: np.ndarray, variant: int) -> tup
     return c, hw
 
 
-def _crops(lib: SpriteLibrary, variant: int) -> np.ndarray:
-    """(P,) uint8: every crop of ``lib`` under ``variant``, concatenated in sample order."""
-    if variant == 0:
-        return lib.crops
-    return np.concatenate([transform_image(lib.crop(i), variant).ravel() for i in range(lib.n)])
+@njit(parallel=True, cache=True)
+def _transform_crops(pixels, offsets, shapes, t, fx, fy, out):
+    for s in prange(shapes.shape[0]):
+        h, w, base = shapes[s, 0], shapes[s, 1], offsets[s] // 4
+        oh, ow = (w, h) if t else (h, w)
+        for y in range(oh):
+            yy = oh - 1 - y if fy else y
+            row = base + y * ow
+            for x in range(ow):
+                xx = ow - 1 - x if fx else x
+                out[row + x] = pixels[base + ((xx * w + yy) if t else (yy * w + xx))]
+
+
+def transform_crops(crops: np.ndarray, offsets: np.ndarray, shapes: np.ndarray, variant: int,
+                    out: np.ndarray | None = None) -> np.ndarray:
+    """Every crop of a concatenated crop buffer under ``variant``, in one pass.
+
+    Parameters
+    ----------
+    crops : (P,) uint8 ndarray, the (h, w, 4) crops concatenated (``SpriteLibrary.crops``).
+    offsets : (N + 1,) int64 ndarray, start of each crop in ``crops``.
+    shapes : (N, 2) int ndarray, (h, w) of each crop.
+    variant : id in :data:`VARIANTS`.
+    out : (P,) uint8 ndarray to write into (e.g. a variant's block of a larger
+        buffer), or None for a new one.
+
+    Returns
+    -------
+    (P,) uint8 ndarray: crop s at ``offsets[s]`` equals
+    ``transform_image(crop_s, variant).ravel()`` (same size; a transpose swaps h and w).
+    """
+    t, fx, fy = VARIANTS[variant]
+    out = np.empty_like(crops) if out is None else out
+    _transform_crops(crops.view(np.uint32), np.asarray(offsets, np.int64), np.asarray(shapes, np.int64),
+                     bool(t), bool(fx), bool(fy), out.view(np.uint32))   # one RGBA pixel per uint32
+    return out
 
 
 def add_variants(lib: SpriteLibrary, symmetry: str, *,
@@ -122,11 +154,15 @@ def add_variants(lib: SpriteLibrary, symmetry: str, *,
     n, centre = lib.n, lib.position - lib.crop_origin
     parts = [_variant_arrays(lib, centre, k) for k in ids]
     joined = {name: np.concatenate([p[name] for p in parts]) for name in parts[0]}
+    size = lib.crops.size
+    crops = np.empty(len(ids) * size, np.uint8)
+    for k, v in enumerate(ids):
+        transform_crops(lib.crops, lib.crop_offsets, lib.crop_shapes, v, out=crops[k * size:(k + 1) * size])
     sizes = np.concatenate([[0]] + [np.diff(lib.crop_offsets)] * len(ids))
     step = int(lib.run.max()) + 1
     stack = np.zeros((len(ids) * n, *lib.stack.shape[1:]), np.uint8)
     out = dataclasses.replace(
-        lib, **joined, crop_offsets=np.cumsum(sizes).astype(np.int64),
+        lib, **joined, crops=crops, crop_offsets=np.cumsum(sizes).astype(np.int64),
         run=np.concatenate([lib.run + k * step for k in range(len(ids))]).astype(np.int32),
         frame=np.tile(lib.frame, len(ids)), area=np.tile(lib.area, len(ids)),
         flags=np.tile(lib.flags, len(ids)), light=np.tile(lib.light, len(ids)),
@@ -142,8 +178,8 @@ def add_variants(lib: SpriteLibrary, symmetry: str, *,
 
 
 def _variant_arrays(lib: SpriteLibrary, centre: np.ndarray, variant: int) -> dict:
-    """crops, crop_shapes, crop_origin, position and velocity of ``variant``."""
+    """crop_shapes, crop_origin, position and velocity of ``variant``."""
     c, hw = transform_centre(centre, lib.crop_shapes, variant)
     origin = np.round(lib.position - c).astype(np.int32)
-    return {"crops": _crops(lib, variant), "crop_shapes": hw, "crop_origin": origin,
+    return {"crop_shapes": hw, "crop_origin": origin,
             "position": origin + c, "velocity": lib.velocity @ matrix(variant).T}
