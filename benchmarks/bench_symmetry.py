@@ -5,9 +5,15 @@ rough-estimator labels, train and control with defaults, against the same
 stages on the library as filmed; storage and feature time of both; and the 8
 compass commands for 45 frames each, cosine per direction from the rendered
 positions after the fixed 15-frame delay, with every naturalness measure.
+
+``VSPRITES_SYMMETRY_ROOT`` (default /tmp/vsprites-bench) holds the two projects;
+with ``VSPRITES_BENCH_REUSE=1`` a project whose ``build.json`` is there (written
+after its last stage) is reused with the timings recorded then.
 """
 from __future__ import annotations
 
+import json
+import os
 import shutil
 import time
 from pathlib import Path
@@ -18,7 +24,8 @@ from ._harness import median_time, row
 from .bench_beam import mouse_project, naturalness_text
 from .bench_control import COMPASS_SCRIPT
 
-ROOT = Path("/tmp/vsprites-bench")
+ROOT = Path(os.environ.get("VSPRITES_SYMMETRY_ROOT", "/tmp/vsprites-bench"))
+REUSE = os.environ.get("VSPRITES_BENCH_REUSE") == "1"
 
 
 def per_direction_cosine(lib, samples, positions, command, unit, canvas, delay: int) -> list[float]:
@@ -38,6 +45,8 @@ def build(folder: Path, base: Path, symmetry: str) -> dict:
     from videosprites.library import SpriteLibrary
     from videosprites.project import pipeline
 
+    if REUSE and (folder / "build.json").is_file():
+        return json.loads((folder / "build.json").read_text())
     if folder.exists():
         shutil.rmtree(folder)
     folder.mkdir(parents=True)
@@ -53,28 +62,51 @@ def build(folder: Path, base: Path, symmetry: str) -> dict:
         t0 = time.perf_counter()
         step(folder, {}, quiet=True)
         took[step.__name__.split("_")[-1]] = time.perf_counter() - t0
-    return {"seconds": took, "bytes": (folder / "sprites.h5").stat().st_size, "n": lib.n}
+    made = {"seconds": took, "bytes": (folder / "sprites.h5").stat().st_size, "n": lib.n,
+            "candidate_edges": cross_variant_candidates(folder)}
+    (folder / "build.json").write_text(json.dumps(made))
+    return made
+
+
+def cross_variant_candidates(folder: Path) -> list[int] | None:
+    """[candidate transitions, those joining two variants] of ``candidates.h5`` (None: dense path)."""
+    from videosprites.library import SpriteLibrary
+    from videosprites.similarity.candidates import load_candidates
+
+    if not (folder / "candidates.h5").is_file():
+        return None
+    c = load_candidates(folder, features=False)
+    variant = SpriteLibrary.load(folder / "sprites.h5", stack=False).variant
+    return [int(c.indices.shape[0]), int((variant[c.rows()] != variant[c.indices]).sum())]
 
 
 def steer_compass(folder: Path) -> dict:
-    """The compass session's measures, with ``per_direction`` cosines."""
+    """The compass session's measures, with ``per_direction`` cosines, steered as
+    ``vsprite steer`` does at its defaults (the control stage's tables, revisit
+    cost :data:`~videosprites.motion.revisit.REVISIT_COST_TAU` over the 5 s window)."""
     from videosprites.project.script import load_scripting_project
-    from videosprites.motion.control import Controller, build_tables
+    from videosprites.motion.control import Controller
+    from videosprites.motion.quality import revisit_window
+    from videosprites.motion.revisit import REVISIT_COST_TAU
     from videosprites.motion.session import run_commands
-    from videosprites.project.control import load_project
+    from videosprites.project.control import load_project, load_tables
     from videosprites.motion.steer_quality import FIXED_DELAY, steering_measures
 
     lib, graph = load_project(folder, stack=True)
     trained = load_scripting_project(folder)[1]
-    tables = build_tables(graph, lib.velocity)
-    ctl = Controller(lib, graph, tables)
+    tables = load_tables(folder)
+    ctl = Controller(lib, graph, tables, revisit=REVISIT_COST_TAU * graph.tau, window=revisit_window(lib))
     s = run_commands(ctl, COMPASS_SCRIPT)
     m = steering_measures(lib, trained, s.sample, s.position, s.command, tables.unit, canvas=ctl.canvas,
                           names=tables.directions)
     m["per_direction"] = dict(zip(tables.directions, per_direction_cosine(
         lib, s.sample, s.position, s.command, tables.unit, ctl.canvas, FIXED_DELAY)))
-    m["variants_shown"] = int(len(np.unique(lib.variant[s.sample])))
+    shown = lib.variant[s.sample]
+    m["variants_shown"] = int(len(np.unique(shown)))
+    m["variant_changes"] = int((shown[1:] != shown[:-1]).sum())
     m["edges"] = int(graph.n_edges)
+    rows = np.repeat(np.arange(graph.n), np.diff(graph.indptr))
+    m["cross_edges"] = int((lib.variant[rows] != lib.variant[graph.indices]).sum())
     return m
 
 

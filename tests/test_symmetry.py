@@ -9,9 +9,12 @@ import pytest
 
 from videosprites.errors import ParameterError
 from videosprites.extraction.canvas import resample_stack
-from videosprites.extraction.symmetry import VARIANTS, add_variants, matrix, transform_crops, transform_image
+from videosprites.extraction.symmetry import (VARIANTS, add_variants, matrix, transform_crops, transform_image,
+                                              transform_pose)
 from videosprites.library import SpriteLibrary
+from videosprites.similarity.labels import sample_pose
 from videosprites.synth import load_pose
+from videosprites.synth.fish import render_fish
 
 
 @pytest.fixture(scope="module")
@@ -124,3 +127,38 @@ def test_sprites_h5_keeps_the_variant_and_reads_old_files_as_variant_0(clip, tmp
     with pytest.raises(ParameterError, match="--symmetry"):
         add_variants(lib, "sideways")
     assert len(VARIANTS) == 8
+
+
+def _fish_alpha(heading: float, phase: float, bend: float, size: int = 81) -> np.ndarray:
+    """(size, size) alpha of the synthetic fish centred on a square canvas."""
+    c = (size - 1) / 2
+    pose = {"x": c, "y": c, "heading": heading, "phase": phase, "amplitude": 3.0, "bend": bend}
+    (x0, y0), _, alpha = render_fish(pose, 40.0, (size, size))
+    out = np.zeros((size, size), np.float32)
+    out[y0:y0 + alpha.shape[0], x0:x0 + alpha.shape[1]] = alpha
+    return out
+
+
+def test_transform_pose_is_the_pose_of_the_transformed_fish():
+    heading, phase, bend = 0.4, 1.0, 0.004
+    base = _fish_alpha(heading, phase, bend)
+    for k in range(8):
+        h, p = transform_pose(np.array([heading]), np.array([phase]), np.array([k]))
+        flip = np.linalg.det(matrix(k)) < 0
+        seen = transform_image(base[..., None], k)[..., 0]
+        err = np.abs(seen - _fish_alpha(h[0], p[0], -bend if flip else bend)).mean()
+        wrong = np.abs(seen - _fish_alpha(h[0], phase, bend)).mean()   # heading only
+        assert err < 1e-4 and (not flip or wrong > 0.01), (k, err, wrong)
+
+
+def test_sample_pose_heading_follows_the_measured_velocity_in_every_variant(clip, topdown):
+    folder, lib = clip
+    truth = sample_pose(topdown, load_pose(folder / "fish.pose.csv"))
+    moving = np.hypot(*topdown.velocity.T) > 1.0
+    off = np.abs(np.angle(np.exp(1j * (truth["heading"] - np.arctan2(topdown.velocity[:, 1], topdown.velocity[:, 0])))))
+    base = np.median(off[:lib.n][moving[:lib.n]])
+    assert base < 0.35
+    for k in range(1, 8):
+        block = slice(k * lib.n, (k + 1) * lib.n)
+        assert abs(np.median(off[block][moving[block]]) - base) < 1e-9
+        np.testing.assert_array_equal(truth["speed"][block], truth["speed"][:lib.n])

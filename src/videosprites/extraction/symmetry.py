@@ -52,6 +52,28 @@ def matrix(variant: int) -> np.ndarray:
     return np.diag([-1.0 if fx else 1.0, -1.0 if fy else 1.0]) @ swap
 
 
+def transform_pose(heading: np.ndarray, phase: np.ndarray, variant: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The ground-truth pose of variant samples (``vsprite synth`` clips).
+
+    Parameters
+    ----------
+    heading : (N,) float64 ndarray, rad, screen angle (0 = +x, increasing towards +y).
+    phase : (N,) float64 ndarray, body-wave (fish) or gait (legged) phase, rad.
+    variant : (N,) int ndarray, variant id of each sample.
+
+    Returns
+    -------
+    heading' : (N,) float64, the angle of M (cos h, sin h).
+    phase' : (N,) float64 in [0, 2π): phase + π where det M < 0. A reflection
+        mirrors the body across its axis, which puts the fish's lateral wave
+        (and its bend, −bend) and the legged creature's tripods on the other side.
+    """
+    m = np.stack([matrix(k) for k in range(len(VARIANTS))])[np.asarray(variant, np.int64)]
+    d = np.einsum("nab,nb->na", m, np.c_[np.cos(heading), np.sin(heading)])
+    flip = np.linalg.det(m) < 0
+    return np.arctan2(d[:, 1], d[:, 0]), np.mod(np.asarray(phase, np.float64) + np.pi * flip, 2 * np.pi)
+
+
 def transform_image(image: np.ndarray, variant: int) -> np.ndarray:
     """``image`` ((..., H, W, C) ndarray, rows are y) under ``variant``: pixel
     (x, y) moves to M (x − c) + c' about the image centres c, c' (exact: a

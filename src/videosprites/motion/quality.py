@@ -227,7 +227,8 @@ def naturalness_line(m: dict) -> str:
 def pose_jumps(lib: SpriteLibrary, pose: dict, samples: np.ndarray, *, tol=None) -> np.ndarray:
     """(L − 1,) bool: ground truth on a ``vsprite synth`` clip — step k → k+1
     shows a true pose (heading, body phase, speed) that does not follow from the
-    one before, by the definition of the truth labels
+    one before (each sample's pose under its symmetric variant,
+    :func:`videosprites.similarity.labels.sample_pose`), by the definition of the truth labels
     (:func:`videosprites.similarity.labels.pose_close`): a non-natural step a → b is
     acceptable when pose(a) ≈ pose(b − 1) and pose(a + 1) ≈ pose(b), with a
     sample itself standing in for a neighbour outside its run. Natural steps
@@ -240,15 +241,15 @@ def pose_jumps(lib: SpriteLibrary, pose: dict, samples: np.ndarray, *, tol=None)
     samples : (L,) int sample per output frame.
     tol : ``labels.PoseTolerance`` (default: the truth labels' tolerance).
     """
-    from ..similarity.labels import PoseTolerance, _pose_rows, pose_close
+    from ..similarity.labels import PoseTolerance, pose_close, sample_pose
 
     tol = PoseTolerance() if tol is None else tol
     samples = np.asarray(samples, np.int64)
-    row, nxt = _pose_rows(lib.frame, pose["frame"]), lib.has_next()
+    truth, nxt = sample_pose(lib, pose), lib.has_next()
     a, b = samples[:-1], samples[1:]
     a1 = np.where(nxt[a], a + 1, a)
     b0 = np.where((b > 0) & nxt[np.maximum(b - 1, 0)], b - 1, b)
-    ok = pose_close(pose, row[a], row[b0], tol) & pose_close(pose, row[a1], row[b], tol)
+    ok = pose_close(truth, a, b0, tol) & pose_close(truth, a1, b, tol)
     return ~(natural_steps(lib, samples) | ok)
 
 

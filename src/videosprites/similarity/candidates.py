@@ -44,6 +44,12 @@ K_SHARE = 16
 MIN_K = 50
 #: Libraries with more samples than this use candidates by default.
 SPARSE_ABOVE = 4000
+#: Share of each sample's K candidates reserved for the library's other symmetric
+#: variants (``sprites.h5`` ``variant``), split equally among them; the rest are
+#: searched in its own variant. Without it the K nearest of a sample lie almost
+#: all in its own variant (the mouse, topdown: 0.6 % of the edges joined two
+#: variants), so no transition between variants was ever scored.
+VARIANT_SHARE = 0.5
 #: Samples (rows) per resumable block.
 ROW_BLOCK = 2048
 #: Default block with --dask: enough blocks to keep several workers busy.
@@ -93,13 +99,15 @@ class Arrays(NamedTuple):
     velocity: np.ndarray   #: (N, 2) float64, px/frame
     area: np.ndarray       #: (N,) float64
     has_next: np.ndarray   #: (N,) bool, ``SpriteLibrary.has_next()``
+    variant: np.ndarray    #: (N,) uint8 symmetric variant (0 before format_version 3)
 
 
 @functools.lru_cache(maxsize=1)
 def _library_arrays(path: str, mtime_ns: int) -> Arrays:
     with _store.open_checked(path, kind="sprites", format_version=SPRITES_VERSION,
                              datasets=("stack", "velocity", "area", "run", "frame")) as f:
-        return Arrays(f["stack"][()], f["velocity"][()], f["area"][()], successors_in(f))
+        variant = f["variant"][()] if "variant" in f else np.zeros(f["area"].shape[0], np.uint8)
+        return Arrays(f["stack"][()], f["velocity"][()], f["area"][()], successors_in(f), variant)
 
 
 def library_arrays(path: str | os.PathLike) -> Arrays:
@@ -170,11 +178,74 @@ def _check_options(k: int | None, block: int) -> None:
         raise ParameterError(f"block must be a whole number ≥ 1, got {block!r}; try {ROW_BLOCK}")
 
 
+def variant_quota(k: int, variants: int, *, share: float = VARIANT_SHARE) -> tuple[int, int]:
+    """Candidates per sample searched in its own variant and in each other one.
+
+    Parameters
+    ----------
+    k : int, candidates per sample (≥ 1).
+    variants : int, symmetric variants in the library (≥ 1).
+    share : float in [0, 1), part of ``k`` reserved for the other variants.
+
+    Returns
+    -------
+    (own, other) : ints with own + (variants − 1)·other = k, other ≥ 1 when
+    there are other variants and ``k`` allows it (K = 300, 8 variants: 153 and 21).
+    """
+    if variants < 2:
+        return int(k), 0
+    other = max(1, int(k * share) // (variants - 1)) if k >= variants else 0
+    return int(k) - other * (variants - 1), other
+
+
+def variant_candidates(desc: np.ndarray, has_next: np.ndarray, variant: np.ndarray, k: int, *,
+                       share: float = VARIANT_SHARE, block: int = 1024) -> tuple[np.ndarray, np.ndarray]:
+    """``prune.candidate_transitions`` with a quota per symmetric variant: for
+    each sample i with a successor, its ``own`` nearest transitions i→j inside
+    its variant and its ``other`` nearest in each other variant
+    (:func:`variant_quota`), by the same descriptor distance
+    ‖t_i − u_j‖² (the transitions still face the same features and classifier).
+
+    Parameters
+    ----------
+    desc : (N, F) float32 ndarray, ``prune.descriptors``.
+    has_next : (N,) bool ndarray; a natural successor stays inside its variant.
+    variant : (N,) int ndarray, variant id of each sample.
+    k : int, candidates per sample (≥ 1), besides the natural successor.
+
+    Returns
+    -------
+    indptr : (N + 1,) int64 ndarray; indices : (E,) int32 ndarray, CSR with
+    row i's j ascending (one variant: equal to ``prune.candidate_transitions``).
+    """
+    if int(k) != k or k < 1:
+        raise ParameterError(f"candidates must be a whole number ≥ 1, got {k!r}; try {DEFAULT_K}")
+    rows, t, cols, u = prune.transition_descriptors(desc, np.asarray(has_next, bool))
+    row_var, col_var = np.asarray(variant)[rows], np.asarray(variant)[cols]
+    ids = np.unique(row_var)
+    own, other = variant_quota(int(k), len(ids), share=share)
+    pairs_i, pairs_j = [], []
+    for a in ids:
+        ra = np.flatnonzero(row_var == a)
+        for b in ids:
+            cb = np.flatnonzero(col_var == b)
+            # inside a variant the natural successor cols[m] of rows[m] has the same position m
+            exclude = np.arange(ra.shape[0]) if a == b else None
+            nn = prune.nearest(t[ra], u[cb], own if a == b else other, exclude=exclude, block=block)
+            pairs_i.append(np.repeat(rows[ra], nn.shape[1]))
+            pairs_j.append(cols[cb][nn].reshape(-1))
+    i, j = np.concatenate(pairs_i), np.concatenate(pairs_j)
+    order = np.lexsort((j, i))
+    counts = np.bincount(i, minlength=has_next.shape[0])
+    return np.concatenate([[0], np.cumsum(counts)]).astype(np.int64), j[order].astype(np.int32)
+
+
 def _search(lib: Arrays, params: dict) -> tuple[np.ndarray, np.ndarray]:
-    """The candidate lists (indptr, indices) of the descriptor search (:mod:`videosprites.similarity.prune`)."""
+    """The candidate lists (indptr, indices) of the descriptor search
+    (:mod:`videosprites.similarity.prune`), with :func:`variant_candidates`' quotas."""
     thumbs = prune.thumbnails(lib.stack, side=params["thumb"])
     desc = prune.descriptors(thumbs, lib.velocity, lib.area, components=params["components"])
-    return prune.candidate_transitions(desc, lib.has_next, params["k"])
+    return variant_candidates(desc, lib.has_next, lib.variant, params["k"], share=params["variant_share"])
 
 
 def _setup(indptr: np.ndarray, indices: np.ndarray, block: int):
@@ -280,7 +351,7 @@ def compute_candidates(folder: str | os.PathLike, *, k: int | None = None, block
             k = default_k(lib.area.shape[0]) if k is None else k
             params = {"k": int(k), "block": int(block), "min_speed": float(min_speed), "thumb": prune.THUMB,
                       "components": prune.COMPONENTS, "weights": list(prune.WEIGHTS), "align": ALIGN,
-                      "angle": ANGLE}
+                      "angle": ANGLE, "variant_share": VARIANT_SHARE}
             lists = _search(lib, params)    # deterministic: equal to a partial file's lists
             if client is None:
                 library_side(src)           # the kernels' inputs, made while the file is hashed

@@ -253,7 +253,8 @@ def _circular(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def pose_close(pose: dict, a: np.ndarray, b: np.ndarray, tol: PoseTolerance) -> np.ndarray:
-    """(M,) bool: pose rows a and b agree in heading, speed and phase within ``tol``."""
+    """(M,) bool: pose rows a and b agree in heading, speed and phase within ``tol``
+    (rows of ``synth.load_pose`` or samples of :func:`sample_pose`)."""
     return ((_circular(pose["heading"][a], pose["heading"][b]) <= tol.heading)
             & (np.abs(pose["speed"][a] - pose["speed"][b]) <= tol.speed)
             & (_circular(pose["phase"][a], pose["phase"][b]) <= tol.phase))
@@ -290,14 +291,30 @@ def truth_labels(lib, pose: dict, *, n_pairs: int = N_PAIRS, seed: int = 0,
     """
     if not margin >= 1:
         raise ParameterError(f"margin must be ≥ 1, got {margin!r}")
-    row = _pose_rows(lib.frame, pose["frame"])
+    truth = sample_pose(lib, pose)
     rng = np.random.default_rng(seed)
     i, j = candidate_pairs(lib.has_next(), rng=rng)
     def both(t: PoseTolerance) -> np.ndarray:
-        return pose_close(pose, row[i], row[j - 1], t) & pose_close(pose, row[i + 1], row[j], t)
+        return pose_close(truth, i, j - 1, t) & pose_close(truth, i + 1, j, t)
 
     good, near = both(tol), both(tol.scaled(margin))
     return _balanced(i, j, np.flatnonzero(good), np.flatnonzero(~near), n_pairs, rng, "truth")
+
+
+def sample_pose(lib, pose: dict) -> dict:
+    """The true pose of every sample: its source frame's row of ``pose``, heading
+    and phase under the sample's symmetric variant
+    (:func:`videosprites.extraction.symmetry.transform_pose`).
+
+    Returns
+    -------
+    dict of (N,) float64 ndarrays ``heading``, ``speed``, ``phase``, indexed by sample.
+    """
+    from ..extraction.symmetry import transform_pose
+
+    row = _pose_rows(lib.frame, pose["frame"])
+    heading, phase = transform_pose(pose["heading"][row], pose["phase"][row], lib.variant)
+    return {"heading": heading, "speed": np.asarray(pose["speed"][row], np.float64), "phase": phase}
 
 
 def _pose_rows(frames: np.ndarray, pose_frames: np.ndarray) -> np.ndarray:
