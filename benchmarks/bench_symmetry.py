@@ -107,7 +107,24 @@ def steer_compass(folder: Path) -> dict:
     m["edges"] = int(graph.n_edges)
     rows = np.repeat(np.arange(graph.n), np.diff(graph.indptr))
     m["cross_edges"] = int((lib.variant[rows] != lib.variant[graph.indices]).sum())
+    m["body_offset_deg"] = body_offset(lib, s.sample, np.flatnonzero(lib.variant == 0))
     return m
+
+
+def body_offset(lib, shown: np.ndarray, footage: np.ndarray) -> list[float]:
+    """[median angle (degrees) between the body heading (``turns.body_headings``) and
+    the velocity over the frames of ``shown`` that move (≥ 1.5 px/frame), the same over
+    the samples ``footage``]: a sprite sliding sideways reads far above the footage's."""
+    from videosprites.motion.turns import body_headings, heading_difference
+
+    heads = body_headings(lib, np.r_[shown, footage])
+
+    def median(idx):
+        v = lib.velocity[idx]
+        idx = idx[np.hypot(*v.T) >= 1.5]
+        v = lib.velocity[idx]
+        return round(float(np.degrees(np.median(heading_difference(heads[idx], np.arctan2(v[:, 1], v[:, 0]))))), 1)
+    return [median(np.asarray(shown)), median(footage)]
 
 
 def _steer_text(m: dict) -> str:
@@ -127,8 +144,10 @@ def run(quick: bool) -> list[dict]:
                 f"sprites.h5 {sym['bytes'] / 2**20:.0f} MiB; variants {sym['seconds']['variants']:.1f} s "
                 f"+ write {sym['seconds']['save']:.1f} s",
                 f"{plain['bytes'] / 2**20:.0f} MiB as filmed", f"{sym['bytes'] / plain['bytes']:.1f}× storage",
-                notes="crops and stack stored transformed (exact flips/transposes)"),
-            row("symmetry", f"features stage, mouse topdown N={sym['n']} (candidates, default K) vs N={plain['n']} "
+                notes="crops and stack stored transformed (exact flips/transposes; the crops of a variant "
+                      "in one numba pass, extraction.symmetry.transform_crops)"),
+            row("symmetry", f"features stage, mouse topdown N={sym['n']} (candidates, default K, a quota in every "
+                f"variant) vs N={plain['n']} "
                 "as filmed (dense)", f"{feat['topdown']:.1f} s", f"{feat['none']:.1f} s",
                 f"{feat['topdown'] / feat['none']:.1f}× time for 8× samples (64× pairs)",
                 notes="labels {:.1f} s vs {:.1f} s, train {:.1f} s vs {:.1f} s, control {:.1f} s vs {:.1f} s".format(
@@ -137,8 +156,14 @@ def run(quick: bool) -> list[dict]:
     ours, ref = steer_compass(ROOT / "mouse-topdown"), steer_compass(ROOT / "mouse-none")
     rows.append(row("symmetry", "steer 8 directions × 45 frames, mouse, rendered positions after 15 frames",
                     _steer_text(ours), "as filmed: " + _steer_text(ref), "",
-                    notes=f"topdown: {naturalness_text(ours)}, {ours['variants_shown']} variants shown, "
-                          f"{ours['edges']} edges, {ours['segments_stalled']}/8 stalled; as filmed: "
-                          f"{naturalness_text(ref)}, {ref['edges']} edges; targets mean cos ≥ 0.85, every "
-                          "direction ≥ 0.7, loops ≤ 2 %, back-steps ≤ 1 %, natural run ≥ 8"))
+                    notes=f"vsprite steer defaults (revisit cost); topdown: {naturalness_text(ours)}, "
+                          f"{ours['variants_shown']} variants shown, {ours['variant_changes']} variant changes, "
+                          f"{ours['edges']} edges of which {ours['cross_edges']} join two variants "
+                          f"({sym['candidate_edges'][1]} of {sym['candidate_edges'][0]} candidates), "
+                          f"{ours['segments_stalled']}/8 stalled, body axis to motion median "
+                          f"{ours['body_offset_deg'][0]}° (footage {ours['body_offset_deg'][1]}°); as filmed: "
+                          f"{naturalness_text(ref)}, {ref['edges']} edges, {ref['segments_stalled']}/8 stalled, "
+                          f"body to motion {ref['body_offset_deg'][0]}°; targets mean cos ≥ 0.85, every "
+                          "direction ≥ 0.7, repeats ≤ 1 %, loops ≤ 2 %, back-steps ≤ 1 %, natural run ≥ 8, "
+                          "replayed within 5 s ≤ 5 %"))
     return rows
