@@ -313,7 +313,9 @@ def sample_pose(lib, pose: dict) -> dict:
     from ..extraction.symmetry import transform_pose
 
     row = _pose_rows(lib.frame, pose["frame"])
-    heading, phase = transform_pose(pose["heading"][row], pose["phase"][row], lib.variant)
+    variant = getattr(lib, "variant", None)    # a library-like object without variants: all 0
+    heading, phase = transform_pose(pose["heading"][row], pose["phase"][row],
+                                    np.zeros(row.shape[0], np.int64) if variant is None else variant)
     return {"heading": heading, "speed": np.asarray(pose["speed"][row], np.float64), "phase": phase}
 
 
