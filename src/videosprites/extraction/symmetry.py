@@ -25,6 +25,7 @@ import dataclasses
 from typing import Callable
 
 import numpy as np
+from numba import njit, prange
 
 from ..errors import ParameterError
 from ..library import SpriteLibrary
@@ -49,6 +50,28 @@ def matrix(variant: int) -> np.ndarray:
     t, fx, fy = VARIANTS[variant]
     swap = np.array([[0.0, 1.0], [1.0, 0.0]]) if t else np.eye(2)
     return np.diag([-1.0 if fx else 1.0, -1.0 if fy else 1.0]) @ swap
+
+
+def transform_pose(heading: np.ndarray, phase: np.ndarray, variant: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The ground-truth pose of variant samples (``vsprite synth`` clips).
+
+    Parameters
+    ----------
+    heading : (N,) float64 ndarray, rad, screen angle (0 = +x, increasing towards +y).
+    phase : (N,) float64 ndarray, body-wave (fish) or gait (legged) phase, rad.
+    variant : (N,) int ndarray, variant id of each sample.
+
+    Returns
+    -------
+    heading' : (N,) float64, the angle of M (cos h, sin h).
+    phase' : (N,) float64 in [0, 2π): phase + π where det M < 0. A reflection
+        mirrors the body across its axis, which puts the fish's lateral wave
+        (and its bend, −bend) and the legged creature's tripods on the other side.
+    """
+    m = np.stack([matrix(k) for k in range(len(VARIANTS))])[np.asarray(variant, np.int64)]
+    d = np.einsum("nab,nb->na", m, np.c_[np.cos(heading), np.sin(heading)])
+    flip = np.linalg.det(m) < 0
+    return np.arctan2(d[:, 1], d[:, 0]), np.mod(np.asarray(phase, np.float64) + np.pi * flip, 2 * np.pi)
 
 
 def transform_image(image: np.ndarray, variant: int) -> np.ndarray:
@@ -87,11 +110,42 @@ def transform_centre(centre: np.ndarray, shape: np.ndarray, variant: int) -> tup
     return c, hw
 
 
-def _crops(lib: SpriteLibrary, variant: int) -> np.ndarray:
-    """(P,) uint8: every crop of ``lib`` under ``variant``, concatenated in sample order."""
-    if variant == 0:
-        return lib.crops
-    return np.concatenate([transform_image(lib.crop(i), variant).ravel() for i in range(lib.n)])
+@njit(parallel=True, cache=True)
+def _transform_crops(pixels, offsets, shapes, t, fx, fy, out):
+    for s in prange(shapes.shape[0]):
+        h, w, base = shapes[s, 0], shapes[s, 1], offsets[s] // 4
+        oh, ow = (w, h) if t else (h, w)
+        for y in range(oh):
+            yy = oh - 1 - y if fy else y
+            row = base + y * ow
+            for x in range(ow):
+                xx = ow - 1 - x if fx else x
+                out[row + x] = pixels[base + ((xx * w + yy) if t else (yy * w + xx))]
+
+
+def transform_crops(crops: np.ndarray, offsets: np.ndarray, shapes: np.ndarray, variant: int,
+                    out: np.ndarray | None = None) -> np.ndarray:
+    """Every crop of a concatenated crop buffer under ``variant``, in one pass.
+
+    Parameters
+    ----------
+    crops : (P,) uint8 ndarray, the (h, w, 4) crops concatenated (``SpriteLibrary.crops``).
+    offsets : (N + 1,) int64 ndarray, start of each crop in ``crops``.
+    shapes : (N, 2) int ndarray, (h, w) of each crop.
+    variant : id in :data:`VARIANTS`.
+    out : (P,) uint8 ndarray to write into (e.g. a variant's block of a larger
+        buffer), or None for a new one.
+
+    Returns
+    -------
+    (P,) uint8 ndarray: crop s at ``offsets[s]`` equals
+    ``transform_image(crop_s, variant).ravel()`` (same size; a transpose swaps h and w).
+    """
+    t, fx, fy = VARIANTS[variant]
+    out = np.empty_like(crops) if out is None else out
+    _transform_crops(crops.view(np.uint32), np.asarray(offsets, np.int64), np.asarray(shapes, np.int64),
+                     bool(t), bool(fx), bool(fy), out.view(np.uint32))   # one RGBA pixel per uint32
+    return out
 
 
 def add_variants(lib: SpriteLibrary, symmetry: str, *,
@@ -122,11 +176,15 @@ def add_variants(lib: SpriteLibrary, symmetry: str, *,
     n, centre = lib.n, lib.position - lib.crop_origin
     parts = [_variant_arrays(lib, centre, k) for k in ids]
     joined = {name: np.concatenate([p[name] for p in parts]) for name in parts[0]}
+    size = lib.crops.size
+    crops = np.empty(len(ids) * size, np.uint8)
+    for k, v in enumerate(ids):
+        transform_crops(lib.crops, lib.crop_offsets, lib.crop_shapes, v, out=crops[k * size:(k + 1) * size])
     sizes = np.concatenate([[0]] + [np.diff(lib.crop_offsets)] * len(ids))
     step = int(lib.run.max()) + 1
     stack = np.zeros((len(ids) * n, *lib.stack.shape[1:]), np.uint8)
     out = dataclasses.replace(
-        lib, **joined, crop_offsets=np.cumsum(sizes).astype(np.int64),
+        lib, **joined, crops=crops, crop_offsets=np.cumsum(sizes).astype(np.int64),
         run=np.concatenate([lib.run + k * step for k in range(len(ids))]).astype(np.int32),
         frame=np.tile(lib.frame, len(ids)), area=np.tile(lib.area, len(ids)),
         flags=np.tile(lib.flags, len(ids)), light=np.tile(lib.light, len(ids)),
@@ -142,8 +200,8 @@ def add_variants(lib: SpriteLibrary, symmetry: str, *,
 
 
 def _variant_arrays(lib: SpriteLibrary, centre: np.ndarray, variant: int) -> dict:
-    """crops, crop_shapes, crop_origin, position and velocity of ``variant``."""
+    """crop_shapes, crop_origin, position and velocity of ``variant``."""
     c, hw = transform_centre(centre, lib.crop_shapes, variant)
     origin = np.round(lib.position - c).astype(np.int32)
-    return {"crops": _crops(lib, variant), "crop_shapes": hw, "crop_origin": origin,
+    return {"crop_shapes": hw, "crop_origin": origin,
             "position": origin + c, "velocity": lib.velocity @ matrix(variant).T}
