@@ -127,10 +127,14 @@ def test_threshold_select_matches_argpartition():
 def random_step(rng, n=40, nb=300):
     """A random scoring step: graph, velocities, path, beams; and the numpy
     twin's cost and finished flag of every candidate (beam-major, edge order)."""
-    from videosprites.motion.beam_kernels import Step
+    from videosprites.motion.beam_kernels import Step, by_cost
 
     dense = np.where(rng.random((n, n)) < 0.3, rng.random((n, n)), np.inf)
+    dense[rng.random((n, n)) < 0.05] = 0.5  # ties of T within rows
     graph = TransitionGraph.from_dense(dense)
+    indices, tcost = by_cost(graph.indptr, graph.indices, graph.cost.astype(float))
+    assert all(np.all(np.diff(tcost[a:b]) >= 0) for a, b in zip(graph.indptr[:-1], graph.indptr[1:]))
+    graph = TransitionGraph(graph.indptr, indices, tcost, graph.alive)
     velocity = rng.normal(0, 4, (n, 2))
     velocity[0] = 0.0  # still sample: neutral angle
     path = make_path(rng.uniform(0, 200, (6, 2)), (200, 200))
@@ -142,8 +146,8 @@ def random_step(rng, n=40, nb=300):
     offs = np.concatenate([[0], np.cumsum(deg)]).astype(np.int64)
     acost = heading_error(velocity[:, None], path.angles()[None])
     geom = np.ascontiguousarray(np.concatenate([path.starts.T, path.ends.T]))
-    step = Step(bs, bx, by, bseg, bcost, offs, (graph.indptr, graph.indices, graph.cost.astype(float),
-                                                velocity, acost, geom, W1, W2))
+    step = Step(bs, bx, by, bseg, bcost, offs, (graph.indptr, graph.indices, graph.cost, velocity, acost,
+                                                geom, W1, W2, np.hypot(*velocity.T).max()))
     b = np.repeat(np.arange(nb), deg)
     e = np.concatenate([np.arange(graph.indptr[s], graph.indptr[s + 1]) for s in bs])
     j = graph.indices[e]

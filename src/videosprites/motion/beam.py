@@ -14,11 +14,13 @@ distance to the segment (see :mod:`videosprites.motion.path`), |angle| ∈ [0, �
 
 Every step expands all out-edges of all kept partial sequences, scores them in
 numba and keeps the ``beam`` cheapest: a pilot on a few beams bounds the cost
-of the ``beam``-th, the scoring kernel keeps only candidates under the bound,
+of the ``beam``-th, the scoring kernel keeps only candidates under the bound
+(and, with each row's edges in ascending T, stops a beam at its first edge
+whose T alone passes the bound),
 and a threshold-select (no sort; see :mod:`videosprites.motion.select`) picks
 among those (:mod:`videosprites.motion.beam_kernels`); only int32 back-pointers
 and sample ids are stored per step. Ties are
-broken by candidate order (beam order, then edge order), so results are
+broken by candidate order (beam order, then edge order by T, then by index), so results are
 deterministic and equal to the numpy ``argpartition`` reference selection.
 """
 from __future__ import annotations
@@ -29,7 +31,7 @@ import numba
 import numpy as np
 
 from .. import _progress
-from .beam_kernels import Step, cheapest, expand, merge_keep, owners
+from .beam_kernels import Step, by_cost, cheapest, expand, merge_keep, owners
 from .select import select_argpartition, select_threshold
 from ..errors import ParameterError
 from ..similarity.graph import TransitionGraph
@@ -244,13 +246,17 @@ def _steps(graph, velocity, acost, geom, path, w1, w2, beam, limit, kernels, qui
     """The search loop; ``kernels`` = (selection, history class), ``keep`` =
     (merge px, revisit cost ρ, window W)."""
     merge, revisit, _ = keep
+    # each row's edges in ascending T, so scoring stops at the bound (tie order: T, then index)
+    graph = TransitionGraph(graph.indptr, *by_cost(graph.indptr, graph.indices, graph.cost.astype(np.float64)),
+                            graph.alive, graph.info)
     beams, parent = _seeds(graph, acost, path, w1, beam, kernels, keep)
     # kept candidates' (cost, index), reused: fresh pages every step cost page faults
     buffers = (np.empty(0), np.empty(0, np.int64))
     trail = [(parent, beams.sample)]
     best = (np.inf, -1, -1, -1)  # (cost, step, parent beam, sample) of the best finished
     stopped = "step limit"
-    problem = (graph.indptr, graph.indices, graph.cost.astype(np.float64), velocity, acost, geom, w1, w2)
+    problem = (graph.indptr, graph.indices, graph.cost, velocity, acost, geom, w1, w2,
+               float(np.hypot(*velocity.T).max()))
     with _progress.bar(total=limit, desc="beam search", unit="step", quiet=quiet) as bar:
         for step in range(1, limit + 1):
             deg = (graph.indptr[beams.sample + 1] - graph.indptr[beams.sample])

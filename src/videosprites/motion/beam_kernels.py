@@ -41,8 +41,18 @@ def _advance(x, y, seg, vx, vy, sx, sy, ex, ey):
 _T_EPS = 1e-9
 
 
+def by_cost(indptr: np.ndarray, indices: np.ndarray, cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(indices, cost) of a CSR graph with each row's edges in ascending cost
+    (ties: the original order), as :func:`score` needs them to stop early.
+
+    indptr : (N + 1,) int64; indices : (E,) int32; cost : (E,) float64."""
+    row = np.repeat(np.arange(indptr.shape[0] - 1), np.diff(indptr))
+    order = np.lexsort((cost, row))
+    return np.ascontiguousarray(indices[order]), np.ascontiguousarray(cost[order])
+
+
 @njit(cache=True, parallel=True)
-def score(bs, bx, by, bseg, bcost, offs, indptr, indices, tcost, vel, acost, geom, w1, w2, bound,
+def score(bs, bx, by, bseg, bcost, offs, indptr, indices, tcost, vel, acost, geom, w1, w2, vmax, bound,
           nchunks, out_cost, out_at, count, done, done_at):
     """Score every candidate (beam b, edge e), candidate index ``offs[b]`` + its
     edge's rank, and keep those not finishing the path with total cost ≤
@@ -53,7 +63,13 @@ def score(bs, bx, by, bseg, bcost, offs, indptr, indices, tcost, vel, acost, geo
 
     bs, bseg : (B,) int32; bx, by, bcost : (B,) float64; offs : (B + 1,) int64;
     out_cost : (E,) float64, out_at : (E,) int64 for E = offs[B]; count :
-    (nchunks,) int64; done : (B,) float64, done_at : (B,) int64.
+    (nchunks,) int64; done : (B,) float64, done_at : (B,) int64. Each row of
+    the graph must list its edges in ascending ``tcost`` (:func:`by_cost`):
+    a beam that cannot reach the end of the path this step (its projection on
+    the last segment is more than ``vmax``, the fastest sample's speed, from
+    the end) stops at its first edge with bcost + T > ``bound``, as every
+    later edge costs at least as much (the other terms are ≥ 0 and
+    floating-point addition of them is monotone), so the kept set is unchanged.
 
     Per beam the projection t and the cross product c of its position on its
     segment (direction d) are computed once; a move v then has t + v·d/|d|²
@@ -62,7 +78,9 @@ def score(bs, bx, by, bseg, bcost, offs, indptr, indices, tcost, vel, acost, geo
     division, no loop. Candidates near or past the end take :func:`_advance`.
     """
     sx, sy, ex, ey = geom[0], geom[1], geom[2], geom[3]
-    nb = bs.shape[0]
+    nb, last = bs.shape[0], geom.shape[1] - 1
+    lx, ly = ex[last] - sx[last], ey[last] - sy[last]
+    reach = vmax / np.sqrt(lx * lx + ly * ly) + 1e-6  # most t on the last segment a move adds
     for ch in prange(nchunks):
         p0 = offs[ch * nb // nchunks]
         p = p0
@@ -72,7 +90,11 @@ def score(bs, bx, by, bseg, bcost, offs, indptr, indices, tcost, vel, acost, geo
             inv = 1.0 / (dx * dx + dy * dy)
             rx, ry = bx[b] - sx[g], by[b] - sy[g]
             tb, cb, base = (rx * dx + ry * dy) * inv, dx * ry - dy * rx, bcost[b]
+            tl = ((bx[b] - sx[last]) * lx + (by[b] - sy[last]) * ly) / (lx * lx + ly * ly)
+            stop = bound if tl + reach < 1.0 else np.inf  # no edge can finish: stop at the bound
             for e in range(indptr[bs[b]], indptr[bs[b] + 1]):
+                if base + tcost[e] > stop:
+                    break
                 j = indices[e]
                 vx, vy = vel[j, 0], vel[j, 1]
                 t = tb + (vx * dx + vy * dy) * inv
@@ -171,7 +193,8 @@ def owners(pick, offs):
 class Step:
     """Inputs of one step's scoring: the kept beams (sample, x, y, seg, cost:
     (B,) arrays), ``offs`` (B + 1,) int64 first candidate index per beam, and
-    the fixed ``problem`` = (indptr, indices, tcost, velocity, acost, geom, w1, w2)."""
+    the fixed ``problem`` = (indptr, indices, tcost, velocity, acost, geom, w1, w2,
+    vmax), rows in ascending tcost (:func:`by_cost`), vmax the fastest speed (px/frame)."""
 
     sample: np.ndarray
     x: np.ndarray
