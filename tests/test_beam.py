@@ -193,6 +193,36 @@ def test_bounded_cheapest_equals_the_reference_also_when_the_pilot_misses(monkey
         assert np.array_equal(got[2], ref[2]) and np.array_equal(got[3], ref[3])
 
 
+def test_fused_children_equal_owners_expand_and_the_revisit_test():
+    """children (one numba pass) gives what owners + expand + the run
+    history's revisit test give, on random picks of a random step."""
+    from videosprites.motion.beam_kernels import children, expand, owners
+    from videosprites.motion.revisit import RunHistory
+
+    rng = np.random.default_rng(21)
+    step, _, _, _ = random_step(rng, nb=400)
+    indptr, indices, _, velocity, _, geom = step.problem[:6]
+    pick = np.sort(rng.choice(step.offs[-1], 900, replace=False)).astype(np.int64)
+    cost = rng.random(pick.shape[0])
+    history = RunHistory.seed(step.sample, 5)
+    for k in range(1, 4):  # a few frames of natural steps and jumps
+        nxt = np.where(rng.random(step.sample.shape[0]) < 0.6, step.sample + 1,
+                       rng.integers(0, 40, step.sample.shape[0])).astype(np.int32)
+        history = history.advance(np.arange(step.sample.shape[0], dtype=np.int32), nxt, k)
+    beam_of = owners(pick, step.offs)
+    edge_of = indptr[step.sample[beam_of]] + pick - step.offs[beam_of]
+    want = expand(pick, beam_of, edge_of, step.x, step.y, step.seg, indices, velocity, geom)
+    shown = history.revisited(beam_of, want[0], 4)
+    assert 0 < shown.mean() < 1
+    for rho in (0.0, 0.7):
+        got = children(pick, cost, step.offs, step.sample, step.x, step.y, step.seg, indptr, indices, velocity,
+                       geom, (history.ptr, history.start, history.frame), 4, 5, rho)
+        assert np.array_equal(got[0], beam_of)
+        for a, b in zip(got[1:5], want):
+            assert np.array_equal(a, b)
+        assert np.array_equal(got[5], cost + rho * shown)
+
+
 def test_search_selections_agree_on_random_graph():
     rng = np.random.default_rng(11)
     n = 300
@@ -209,6 +239,11 @@ def test_search_selections_agree_on_random_graph():
     assert np.array_equal(a.samples, again.samples)  # deterministic
     wide = beam_search(graph, velocity, path, w1=W1, w2=W2, beam=2000)
     assert wide.cost <= a.cost + 1e-9  # a wider beam never does worse here
+    for rho in (0.5, 3.0):  # with a revisit cost: fused pass and runs against the ring
+        a = beam_search(graph, velocity, path, w1=W1, w2=W2, beam=500, revisit=rho, window=30)
+        b = beam_search(graph, velocity, path, w1=W1, w2=W2, beam=500, revisit=rho, window=30,
+                        selection="argpartition")
+        assert np.array_equal(a.samples, b.samples) and a.cost == b.cost and a.finished
 
 
 def test_step_limit_returns_partial_with_flag():

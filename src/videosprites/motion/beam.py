@@ -31,7 +31,7 @@ import numba
 import numpy as np
 
 from .. import _progress
-from .beam_kernels import Step, by_cost, cheapest, expand, merge_keep, owners
+from .beam_kernels import Step, by_cost, cheapest, children, expand, merge_keep, owners
 from .select import select_argpartition, select_threshold
 from ..errors import ParameterError
 from ..similarity.graph import TransitionGraph
@@ -297,19 +297,39 @@ def _next_beams(pick, cost, offs, beams, graph, velocity, geom, beam, keep, sele
     each that shows a sample of its parent's history pays ρ; with ``merge`` > 0
     only the cheapest of each (sample, segment, merge-px cell) is kept; then the
     ``beam`` cheapest of those."""
-    merge, revisit, _ = keep
-    beam_of = owners(pick, offs)
-    edge_of = graph.indptr[beams.sample[beam_of]] + pick - offs[beam_of]
-    s, x, y, seg = expand(pick, beam_of, edge_of, beams.x, beams.y, beams.seg, graph.indices,
-                           velocity, geom)
-    if revisit > 0:
-        cost = cost + revisit * beams.history.revisited(beam_of, s, step)
+    merge, revisit, window = keep
+    if select is select_argpartition:
+        beam_of, s, x, y, seg, cost = _children_reference(pick, cost, offs, beams, graph, velocity, geom,
+                                                          revisit, step)
+    else:
+        h = beams.history
+        runs = (h.ptr, h.start, h.frame) if revisit > 0 else _NO_RUNS
+        beam_of, s, x, y, seg, cost = children(pick, cost, offs, beams.sample, beams.x, beams.y, beams.seg,
+                                               graph.indptr, graph.indices, velocity, geom, runs, step,
+                                               window, revisit)
+    if merge > 0:
+        cost = np.where(merge_keep(s, seg, x, y, cost, merge), cost, np.inf)
     if merge > 0 or revisit > 0:
-        ok = merge_keep(s, seg, x, y, cost, merge) if merge > 0 else np.ones(s.shape[0], bool)
-        sub = select(np.where(ok, cost, np.inf), beam)
+        sub = select(cost, beam)
         s, x, y, seg, cost, beam_of = s[sub], x[sub], y[sub], seg[sub], cost[sub], beam_of[sub]
     history = beams.history.advance(beam_of, s, step) if revisit > 0 else None
     return _Beams(s, x, y, seg, cost, history), beam_of
+
+
+#: The (ptr, start, frame) passed to :func:`~.beam_kernels.children` without a revisit cost.
+_NO_RUNS = (np.zeros(1, np.int64), np.zeros(0, np.int32), np.zeros(0, np.int32))
+
+
+def _children_reference(pick, cost, offs, beams, graph, velocity, geom, revisit, step):
+    """:func:`~.beam_kernels.children` step by step (owners, expand, the
+    history's revisit test), for the numpy reference search."""
+    beam_of = owners(pick, offs)
+    edge_of = graph.indptr[beams.sample[beam_of]] + pick - offs[beam_of]
+    s, x, y, seg = expand(pick, beam_of, edge_of, beams.x, beams.y, beams.seg, graph.indices,
+                          velocity, geom)
+    if revisit > 0:
+        cost = cost + revisit * beams.history.revisited(beam_of, s, step)
+    return beam_of, s, x, y, seg, cost
 
 
 def _finish(trail, best, beams, step, stopped) -> Result:

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
+from .revisit import shown_before
 from .select import select_argpartition, select_threshold
 
 #: Every PILOT-th beam is scored first to bound the k-th cheapest cost.
@@ -172,6 +173,31 @@ def merge_keep(sample, seg, x, y, cost, q):
             if j != -1:
                 keep[j] = False
     return keep
+
+
+@njit(cache=True)
+def children(pick, cost, offs, bsample, bx, by, bseg, indptr, indices, vel, geom, history, step, window,
+             revisit):
+    """The picked candidates (sorted indices ``pick`` (n,) int64, costs (n,))
+    as new states in one pass: owner beam (n,) int32, sample (n,) int32, x,
+    y (n,) float64, segment (n,) int32, and the cost plus ``revisit`` when the
+    sample is among the beam's last ``window`` frames (``history`` = a
+    :class:`~.revisit.RunHistory`'s (ptr, start, frame)): what :func:`owners`,
+    :func:`expand` and ``RunHistory.revisited`` give, fused."""
+    n = pick.shape[0]
+    s, nseg, beam_of = np.empty(n, np.int32), np.empty(n, np.int32), np.empty(n, np.int32)
+    x, y, c = np.empty(n), np.empty(n), np.empty(n)
+    b = 0
+    for q in range(n):
+        while offs[b + 1] <= pick[q]:
+            b += 1
+        j = indices[indptr[bsample[b]] + pick[q] - offs[b]]
+        x[q], y[q], nseg[q], _, _ = _advance(bx[b], by[b], bseg[b], vel[j, 0], vel[j, 1],
+                                             geom[0], geom[1], geom[2], geom[3])
+        s[q], beam_of[q], c[q] = j, b, cost[q]
+        if revisit > 0:
+            c[q] += revisit * shown_before(history[0], history[1], history[2], b, j, step, window)
+    return beam_of, s, x, y, nseg, c
 
 
 @njit(cache=True)

@@ -45,6 +45,21 @@ def _run_end(frame, r, last, step, continued):
     return step if continued else step - 1
 
 
+@njit(cache=True, inline="always")
+def shown_before(ptr, start, frame, b, s, step, window):
+    """Sample ``s`` is among the frames step − W … step − 1 of beam ``b``
+    (runs newest first until one ends before the window)."""
+    last, lo = ptr[b + 1] - 1, step - window
+    for r in range(last, ptr[b] - 1, -1):
+        end = _run_end(frame, r, last, step, False)
+        if end < lo:
+            return False
+        off = s - start[r]
+        if 0 <= off <= end - frame[r] and frame[r] + off >= lo:
+            return True
+    return False
+
+
 @njit(cache=True, parallel=True)
 def revisited_runs(ptr, start, frame, beam_of, sample, step, window):
     """(n,) bool: candidate q (``sample[q]`` at frame ``step`` after beam
@@ -54,18 +69,8 @@ def revisited_runs(ptr, start, frame, beam_of, sample, step, window):
     first frame of each run, oldest first; beam_of, sample : (n,) int32.
     """
     out = np.zeros(sample.shape[0], np.bool_)
-    lo = step - window
     for q in prange(sample.shape[0]):
-        b, s = beam_of[q], sample[q]
-        last = ptr[b + 1] - 1
-        for r in range(last, ptr[b] - 1, -1):
-            end = _run_end(frame, r, last, step, False)
-            if end < lo:
-                break
-            off = s - start[r]
-            if 0 <= off <= end - frame[r] and frame[r] + off >= lo:
-                out[q] = True
-                break
+        out[q] = shown_before(ptr, start, frame, beam_of[q], sample[q], step, window)
     return out
 
 
