@@ -62,12 +62,16 @@ def naturalness_text(m: dict) -> str:
 
 def search(folder: str, maze: str, beam: int, selection: str, jump_cost: float | None = 2.0,
            turn_cost: float = 4.0, revisit: float = 6.0, repeat: int = REPEAT) -> dict:
-    """``repeat`` searches (run in a child process) on the synthesis graph with
+    """``repeat`` searches (run in a child process, on one numba thread: two
+    are slower on the shared 2-core machine) on the synthesis graph with
     ``jump_cost`` and ``turn_cost`` (None: the trained graph) and the revisit
     cost ``revisit`` (all in τ): median compute seconds and the outcome."""
     import time
 
+    import numba
     import numpy as np
+
+    numba.set_num_threads(1)
 
     from videosprites.motion.beam import beam_search, default_weights
     from videosprites.project.script import load_scripting_project
@@ -173,6 +177,7 @@ def run(quick: bool) -> list[dict]:
         print("bench_beam: ../shared/data/mouse_openfield_dlc.mp4 is missing or `vsprite make` failed; skipped")
         return []
     maze, beam = (QUICK_MAZE, 5_000) if quick else (MAZE, 50_000)
+    load = os.getloadavg()[0]
     ours, _, mem = in_child("benchmarks.bench_beam:search", folder=str(folder), maze=maze, beam=beam,
                             selection="threshold")
     ref, _, ref_mem = in_child("benchmarks.bench_beam:search", folder=str(folder), maze=maze,
@@ -184,7 +189,8 @@ def run(quick: bool) -> list[dict]:
                 f"transitions), beam {beam:,}, maze with 4 turns → {ours['frames']} frames "
                 f"({out_s:.1f} s at 30 fps)",
                 f"{ours['seconds']:.2f} s = {ours['frames'] / ours['seconds']:.0f} frames/s "
-                f"({out_s / ours['seconds']:.1f}× real time)",
+                f"({out_s / ours['seconds']:.2f}× real time, 1 thread, load average {load:.1f} → "
+                f"{os.getloadavg()[0]:.1f})",
                 f"numpy references (argpartition, revisit ring) {ref['seconds']:.2f} s = "
                 f"{ref['frames'] / ref['seconds']:.0f} "
                 f"frames/s, peak {fmt_mem(ref_mem)}",

@@ -126,6 +126,28 @@ def test_a_jump_between_sprites_that_do_not_overlap_is_cut():
     assert alpha_overlap(lib, 1, 6) < BLEND_MIN_OVERLAP < 0.9 and alpha_overlap(lib, 1, 6) == alpha_overlap(lib, 6, 1)
     ghost, _ = blend_plan(lib, np.array([0, 1, 6, 7, 8]), 2, min_overlap=BLEND_MIN_OVERLAP)
     assert (ghost == -1).all()
-    ghost, _ = blend_plan(lib, np.array([0, 1, 6, 7, 8]), 2)  # the player's rule: heading only
+    ghost, _ = blend_plan(lib, np.array([0, 1, 6, 7, 8]), 2)  # heading only
     assert ghost.tolist() == [-1, -1, 2, 3, -1]
     assert S == lib.crop(6).shape[0]
+
+
+def test_overlap_cuts_per_edge_cut_what_blend_plan_cuts():
+    """The web player's per-edge flags: every edge i → j as a two-frame
+    sequence; a flagged jump has no ghost under the overlap rule, an unflagged
+    one the same ghost as without it; natural successors are never flagged."""
+    from test_quality import ellipse
+    from videosprites.render.blend import BLEND_MIN_OVERLAP, overlap_cuts
+    from videosprites.similarity.graph import TransitionGraph
+
+    lib = toy_library(np.tile([1.0, 0.0], (10, 1)), [0] * 5 + [1] * 5)
+    for i in range(5, 10):
+        lib.crops[lib.crop_offsets[i]:lib.crop_offsets[i + 1]] = ellipse(0.0, a=3.0, b=3.0).reshape(-1)
+    graph = TransitionGraph.from_dense(np.zeros((10, 10)))  # every i → j
+    cut = overlap_cuts(lib, graph)
+    assert cut.shape == (100,) and 0 < cut.sum() < 100
+    for e, (i, j) in enumerate(zip(np.repeat(np.arange(10), 10), graph.indices)):
+        thin, _ = blend_plan(lib, np.array([i, j]), 1, min_overlap=BLEND_MIN_OVERLAP)
+        plain, _ = blend_plan(lib, np.array([i, j]), 1)
+        assert (thin[1] == -1 and plain[1] >= 0) == bool(cut[e]), (i, j)
+        if j == i + 1 and lib.has_next()[i]:
+            assert not cut[e]

@@ -117,7 +117,9 @@ def test_screenshot_shows_the_sprite_over_the_plate(page, bundle, tmp_path):
 
 @pytest.mark.browser
 def test_js_controller_makes_the_same_choices_and_fades_as_python(page, bundle):
-    from videosprites.render.blend import DEFAULT_BLEND, blend_plan
+    """Same samples, positions, ghosts and weights as the Python controller and
+    the rendered files' blend_plan, whose overlap cut changes the toy's ghosts."""
+    from videosprites.render.blend import BLEND_MIN_OVERLAP, DEFAULT_BLEND, blend_plan
 
     lib, graph, tables, index = bundle
     _open(page, index)
@@ -131,9 +133,12 @@ def test_js_controller_makes_the_same_choices_and_fades_as_python(page, bundle):
     py = run_commands(ctl, [(tables.index(d), n) for d, n in SCRIPT])
     assert js["samples"] == py.sample.tolist()
     assert (js["x"], js["y"]) == tuple(py.position[-1])
-    ghost, weight = blend_plan(lib, np.r_[ctl.start, py.sample], DEFAULT_BLEND)  # the start's step too
+    shown = np.r_[ctl.start, py.sample]  # the start's step too
+    ghost, weight = blend_plan(lib, shown, DEFAULT_BLEND, min_overlap=BLEND_MIN_OVERLAP)
     assert [g for g, _ in js["ghosts"]] == ghost[1:].tolist() and (ghost >= 0).sum() > 10
     np.testing.assert_allclose([w for _, w in js["ghosts"]], weight[1:], atol=1e-12)
+    unless_thin, _ = blend_plan(lib, shown, DEFAULT_BLEND)
+    assert not np.array_equal(unless_thin, ghost)  # the overlap cut matters here
 
 
 @pytest.mark.browser

@@ -67,7 +67,8 @@ def blend_plan(lib, samples: np.ndarray, frames: int, *, max_turn: float | None 
         ``lib.velocity``) is not faded; None: fade every jump.
     min_overlap : with ``max_turn``, neither is a jump whose sprites overlap
         less than this (:func:`alpha_overlap` of a + 1 and b; rendered files
-        use :data:`BLEND_MIN_OVERLAP`); None: no such test (the web player's rule).
+        and the web player (:func:`overlap_cuts`) use :data:`BLEND_MIN_OVERLAP`);
+        None: no such test.
 
     Returns
     -------
@@ -119,6 +120,23 @@ def alpha_overlap(lib, a: int, b: int) -> float:
         layer[y0:y0 + c.shape[0], x0:x0 + c.shape[1]] = c
     union = layers.max(axis=0).sum()
     return float(layers.min(axis=0).sum() / union) if union > 0 else 0.0
+
+
+def overlap_cuts(lib, graph) -> np.ndarray:
+    """(E,) bool per edge i → j of ``graph``: a jump (not i's natural
+    successor) whose sprites overlap less than :data:`BLEND_MIN_OVERLAP`
+    (:func:`alpha_overlap` of i + 1, or i at the end of its run, and j), so
+    :func:`blend_plan` with ``min_overlap`` cuts it; the web player reads it
+    per edge (each distinct pair measured once)."""
+    has_next = lib.has_next()
+    row = np.repeat(np.arange(graph.n), np.diff(graph.indptr))
+    would = np.where(has_next[row], row + 1, row)
+    jump = ~(has_next[row] & (graph.indices == row + 1))
+    pairs, inverse = np.unique(np.stack([would[jump], graph.indices[jump]], 1), axis=0, return_inverse=True)
+    thin = np.array([alpha_overlap(lib, a, b) < BLEND_MIN_OVERLAP for a, b in pairs], bool)
+    out = np.zeros(graph.n_edges, bool)
+    out[jump] = thin[inverse.ravel()] if pairs.size else False
+    return out
 
 
 def add_at(layer: np.ndarray, src: np.ndarray, ix: int, iy: int, weight: float) -> None:

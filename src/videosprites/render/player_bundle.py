@@ -8,8 +8,10 @@ Bundle contents:
 * ``plate.png`` — the background plate;
 * ``vsprite-data.js`` — ``window.VSPRITE_DATA = {meta, arrays}``: the transition
   graph (CSR), per-sample atlas rectangles, centroid anchors and velocities, and
-  the choice vectors of the value tables, the last sample of each sample's run
-  (for the cross-fade of jumps, :mod:`videosprites.render.blend`; ``meta.blend`` frames)
+  the choice vectors of the value tables, the last sample of each sample's run,
+  each sample's heading and, per edge, whether its sprites overlap too little
+  to fade (for the cross-fade of jumps, :mod:`videosprites.render.blend`;
+  ``meta.blend`` frames)
   as little-endian base64 (a script, not a ``fetch``, because Chromium blocks
   fetch from ``file://`` pages).
 
@@ -27,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import _outputs
-from .blend import DEFAULT_BLEND, check_blend, run_last
+from .blend import BLEND_MIN_OVERLAP, DEFAULT_BLEND, check_blend, overlap_cuts, run_last
 from ..motion.quality import revisit_window
 from ..motion.revisit import REVISIT_COST_TAU
 from ..motion.turns import BLEND_MAX_TURN, body_headings
@@ -86,13 +88,14 @@ def bundle_data(lib, graph: TransitionGraph, tables: ControlTables, rects: np.nd
             "unit": tables.unit.tolist(), "lead_in": tables.lead_in, "start": start,
             "start_position": [float(v) for v in lib.position[start]], "edges": "wrap",
             "atlas": "atlas.png", "plate": "plate.png", "params": tables.params, "blend": int(blend),
-            "blend_max_turn": float(BLEND_MAX_TURN), "revisit": float(revisit_cost * graph.tau),
+            "blend_max_turn": float(BLEND_MAX_TURN), "blend_min_overlap": float(BLEND_MIN_OVERLAP), "revisit": float(revisit_cost * graph.tau),
             "revisit_window": revisit_window(lib)}
     arrays = {"indptr": _b64(graph.indptr, "<i4"), "indices": _b64(graph.indices, "<i4"),
               "cost": _b64(graph.cost, "<f4"), "rect": _b64(rects, "<i4"),
               "anchor": _b64(anchor, "<f8"), "velocity": _b64(lib.velocity, "<f8"),
               "choice": _b64(constrained, "<f8"), "free": _b64(free, "<f8"),
-              "last": _b64(run_last(lib.has_next()), "<i4"), "heading": _b64(body_headings(lib), "<f8")}
+              "last": _b64(run_last(lib.has_next()), "<i4"), "heading": _b64(body_headings(lib), "<f8"),
+              "overlap_cut": _b64(overlap_cuts(lib, graph), "<i4")}
     return {"meta": meta, "arrays": arrays}
 
 

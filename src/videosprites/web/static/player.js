@@ -15,7 +15,9 @@
  * sample of a's run), w = 1 − m / (blend + 1); a jump inside a fade starts anew.
  * A jump whose heading (A.heading, radians mod 2π, videosprites.motion.turns)
  * turns more than M.blend_max_turn from min(a + 1, last[a]) to b is cut: no
- * ghost until the next jump.
+ * ghost until the next jump. So is one whose edge has A.overlap_cut set: its
+ * sprites overlap less than M.blend_min_overlap (blend.overlap_cuts), the
+ * rule of rendered files.
  * Like Controller(revisit=M.revisit, window=M.revisit_window), a successor shown
  * in the last revisit_window frames costs M.revisit more (videosprites.motion.revisit).
  *
@@ -91,9 +93,11 @@
     return Math.min(d, 2 * Math.PI - d);
   }
 
-  /* The ghost after stepping from sample a to j (see the header). */
-  function fade(a, j) {
-    if (!(j === a + 1 && a + 1 <= A.last[a])) { state._left = turn(a, j) > M.blend_max_turn ? -1 : a; state._m = 0; }
+  /* The ghost after stepping from sample a to j along edge e (see the header). */
+  function fade(a, j, e) {
+    if (!(j === a + 1 && a + 1 <= A.last[a])) {
+      state._left = turn(a, j) > M.blend_max_turn || A.overlap_cut[e] ? -1 : a; state._m = 0;
+    }
     state._m += 1;
     if (state._left < 0 || state._m > M.blend) { state.ghost = -1; state.ghostWeight = 0; return; }
     state.ghost = Math.min(state._left + state._m, A.last[state._left]);
@@ -110,21 +114,21 @@
     const off = d < 0 ? 0 : (d * (K + 1) + state.freeLeft) * N;
     const lo = A.indptr[state.sample], hi = A.indptr[state.sample + 1];
     if (hi <= lo) throw new Error("dead end at sample " + state.sample);
-    let best = Infinity, pick = A.indices[lo];
+    let best = Infinity, pick = lo;
     for (let e = lo; e < hi; e++) {
       const s = A.cost[e] + c[off + A.indices[e]] + (M.revisit > 0 && seen[A.indices[e]] > 0 ? M.revisit : 0);
-      if (s < best) { best = s; pick = A.indices[e]; }
+      if (s < best) { best = s; pick = e; }
     }
-    return pick;
+    return pick;  // the edge
   }
 
   function stepIndex(d) {
-    const j = choose(d);
+    const e = choose(d), j = A.indices[e];
     state.freeLeft = Math.max(state.freeLeft - 1, 0);
     const vx = A.velocity[2 * j], vy = A.velocity[2 * j + 1];
     state.x = wrap(state.x + vx, W); state.y = wrap(state.y + vy, H);
     state.dx += vx; state.dy += vy;
-    fade(state.sample, j);
+    fade(state.sample, j, e);
     remember(j);
     state.sample = j; state.frame += 1;
     return j;
