@@ -18,9 +18,10 @@ from .bench_beam import mouse_project, naturalness_text
 
 #: The issue's session: each of the 8 directions for 45 frames.
 COMPASS_SCRIPT = [(d, 45) for d in range(8)]
-#: (w1, turn cost per radian, revisit cost), in τ, of the trade-off rows; the last is the default.
-CHOICES = ((6.0, 0.0, 0.0), (6.0, 0.0, 6.0), (1.5, 0.0, 0.0), (1.5, 0.0, 6.0), (1.5, 4.0, 3.0),
-           (1.5, 4.0, 6.0))
+#: (w1, turn cost per radian, revisit cost, jump cost), in τ, of the trade-off rows; the last is the default.
+CHOICES = ((6.0, 0.0, 0.0, 2.0), (6.0, 0.0, 6.0, 2.0), (1.5, 0.0, 0.0, 2.0), (1.5, 0.0, 6.0, 2.0),
+           (1.5, 4.0, 3.0, 2.0), (1.5, 4.0, 6.0, 2.0), (1.0, 4.0, 6.0, 2.0), (1.5, 4.0, 6.0, 6.0),
+           (1.5, 4.0, 6.0, 8.0), (1.5, 4.0, 6.0, 4.0), (1.25, 4.0, 6.0, 3.0), (1.5, 4.0, 6.0, 3.0))
 
 
 def numpy_tables(graph, velocity):
@@ -73,12 +74,15 @@ def compass_rows(lib, trained) -> list[dict]:
     out = []
     old = _steering(lib, trained, trained, COMPASS_SCRIPT, w1=6.0, revisit=0.0)
     heads = body_headings(lib)
-    for w1, turn, revisit in CHOICES:
-        m = _steering(lib, trained, library_graph(trained, lib, turn_cost=turn, heads=heads), COMPASS_SCRIPT,
-                      w1=w1, revisit=revisit)
+    for w1, turn, revisit, jump in CHOICES:
+        m = _steering(lib, trained, library_graph(trained, lib, jump_cost=jump, turn_cost=turn, heads=heads),
+                      COMPASS_SCRIPT, w1=w1, revisit=revisit)
+        per100 = 100 * m["jump_visibility"] / m["mean_natural_run"]  # ≈ visible jumps per 100 frames
         out.append(row("control", f"steer 8 directions × 45 frames, synthesis graph, w1 {w1:g}τ, turn cost "
-                       f"{turn:g}τ/rad, revisit cost {revisit:g}τ"
-                       + (" (default)" if (w1, turn, revisit) == CHOICES[-1] else ""), _steer_text(m),
+                       f"{turn:g}τ/rad, revisit cost {revisit:g}τ, jump cost {jump:g}τ"
+                       + (" (default)" if (w1, turn, revisit, jump) == CHOICES[-1] else ""),
+                       _steer_text(m) + f", natural run {m['mean_natural_run']:.1f}, "
+                       f"≈{per100:.1f} visible jumps per 100 frames",
                        f"trained graph as it is: {_steer_text(old)}; {naturalness_text(old)}",
                        notes=f"{naturalness_text(m)}; per segment {m['segment_progress']}; targets cos ≥ 0.8, "
                              "loops ≤ 2 %, back-steps ≤ 1 %, natural run ≥ 8"))

@@ -400,6 +400,32 @@ def test_control_and_steer_refuse_a_graph_older_than_its_labels(creature_folder,
         assert_clean_error(cli(*args), "labels.jsonl", "vsprite train")
 
 
+def test_steer_and_export_refuse_tables_of_another_jump_cost(creature_folder, tmp_path, cli):
+    """control.h5 records the steering graph's jump cost; tables solved with
+    another (or none recorded, as before STEER_JUMP_COST_TAU) are stale."""
+    import shutil
+
+    from videosprites.errors import StaleError
+    from videosprites.motion.control import STEER_JUMP_COST_TAU
+    from videosprites.project.control import control_inputs, load_project, load_tables
+
+    folder = tmp_path / "p"
+    shutil.copytree(creature_folder, folder)
+    lib, graph = load_project(folder)
+    assert graph.info["jump_cost"] == pytest.approx(STEER_JUMP_COST_TAU * graph.tau)
+    tables = load_tables(folder)
+    tables.check_graph(graph, folder / "control.h5")  # made by make_tables: fresh
+    old = build_tables(synthesis_graph(graph, lib.has_next(), jump_cost=2.0), lib.velocity)
+    for params in (old.params, {k: v for k, v in tables.params.items() if k != "jump_cost"}):
+        with pytest.raises(StaleError, match="vsprite control"):
+            ControlTables(tables.directions, tables.unit, tables.value, tables.free, tables.angle,
+                          params).check_graph(graph, folder / "control.h5")
+    old.save(folder / "control.h5", inputs=control_inputs(folder))
+    for args in (("steer", folder, "--commands", "E:30"), ("export", folder, "-o", tmp_path / "pl")):
+        assert_clean_error(cli(*args), "jump cost", "vsprite control")
+    assert not (tmp_path / "pl").exists()
+
+
 def _measures(lib, graph, tables, session):
     from videosprites.motion.steer_quality import steering_measures
 

@@ -40,7 +40,7 @@ import numpy as np
 
 from .. import _checks, _store
 from .._progress import bar
-from ..errors import InputError, ParameterError
+from ..errors import InputError, ParameterError, StaleError
 from ..similarity.graph import TransitionGraph
 from .bellman import lead_in, value_iteration
 from .revisit import RecentSamples
@@ -60,6 +60,18 @@ NEUTRAL_ANGLE = math.pi / 2
 #: on the mouse check (8 × 45 frames) w1 = 6τ gave cosine 0.99 but a natural
 #: run of 7.5 frames, 1.5τ gives cosine 0.98 and a run of 12 (docs/how-it-works.md).
 W1_PER_MEDIAN_T = 1.5
+#: Cost of each jump of the steering graph, in τ (path synthesis keeps
+#: ``graph.JUMP_COST_TAU`` = 2). Value iteration weighs a one-off jump against
+#: the angle term w1·A paid every frame over a horizon of 1/(1 − α) ≈ 33
+#: frames, so at 2τ leaving footage that drifts 20° off the command for
+#: better-aimed footage paid after about four frames: the mouse's 8 × 45-frame
+#: check jumped every 8.2 frames (cosine 0.939; 65 % of jumps visible, ≈7.8
+#: visible jumps per 100 frames). At 3τ: a run of 15.0, cosine 0.936, 83 %
+#: visible but ≈5.5 per 100 frames (the small jumps go first); at 4τ 16.4
+#: and 0.934, but the synthetic fish's 2000-frame random session fell
+#: below the 0.8 cosine target (0.796); 6τ, 8τ: runs 17–18, cosine 0.90–0.92,
+#: every jump visible (docs/how-it-works.md, "Steering jump cost").
+STEER_JUMP_COST_TAU = 3.0
 
 
 def compass(count: int = 8) -> tuple[str, ...]:
@@ -136,6 +148,16 @@ class ControlTables:
             raise ParameterError(f"unknown direction {name!r}: use one of {', '.join(self.directions)} "
                                  "or '-' for none")
         return self.directions.index(key)
+
+    def check_graph(self, graph: TransitionGraph, path: str | Path) -> None:
+        """StaleError unless these tables (read from ``path``) were solved on a
+        graph with ``graph``'s jump cost (``info["jump_cost"]``, T units; tables
+        from before it was recorded count as stale)."""
+        want, got = float(graph.info.get("jump_cost", 0.0)), self.params.get("jump_cost")
+        if got is None or not math.isclose(float(got), want, rel_tol=1e-9, abs_tol=1e-12):
+            raise StaleError(f"{path} was built for another steering graph (jump cost "
+                             f"{'unrecorded' if got is None else f'{got:.4g}'}, now {want:.4g}): "
+                             f"rerun `{_store.maker(Path(path))}`")
 
     def choice_vectors(self) -> tuple[np.ndarray, np.ndarray]:
         """The per-target terms c(j) whose argmin of T_ij + c(j) is each choice.
@@ -234,7 +256,8 @@ def build_tables(graph: TransitionGraph, velocity: np.ndarray, *, directions: in
     value = np.stack([lead_in(graph, _solved(graph, w1 * angle[d], name, **opts), alpha=alpha,
                               steps=lead_steps) for d, name in enumerate(bar(names, desc="tables", quiet=quiet))])
     params = dict(alpha=alpha, w1=w1, lead_in=lead_steps, tol=tol, max_sweeps=max_sweeps,
-                  min_speed=min_speed, directions=directions)
+                  min_speed=min_speed, directions=directions,
+                  jump_cost=float(graph.info.get("jump_cost", 0.0)))  # T units, see check_graph
     return ControlTables(names, unit, value, free, angle, params, info)
 
 

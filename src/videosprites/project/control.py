@@ -11,7 +11,7 @@ import numpy as np
 
 from .. import _store
 from ..library import SpriteLibrary
-from ..motion.control import FORMAT_VERSION, ControlTables, Controller, build_tables
+from ..motion.control import FORMAT_VERSION, STEER_JUMP_COST_TAU, ControlTables, Controller, build_tables
 from ..motion.quality import naturalness_warnings, revisit_window
 from ..motion.revisit import REVISIT_COST_TAU
 from ..motion.session import parse_commands, run_commands, sequence_json
@@ -29,7 +29,7 @@ def load_project(folder: str | Path, *, stack: bool = False):
     folder, with clear errors (the analysis stack only with ``stack=True``); see
     :func:`.script.load_scripting_project`."""
     lib, graph = load_scripting_project(folder, stack=stack)
-    return lib, library_graph(graph, lib)
+    return lib, library_graph(graph, lib, jump_cost=STEER_JUMP_COST_TAU)
 
 
 def control_inputs(folder: Path) -> dict[str, str]:
@@ -66,7 +66,8 @@ def steer(folder: str | Path, commands: str, *, sampling: str = "greedy", temper
     tables = load_tables(folder)
     script = parse_commands(commands, tables)
     lib, trained = load_scripting_project(folder, stack=True)  # jump visibility compares aligned sprites
-    graph = library_graph(trained, lib)
+    graph = library_graph(trained, lib, jump_cost=STEER_JUMP_COST_TAU)
+    tables.check_graph(graph, Path(folder) / "control.h5")
     ctl = Controller(lib, graph, tables, start=start, sampling=sampling, temperature=temperature,
                      seed=seed, revisit=revisit_cost * graph.tau, window=revisit_window(lib))
     session = run_commands(ctl, script)
@@ -98,5 +99,6 @@ def export_project(folder: str | Path, out_dir: str | Path | None = None, *,
     folder = Path(folder)
     lib, graph = load_project(folder)
     tables = load_tables(folder)
+    tables.check_graph(graph, folder / "control.h5")
     return export_player(lib, graph, tables, Path(out_dir) if out_dir else folder / "out" / "player",
                          start=start)
