@@ -43,9 +43,50 @@ _DIGESTS: dict[tuple, str] = {}
 
 
 def _file_key(path: str | os.PathLike) -> tuple:
-    """(real path, inode, size, mtime): a file's identity while it is not rewritten."""
+    """(real path, inode, size, mtime, ctime): a file's identity while it is not
+    rewritten (any write or ``utime`` sets ctime to now; no tool sets it back)."""
     st = os.stat(path)
-    return os.path.realpath(path), st.st_ino, st.st_size, st.st_mtime_ns
+    return os.path.realpath(path), st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns
+
+
+#: Most files whose digest :func:`folder_digest` remembers (the oldest are dropped).
+DIGEST_CACHE_SIZE = 512
+#: A digest is kept only for a file whose last change (ctime) is this much
+#: older than the hashing: a write in the same clock tick could leave it unchanged.
+RACY_NS = 2_000_000_000
+
+
+def digest_cache_path() -> Path:
+    """The per-user digest cache, ``$XDG_CACHE_HOME/videosprites/digests.json``
+    (default ``~/.cache``): outside the project, which a refused command must leave as it was."""
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "videosprites" / "digests.json"
+
+
+def folder_digest(path: str | os.PathLike) -> str:
+    """:func:`sha256_file`, remembered across processes in
+    :func:`digest_cache_path` (JSON real path → {"key": [inode, size,
+    mtime_ns, ctime_ns], "sha256"}): trusted while the file keeps that key
+    (a write, a rename over it or a ``utime`` changes it), recorded only when
+    the file's ctime is :data:`RACY_NS` older than the hashing. Where the cache
+    cannot be written it just hashes every time."""
+    cache_path, key = digest_cache_path(), _file_key(path)
+    name, stat = key[0], list(key[1:])
+    try:
+        cache = json.loads(cache_path.read_text())
+    except (OSError, ValueError):
+        cache = {}
+    cache = cache if isinstance(cache, dict) else {}
+    entry = cache.get(name)
+    if isinstance(entry, dict) and entry.get("key") == stat and isinstance(entry.get("sha256"), str):
+        return entry["sha256"]
+    started = time.time_ns()
+    digest = sha256_file(path)
+    if stat[3] < started - RACY_NS and _file_key(path) == key:
+        cache.pop(name, None)
+        cache[name] = {"key": stat, "sha256": digest}
+        with contextlib.suppress(OSError, VideoSpritesError):
+            write_json(cache_path, dict(list(cache.items())[-DIGEST_CACHE_SIZE:]))
+    return digest
 
 
 def sha256_file(path: str | os.PathLike) -> str:
@@ -342,7 +383,7 @@ def check_fresh(path: Path, recorded: dict[str, str], folder: Path, *, _seen: se
         if not src.is_file() or name in seen:
             continue
         seen.add(name)
-        if sha256_file(src) != digest:
+        if folder_digest(src) != digest:
             raise StaleError(f"{src} changed after {path.name} was made: rerun `{maker(path)}`")
         # byte for byte the file the stage that made ``path`` read, and verified
         # then: its datasets need not be hashed again in this process
