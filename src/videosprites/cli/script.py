@@ -21,7 +21,7 @@ def _render_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--size", help="canvas WxH (default: the sequence's canvas or the source size)")
     p.add_argument("--overlay", action="store_true", help="draw the path and the achieved trajectory")
     p.add_argument("--fps", type=FPS, help="frame rate (default: the sequence's or the source's)")
-    p.add_argument("--blend", type=whole(0, 60), help="cross-fade N frames after each jump (default 3 for "
+    p.add_argument("--blend", type=whole(0, 60), help="cross-fade N frames after each jump (default 1 for "
                    "a --sequence, 0 for --original)")
 
 

@@ -26,11 +26,12 @@ from ..errors import ParameterError
 from ..motion.steps import natural_steps, run_ids
 from ..motion.turns import BLEND_MAX_TURN, body_headings, heading_difference, jump_samples
 
-#: Default cross-fade length (frames), chosen by measurement on the mouse
-#: (docs/how-it-works.md, "Rendering jumps"): 3 frames bring the largest
-#: frame-to-frame change at a jump near that of natural footage; longer fades
-#: only add ghosting.
-DEFAULT_BLEND = 3
+#: Default cross-fade length (frames), chosen on the mouse maze by
+#: measurement and by eye (docs/how-it-works.md, "Rendering jumps"): jumps
+#: still visible 20 % at N = 1 against 35 % at 3 (60 % without a fade), and on
+#: contact sheets N = 3 holds a translucent second tail for three frames where
+#: N = 1 shows it for one.
+DEFAULT_BLEND = 1
 #: A jump whose two sprites, drawn at one centroid, overlap less than this
 #: (:func:`alpha_overlap`) is cut, not faded: about the 1st percentile of the
 #: mouse's natural frame-to-frame steps (5th: 0.79, median 0.89). On the
