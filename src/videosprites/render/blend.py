@@ -26,11 +26,12 @@ from ..errors import ParameterError
 from ..motion.steps import natural_steps, run_ids
 from ..motion.turns import BLEND_MAX_TURN, body_headings, heading_difference, jump_samples
 
-#: Default cross-fade length (frames), chosen by measurement on the mouse
-#: (docs/how-it-works.md, "Rendering jumps"): 3 frames bring the largest
-#: frame-to-frame change at a jump near that of natural footage; longer fades
-#: only add ghosting.
-DEFAULT_BLEND = 3
+#: Default cross-fade length (frames), chosen on the mouse maze by
+#: measurement and by eye (docs/how-it-works.md, "Rendering jumps"): jumps
+#: still visible 20 % at N = 1 against 35 % at 3 (60 % without a fade), and on
+#: contact sheets N = 3 holds a translucent second tail for three frames where
+#: N = 1 shows it for one.
+DEFAULT_BLEND = 1
 #: A jump whose two sprites, drawn at one centroid, overlap less than this
 #: (:func:`alpha_overlap`) is cut, not faded: about the 1st percentile of the
 #: mouse's natural frame-to-frame steps (5th: 0.79, median 0.89). On the
@@ -67,7 +68,8 @@ def blend_plan(lib, samples: np.ndarray, frames: int, *, max_turn: float | None 
         ``lib.velocity``) is not faded; None: fade every jump.
     min_overlap : with ``max_turn``, neither is a jump whose sprites overlap
         less than this (:func:`alpha_overlap` of a + 1 and b; rendered files
-        use :data:`BLEND_MIN_OVERLAP`); None: no such test (the web player's rule).
+        and the web player (:func:`overlap_cuts`) use :data:`BLEND_MIN_OVERLAP`);
+        None: no such test.
 
     Returns
     -------
@@ -119,6 +121,23 @@ def alpha_overlap(lib, a: int, b: int) -> float:
         layer[y0:y0 + c.shape[0], x0:x0 + c.shape[1]] = c
     union = layers.max(axis=0).sum()
     return float(layers.min(axis=0).sum() / union) if union > 0 else 0.0
+
+
+def overlap_cuts(lib, graph) -> np.ndarray:
+    """(E,) bool per edge i → j of ``graph``: a jump (not i's natural
+    successor) whose sprites overlap less than :data:`BLEND_MIN_OVERLAP`
+    (:func:`alpha_overlap` of i + 1, or i at the end of its run, and j), so
+    :func:`blend_plan` with ``min_overlap`` cuts it; the web player reads it
+    per edge (each distinct pair measured once)."""
+    has_next = lib.has_next()
+    row = np.repeat(np.arange(graph.n), np.diff(graph.indptr))
+    would = np.where(has_next[row], row + 1, row)
+    jump = ~(has_next[row] & (graph.indices == row + 1))
+    pairs, inverse = np.unique(np.stack([would[jump], graph.indices[jump]], 1), axis=0, return_inverse=True)
+    thin = np.array([alpha_overlap(lib, a, b) < BLEND_MIN_OVERLAP for a, b in pairs], bool)
+    out = np.zeros(graph.n_edges, bool)
+    out[jump] = thin[inverse.ravel()] if pairs.size else False
+    return out
 
 
 def add_at(layer: np.ndarray, src: np.ndarray, ix: int, iy: int, weight: float) -> None:
