@@ -608,3 +608,37 @@ def test_thin_faint_part_gets_closed_form_alpha():
         cut.rgba[..., 3] / 255
     assert np.median(a[19:21, 25:50]) > 0.5  # the tail is kept, not dotted
     assert a[5:12].max() == 0 and a[28:].max() == 0  # the floor stays transparent
+
+
+def test_checksums_xxh3_and_older_sha256_files_verify(tmp_path):
+    """seal writes prefixed XXH3-128 checksums; a file sealed with the older
+    unprefixed SHA-256 ones still verifies; a changed value fails either way."""
+    import hashlib
+
+    from videosprites import _store
+
+    def make(name, old):
+        path = tmp_path / name
+        with h5py.File(path, "w") as f:
+            f["crops"] = np.arange(50_000, dtype=np.uint8)
+            f["area"] = np.linspace(0, 1, 7)
+            _store.seal(f)
+            sums = json.loads(f.attrs["checksums"])
+            assert all(v.startswith(_store.XXH3) and len(v) == len(_store.XXH3) + 32 for v in sums.values())
+            if old:
+                a = f["crops"]
+                h = hashlib.sha256(f"{a.dtype.str}{a.shape}".encode())
+                h.update(a[()].tobytes())
+                sums["crops"] = h.hexdigest()
+                sums["area"] = _store._digest(f["area"], "")
+                f.attrs["checksums"] = json.dumps(sums)
+        return path
+
+    for old in (False, True):
+        path = make(f"s{old}.h5", old)
+        with h5py.File(path, "r") as f:
+            _store.verify(f, path)
+        with h5py.File(path, "r+") as f:
+            f["crops"][7] = 1
+        with h5py.File(path, "r") as f, pytest.raises(FormatError, match="damaged"):
+            _store.verify(f, path)

@@ -17,6 +17,7 @@ from typing import Iterator
 
 import h5py
 import numpy as np
+import xxhash
 
 from ._disk import check_space, disk_full_message, fsync_dir, fsync_file, is_disk_full
 from .errors import DiskFullError, FormatError, InputError, ParameterError, VideoSpritesError
@@ -156,16 +157,23 @@ def h5_output(path: str | os.PathLike) -> Iterator[h5py.File]:
         out.write(data)
 
 
-def _digest(ds: h5py.Dataset) -> str:
-    """SHA-256 of a dataset's dtype, shape and values (read in ~16 MB slices)."""
-    h = hashlib.sha256(f"{ds.dtype.str}{ds.shape}".encode())
+XXH3 = "xxh3-128:"  # prefix of the checksums :func:`seal` writes; unprefixed ones are SHA-256
+
+
+def _digest(ds: h5py.Dataset, kind: str = XXH3) -> str:
+    """Digest of a dataset's dtype, shape and values (read in ~16 MB slices):
+    XXH3-128 (``kind`` = :data:`XXH3`, prefixed) or SHA-256 (``kind`` = "", the
+    checksums of files sealed before). A damage check, not a signature: XXH3
+    hashes the mouse's 234 MB of crops in 0.09 s where SHA-256 took 2.4–3.5 s."""
+    h = xxhash.xxh3_128(f"{ds.dtype.str}{ds.shape}".encode()) if kind == XXH3 else \
+        hashlib.sha256(f"{ds.dtype.str}{ds.shape}".encode())
     if ds.shape == () or ds.size == 0:
         h.update(np.asarray(ds[()]).tobytes())
-        return h.hexdigest()
-    rows = max(1, (16 << 20) // max(1, ds.dtype.itemsize * (ds.size // ds.shape[0])))
-    for start in range(0, ds.shape[0], rows):
-        h.update(np.ascontiguousarray(ds[start:start + rows]).data)  # the slice's bytes, not a copy
-    return h.hexdigest()
+    else:
+        rows = max(1, (16 << 20) // max(1, ds.dtype.itemsize * (ds.size // ds.shape[0])))
+        for start in range(0, ds.shape[0], rows):
+            h.update(np.ascontiguousarray(ds[start:start + rows]).data)  # the slice's bytes, not a copy
+    return kind + h.hexdigest()
 
 
 def _datasets(f: h5py.File) -> list[str]:
@@ -193,7 +201,7 @@ def verify(f: h5py.File, path: Path) -> None:
         return
     try:
         for name, digest in json.loads(recorded).items():
-            if name not in f or _digest(f[name]) != digest:
+            if name not in f or _digest(f[name], XXH3 if digest.startswith(XXH3) else "") != digest:
                 raise FormatError(f"{path} is damaged (dataset {name} does not match its checksum); "
                                   f"rerun `{maker(path)}`")
     except _DAMAGE as exc:
