@@ -642,3 +642,28 @@ def test_checksums_xxh3_and_older_sha256_files_verify(tmp_path):
             f["crops"][7] = 1
         with h5py.File(path, "r") as f, pytest.raises(FormatError, match="damaged"):
             _store.verify(f, path)
+
+
+def test_core_and_strong_and_keep_kernels_match_numpy():
+    """The numba core/strong split (histogram median) and the flood-fill
+    shadow cut against their numpy/scipy forms on random masks, including
+    cases where broad open bands are dropped."""
+    rng = np.random.default_rng(5)
+    dropped = 0
+    for _ in range(300):
+        h, w = rng.integers(1, 50, 2)
+        d = ndimage.uniform_filter(rng.random((h, w)) * 255, int(rng.integers(1, 6))).astype(np.uint8)
+        labels, ids, _, _ = _morph.components(d >= rng.uniform(60, 160), 1)
+        if len(ids) == 0:
+            continue
+        k = int(rng.choice(ids))
+        core, strong = _matte.core_and_strong(labels, k, d, 70.0, 0.5)
+        want = labels == k
+        assert np.array_equal(core, want)
+        assert np.array_equal(strong, want & (d >= max(70.0, 0.5 * float(np.median(d[want])))))
+        grown = (d >= rng.uniform(20, 60)) | core
+        e, b = int(rng.integers(1, 4)), int(rng.integers(1, 4))
+        got = _morph.keep_edges_and_thin_parts(grown, strong, core, e, b)
+        assert np.array_equal(got, _morph.keep_edges_and_thin_parts_reference(grown, strong, core, e, b))
+        dropped += int((grown & ~got).any())
+    assert dropped > 30

@@ -86,6 +86,48 @@ def choose(labels: np.ndarray, ids: np.ndarray, sizes: np.ndarray, near: tuple[f
     return int(np.flatnonzero(ids == labels[y, x][np.argmin(d2)])[0])
 
 
+def core_and_strong(labels: np.ndarray, label: int, d: np.ndarray, threshold: float,
+                    fraction: float) -> tuple[np.ndarray, np.ndarray]:
+    """The component ``label`` of ``labels`` and its strong pixels, those with
+    ``d`` ≥ max(``threshold``, ``fraction`` × the component's median ``d``), in
+    one numba pass (the median from a 256-bin histogram, as ``np.median``:
+    the mean of the two middle values for an even count). The strong pixels
+    are the object without the soft shadow a dark animal casts (about a third
+    of its contrast): their erosion is the opaque interior, and what lies
+    beyond a few px of them may be dropped as a shadow
+    (:func:`videosprites.extraction.morph.keep_edges_and_thin_parts`).
+
+    labels : (h, w) int32; d : (h, w) uint8 → two (h, w) bool ndarrays (core, strong).
+    """
+    return _core_kernel(np.ascontiguousarray(labels, dtype=np.int32), int(label), np.ascontiguousarray(d),
+                        float(threshold), float(fraction))
+
+
+@numba.njit(cache=True, nogil=True)
+def _core_kernel(labels, label, d, threshold, fraction):  # pragma: no cover - numba
+    h, w = d.shape
+    core = np.empty((h, w), np.bool_)
+    counts = np.zeros(256, np.int64)
+    for y in range(h):
+        for x in range(w):
+            core[y, x] = labels[y, x] == label
+            counts[d[y, x]] += core[y, x]
+    n, seen, lo = counts.sum(), 0, -1
+    for v in range(256):  # the values at ranks (n − 1) // 2 and n // 2
+        seen += counts[v]
+        if lo < 0 and seen > (n - 1) // 2:
+            lo = v
+        if seen > n // 2:
+            median = 0.5 * (lo + v)
+            break
+    cut = max(threshold, fraction * median)
+    strong = np.empty((h, w), np.bool_)
+    for y in range(h):
+        for x in range(w):
+            strong[y, x] = core[y, x] and d[y, x] >= cut
+    return core, strong
+
+
 def unmix(image: np.ndarray, plate: np.ndarray, alpha: np.ndarray) -> np.ndarray:
     """Sprite colour F from I = αF + (1 − α)B, i.e. F = (I − (1 − α)B)/α,
     clipped to [0, 255]; where α = 0 the image colour is kept.

@@ -155,19 +155,23 @@ def _label_runs(mask, value, eight):  # pragma: no cover - numba
 
 @numba.njit(cache=True, nogil=True)
 def _box_sum3(d):  # pragma: no cover - numba
-    """(h, w) int32 sum of ``d`` over each pixel's 3×3 window (outside counts as 0)."""
+    """(h, w) int32 sum of ``d`` over each pixel's 3×3 window (outside counts as 0):
+    row sums into a zero-padded table, then three rows added (branch-free loops)."""
     h, w = d.shape
-    rows = np.zeros((h, w), np.int32)
+    rows = np.zeros((h + 2, w), np.int32)
     for y in range(h):
+        src, row = d[y], rows[y + 1]
         for x in range(w):
-            rows[y, x] = np.int32(d[y, x]) + (np.int32(d[y, x - 1]) if x > 0 else 0) \
-                + (np.int32(d[y, x + 1]) if x < w - 1 else 0)
-    out = rows.copy()
+            row[x] = src[x]
+        for x in range(1, w):
+            row[x] += src[x - 1]
+        for x in range(w - 1):
+            row[x] += src[x + 1]
+    out = np.empty((h, w), np.int32)
     for y in range(h):
-        if y > 0:
-            out[y] += rows[y - 1]
-        if y < h - 1:
-            out[y] += rows[y + 1]
+        up, mid, down, dst = rows[y], rows[y + 1], rows[y + 2], out[y]
+        for x in range(w):
+            dst[x] = up[x] + mid[x] + down[x]
     return out
 
 
@@ -175,27 +179,8 @@ def _box_sum3(d):  # pragma: no cover - numba
 def _grow_kernel(d, labels, seed, low9):  # pragma: no cover - numba
     """Flood fill (8-connected) from the pixels labelled ``seed`` through pixels
     whose 3×3 sum of ``d`` is ≥ ``low9`` and that no other component owns."""
-    h, w = d.shape
-    total = _box_sum3(d)
-    grown = np.zeros((h, w), np.bool_)
-    todo = np.empty(h * w, np.int64)
-    n = 0
-    for y in range(h):
-        for x in range(w):
-            if labels[y, x] == seed:
-                grown[y, x] = True
-                todo[n] = y * w + x
-                n += 1
-    while n > 0:
-        n -= 1
-        y, x = divmod(todo[n], w)
-        for yy in range(max(y - 1, 0), min(y + 2, h)):
-            for xx in range(max(x - 1, 0), min(x + 2, w)):
-                if not grown[yy, xx] and total[yy, xx] >= low9 and (labels[yy, xx] == 0 or labels[yy, xx] == seed):
-                    grown[yy, xx] = True
-                    todo[n] = yy * w + xx
-                    n += 1
-    return grown
+    own = labels == seed
+    return _flood(((_box_sum3(d) >= low9) & (labels == 0)) | own, own)
 
 
 def grow(d: np.ndarray, labels: np.ndarray, seed: int, low: float) -> np.ndarray:
@@ -284,6 +269,65 @@ def keep_edges_and_thin_parts(grown: np.ndarray, strong: np.ndarray, core: np.nd
     -------
     (h, w) bool ndarray ⊂ grown, ⊇ strong.
     """
+    grown, strong, core = (np.ascontiguousarray(m, dtype=bool) for m in (grown, strong, core))
+    return _keep_kernel(grown, strong, core, int(edge), int(broad))
+
+
+@numba.njit(cache=True, nogil=True)
+def _flood(mask, seeds):  # pragma: no cover - numba
+    """(h, w) bool: the pixels of ``mask`` 8-connected within it to a pixel of
+    ``seeds & mask``, by labelling the mask's runs (:func:`_label_runs`; a
+    pixel-by-pixel flood fill took 5–10× longer on the mouse's 40 k-px box)."""
+    labels = _label_runs(mask, True, True)[0]
+    h, w = mask.shape
+    hit = np.zeros(labels.max() + 1, np.bool_)
+    for y in range(h):
+        for x in range(w):
+            hit[labels[y, x]] |= seeds[y, x]
+    hit[0] = False
+    out = np.empty((h, w), np.bool_)
+    for y in range(h):
+        for x in range(w):
+            out[y, x] = hit[labels[y, x]]
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _keep_kernel(grown, strong, core, edge, broad):  # pragma: no cover - numba
+    """:func:`keep_edges_and_thin_parts` on the box of ``grown`` plus 2 px (all
+    three masks are empty outside it, so the square filters, whose outside
+    counts as 0, and the flood fills give the whole array's answer): the
+    faint bands with a broad part open to the outside are flood-filled from
+    those broad pixels next to a pixel outside ``grown`` (a broad component
+    touching the outside lies inside one band), and what stays is flood-filled
+    from the core."""
+    h, w = grown.shape
+    out = np.zeros((h, w), np.bool_)
+    y0, x0, y1, x1 = h, w, -1, -1
+    for y in range(h):
+        for x in range(w):
+            if grown[y, x]:
+                y0, x0, y1, x1 = min(y0, y), min(x0, x), max(y1, y), max(x1, x)
+    if y1 < 0:
+        return out
+    y0, y1, x0, x1 = max(y0 - 2, 0), min(y1 + 3, h), max(x0 - 2, 0), min(x1 + 3, w)
+    g, st, c = grown[y0:y1, x0:x1].copy(), strong[y0:y1, x0:x1].copy(), core[y0:y1, x0:x1].copy()
+    thin_core = c & ~(_square(_square(c, broad, False), broad, True) & c)
+    faint = g & ~_square(st, edge, True) & ~thin_core
+    wide = _square(_square(faint, broad, False), broad, True) & faint
+    if not wide.any():
+        out[y0:y1, x0:x1] = g
+        return out
+    drop = _flood(faint, wide & _square(~g, 1, True))
+    keep = g & ~drop
+    out[y0:y1, x0:x1] = _flood(keep, c)
+    return out
+
+
+def keep_edges_and_thin_parts_reference(grown: np.ndarray, strong: np.ndarray, core: np.ndarray, edge: int,
+                              broad: int) -> np.ndarray:
+    """numpy/scipy twin of :func:`keep_edges_and_thin_parts` (the test oracle):
+    labellings and ``np.isin`` instead of flood fills."""
     def opened(mask):
         return square_filter(square_filter(mask, broad, dilate=False), broad, dilate=True) & mask
 

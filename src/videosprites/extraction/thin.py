@@ -14,9 +14,10 @@ tail stands ~30σ above the noise).
 """
 from __future__ import annotations
 
+import numba
 import numpy as np
 
-from .morph import square_filter
+from .morph import _square, square_filter
 
 MIN_THIN = 10   # thin pixels below which no solve is worth it
 SNR = 4.0       # median thin-pixel difference over the noise σ below which the part is "faint"
@@ -26,8 +27,13 @@ SURE = 0.95     # difference-matting α at or above which a pixel is a known for
 def thin_pixels(core: np.ndarray, seed: np.ndarray, feather: int) -> np.ndarray:
     """(h, w) bool: pixels of the object's mask ``core`` with no interior pixel
     (:func:`videosprites.extraction.alpha.soft_alpha`'s) within ``feather`` + 1 px: its thin parts."""
-    interior = square_filter(seed & core, 1, dilate=False) | square_filter(core, 2, dilate=False)
-    return core & ~square_filter(interior, feather + 1, dilate=True)
+    return _thin_kernel(np.ascontiguousarray(core, dtype=bool), np.ascontiguousarray(seed, dtype=bool), int(feather))
+
+
+@numba.njit(cache=True, nogil=True)
+def _thin_kernel(core, seed, feather):  # pragma: no cover - numba
+    interior = _square(seed & core, 1, False) | _square(core, 2, False)
+    return core & ~_square(interior, feather + 1, True)
 
 
 def needed(d: np.ndarray, thin: np.ndarray, noise: float) -> bool:

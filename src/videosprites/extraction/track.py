@@ -9,6 +9,7 @@ Screen coordinates (x, y), y down, in source pixels.
 """
 from __future__ import annotations
 
+import statistics
 from collections import deque
 from dataclasses import dataclass
 
@@ -105,6 +106,8 @@ class Tracker:
         self.areas: deque = deque(maxlen=REFERENCE)
         self.looks: deque = deque(maxlen=REFERENCE)
         self.sizes: deque = deque(maxlen=REFERENCE)   # their kept confident pixel counts
+        self._reference: tuple | None = None   # cached reference and merge ratio of those
+        self._ratio: float | None = None
         self.seen: tuple[float, float] | None = None   # where the object was last seen
         self.light = 1.0
         self.flags = 0   # flags of the last sample
@@ -113,19 +116,32 @@ class Tracker:
     @property
     def reference(self) -> tuple[float, np.ndarray, float] | None:
         """(median area, mean look, median kept confident size) of the recent
-        unflagged samples, or None."""
+        unflagged samples, or None; computed once per change of the samples
+        (:meth:`_learn`)."""
         if len(self.areas) < 3:
             return None
-        return float(np.median(self.areas)), np.mean(self.looks, axis=0), float(np.median(self.sizes))
+        if self._reference is None:  # statistics.median: no array made of the deques
+            self._reference = (float(statistics.median(self.areas)), np.mean(self.looks, axis=0),
+                               float(statistics.median(self.sizes)))
+        return self._reference
+
+    def _learn(self, area: float, look: np.ndarray, size: int) -> None:
+        """Add one unflagged sample to the reference."""
+        self.areas.append(area)
+        self.looks.append(look)
+        self.sizes.append(size)
+        self._reference = self._ratio = None
 
     def _merge_ratio(self) -> float:
         """Area over the reference above which a sample is merged: :data:`MERGE_RATIO`,
         or more for an object whose own area swings more (legs stretching, motion
         blur): :data:`MERGE_SPREAD` × the relative robust σ (1.4826 MAD / median)
         of the reference areas."""
-        a = np.asarray(self.areas)
-        med = float(np.median(a))
-        return max(MERGE_RATIO, 1.0 + MERGE_SPREAD * 1.4826 * float(np.median(np.abs(a - med))) / med)
+        if self._ratio is None:
+            med = float(statistics.median(self.areas))
+            mad = statistics.median([abs(a - med) for a in self.areas])
+            self._ratio = max(MERGE_RATIO, 1.0 + MERGE_SPREAD * 1.4826 * mad / med)
+        return self._ratio
 
     def _box(self, grow: float) -> tuple[int, int, int, int]:
         """Search box (x0, y0, x1, y1): the last crop moved by the last
@@ -143,21 +159,12 @@ class Tracker:
         plate = self.plate[y0:y1, x0:x1]
         if abs(self.light - 1.0) < 2e-3:
             return plate
-        return np.clip(np.rint(self.light * plate), 0, 255).astype(np.int16)
+        return self._lit[plate]  # the plate's 256 values under the light, looked up
 
     def _look(self, region: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """(C,) mean colour of ``region`` under ``mask``, undone for the frame's light."""
         px = (region if self.lut is None else self.lut[region])[mask].astype(np.float64)
         return px.mean(axis=0, keepdims=px.ndim == 1) / self.light
-
-    def _strong(self, d: np.ndarray, core: np.ndarray) -> np.ndarray:
-        """(h, w) bool: the pixels of the component ``core`` whose difference is
-        at least :data:`STRONG` × its median (and the threshold): the object
-        without the soft shadow a dark animal casts (about a third of its
-        contrast). Their erosion is the opaque interior, and what lies beyond
-        a few px of them may be dropped as a shadow
-        (:func:`videosprites.extraction.morph.keep_edges_and_thin_parts`)."""
-        return core & (d >= max(self.threshold, STRONG * float(np.median(d[core]))))
 
     def _choose(self, region, labels, ids, sizes, origin) -> int | None:
         """Index into ``ids`` of the object: nearest the prediction while
@@ -196,8 +203,7 @@ class Tracker:
         j = self._choose(region, labels, ids, sizes, (x0, y0))
         if j is None:
             return None
-        core = labels == ids[j]
-        strong = self._strong(d, core)
+        core, strong = _matte.core_and_strong(labels, ids[j], d, self.threshold, STRONG)
         mask = _morph.keep_edges_and_thin_parts(_morph.grow(d, labels, ids[j], self.low), strong, core,
                                                 self.feather, BROAD)
         ref = self.reference
@@ -237,6 +243,7 @@ class Tracker:
         ratio is back within SETTLED of the reference.
         """
         self.light = fit_light(image, self.plate, self.keep, self.lut)
+        self._lit = np.clip(np.rint(self.light * np.arange(256)), 0, 255).astype(np.int16)
         was = self.last
         for grow in (1.0, 4.0, None):
             box = self.full if grow is None else self._box(grow)
@@ -275,7 +282,5 @@ class Tracker:
             self.shift = (cut.centroid[0] - was.centroid[0], cut.centroid[1] - was.centroid[1])
         self.last, self.seen, self.flags = cut, cut.centroid, int(flags)
         if not flags and 1 / SETTLED <= ratio and grown <= SETTLED:  # slow growth by a touching object is not learnt
-            self.areas.append(cut.area)
-            self.looks.append(look)
-            self.sizes.append(size)
+            self._learn(cut.area, look, size)
         return Step(cut, int(flags), new_run, event, self.light)
