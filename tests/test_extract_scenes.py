@@ -164,3 +164,31 @@ def test_a_short_clip_with_a_resting_fish_is_one_clean_run(tmp_path):
     err = np.hypot(lib.position[:, 0] - truth["cx"][lib.frame], lib.position[:, 1] - truth["cy"][lib.frame])
     assert lib.n == 60 and not lib.flags.any() and len(np.unique(lib.run)) == 1 and not lib.events
     assert np.median(err) < 1.0 and err.max() < 3.0
+
+
+def test_a_dark_body_s_soft_shadow_is_not_a_grey_rim_and_its_tail_stays():
+    """The mouse's case: a dark body (I 30 on a floor of 180) with a soft
+    shadow ramping from I 110 beside it to the floor over 14 px, and a faint
+    3-px tail. The sprite's α above 0.2 reaches at most 1 px past the body;
+    the shadow beyond is transparent, the tail opaque (before: a 5–8 px grey
+    rim at α 0.6–1)."""
+    from videosprites.extraction.track import Tracker
+
+    yy, xx = np.mgrid[:240, :320].astype(float)  # the body under a tenth of the frame
+    r = np.hypot((yy - 60) / 20, (xx - 60) / 30)   # body: r ≤ 1
+    out = (r - 1) * 24                              # ≈ px outside the body
+    frame = np.full((240, 320), 180.0)
+    shadow = (out > 0) & (out < 14)
+    frame[shadow] = 110 + 70 * out[shadow] / 14
+    frame[r <= 1] = 30
+    tail = (np.abs(yy - 60) <= 1) & (xx > 95) & (xx < 150)
+    frame[tail] = 120
+    tr = Tracker(np.full((240, 320), 180, np.uint8), threshold=40, noise=1.5, feather=3)
+    for _ in range(12):  # a shadow is taken for one after SHADOWED frames with it
+        step = tr.step(np.rint(frame).astype(np.uint8))
+    a = np.zeros((240, 320))
+    c, (x0, y0) = step.cut.rgba, step.cut.origin
+    a[y0:y0 + c.shape[0], x0:x0 + c.shape[1]] = c[..., 3] / 255
+    assert a[r <= 0.95].min() == 1.0
+    assert not (a[(out > 1.5) & ~np.any([np.abs(yy - 60) <= 3], 0)] > 0.2).any()
+    assert a[tail & (xx > 100)].min() > 0.9 and tr.shadowed

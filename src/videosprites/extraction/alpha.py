@@ -19,6 +19,10 @@ NEAR = (1, 2)  # px: an edge pixel is un-mixed against the mean interior colour 
                # first (the nearest interior pixels: a striped or shaded body changes colour within a
                # few px; radius 2 biased the synthetic fish's edge α by −0.05, radius 1 by −0.03), else feather + 1
 
+SHADOW = 0.5  # where a shadow band was cut off next to the object, α (of the object over the
+              # plate) up to this is the shadow's darkening, not the object: α' = (α − s)/(1 − s)
+
+
 def _channels(a: np.ndarray) -> np.ndarray:
     """(h, w, C) view of an (h, w) or (h, w, C) array."""
     return a[..., None] if a.ndim == 2 else a
@@ -81,7 +85,8 @@ def projected_alpha(image: np.ndarray, plate: np.ndarray, interior: np.ndarray, 
 
 
 def soft_alpha(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.ndarray, lo: float, hi: float,
-               feather: int, seed: np.ndarray | None = None) -> np.ndarray:
+               feather: int, seed: np.ndarray | None = None, shadow: np.ndarray | None = None,
+               body: float = 255.0) -> np.ndarray:
     """The soft matte of one object by difference matting against the local
     foreground colour (the numpy twin of :func:`matte`'s kernel).
 
@@ -106,6 +111,14 @@ def soft_alpha(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.nda
     a low-contrast patch inside the body (a stripe close to the floor's
     colour) is opaque once it is two pixels inside.
 
+    Within ``shadow`` (the object's edge near a broad faint band that
+    :func:`videosprites.extraction.morph.keep_and_shadow` cut off: a soft
+    shadow), nothing is opaque by rule and the object is un-mixed against the
+    shadowed floor B_s = B + s(F − B), s = :data:`SHADOW`: α' = (α − s)/(1 − s)
+    clipped at 0, with α = min(1, d / ``body``) against the body's contrast
+    (the local interior there holds the shadow's own dark ramp, which made
+    the projection ≈ 1 and the shadow a 5–8 px grey rim on the mouse).
+
     Parameters
     ----------
     image : (h, w) or (h, w, 3) uint8 ndarray (through the luma table).
@@ -114,6 +127,8 @@ def soft_alpha(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.nda
     core : (h, w) bool ndarray, the object's mask.
     lo, hi : gate, difference levels (hi is the mask threshold).
     seed : (h, w) bool ndarray or None, the confident part of ``core``.
+    shadow : (h, w) bool ndarray or None, where the object borders a cut-off shadow.
+    body : the body's contrast (median ``d`` of its strong pixels), used in ``shadow``.
 
     Returns
     -------
@@ -130,15 +145,22 @@ def soft_alpha(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.nda
     a = np.where(np.isnan(a), np.minimum(1.0, d / c), a)
     ring = square_filter(core, feather, dilate=True) & ~core
     alpha = a * np.where(ring, smoothstep(d, lo, hi), core & (d > 0))
-    alpha[interior] = 1.0
+    if shadow is None:
+        alpha[interior] = 1.0
+        return alpha
+    cut = np.clip((np.minimum(1.0, d / body) - SHADOW) / (1.0 - SHADOW), 0.0, 1.0)
+    alpha = np.where(shadow, cut * np.where(ring, smoothstep(d, lo, hi), core & (d > 0)), alpha)
+    alpha[interior & ~shadow] = 1.0
     return alpha
 
 def soft_alpha_moments(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.ndarray, seed: np.ndarray,
-                       lo: float, hi: float, feather: int, lut: np.ndarray | None = None):
+                       lo: float, hi: float, feather: int, lut: np.ndarray | None = None,
+                       shadow: np.ndarray | None = None, body: float = 255.0):
     """:func:`soft_alpha` in one numba pass, with the alpha's moments.
 
     Parameters as :func:`soft_alpha` (``core`` and ``seed`` contiguous bool);
-    ``lut`` : (256,) uint8 table applied to ``image`` first, or None.
+    ``lut`` : (256,) uint8 table applied to ``image`` first, or None;
+    ``shadow`` : contiguous bool or None (nowhere), ``body`` its contrast.
 
     Returns
     -------
@@ -147,7 +169,9 @@ def soft_alpha_moments(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core
     box : (4,) int64 (x0, y0, x1, y1), inclusive box of α > 0.
     """
     table = np.arange(256, dtype=np.uint8) if lut is None else lut
-    return _alpha_kernel(d, _channels(image), _channels(plate), table, core, seed, float(lo), float(hi), int(feather))
+    zone = np.zeros(d.shape, bool) if shadow is None else shadow
+    return _alpha_kernel(d, _channels(image), _channels(plate), table, core, seed, zone, float(body), float(lo),
+                         float(hi), int(feather))
 
 
 @numba.njit(cache=True, nogil=True)
@@ -227,7 +251,7 @@ def _projected_at(colour, count, image, plate, lut, y, x, radius, least):  # pra
 
 
 @numba.njit(cache=True, nogil=True)
-def _alpha_kernel(d, image, plate, lut, core, seed, lo, hi, feather):  # pragma: no cover - numba
+def _alpha_kernel(d, image, plate, lut, core, seed, shadow, body, lo, hi, feather):  # pragma: no cover - numba
     """Soft alpha (h, w) float64 of :func:`soft_alpha` with its moments
     (Σα, Σαx, Σαy) and the box (x0, y0, x1, y1) inclusive of α > 0; the band
     (core dilated by ``feather``) and the interior (seed eroded by 1, core by 2)
@@ -243,13 +267,16 @@ def _alpha_kernel(d, image, plate, lut, core, seed, lo, hi, feather):  # pragma:
     box = np.array([w, h, -1, -1])
     for y in range(h):
         for x in range(w):
-            if interior[y, x]:
+            if interior[y, x] and not shadow[y, x]:
                 a = 1.0
             else:
                 inside = core[y, x] and d[y, x] > 0
                 if not inside and not (band[y, x] and d[y, x] > lo):
                     continue
-                a = _projected_at(colour, count, image, plate, lut, y, x, NEAR[0], least)
+                if shadow[y, x]:  # against the body's contrast, the shadowed floor
+                    a = max(min(d[y, x] / body, 1.0) - SHADOW, 0.0) / (1.0 - SHADOW)
+                else:
+                    a = _projected_at(colour, count, image, plate, lut, y, x, NEAR[0], least)
                 if a < 0.0:
                     a = _projected_at(colour, count, image, plate, lut, y, x, NEAR[1], least)
                 if a < 0.0 and not inside:

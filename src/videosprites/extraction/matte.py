@@ -223,7 +223,8 @@ def _unmix_gray(image, plate, alpha, lut, x0, y0, out):  # pragma: no cover - nu
 
 def matte(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.ndarray, lo: float, hi: float,
           feather: int, origin: tuple[int, int], *, lut: np.ndarray | None = None, out=None,
-          noise: float = 0.0, seed: np.ndarray | None = None) -> Cutout:
+          noise: float = 0.0, seed: np.ndarray | None = None, shadow: np.ndarray | None = None,
+          body: float = 255.0) -> Cutout:
     """Soft-matte one object and cut it out: :func:`videosprites.extraction.alpha.soft_alpha`, :func:`unmix`
     and :func:`cutout` in two numba passes (alpha and moments, then the RGBA
     of the alpha's bounding box only). Faint thin parts get closed-form α
@@ -242,10 +243,13 @@ def matte(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.ndarray,
     noise : the difference's noise σ (grey levels); 0 never solves thin parts.
     seed : (h, w) bool ndarray or None (``core``): the confident part, whose
         erosion is opaque (:func:`videosprites.extraction.alpha.soft_alpha`).
+    shadow : (h, w) bool ndarray or None: where the object borders a cut-off
+        shadow, and ``body`` its contrast (:func:`videosprites.extraction.alpha.soft_alpha`).
     """
     core = np.ascontiguousarray(core, dtype=bool)
     seed = core if seed is None else np.ascontiguousarray(seed, dtype=bool)
-    alpha, (area, mx, my), (x0, y0, x1, y1) = soft_alpha_moments(image, plate, d, core, seed, lo, hi, feather, lut)
+    alpha, (area, mx, my), (x0, y0, x1, y1) = soft_alpha_moments(image, plate, d, core, seed, lo, hi, feather, lut,
+                                                                shadow, body)
     if noise > 0:
         thin = _thin.thin_pixels(core, seed, feather)
         if _thin.needed(d, thin, noise):

@@ -245,6 +245,12 @@ def _kept(labels, sizes, boxes, min_area):
 
 def keep_edges_and_thin_parts(grown: np.ndarray, strong: np.ndarray, core: np.ndarray, edge: int,
                               broad: int) -> np.ndarray:
+    """:func:`keep_and_shadow`'s mask alone."""
+    return keep_and_shadow(grown, strong, core, edge, broad)[0]
+
+
+def keep_and_shadow(grown: np.ndarray, strong: np.ndarray, core: np.ndarray, edge: int,
+                    broad: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Limit a hysteresis-grown mask to what the object can be: its strong
     pixels, a soft edge of ``edge`` px around them, thin parts (a tail, a leg)
     and low-contrast patches the object encloses — but not a *broad* faint
@@ -267,7 +273,9 @@ def keep_edges_and_thin_parts(grown: np.ndarray, strong: np.ndarray, core: np.nd
 
     Returns
     -------
-    (h, w) bool ndarray ⊂ grown, ⊇ strong.
+    mask : (h, w) bool ndarray ⊂ grown, ⊇ strong.
+    shadow : (h, w) bool ndarray, the dropped broad bands (⊂ grown, disjoint from mask).
+    thin : (h, w) bool ndarray, the thin parts of ``core`` (narrower than 2·broad+1).
     """
     grown, strong, core = (np.ascontiguousarray(m, dtype=bool) for m in (grown, strong, core))
     return _keep_kernel(grown, strong, core, int(edge), int(broad))
@@ -302,26 +310,28 @@ def _keep_kernel(grown, strong, core, edge, broad):  # pragma: no cover - numba
     touching the outside lies inside one band), and what stays is flood-filled
     from the core."""
     h, w = grown.shape
-    out = np.zeros((h, w), np.bool_)
+    out, shadow, thin = np.zeros((h, w), np.bool_), np.zeros((h, w), np.bool_), np.zeros((h, w), np.bool_)
     y0, x0, y1, x1 = h, w, -1, -1
     for y in range(h):
         for x in range(w):
             if grown[y, x]:
                 y0, x0, y1, x1 = min(y0, y), min(x0, x), max(y1, y), max(x1, x)
     if y1 < 0:
-        return out
+        return out, shadow, thin
     y0, y1, x0, x1 = max(y0 - 2, 0), min(y1 + 3, h), max(x0 - 2, 0), min(x1 + 3, w)
     g, st, c = grown[y0:y1, x0:x1].copy(), strong[y0:y1, x0:x1].copy(), core[y0:y1, x0:x1].copy()
     thin_core = c & ~(_square(_square(c, broad, False), broad, True) & c)
+    thin[y0:y1, x0:x1] = thin_core
     faint = g & ~_square(st, edge, True) & ~thin_core
     wide = _square(_square(faint, broad, False), broad, True) & faint
     if not wide.any():
         out[y0:y1, x0:x1] = g
-        return out
+        return out, shadow, thin
     drop = _flood(faint, wide & _square(~g, 1, True))
     keep = g & ~drop
     out[y0:y1, x0:x1] = _flood(keep, c)
-    return out
+    shadow[y0:y1, x0:x1] = drop
+    return out, shadow, thin
 
 
 def keep_edges_and_thin_parts_reference(grown: np.ndarray, strong: np.ndarray, core: np.ndarray, edge: int,

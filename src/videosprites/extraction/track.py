@@ -37,6 +37,7 @@ GROW_SIGMA = 1.6     # hysteresis: weak threshold on the 3×3 mean difference, i
 GROW_FRACTION = 0.4  # ... and at least this fraction of the mask threshold
 STRONG = 0.5         # strong pixels: difference ≥ this × the core's median difference (and the threshold)
 BROAD = 3            # px: a faint band open to the outside wider than 2·BROAD+1 is a shadow, not the object
+SHADOWED = 10        # objects with such a band cut off (and half of all) before the object is taken to cast one
 
 #: Sample quality flags (bits of ``sprites.h5``'s ``flags``).
 FLAG_AREA, FLAG_SHAPE, FLAG_BORDER, FLAG_MERGED, FLAG_PARTIAL = 1, 2, 4, 8, 16
@@ -108,6 +109,7 @@ class Tracker:
         self.sizes: deque = deque(maxlen=REFERENCE)   # their kept confident pixel counts
         self._reference: tuple | None = None   # cached reference and merge ratio of those
         self._ratio: float | None = None
+        self.banded = self.searched = 0   # objects matted, and those with a broad faint band cut off
         self.seen: tuple[float, float] | None = None   # where the object was last seen
         self.light = 1.0
         self.flags = 0   # flags of the last sample
@@ -204,20 +206,46 @@ class Tracker:
         if j is None:
             return None
         core, strong = _matte.core_and_strong(labels, ids[j], d, self.threshold, STRONG)
-        mask = _morph.keep_edges_and_thin_parts(_morph.grow(d, labels, ids[j], self.low), strong, core,
-                                                self.feather, BROAD)
+        mask, shadow, thin = _morph.keep_and_shadow(_morph.grow(d, labels, ids[j], self.low), strong, core,
+                                              self.feather, BROAD)
         ref = self.reference
         if mask.sum() > (self.max_area if ref is None else IMPLAUSIBLE * ref[0]):
             mask = core  # leaked into a shadow or a lighting change: the core only
-            strong = core
+            strong, shadow = core, None
         ys, xs = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
         pad = self.feather + 1
         sl = (slice(max(0, ys[0] - pad), min(d.shape[0], ys[-1] + 1 + pad)),
               slice(max(0, xs[0] - pad), min(d.shape[1], xs[-1] + 1 + pad)))
         cut = _matte.matte(region[sl], plate[sl], d[sl], mask[sl], self.lo, self.hi, self.feather,
                            (x0 + sl[1].start, y0 + sl[0].start), lut=self.lut, out=self.out,
-                           noise=self.noise, seed=strong[sl])
+                           noise=self.noise, seed=strong[sl], shadow=self._near(shadow, mask[sl], thin[sl]),
+                           body=float(np.median(d[strong])) if strong.any() else 255.0)
         return cut, self._look(region[sl], labels[sl] == ids[j]), int((core & mask).sum())
+
+    @property
+    def shadowed(self) -> bool:
+        """The object casts a shadow: a broad faint band was cut off in at least
+        :data:`SHADOWED` objects and in half of all (the mouse: 2209 of 2345; the
+        C-start fish and the legged synth: 2 of 111 and of 300)."""
+        return self.banded >= SHADOWED and 2 * self.banded >= self.searched
+
+    def _near(self, shadow: np.ndarray | None, mask: np.ndarray, thin: np.ndarray) -> np.ndarray | None:
+        """(h, w) bool: the object's rim, where :func:`videosprites.extraction.alpha.soft_alpha`
+        un-mixes against the shadowed floor, once the object has been seen to
+        cast a shadow (broad faint bands cut off, in this frame or earlier
+        ones: a shadow that is narrower in some frames must not come back as a
+        grey rim there, which made 29 false merges on the mouse; see
+        :attr:`shadowed`). The rim: the
+        pixels within 2·``feather`` + 1 px of the outside of ``mask`` (the
+        shadow beside the body passes the strong threshold that far in), but
+        not within 1 px of the ``thin`` parts of the core (a tail as faint as
+        the shadow stays). None for an object without a shadow."""
+        self.banded += shadow is not None and bool(shadow.any())
+        self.searched += 1
+        if not self.shadowed:
+            return None
+        rim = ~_morph.square_filter(mask, 2 * self.feather + 1, dilate=False)
+        return rim & ~_morph.square_filter(thin, 1, dilate=True)
 
     def touches(self, cut: _matte.Cutout, box, *, inner: bool) -> bool:
         """True when the crop reaches an edge of ``box`` = (x0, y0, x1, y1); with
