@@ -96,11 +96,17 @@ def test_difference_and_fused_matte_match_numpy_twins():
         if not core.any():
             continue
         tested += 1
-        got = _matte.matte(image, plate, d, core, 45, 90, 2, (3, 4))
-        ref = _matte.cutout(image, plate, _alpha.soft_alpha(image, plate, d, core, 45, 90, 2), (3, 4))
-        assert got.origin == ref.origin and got.rgba.shape == ref.rgba.shape
-        assert np.abs(got.rgba.astype(int) - ref.rgba).max() <= 1
-        assert np.allclose(got.centroid, ref.centroid) and np.isclose(got.area, ref.area, rtol=1e-5)
+        # without, then with a cut-off shadow zone, where α = (min(1, d/body) − ½)/½, nothing opaque by rule
+        zone, body = rng.random((h, w)) < 0.4, float(rng.uniform(90, 200))
+        for shadow in (None, zone):
+            got = _matte.matte(image, plate, d, core, 45, 90, 2, (3, 4), shadow=shadow, body=body)
+            alpha = _alpha.soft_alpha(image, plate, d, core, 45, 90, 2, shadow=shadow, body=body)
+            ref = _matte.cutout(image, plate, alpha, (3, 4))
+            assert got.origin == ref.origin and got.rgba.shape == ref.rgba.shape
+            assert np.abs(got.rgba.astype(int) - ref.rgba).max() <= 1
+            assert np.allclose(got.centroid, ref.centroid) and np.isclose(got.area, ref.area, rtol=1e-5)
+        inner = zone & core & (d > 0)
+        assert np.allclose(alpha[inner], np.clip((np.minimum(1.0, d / body) - 0.5) / 0.5, 0, 1)[inner])
     assert tested > 10
 
 
@@ -668,29 +674,3 @@ def test_core_and_strong_and_keep_kernels_match_numpy():
         dropped += int((grown & ~got).any())
     assert dropped > 30
 
-
-def test_matte_kernel_matches_twin_near_a_cut_off_shadow():
-    """In the shadow zone α is (min(1, d/body) − s)/(1 − s), nothing opaque by
-    rule: the kernel against the numpy twin on random images and zones."""
-    rng = np.random.default_rng(11)
-    tested = 0
-    for t in range(60):
-        h, w = rng.integers(5, 40, 2)
-        shape = (h, w) if t % 2 else (h, w, 3)
-        image = rng.integers(0, 256, shape).astype(np.uint8)
-        plate = rng.integers(0, 256, shape).astype(np.int16)
-        d = _matte.difference(image, plate)
-        core = _morph.clean(d >= 90)
-        if not core.any():
-            continue
-        zone, body = rng.random((h, w)) < 0.4, float(rng.uniform(90, 200))
-        got = _matte.matte(image, plate, d, core, 45, 90, 2, (3, 4), shadow=zone, body=body)
-        alpha = _alpha.soft_alpha(image, plate, d, core, 45, 90, 2, shadow=zone, body=body)
-        ref = _matte.cutout(image, plate, alpha, (3, 4))
-        assert got.origin == ref.origin and got.rgba.shape == ref.rgba.shape
-        assert np.abs(got.rgba.astype(int) - ref.rgba).max() <= 1
-        inner = zone & core & (d > 0)
-        want = np.clip((np.minimum(1.0, d / body) - 0.5) / 0.5, 0, 1)
-        assert np.allclose(alpha[inner], want[inner])
-        tested += 1
-    assert tested > 10
