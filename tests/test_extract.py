@@ -673,4 +673,3 @@ def test_core_and_strong_and_keep_kernels_match_numpy():
         assert np.array_equal(got, _morph.keep_edges_and_thin_parts_reference(grown, strong, core, e, b))
         dropped += int((grown & ~got).any())
     assert dropped > 30
-
