@@ -96,11 +96,17 @@ def test_difference_and_fused_matte_match_numpy_twins():
         if not core.any():
             continue
         tested += 1
-        got = _matte.matte(image, plate, d, core, 45, 90, 2, (3, 4))
-        ref = _matte.cutout(image, plate, _alpha.soft_alpha(image, plate, d, core, 45, 90, 2), (3, 4))
-        assert got.origin == ref.origin and got.rgba.shape == ref.rgba.shape
-        assert np.abs(got.rgba.astype(int) - ref.rgba).max() <= 1
-        assert np.allclose(got.centroid, ref.centroid) and np.isclose(got.area, ref.area, rtol=1e-5)
+        # without, then with a cut-off shadow zone, where α = (min(1, d/body) − ½)/½, nothing opaque by rule
+        zone, body = rng.random((h, w)) < 0.4, float(rng.uniform(90, 200))
+        for shadow in (None, zone):
+            got = _matte.matte(image, plate, d, core, 45, 90, 2, (3, 4), shadow=shadow, body=body)
+            alpha = _alpha.soft_alpha(image, plate, d, core, 45, 90, 2, shadow=shadow, body=body)
+            ref = _matte.cutout(image, plate, alpha, (3, 4))
+            assert got.origin == ref.origin and got.rgba.shape == ref.rgba.shape
+            assert np.abs(got.rgba.astype(int) - ref.rgba).max() <= 1
+            assert np.allclose(got.centroid, ref.centroid) and np.isclose(got.area, ref.area, rtol=1e-5)
+        inner = zone & core & (d > 0)
+        assert np.allclose(alpha[inner], np.clip((np.minimum(1.0, d / body) - 0.5) / 0.5, 0, 1)[inner])
     assert tested > 10
 
 
@@ -608,3 +614,62 @@ def test_thin_faint_part_gets_closed_form_alpha():
         cut.rgba[..., 3] / 255
     assert np.median(a[19:21, 25:50]) > 0.5  # the tail is kept, not dotted
     assert a[5:12].max() == 0 and a[28:].max() == 0  # the floor stays transparent
+
+
+def test_checksums_xxh3_and_older_sha256_files_verify(tmp_path):
+    """seal writes prefixed XXH3-128 checksums; a file sealed with the older
+    unprefixed SHA-256 ones still verifies; a changed value fails either way."""
+    import hashlib
+
+    from videosprites import _store
+
+    def make(name, old):
+        path = tmp_path / name
+        with h5py.File(path, "w") as f:
+            f["crops"] = np.arange(50_000, dtype=np.uint8)
+            f["area"] = np.linspace(0, 1, 7)
+            _store.seal(f)
+            sums = json.loads(f.attrs["checksums"])
+            assert all(v.startswith(_store.XXH3) and len(v) == len(_store.XXH3) + 32 for v in sums.values())
+            if old:
+                a = f["crops"]
+                h = hashlib.sha256(f"{a.dtype.str}{a.shape}".encode())
+                h.update(a[()].tobytes())
+                sums["crops"] = h.hexdigest()
+                sums["area"] = _store._digest(f["area"], "")
+                f.attrs["checksums"] = json.dumps(sums)
+        return path
+
+    for old in (False, True):
+        path = make(f"s{old}.h5", old)
+        with h5py.File(path, "r") as f:
+            _store.verify(f, path)
+        with h5py.File(path, "r+") as f:
+            f["crops"][7] = 1
+        with h5py.File(path, "r") as f, pytest.raises(FormatError, match="damaged"):
+            _store.verify(f, path)
+
+
+def test_core_and_strong_and_keep_kernels_match_numpy():
+    """The numba core/strong split (histogram median) and the flood-fill
+    shadow cut against their numpy/scipy forms on random masks, including
+    cases where broad open bands are dropped."""
+    rng = np.random.default_rng(5)
+    dropped = 0
+    for _ in range(300):
+        h, w = rng.integers(1, 50, 2)
+        d = ndimage.uniform_filter(rng.random((h, w)) * 255, int(rng.integers(1, 6))).astype(np.uint8)
+        labels, ids, _, _ = _morph.components(d >= rng.uniform(60, 160), 1)
+        if len(ids) == 0:
+            continue
+        k = int(rng.choice(ids))
+        core, strong = _matte.core_and_strong(labels, k, d, 70.0, 0.5)
+        want = labels == k
+        assert np.array_equal(core, want)
+        assert np.array_equal(strong, want & (d >= max(70.0, 0.5 * float(np.median(d[want])))))
+        grown = (d >= rng.uniform(20, 60)) | core
+        e, b = int(rng.integers(1, 4)), int(rng.integers(1, 4))
+        got = _morph.keep_edges_and_thin_parts(grown, strong, core, e, b)
+        assert np.array_equal(got, _morph.keep_edges_and_thin_parts_reference(grown, strong, core, e, b))
+        dropped += int((grown & ~got).any())
+    assert dropped > 30

@@ -86,6 +86,48 @@ def choose(labels: np.ndarray, ids: np.ndarray, sizes: np.ndarray, near: tuple[f
     return int(np.flatnonzero(ids == labels[y, x][np.argmin(d2)])[0])
 
 
+def core_and_strong(labels: np.ndarray, label: int, d: np.ndarray, threshold: float,
+                    fraction: float) -> tuple[np.ndarray, np.ndarray]:
+    """The component ``label`` of ``labels`` and its strong pixels, those with
+    ``d`` ≥ max(``threshold``, ``fraction`` × the component's median ``d``), in
+    one numba pass (the median from a 256-bin histogram, as ``np.median``:
+    the mean of the two middle values for an even count). The strong pixels
+    are the object without the soft shadow a dark animal casts (about a third
+    of its contrast): their erosion is the opaque interior, and what lies
+    beyond a few px of them may be dropped as a shadow
+    (:func:`videosprites.extraction.morph.keep_edges_and_thin_parts`).
+
+    labels : (h, w) int32; d : (h, w) uint8 → two (h, w) bool ndarrays (core, strong).
+    """
+    return _core_kernel(np.ascontiguousarray(labels, dtype=np.int32), int(label), np.ascontiguousarray(d),
+                        float(threshold), float(fraction))
+
+
+@numba.njit(cache=True, nogil=True)
+def _core_kernel(labels, label, d, threshold, fraction):  # pragma: no cover - numba
+    h, w = d.shape
+    core = np.empty((h, w), np.bool_)
+    counts = np.zeros(256, np.int64)
+    for y in range(h):
+        for x in range(w):
+            core[y, x] = labels[y, x] == label
+            counts[d[y, x]] += core[y, x]
+    n, seen, lo = counts.sum(), 0, -1
+    for v in range(256):  # the values at ranks (n − 1) // 2 and n // 2
+        seen += counts[v]
+        if lo < 0 and seen > (n - 1) // 2:
+            lo = v
+        if seen > n // 2:
+            median = 0.5 * (lo + v)
+            break
+    cut = max(threshold, fraction * median)
+    strong = np.empty((h, w), np.bool_)
+    for y in range(h):
+        for x in range(w):
+            strong[y, x] = core[y, x] and d[y, x] >= cut
+    return core, strong
+
+
 def unmix(image: np.ndarray, plate: np.ndarray, alpha: np.ndarray) -> np.ndarray:
     """Sprite colour F from I = αF + (1 − α)B, i.e. F = (I − (1 − α)B)/α,
     clipped to [0, 255]; where α = 0 the image colour is kept.
@@ -181,7 +223,8 @@ def _unmix_gray(image, plate, alpha, lut, x0, y0, out):  # pragma: no cover - nu
 
 def matte(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.ndarray, lo: float, hi: float,
           feather: int, origin: tuple[int, int], *, lut: np.ndarray | None = None, out=None,
-          noise: float = 0.0, seed: np.ndarray | None = None) -> Cutout:
+          noise: float = 0.0, seed: np.ndarray | None = None, shadow: np.ndarray | None = None,
+          body: float = 255.0) -> Cutout:
     """Soft-matte one object and cut it out: :func:`videosprites.extraction.alpha.soft_alpha`, :func:`unmix`
     and :func:`cutout` in two numba passes (alpha and moments, then the RGBA
     of the alpha's bounding box only). Faint thin parts get closed-form α
@@ -200,10 +243,13 @@ def matte(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.ndarray,
     noise : the difference's noise σ (grey levels); 0 never solves thin parts.
     seed : (h, w) bool ndarray or None (``core``): the confident part, whose
         erosion is opaque (:func:`videosprites.extraction.alpha.soft_alpha`).
+    shadow : (h, w) bool ndarray or None: where the object borders a cut-off
+        shadow, and ``body`` its contrast (:func:`videosprites.extraction.alpha.soft_alpha`).
     """
     core = np.ascontiguousarray(core, dtype=bool)
     seed = core if seed is None else np.ascontiguousarray(seed, dtype=bool)
-    alpha, (area, mx, my), (x0, y0, x1, y1) = soft_alpha_moments(image, plate, d, core, seed, lo, hi, feather, lut)
+    alpha, (area, mx, my), (x0, y0, x1, y1) = soft_alpha_moments(image, plate, d, core, seed, lo, hi, feather, lut,
+                                                                shadow, body)
     if noise > 0:
         thin = _thin.thin_pixels(core, seed, feather)
         if _thin.needed(d, thin, noise):

@@ -9,6 +9,7 @@ Screen coordinates (x, y), y down, in source pixels.
 """
 from __future__ import annotations
 
+import statistics
 from collections import deque
 from dataclasses import dataclass
 
@@ -36,6 +37,7 @@ GROW_SIGMA = 1.6     # hysteresis: weak threshold on the 3×3 mean difference, i
 GROW_FRACTION = 0.4  # ... and at least this fraction of the mask threshold
 STRONG = 0.5         # strong pixels: difference ≥ this × the core's median difference (and the threshold)
 BROAD = 3            # px: a faint band open to the outside wider than 2·BROAD+1 is a shadow, not the object
+SHADOWED = 10        # objects with such a band cut off (and half of all) before the object is taken to cast one
 
 #: Sample quality flags (bits of ``sprites.h5``'s ``flags``).
 FLAG_AREA, FLAG_SHAPE, FLAG_BORDER, FLAG_MERGED, FLAG_PARTIAL = 1, 2, 4, 8, 16
@@ -105,6 +107,9 @@ class Tracker:
         self.areas: deque = deque(maxlen=REFERENCE)
         self.looks: deque = deque(maxlen=REFERENCE)
         self.sizes: deque = deque(maxlen=REFERENCE)   # their kept confident pixel counts
+        self._reference: tuple | None = None   # cached reference and merge ratio of those
+        self._ratio: float | None = None
+        self.banded = self.searched = 0   # objects matted, and those with a broad faint band cut off
         self.seen: tuple[float, float] | None = None   # where the object was last seen
         self.light = 1.0
         self.flags = 0   # flags of the last sample
@@ -113,19 +118,32 @@ class Tracker:
     @property
     def reference(self) -> tuple[float, np.ndarray, float] | None:
         """(median area, mean look, median kept confident size) of the recent
-        unflagged samples, or None."""
+        unflagged samples, or None; computed once per change of the samples
+        (:meth:`_learn`)."""
         if len(self.areas) < 3:
             return None
-        return float(np.median(self.areas)), np.mean(self.looks, axis=0), float(np.median(self.sizes))
+        if self._reference is None:  # statistics.median: no array made of the deques
+            self._reference = (float(statistics.median(self.areas)), np.mean(self.looks, axis=0),
+                               float(statistics.median(self.sizes)))
+        return self._reference
+
+    def _learn(self, area: float, look: np.ndarray, size: int) -> None:
+        """Add one unflagged sample to the reference."""
+        self.areas.append(area)
+        self.looks.append(look)
+        self.sizes.append(size)
+        self._reference = self._ratio = None
 
     def _merge_ratio(self) -> float:
         """Area over the reference above which a sample is merged: :data:`MERGE_RATIO`,
         or more for an object whose own area swings more (legs stretching, motion
         blur): :data:`MERGE_SPREAD` × the relative robust σ (1.4826 MAD / median)
         of the reference areas."""
-        a = np.asarray(self.areas)
-        med = float(np.median(a))
-        return max(MERGE_RATIO, 1.0 + MERGE_SPREAD * 1.4826 * float(np.median(np.abs(a - med))) / med)
+        if self._ratio is None:
+            med = float(statistics.median(self.areas))
+            mad = statistics.median([abs(a - med) for a in self.areas])
+            self._ratio = max(MERGE_RATIO, 1.0 + MERGE_SPREAD * 1.4826 * mad / med)
+        return self._ratio
 
     def _box(self, grow: float) -> tuple[int, int, int, int]:
         """Search box (x0, y0, x1, y1): the last crop moved by the last
@@ -143,21 +161,12 @@ class Tracker:
         plate = self.plate[y0:y1, x0:x1]
         if abs(self.light - 1.0) < 2e-3:
             return plate
-        return np.clip(np.rint(self.light * plate), 0, 255).astype(np.int16)
+        return self._lit[plate]  # the plate's 256 values under the light, looked up
 
     def _look(self, region: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """(C,) mean colour of ``region`` under ``mask``, undone for the frame's light."""
         px = (region if self.lut is None else self.lut[region])[mask].astype(np.float64)
         return px.mean(axis=0, keepdims=px.ndim == 1) / self.light
-
-    def _strong(self, d: np.ndarray, core: np.ndarray) -> np.ndarray:
-        """(h, w) bool: the pixels of the component ``core`` whose difference is
-        at least :data:`STRONG` × its median (and the threshold): the object
-        without the soft shadow a dark animal casts (about a third of its
-        contrast). Their erosion is the opaque interior, and what lies beyond
-        a few px of them may be dropped as a shadow
-        (:func:`videosprites.extraction.morph.keep_edges_and_thin_parts`)."""
-        return core & (d >= max(self.threshold, STRONG * float(np.median(d[core]))))
 
     def _choose(self, region, labels, ids, sizes, origin) -> int | None:
         """Index into ``ids`` of the object: nearest the prediction while
@@ -196,22 +205,47 @@ class Tracker:
         j = self._choose(region, labels, ids, sizes, (x0, y0))
         if j is None:
             return None
-        core = labels == ids[j]
-        strong = self._strong(d, core)
-        mask = _morph.keep_edges_and_thin_parts(_morph.grow(d, labels, ids[j], self.low), strong, core,
-                                                self.feather, BROAD)
+        core, strong = _matte.core_and_strong(labels, ids[j], d, self.threshold, STRONG)
+        mask, shadow, thin = _morph.keep_and_shadow(_morph.grow(d, labels, ids[j], self.low), strong, core,
+                                              self.feather, BROAD)
         ref = self.reference
         if mask.sum() > (self.max_area if ref is None else IMPLAUSIBLE * ref[0]):
             mask = core  # leaked into a shadow or a lighting change: the core only
-            strong = core
+            strong, shadow = core, None
         ys, xs = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
         pad = self.feather + 1
         sl = (slice(max(0, ys[0] - pad), min(d.shape[0], ys[-1] + 1 + pad)),
               slice(max(0, xs[0] - pad), min(d.shape[1], xs[-1] + 1 + pad)))
         cut = _matte.matte(region[sl], plate[sl], d[sl], mask[sl], self.lo, self.hi, self.feather,
                            (x0 + sl[1].start, y0 + sl[0].start), lut=self.lut, out=self.out,
-                           noise=self.noise, seed=strong[sl])
+                           noise=self.noise, seed=strong[sl], shadow=self._near(shadow, mask[sl], thin[sl]),
+                           body=float(np.median(d[strong])) if strong.any() else 255.0)
         return cut, self._look(region[sl], labels[sl] == ids[j]), int((core & mask).sum())
+
+    @property
+    def shadowed(self) -> bool:
+        """The object casts a shadow: a broad faint band was cut off in at least
+        :data:`SHADOWED` objects and in half of all (the mouse: 2209 of 2345; the
+        C-start fish and the legged synth: 2 of 111 and of 300)."""
+        return self.banded >= SHADOWED and 2 * self.banded >= self.searched
+
+    def _near(self, shadow: np.ndarray | None, mask: np.ndarray, thin: np.ndarray) -> np.ndarray | None:
+        """(h, w) bool: the object's rim, where :func:`videosprites.extraction.alpha.soft_alpha`
+        un-mixes against the shadowed floor, once the object has been seen to
+        cast a shadow (broad faint bands cut off, in this frame or earlier
+        ones: a shadow that is narrower in some frames must not come back as a
+        grey rim there, which made 29 false merges on the mouse; see
+        :attr:`shadowed`). The rim: the
+        pixels within 2·``feather`` + 1 px of the outside of ``mask`` (the
+        shadow beside the body passes the strong threshold that far in), but
+        not within 1 px of the ``thin`` parts of the core (a tail as faint as
+        the shadow stays). None for an object without a shadow."""
+        self.banded += shadow is not None and bool(shadow.any())
+        self.searched += 1
+        if not self.shadowed:
+            return None
+        rim = ~_morph.square_filter(mask, 2 * self.feather + 1, dilate=False)
+        return rim & ~_morph.square_filter(thin, 1, dilate=True)
 
     def touches(self, cut: _matte.Cutout, box, *, inner: bool) -> bool:
         """True when the crop reaches an edge of ``box`` = (x0, y0, x1, y1); with
@@ -237,6 +271,7 @@ class Tracker:
         ratio is back within SETTLED of the reference.
         """
         self.light = fit_light(image, self.plate, self.keep, self.lut)
+        self._lit = np.clip(np.rint(self.light * np.arange(256)), 0, 255).astype(np.int16)
         was = self.last
         for grow in (1.0, 4.0, None):
             box = self.full if grow is None else self._box(grow)
@@ -275,7 +310,5 @@ class Tracker:
             self.shift = (cut.centroid[0] - was.centroid[0], cut.centroid[1] - was.centroid[1])
         self.last, self.seen, self.flags = cut, cut.centroid, int(flags)
         if not flags and 1 / SETTLED <= ratio and grown <= SETTLED:  # slow growth by a touching object is not learnt
-            self.areas.append(cut.area)
-            self.looks.append(look)
-            self.sizes.append(size)
+            self._learn(cut.area, look, size)
         return Step(cut, int(flags), new_run, event, self.light)
