@@ -26,9 +26,7 @@ from __future__ import annotations
 
 import json
 import os
-import resource
 import shutil
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -37,17 +35,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ._harness import DATA, row
+from ._harness import row
 
 STAGE = "coverage"
 FRAMES, SIZE = 2000, "320x240"
 TEST_LABELS, TRAIN_LABELS = 3000, 3000
 SHARES = (0.10, 0.25, 0.50)
 BEAM, STEER_FRAMES = 5000, 2000
-#: The mouse clip's caption band, left out of extraction (as in README's demo).
-MOUSE_IGNORE = "0,0,640,45"
-#: Source tree of the code before issue 12, for the mouse reference timing (optional).
-BASE_SRC = os.environ.get("VSPRITES_BASE_SRC")
 
 
 def _cli(*args, env=None) -> subprocess.CompletedProcess:
@@ -231,62 +225,10 @@ def creature_rows(creature: str, root: Path) -> list[dict]:
     return rows
 
 
-def _make_time(video: Path, out: Path, src: str | None) -> tuple[float, float, str]:
-    """Wall and CPU seconds (user + system, the child's) of ``vsprite make``, and what it printed.
-    On a shared machine the CPU time is the steadier of the two."""
-    env = dict(os.environ, **({"PYTHONPATH": src} if src else {}))
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t0 = time.perf_counter()
-    proc = _cli("make", video, "--ignore", MOUSE_IGNORE, "-o", out, env=env)
-    wall = time.perf_counter() - t0
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime), proc.stdout
-
-
-#: ``vsprite make`` runs per code version (alternating), for medians.
-MAKE_REPEAT = 2
-
-
-def mouse_rows(root: Path) -> list[dict]:
-    video = DATA / "mouse_openfield_dlc.mp4"
-    if not video.is_file():
-        print("bench_coverage: mouse skipped, ../shared/data absent")
-        return []
-    versions = {"new": None, **({"base": BASE_SRC} if BASE_SRC else {})}
-    runs = {name: [] for name in versions}
-    for k in range(MAKE_REPEAT):
-        for name, src in versions.items():
-            out = root / f"mouse_{name}{k}"
-            wall, cpu, text = _make_time(video, out, src)
-            stages = next((ln for ln in text.splitlines() if ln.startswith("stages:")), "")
-            runs[name].append({"wall": wall, "cpu": cpu, "load": os.getloadavg()[0], "stages": stages,
-                               "graph": json.loads((out / "metric.json").read_text())["report"]["graph"]})
-            shutil.rmtree(out)
-    med = {name: (statistics.median(r["wall"] for r in v), statistics.median(r["cpu"] for r in v))
-           for name, v in runs.items()}
-
-    def each(name: str) -> str:
-        return "; ".join(f"{r['wall']:.1f} s (CPU {r['cpu']:.1f}, load {r['load']:.1f})" for r in runs[name])
-
-    g = runs["new"][-1]["graph"]
-    ref, ratio = "", ""
-    if BASE_SRC:
-        ref = f"{med['base'][0]:.1f} s wall, {med['base'][1]:.1f} s CPU before ({BASE_SRC})"
-        ratio = f"{med['base'][1] / med['new'][1]:.2f}× CPU"
-    return [row(STAGE, f"mouse: `vsprite make` as a fresh process, median of {MAKE_REPEAT}",
-                f"{med['new'][0]:.1f} s wall, {med['new'][1]:.1f} s CPU", ref, ratio,
-                notes=f"--ignore {MOUSE_IGNORE}; alternating, warm compile caches, {os.cpu_count()} cores (load "
-                      f"average after each run beside it); new: {each('new')}"
-                      + (f"; base: {each('base')}" if BASE_SRC else "")
-                      + f"; {runs['new'][-1]['stages']}; graph keeps {g['samples_kept']} of {g['samples']} samples, "
-                        f"{g['samples_alive']} alive with a choice ({100 * g['samples_alive'] / g['samples_usable']:.0f} % "
-                        f"of the {g['samples_usable']} usable); targets ≥ 90 %, ≤ 60 s on a quiet machine")]
-
-
 def run(quick: bool) -> list[dict]:
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         rows = []
         for creature in ("fish", "legged"):
             rows += creature_rows(creature, root)
-        return rows + mouse_rows(root)
+        return rows

@@ -154,6 +154,7 @@ def h5_output(path: str | os.PathLike) -> Iterator[h5py.File]:
     data = buf.getbuffer()
     with atomic_path(path, need=data.nbytes) as tmp, open(tmp, "wb") as out:
         out.write(data)
+    written_sealed(path)
 
 
 def _digest(ds: h5py.Dataset) -> str:
@@ -202,6 +203,15 @@ def verify(f: h5py.File, path: Path) -> None:
     _VERIFIED.add(key)
 
 
+def written_sealed(path: Path) -> None:
+    """Mark a file this process has just sealed (:func:`seal`) and published as
+    verified: its checksums were computed from the very bytes written, so the
+    next stage of the same process (``make``) need not hash them again
+    (:func:`verify`; the mouse's sprites.h5 and features.h5: 1.3 + 0.6 s CPU).
+    A later rewrite changes the file's key and is verified as usual."""
+    _VERIFIED.add(_file_key(path))
+
+
 def resume_partial(path: Path, key: str, create) -> h5py.File:
     """The ``*.partial`` file of an interrupted run started with the same ``key``
     (its ``done`` dataset marks finished row blocks), else a new one set up by
@@ -232,6 +242,7 @@ def finish_partial(partial: Path, out: Path) -> Path:
     fsync_file(partial)
     os.replace(partial, out)
     fsync_dir(out.parent)
+    written_sealed(out)
     return out
 
 

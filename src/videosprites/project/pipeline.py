@@ -170,7 +170,8 @@ def make(video: str | os.PathLike, out_dir: str | os.PathLike, *, quiet: bool = 
     ``say`` receives each stage's one-line summary (samples, labels, held-out
     AUC and against which labels, samples the graph keeps, table sweeps), then
     ``stages: extract 20.1 s, features 3.2 s, estimate ..., train ..., control ...``:
-    each stage's wall time.
+    each stage's wall time, and ``stages CPU: ...``: each stage's CPU time (user +
+    system, all threads of the process), the steadier measure on a shared machine.
 
     Returns
     -------
@@ -178,11 +179,13 @@ def make(video: str | os.PathLike, out_dir: str | os.PathLike, *, quiet: bool = 
     """
     folder = Path(out_dir)
     done: Outputs = {"video": Path(video)}
-    seconds = {}   # by the last word of each step's name: extract, features, estimate, train, control
+    seconds, cpu = {}, {}   # by the last word of each step's name: extract, features, estimate, train, control
     for step in [_demo_extract, *MAKE_STEPS]:
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         options = extract_options if step is _demo_extract else {}
         done.update(step(folder, done, quiet=quiet, say=say, **options))
-        seconds[step.__name__.split("_")[-1]] = time.perf_counter() - start
-    say("stages: " + ", ".join(f"{name} {t:.1f} s" for name, t in seconds.items()))
+        name = step.__name__.split("_")[-1]
+        seconds[name], cpu[name] = time.perf_counter() - start, time.process_time() - start_cpu
+    for title, took in (("stages", seconds), ("stages CPU", cpu)):
+        say(f"{title}: " + ", ".join(f"{name} {t:.1f} s" for name, t in took.items()))
     return done
