@@ -34,13 +34,17 @@ MAKE_REPEAT = 2
 BASE_SRC = os.environ.get("VSPRITES_BASE_SRC")
 
 
+def _vsprite(src: str | None, *args) -> subprocess.CompletedProcess:
+    env = dict(os.environ, **({"PYTHONPATH": src} if src else {}))
+    return subprocess.run([sys.executable, "-m", "videosprites", *map(str, args)], check=True,
+                          capture_output=True, text=True, env=env)
+
+
 def make_time(video: Path, out: Path, src: str | None) -> tuple[float, float, str]:
     """Wall and CPU seconds (user + system, the child's) of ``vsprite make``, and what it printed."""
-    env = dict(os.environ, **({"PYTHONPATH": src} if src else {}))
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-m", "videosprites", "make", str(video), "--ignore", MOUSE_IGNORE,
-                           "-o", str(out)], check=True, capture_output=True, text=True, env=env)
+    proc = _vsprite(src, "make", video, "--ignore", MOUSE_IGNORE, "-o", out)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime), proc.stdout
@@ -69,6 +73,8 @@ def mouse_rows(root: Path) -> list[dict]:
         return []
     versions = {"new": None, **({"base": BASE_SRC} if BASE_SRC else {})}
     runs = {name: [] for name in versions}
+    for src in versions.values():
+        _vsprite(src, "warmup")          # compile caches of each source tree, not timed
     for k in range(MAKE_REPEAT):
         for name, src in versions.items():
             out = root / f"mouse_{name}{k}"

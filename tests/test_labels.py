@@ -131,7 +131,8 @@ def test_rough_estimate_labels_both_classes_by_its_thresholds():
     assert set(got.source) == {"estimate"} and len(got) == 200
     assert 0 < got.label.sum() <= 100
     s = est.score(f, got.i, got.j)
-    assert np.all(s[got.label == 1] <= 1) and np.all(s[got.label == 0] >= est.reject)
+    assert np.all(s[got.label == 1] <= 1) and np.all(est.rejected(f, got.i, got.j)[got.label == 0])
+    assert all(a >= b for a, b in zip(est.scale, est.reject_scale))   # ACCEPT_SHARE ≥ REJECT_SHARE
     again = rough_estimate(lib, f, n_pairs=200, seed=1)
     assert np.array_equal(again.i, got.i) and np.array_equal(again.label, got.label)
 
@@ -155,6 +156,22 @@ def test_rough_estimator_is_calibrated_on_the_clips_own_steps():
                                           pair[1] / np.asarray(est.scale)[:, None]).max(axis=0))
     with pytest.raises(ParameterError, match="consecutive"):
         RoughEstimator.from_steps(np.zeros((6, 0)))
+
+
+def test_rough_estimator_rejects_past_the_narrower_scales():
+    """A clip that is mostly still with a few bursts (the zebrafish C-start): the
+    accept scales (ACCEPT_SHARE of the steps) take in the bursts, so nothing is 3×
+    past them; the reject side uses the scales of REJECT_SHARE of the steps."""
+    rng = np.random.default_rng(4)
+    steps = rng.gamma(2.0, 1.0, (6, 4000))
+    steps[:, :1200] *= 40.0                                 # 30 % bursts
+    est = RoughEstimator.from_steps(steps)
+    scale, narrow = np.asarray(est.scale), np.asarray(est.reject_scale)
+    assert np.all(narrow < scale / 3)
+    pair = np.stack([steps[:, 1200:1205], np.repeat(narrow[:, None] * 3.5, 5, axis=1)])   # (2, 6, 5)
+    assert est.rejected_pairs(pair).all() and np.all(est.score_pairs(pair) < est.reject)
+    calm = np.stack([steps[:, 1300:1305], steps[:, 1305:1310]])
+    assert not est.rejected_pairs(calm * 0.5).any()
 
 
 def test_truth_labels_follow_pose_closeness():

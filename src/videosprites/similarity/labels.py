@@ -24,8 +24,16 @@ __all__ = ["SOURCES", "Labels", "LabelStore", "candidate_pairs", "natural_steps"
            "RoughEstimator"]
 
 #: Share of the clip's own natural steps that the rough estimator accepts as
-#: transitions (:meth:`RoughEstimator.from_steps`).
-ACCEPT_SHARE = 0.5
+#: transitions (:meth:`RoughEstimator.from_steps`). 0.8, not 0.5: with half of
+#: them the angle scale was 0.12 rad (7°) on the legged creature, jumps to other
+#: headings were labelled bad and its controller turned by stopping and turning
+#: on the spot (steering cosine 0.74); with 0.8 it jumps (0.96), and the metric
+#: is closer to the true pose on both creatures (docs/how-it-works.md).
+ACCEPT_SHARE = 0.8
+#: Share of the natural steps whose scales the *reject* side uses (a transition
+#: 3× past them in some feature is clearly bad). Kept at 0.5: the wider scales of
+#: ACCEPT_SHARE left no transition of the zebrafish C-start clip 3× past them.
+REJECT_SHARE = 0.5
 #: Machine-made labels written per run. Both the class balance and the number
 #: matter: on the synthetic fish 6000 truth labels keep the held-out false-positive
 #: rate near 1 % (4000: up to 3 %).
@@ -103,8 +111,9 @@ class RoughEstimator:
     over the natural steps for every k, chosen so that ``accept_share`` of the
     natural steps themselves have all six ratios ≤ 1 (:meth:`from_steps`). A
     transition's score is s = the largest of its 12 ratios (6 features × 2
-    pairs): s ≤ 1 is accepted, s ≥ ``reject`` rejected, anything between is left
-    for a person. No fixed threshold on L2 or angle: what a creature may change
+    pairs): s ≤ 1 is accepted; it is rejected when its largest ratio to
+    ``reject_scale`` (the same rule at ``reject_share`` of the steps, narrower)
+    is ≥ ``reject`` (:meth:`rejected`); anything else is left for a person. No fixed threshold on L2 or angle: what a creature may change
     between frames without being seen (speed, heading, shape, colour, area) is
     what its clip shows it changing from one frame to the next.
 
@@ -112,11 +121,14 @@ class RoughEstimator:
     ----------
     scale : (6,) tuple of float
         Per-feature step size (:data:`features.FEATURE_NAMES` order), > 0.
+    reject_scale : (6,) tuple of float
+        Per-feature step size of the reject side, > 0.
     reject : float
-        Score from which a transition is clearly bad.
+        Ratio to ``reject_scale`` from which a transition is clearly bad.
     """
 
     scale: tuple
+    reject_scale: tuple
     reject: float = 3.0
 
     @classmethod
@@ -128,29 +140,18 @@ class RoughEstimator:
 
     @classmethod
     def from_steps(cls, steps: np.ndarray, *, accept_share: float = ACCEPT_SHARE,
-                   **kwargs) -> "RoughEstimator":
-        """Calibrate on the (6, K) features of the K natural steps a→a+1.
-
-        The common quantile level q ∈ [0.5, 1] is found by bisection so that
-        ``accept_share`` of the steps have every feature ≤ its q-quantile.
-        """
+                   reject_share: float = REJECT_SHARE, **kwargs) -> "RoughEstimator":
+        """Calibrate on the (6, K) features of the K natural steps a→a+1:
+        ``scale`` so that ``accept_share`` of them, ``reject_scale`` so that
+        ``reject_share`` of them have every feature within (:func:`_step_scales`)."""
         steps = np.asarray(steps, np.float64)
         if steps.ndim != 2 or steps.shape[1] == 0:
             raise ParameterError("the sprite library has no consecutive samples; "
                                  "rerun `vsprite extract` on a longer video")
-        if not 0 < accept_share < 1:
-            raise ParameterError(f"accept_share must be in (0, 1), got {accept_share!r}")
-        floor = 1e-6 * max(float(steps.max()), 1e-12)
-
-        def scales(q: float) -> np.ndarray:
-            return np.maximum(np.quantile(steps, q, axis=1), floor)
-
-        lo, hi = accept_share, 1.0
-        for _ in range(30):
-            mid = 0.5 * (lo + hi)
-            inside = np.mean(np.all(steps <= scales(mid)[:, None], axis=0))
-            lo, hi = (mid, hi) if inside < accept_share else (lo, mid)
-        return cls(tuple(float(v) for v in scales(hi)), **kwargs)
+        for name, share in (("accept_share", accept_share), ("reject_share", reject_share)):
+            if not 0 < share < 1:
+                raise ParameterError(f"{name} must be in (0, 1), got {share!r}")
+        return cls(_step_scales(steps, accept_share), _step_scales(steps, reject_share), **kwargs)
 
     def score(self, features: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
         """(M,) float64 score s of transitions i→j from dense (6, N, N) features."""
@@ -162,8 +163,34 @@ class RoughEstimator:
         ratio = np.asarray(pair_features, np.float64) / np.asarray(self.scale)[None, :, None]
         return ratio.max(axis=(0, 1))
 
+    def rejected(self, features: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+        """(M,) bool: transitions i→j that are clearly bad, from dense (6, N, N) features."""
+        return self.rejected_pairs(pair_values(features, i, j))
+
+    def rejected_pairs(self, pair_features: np.ndarray) -> np.ndarray:
+        """(M,) bool :meth:`rejected` from the (2, 6, M) features of the two pairs."""
+        ratio = np.asarray(pair_features, np.float64) / np.asarray(self.reject_scale)[None, :, None]
+        return ratio.max(axis=(0, 1)) >= self.reject
+
     def to_json(self) -> dict:
-        return {"scale": list(self.scale), "reject": self.reject}
+        return {"scale": list(self.scale), "reject_scale": list(self.reject_scale), "reject": self.reject}
+
+
+def _step_scales(steps: np.ndarray, share: float) -> tuple:
+    """Per-feature q-quantiles of the (6, K) natural steps, with the common level
+    q ∈ [share, 1] found by bisection so that ``share`` of the steps have every
+    feature ≤ its q-quantile (floored at 1e-6 × the largest step feature)."""
+    floor = 1e-6 * max(float(steps.max()), 1e-12)
+
+    def scales(q: float) -> np.ndarray:
+        return np.maximum(np.quantile(steps, q, axis=1), floor)
+
+    lo, hi = share, 1.0
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        inside = np.mean(np.all(steps <= scales(mid)[:, None], axis=0))
+        lo, hi = (mid, hi) if inside < share else (lo, mid)
+    return tuple(float(v) for v in scales(hi))
 
 
 def rough_estimate(lib, features: np.ndarray, *, n_pairs: int = N_PAIRS,
@@ -189,8 +216,7 @@ def rough_estimate(lib, features: np.ndarray, *, n_pairs: int = N_PAIRS,
     has_next = lib.has_next()
     est = estimator or RoughEstimator.fit(has_next, features)
     i, j = candidate_pairs(has_next, rng=rng)
-    s = est.score(features, i, j)
-    good, bad = np.flatnonzero(s <= 1.0), np.flatnonzero(s >= est.reject)
+    good, bad = np.flatnonzero(est.score(features, i, j) <= 1.0), np.flatnonzero(est.rejected(features, i, j))
     return _balanced(i, j, good, bad, n_pairs, rng, "estimate")
 
 
@@ -207,9 +233,9 @@ def rough_estimate_sparse(source, *, n_pairs: int = N_PAIRS, seed: int = 0, pool
     ri, rj = candidate_pairs(source.has_next, rng=rng, limit=pool)
     key, first = np.unique(np.r_[ri * n + rj, ci * n + cj], return_index=True)
     i, j, uniform = key // n, key % n, first < ri.size
-    s = source.rough.score_pairs(source.pair_features(i, j))
-    return _balanced(i, j, np.flatnonzero(s <= 1.0), np.flatnonzero(uniform & (s >= source.rough.reject)),
-                     n_pairs, rng, "estimate")
+    pair = source.pair_features(i, j)
+    s, bad = source.rough.score_pairs(pair), source.rough.rejected_pairs(pair)
+    return _balanced(i, j, np.flatnonzero(s <= 1.0), np.flatnonzero(uniform & bad), n_pairs, rng, "estimate")
 
 
 def _balanced(i, j, good, bad, n_pairs: int, rng: np.random.Generator, source: str) -> Labels:

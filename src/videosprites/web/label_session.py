@@ -14,7 +14,7 @@ from .. import _store
 from ..errors import VideoSpritesError
 from ..library import SpriteLibrary
 from ..project.learn import train
-from ..similarity.active import classifier_scores, propose_from, rough_scores
+from ..similarity.active import classifier_scores, propose_from
 from ..similarity.labels import SOURCES, LabelStore
 from ..similarity.metric import TransitionClassifier
 from ..similarity.source import feature_source
@@ -128,9 +128,9 @@ class LabelSession:
         if self._clf is not None:
             score = classifier_scores(self.pairs, self._clf, ii, jj)[0]
             return {"by": "classifier", "label": int(score >= self._clf.threshold), "estimate": stored}
-        s = rough_scores(self.pairs, ii, jj)[0]
-        return {"by": "rough estimator", "estimate": stored,
-                "label": 1 if s <= 1 else 0 if s >= self.pairs.rough.reject else None}
+        pair = self.pairs.pair_features(ii, jj)
+        s, bad = self.pairs.rough.score_pairs(pair)[0], self.pairs.rough.rejected_pairs(pair)[0]
+        return {"by": "rough estimator", "estimate": stored, "label": 1 if s <= 1 else 0 if bad else None}
 
     def _labels(self):
         """``store.read()``, parsed again only when the file changed (size or mtime)."""
