@@ -52,7 +52,7 @@ def test_a_file_this_process_sealed_is_not_hashed_again(tmp_path, monkeypatch):
         f.create_dataset("x", data=np.arange(4096, dtype=np.int64))
     hashed = []
     digest = _store._digest
-    monkeypatch.setattr(_store, "_digest", lambda ds: hashed.append(ds.name) or digest(ds))
+    monkeypatch.setattr(_store, "_digest", lambda ds, *kind: hashed.append(ds.name) or digest(ds, *kind))
     with h5py.File(path, "r") as f:
         _store.verify(f, path)
         offset = f["x"].id.get_offset()
