@@ -6,9 +6,18 @@ Without this step the first ``vsprite demo`` after an install spends about
 two thirds of its time compiling. :func:`warm_up` runs every command on tiny
 synthetic clips in a temporary folder: a colour clip through ``make`` (extract,
 dense features, estimator labels, train, control), ``render``, ``path`` and
-``steer``, a gray clip (the gray matting kernels) through ``make``, and the
+``steer``, a gray clip (the gray matting kernels) through ``make``, a gray
+clip :data:`ROW_WIDTH` px wide with an ignored band through ``extract``, and the
 candidate path (``features --candidates``, then label, train and control), so
-each kernel is compiled with the argument types the commands pass it.
+each kernel is compiled with the argument types the commands pass it. (The
+decoder pads each row of a frame to a multiple of 128 bytes and extraction
+reads the luma plane in place: a frame is a C-contiguous array when its width
+is such a multiple (the mouse's 640 px) and a strided one otherwise (the
+160 px clips), which numba compiles separately; the second clip also has a
+thin faint tail and drifting light. With the 160 px clips alone, the first
+``extract`` of the mouse after the warm-up compiled 9 specialisations:
+32.7 s against 13 s warm on a quiet machine. Left uncovered: the two square
+filters of a shadow-casting object's rim, which no synthetic clip casts.)
 
 ``make`` runs ``vsprite warmup`` after ``pip install``; a second run only loads
 the cache.
@@ -25,6 +34,10 @@ from pathlib import Path
 
 #: Frames and size of the warm-up clips: enough samples for every stage's checks.
 FRAMES, SIZE = 120, "160x120"
+#: Width and height of the second gray clip: rows without decoder padding.
+ROW_WIDTH, ROW_HEIGHT = 128, 96
+#: Lighting drift of the second gray clip (the relit plate is a new array, not a view).
+DRIFT = 0.3
 #: A path inside the 160×120 canvas.
 PATH = "30,30 130,30 130,90 30,90"
 
@@ -52,6 +65,7 @@ def commands(work: Path) -> list[list[str]]:
         ["path", str(colour), "--path", PATH, "--beam", "500", "-o", str(colour / "out" / "path.json")],
         ["steer", str(colour), "--commands", "E:20,N:20,-:5"],
         ["make", str(work / "gray.mp4"), "-o", str(gray)],
+        ["extract", str(work / "rows.mp4"), "--ignore", f"0,0,{ROW_WIDTH},8", "-o", str(work / "rows")],
         ["features", str(cand), "--candidates", "40"],
         ["label", str(cand), "--estimate"],
         ["train", str(cand)],
@@ -79,6 +93,9 @@ def warm_up(run: Callable[[list[str]], int]) -> float:
         work = Path(tmp)
         synthesize(work / "fish.mp4", frames=FRAMES, size=tuple(map(int, SIZE.split("x"))), seed=1)
         gray_copy(work / "fish.mp4", work / "gray.mp4")
+        synthesize(work / "rows-colour.mp4", frames=FRAMES, size=(ROW_WIDTH, ROW_HEIGHT), seed=2, tail=True,
+                   drift=DRIFT)
+        gray_copy(work / "rows-colour.mp4", work / "rows.mp4")
         for argv in commands(work):
             if argv[0] == "features":  # the candidate project starts from the colour sprites
                 (work / "candidates").mkdir()

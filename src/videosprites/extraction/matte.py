@@ -248,6 +248,10 @@ def matte(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.ndarray,
     """
     core = np.ascontiguousarray(core, dtype=bool)
     seed = core if seed is None else np.ascontiguousarray(seed, dtype=bool)
+    # one array layout whatever the box (a box as wide as its parent array is C-contiguous,
+    # a narrower one strided): numba compiles each layout apart, and ``vsprite warmup``
+    # covers one; the copies are of the object's box only
+    plate, d = np.ascontiguousarray(plate), np.ascontiguousarray(d)
     alpha, (area, mx, my), (x0, y0, x1, y1) = soft_alpha_moments(image, plate, d, core, seed, lo, hi, feather, lut,
                                                                 shadow, body)
     if noise > 0:
