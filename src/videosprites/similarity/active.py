@@ -16,7 +16,7 @@ if TYPE_CHECKING:
 
 def rough_scores(pairs: DenseSource | SparseSource, i: np.ndarray, j: np.ndarray) -> np.ndarray:
     """(M,) float64 rough-estimator score s of transitions i→j (:meth:`RoughEstimator.score`)."""
-    return pairs.rough.score_pairs(pairs.pair_features(i, j))
+    return pairs.rough.score_pairs(pairs.pair_features(i, j), i, j)
 
 
 def classifier_scores(pairs: DenseSource | SparseSource, clf, i: np.ndarray, j: np.ndarray) -> np.ndarray:

@@ -225,7 +225,7 @@ class SparseSource:
         """:meth:`RoughEstimator.from_steps` on the natural steps a→a+1: the first
         pair of transition a→a+2 (computed on demand where not a candidate)."""
         a = natural_steps(self.has_next)
-        return RoughEstimator.from_steps(self.pair_features(a, a + 2)[0])
+        return RoughEstimator.from_steps(self.pair_features(a, a + 2)[0], at=a, n=self.n)
 
     def rough_labels(self, n_pairs: int, seed: int):
         """:func:`.labels.rough_estimate_sparse` on this source."""

@@ -12,7 +12,7 @@ and is re-exported here.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -34,6 +34,20 @@ ACCEPT_SHARE = 0.8
 #: 3× past them in some feature is clearly bad). Kept at 0.5: the wider scales of
 #: ACCEPT_SHARE left no transition of the zebrafish C-start clip 3× past them.
 REJECT_SHARE = 0.5
+#: Image features (colour L2, alpha, mean colour, area: :data:`features.FEATURE_NAMES`
+#: 2–5) of an acceptable pair may differ at most LOCAL_FACTOR × the largest natural
+#: step at its two samples (:meth:`RoughEstimator.score_pairs`): what one frame changes
+#: in the image depends on what the creature does then (legs frozen at rest, swinging
+#: when walking). Velocity features keep the clip-wide scales.
+LOCAL_FACTOR = 1.5
+#: The local allowance is floored at this quantile of the natural steps' feature.
+LOCAL_FLOOR = 0.1
+#: Share of the unacceptable labels drawn from near pairs (the NEAR_QUANTILE of
+#: transitions with the lowest L2; :func:`rough_estimate_sparse`: the candidate
+#: transitions), the rest from all: random pairs alone never show the classifier
+#: a bad transition that looks alike.
+NEAR_SHARE = 0.5
+NEAR_QUANTILE = 0.05
 #: Machine-made labels written per run. Both the class balance and the number
 #: matter: on the synthetic fish 6000 truth labels keep the held-out false-positive
 #: rate near 1 % (4000: up to 3 %).
@@ -109,7 +123,10 @@ class RoughEstimator:
 
     Feature k of a pair is divided by ``scale[k]``, the same quantile of feature k
     over the natural steps for every k, chosen so that ``accept_share`` of the
-    natural steps themselves have all six ratios ≤ 1 (:meth:`from_steps`). A
+    natural steps themselves have all six ratios ≤ 1 (:meth:`from_steps`); an
+    image feature (2–5) is divided instead by the smaller of ``scale[k]`` and
+    LOCAL_FACTOR × the largest step in it at the pair's two samples (their steps
+    in and out, ``step_at``; floored at the LOCAL_FLOOR quantile of the steps). A
     transition's score is s = the largest of its 12 ratios (6 features × 2
     pairs): s ≤ 1 is accepted; it is rejected when its largest ratio to
     ``reject_scale`` (the same rule at ``reject_share`` of the steps, narrower)
@@ -125,25 +142,35 @@ class RoughEstimator:
         Per-feature step size of the reject side, > 0.
     reject : float
         Ratio to ``reject_scale`` from which a transition is clearly bad.
+    step_at : (4, N) float32 ndarray or None
+        Image features 2–5 of each sample's natural step a→a+1 (NaN where a has
+        none); None: clip-wide scales only.
+    floor : (4,) tuple of float
+        LOCAL_FLOOR quantile of the steps' image features.
     """
 
     scale: tuple
     reject_scale: tuple
     reject: float = 3.0
+    step_at: np.ndarray | None = field(default=None, compare=False, repr=False)
+    floor: tuple = ()
 
     @classmethod
     def fit(cls, has_next: np.ndarray, features: np.ndarray, **kwargs) -> "RoughEstimator":
         """:meth:`from_steps` on the natural steps a→a+1 (:func:`natural_steps`) of
         dense (6, N, N) ``features``."""
         a = natural_steps(has_next)
-        return cls.from_steps(features[:, a, a + 1], **kwargs)
+        return cls.from_steps(features[:, a, a + 1], at=a, n=has_next.size, **kwargs)
 
     @classmethod
-    def from_steps(cls, steps: np.ndarray, *, accept_share: float = ACCEPT_SHARE,
-                   reject_share: float = REJECT_SHARE, **kwargs) -> "RoughEstimator":
+    def from_steps(cls, steps: np.ndarray, *, at: np.ndarray | None = None, n: int | None = None,
+                   accept_share: float = ACCEPT_SHARE, reject_share: float = REJECT_SHARE,
+                   **kwargs) -> "RoughEstimator":
         """Calibrate on the (6, K) features of the K natural steps a→a+1:
         ``scale`` so that ``accept_share`` of them, ``reject_scale`` so that
-        ``reject_share`` of them have every feature within (:func:`_step_scales`)."""
+        ``reject_share`` of them have every feature within (:func:`_step_scales`);
+        with their (K,) samples ``at`` in a library of ``n``, the local image
+        allowance too (``step_at``)."""
         steps = np.asarray(steps, np.float64)
         if steps.ndim != 2 or steps.shape[1] == 0:
             raise ParameterError("the sprite library has no consecutive samples; "
@@ -151,17 +178,40 @@ class RoughEstimator:
         for name, share in (("accept_share", accept_share), ("reject_share", reject_share)):
             if not 0 < share < 1:
                 raise ParameterError(f"{name} must be in (0, 1), got {share!r}")
-        return cls(_step_scales(steps, accept_share), _step_scales(steps, reject_share), **kwargs)
+        local = {}
+        if at is not None:
+            step_at = np.full((4, n), np.nan, np.float32)
+            step_at[:, at] = steps[2:]
+            local = {"step_at": step_at, "floor": tuple(float(v) for v in np.quantile(steps[2:], LOCAL_FLOOR, axis=1))}
+        return cls(_step_scales(steps, accept_share), _step_scales(steps, reject_share), **local, **kwargs)
 
     def score(self, features: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
         """(M,) float64 score s of transitions i→j from dense (6, N, N) features."""
-        return self.score_pairs(pair_values(features, i, j))
+        return self.score_pairs(pair_values(features, i, j), i, j)
 
-    def score_pairs(self, pair_features: np.ndarray) -> np.ndarray:
+    def score_pairs(self, pair_features: np.ndarray, i: np.ndarray | None = None,
+                    j: np.ndarray | None = None) -> np.ndarray:
         """(M,) float64 score s from the (2, 6, M) features of the two pairs
-        (i, j−1), (i+1, j) of each transition."""
-        ratio = np.asarray(pair_features, np.float64) / np.asarray(self.scale)[None, :, None]
+        (i, j−1), (i+1, j) of each transition i→j (the local image allowance
+        needs ``i``, ``j`` and ``step_at``)."""
+        allow = np.broadcast_to(np.asarray(self.scale)[None, :, None], (2, 6, 1)).copy()
+        if self.step_at is not None and i is not None:
+            allow = np.repeat(allow, np.size(i), axis=2)
+            for t, (p, q) in enumerate(((i, j - 1), (i + 1, j))):
+                allow[t, 2:] = np.minimum(allow[t, 2:], LOCAL_FACTOR * self._local(p, q))
+        ratio = np.asarray(pair_features, np.float64) / allow
         return ratio.max(axis=(0, 1))
+
+    def _local(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """(4, M) float64 largest natural step of the image features at samples p
+        and q (steps p−1→p, p→p+1, q−1→q, q→q+1), at least ``floor``; +inf where
+        neither sample has a step."""
+        n = self.step_at.shape[1]
+        at = np.stack([p - 1, p, q - 1, q])
+        near = np.where(at >= 0, self.step_at[:, np.clip(at, 0, n - 1)], np.nan)   # (4, 4, M)
+        big = np.fmax.reduce(near, axis=1).astype(np.float64)
+        big = np.maximum(big, np.asarray(self.floor)[:, None] / LOCAL_FACTOR)
+        return np.where(np.isnan(big), np.inf, big)
 
     def rejected(self, features: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
         """(M,) bool: transitions i→j that are clearly bad, from dense (6, N, N) features."""
@@ -193,7 +243,7 @@ def _step_scales(steps: np.ndarray, share: float) -> tuple:
     return tuple(float(v) for v in scales(hi))
 
 
-def rough_estimate(lib, features: np.ndarray, *, n_pairs: int = N_PAIRS,
+def rough_estimate(lib, features: np.ndarray, l2: np.ndarray | None = None, *, n_pairs: int = N_PAIRS,
                    seed: int = 0, estimator: RoughEstimator | None = None) -> Labels:
     """Labels proposed by the rough estimator (source ``"estimate"``).
 
@@ -201,9 +251,12 @@ def rough_estimate(lib, features: np.ndarray, *, n_pairs: int = N_PAIRS,
     ----------
     lib : SpriteLibrary
     features : (6, N, N) float32 ndarray
+    l2 : (N, N) float32 ndarray, optional
+        The L2 baseline: NEAR_SHARE of the unacceptable labels then come from
+        the NEAR_QUANTILE of candidate transitions with the lowest mean L2.
     n_pairs : int
-        At most this many labels: up to half acceptable, the rest unacceptable,
-        drawn at random among the clear cases.
+        At most this many labels: up to half acceptable, the rest unacceptable
+        (with ``l2`` at most half), drawn at random among the clear cases.
     seed : int
     estimator : RoughEstimator, optional
         Default :meth:`RoughEstimator.fit` on ``lib`` and ``features``.
@@ -217,6 +270,9 @@ def rough_estimate(lib, features: np.ndarray, *, n_pairs: int = N_PAIRS,
     est = estimator or RoughEstimator.fit(has_next, features)
     i, j = candidate_pairs(has_next, rng=rng)
     good, bad = np.flatnonzero(est.score(features, i, j) <= 1.0), np.flatnonzero(est.rejected(features, i, j))
+    if l2 is not None:
+        t = transition_features(l2[None], i, j)[:, 0]
+        bad = _near_share(bad, t[bad] <= np.quantile(t, NEAR_QUANTILE), n_pairs // 2, rng)
     return _balanced(i, j, good, bad, n_pairs, rng, "estimate")
 
 
@@ -224,8 +280,9 @@ def rough_estimate_sparse(source, *, n_pairs: int = N_PAIRS, seed: int = 0, pool
     """:func:`rough_estimate` for a library with candidate features only
     (``candidate_graph.SparseSource``). Acceptable labels come from up to ``pool``
     candidate transitions (where nearly all acceptable ones are) and ``pool``
-    uniformly drawn ones; unacceptable labels only from the uniform draw, as in
-    :func:`rough_estimate`. Features and L2 of pairs that are not candidates are
+    uniformly drawn ones; unacceptable labels NEAR_SHARE from the candidate
+    transitions (the near pairs of the pruning descriptor), the rest from the
+    uniform draw. Features and L2 of pairs that are not candidates are
     computed on demand."""
     rng = np.random.default_rng(seed)
     n = source.n
@@ -234,8 +291,16 @@ def rough_estimate_sparse(source, *, n_pairs: int = N_PAIRS, seed: int = 0, pool
     key, first = np.unique(np.r_[ri * n + rj, ci * n + cj], return_index=True)
     i, j, uniform = key // n, key % n, first < ri.size
     pair = source.pair_features(i, j)
-    s, bad = source.rough.score_pairs(pair), source.rough.rejected_pairs(pair)
-    return _balanced(i, j, np.flatnonzero(s <= 1.0), np.flatnonzero(uniform & bad), n_pairs, rng, "estimate")
+    s, bad = source.rough.score_pairs(pair, i, j), np.flatnonzero(source.rough.rejected_pairs(pair))
+    return _balanced(i, j, np.flatnonzero(s <= 1.0), _near_share(bad, ~uniform[bad], n_pairs // 2, rng),
+                     n_pairs, rng, "estimate")
+
+
+def _near_share(bad: np.ndarray, near: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
+    """At most ``count`` of the indices ``bad``: up to NEAR_SHARE of them where
+    (bool, same length) ``near``, the rest from the others."""
+    k = min(int(np.count_nonzero(near)), int(NEAR_SHARE * count))
+    return np.concatenate([rng.permutation(bad[near])[:k], rng.permutation(bad[~near])[:count - k]])
 
 
 def _balanced(i, j, good, bad, n_pairs: int, rng: np.random.Generator, source: str) -> Labels:

@@ -81,7 +81,7 @@ class DenseSource:
 
     def rough_labels(self, n_pairs: int, seed: int):
         """:func:`.labels.rough_estimate` on every candidate transition."""
-        return rough_estimate(self.lib, self.features, n_pairs=n_pairs, seed=seed, estimator=self.rough)
+        return rough_estimate(self.lib, self.features, self.l2, n_pairs=n_pairs, seed=seed, estimator=self.rough)
 
     def draw(self, rng: np.random.Generator, limit: int) -> tuple[np.ndarray, np.ndarray]:
         """(M,) int64 i, j of about ``limit`` random candidate transitions (:func:`.labels.candidate_pairs`)."""

@@ -129,7 +129,7 @@ class LabelSession:
             score = classifier_scores(self.pairs, self._clf, ii, jj)[0]
             return {"by": "classifier", "label": int(score >= self._clf.threshold), "estimate": stored}
         pair = self.pairs.pair_features(ii, jj)
-        s, bad = self.pairs.rough.score_pairs(pair)[0], self.pairs.rough.rejected_pairs(pair)[0]
+        s, bad = self.pairs.rough.score_pairs(pair, ii, jj)[0], self.pairs.rough.rejected_pairs(pair)[0]
         return {"by": "rough estimator", "estimate": stored, "label": 1 if s <= 1 else 0 if bad else None}
 
     def _labels(self):
