@@ -9,6 +9,7 @@ import pytest
 
 from videosprites.errors import ParameterError
 from videosprites.similarity.active import classifier_scores, propose_pairs, rough_scores
+from videosprites.similarity import labels as L
 from videosprites.similarity.labels import (LabelStore, Labels, PoseTolerance, RoughEstimator, candidate_pairs,
                                  rough_estimate, transition_features, truth_labels)
 from videosprites.similarity.source import DenseSource
@@ -172,6 +173,74 @@ def test_rough_estimator_rejects_past_the_narrower_scales():
     assert est.rejected_pairs(pair).all() and np.all(est.score_pairs(pair) < est.reject)
     calm = np.stack([steps[:, 1300:1305], steps[:, 1305:1310]])
     assert not est.rejected_pairs(calm * 0.5).any()
+
+
+def test_local_image_allowance_equals_a_plain_loop():
+    """score_pairs with i, j: image features 2–5 over min(scale, LOCAL_FACTOR × the
+    largest step at the pair's two samples, floored), velocity features over the
+    clip-wide scale; samples without steps (run ends) fall back to the scale."""
+    rng = np.random.default_rng(5)
+    n = 40
+    has_next = rng.uniform(size=n) > 0.15
+    has_next[-1] = False
+    a = L.natural_steps(has_next)
+    steps = rng.gamma(2.0, 1.0, (6, a.size)) * np.array([1, 2, 50, 300, 0.1, 20])[:, None]
+    est = RoughEstimator.from_steps(steps, at=a, n=n)
+    i, j = candidate_pairs(has_next, rng=rng)
+    pair = rng.gamma(2.0, 1.0, (2, 6, i.size)) * np.array([1, 2, 50, 300, 0.1, 20])[None, :, None]
+    step = {int(s): steps[:, k] for k, s in enumerate(a)}
+    floor = np.quantile(steps[2:], L.LOCAL_FLOOR, axis=1)
+    want = np.empty(i.size)
+    for m in range(i.size):
+        worst = 0.0
+        for t, (p, q) in enumerate(((i[m], j[m] - 1), (i[m] + 1, j[m]))):
+            allow = np.array(est.scale, float)
+            near = [step[s] for s in (p - 1, p, q - 1, q) if s in step]
+            if near:
+                local = np.maximum(np.max(near, axis=0)[2:] * L.LOCAL_FACTOR, floor)
+                allow[2:] = np.minimum(allow[2:], local)
+            worst = max(worst, float(np.max(pair[t, :, m] / allow)))
+        want[m] = worst
+    np.testing.assert_allclose(est.score_pairs(pair, i, j), want, rtol=1e-5)
+    np.testing.assert_allclose(est.score_pairs(pair), (pair / np.asarray(est.scale)[None, :, None]).max(axis=(0, 1)))
+
+
+def test_pairs_of_a_still_creature_must_differ_no_more_than_its_own_steps():
+    """A clip that rests (image steps ~1) then walks (image steps ~10): two resting
+    samples 5 apart in alpha are not accepted (5 > 1.5 × their steps) though 5 is
+    within the clip-wide scale; two walking samples 5 apart are."""
+    n = 200
+    has_next = np.ones(n, bool)
+    has_next[-1] = False
+    a = L.natural_steps(has_next)
+    steps = np.ones((6, a.size))
+    steps[2:, a >= 100] = 10.0                               # walking from sample 100
+    est = RoughEstimator.from_steps(steps, at=a, n=n)
+    assert est.scale[3] == pytest.approx(10.0)
+    i, j = np.array([20, 150]), np.array([60, 120])
+    pair = np.zeros((2, 6, 2))
+    pair[:, 3] = 5.0
+    assert est.score_pairs(pair, i, j).tolist() == [pytest.approx(5 / 1.5), pytest.approx(0.5)]
+    assert np.all(est.score_pairs(pair) <= 1)                # clip-wide scales alone accept both
+
+
+def test_half_the_unacceptable_labels_are_near_pairs():
+    """With L2 (here unrelated to the features, so that near pairs can be clearly
+    bad), NEAR_SHARE of the unacceptable labels come from its lowest-L2 transitions."""
+    lib, f, _, _ = _toy_features(n=120)
+    l2 = np.random.default_rng(1).uniform(0, 1, f.shape[1:]).astype(np.float32)
+    i, j = candidate_pairs(lib.has_next(), rng=np.random.default_rng(0))
+    t = transition_features(l2[None], i, j)[:, 0]
+    near = set((i * lib.n + j)[t <= np.quantile(t, L.NEAR_QUANTILE)].tolist())
+    est = RoughEstimator.fit(lib.has_next(), f)
+    rejected_near = len(near & set((i * lib.n + j)[est.rejected(f, i, j)].tolist()))
+    got = rough_estimate(lib, f, l2, n_pairs=400, seed=2)
+    bad = (got.i * lib.n + got.j)[got.label == 0]
+    assert bad.size == 200
+    assert rejected_near > 100 and sum(k in near for k in bad.tolist()) == 100
+    assert np.all(est.rejected(f, got.i[got.label == 0], got.j[got.label == 0]))
+    plain = rough_estimate(lib, f, n_pairs=400, seed=2)           # without L2: uniform among the rejected
+    assert sum(k in near for k in (plain.i * lib.n + plain.j)[plain.label == 0].tolist()) < 40
 
 
 def test_truth_labels_follow_pose_closeness():
