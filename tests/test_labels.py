@@ -222,6 +222,10 @@ def test_pairs_of_a_still_creature_must_differ_no_more_than_its_own_steps():
     pair[:, 3] = 5.0
     assert est.score_pairs(pair, i, j).tolist() == [pytest.approx(5 / 1.5), pytest.approx(0.5)]
     assert np.all(est.score_pairs(pair) <= 1)                # clip-wide scales alone accept both
+    steps[4] = 0.0                                           # a gray clip: mean colour never changes
+    flat = RoughEstimator.from_steps(steps, at=a, n=n)
+    with np.errstate(all="raise"):
+        assert flat.score_pairs(np.zeros((2, 6, 2)), i, j).tolist() == [0.0, 0.0]
 
 
 def test_half_the_unacceptable_labels_are_near_pairs():

@@ -146,7 +146,7 @@ class RoughEstimator:
         Image features 2–5 of each sample's natural step a→a+1 (NaN where a has
         none); None: clip-wide scales only.
     floor : (4,) tuple of float
-        LOCAL_FLOOR quantile of the steps' image features.
+        LOCAL_FLOOR quantile of the steps' image features (> 0, as ``scale``).
     """
 
     scale: tuple
@@ -182,7 +182,8 @@ class RoughEstimator:
         if at is not None:
             step_at = np.full((4, n), np.nan, np.float32)
             step_at[:, at] = steps[2:]
-            local = {"step_at": step_at, "floor": tuple(float(v) for v in np.quantile(steps[2:], LOCAL_FLOOR, axis=1))}
+            floor = np.maximum(np.quantile(steps[2:], LOCAL_FLOOR, axis=1), 1e-6 * max(float(steps.max()), 1e-12))
+            local = {"step_at": step_at, "floor": tuple(float(v) for v in floor)}
         return cls(_step_scales(steps, accept_share), _step_scales(steps, reject_share), **local, **kwargs)
 
     def score(self, features: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
