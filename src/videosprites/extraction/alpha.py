@@ -19,6 +19,10 @@ NEAR = (1, 2)  # px: an edge pixel is un-mixed against the mean interior colour 
                # first (the nearest interior pixels: a striped or shaded body changes colour within a
                # few px; radius 2 biased the synthetic fish's edge α by −0.05, radius 1 by −0.03), else feather + 1
 
+LUMA = (0.299, 0.587, 0.114)  # BT.601 luma weights: Y of the RGB a decoder makes from Y'CbCr 4:2:0 is its
+                              # full-resolution Y whatever the half-resolution chroma did (the weights cancel
+                              # Cb and Cr), so colour video is un-mixed in Y where the object's luma differs
+
 SHADOW = 0.5  # where a shadow band was cut off next to the object, α (of the object over the
               # plate) up to this is the shadow's darkening, not the object: α' = (α − s)/(1 − s)
 
@@ -54,10 +58,12 @@ def local_contrast(d: np.ndarray, interior: np.ndarray, radius: int, mask: np.nd
 
 
 def _box_sum(a: np.ndarray, radius: int) -> np.ndarray:
-    """(h, w) int64: the sum of ``a`` over the (2r+1)² window around each pixel, outside counting 0."""
+    """(h, w): the sum of ``a`` over the (2r+1)² window around each pixel, outside counting 0
+    (int64, float64 for a float ``a``)."""
     h, w = a.shape
-    t = np.zeros((h + 1, w + 1), np.int64)
-    t[1:, 1:] = a.astype(np.int64).cumsum(0).cumsum(1)
+    kind = np.float64 if a.dtype.kind == "f" else np.int64
+    t = np.zeros((h + 1, w + 1), kind)
+    t[1:, 1:] = a.astype(kind).cumsum(0).cumsum(1)
     y0, x0 = np.clip(np.arange(h) - radius, 0, h), np.clip(np.arange(w) - radius, 0, w)
     y1, x1 = np.clip(np.arange(h) + radius + 1, 0, h), np.clip(np.arange(w) + radius + 1, 0, w)
     return t[y1][:, x1] - t[y0][:, x1] - t[y1][:, x0] + t[y0][:, x0]
@@ -71,9 +77,10 @@ def projected_alpha(image: np.ndarray, plate: np.ndarray, interior: np.ndarray, 
     (the projection of I onto the segment B→F), F the mean colour of the
     object's interior pixels within a (2r+1)² window and B the plate.
 
-    image : (h, w) or (h, w, C) uint8 (through the luma table); plate: same
-    shape int16; interior : (h, w) bool → (h, w) float64 in [0, 1], NaN where
-    the window holds no interior pixel or |F − B|² < ``least``.
+    image : (h, w) or (h, w, C) uint8 (through the luma table) or float64
+    (luma, :func:`luma`); plate: same shape int16 or float64; interior :
+    (h, w) bool → (h, w) float64 in [0, 1], NaN where the window holds no
+    interior pixel or |F − B|² < ``least``.
     """
     img, b = _channels(image).astype(np.float64), _channels(plate).astype(np.float64)
     n = _box_sum(interior, radius)
@@ -82,6 +89,56 @@ def projected_alpha(image: np.ndarray, plate: np.ndarray, interior: np.ndarray, 
     num, den = ((img - b) * f).sum(-1), (f * f).sum(-1)
     a = np.clip(num / np.maximum(den, 1e-9), 0.0, 1.0)
     return np.where((n > 0) & (den >= least), a, np.nan)
+
+
+def _shifted(a: np.ndarray, dy: int, dx: int, fill) -> np.ndarray:
+    """``a`` moved so that pixel (y, x) holds a[y + dy, x + dx]; ``fill`` outside."""
+    out = np.full_like(a, fill)
+    h, w = a.shape[:2]
+    out[max(0, -dy):h - max(0, dy), max(0, -dx):w - max(0, dx)] = a[max(0, dy):h - max(0, -dy), max(0, dx):w - max(0, -dx)]
+    return out
+
+
+def sampled_alpha(image: np.ndarray, plate: np.ndarray, interior: np.ndarray, radius: int,
+                  least: float) -> np.ndarray:
+    """α against the one interior pixel near each pixel whose colour best explains it.
+
+    With the plate B known, each interior pixel q ≠ p within the (2r+1)²
+    window is a candidate foreground colour F = I_q (with |F − B|² ≥
+    ``least``); its α is the projection of I_p onto B→F (:func:`projected_alpha`)
+    and its residual ‖(I_p − B) − α(F − B)‖²; the candidate of least residual
+    (first in raster order on a tie) is taken. Its α is then taken in luma,
+    (Y_p − Y_B)(Y_F − Y_B)/(Y_F − Y_B)², where (Y_F − Y_B)² ≥ ``least``
+    (:data:`LUMA`). Sampling (as in sampling-based matting, here with the
+    background given) instead of the window's mean colour keeps a pale edge
+    beside a dark stripe, or a red head beside a dark thorax, from being
+    un-mixed against a colour it does not have.
+
+    image : (h, w, 3) uint8 (through the luma table); plate : (h, w, 3) int16;
+    interior : (h, w) bool → (h, w) float64 in [0, 1], NaN where there is no candidate.
+    """
+    img, b = image.astype(np.float64), plate.astype(np.float64)
+    ib, yi, yb = img - b, luma(img), luma(b)
+    best_e, best = np.full(interior.shape, np.inf), np.full(interior.shape, np.nan)
+    for dy in range(-radius, radius + 1):
+        for dx in range(-radius, radius + 1):
+            if dy == dx == 0:
+                continue
+            fb = _shifted(img, dy, dx, 0.0) - b
+            den = (fb * fb).sum(-1)
+            a = np.clip((ib * fb).sum(-1) / np.maximum(den, 1e-9), 0.0, 1.0)
+            e = ((ib - a[..., None] * fb) ** 2).sum(-1)
+            fy = _shifted(yi, dy, dx, 0.0) - yb
+            ay = np.clip((yi - yb) * fy / np.maximum(fy * fy, 1e-9), 0.0, 1.0)
+            take = _shifted(interior, dy, dx, False) & (den >= least) & (e < best_e)
+            best_e = np.where(take, e, best_e)
+            best = np.where(take, np.where(fy * fy >= least, ay, a), best)
+    return best
+
+
+def luma(image: np.ndarray) -> np.ndarray:
+    """(h, w, 3) RGB → (h, w) float64 BT.601 luma Y = 0.299 R + 0.587 G + 0.114 B (:data:`LUMA`)."""
+    return image.astype(np.float64) @ np.array(LUMA)
 
 
 def soft_alpha(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.ndarray, lo: float, hi: float,
@@ -99,6 +156,12 @@ def soft_alpha(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.nda
     channels and the sign of I − B. Where no interior pixel is near (thin
     parts: a tail, a leg) or F ≈ B, α = min(1, d / C) with C the largest
     difference of the mask in the 3×3 window (:func:`local_contrast`).
+    An RGB image is un-mixed in its luma Y (:func:`luma`) first — the same
+    projection and ratio on Y, where |F_Y − B_Y| (the ratio: C_Y) reaches
+    ``lo`` — and in RGB only where the object's luma is too close to the
+    floor's: video is stored as Y'CbCr 4:2:0, whose chroma has half the
+    resolution and smears 20–90 levels of R or B across a coloured edge,
+    while Y is exact to the pixel.
     Inside the object's mask ``core`` (the hysteresis-grown mask,
     :func:`videosprites.extraction.morph.grow`) that α is used as is: the mask
     already says these pixels belong to the object, however faint. In the
@@ -136,13 +199,23 @@ def soft_alpha(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.nda
     """
     interior = square_filter(core if seed is None else seed & core, 1, dilate=False) \
         | square_filter(core, 2, dilate=False)
+    pairs = [(image, plate)]  # the channels un-mixed in, first to last
+    if image.ndim == 3:
+        pairs.insert(0, (luma(image), luma(plate)))
     a = np.full(d.shape, np.nan)
     for r in NEAR:
-        a = np.where(np.isnan(a), projected_alpha(image, plate, interior, r, lo * lo), a)
-    a = np.where(np.isnan(a) & ~core, projected_alpha(image, plate, interior, feather + 1, lo * lo), a)
-    thin = local_contrast(d, interior, 0, core)  # in the mask: the part's own contrast
-    c = np.where(core, thin, local_contrast(d, interior, feather + 1, core))
-    a = np.where(np.isnan(a), np.minimum(1.0, d / c), a)
+        if image.ndim == 3:
+            a = np.where(np.isnan(a), sampled_alpha(image, plate, interior, r, lo * lo), a)
+        else:
+            a = np.where(np.isnan(a), projected_alpha(image, plate, interior, r, lo * lo), a)
+    for img, b in pairs:
+        a = np.where(np.isnan(a) & ~core, projected_alpha(img, b, interior, feather + 1, lo * lo), a)
+    ratio = None
+    for img, b in pairs[::-1]:  # the part's own contrast C (in the mask) or the interior's near it
+        dc = d if img is image else np.abs(img - b)
+        c = np.where(core, local_contrast(dc, interior, 0, core), local_contrast(dc, interior, feather + 1, core))
+        ratio = np.minimum(1.0, dc / c) if ratio is None else np.where(c >= lo, np.minimum(1.0, dc / c), ratio)
+    a = np.where(np.isnan(a), ratio, a)
     ring = square_filter(core, feather, dilate=True) & ~core
     alpha = a * np.where(ring, smoothstep(d, lo, hi), core & (d > 0))
     if shadow is None:
@@ -189,6 +262,32 @@ def _integral(values, interior):  # pragma: no cover - numba
             total[y + 1, x + 1] = total[y, x + 1] + run_t
             count[y + 1, x + 1] = count[y, x + 1] + run_c
     return total, count
+
+
+@numba.njit(cache=True, nogil=True)
+def _float_integral(values, interior):  # pragma: no cover - numba
+    """Summed-area table (h+1, w+1) float64 of float values·interior."""
+    h, w = values.shape
+    total = np.zeros((h + 1, w + 1))
+    for y in range(h):
+        run = 0.0
+        for x in range(w):
+            if interior[y, x]:
+                run += values[y, x]
+            total[y + 1, x + 1] = total[y, x + 1] + run
+    return total
+
+
+@numba.njit(cache=True, nogil=True)
+def _luma_planes(image, plate, lut):  # pragma: no cover - numba
+    """:func:`luma` of the (lut-mapped) (h, w, 3) image and of the plate: two (h, w) float64."""
+    h, w = image.shape[:2]
+    yi, yb = np.empty((h, w)), np.empty((h, w))
+    for y in range(h):
+        for x in range(w):
+            yi[y, x] = LUMA[0] * lut[image[y, x, 0]] + LUMA[1] * lut[image[y, x, 1]] + LUMA[2] * lut[image[y, x, 2]]
+            yb[y, x] = LUMA[0] * plate[y, x, 0] + LUMA[1] * plate[y, x, 1] + LUMA[2] * plate[y, x, 2]
+    return yi, yb
 
 
 @numba.njit(cache=True, nogil=True)
@@ -251,16 +350,78 @@ def _projected_at(colour, count, image, plate, lut, y, x, radius, least):  # pra
 
 
 @numba.njit(cache=True, nogil=True)
+def _luma_at(ysum, count, yi, yb, y, x, radius, least):  # pragma: no cover - numba
+    """:func:`_projected_at` on the luma planes ``yi``, ``yb`` (``ysum``: the interior's luma table)."""
+    h, w = count.shape[0] - 1, count.shape[1] - 1
+    y0, y1, x0, x1 = max(0, y - radius), min(h, y + radius + 1), max(0, x - radius), min(w, x + radius + 1)
+    n = _box(count, y0, y1, x0, x1)
+    if n == 0:
+        return -1.0
+    f = _box(ysum, y0, y1, x0, x1) / n - yb[y, x]
+    if f * f < least:
+        return -1.0
+    return min(max((yi[y, x] - yb[y, x]) * f / (f * f), 0.0), 1.0)
+
+
+@numba.njit(cache=True, nogil=True)
+def _unmix_at(colour, ysum, count, image, plate, yi, yb, lut, y, x, radius, least, use_luma):  # pragma: no cover
+    """The projected α at (y, x): in luma first (``use_luma``), else in all channels; −1 when neither has it."""
+    if use_luma:
+        a = _luma_at(ysum, count, yi, yb, y, x, radius, least)
+        if a >= 0.0:
+            return a
+    return _projected_at(colour, count, image, plate, lut, y, x, radius, least)
+
+
+@numba.njit(cache=True, nogil=True)
+def _sampled_at(image, plate, lut, interior, yi, yb, y, x, radius, least):  # pragma: no cover - numba
+    """:func:`sampled_alpha` at (y, x) of the (h, w, 3) image; −1 where there is no candidate."""
+    h, w = interior.shape
+    best_e, best = np.inf, -1.0
+    for yy in range(max(0, y - radius), min(h, y + radius + 1)):
+        for xx in range(max(0, x - radius), min(w, x + radius + 1)):
+            if (yy == y and xx == x) or not interior[yy, xx]:
+                continue
+            num = den = 0.0
+            for c in range(3):
+                b = float(plate[y, x, c])
+                f = lut[image[yy, xx, c]] - b
+                num += (lut[image[y, x, c]] - b) * f
+                den += f * f
+            if den < least:
+                continue
+            a = min(max(num / den, 0.0), 1.0)
+            e = 0.0
+            for c in range(3):
+                b = float(plate[y, x, c])
+                r = (lut[image[y, x, c]] - b) - a * (lut[image[yy, xx, c]] - b)
+                e += r * r
+            if e < best_e:
+                best_e = e
+                fy = yi[yy, xx] - yb[y, x]
+                best = min(max((yi[y, x] - yb[y, x]) * fy / (fy * fy), 0.0), 1.0) if fy * fy >= least else a
+    return best
+
+
+@numba.njit(cache=True, nogil=True)
 def _alpha_kernel(d, image, plate, lut, core, seed, shadow, body, lo, hi, feather):  # pragma: no cover - numba
     """Soft alpha (h, w) float64 of :func:`soft_alpha` with its moments
     (Σα, Σαx, Σαy) and the box (x0, y0, x1, y1) inclusive of α > 0; the band
     (core dilated by ``feather``) and the interior (seed eroded by 1, core by 2)
-    are made here. ``image`` and ``plate`` are (h, w, C)."""
+    are made here. ``image`` and ``plate`` are (h, w, C); with C = 3 the luma
+    planes and their tables are made too (for C = 1, unused 1×1 zeros)."""
     band, radius = _square(core, feather, True), feather + 1
     interior = _square(seed & core, 1, False) | _square(core, 2, False)
     h, w = d.shape
     total, count = _integral(d, interior)
     colour = _colour_integral(image, lut, interior)
+    use_luma = image.shape[2] == 3
+    if use_luma:
+        yi, yb = _luma_planes(image, plate, lut)
+    else:
+        yi = yb = np.zeros((1, 1))  # unused: nothing made for gray
+    dy = np.abs(yi - yb)
+    ysum, ytotal = _float_integral(yi, interior), _float_integral(dy, interior)
     least = lo * lo
     alpha = np.zeros((h, w))
     moments = np.zeros(3)
@@ -275,14 +436,23 @@ def _alpha_kernel(d, image, plate, lut, core, seed, shadow, body, lo, hi, feathe
                     continue
                 if shadow[y, x]:  # against the body's contrast, the shadowed floor
                     a = max(min(d[y, x] / body, 1.0) - SHADOW, 0.0) / (1.0 - SHADOW)
+                elif use_luma:
+                    a = _sampled_at(image, plate, lut, interior, yi, yb, y, x, NEAR[0], least)
+                    if a < 0.0:
+                        a = _sampled_at(image, plate, lut, interior, yi, yb, y, x, NEAR[1], least)
                 else:
                     a = _projected_at(colour, count, image, plate, lut, y, x, NEAR[0], least)
-                if a < 0.0:
-                    a = _projected_at(colour, count, image, plate, lut, y, x, NEAR[1], least)
+                    if a < 0.0:
+                        a = _projected_at(colour, count, image, plate, lut, y, x, NEAR[1], least)
                 if a < 0.0 and not inside:
-                    a = _projected_at(colour, count, image, plate, lut, y, x, radius, least)
+                    a = _unmix_at(colour, ysum, count, image, plate, yi, yb, lut, y, x, radius, least, use_luma)
                 if a < 0.0:  # thin part (in the mask) or F ≈ B: the contrast of the part itself
-                    a = min(1.0, d[y, x] / _contrast_at(total, count, d, core, y, x, 0 if inside else radius))
+                    r = 0 if inside else radius
+                    a = min(1.0, d[y, x] / _contrast_at(total, count, d, core, y, x, r))
+                    if use_luma:
+                        c = _contrast_at(ytotal, count, dy, core, y, x, r)
+                        if c >= lo:
+                            a = min(1.0, dy[y, x] / c)
                 if not inside:
                     t = min((d[y, x] - lo) / (hi - lo), 1.0)
                     a *= t * t * (3.0 - 2.0 * t)
