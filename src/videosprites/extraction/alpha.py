@@ -15,9 +15,10 @@ from scipy import ndimage
 
 from .morph import _square, square_filter
 
-NEAR = (1, 2)  # px: an edge pixel is un-mixed against the mean interior colour within these radii
-               # first (the nearest interior pixels: a striped or shaded body changes colour within a
-               # few px; radius 2 biased the synthetic fish's edge α by −0.05, radius 1 by −0.03), else feather + 1
+NEAR = (1, 2)  # px: an edge pixel is un-mixed against the mean interior colour (RGB video: the sampled one,
+               # sampled_alpha) within these radii first (the nearest interior pixels: a striped or shaded
+               # body changes colour within a few px; radius 2 biased the synthetic fish's edge α by −0.05,
+               # radius 1 by −0.03), else feather + 1
 
 LUMA = (0.299, 0.587, 0.114)  # BT.601 luma weights: Y of the RGB a decoder makes from Y'CbCr 4:2:0 is its
                               # full-resolution Y whatever the half-resolution chroma did (the weights cancel
@@ -95,7 +96,8 @@ def _shifted(a: np.ndarray, dy: int, dx: int, fill) -> np.ndarray:
     """``a`` moved so that pixel (y, x) holds a[y + dy, x + dx]; ``fill`` outside."""
     out = np.full_like(a, fill)
     h, w = a.shape[:2]
-    out[max(0, -dy):h - max(0, dy), max(0, -dx):w - max(0, dx)] = a[max(0, dy):h - max(0, -dy), max(0, dx):w - max(0, -dx)]
+    out[max(0, -dy):h - max(0, dy), max(0, -dx):w - max(0, dx)] = \
+        a[max(0, dy):h - max(0, -dy), max(0, dx):w - max(0, -dx)]
     return out
 
 
@@ -156,12 +158,13 @@ def soft_alpha(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.nda
     channels and the sign of I − B. Where no interior pixel is near (thin
     parts: a tail, a leg) or F ≈ B, α = min(1, d / C) with C the largest
     difference of the mask in the 3×3 window (:func:`local_contrast`).
-    An RGB image is un-mixed in its luma Y (:func:`luma`) first — the same
-    projection and ratio on Y, where |F_Y − B_Y| (the ratio: C_Y) reaches
-    ``lo`` — and in RGB only where the object's luma is too close to the
-    floor's: video is stored as Y'CbCr 4:2:0, whose chroma has half the
-    resolution and smears 20–90 levels of R or B across a coloured edge,
-    while Y is exact to the pixel.
+    An RGB image is un-mixed, within 1 px and 2 px, against the one interior
+    colour that best explains the pixel (:func:`sampled_alpha`), and in its
+    luma Y (:func:`luma`) first — the projection and the ratio on Y, where
+    |F_Y − B_Y| (the ratio: C_Y) reaches ``lo`` — and in RGB only where the
+    object's luma is too close to the floor's: video is stored as Y'CbCr
+    4:2:0, whose chroma has half the resolution and smears 20–90 levels of R
+    or B across a coloured edge, while Y is exact to the pixel.
     Inside the object's mask ``core`` (the hysteresis-grown mask,
     :func:`videosprites.extraction.morph.grow`) that α is used as is: the mask
     already says these pixels belong to the object, however faint. In the
