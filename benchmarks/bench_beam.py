@@ -61,9 +61,10 @@ def naturalness_text(m: dict) -> str:
 
 
 def search(folder: str, maze: str, beam: int, selection: str, jump_cost: float | None = 2.0,
-           turn_cost: float = 4.0, revisit: float = 6.0, repeat: int = REPEAT) -> dict:
-    """``repeat`` searches (run in a child process, on one numba thread: two
-    are slower on the shared 2-core machine) on the synthesis graph with
+           turn_cost: float = 4.0, revisit: float = 6.0, repeat: int = REPEAT,
+           threads: int | None = 1) -> dict:
+    """``repeat`` searches (run in a child process, on ``threads`` numba threads,
+    None: numba's default, what a user gets) on the synthesis graph with
     ``jump_cost`` and ``turn_cost`` (None: the trained graph) and the revisit
     cost ``revisit`` (all in τ): median compute seconds and the outcome."""
     import time
@@ -71,7 +72,8 @@ def search(folder: str, maze: str, beam: int, selection: str, jump_cost: float |
     import numba
     import numpy as np
 
-    numba.set_num_threads(1)
+    if threads is not None:
+        numba.set_num_threads(threads)
 
     from videosprites.motion.beam import beam_search, default_weights
     from videosprites.project.script import load_scripting_project
@@ -96,11 +98,27 @@ def search(folder: str, maze: str, beam: int, selection: str, jump_cost: float |
         r = beam_search(graph, lib.velocity, path, w1=w1, w2=w2, beam=beam, selection=selection, **opts)
         runs.append(time.perf_counter() - t0)
     m = path_measures(lib, path, dict(r.frames, sample=r.samples), finished=r.finished, body=body)
-    return {"seconds": float(np.median(runs)), "frames": int(r.samples.size), "finished": r.finished,
-            "max_dev": m["max_deviation_bl"], "mean_dev": m["mean_deviation_bl"], "cost": r.cost,
+    return {"seconds": float(np.median(runs)), "threads": numba.get_num_threads(), "frames": int(r.samples.size),
+            "finished": r.finished, "max_dev": m["max_deviation_bl"], "mean_dev": m["mean_deviation_bl"], "cost": r.cost,
             "edges": graph.n_edges, "alive": int(np.count_nonzero(graph.alive)),
             "candidates": int(beam * np.diff(graph.indptr)[graph.alive].mean()),
             "samples": r.samples.tolist(), **{k: m[k] for k in NATURAL}}
+
+
+def path_process(folder: Path, maze: str, beam: int, revisit: float = 6.0) -> tuple[float, float]:
+    """Wall seconds of ``vsprite path`` on ``maze`` as a fresh process (numba's
+    default threads, the warm cache of this checkout; revisit cost as the
+    search rows), and the load average at its start."""
+    import tempfile
+    import time
+
+    with tempfile.TemporaryDirectory(prefix="bench-beam-") as tmp:
+        load = os.getloadavg()[0]
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "videosprites", "path", str(folder), "--path", maze, "--beam",
+                        str(beam), "--revisit-cost", str(revisit), "-o", str(Path(tmp) / "maze.json"), "-q"],
+                       check=True, capture_output=True)
+        return time.perf_counter() - t0, load
 
 
 def selection_row(n: int, k: int) -> dict:
@@ -180,8 +198,12 @@ def run(quick: bool) -> list[dict]:
     load = os.getloadavg()[0]
     ours, _, mem = in_child("benchmarks.bench_beam:search", folder=str(folder), maze=maze, beam=beam,
                             selection="threshold")
+    end_load = os.getloadavg()[0]
     ref, _, ref_mem = in_child("benchmarks.bench_beam:search", folder=str(folder), maze=maze,
                                beam=beam, selection="argpartition")
+    default, _, _ = in_child("benchmarks.bench_beam:search", folder=str(folder), maze=maze, beam=beam,
+                             selection="threshold", threads=None)
+    process, process_load = path_process(folder, maze, beam)
     fps = 30.0
     out_s = ours["frames"] / fps
     same = "same sequence cost" if abs(ours["cost"] - ref["cost"]) < 1e-6 * max(1, ours["cost"]) else "DIFFERENT cost"
@@ -190,11 +212,15 @@ def run(quick: bool) -> list[dict]:
                 f"({out_s:.1f} s at 30 fps)",
                 f"{ours['seconds']:.2f} s = {ours['frames'] / ours['seconds']:.0f} frames/s "
                 f"({out_s / ours['seconds']:.2f}× real time, 1 thread, load average {load:.1f} → "
-                f"{os.getloadavg()[0]:.1f})",
+                f"{end_load:.1f})",
                 f"numpy references (argpartition, revisit ring) {ref['seconds']:.2f} s = "
                 f"{ref['frames'] / ref['seconds']:.0f} "
                 f"frames/s, peak {fmt_mem(ref_mem)}",
                 f"{ref['seconds'] / ours['seconds']:.2f}×", mem,
+                f"{default['threads']} numba threads (the default): {default['seconds']:.2f} s "
+                f"({out_s / default['seconds']:.2f}× real time); `vsprite path` as a fresh process (warm cache, "
+                f"default threads, --revisit-cost 6: load, search, measures, JSON and figure) {process:.1f} s "
+                f"at load {process_load:.1f}; cost {ours['cost']!r}; "
                 f"max deviation {ours['max_dev']:.2f} body lengths, finished {ours['finished']}, "
                 f"progress {100 * ours['progress']:.0f} %; {naturalness_text(ours)}; {same}; "
                 "targets: compute < output duration, deviation ≤ 0.25, repeated ≤ 1 %, frozen ≤ 2, "

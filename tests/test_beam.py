@@ -193,6 +193,19 @@ def test_bounded_cheapest_equals_the_reference_also_when_the_pilot_misses(monkey
         assert np.array_equal(got[2], ref[2]) and np.array_equal(got[3], ref[3])
 
 
+def test_pilot_bound_is_the_same_whatever_its_guess():
+    """A guess above the pilot's rank-th cost only stops its beams early; one
+    below it (too few pass) is scored again without it."""
+    from videosprites.motion import beam_kernels
+
+    step, want, _, _ = random_step(np.random.default_rng(13), nb=3000)
+    buffers = (np.empty(step.offs[-1]), np.empty(step.offs[-1], np.int64))
+    exact = beam_kernels._pilot_bound(step, 500, buffers)
+    assert np.isfinite(exact) and np.quantile(want, 0.01) < exact < np.median(want)
+    for guess in (0.0, np.quantile(want, 0.01), exact, np.nextafter(exact, 0), np.median(want), np.inf):
+        assert beam_kernels._pilot_bound(step, 500, buffers, guess) == exact, guess
+
+
 def test_fused_children_equal_owners_expand_and_the_revisit_test():
     """children (one numba pass) gives what owners + expand + the run
     history's revisit test give, on random picks of a random step."""

@@ -255,6 +255,7 @@ def _steps(graph, velocity, acost, geom, path, w1, w2, beam, limit, kernels, qui
     trail = [(parent, beams.sample)]
     best = (np.inf, -1, -1, -1)  # (cost, step, parent beam, sample) of the best finished
     stopped = "step limit"
+    bounds = (np.inf, np.inf)  # the pilot's bounds of the last two steps
     problem = (graph.indptr, graph.indices, graph.cost, velocity, acost, geom, w1, w2,
                float(np.hypot(*velocity.T).max()))
     with _progress.bar(total=limit, desc="beam search", unit="step", quiet=quiet) as bar:
@@ -266,10 +267,12 @@ def _steps(graph, velocity, acost, geom, path, w1, w2, beam, limit, kernels, qui
             if buffers[0].shape[0] < offs[-1]:
                 size = int(offs[-1] * 1.25)
                 buffers = (np.empty(size), np.empty(size, np.int64))
-            pick, cost, done, done_at = cheapest(
+            nchunks = 1 if numba.get_num_threads() == 1 else 4 * numba.get_num_threads()
+            pick, cost, done, done_at, bound = cheapest(
                 Step(beams.sample, beams.x, beams.y, beams.seg, beams.cost, offs, problem),
-                2 * beam if merge > 0 or revisit > 0 else beam, 4 * numba.get_num_threads(),
-                kernels[0] is select_argpartition, buffers)
+                2 * beam if merge > 0 or revisit > 0 else beam, nchunks,
+                kernels[0] is select_argpartition, buffers, _guess(bounds))
+            bounds = (bounds[1], bound)
             best = _best_finished(done, done_at, offs, beams, graph, step, best)
             bar.update(1)
             if pick.shape[0] == 0 or cost.min() >= best[0]:
@@ -279,6 +282,13 @@ def _steps(graph, velocity, acost, geom, path, w1, w2, beam, limit, kernels, qui
                                         kernels[0], step)
             trail.append((parent, beams.sample))
     return _finish(trail, best, beams, step, stopped)
+
+
+def _guess(bounds: tuple[float, float]) -> float:
+    """A guess of this step's pilot bound from the last two, (b₀, b₁): b₁ + 2·|b₁ − b₀|
+    (costs grow by about the same each step; +inf without two finite bounds)."""
+    b0, b1 = bounds
+    return b1 + 2 * abs(b1 - b0) if np.isfinite(b0 + b1) else np.inf
 
 
 def _best_finished(done, done_at, offs, beams, graph, step, best):
@@ -299,17 +309,16 @@ def _next_beams(pick, cost, offs, beams, graph, velocity, geom, beam, keep, sele
     ``beam`` cheapest of those."""
     merge, revisit, window = keep
     if select is select_argpartition:
-        beam_of, s, x, y, seg, cost = _children_reference(pick, cost, offs, beams, graph, velocity, geom,
-                                                          revisit, step)
+        state = _children_reference(pick, cost, offs, beams, graph, velocity, geom, revisit, step)
     else:
-        h = beams.history
-        runs = (h.ptr, h.start, h.frame) if revisit > 0 else _NO_RUNS
-        beam_of, s, x, y, seg, cost = children(pick, cost, offs, beams.sample, beams.x, beams.y, beams.seg,
-                                               graph.indptr, graph.indices, velocity, geom, runs, step,
-                                               window, revisit)
+        runs = (beams.history.ptr, beams.history.start, beams.history.frame) if revisit > 0 else _NO_RUNS
+        state = children(pick, cost, offs, beams.sample, beams.x, beams.y, beams.seg, graph.indptr,
+                         graph.indices, velocity, geom, runs, step, window, revisit)
     if merge > 0:
-        cost = np.where(merge_keep(s, seg, x, y, cost, merge), cost, np.inf)
-    if merge > 0 or revisit > 0:
+        kept = merge_keep(state[1], state[4], state[2], state[3], state[5], merge)
+        state = tuple(a[kept] for a in state)
+    beam_of, s, x, y, seg, cost = state  # the kept states, in pick order
+    if (merge > 0 or revisit > 0) and cost.shape[0] > beam:
         sub = select(cost, beam)
         s, x, y, seg, cost, beam_of = s[sub], x[sub], y[sub], seg[sub], cost[sub], beam_of[sub]
     history = beams.history.advance(beam_of, s, step) if revisit > 0 else None

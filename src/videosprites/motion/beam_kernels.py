@@ -122,7 +122,10 @@ def score(bs, bx, by, bseg, bcost, offs, indptr, indices, tcost, vel, acost, geo
 
 @njit(cache=True)
 def _compact(out_cost, out_at, count, offs, nchunks):
-    """The kept (cost, index) pairs of all chunks of :func:`score`, contiguous."""
+    """The kept (cost, index) pairs of all chunks of :func:`score`, contiguous
+    (one chunk: views of the buffers, valid until they are written again)."""
+    if nchunks == 1:
+        return out_cost[:count[0]], out_at[:count[0]]
     nb = offs.shape[0] - 1
     n = count.sum()
     cost, at = np.empty(n, np.float64), np.empty(n, np.int64)
@@ -242,34 +245,42 @@ def _run(step: Step, beams: slice, offs: np.ndarray, bound: float, nchunks: int,
     return _compact(out_cost, out_at, count, offs, nchunks), done, done_at
 
 
-def _pilot_bound(step: Step, k: int, buffers) -> float:
+def _pilot_bound(step: Step, k: int, buffers, guess: float = np.inf) -> float:
     """An upper estimate of the k-th cheapest candidate cost from every
-    :data:`PILOT`-th beam (+inf when the pilot cannot tell)."""
+    :data:`PILOT`-th beam (+inf when the pilot cannot tell): the rank-th
+    cheapest of the pilot's candidates. With a ``guess`` of that cost the
+    pilot keeps only candidates under it (and stops its beams early, as the
+    full pass does), scoring again without it when too few pass, so the value
+    is the same whatever the guess."""
     sub = slice(0, None, PILOT)
     deg = np.diff(step.offs)[sub]
     offs = np.zeros(deg.shape[0] + 1, np.int64)
     np.cumsum(deg, out=offs[1:])
-    (cost, _), _, _ = _run(step, sub, offs, np.inf, 1, buffers)
     r = k * offs[-1] / max(step.offs[-1], 1)
     rank = int(1.2 * r + 4 * np.sqrt(r) + 8)
+    (cost, _), _, _ = _run(step, sub, offs, guess, 1, buffers)
+    if cost.shape[0] <= rank and guess < np.inf:
+        (cost, _), _, _ = _run(step, sub, offs, np.inf, 1, buffers)
     return float(np.partition(cost, rank)[rank]) if rank < cost.shape[0] else np.inf
 
 
-def cheapest(step: Step, k: int, nchunks: int, reference: bool, buffers):
+def cheapest(step: Step, k: int, nchunks: int, reference: bool, buffers, guess: float = np.inf):
     """The k cheapest unfinished candidates of a step: (index (n,) int64 sorted,
-    cost (n,) float64), n = min(k, unfinished); and per beam the least
-    finishing cost ``done`` (B,) and its candidate index ``done_at`` (B,).
+    cost (n,) float64), n = min(k, unfinished); per beam the least finishing
+    cost ``done`` (B,) and its candidate index ``done_at`` (B,); and the bound
+    used (+inf for the reference).
 
     ``reference``: score all and select with ``np.argpartition``; else bound by
-    :func:`_pilot_bound` (falling back to no bound when fewer than k pass)."""
+    :func:`_pilot_bound` (``guess``: see there; falling back to no bound when
+    fewer than k pass)."""
     whole = slice(None)
     if reference:
         (cost, at), done, done_at = _run(step, whole, step.offs, np.inf, 1, buffers)
         pick = select_argpartition(cost, k)
-        return at[pick], cost[pick], done, done_at
-    bound = _pilot_bound(step, k, buffers)
+        return at[pick], cost[pick], done, done_at, np.inf
+    bound = _pilot_bound(step, k, buffers, guess)
     (cost, at), done, done_at = _run(step, whole, step.offs, bound, nchunks, buffers)
     if cost.shape[0] < k and bound < np.inf:
         (cost, at), done, done_at = _run(step, whole, step.offs, np.inf, nchunks, buffers)
     pick = select_threshold(cost, k)
-    return at[pick], cost[pick], done, done_at
+    return at[pick], cost[pick], done, done_at, bound
