@@ -31,7 +31,7 @@ import numba
 import numpy as np
 
 from .. import _progress
-from .beam_kernels import Step, by_cost, cheapest, children, expand, merge_keep, owners
+from .beam_kernels import Step, by_cost, cheapest, children, compress, expand, merge_keep, owners
 from .select import select_argpartition, select_threshold
 from ..errors import ParameterError
 from ..similarity.graph import TransitionGraph
@@ -315,8 +315,7 @@ def _next_beams(pick, cost, offs, beams, graph, velocity, geom, beam, keep, sele
         state = children(pick, cost, offs, beams.sample, beams.x, beams.y, beams.seg, graph.indptr,
                          graph.indices, velocity, geom, runs, step, window, revisit)
     if merge > 0:
-        kept = merge_keep(state[1], state[4], state[2], state[3], state[5], merge)
-        state = tuple(a[kept] for a in state)
+        state = compress(merge_keep(state[1], state[4], state[2], state[3], state[5], merge), *state)
     beam_of, s, x, y, seg, cost = state  # the kept states, in pick order
     if (merge > 0 or revisit > 0) and cost.shape[0] > beam:
         sub = select(cost, beam)

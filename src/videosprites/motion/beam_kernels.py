@@ -179,6 +179,22 @@ def merge_keep(sample, seg, x, y, cost, q):
 
 
 @njit(cache=True)
+def compress(keep, beam_of, sample, x, y, seg, cost):
+    """The states where ``keep`` ((n,) bool) holds, in order, in one pass:
+    (owner beam, sample, x, y, segment, cost) as given ((n,) each)."""
+    m = np.count_nonzero(keep)
+    out = (np.empty(m, beam_of.dtype), np.empty(m, sample.dtype), np.empty(m), np.empty(m),
+           np.empty(m, seg.dtype), np.empty(m))
+    p = 0
+    for i in range(keep.shape[0]):
+        if keep[i]:
+            out[0][p], out[1][p], out[2][p], out[3][p], out[4][p], out[5][p] = (beam_of[i], sample[i], x[i], y[i],
+                                                                             seg[i], cost[i])
+            p += 1
+    return out
+
+
+@njit(cache=True)
 def children(pick, cost, offs, bsample, bx, by, bseg, indptr, indices, vel, geom, history, step, window,
              revisit):
     """The picked candidates (sorted indices ``pick`` (n,) int64, costs (n,))
