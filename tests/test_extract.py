@@ -510,11 +510,11 @@ def test_matting_thread_error_reaches_the_caller(tmp_path, monkeypatch):
     video = _write(tmp_path / "blob.mkv", frames)
     calls = []
 
-    def failing(self, image):
+    def failing(self, image, light=None):
         calls.append(1)
         if len(calls) == 5:
             raise RuntimeError("matting failed")
-        return original(self, image)
+        return original(self, image, light)
 
     original = Tracker.step
     monkeypatch.setattr(Tracker, "step", failing)
@@ -673,3 +673,33 @@ def test_core_and_strong_and_keep_kernels_match_numpy():
         assert np.array_equal(got, _morph.keep_edges_and_thin_parts_reference(grown, strong, core, e, b))
         dropped += int((grown & ~got).any())
     assert dropped > 30
+
+
+def test_mask_stats_look_and_histogram_median_match_numpy():
+    """The tracker's one-pass stats of the kept mask, its look (mean colour
+    through the luma table) and the histogram median against numpy, exactly."""
+    from videosprites.extraction import track as _track
+
+    rng = np.random.default_rng(8)
+    for t in range(200):
+        h, w = rng.integers(1, 40, 2)
+        d = rng.integers(0, 256, (h, w)).astype(np.uint8)
+        mask, strong, core = (rng.random((h, w)) < rng.random() for _ in range(3))
+        mask.flat[rng.integers(mask.size)] = True
+        strong &= rng.random((h, w)) >= 0.5 * (t % 2) + 0.5 * (t % 3 == 0)  # some without strong pixels
+        n, (y0, y1, x0, x1), kept, body = _track.mask_stats(mask, strong, core, d)
+        ys, xs = np.nonzero(mask)
+        assert (n, y0, y1, x0, x1, kept) == (mask.sum(), ys.min(), ys.max(), xs.min(), xs.max(), (mask & core).sum())
+        assert body == (float(np.median(d[strong])) if strong.any() else 255.0)
+        counts = np.bincount(d[mask], minlength=256).astype(np.int64)
+        assert _matte.histogram_median(counts) == float(np.median(d[mask]))
+        labels = rng.integers(0, 3, (h, w)).astype(np.int32)
+        labels.flat[rng.integers(labels.size)] = 1
+        lut = rng.integers(0, 256, 256).astype(np.uint8)
+        for image, table in ((d, lut), (rng.integers(0, 256, (h, w, 3)).astype(np.uint8), None)):
+            tracker = _track.Tracker(np.zeros(image.shape, np.uint8), threshold=40, feather=2, lut=table)
+            tracker.light = float(rng.uniform(0.8, 1.2))
+            px = (image if table is None else table[image])[labels == 1].astype(np.float64)
+            want = px.mean(axis=0, keepdims=px.ndim == 1) / tracker.light
+            strided = np.concatenate([image, image], axis=1)[:, :w]  # a box of a frame is a strided view
+            assert np.array_equal(tracker._look(strided, labels, 1), want)

@@ -134,7 +134,7 @@ def _stream(path, tracker: Tracker, *, gray: bool, total: int, quiet: bool,
             ThreadPoolExecutor(2) as pool:
         started = (lambda: pool.submit(meanwhile)) if meanwhile else None
         matting = pool.submit(_matte_all, waiting, tracker, out, progress, started)
-        _feed(frames, waiting, matting)
+        _feed(frames, waiting, matting, tracker.light_of)
         side = matting.result()
         if side is not None:
             side.result()
@@ -143,12 +143,12 @@ def _stream(path, tracker: Tracker, *, gray: bool, total: int, quiet: bool,
 
 def _matte_all(waiting: queue.Queue, tracker: Tracker, out: _Samples, progress,
                started: Callable[[], Future] | None) -> Future | None:
-    """Worker: step the tracker on each (index, frame) until None arrives;
-    call ``started`` after the first frame and return what it returned."""
+    """Worker: step the tracker on each (index, frame, light) until None
+    arrives; call ``started`` after the first frame and return what it returned."""
     side = None
     while (item := waiting.get()) is not None:
-        index, image = item
-        out.add(index, tracker.step(image))
+        index, image, light = item
+        out.add(index, tracker.step(image, light))
         out.total = index + 1
         progress.update()
         if side is None and started is not None:
@@ -156,11 +156,14 @@ def _matte_all(waiting: queue.Queue, tracker: Tracker, out: _Samples, progress,
     return side
 
 
-def _feed(frames, waiting: queue.Queue, matting) -> None:
-    """Put every frame, then None, on the queue; stop early when the worker
-    has failed (the caller raises its error through ``matting.result()``)."""
+def _feed(frames, waiting: queue.Queue, matting, light: Callable[[np.ndarray], float]) -> None:
+    """Put every (index, frame, its ``light``), then None, on the queue (the
+    light depends on the frame alone: computed here, off the matting thread);
+    stop early when the worker has failed (the caller raises its error
+    through ``matting.result()``)."""
     try:
-        for item in frames:
+        for index, image in frames:
+            item = (index, image, light(image))
             while not _offer(waiting, item):
                 if matting.done():
                     return

@@ -104,6 +104,19 @@ def core_and_strong(labels: np.ndarray, label: int, d: np.ndarray, threshold: fl
 
 
 @numba.njit(cache=True, nogil=True)
+def histogram_median(counts):  # pragma: no cover - numba
+    """Median of the values a (256,) int64 histogram counts (not empty), as
+    ``np.median``: the mean of the values at ranks (n − 1) // 2 and n // 2."""
+    n, seen, lo, v = counts.sum(), 0, -1, -1
+    while seen <= n // 2:
+        v += 1
+        seen += counts[v]
+        if lo < 0 and seen > (n - 1) // 2:
+            lo = v
+    return 0.5 * (lo + v)
+
+
+@numba.njit(cache=True, nogil=True)
 def _core_kernel(labels, label, d, threshold, fraction):  # pragma: no cover - numba
     h, w = d.shape
     core = np.empty((h, w), np.bool_)
@@ -112,15 +125,7 @@ def _core_kernel(labels, label, d, threshold, fraction):  # pragma: no cover - n
         for x in range(w):
             core[y, x] = labels[y, x] == label
             counts[d[y, x]] += core[y, x]
-    n, seen, lo = counts.sum(), 0, -1
-    for v in range(256):  # the values at ranks (n − 1) // 2 and n // 2
-        seen += counts[v]
-        if lo < 0 and seen > (n - 1) // 2:
-            lo = v
-        if seen > n // 2:
-            median = 0.5 * (lo + v)
-            break
-    cut = max(threshold, fraction * median)
+    cut = max(threshold, fraction * histogram_median(counts))
     strong = np.empty((h, w), np.bool_)
     for y in range(h):
         for x in range(w):

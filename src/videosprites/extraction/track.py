@@ -13,6 +13,7 @@ import statistics
 from collections import deque
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from . import matte as _matte, morph as _morph
@@ -94,6 +95,7 @@ class Tracker:
                  ignore=None, pick=None, lut: np.ndarray | None = None, out=None):
         self.lut, self.out = lut, out
         self.plate = plate.astype(np.int16)
+        self._plate8 = np.ascontiguousarray(plate, np.uint8)   # indices into the lit table (np.take)
         self.height, self.width = plate.shape[:2]
         self.full = (0, 0, self.width, self.height)
         self.threshold, self.feather = threshold, feather
@@ -158,15 +160,15 @@ class Tracker:
 
     def _plate(self, y0: int, y1: int, x0: int, x1: int) -> np.ndarray:
         """The plate region under this frame's light, int16."""
-        plate = self.plate[y0:y1, x0:x1]
         if abs(self.light - 1.0) < 2e-3:
-            return plate
-        return self._lit[plate]  # the plate's 256 values under the light, looked up
+            return self.plate[y0:y1, x0:x1]
+        return np.take(self._lit, self._plate8[y0:y1, x0:x1])  # the plate's 256 values under the light
 
-    def _look(self, region: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        """(C,) mean colour of ``region`` under ``mask``, undone for the frame's light."""
-        px = (region if self.lut is None else self.lut[region])[mask].astype(np.float64)
-        return px.mean(axis=0, keepdims=px.ndim == 1) / self.light
+    def _look(self, region: np.ndarray, labels: np.ndarray, label: int) -> np.ndarray:
+        """(C,) mean colour of ``region`` where ``labels`` == ``label``, undone for the frame's light."""
+        sums, n = _label_sums(region if region.ndim == 3 else region[..., None], labels, int(label),
+                              _matte._IDENTITY if self.lut is None else self.lut)
+        return sums / n / self.light
 
     def _choose(self, region, labels, ids, sizes, origin) -> int | None:
         """Index into ``ids`` of the object: nearest the prediction while
@@ -185,7 +187,7 @@ class Tracker:
             return int(index[_matte.choose(labels, ids, sizes, near)])
         same = np.abs(np.log(sizes / ref[2])) < np.log(REFIND_RATIO)
         for k in np.flatnonzero(same):
-            same[k] = np.abs(self._look(region, labels == ids[k]) - ref[1]).max() <= LOOK_TOL
+            same[k] = np.abs(self._look(region, labels, ids[k]) - ref[1]).max() <= LOOK_TOL
         if not same.any():
             return None
         ids, sizes, index = ids[same], sizes[same], index[same]
@@ -209,18 +211,19 @@ class Tracker:
         mask, shadow, thin = _morph.keep_and_shadow(_morph.grow(d, labels, ids[j], self.low), strong, core,
                                               self.feather, BROAD)
         ref = self.reference
-        if mask.sum() > (self.max_area if ref is None else IMPLAUSIBLE * ref[0]):
+        n, (ya, yb, xa, xb), kept, body = mask_stats(mask, strong, core, d)
+        if n > (self.max_area if ref is None else IMPLAUSIBLE * ref[0]):
             mask = core  # leaked into a shadow or a lighting change: the core only
             strong, shadow = core, None
-        ys, xs = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+            n, (ya, yb, xa, xb), kept, body = mask_stats(mask, strong, core, d)
         pad = self.feather + 1
-        sl = (slice(max(0, ys[0] - pad), min(d.shape[0], ys[-1] + 1 + pad)),
-              slice(max(0, xs[0] - pad), min(d.shape[1], xs[-1] + 1 + pad)))
+        sl = (slice(max(0, ya - pad), min(d.shape[0], yb + 1 + pad)),
+              slice(max(0, xa - pad), min(d.shape[1], xb + 1 + pad)))
         cut = _matte.matte(region[sl], plate[sl], d[sl], mask[sl], self.lo, self.hi, self.feather,
                            (x0 + sl[1].start, y0 + sl[0].start), lut=self.lut, out=self.out,
                            noise=self.noise, seed=strong[sl], shadow=self._near(shadow, mask[sl], thin[sl]),
-                           body=float(np.median(d[strong])) if strong.any() else 255.0)
-        return cut, self._look(region[sl], labels[sl] == ids[j]), int((core & mask).sum())
+                           body=body)
+        return cut, self._look(region[sl], labels[sl], ids[j]), kept
 
     @property
     def shadowed(self) -> bool:
@@ -259,8 +262,15 @@ class Tracker:
         """End the run: the next frame is searched whole and re-found by look."""
         self.last, self.shift, self.flags = None, (0.0, 0.0), 0
 
-    def step(self, image: np.ndarray) -> Step:
-        """Matte one (H, W[, 3]) uint8 frame (raw luma with ``lut``).
+    def light_of(self, image: np.ndarray) -> float:
+        """The frame's light against the plate (:func:`videosprites.extraction.plate.fit_light`).
+        It depends on the frame alone, so the decoding thread computes it
+        ahead of :meth:`step`."""
+        return fit_light(image, self.plate, self.keep, self.lut)
+
+    def step(self, image: np.ndarray, light: float | None = None) -> Step:
+        """Matte one (H, W[, 3]) uint8 frame (raw luma with ``lut``), whose
+        light (:meth:`light_of`) is computed here unless given.
 
         The box around the predicted position is tried, then one four times
         wider, then the whole frame, until the object lies inside the box.
@@ -270,7 +280,7 @@ class Tracker:
         flagged merged or partial, and ends the run; the flag stays until the
         ratio is back within SETTLED of the reference.
         """
-        self.light = fit_light(image, self.plate, self.keep, self.lut)
+        self.light = self.light_of(image) if light is None else light
         self._lit = np.clip(np.rint(self.light * np.arange(256)), 0, 255).astype(np.int16)
         was = self.last
         for grow in (1.0, 4.0, None):
@@ -312,3 +322,46 @@ class Tracker:
         if not flags and 1 / SETTLED <= ratio and grown <= SETTLED:  # slow growth by a touching object is not learnt
             self._learn(cut.area, look, size)
         return Step(cut, int(flags), new_run, event, self.light)
+
+
+@numba.njit(cache=True, nogil=True)
+def _label_sums(image, labels, label, lut):  # pragma: no cover - numba
+    """(C,) int64 sums of lut[image] over the pixels labelled ``label`` of an
+    (h, w, C) image, and their count (integer sums: their mean is exactly numpy's)."""
+    h, w, nc = image.shape
+    sums = np.zeros(nc, np.int64)
+    n = 0
+    for y in range(h):
+        for x in range(w):
+            if labels[y, x] == label:
+                n += 1
+                for c in range(nc):
+                    sums[c] += lut[image[y, x, c]]
+    return sums, n
+
+
+@numba.njit(cache=True, nogil=True)
+def _stats_kernel(mask, strong, core, d):  # pragma: no cover - numba
+    h, w = mask.shape
+    counts = np.zeros(256, np.int64)
+    n = kept = 0
+    y0, y1, x0, x1 = h, -1, w, -1
+    for y in range(h):
+        for x in range(w):
+            counts[d[y, x]] += strong[y, x]
+            if mask[y, x]:
+                n += 1
+                kept += core[y, x]
+                y0, y1, x0, x1 = min(y0, y), max(y1, y), min(x0, x), max(x1, x)
+    return n, y0, y1, x0, x1, kept, _matte.histogram_median(counts) if counts.sum() else 255.0
+
+
+def mask_stats(mask: np.ndarray, strong: np.ndarray, core: np.ndarray,
+               d: np.ndarray) -> tuple[int, tuple[int, int, int, int], int, float]:
+    """What :meth:`Tracker._find` needs of the kept mask, in one numba pass:
+    its pixel count, its inclusive box (y0, y1, x0, x1), the count of ``core``
+    pixels it keeps, and the median ``d`` of the ``strong`` pixels as
+    ``np.median`` gives it (255 when there are none). mask, strong, core :
+    (h, w) bool, mask not empty; d : (h, w) uint8."""
+    n, y0, y1, x0, x1, kept, body = _stats_kernel(*(np.ascontiguousarray(a) for a in (mask, strong, core, d)))
+    return int(n), (int(y0), int(y1), int(x0), int(x1)), int(kept), float(body)
