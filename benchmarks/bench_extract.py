@@ -43,6 +43,11 @@ def extract_once(path: str, ignore) -> dict:
 
 
 def run(quick: bool = False) -> list[dict]:
+    return speed_rows(quick) + quality_rows(quick)
+
+
+def speed_rows(quick: bool = False) -> list[dict]:
+    """The speed row: extraction against decoding alone, alternating fresh processes."""
     name, ignore = FISH if quick else MOUSE
     path = str(DATA / name)
     in_child("benchmarks.bench_extract:extract_once", path=path, ignore=ignore)  # numba cache, file cache
@@ -64,7 +69,7 @@ def run(quick: bool = False) -> list[dict]:
                 f"({100 * got['found'] / got['frames']:.1f} %); runs: extract "
                 + ", ".join(f"{v:.0f}" for v in ours) + ", decode " + ", ".join(f"{v:.0f}" for v in decode)
                 + f" fps; CPU s (all threads): decode {cd:.1f}, extract {ce:.1f} (ratio {cd / ce:.2f}); "
-                f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")] + quality_rows(quick)
+                f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")]
 
 
 def replay_psnr(path: str) -> dict:
@@ -170,3 +175,24 @@ def quality_rows(quick: bool) -> list[dict]:
                               f"{sp['max_crop']} px; centroids x {sp['x'][0]:.0f}–{sp['x'][1]:.0f}, "
                               f"y {sp['y'][0]:.0f}–{sp['y'][1]:.0f} (the small spider's path)"))
     return rows
+
+
+def main() -> None:
+    """``python -m benchmarks.bench_extract --speed``: rerun the speed row alone,
+    keeping the stored quality rows, and rewrite docs/benchmarks.md."""
+    import argparse
+    import json
+
+    from ._harness import RESULTS, save_rows
+    from .__main__ import write_table
+
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.bench_extract")
+    ap.add_argument("--speed", action="store_true", required=True, help="the speed row only")
+    ap.parse_args()
+    stored = json.loads((RESULTS / "extract.json").read_text())["rows"]
+    save_rows("extract", speed_rows() + [r for r in stored if r["stage"] != "extract"])
+    print(f"wrote {write_table()}")
+
+
+if __name__ == "__main__":
+    main()
