@@ -92,8 +92,7 @@ def luma_lut(path: str | os.PathLike) -> np.ndarray | None:
 
 
 def iter_frames(path: str | os.PathLike, *, gray: bool = False, step: int = 1,
-                stop: int | None = None, raw: bool = False,
-                threads: int | None = None) -> Iterator[tuple[int, np.ndarray]]:
+                stop: int | None = None, raw: bool = False) -> Iterator[tuple[int, np.ndarray]]:
     """Yield ``(index, frame)`` for every ``step``-th decoded frame, streaming.
 
     Parameters
@@ -106,8 +105,6 @@ def iter_frames(path: str | os.PathLike, *, gray: bool = False, step: int = 1,
     raw : yield the decoder's first plane as a read-only (H, W) uint8 view,
         unconverted (map it with :func:`luma_lut`); saves a full-frame
         conversion when only part of each frame is looked at.
-    threads : decoder threads; None lets FFmpeg choose (frame and slice
-        threads, one more than the cores), 1 decodes on the calling thread.
 
     Raises
     ------
@@ -119,8 +116,6 @@ def iter_frames(path: str | os.PathLike, *, gray: bool = False, step: int = 1,
     with _open(path) as container:
         stream = container.streams.video[0]
         stream.thread_type = "AUTO"
-        if threads is not None:
-            stream.thread_count = threads
         try:
             for index, frame in enumerate(container.decode(stream)):
                 if stop is not None and index >= stop:

@@ -114,10 +114,6 @@ class _Samples:
 QUEUED = 128      # decoded frames waiting for the matting thread (decoding runs ahead while
                   # numba loads the kernels and during a spill); 39 MB of 640×480 luma
 SPILL = 8 << 20   # bytes of crops written to sprites.h5 at a time while streaming
-#: Decoder threads while streaming: the cores the matting thread leaves (FFmpeg's
-#: default, one more than the cores, preempts it; the mouse on 2 cores: decoding
-#: alone 1.9–2.2 s CPU on 1 thread, 2.5–3.1 s on FFmpeg's 3)
-DECODERS = max(1, (os.cpu_count() or 2) - 1)
 
 
 def _stream(path, tracker: Tracker, *, gray: bool, total: int, quiet: bool,
@@ -132,7 +128,7 @@ def _stream(path, tracker: Tracker, *, gray: bool, total: int, quiet: bool,
     search box."""
     out = _Samples(total, spill)
     tracker.lut, tracker.out = (luma_lut(path) if gray else None), out.reserve
-    frames = iter_frames(path, gray=gray, raw=tracker.lut is not None, threads=DECODERS)
+    frames = iter_frames(path, gray=gray, raw=tracker.lut is not None)
     waiting = queue.Queue(maxsize=QUEUED)
     with bar(total=total or None, desc="extract", unit="frame", quiet=quiet) as progress, \
             ThreadPoolExecutor(2) as pool:
