@@ -703,3 +703,5 @@ def test_mask_stats_look_and_histogram_median_match_numpy():
             want = px.mean(axis=0, keepdims=px.ndim == 1) / tracker.light
             strided = np.concatenate([image, image], axis=1)[:, :w]  # a box of a frame is a strided view
             assert np.array_equal(tracker._look(strided, labels, 1), want)
+            assert np.array_equal(tracker._look(image, labels, 1), want)
+    assert len(_track._label_sums.signatures) == 1 and len(_track._stats_kernel.signatures) == 1

@@ -166,7 +166,8 @@ class Tracker:
 
     def _look(self, region: np.ndarray, labels: np.ndarray, label: int) -> np.ndarray:
         """(C,) mean colour of ``region`` where ``labels`` == ``label``, undone for the frame's light."""
-        sums, n = _label_sums(region if region.ndim == 3 else region[..., None], labels, int(label),
+        image = np.ascontiguousarray(region if region.ndim == 3 else region[..., None])  # one specialisation
+        sums, n = _label_sums(image, np.ascontiguousarray(labels), int(label),
                               _matte._IDENTITY if self.lut is None else self.lut)
         return sums / n / self.light
 
