@@ -17,6 +17,7 @@ import time
 import numpy as np
 
 from videosprites.extraction.extract import extract
+from videosprites.extraction.pieces import MIN_PIECE, library_pieces
 from videosprites.video import iter_frames
 
 from ._harness import DATA, in_child, row
@@ -147,6 +148,23 @@ def spider_once(path: str) -> dict:
                 "y": [float(lib.position[:, 1].min()), float(lib.position[:, 1].max())]}
 
 
+def mouse_pieces(path: str, ignore) -> dict:
+    """:func:`videosprites.extraction.pieces.library_pieces` of the mouse's sprites."""
+    with tempfile.TemporaryDirectory() as out:
+        return library_pieces(extract(path, out, ignore=ignore))
+
+
+def pieces_row() -> dict:
+    """The mouse's alpha pieces not joined to the body (:func:`mouse_pieces`, in a fresh process)."""
+    pc, _, _ = in_child("benchmarks.bench_extract:mouse_pieces", path=str(DATA / MOUSE[0]), ignore=MOUSE[1])
+    return row("extract quality", f"{MOUSE[0]} --ignore 0,0,640,45: alpha pieces not joined to the body "
+               f"(8-connected, ≥ {MIN_PIECE} px), all {pc['crops']} crops",
+               f"{100 * pc['share']:.0f} % of crops with a piece, {pc['mean_pieces']:.1f} per crop, "
+               f"median {pc['median_px']:.0f} px detached",
+               notes="the tail cut where it crosses the mouse's shadow, and specks: a loose bar beside "
+                     "the body in renders (docs/how-it-works.md)")
+
+
 def quality_rows(quick: bool) -> list[dict]:
     """The issue-13 targets: C-start replay PSNR, synthetic truth, the spider."""
     psnr, _, _ = in_child("benchmarks.bench_extract:replay_psnr", path=str(DATA / FISH[0]))
@@ -165,6 +183,7 @@ def quality_rows(quick: bool) -> list[dict]:
                         "truth: pose CSV + true_alpha", "targets: 0 switches, IoU ≥ 0.95, holes p95 ≤ 5 px",
                         notes=f"{got['unflagged']}/{got['n']} unflagged, {got['merges']} merges, {got['runs']} runs"))
     if not quick:
+        rows.append(pieces_row())
         sp, seconds, peak = in_child("benchmarks.bench_extract:spider_once", path=str(DATA / "spider_web_tracktor.mp4"))
         rows.append(row("extract quality", "spider_web_tracktor.mp4 --pick 766,688 (small spider)",
                         f"{sp['n']}/{sp['frames']} sprites, {sp['runs']} runs, {sp['merges']} merges, "

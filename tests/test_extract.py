@@ -705,3 +705,45 @@ def test_mask_stats_look_and_histogram_median_match_numpy():
             assert np.array_equal(tracker._look(strided, labels, 1), want)
             assert np.array_equal(tracker._look(image, labels, 1), want)
     assert len(_track._label_sums.signatures) == 1 and len(_track._stats_kernel.signatures) == 1
+
+
+def test_detached_pieces_against_a_plain_flood_fill():
+    """extraction.pieces.detached on random alphas: the components other than the
+    largest, 8-connected, against a breadth-first fill written out; and a body
+    with a loose tail bar and a 3-px speck counts one piece and 3 + bar px."""
+    from collections import deque
+
+    from videosprites.extraction.pieces import detached
+
+    def reference(mask, min_px):
+        seen, sizes = np.zeros_like(mask), []
+        for y, x in zip(*np.nonzero(mask)):
+            if seen[y, x]:
+                continue
+            seen[y, x], todo, size = True, deque([(y, x)]), 0
+            while todo:
+                cy, cx = todo.popleft()
+                size += 1
+                for dy in (-1, 0, 1):
+                    for dx in (-1, 0, 1):
+                        ny, nx = cy + dy, cx + dx
+                        if 0 <= ny < mask.shape[0] and 0 <= nx < mask.shape[1] and mask[ny, nx] and not seen[ny, nx]:
+                            seen[ny, nx] = True
+                            todo.append((ny, nx))
+            sizes.append(size)
+        if len(sizes) <= 1:
+            return 0, 0
+        sizes.remove(max(sizes))
+        return sum(s >= min_px for s in sizes), sum(sizes)
+
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        alpha = (rng.random((30, 40)) < rng.uniform(0.1, 0.5)) * rng.integers(1, 256, (30, 40))
+        assert detached(alpha.astype(np.uint8), 4) == reference(alpha > 0, 4)
+    alpha = np.zeros((40, 60), np.uint8)
+    alpha[5:25, 5:30] = 255          # the body
+    alpha[30:33, 35:55] = 128        # a loose tail bar, 60 px
+    alpha[2, 50:53] = 40             # a speck, 3 px
+    assert detached(alpha) == (1, 63)
+    alpha[25:31, 28:36] = 200        # the tail joined to the body
+    assert detached(alpha) == (0, 3)

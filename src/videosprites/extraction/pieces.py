@@ -1,0 +1,39 @@
+"""Pieces of a sprite's alpha that are not joined to the rest: a tail segment or
+a speck floating beside the animal. A viewer sees them at once in a render;
+the area, IoU and PSNR figures do not (a matte can score well on all three
+and still show the mouse's tail as a loose bar beside its body)."""
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+#: Pieces smaller than this (px) are not counted as pieces (their pixels still are).
+MIN_PIECE = 10
+_EIGHT = np.ones((3, 3), bool)
+
+
+def detached(alpha: np.ndarray, min_px: int = MIN_PIECE) -> tuple[int, int]:
+    """(pieces, px) of one crop: the 8-connected components of α > 0 other than
+    the largest, counting those of at least ``min_px`` pixels, and the pixels of
+    all of them.
+
+    Parameters
+    ----------
+    alpha : (h, w) uint8 or float ndarray, the crop's alpha.
+    """
+    labels, n = ndimage.label(alpha > 0, structure=_EIGHT)
+    if n <= 1:
+        return 0, 0
+    sizes = np.bincount(labels.ravel())[1:]
+    others = np.delete(sizes, int(np.argmax(sizes)))
+    return int((others >= min_px).sum()), int(others.sum())
+
+
+def library_pieces(lib, step: int = 1, min_px: int = MIN_PIECE) -> dict:
+    """:func:`detached` over every ``step``-th sample of a
+    :class:`~videosprites.library.SpriteLibrary`: the share of crops with a
+    piece, the mean number of pieces per crop and the median detached px."""
+    got = np.array([detached(lib.crop(i)[..., 3], min_px) for i in range(0, lib.n, step)], np.int64).reshape(-1, 2)
+    return {"crops": int(len(got)), "share": float(np.mean(got[:, 0] > 0)) if len(got) else 0.0,
+            "mean_pieces": float(got[:, 0].mean()) if len(got) else 0.0,
+            "median_px": float(np.median(got[:, 1])) if len(got) else 0.0}
