@@ -33,7 +33,6 @@ def library_pieces(lib, step: int = 1, min_px: int = MIN_PIECE) -> dict:
     """:func:`detached` over every ``step``-th sample of a
     :class:`~videosprites.library.SpriteLibrary`: the share of crops with a
     piece, the mean number of pieces per crop and the median detached px."""
-    got = np.array([detached(lib.crop(i)[..., 3], min_px) for i in range(0, lib.n, step)], np.int64).reshape(-1, 2)
-    return {"crops": int(len(got)), "share": float(np.mean(got[:, 0] > 0)) if len(got) else 0.0,
-            "mean_pieces": float(got[:, 0].mean()) if len(got) else 0.0,
-            "median_px": float(np.median(got[:, 1])) if len(got) else 0.0}
+    got = np.array([detached(lib.crop(i)[..., 3], min_px) for i in range(0, lib.n, step)] or [(0, 0)], np.int64)
+    return {"crops": len(range(0, lib.n, step)), "share": float(np.mean(got[:, 0] > 0)),
+            "mean_pieces": float(got[:, 0].mean()), "median_px": float(np.median(got[:, 1]))}
