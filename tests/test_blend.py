@@ -90,13 +90,13 @@ def test_a_sprite_over_a_wrapping_edge_is_drawn_on_both_sides():
     bg = np.zeros((12, 20, 4), np.float32)
     stage = _Stage(bg, None)
     disc = _soft_disc((255, 0, 0))
-    inside = stage.frame(placed([(disc, 5.0, 2.0, 1.0)], (20, 12), True, 0))
-    edge = stage.frame(placed([(disc, 15.0, 2.0, 1.0)], (20, 12), True, 0))  # columns 15…23: 4 wrap to 0…3
+    inside = stage.frame(placed([(disc, 5.0, 2.0, 1.0)], (20, 12), True))
+    edge = stage.frame(placed([(disc, 15.0, 2.0, 1.0)], (20, 12), True))  # columns 15…23: 4 wrap to 0…3
     assert wrap_copies(5.0, 2.0, disc.shape[:2], (20, 12)) == [(5.0, 2.0)]
     assert edge[..., 3].sum() == inside[..., 3].sum() and edge[:, :4, 3].sum() > 0
     np.testing.assert_array_equal(edge[2:11, 15:20], inside[2:11, 5:10])
     np.testing.assert_array_equal(edge[2:11, 0:4], inside[2:11, 10:14])
-    flat = stage.frame(placed([(disc, 15.0, 2.0, 1.0)], (20, 12), False, 0))
+    flat = stage.frame(placed([(disc, 15.0, 2.0, 1.0)], (20, 12), False))
     assert flat[:, :4, 3].sum() == 0  # without wrap the part past the edge is lost
 
 

@@ -118,8 +118,10 @@ def test_screenshot_shows_the_sprite_over_the_plate(page, bundle, tmp_path):
 @pytest.mark.browser
 def test_js_controller_makes_the_same_choices_and_fades_as_python(page, bundle):
     """Same samples, positions, ghosts and weights as the Python controller and
-    the rendered files' blend_plan, whose overlap cut changes the toy's ghosts."""
+    the rendered files' blend_plan, whose overlap cut changes the toy's ghosts,
+    and the same eased turns as ease_plan."""
     from videosprites.render.blend import BLEND_MIN_OVERLAP, DEFAULT_BLEND, blend_plan
+    from videosprites.render.ease import DEFAULT_EASE, ease_plan
 
     lib, graph, tables, index = bundle
     _open(page, index)
@@ -135,10 +137,13 @@ def test_js_controller_makes_the_same_choices_and_fades_as_python(page, bundle):
     assert (js["x"], js["y"]) == tuple(py.position[-1])
     shown = np.r_[ctl.start, py.sample]  # the start's step too
     ghost, weight = blend_plan(lib, shown, DEFAULT_BLEND, min_overlap=BLEND_MIN_OVERLAP)
-    assert [g for g, _ in js["ghosts"]] == ghost[1:].tolist() and (ghost >= 0).sum() > 10
-    np.testing.assert_allclose([w for _, w in js["ghosts"]], weight[1:], atol=1e-12)
+    assert [g for g, _, _ in js["ghosts"]] == ghost[1:].tolist() and (ghost >= 0).sum() > 10
+    np.testing.assert_allclose([w for _, w, _ in js["ghosts"]], weight[1:], atol=1e-12)
     unless_thin, _ = blend_plan(lib, shown, DEFAULT_BLEND)
     assert not np.array_equal(unless_thin, ghost)  # the overlap cut matters here
+    spin = ease_plan(lib, shown, DEFAULT_EASE)
+    np.testing.assert_allclose([t for _, _, t in js["ghosts"]], spin[1:], rtol=0, atol=1e-12)
+    assert (spin != 0).sum() >= 2 * DEFAULT_EASE  # turns are eased here
 
 
 @pytest.mark.browser

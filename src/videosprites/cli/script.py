@@ -23,6 +23,8 @@ def _render_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fps", type=FPS, help="frame rate (default: the sequence's or the source's)")
     p.add_argument("--blend", type=whole(0, 60), help="cross-fade N frames after each jump (default 1 for "
                    "a --sequence, 0 for --original)")
+    p.add_argument("--ease", type=whole(0, 60), help="turn the sprite round over N frames after a jump that "
+                   "turns the body (default 4 for a --sequence; 0 for side views, where a turn is a mirror image)")
 
 
 @command("render", "composite sprites on a background to a video, GIF or PNG folder", _render_args)
@@ -31,11 +33,13 @@ def _render(args) -> int:
 
     _outputs.check_video(args.output, inputs=(args.sequence,))
     from ..render.blend import DEFAULT_BLEND
+    from ..render.ease import DEFAULT_EASE
 
     size = parse_size(args.size) if args.size else None
     blend = args.blend if args.blend is not None else (DEFAULT_BLEND if args.sequence else 0)
+    ease = args.ease if args.ease is not None else (DEFAULT_EASE if args.sequence else 0)
     out = render_project(args.folder, args.output, sequence=args.sequence, background=args.background,
-                         size=size, fps=args.fps, overlay=args.overlay, blend=blend, quiet=args.quiet)
+                         size=size, fps=args.fps, overlay=args.overlay, blend=blend, ease=ease, quiet=args.quiet)
     _say(args, f"wrote {out}")
     return 0
 

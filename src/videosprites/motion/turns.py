@@ -178,6 +178,12 @@ def heading_difference(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.minimum(d, 2 * np.pi - d)
 
 
+def heading_change(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Signed change of heading from ``a`` to ``b`` (modulo 2π) in [−π, π):
+    positive turns x toward y (clockwise on screen, y down); any shapes that broadcast."""
+    return np.mod(np.asarray(b, np.float64) - np.asarray(a, np.float64) + np.pi, 2 * np.pi) - np.pi
+
+
 def edge_turns(heads: np.ndarray, has_next: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
     """(E,) float64 turn of each transition rows[e] → cols[e]: the heading change
     from the sample the footage would show next (row + 1, or the row at the end

@@ -18,6 +18,7 @@ from ..motion.session import parse_commands, run_commands, sequence_json
 from ..motion.steer_quality import steering_measures, steering_warnings
 from ..motion.turns import library_graph
 from ..render.blend import DEFAULT_BLEND
+from ..render.ease import DEFAULT_EASE
 from ..render.compose import render_sequence
 from ..render.placing import FEATHER_PX
 from ..render.player_bundle import export_player
@@ -82,12 +83,13 @@ def steer(folder: str | Path, commands: str, *, sampling: str = "greedy", temper
 def render_session(folder: str | Path, seq: dict, out: str | Path, *, blend: int | None = None,
                    quiet: bool = True) -> Path:
     """Render a session's sequence JSON over the plate with :mod:`render`, jumps
-    cross-faded over ``blend`` frames (default :data:`videosprites.render.blend.DEFAULT_BLEND`)."""
-    lib = SpriteLibrary.load(Path(folder) / "sprites.h5", stack=False)
+    cross-faded over ``blend`` frames (default :data:`videosprites.render.blend.DEFAULT_BLEND`),
+    turning jumps eased over :data:`videosprites.render.ease.DEFAULT_EASE`."""
+    lib = SpriteLibrary.load(Path(folder) / "sprites.h5")
     samples = np.array([f["sample"] for f in seq["frames"]], np.int64)
     positions = np.array([[f["x"], f["y"]] for f in seq["frames"]], np.float64)
     render_sequence(lib, samples, positions, out, blend=DEFAULT_BLEND if blend is None else blend,
-                    wrap=seq.get("edges") == "wrap", feather=FEATHER_PX, quiet=quiet)
+                    ease=DEFAULT_EASE, wrap=seq.get("edges") == "wrap", feather=FEATHER_PX, quiet=quiet)
     return Path(out)
 
 
@@ -97,7 +99,7 @@ def export_project(folder: str | Path, out_dir: str | Path | None = None, *,
                    start: int | None = None) -> Path:
     """Export the player of a project folder (default ``DIR/out/player``); returns its index.html."""
     folder = Path(folder)
-    lib, graph = load_project(folder)
+    lib, graph = load_project(folder, stack=True)  # the stack: which way round a turn is eased
     tables = load_tables(folder)
     tables.check_graph(graph, folder / "control.h5")
     return export_player(lib, graph, tables, Path(out_dir) if out_dir else folder / "out" / "player",

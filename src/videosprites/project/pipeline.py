@@ -102,13 +102,15 @@ def _demo_path(folder: Path, done: Outputs, *, quiet: bool) -> Outputs:
     from ..library import SpriteLibrary
     from ..motion.path import figure_eight
     from ..render.compose import source_size
+    from ..render.ease import DEFAULT_EASE
     from .render import render_project
 
     canvas = source_size(SpriteLibrary.load(folder / "sprites.h5", stack=False))
     spec, seq = folder / "out" / "figure8.json", folder / "out" / "path.json"
     write_json(spec, {"canvas": list(canvas), "points": figure_eight(canvas).tolist()})
     script_path(folder, spec, seq, beam=DEMO_BEAM, quiet=quiet)
-    video = render_project(folder, folder / "out" / "path.mp4", sequence=seq, overlay=True, quiet=quiet)
+    video = render_project(folder, folder / "out" / "path.mp4", sequence=seq, overlay=True, ease=DEFAULT_EASE,
+                           quiet=quiet)
     return {"path (figure-eight)": spec, "path sequence": seq, "path figure": folder / "out" / "path.png",
             "path video": video}
 

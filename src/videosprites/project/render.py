@@ -18,12 +18,12 @@ from ..render.sequence_file import read_sequence
 
 def render_project(folder: str | os.PathLike, out_path: str | os.PathLike, *, sequence=None,
                    background: str = "plate", size=None, fps=None, overlay: bool = False,
-                   blend: int = 0, quiet: bool = True) -> Path:
+                   blend: int = 0, ease: int = 0, quiet: bool = True) -> Path:
     """``vsprite render``: a Sequence JSON file, or with ``sequence=None`` the
     original samples in video order at their recorded positions, from
     ``folder/sprites.h5`` (see :func:`.render.compose.render_sequence` for the options)."""
     check_output(out_path)
-    lib = SpriteLibrary.load(_store.require(Path(folder) / "sprites.h5"), stack=False)
+    lib = SpriteLibrary.load(_store.require(Path(folder) / "sprites.h5"), stack=ease > 0 and sequence is not None)
     if sequence is None:
         seq = {"samples": np.arange(lib.n), "positions": lib.position, "canvas": None,
                "fps": None, "path": None}
@@ -39,5 +39,5 @@ def render_project(folder: str | os.PathLike, out_path: str | os.PathLike, *, se
         track = seq["path"] if seq["path"] is not None else np.empty((0, 2))
     return render_sequence(lib, seq["samples"], seq["positions"], out_path, background=background,
                            size=size or seq["canvas"], fps=fps or seq["fps"], overlay_path=track,
-                           blend=blend, wrap=seq.get("edges") == "wrap",
+                           blend=blend, ease=ease, wrap=seq.get("edges") == "wrap",
                            feather=0 if sequence is None else FEATHER_PX, quiet=quiet)

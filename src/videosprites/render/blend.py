@@ -47,10 +47,10 @@ def run_last(has_next: np.ndarray) -> np.ndarray:
     return last[run]
 
 
-def check_blend(frames) -> int:
-    """``frames`` as an int, or ParameterError unless it is a whole number ≥ 0."""
+def check_frames(frames, option: str = "--blend") -> int:
+    """``frames`` as an int, or ParameterError naming ``option`` unless it is a whole number ≥ 0."""
     if isinstance(frames, bool) or int(frames) != frames or frames < 0:
-        raise ParameterError(f"--blend must be a whole number of frames ≥ 0, got {frames!r}")
+        raise ParameterError(f"{option} must be a whole number of frames ≥ 0, got {frames!r}")
     return int(frames)
 
 
@@ -85,7 +85,7 @@ def blend_plan(lib, samples: np.ndarray, frames: int, *, max_turn: float | None 
     >>> ghost.tolist(), np.round(w, 3).tolist()
     ([-1, -1, 2, 3, -1], [0.0, 0.0, 0.667, 0.333, 0.0])
     """
-    check_blend(frames)
+    check_frames(frames)
     samples = np.asarray(samples, np.int64)
     ghost, weight = np.full(samples.shape, -1, np.int64), np.zeros(samples.shape)
     last = run_last(lib.has_next())
@@ -129,15 +129,21 @@ def overlap_cuts(lib, graph) -> np.ndarray:
     (:func:`alpha_overlap` of i + 1, or i at the end of its run, and j), so
     :func:`blend_plan` with ``min_overlap`` cuts it; the web player reads it
     per edge (each distinct pair measured once)."""
-    has_next = lib.has_next()
-    row = np.repeat(np.arange(graph.n), np.diff(graph.indptr))
-    would = np.where(has_next[row], row + 1, row)
-    jump = ~(has_next[row] & (graph.indices == row + 1))
+    would, jump = edge_jumps(lib, graph)
     pairs, inverse = np.unique(np.stack([would[jump], graph.indices[jump]], 1), axis=0, return_inverse=True)
     thin = np.array([alpha_overlap(lib, a, b) < BLEND_MIN_OVERLAP for a, b in pairs], bool)
     out = np.zeros(graph.n_edges, bool)
     out[jump] = thin[inverse.ravel()] if pairs.size else False
     return out
+
+
+def edge_jumps(lib, graph) -> tuple[np.ndarray, np.ndarray]:
+    """Per edge i → j of ``graph`` (E,): the sample the footage would show
+    after i (i + 1, or i at the end of its run), int64, and whether the edge is
+    a jump (not i's natural successor), bool."""
+    has_next = lib.has_next()
+    row = np.repeat(np.arange(graph.n), np.diff(graph.indptr))
+    return np.where(has_next[row], row + 1, row), ~(has_next[row] & (graph.indices == row + 1))
 
 
 def add_at(layer: np.ndarray, src: np.ndarray, ix: int, iy: int, weight: float) -> None:

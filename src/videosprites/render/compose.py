@@ -18,10 +18,12 @@ import os
 from pathlib import Path
 
 import numpy as np
+from scipy import ndimage
 
 from .._progress import bar
 from .blend import BLEND_MIN_OVERLAP, add_at, blend_plan
-from .placing import placed
+from .ease import ease_plan
+from .placing import feather_edges, placed
 from ..errors import ParameterError
 from ..library import SpriteLibrary
 from ..video import WRITERS, VideoWriter, read_image
@@ -127,6 +129,34 @@ def composite(canvas: np.ndarray, crop: np.ndarray, x: float, y: float) -> tuple
     ix, fx = _split(x)
     iy, fy = _split(y)
     return over_at(canvas, shift(premultiply(crop), fx, fy), ix, iy)
+
+
+def turned(crop: np.ndarray, anchor: np.ndarray, angle: float) -> tuple[np.ndarray, np.ndarray]:
+    """A straight-RGBA crop turned by ``angle`` (radians, positive from x toward
+    y, y down) about ``anchor`` = (x, y) in the crop (the sprite's centroid).
+
+    Bilinear, on premultiplied colour (:func:`scipy.ndimage.affine_transform`,
+    ``order=1``, transparent black outside the crop), so soft edges do not darken; the output is large enough for
+    the whole turned crop. Returns the (h', w', 4) uint8 turned crop and the
+    anchor's (x, y) in it. ``angle`` = 0 returns the inputs unchanged.
+    """
+    anchor = np.asarray(anchor, np.float64)
+    if angle == 0.0:
+        return crop, anchor
+    h, w = crop.shape[:2]
+    corners = np.array([[0, 0], [w - 1, 0], [0, h - 1], [w - 1, h - 1]], np.float64) - anchor
+    side = 2 * int(np.ceil(np.hypot(corners[:, 0], corners[:, 1]).max())) + 3
+    mid = (side - 1) / 2.0
+    c, s = np.cos(angle), np.sin(angle)
+    # output (row, col) → input (row, col): input = anchor + R(−angle)·(output − mid), in (y, x)
+    matrix = np.array([[c, -s], [s, c]])
+    offset = anchor[::-1] - matrix @ np.array([mid, mid])
+    src = premultiply(crop)
+    out = np.empty((side, side, 4), np.float32)
+    for ch in range(4):
+        ndimage.affine_transform(src[..., ch], matrix, offset, output=out[..., ch], order=1,
+                                 mode="grid-constant", cval=0.0)  # bilinear with transparent black outside
+    return to_rgba8(out), np.array([mid, mid])
 
 
 def paste_box(crop_shape: tuple[int, int], x: float, y: float,
@@ -324,7 +354,7 @@ def source_size(lib: SpriteLibrary) -> tuple[int, int]:
 def render_sequence(lib: SpriteLibrary, samples, positions, out_path: str | os.PathLike, *,
                     background: str = "plate", size: tuple[int, int] | None = None,
                     fps: float | None = None, overlay_path=None, blend: int = 0,
-                    wrap: bool = False, feather: int = 0, quiet: bool = True) -> Path:
+                    wrap: bool = False, feather: int = 0, ease: int = 0, quiet: bool = True) -> Path:
     """Render a sprite sequence to a video file or PNG folder.
 
     Parameters
@@ -349,6 +379,10 @@ def render_sequence(lib: SpriteLibrary, samples, positions, out_path: str | os.P
     feather : fade alpha over this many px at each crop's edges
         (:func:`videosprites.render.placing.feather_edges`, e.g.
         ``placing.FEATHER_PX`` for a synthesised sequence; 0: the crops as they are).
+    ease : unwind each jump that turns the body by more than
+        ``turns.BLEND_MAX_TURN`` over this many frames, the sprite turned about
+        its centroid (:func:`videosprites.render.ease.ease_plan`, footage
+        filmed from above; 0: every sprite as filmed).
 
     Returns
     -------
@@ -360,15 +394,21 @@ def render_sequence(lib: SpriteLibrary, samples, positions, out_path: str | os.P
     path = None if overlay_path is None else np.asarray(overlay_path, np.float64).reshape(-1, 2)
     stage = _Stage(make_background(background, lib, size), path)
     ghost, weight = blend_plan(lib, samples, blend, min_overlap=BLEND_MIN_OVERLAP)
-    corner = positions - (lib.position[samples] - lib.crop_origin[samples])
-    ghost_corner = positions - (lib.position[ghost] - lib.crop_origin[ghost])
+    spin = ease_plan(lib, samples, ease)
     with VideoWriter(out_path, fps=fps or lib.fps, width=size[0], height=size[1], crf=MP4_CRF) as out:
         for k in bar(range(len(samples)), desc="render", unit="frame", quiet=quiet):
             if path is not None:
                 stage.extend_trail(positions[max(k - 1, 0)], positions[k])
-            parts = [(lib.crop(int(samples[k])), *corner[k], 1.0 - weight[k])]
-            if ghost[k] >= 0:
-                parts.append((lib.crop(int(ghost[k])), *ghost_corner[k], weight[k]))
-            out.write(stage.frame(placed(parts, size, wrap, feather)))
+            shown = [(int(samples[k]), 1.0 - weight[k])] + ([(int(ghost[k]), weight[k])] if ghost[k] >= 0 else [])
+            parts = [_part(lib, i, positions[k], w, feather, spin[k]) for i, w in shown]
+            out.write(stage.frame(placed(parts, size, wrap)))
     return out_path
+
+
+def _part(lib: SpriteLibrary, i: int, at: np.ndarray, weight: float, feather: int, angle: float) -> tuple:
+    """The (crop, x, y, weight) part of sample ``i`` drawn with its centroid at
+    ``at`` = (x, y): its crop feathered (:func:`videosprites.render.placing.feather_edges`),
+    then turned by ``angle`` about the centroid (:func:`turned`)."""
+    crop, anchor = turned(feather_edges(lib.crop(i), feather), lib.centroid_in_crop(i), angle)
+    return crop, at[0] - anchor[0], at[1] - anchor[1], weight
 

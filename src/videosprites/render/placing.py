@@ -41,9 +41,8 @@ def wrap_copies(x: float, y: float, shape: tuple[int, int], size: tuple[int, int
     return out or [(x, y)]
 
 
-def placed(parts, size: tuple[int, int], wrap: bool, feather: int) -> list:
-    """The (crop, x, y, weight) parts of one frame, feathered, with their wrapped copies."""
-    parts = [(feather_edges(c, feather), x, y, w) for c, x, y, w in parts]
+def placed(parts, size: tuple[int, int], wrap: bool) -> list:
+    """The (crop, x, y, weight) parts of one frame, with their wrapped copies when ``wrap``."""
     if not wrap:
         return parts
     return [(c, cx, cy, w) for c, x, y, w in parts for cx, cy in wrap_copies(x, y, c.shape[:2], size)]

@@ -11,7 +11,8 @@ Bundle contents:
   the choice vectors of the value tables, the last sample of each sample's run,
   each sample's heading and, per edge, whether its sprites overlap too little
   to fade (for the cross-fade of jumps, :mod:`videosprites.render.blend`;
-  ``meta.blend`` frames)
+  ``meta.blend`` frames; turning jumps eased over ``meta.ease`` frames, turned
+  the other way round where ``ease_flip`` is set, :mod:`videosprites.render.ease`)
   as little-endian base64 (a script, not a ``fetch``, because Chromium blocks
   fetch from ``file://`` pages).
 
@@ -29,7 +30,8 @@ from pathlib import Path
 import numpy as np
 
 from .. import _outputs
-from .blend import BLEND_MIN_OVERLAP, DEFAULT_BLEND, check_blend, overlap_cuts, run_last
+from .blend import BLEND_MIN_OVERLAP, DEFAULT_BLEND, check_frames, overlap_cuts, run_last
+from .ease import DEFAULT_EASE, edge_flips
 from ..motion.quality import revisit_window
 from ..motion.revisit import REVISIT_COST_TAU
 from ..motion.turns import BLEND_MAX_TURN, body_headings
@@ -75,27 +77,29 @@ def _b64(a: np.ndarray, dtype: str) -> dict:
 
 
 def bundle_data(lib, graph: TransitionGraph, tables: ControlTables, rects: np.ndarray, *,
-                start: int | None = None, blend: int = DEFAULT_BLEND,
+                start: int | None = None, blend: int = DEFAULT_BLEND, ease: int = DEFAULT_EASE,
                 revisit_cost: float = REVISIT_COST_TAU) -> dict:
     """The ``VSPRITE_DATA`` object: ``meta`` (JSON) and ``arrays`` (base64);
     ``revisit_cost`` in τ as :func:`videosprites.project.control.steer` uses it."""
-    blend = check_blend(blend)
+    blend, ease = check_frames(blend), check_frames(ease, "--ease")
     constrained, free = tables.choice_vectors()
     start = default_start(graph, tables) if start is None else int(start)
     anchor = lib.position - lib.crop_origin  # centroid (x, y) inside each crop
+    heads = body_headings(lib)
     meta = {"n": lib.n, "fps": float(lib.fps), "canvas": [int(lib.background.shape[1]),
             int(lib.background.shape[0])], "directions": list(tables.directions),
             "unit": tables.unit.tolist(), "lead_in": tables.lead_in, "start": start,
             "start_position": [float(v) for v in lib.position[start]], "edges": "wrap",
             "atlas": "atlas.png", "plate": "plate.png", "params": tables.params, "blend": int(blend),
+            "ease": int(ease),
             "blend_max_turn": float(BLEND_MAX_TURN), "blend_min_overlap": float(BLEND_MIN_OVERLAP), "revisit": float(revisit_cost * graph.tau),
             "revisit_window": revisit_window(lib)}
     arrays = {"indptr": _b64(graph.indptr, "<i4"), "indices": _b64(graph.indices, "<i4"),
               "cost": _b64(graph.cost, "<f4"), "rect": _b64(rects, "<i4"),
               "anchor": _b64(anchor, "<f8"), "velocity": _b64(lib.velocity, "<f8"),
               "choice": _b64(constrained, "<f8"), "free": _b64(free, "<f8"),
-              "last": _b64(run_last(lib.has_next()), "<i4"), "heading": _b64(body_headings(lib), "<f8"),
-              "overlap_cut": _b64(overlap_cuts(lib, graph), "<i4")}
+              "last": _b64(run_last(lib.has_next()), "<i4"), "heading": _b64(heads, "<f8"),
+              "overlap_cut": _b64(overlap_cuts(lib, graph), "<i4"), "ease_flip": _b64(edge_flips(lib, graph, heads), "<i4")}
     return {"meta": meta, "arrays": arrays}
 
 

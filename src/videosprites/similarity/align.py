@@ -84,9 +84,18 @@ def heading_aligned(stack: np.ndarray, velocity: np.ndarray, *, min_speed: float
         (2000 samples, same run, loaded machine). What turns past the canvas
         corners is dropped, what comes in is transparent black.
     """
-    stack, velocity = np.ascontiguousarray(stack), np.asarray(velocity, np.float64)
-    out = stack.copy()
-    angle = np.arctan2(velocity[:, 1], velocity[:, 0])
+    velocity = np.asarray(velocity, np.float64)
     moving = np.flatnonzero(np.hypot(velocity[:, 0], velocity[:, 1]) >= min_speed)
-    _turn(stack, np.cos(angle), np.sin(angle), moving, out)
+    return turned_to_x(stack, np.arctan2(velocity[:, 1], velocity[:, 0]), moving)
+
+
+def turned_to_x(stack: np.ndarray, angle: np.ndarray, pick: np.ndarray) -> np.ndarray:
+    """(N, S, S, 4) uint8 copy of the straight-alpha ``stack`` with each image
+    k in ``pick`` (K,) int turned about the canvas centre so that the direction
+    ``angle[k]`` (radians, x right, y down; ``angle`` (N,) float) points along
+    +x, bilinear (:func:`_turn`, as :func:`heading_aligned`); the others as they are."""
+    stack = np.ascontiguousarray(stack)
+    out = stack.copy()
+    angle = np.asarray(angle, np.float64)
+    _turn(stack, np.cos(angle), np.sin(angle), np.asarray(pick, np.int64), out)
     return out

@@ -18,11 +18,16 @@
  * ghost until the next jump. So is one whose edge has A.overlap_cut set: its
  * sprites overlap less than M.blend_min_overlap (blend.overlap_cuts), the
  * rule of rendered files.
+ * Such a cut turn is eased like videosprites.render.ease.ease_plan: the sprite is
+ * drawn turned about its centroid by spin = E·(1 − m / (M.ease + 1)) at the m-th
+ * frame after it (m = 1 … M.ease, then 0), E = (spin before the jump) − Δ, Δ the
+ * signed heading change from min(a + 1, last[a]) to b in [−π, π), ∓ π where the
+ * edge's A.ease_flip is set (ease.edge_flips: the images match the other way round).
  * Like Controller(revisit=M.revisit, window=M.revisit_window), a successor shown
  * in the last revisit_window frames costs M.revisit more (videosprites.motion.revisit).
  *
  * Test hooks on window.vsprite: state fields (x, y, dx, dy, sample, direction,
- * frame, freeLeft, mode, ready, ghost, ghostWeight) and pause(), resume(), reset(), step(name|null),
+ * frame, freeLeft, mode, ready, ghost, ghostWeight, spin) and pause(), resume(), reset(), step(name|null),
  * run([[name|null, frames], ...]) -> samples.
  */
 (function () {
@@ -65,6 +70,7 @@
   const state = {
     x: 0, y: 0, dx: 0, dy: 0, sample: M.start, direction: null, frame: 0, freeLeft: 0,
     mode: "keys", ready: false, paused: false, _d: -1, ghost: -1, ghostWeight: 0, _left: -1, _m: 0,
+    spin: 0, _full: 0, _e: 0,
   };
 
   function reset() {
@@ -73,6 +79,7 @@
     state.dx = 0; state.dy = 0; state.frame = 0;
     state._d = -1; state.direction = null; state.freeLeft = 0;
     state.ghost = -1; state.ghostWeight = 0; state._left = -1; state._m = 0;
+    state.spin = 0; state._full = 0; state._e = M.ease + 1;
     recent.fill(-1); seen.fill(0); recentAt = 0; remember(state.sample);
   }
 
@@ -104,6 +111,20 @@
     state.ghostWeight = 1 - state._m / (M.blend + 1);
   }
 
+  /* The sprite's turn after stepping from sample a to j (see the header). */
+  function ease(a, j, e) {
+    if (!(j === a + 1 && a + 1 <= A.last[a]) && turn(a, j) > M.blend_max_turn) {
+      const would = Math.min(a + 1, A.last[a]);
+      let change = (A.heading[j] - A.heading[would] + Math.PI) % (2 * Math.PI);  // numpy's mod
+      if (change < 0) change += 2 * Math.PI;
+      change -= Math.PI;
+      if (A.ease_flip[e]) change -= Math.PI * Math.sign(change);  // the images say: the other way round
+      state._full = state.spin - change; state._e = 0;
+    }
+    state._e += 1;
+    state.spin = state._e <= M.ease ? state._full * (1 - state._e / (M.ease + 1)) : 0;
+  }
+
   function choose(d) {
     if (d !== state._d) {
       state._d = d;
@@ -129,6 +150,7 @@
     state.x = wrap(state.x + vx, W); state.y = wrap(state.y + vy, H);
     state.dx += vx; state.dy += vy;
     fade(state.sample, j, e);
+    ease(state.sample, j, e);
     remember(j);
     state.sample = j; state.frame += 1;
     return j;
@@ -199,12 +221,18 @@
 
   function sprite(ctx, i, alpha) {
     const rx = A.rect[4 * i], ry = A.rect[4 * i + 1], rw = A.rect[4 * i + 2], rh = A.rect[4 * i + 3];
-    const left = state.x - A.anchor[2 * i], top = state.y - A.anchor[2 * i + 1];
+    const ax = A.anchor[2 * i], ay = A.anchor[2 * i + 1], reach = Math.hypot(rw, rh);  // any turn stays within
     ctx.globalAlpha = alpha;
     for (const ox of [0, -W, W]) {       // wrapped copies across the seams
       for (const oy of [0, -H, H]) {
-        const px = left + ox, py = top + oy;
-        if (px < W && py < H && px + rw > 0 && py + rh > 0) ctx.drawImage(atlas, rx, ry, rw, rh, px, py, rw, rh);
+        const cx = state.x + ox, cy = state.y + oy;
+        if (cx - reach < W && cy - reach < H && cx + reach > 0 && cy + reach > 0) {
+          ctx.save();                    // the centroid at (cx, cy), the crop turned by spin about it
+          ctx.translate(cx, cy);
+          ctx.rotate(state.spin);
+          ctx.drawImage(atlas, rx, ry, rw, rh, -ax, -ay, rw, rh);
+          ctx.restore();
+        }
       }
     }
     ctx.globalAlpha = 1;
@@ -243,13 +271,13 @@
     resume() { state.paused = false; t0 = null; },
     reset() { reset(); t0 = null; },
     step(name) { stepIndex(directionIndex(name)); return { sample: state.sample, x: state.x, y: state.y }; },
-    run(script, ghosts) {  // samples; with an array in ghosts, [ghost, weight] of each frame too
+    run(script, ghosts) {  // samples; with an array in ghosts, [ghost, weight, spin] of each frame too
       const out = [];
       for (const [name, frames] of script) {
         const d = directionIndex(name);
         for (let k = 0; k < frames; k++) {
           out.push(stepIndex(d));
-          if (ghosts) ghosts.push([state.ghost, state.ghostWeight]);
+          if (ghosts) ghosts.push([state.ghost, state.ghostWeight, state.spin]);
         }
       }
       return out;
