@@ -19,6 +19,7 @@ SCRIPT = [("E", 40), ("N", 30), (None, 20), ("SW", 45), ("SE", 25), ("W", 7), ("
 @pytest.fixture(scope="module")
 def bundle(tmp_path_factory):
     lib, graph = toy_library(), toy_graph()
+    lib.stack[:] = np.random.default_rng(0).integers(0, 256, lib.stack.shape)  # some eased turns flip (ease_flip)
     tables = build_tables(graph, lib.velocity, w1=1.0, alpha=0.9)
     index = export_player(lib, graph, tables, tmp_path_factory.mktemp("p") / "player")
     return lib, graph, tables, index
@@ -121,7 +122,8 @@ def test_js_controller_makes_the_same_choices_and_fades_as_python(page, bundle):
     the rendered files' blend_plan, whose overlap cut changes the toy's ghosts,
     and the same eased turns as ease_plan."""
     from videosprites.render.blend import BLEND_MIN_OVERLAP, DEFAULT_BLEND, blend_plan
-    from videosprites.render.ease import DEFAULT_EASE, ease_plan
+    from videosprites.motion.turns import BLEND_MAX_TURN, body_headings, heading_difference, jump_samples
+    from videosprites.render.ease import DEFAULT_EASE, ease_plan, flipped_jumps
 
     lib, graph, tables, index = bundle
     _open(page, index)
@@ -144,6 +146,10 @@ def test_js_controller_makes_the_same_choices_and_fades_as_python(page, bundle):
     spin = ease_plan(lib, shown, DEFAULT_EASE)
     np.testing.assert_allclose([t for _, _, t in js["ghosts"]], spin[1:], rtol=0, atol=1e-12)
     assert (spin != 0).sum() >= 2 * DEFAULT_EASE  # turns are eased here
+    would, to = jump_samples(lib, shown)
+    turning = heading_difference(body_headings(lib)[would], body_headings(lib)[to]) > BLEND_MAX_TURN
+    flips = flipped_jumps(lib.stack, body_headings(lib), would[turning], to[turning])
+    assert flips.any() and not flips.all()  # both ways round are exercised
 
 
 @pytest.mark.browser
