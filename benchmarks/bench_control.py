@@ -100,7 +100,7 @@ def run(quick: bool) -> list[dict]:
         print("bench_control: skipped, the mouse project could not be built (`vsprite make` missing "
               "or failed, or ../shared/data absent)")
         return []
-    lib, graph = load_project(folder, stack=True)
+    lib, graph = load_project(folder)
     trained = load_scripting_project(folder)[1]
     tables = build_tables(graph, lib.velocity)  # also compiles the numba kernel
     ours, _ = median_time(lambda: build_tables(graph, lib.velocity), repeat=1 if quick else 3)

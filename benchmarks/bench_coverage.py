@@ -164,7 +164,7 @@ def _drive(truth: Truth, folder: Path) -> dict:
     write_json(spec, {"canvas": list(canvas), "points": figure_eight(canvas).tolist()})
     doc = script_path(folder, spec, folder / "path.json", beam=BEAM)
     path_samples = np.array([f["sample"] for f in doc["frames"]])
-    lib, graph = load_project(folder, stack=True)
+    lib, graph = load_project(folder)
     tables = build_tables(graph, lib.velocity)
     ctl = Controller(lib, graph, tables)
     session = run_commands(ctl, random_commands(STEER_FRAMES, 8, seed=0))

@@ -92,7 +92,7 @@ def steer_compass(folder: Path) -> dict:
     from videosprites.project.control import load_project, load_tables
     from videosprites.motion.steer_quality import FIXED_DELAY, steering_measures
 
-    lib, graph = load_project(folder, stack=True)
+    lib, graph = load_project(folder)
     trained = load_scripting_project(folder)[1]
     tables = load_tables(folder)
     ctl = Controller(lib, graph, tables, revisit=REVISIT_COST_TAU * graph.tau, window=revisit_window(lib))

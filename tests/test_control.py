@@ -384,7 +384,7 @@ def creature_folder(tmp_path_factory, synthetic_fish):
 def creature(creature_folder):
     from videosprites.project.control import load_project, load_tables
 
-    return (*load_project(creature_folder, stack=True), load_tables(creature_folder))
+    return (*load_project(creature_folder), load_tables(creature_folder))
 
 
 def test_control_and_steer_refuse_a_graph_older_than_its_labels(creature_folder, tmp_path, cli):

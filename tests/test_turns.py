@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from test_quality import ellipse, toy_library
+from test_quality import S, ellipse, toy_library
 from types import SimpleNamespace
 
 from videosprites.motion.turns import (axis_angle, axis_moments, body_headings, edge_turns,
@@ -74,6 +74,74 @@ def test_headings_of_a_turning_run_follow_the_known_head(moving):
     backwards = orient_run(mom[:, 0], mom[:, 1], -velocity)  # motion wins over the tail when it moves
     assert heading_difference(backwards, truth).min() > np.pi - 0.1 if moving else \
         heading_difference(backwards, truth).max() < 0.1
+
+
+def _look_reference(stack, axes, heads, velocity, pick, step):
+    """Plain numpy/scipy: the reference look (mean premultiplied image of the
+    sure samples turned to their heading) and (d_π − d_0)/(d_π + d_0) per pick,
+    bilinear by ``scipy.ndimage.map_coordinates`` on every ``step``-th pixel."""
+    from scipy import ndimage
+
+    from videosprites.motion import turns
+
+    side = stack.shape[1]
+    mid = (side - 1) / 2
+    grid = np.arange(0, side, step) - mid
+    yy, xx = np.meshgrid(grid, grid, indexing="ij")
+
+    def turned(k, angle):
+        p = stack[k].astype(np.float64) / 255
+        p[..., :3] *= p[..., 3:]
+        c, s = np.cos(angle), np.sin(angle)
+        u, v = c * xx - s * yy + mid, s * xx + c * yy + mid
+        inside = (u >= 0) & (u <= side - 1) & (v >= 0) & (v <= side - 1)
+        out = np.stack([ndimage.map_coordinates(p[..., ch], [v, u], order=1, mode="nearest") for ch in range(4)], -1)
+        return out * inside[..., None]
+
+    speed = np.hypot(*velocity.T)
+    sure = np.flatnonzero((speed >= max(turns.LOOK_SPEED, np.median(speed)))
+                          & (heading_difference(heads, np.arctan2(velocity[:, 1], velocity[:, 0])) < turns.LOOK_ALIGN))
+    ref = np.mean([turned(k, heads[k]) for k in sure], axis=0)
+    out = []
+    for k in pick:
+        d0 = ((turned(k, axes[k]) - ref) ** 2).sum()
+        dpi = ((turned(k, axes[k] + np.pi) - ref) ** 2).sum()
+        out.append((dpi - d0) / (dpi + d0))
+    return np.array(out)
+
+
+def test_look_evidence_kernel_equals_a_plain_reference_on_random_images():
+    from videosprites.motion.turns import LOOK_STEP, look_evidence
+
+    rng = np.random.default_rng(11)
+    n = 40
+    stack = rng.integers(0, 256, (n, 12, 12, 4), dtype=np.uint8)
+    stack[..., :, :5, 3] //= 3  # a fainter end
+    heads, axes = rng.uniform(0, 2 * np.pi, n), rng.uniform(0, np.pi, n)
+    velocity = 3 * np.stack([np.cos(heads), np.sin(heads)], 1) + rng.normal(0, 0.5, (n, 2))
+    pick = rng.permutation(n)[:25]
+    got = look_evidence(stack, axes, heads, velocity, pick)
+    np.testing.assert_allclose(got, _look_reference(stack, axes, heads, velocity, pick, LOOK_STEP), atol=1e-9)
+    assert np.abs(got).max() > 0.01
+    assert (look_evidence(stack, axes, heads, np.zeros((n, 2)), pick) == 0).all()  # nobody moves: no reference
+
+
+def test_a_run_drifting_toward_its_tail_end_faces_the_way_it_looks():
+    """Run 0…29 walks east head first (its look is the reference); run 30…39
+    faces east too but drifts south-west (135° from its head, 2.1 px/frame),
+    as the mouse's centroid does when it turns: motion and skew alone say it
+    faces west, its look says east."""
+    velocity = np.r_[np.tile([3.0, 0.0], (30, 1)), np.tile([-1.5, 1.5], (10, 1))]
+    lib = toy_library(velocity, [0] * 30 + [1] * 10)
+    for i in range(lib.n):  # every sprite a fish facing east, tail west
+        img = np.dstack([np.full((S, S, 3), (200, 80, 40), np.uint8), fish(0.0, S)])
+        lib.stack[i] = img
+        lib.crops[lib.crop_offsets[i]:lib.crop_offsets[i + 1]] = img.reshape(-1)
+    mom = library_moments(lib, np.arange(lib.n))
+    blind = orient_run(mom[30:, 0], mom[30:, 1], lib.velocity[30:])
+    assert heading_difference(blind, np.pi).max() < 0.1  # the motion wins without the look
+    heads = body_headings(lib)
+    assert heading_difference(heads, 0.0).max() < 0.1
 
 
 def test_a_jump_that_reverses_the_heading_turns_half_a_circle():

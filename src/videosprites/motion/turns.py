@@ -13,9 +13,11 @@ heading u), the heading changes little from frame to frame (an animal does
 not flip 180° in 1/30 s), and a sprite that does not move faces away from its
 alpha's thin end — the third central moment of the alpha along the axis is
 negative toward the head (a tail or a fin is a long thin tail of the mass
-distribution); :func:`orient_run` weighs the three by Viterbi over the run. The turn of a jump a → b is the heading change from the frame
-the footage would have shown, a + 1 (a itself at the end of its run), to b,
-in [0, π].
+distribution), and it looks like the animal does when it is seen walking
+head first (:func:`look_evidence`); :func:`orient_run` weighs the four by
+Viterbi over the run. The turn of a jump a → b is the heading change from the
+frame the footage would have shown, a + 1 (a itself at the end of its run), to
+b, in [0, π].
 """
 from __future__ import annotations
 
@@ -39,6 +41,21 @@ TURN_WEIGHT = 8.0
 #: Weight of the alpha's skew (a standardised third moment, ~0.5 for a thin
 #: tail) against motion in px/frame: it decides only for a sprite that does not move.
 SKEW_WEIGHT = 0.5
+#: Weight (in px/frame of motion along the axis) of the look of a frame,
+#: :func:`look_evidence` in [−1, 1]: a frame that clearly looks like the
+#: animal walking head first (evidence ~0.4 on the mouse) outweighs a sideways
+#: drift of the centroid toward its tail end (docs/how-it-works.md, "Heading
+#: from the look").
+LOOK_WEIGHT = 8.0
+#: The reference look is the mean image of the samples moving at least this
+#: fast (px/frame, and at least the library's median speed) within
+#: :data:`LOOK_ALIGN` of their heading: frames whose motion says which end leads.
+LOOK_SPEED = 0.5
+LOOK_ALIGN = np.radians(30.0)
+#: Fewer such samples: no reference look, the motion and the skew decide.
+LOOK_MIN = 20
+#: Looks are compared on every LOOK_STEP-th pixel of the analysis canvas.
+LOOK_STEP = 2
 
 
 def axis_moments(alpha: np.ndarray) -> tuple[float, float]:
@@ -124,18 +141,22 @@ def axis_angle(alpha: np.ndarray) -> float:
     return axis_moments(alpha)[0]
 
 
-def orient_run(axes: np.ndarray, skew: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+def orient_run(axes: np.ndarray, skew: np.ndarray, velocity: np.ndarray,
+               look: np.ndarray | None = None) -> np.ndarray:
     """(n,) float64 headings in [0, 2π) of one run's n consecutive frames.
 
     axes : (n,) body axes modulo π; skew : (n,) skew along each axis
-    (:func:`axis_moments`); velocity : (n, 2) px/frame.
+    (:func:`axis_moments`); velocity : (n, 2) px/frame; look : (n,) evidence
+    in [−1, 1] that a frame faces its ``axes`` end rather than the other
+    (:func:`look_evidence`), None: none.
 
     Each frame faces one end of its axis, u_k(s) for s ∈ {0, 1} (s = 1: the
     angle + π); the ends are chosen together by Viterbi over the run,
-    minimising Σ_k [−v_k·u_k(s_k) + :data:`SKEW_WEIGHT`·(±skew_k)] +
-    :data:`TURN_WEIGHT`·Σ_k |heading change k−1 → k|: a frame faces the way it
-    moves and away from its thin end, and the heading does not flip between
-    frames unless several frames of motion say so.
+    minimising Σ_k [−v_k·u_k(s_k) + :data:`SKEW_WEIGHT`·(±skew_k) +
+    :data:`LOOK_WEIGHT`·(∓look_k)] + :data:`TURN_WEIGHT`·Σ_k |heading change
+    k−1 → k|: a frame faces the way it moves, away from its thin end and the
+    way its look says, and the heading does not flip between frames unless
+    several frames say so.
     """
     axes = np.asarray(axes, np.float64)
     n = axes.shape[0]
@@ -143,6 +164,8 @@ def orient_run(axes: np.ndarray, skew: np.ndarray, velocity: np.ndarray) -> np.n
     unit = np.stack([np.cos(ang), np.sin(ang)], 2)  # (n, 2, 2)
     emit = -(unit * np.asarray(velocity, np.float64)[:, None, :]).sum(axis=2) \
         + SKEW_WEIGHT * np.asarray(skew, np.float64)[:, None] * np.array([1.0, -1.0])
+    if look is not None:
+        emit += LOOK_WEIGHT * np.asarray(look, np.float64)[:, None] * np.array([-1.0, 1.0])
     total, back = emit[0].copy(), np.zeros((n, 2), np.int64)
     for k in range(1, n):
         step = total[:, None] + TURN_WEIGHT * heading_difference(ang[k - 1][:, None], ang[k][None, :])
@@ -157,19 +180,121 @@ def orient_run(axes: np.ndarray, skew: np.ndarray, velocity: np.ndarray) -> np.n
 
 def body_headings(lib, samples=None) -> np.ndarray:
     """(N,) float64 heading in [0, 2π) (x right, y down) of the samples of a
-    SpriteLibrary (:func:`orient_run` on each run, from the crops' alpha and
-    ``lib.velocity``); only the runs holding ``samples`` are computed when
-    given (NaN elsewhere)."""
+    SpriteLibrary (with its analysis stack): :func:`orient_run` on each run,
+    from the crops' alpha and ``lib.velocity`` first, then again with each
+    frame's look against the reference look those headings give
+    (:func:`look_evidence`). Only the runs holding ``samples`` are computed the
+    second time when given (NaN elsewhere)."""
+    if lib.stack.shape[0] != lib.n:
+        raise ValueError("body headings need the analysis stack: load the library with stack=True")
     run = run_ids(lib.has_next())
-    out = np.full(lib.n, np.nan)
+    mom = library_moments(lib, np.arange(lib.n))
+    first = np.empty(lib.n)
+    for idx in np.split(np.arange(lib.n), np.flatnonzero(np.diff(run)) + 1):
+        first[idx] = orient_run(mom[idx, 0], mom[idx, 1], lib.velocity[idx])
     todo = np.unique(run if samples is None else run[np.asarray(samples, np.int64)])
-    idx = np.flatnonzero(np.isin(run, todo))
-    mom = np.full((lib.n, 2), np.nan)
-    mom[idx] = library_moments(lib, idx)
+    need = np.flatnonzero(np.isin(run, todo))
+    look = np.zeros(lib.n)
+    look[need] = look_evidence(lib.stack, mom[:, 0], first, lib.velocity, need)
+    out = np.full(lib.n, np.nan)
     for r in todo:
         idx = np.flatnonzero(run == r)
-        out[idx] = orient_run(mom[idx, 0], mom[idx, 1], lib.velocity[idx])
+        out[idx] = orient_run(mom[idx, 0], mom[idx, 1], lib.velocity[idx], look[idx])
     return out
+
+
+def look_evidence(stack: np.ndarray, axes: np.ndarray, heads: np.ndarray, velocity: np.ndarray,
+                  pick: np.ndarray) -> np.ndarray:
+    """(K,) float64 in [−1, 1] for the samples ``pick`` (K,) int: how much more
+    each one looks like the animal facing its ``axes`` end than facing the
+    other, (d_π − d_0)/(d_π + d_0) with d_0, d_π the premultiplied L2 of its
+    analysis image turned so that the axis end (or the other end) points along
+    +x against the reference look; 0 without one.
+
+    The reference look is the mean image, turned to its heading, of the samples
+    that move at least :data:`LOOK_SPEED` px/frame (and at least the median
+    speed) within :data:`LOOK_ALIGN` of their ``heads`` (N,): where the motion
+    shows which end leads. Images are compared on every :data:`LOOK_STEP`-th
+    pixel of the turned canvas, bilinear (the turn of
+    :func:`videosprites.similarity.align.turned_to_x`, unrounded), in one
+    numba pass without the turned images. stack : (N, S, S, 4) uint8;
+    axes, heads : (N,) radians; velocity : (N, 2) px/frame.
+    """
+    pick = np.asarray(pick, np.int64)
+    velocity = np.asarray(velocity, np.float64)
+    speed = np.hypot(velocity[:, 0], velocity[:, 1])
+    sure = np.flatnonzero((speed >= max(LOOK_SPEED, float(np.median(speed))))
+                          & (heading_difference(heads, np.arctan2(velocity[:, 1], velocity[:, 0])) < LOOK_ALIGN))
+    out = np.zeros(pick.shape[0])
+    if sure.size < LOOK_MIN:
+        return out
+    stack = np.ascontiguousarray(stack)
+    side = (stack.shape[1] + LOOK_STEP - 1) // LOOK_STEP
+    reference = np.zeros((side, side, 4))
+    _look_sum(stack, np.cos(heads[sure]), np.sin(heads[sure]), sure, LOOK_STEP, reference)
+    reference /= sure.size
+    axes = np.asarray(axes, np.float64)[pick]
+    _look_kernel(stack, np.cos(axes), np.sin(axes), pick, reference, LOOK_STEP, out)
+    return out
+
+
+@numba.njit(cache=True, inline="always")
+def _sample(stack, k, u, v, out):  # pragma: no cover - numba
+    """out (4,) = premultiplied bilinear sample of stack[k] at column u, row v in
+    [0, 1] units (transparent black outside the canvas)."""
+    side = stack.shape[1]
+    for ch in range(4):
+        out[ch] = 0.0
+    if not (0.0 <= u <= side - 1 and 0.0 <= v <= side - 1):
+        return
+    u0, v0 = int(np.floor(u)), int(np.floor(v))
+    fu, fv = u - u0, v - v0
+    for dv in range(2):
+        for du in range(2):
+            uu, vv = u0 + du, v0 + dv
+            if uu < side and vv < side:
+                w = (fu if du else 1.0 - fu) * (fv if dv else 1.0 - fv) / 255.0
+                a = stack[k, vv, uu, 3] / 255.0
+                for ch in range(3):
+                    out[ch] += w * stack[k, vv, uu, ch] * a
+                out[3] += w * stack[k, vv, uu, 3]
+
+
+@numba.njit(cache=True)
+def _look_sum(stack, cos, sin, pick, step, out):  # pragma: no cover - numba
+    """out (s, s, 4) += each image pick[m] turned so that (cos[m], sin[m])
+    points along +x, on every ``step``-th pixel, premultiplied."""
+    mid = (stack.shape[1] - 1) / 2.0
+    px = np.empty(4)
+    for m in range(pick.shape[0]):
+        c, s = cos[m], sin[m]
+        for r in range(out.shape[0]):
+            for q in range(out.shape[1]):
+                x, y = q * step - mid, r * step - mid
+                _sample(stack, pick[m], c * x - s * y + mid, s * x + c * y + mid, px)
+                for ch in range(4):
+                    out[r, q, ch] += px[ch]
+
+
+@numba.njit(cache=True)
+def _look_kernel(stack, cos, sin, pick, reference, step, out):  # pragma: no cover - numba
+    """out[m] = (d_π − d_0)/(d_π + d_0): premultiplied L2 against ``reference``
+    of image pick[m] turned so that (cos[m], sin[m]) points along +x (d_0) or
+    the opposite direction (d_π), on every ``step``-th pixel; 0 when both are 0."""
+    mid = (stack.shape[1] - 1) / 2.0
+    px, flip = np.empty(4), np.empty(4)
+    for m in range(pick.shape[0]):
+        c, s = cos[m], sin[m]
+        d0 = dpi = 0.0
+        for r in range(reference.shape[0]):
+            for q in range(reference.shape[1]):
+                x, y = q * step - mid, r * step - mid
+                _sample(stack, pick[m], c * x - s * y + mid, s * x + c * y + mid, px)
+                _sample(stack, pick[m], -c * x + s * y + mid, -s * x - c * y + mid, flip)
+                for ch in range(4):
+                    d0 += (px[ch] - reference[r, q, ch]) ** 2
+                    dpi += (flip[ch] - reference[r, q, ch]) ** 2
+        out[m] = (dpi - d0) / (dpi + d0) if dpi + d0 > 0 else 0.0
 
 
 def heading_difference(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -25,11 +25,11 @@ from ..render.player_bundle import export_player
 from .script import load_scripting_project
 
 
-def load_project(folder: str | Path, *, stack: bool = False):
-    """(SpriteLibrary, :func:`~videosprites.similarity.graph.synthesis_graph`) of a project
-    folder, with clear errors (the analysis stack only with ``stack=True``); see
-    :func:`.script.load_scripting_project`."""
-    lib, graph = load_scripting_project(folder, stack=stack)
+def load_project(folder: str | Path):
+    """(SpriteLibrary with its analysis stack (the body headings of the turn
+    costs read it), :func:`~videosprites.similarity.graph.synthesis_graph`) of a
+    project folder, with clear errors; see :func:`.script.load_scripting_project`."""
+    lib, graph = load_scripting_project(folder)
     return lib, library_graph(graph, lib, jump_cost=STEER_JUMP_COST_TAU)
 
 
@@ -99,7 +99,7 @@ def export_project(folder: str | Path, out_dir: str | Path | None = None, *,
                    start: int | None = None) -> Path:
     """Export the player of a project folder (default ``DIR/out/player``); returns its index.html."""
     folder = Path(folder)
-    lib, graph = load_project(folder, stack=True)  # the stack: which way round a turn is eased
+    lib, graph = load_project(folder)
     tables = load_tables(folder)
     tables.check_graph(graph, folder / "control.h5")
     return export_player(lib, graph, tables, Path(out_dir) if out_dir else folder / "out" / "player",

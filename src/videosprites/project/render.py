@@ -23,7 +23,7 @@ def render_project(folder: str | os.PathLike, out_path: str | os.PathLike, *, se
     original samples in video order at their recorded positions, from
     ``folder/sprites.h5`` (see :func:`.render.compose.render_sequence` for the options)."""
     check_output(out_path)
-    lib = SpriteLibrary.load(_store.require(Path(folder) / "sprites.h5"), stack=ease > 0 and sequence is not None)
+    lib = SpriteLibrary.load(_store.require(Path(folder) / "sprites.h5"), stack=sequence is not None)
     if sequence is None:
         seq = {"samples": np.arange(lib.n), "positions": lib.position, "canvas": None,
                "fps": None, "path": None}

@@ -88,6 +88,8 @@ def blend_plan(lib, samples: np.ndarray, frames: int, *, max_turn: float | None 
     check_frames(frames)
     samples = np.asarray(samples, np.int64)
     ghost, weight = np.full(samples.shape, -1, np.int64), np.zeros(samples.shape)
+    if frames == 0:
+        return ghost, weight
     last = run_last(lib.has_next())
     jumps = np.flatnonzero(~natural_steps(lib, samples))
     if max_turn is not None and jumps.size:
