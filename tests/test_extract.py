@@ -285,6 +285,54 @@ def test_tracker_keeps_one_identity_through_a_crossing():
     assert steps[flagged[-1] + 1].new_run or steps[flagged[-1] + 1].cut is None
 
 
+def test_added_area_matches_a_plain_loop():
+    from videosprites.extraction.track import added_area
+
+    rng = np.random.default_rng(11)
+    for _ in range(60):
+        h, w, sh, sw = (int(v) for v in rng.integers(1, 25, 4))
+        alpha = (rng.random((h, w)) * 256).astype(np.uint8)
+        sil = rng.random((sh, sw)) < rng.random()
+        origin, at, m = tuple(rng.integers(0, 20, 2)), tuple(rng.integers(-10, 30, 2)), int(rng.integers(0, 4))
+        total = 0
+        for y in range(h):
+            for x in range(w):  # outside when no silhouette pixel lies within m px (Chebyshev)
+                X, Y = origin[0] + x - at[0], origin[1] + y - at[1]
+                box = sil[max(0, Y - m):max(0, Y + m + 1), max(0, X - m):max(0, X + m + 1)]
+                total += int(alpha[y, x]) * (not box.any())
+        assert added_area(alpha, origin, sil, at, m) == pytest.approx(total / 255)
+
+
+def _ring_frame(k: int, *, inner: float, other: bool) -> np.ndarray:
+    """A dark ring (r 12, hole r ``inner``) moving right on grey 200; with ``other`` a dark disc (r 7)
+    beside it, 3 px from the ring at frame 16 and touching from frame 20 on."""
+    yy, xx = np.mgrid[0:80, 0:160]
+    cx = 40 + k
+    r2 = (xx - cx) ** 2 + (yy - 40) ** 2
+    img = np.full((80, 160), 200, np.uint8)
+    img[(r2 <= 144) & (r2 > inner ** 2)] = 40
+    if other:
+        img[(xx - cx - 18 - max(0, 20 - k)) ** 2 + (yy - 40) ** 2 <= 49] = 40
+    return img
+
+
+def test_merge_needs_area_beside_the_silhouette():
+    """Σα over the merge limit flags a merge only when the added area lies outside the last unflagged
+    silhouette: a ring whose hole fills in (1.5× the area, same outline) stays one unflagged run; a
+    disc joining beside it is a merge, which lasts while it is attached (area over 1.1×)."""
+    from videosprites.extraction.track import FLAG_MERGED
+
+    plate = np.full((80, 160), 200, np.uint8)
+    filling = Tracker(plate, threshold=40, feather=2)
+    steps = [filling.step(_ring_frame(k, inner=7.0 if k < 20 else 0.0, other=False)) for k in range(30)]
+    assert steps[25].cut.area > 1.4 * steps[15].cut.area   # over the old Σα limit
+    assert not any(s.flags for s in steps) and not any(s.event for s in steps)
+    joining = Tracker(plate, threshold=40, feather=2, pick=(40, 40))
+    steps = [joining.step(_ring_frame(k, inner=7.0, other=True)) for k in range(30)]
+    merged = [k for k, s in enumerate(steps) if s.flags & FLAG_MERGED]
+    assert merged and merged[0] >= 15 and merged == list(range(merged[0], 30))  # joined by its faint rim 3 px away
+
+
 def test_check_options_rejects_bad_values():
     info = VideoInfo("x", 100, 80, 25.0, 10, "ffv1")
     for kwargs, words in [({"key": "red"}, "--key"), ({"threshold": 0}, "--threshold"),

@@ -55,6 +55,19 @@ def test_one_identity_through_crossings(crossing):
 
 
 @pytest.mark.slow
+def test_no_unflagged_sample_carries_the_touching_creature(crossing):
+    """A merge lasts until the area is back within 1.1× (was 1.2×): unflagged samples keep at
+    most 30 px of α > ½ outside the true silhouette dilated by 1 px (89 with 1.2×: frames 60–65
+    and 219 kept the second creature's faint edge attached)."""
+    lib, csv, _ = crossing
+    extra = []
+    for i in np.flatnonzero(lib.flags == 0):
+        true = synth.true_alpha(csv, int(lib.frame[i]))
+        extra.append(int(((_ours(lib, i, true.shape) > 0.5) & ~ndimage.binary_dilation(true > 0.5)).sum()))
+    assert max(extra) <= 30
+
+
+@pytest.mark.slow
 def test_tail_and_drift_in_the_alpha_and_light(crossing):
     lib, csv, _ = crossing
     ious = _iou(lib, csv)

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+from scipy import ndimage
 
 from . import matte as _matte, morph as _morph
 from .plate import fit_light
@@ -28,7 +29,12 @@ JUMP_RATIO = 1.2     # ... or above this when it also grew by JUMP in one frame 
 JUMP = 1.15          # the crossing synth's area 1.05 → 1.36 ×; the mouse's own changes are gradual)
 SPLIT_RATIO = 0.6    # kept confident size over the reference below which the object split or is partly hidden
 REFIND_RATIO = 1.4   # confident size within this factor of the reference's: a candidate when re-finding
-SETTLED = 1.2        # a merge (split) lasts until the ratio is back under (over 1/) this
+SETTLED = 1.2        # a merge (split) lasts until the ratio is back under (over 1/) this ...
+MERGE_SETTLED = 1.1  # ... a merge until the area is back under this (the crossing synth: its own areas
+                     # reach 1.08×, the other creature is still attached at 1.10–1.36×)
+ADDED = 0.1          # a merge starts only when Σα outside the last unflagged silhouette (moved by the
+ADDED_MARGIN = 1     # predicted motion, dilated by this + ¼ the predicted displacement, px) is over this
+                     # × the reference area: an object joined beside it, not the same shape filled out
 MAX_FRACTION = 0.1   # a component covering more of the frame is never the object
 IMPLAUSIBLE = 3.0    # area over the reference above which a sample is not kept at all (lost)
 REFERENCE = 45       # recent samples within SETTLED of it whose median area and mean look are the reference
@@ -115,6 +121,8 @@ class Tracker:
         self.seen: tuple[float, float] | None = None   # where the object was last seen
         self.light = 1.0
         self.flags = 0   # flags of the last sample
+        self.silhouette: tuple | None = None   # (mask, origin, shift) of the last unflagged sample ...
+        self.since = 0                         # ... and the frames since it
 
     # ------------------------------------------------------------ reference
     @property
@@ -146,6 +154,20 @@ class Tracker:
             mad = statistics.median([abs(a - med) for a in self.areas])
             self._ratio = max(MERGE_RATIO, 1.0 + MERGE_SPREAD * 1.4826 * mad / med)
         return self._ratio
+
+    def _added(self, cut: _matte.Cutout) -> float:
+        """Σα of ``cut`` outside the last unflagged sample's silhouette (α > 0, holes filled: the
+        floor between legs is not beside the object) moved by
+        the predicted motion (its displacement × the frames since) and dilated by
+        :data:`ADDED_MARGIN` + a quarter of that displacement (:func:`added_area`); the whole Σα
+        without one."""
+        if self.silhouette is None:
+            return cut.area
+        mask, origin, shift = self.silhouette
+        dx, dy = self.since * shift[0], self.since * shift[1]
+        return added_area(cut.rgba[..., 3], cut.origin, ndimage.binary_fill_holes(mask),
+                          (int(round(origin[0] + dx)), int(round(origin[1] + dy))),
+                          ADDED_MARGIN + int(np.ceil(0.25 * np.hypot(dx, dy))))
 
     def _box(self, grow: float) -> tuple[int, int, int, int]:
         """Search box (x0, y0, x1, y1): the last crop moved by the last
@@ -261,7 +283,7 @@ class Tracker:
 
     def _lose(self) -> None:
         """End the run: the next frame is searched whole and re-found by look."""
-        self.last, self.shift, self.flags = None, (0.0, 0.0), 0
+        self.last, self.shift, self.flags, self.silhouette = None, (0.0, 0.0), 0, None
 
     def light_of(self, image: np.ndarray) -> float:
         """The frame's light against the plate (:func:`videosprites.extraction.plate.fit_light`).
@@ -276,10 +298,12 @@ class Tracker:
         The box around the predicted position is tried, then one four times
         wider, then the whole frame, until the object lies inside the box.
         A sample whose area exceeds MERGE_RATIO × the reference (or JUMP_RATIO
-        after growing by JUMP since the last frame), or whose kept
+        after growing by JUMP since the last frame) with more than ADDED × the
+        reference area outside the last unflagged silhouette, or whose kept
         confident size falls below SPLIT_RATIO × the reference, is kept but
         flagged merged or partial, and ends the run; the flag stays until the
-        ratio is back within SETTLED of the reference.
+        ratio is back within SETTLED of the reference (a merge's area within
+        MERGE_SETTLED).
         """
         self.light = self.light_of(image) if light is None else light
         self._lit = np.clip(np.rint(self.light * np.arange(256)), 0, 255).astype(np.int16)
@@ -307,7 +331,10 @@ class Tracker:
             self._lose()
             return Step(None, 0, True, "lost" if was is not None else None, self.light)
         jumped = was is not None and cut.area > JUMP * was.area and area > JUMP_RATIO
-        merged = ref is not None and (area > (SETTLED if self.flags & FLAG_MERGED else self._merge_ratio()) or jumped)
+        if self.flags & FLAG_MERGED:
+            merged = area > MERGE_SETTLED
+        else:  # more area, and beside the object's last silhouette: not its own shape filled out
+            merged = ref is not None and (area > self._merge_ratio() or jumped) and self._added(cut) > ADDED * ref[0]
         partial = ratio < (1 / SETTLED if self.flags & FLAG_PARTIAL else SPLIT_RATIO)
         if ref is not None and not (merged or partial) and np.abs(look - ref[1]).max() > LOOK_TOL:
             self._lose()  # nearest, but not the same object: search anew next frame
@@ -320,8 +347,10 @@ class Tracker:
         if was is not None:
             self.shift = (cut.centroid[0] - was.centroid[0], cut.centroid[1] - was.centroid[1])
         self.last, self.seen, self.flags = cut, cut.centroid, int(flags)
+        self.since += 1
         if not flags and 1 / SETTLED <= ratio and grown <= SETTLED:  # slow growth by a touching object is not learnt
             self._learn(cut.area, look, size)
+            self.silhouette, self.since = (cut.rgba[..., 3] > 0, cut.origin, self.shift), 0
         return Step(cut, int(flags), new_run, event, self.light)
 
 
@@ -366,3 +395,22 @@ def mask_stats(mask: np.ndarray, strong: np.ndarray, core: np.ndarray,
     (h, w) bool, mask not empty; d : (h, w) uint8."""
     n, y0, y1, x0, x1, kept, body = _stats_kernel(*(np.ascontiguousarray(a) for a in (mask, strong, core, d)))
     return int(n), (int(y0), int(y1), int(x0), int(x1)), int(kept), float(body)
+
+
+def added_area(alpha: np.ndarray, origin: tuple[int, int], silhouette: np.ndarray, at: tuple[int, int],
+               margin: int) -> float:
+    """Σα of a crop outside a silhouette dilated by a (2·``margin`` + 1)² square.
+
+    alpha : (h, w) uint8 crop alpha (0–255) whose top-left is ``origin`` = (x, y)
+    in frame pixels; silhouette : (sh, sw) bool with its top-left at ``at`` = (x, y).
+    Returns Σα / 255 over the crop pixels not within ``margin`` px of the silhouette.
+    """
+    h, w = alpha.shape
+    near = np.zeros((h + 2 * margin, w + 2 * margin), bool)   # the crop's box, widened by the margin
+    ox, oy = at[0] - origin[0] + margin, at[1] - origin[1] + margin
+    sh, sw = silhouette.shape
+    y0, x0, y1, x1 = max(0, oy), max(0, ox), min(near.shape[0], oy + sh), min(near.shape[1], ox + sw)
+    if y0 < y1 and x0 < x1:
+        near[y0:y1, x0:x1] = silhouette[y0 - oy:y1 - oy, x0 - ox:x1 - ox]
+    near = _morph.square_filter(near, margin, dilate=True)[margin:margin + h, margin:margin + w]
+    return float(alpha[~near].sum(dtype=np.int64)) / 255.0
