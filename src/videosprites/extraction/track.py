@@ -30,9 +30,11 @@ JUMP = 1.15          # the crossing synth's area 1.05 → 1.36 ×; the mouse's o
 SPLIT_RATIO = 0.6    # kept confident size over the reference below which the object split or is partly hidden
 REFIND_RATIO = 1.4   # confident size within this factor of the reference's: a candidate when re-finding
 SETTLED = 1.2        # a merge (split) lasts until the ratio is back under (over 1/) this ...
-MERGE_SETTLED = 1.1  # ... a merge until the area is back under this (the crossing synth: its own areas
-                     # reach 1.08×, the other creature is still attached at 1.10–1.36×)
-ADDED = 0.1          # a merge starts only when Σα outside the last unflagged silhouette (moved by the
+SETTLE_SPREAD = 2.0  # ... a merge until the area is back under 1 + this × the reference areas' relative
+MERGE_SETTLED = 1.1  # robust spread, at least this and at most SETTLED (the crossing synth: spread 0.015,
+                     # own areas ≤ 1.08×, the other creature still attached at 1.10–1.36×; the C-start
+                     # fish: spread 0.09, its own bends reach 1.2×)
+ADDED = 0.25         # a merge starts only when Σα outside the last unflagged silhouette (moved by the
 ADDED_MARGIN = 1     # predicted motion, dilated by this + ¼ the predicted displacement, px) is over this
                      # × the reference area: an object joined beside it, not the same shape filled out
 MAX_FRACTION = 0.1   # a component covering more of the frame is never the object
@@ -115,8 +117,8 @@ class Tracker:
         self.areas: deque = deque(maxlen=REFERENCE)
         self.looks: deque = deque(maxlen=REFERENCE)
         self.sizes: deque = deque(maxlen=REFERENCE)   # their kept confident pixel counts
-        self._reference: tuple | None = None   # cached reference and merge ratio of those
-        self._ratio: float | None = None
+        self._reference: tuple | None = None   # cached reference and (merge, settle) ratios of those
+        self._ratio: tuple[float, float] | None = None
         self.banded = self.searched = 0   # objects matted, and those with a broad faint band cut off
         self.seen: tuple[float, float] | None = None   # where the object was last seen
         self.light = 1.0
@@ -152,8 +154,16 @@ class Tracker:
         if self._ratio is None:
             med = float(statistics.median(self.areas))
             mad = statistics.median([abs(a - med) for a in self.areas])
-            self._ratio = max(MERGE_RATIO, 1.0 + MERGE_SPREAD * 1.4826 * mad / med)
-        return self._ratio
+            spread = 1.4826 * mad / med
+            self._ratio = (max(MERGE_RATIO, 1.0 + MERGE_SPREAD * spread),
+                           min(SETTLED, max(MERGE_SETTLED, 1.0 + SETTLE_SPREAD * spread)))
+        return self._ratio[0]
+
+    def _settle_ratio(self) -> float:
+        """Area over the reference under which a merge has ended: 1 + :data:`SETTLE_SPREAD` ×
+        the relative robust spread of the reference areas, from :data:`MERGE_SETTLED` to :data:`SETTLED`."""
+        self._merge_ratio()
+        return self._ratio[1]
 
     def _added(self, cut: _matte.Cutout) -> float:
         """Σα of ``cut`` outside the last unflagged sample's silhouette (α > 0, holes filled: the
@@ -167,7 +177,7 @@ class Tracker:
         dx, dy = self.since * shift[0], self.since * shift[1]
         return added_area(cut.rgba[..., 3], cut.origin, ndimage.binary_fill_holes(mask),
                           (int(round(origin[0] + dx)), int(round(origin[1] + dy))),
-                          ADDED_MARGIN + int(np.ceil(0.25 * np.hypot(dx, dy))))
+                          ADDED_MARGIN + int(0.25 * np.hypot(dx, dy)))
 
     def _box(self, grow: float) -> tuple[int, int, int, int]:
         """Search box (x0, y0, x1, y1): the last crop moved by the last
@@ -302,10 +312,11 @@ class Tracker:
         reference area outside the last unflagged silhouette, or whose kept
         confident size falls below SPLIT_RATIO × the reference, is kept but
         flagged merged or partial, and ends the run; the flag stays until the
-        ratio is back within SETTLED of the reference (a merge's area within
-        MERGE_SETTLED).
+        ratio is back within SETTLED of the reference (a merge: within the
+        settle ratio, :meth:`_settle_ratio`).
         """
         self.light = self.light_of(image) if light is None else light
+        self.since += 1
         self._lit = np.clip(np.rint(self.light * np.arange(256)), 0, 255).astype(np.int16)
         was = self.last
         for grow in (1.0, 4.0, None):
@@ -332,7 +343,7 @@ class Tracker:
             return Step(None, 0, True, "lost" if was is not None else None, self.light)
         jumped = was is not None and cut.area > JUMP * was.area and area > JUMP_RATIO
         if self.flags & FLAG_MERGED:
-            merged = area > MERGE_SETTLED
+            merged = area > self._settle_ratio()
         else:  # more area, and beside the object's last silhouette: not its own shape filled out
             merged = ref is not None and (area > self._merge_ratio() or jumped) and self._added(cut) > ADDED * ref[0]
         partial = ratio < (1 / SETTLED if self.flags & FLAG_PARTIAL else SPLIT_RATIO)
@@ -346,11 +357,12 @@ class Tracker:
         new_run = was is None or event is not None or bool(flags) != bool(self.flags)
         if was is not None:
             self.shift = (cut.centroid[0] - was.centroid[0], cut.centroid[1] - was.centroid[1])
+        steady = was is not None and not self.flags   # this shift is from two unflagged samples
         self.last, self.seen, self.flags = cut, cut.centroid, int(flags)
-        self.since += 1
         if not flags and 1 / SETTLED <= ratio and grown <= SETTLED:  # slow growth by a touching object is not learnt
             self._learn(cut.area, look, size)
-            self.silhouette, self.since = (cut.rgba[..., 3] > 0, cut.origin, self.shift), 0
+            shift = self.shift if steady or self.silhouette is None else self.silhouette[2]
+            self.silhouette, self.since = (cut.rgba[..., 3] > 0, cut.origin, shift), 0
         return Step(cut, int(flags), new_run, event, self.light)
 
 
