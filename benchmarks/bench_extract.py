@@ -197,8 +197,9 @@ def quality_rows(quick: bool) -> list[dict]:
 
 
 def main() -> None:
-    """``python -m benchmarks.bench_extract --speed``: rerun the speed row alone,
-    keeping the stored quality rows, and rewrite docs/benchmarks.md."""
+    """``python -m benchmarks.bench_extract --speed`` (``--quality``): rerun the speed
+    row (the quality rows) alone, keeping the other stored rows, and rewrite
+    docs/benchmarks.md."""
     import argparse
     import json
 
@@ -206,10 +207,13 @@ def main() -> None:
     from .__main__ import write_table
 
     ap = argparse.ArgumentParser(prog="python -m benchmarks.bench_extract")
-    ap.add_argument("--speed", action="store_true", required=True, help="the speed row only")
-    ap.parse_args()
+    which = ap.add_mutually_exclusive_group(required=True)
+    which.add_argument("--speed", action="store_true", help="the speed row only")
+    which.add_argument("--quality", action="store_true", help="the quality rows only")
+    speed = ap.parse_args().speed
     stored = json.loads((RESULTS / "extract.json").read_text())["rows"]
-    save_rows("extract", speed_rows() + [r for r in stored if r["stage"] != "extract"])
+    kept = [r for r in stored if (r["stage"] == "extract") != speed]
+    save_rows("extract", speed_rows() + kept if speed else kept + quality_rows(False))
     print(f"wrote {write_table()}")
 
 

@@ -36,8 +36,9 @@ from .plate import auto_threshold, background_plate, is_gray, noise_level, sampl
 from .._progress import bar
 from .runs import AREA_FAR, SHAPE_FAR, VELOCITY_HALF, far_from_run, runs, summary, velocity
 from .symmetry import add_variants, check_symmetry
-from .track import (BROAD, FLAG_AREA, FLAG_SHAPE, GROW_FRACTION, GROW_SIGMA, JUMP, JUMP_RATIO, MERGE_RATIO,
-                    MERGE_SPREAD, MIN_AREA, SPLIT_RATIO, STRONG, Step, Tracker, keep_mask)
+from .track import (ADDED, BROAD, FLAG_AREA, FLAG_SHAPE, GROW_FRACTION, GROW_SIGMA, JUMP, JUMP_RATIO, MERGE_RATIO,
+                    MERGE_SETTLED, MERGE_SPREAD, MIN_AREA, SETTLE_SPREAD, SPLIT_RATIO, STRONG, Step, Tracker,
+                    keep_mask)
 from ..errors import ExtractionError
 from ..library import SpriteLibrary, SpritesWriter
 from ..video import VideoInfo, iter_frames, luma_lut, probe
@@ -314,7 +315,8 @@ def _params(opts: Options, threshold: float, noise: float, plate_frames: int, gr
                 feather=opts.feather, plate_frames=plate_frames, gray=gray, min_area=MIN_AREA,
                 keep_flagged=opts.keep_flagged, noise=noise,
                 grow_low=max(GROW_SIGMA * noise, GROW_FRACTION * threshold), merge_ratio=MERGE_RATIO,
-                merge_spread=MERGE_SPREAD, jump_ratio=JUMP_RATIO, jump=JUMP,
+                merge_spread=MERGE_SPREAD, jump_ratio=JUMP_RATIO, jump=JUMP, merge_added=ADDED,
+                merge_settled=MERGE_SETTLED, settle_spread=SETTLE_SPREAD,
                 split_ratio=SPLIT_RATIO, strong=STRONG, broad=BROAD, area_far=AREA_FAR, shape_far=SHAPE_FAR,
                 velocity_half=VELOCITY_HALF, stack_margin=STACK_MARGIN,
                 stack_percentile=STACK_PERCENTILE, stack_mass=STACK_MASS)
