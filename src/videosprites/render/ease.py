@@ -17,16 +17,16 @@ on each of the next N frames, on top of the footage's own motion; N = 0 draws
 every sprite as filmed. The sequence, positions and velocities are unchanged:
 the sprite turns on the spot at its centroid, where the path puts it.
 
-Which way round: a heading is an end of the body axis chosen from the motion
-and the alpha's skew (:func:`videosprites.motion.turns.orient_run`), and on
-the mouse it picks the tail end where the mouse drifts sideways (the maze's
-first corner: estimated +100°, seen −80°); turned by the wrong Δ the sprite
-would spin half round. So Δ is checked on the images: both analysis images
-turned to their headings (:func:`videosprites.similarity.align.turned_to_x`),
-b is compared with a + 1 as it is and turned by π (premultiplied L2,
-:func:`flipped_jumps`), and where the turned one matches better Δ becomes
-Δ ∓ π, the same turn the other way round. On the maze's four turning jumps
-this agrees with the footage each time (looked at, with heading arrows).
+Which way round: a heading is an end of the body axis
+(:func:`videosprites.motion.turns.orient_run`), and one on the wrong end makes
+the sprite spin half round the wrong way (the maze's first corner, before the
+headings read the look: estimated +100°, seen −80°). So Δ is checked on the
+images: both analysis images turned to their headings
+(:func:`videosprites.similarity.align.turned_to_x`), b is compared with
+a + 1 as it is and turned by π (premultiplied L2, :func:`flipped_jumps`), and
+where the turned one matches better Δ becomes Δ ∓ π, the same turn the other
+way round. On the mouse this reverses 6 % of the turning edges of the
+steering graph (39 % with headings from motion and skew alone).
 
 Like the cross-fade, the plan only looks back, so the web player (which cannot
 know the next jump) does exactly the same. Side views (a fish filmed through a
