@@ -6,11 +6,13 @@ never against the system's own labels.
 Per creature (N = 2000 frames, 320×240, built with the CLI):
 
 * **estimator route** — ``vsprite label --estimate`` then ``vsprite train`` (what
-  ``make`` does): ROC AUC of the trained metric against the true pose on a test set
-  of 3000 truth-labelled transitions, half near pairs (the 5 % lowest L2), half
-  random; L2 alone on the same set is the reference. Then a figure-eight path
-  (beam 5000) and 2000 frames of random steering, and the share of their
-  transitions with a true-pose jump (:func:`pose_jumps`).
+  ``make`` does), once per label seed of ESTIMATE_SEEDS (one seed's jump shares
+  vary by about ±0.5 pp, the size of the targets' margin, so the row gives their
+  mean and largest): ROC AUC of the trained metric against the true pose on a
+  test set of 3000 truth-labelled transitions, half near pairs (the 5 % lowest
+  L2), half random; L2 alone on the same set is the reference. Then a
+  figure-eight path (beam 5000) and 2000 frames of random steering, and the
+  share of their transitions with a true-pose jump (:func:`pose_jumps`).
 * **true labels with 10 %, 25 %, 50 % acceptable** — 3000 truth labels, half near
   pairs, half random, subsampled to that share (as a person labelling proposals
   would meet them): samples alive, path completed, steering cosine.
@@ -42,6 +44,8 @@ FRAMES, SIZE = 2000, "320x240"
 TEST_LABELS, TRAIN_LABELS = 3000, 3000
 SHARES = (0.10, 0.25, 0.50)
 BEAM, STEER_FRAMES = 5000, 2000
+#: Label seeds of the estimator route (``vsprite label --estimate --seed``).
+ESTIMATE_SEEDS = (0, 1, 2, 3)
 
 
 def _cli(*args, env=None) -> subprocess.CompletedProcess:
@@ -182,6 +186,27 @@ def say(r: dict) -> dict:
     return r
 
 
+def estimate_row(creature: str, n: int, tests: int, runs: list[dict], seconds: float) -> dict:
+    """The estimator route's row over the label seeds: mean and worst of each measure."""
+    def pct(key: str) -> str:
+        v = [100 * r[key] for r in runs]
+        return f"{' / '.join(f'{x:.1f}' for x in v)} % (mean {np.mean(v):.1f}, max {max(v):.1f})"
+
+    auc = [r["auc"] for r in runs]
+    own = [r["report"]["held_out"]["learned"]["auc"] for r in runs]
+    done = sum(bool(r["finished"]) for r in runs)
+    alive = " / ".join(f"{100 * r['alive']:.0f}" for r in runs)
+    return row(STAGE, f"{creature}: estimator route (label --estimate, train), N={n}, label seeds "
+                      f"{ESTIMATE_SEEDS[0]}–{ESTIMATE_SEEDS[-1]}",
+               f"AUC {np.mean(auc):.3f} vs true pose (min {min(auc):.3f})", f"L2 alone {runs[0]['auc_l2']:.3f}",
+               f"{np.mean(auc) - runs[0]['auc_l2']:+.3f}",
+               notes=f"test: {tests} truth labels, half near pairs; metric.json's AUC {min(own):.3f}–{max(own):.3f} "
+                     f"is against its own labels; alive {alive} %, "
+                     f"path completed in {done} of {len(runs)}, steering cos min {min(r['cosine'] for r in runs):.2f}; "
+                     f"true-pose jumps per seed: path {pct('path_jumps')}, steering {pct('steer_jumps')} "
+                     f"of transitions (targets AUC ≥ 0.93, ≤ 3 % as the mean over seeds); {seconds:.0f} s")
+
+
 def creature_rows(creature: str, root: Path) -> list[dict]:
     from videosprites.project.learn import label_folder
     from videosprites.similarity.labels import Labels, LabelStore
@@ -191,20 +216,15 @@ def creature_rows(creature: str, root: Path) -> list[dict]:
     test = truth.draw(TEST_LABELS, None, seed=99)
     rows = []
     (root / creature).mkdir()
-    est = _use(project, root / creature / "estimate")
-    label_folder(est)
     t0 = time.perf_counter()
-    r = _drive(truth, est)
-    auc, auc_l2 = _auc(truth, test, est)
-    own = r["report"]["held_out"]["learned"]["auc"]
-    rows.append(say(row(STAGE, f"{creature}: estimator route (label --estimate, train), N={truth.lib.n}",
-                    f"AUC {auc:.3f} vs true pose", f"L2 alone {auc_l2:.3f}", f"{auc - auc_l2:+.3f}",
-                    notes=f"test: {test.size} truth labels, half near pairs; metric.json's AUC {own:.3f} is "
-                          f"against its own labels; alive {100 * r['alive']:.0f} %, path "
-                          f"{'completed' if r['finished'] else 'NOT completed'}, steering cos {r['cosine']:.2f}; "
-                          f"true-pose jumps: path {100 * r['path_jumps']:.1f} %, steering "
-                          f"{100 * r['steer_jumps']:.1f} % of transitions (targets AUC ≥ 0.93, ≤ 3 %); "
-                          f"{time.perf_counter() - t0:.0f} s")))
+    runs = []
+    for seed in ESTIMATE_SEEDS:
+        est = _use(project, root / creature / f"estimate{seed}")
+        label_folder(est, seed=seed)
+        r = _drive(truth, est)
+        r["auc"], r["auc_l2"] = _auc(truth, test, est)
+        runs.append(r)
+    rows.append(say(estimate_row(creature, truth.lib.n, test.size, runs, time.perf_counter() - t0)))
     for share in SHARES:
         folder = _use(project, root / creature / f"truth{int(100 * share)}")
         pick = truth.draw(TRAIN_LABELS, share, seed=5)
