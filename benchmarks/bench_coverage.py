@@ -46,6 +46,9 @@ SHARES = (0.10, 0.25, 0.50)
 BEAM, STEER_FRAMES = 5000, 2000
 #: Label seeds of the estimator route (``vsprite label --estimate --seed``).
 ESTIMATE_SEEDS = (0, 1, 2, 3)
+#: A path jump cost (τ, ``vsprite path --jump-cost``) measured beside the default on
+#: the estimator route's graphs: fewer jumps, so fewer that break the true pose.
+JUMP_COST_TRY = 8.0
 
 
 def _cli(*args, env=None) -> subprocess.CompletedProcess:
@@ -149,25 +152,35 @@ def _use(project: Path, folder: Path) -> Path:
     return folder
 
 
+def _path(truth: Truth, folder: Path, **options) -> dict:
+    """Follow a figure-eight (beam BEAM; ``options`` for ``script_path``): whether
+    it was completed, its true-pose jumps, largest deviation and natural run."""
+    from videosprites._store import write_json
+    from videosprites.motion.path import figure_eight
+    from videosprites.project.script import script_path
+    from videosprites.render.compose import source_size
+
+    canvas = source_size(truth.lib)
+    spec = folder / "eight.json"
+    write_json(spec, {"canvas": list(canvas), "points": figure_eight(canvas).tolist()})
+    doc = script_path(folder, spec, folder / "path.json", beam=BEAM, **options)
+    m = doc["measures"]
+    return {"finished": doc["search"]["finished"], "max_deviation": m["max_deviation_bl"],
+            "natural_run": m["mean_natural_run"],
+            "path_jumps": pose_jumps(truth, np.array([f["sample"] for f in doc["frames"]]))}
+
+
 def _drive(truth: Truth, folder: Path) -> dict:
     """Train ``folder``, follow a figure-eight and steer: coverage and quality."""
-    from videosprites._store import write_json
-    from videosprites.project.script import script_path
     from videosprites.motion.control import Controller, build_tables
     from videosprites.project.learn import train
-    from videosprites.motion.path import figure_eight
     from videosprites.motion.steer_quality import steering_measures
     from videosprites.similarity.graph import TransitionGraph
-    from videosprites.render.compose import source_size
     from videosprites.motion.session import random_commands, run_commands
     from videosprites.project.control import load_project
 
     report = train(folder)
-    canvas = source_size(truth.lib)
-    spec = folder / "eight.json"
-    write_json(spec, {"canvas": list(canvas), "points": figure_eight(canvas).tolist()})
-    doc = script_path(folder, spec, folder / "path.json", beam=BEAM)
-    path_samples = np.array([f["sample"] for f in doc["frames"]])
+    path = _path(truth, folder)
     lib, graph = load_project(folder, stack=True)
     tables = build_tables(graph, lib.velocity)
     ctl = Controller(lib, graph, tables)
@@ -176,8 +189,7 @@ def _drive(truth: Truth, folder: Path) -> dict:
                           session.command, tables.unit, canvas=ctl.canvas, names=tables.directions)
     g = report["graph"]
     return {"report": report, "alive": g["samples_alive"] / g["samples_usable"], "kept": g["samples_kept"] / g["samples"],
-            "finished": doc["search"]["finished"], "path_jumps": pose_jumps(truth, path_samples),
-            "cosine": m["mean_cosine"], "steer_jumps": pose_jumps(truth, np.asarray(session.sample))}
+            **path, "cosine": m["mean_cosine"], "steer_jumps": pose_jumps(truth, np.asarray(session.sample))}
 
 
 def say(r: dict) -> dict:
@@ -207,6 +219,24 @@ def estimate_row(creature: str, n: int, tests: int, runs: list[dict], seconds: f
                      f"of transitions (targets AUC ≥ 0.93, ≤ 3 % as the mean over seeds); {seconds:.0f} s")
 
 
+def jump_cost_row(creature: str, runs: list[dict], tries: list[dict]) -> dict:
+    """The estimator route's figure-eight again on the same graphs with the path
+    jump cost JUMP_COST_TRY: true-pose jumps, deviation and natural run per seed."""
+    def cells(rs: list[dict]) -> str:
+        v = [100 * r["path_jumps"] for r in rs]
+        return (f"path {' / '.join(f'{x:.1f}' for x in v)} % (mean {np.mean(v):.1f}, max {max(v):.1f}), "
+                f"max deviation {max(r['max_deviation'] for r in rs):.2f} bl, natural run "
+                f"{np.mean([r['natural_run'] for r in rs]):.1f}, completed {sum(bool(r['finished']) for r in rs)} "
+                f"of {len(rs)}")
+
+    mean = np.mean([100 * r["path_jumps"] for r in tries])
+    return row(STAGE, f"{creature}: estimator route, figure-eight with --jump-cost {JUMP_COST_TRY:g} "
+                      f"(default 2), label seeds {ESTIMATE_SEEDS[0]}–{ESTIMATE_SEEDS[-1]}",
+               f"path jumps mean {mean:.1f} %",
+               f"default: mean {np.mean([100 * r['path_jumps'] for r in runs]):.1f} %", "",
+               notes=f"same graphs; --jump-cost {JUMP_COST_TRY:g}: {cells(tries)}; default: {cells(runs)}")
+
+
 def creature_rows(creature: str, root: Path) -> list[dict]:
     from videosprites.project.learn import label_folder
     from videosprites.similarity.labels import Labels, LabelStore
@@ -225,6 +255,8 @@ def creature_rows(creature: str, root: Path) -> list[dict]:
         r["auc"], r["auc_l2"] = _auc(truth, test, est)
         runs.append(r)
     rows.append(say(estimate_row(creature, truth.lib.n, test.size, runs, time.perf_counter() - t0)))
+    tries = [_path(truth, root / creature / f"estimate{seed}", jump_cost=JUMP_COST_TRY) for seed in ESTIMATE_SEEDS]
+    rows.append(say(jump_cost_row(creature, runs, tries)))
     for share in SHARES:
         folder = _use(project, root / creature / f"truth{int(100 * share)}")
         pick = truth.draw(TRAIN_LABELS, share, seed=5)
