@@ -6,11 +6,13 @@ never against the system's own labels.
 Per creature (N = 2000 frames, 320×240, built with the CLI):
 
 * **estimator route** — ``vsprite label --estimate`` then ``vsprite train`` (what
-  ``make`` does): ROC AUC of the trained metric against the true pose on a test set
-  of 3000 truth-labelled transitions, half near pairs (the 5 % lowest L2), half
-  random; L2 alone on the same set is the reference. Then a figure-eight path
-  (beam 5000) and 2000 frames of random steering, and the share of their
-  transitions with a true-pose jump (:func:`pose_jumps`).
+  ``make`` does), once per label seed of ESTIMATE_SEEDS (one seed's jump shares
+  vary by about ±0.5 pp, the size of the targets' margin, so the row gives their
+  mean and largest): ROC AUC of the trained metric against the true pose on a
+  test set of 3000 truth-labelled transitions, half near pairs (the 5 % lowest
+  L2), half random; L2 alone on the same set is the reference. Then a
+  figure-eight path (beam 5000) and 2000 frames of random steering, and the
+  share of their transitions with a true-pose jump (:func:`pose_jumps`).
 * **true labels with 10 %, 25 %, 50 % acceptable** — 3000 truth labels, half near
   pairs, half random, subsampled to that share (as a person labelling proposals
   would meet them): samples alive, path completed, steering cosine.
@@ -42,6 +44,11 @@ FRAMES, SIZE = 2000, "320x240"
 TEST_LABELS, TRAIN_LABELS = 3000, 3000
 SHARES = (0.10, 0.25, 0.50)
 BEAM, STEER_FRAMES = 5000, 2000
+#: Label seeds of the estimator route (``vsprite label --estimate --seed``).
+ESTIMATE_SEEDS = (0, 1, 2, 3)
+#: A path jump cost (τ, ``vsprite path --jump-cost``) measured beside the default on
+#: the estimator route's graphs: fewer jumps, so fewer that break the true pose.
+JUMP_COST_TRY = 8.0
 
 
 def _cli(*args, env=None) -> subprocess.CompletedProcess:
@@ -145,25 +152,35 @@ def _use(project: Path, folder: Path) -> Path:
     return folder
 
 
+def _path(truth: Truth, folder: Path, **options) -> dict:
+    """Follow a figure-eight (beam BEAM; ``options`` for ``script_path``): whether
+    it was completed, its true-pose jumps, largest deviation and natural run."""
+    from videosprites._store import write_json
+    from videosprites.motion.path import figure_eight
+    from videosprites.project.script import script_path
+    from videosprites.render.compose import source_size
+
+    canvas = source_size(truth.lib)
+    spec = folder / "eight.json"
+    write_json(spec, {"canvas": list(canvas), "points": figure_eight(canvas).tolist()})
+    doc = script_path(folder, spec, folder / "path.json", beam=BEAM, **options)
+    m = doc["measures"]
+    return {"finished": doc["search"]["finished"], "max_deviation": m["max_deviation_bl"],
+            "natural_run": m["mean_natural_run"],
+            "path_jumps": pose_jumps(truth, np.array([f["sample"] for f in doc["frames"]]))}
+
+
 def _drive(truth: Truth, folder: Path) -> dict:
     """Train ``folder``, follow a figure-eight and steer: coverage and quality."""
-    from videosprites._store import write_json
-    from videosprites.project.script import script_path
     from videosprites.motion.control import Controller, build_tables
     from videosprites.project.learn import train
-    from videosprites.motion.path import figure_eight
     from videosprites.motion.steer_quality import steering_measures
     from videosprites.similarity.graph import TransitionGraph
-    from videosprites.render.compose import source_size
     from videosprites.motion.session import random_commands, run_commands
     from videosprites.project.control import load_project
 
     report = train(folder)
-    canvas = source_size(truth.lib)
-    spec = folder / "eight.json"
-    write_json(spec, {"canvas": list(canvas), "points": figure_eight(canvas).tolist()})
-    doc = script_path(folder, spec, folder / "path.json", beam=BEAM)
-    path_samples = np.array([f["sample"] for f in doc["frames"]])
+    path = _path(truth, folder)
     lib, graph = load_project(folder)
     tables = build_tables(graph, lib.velocity)
     ctl = Controller(lib, graph, tables)
@@ -172,14 +189,52 @@ def _drive(truth: Truth, folder: Path) -> dict:
                           session.command, tables.unit, canvas=ctl.canvas, names=tables.directions)
     g = report["graph"]
     return {"report": report, "alive": g["samples_alive"] / g["samples_usable"], "kept": g["samples_kept"] / g["samples"],
-            "finished": doc["search"]["finished"], "path_jumps": pose_jumps(truth, path_samples),
-            "cosine": m["mean_cosine"], "steer_jumps": pose_jumps(truth, np.asarray(session.sample))}
+            **path, "cosine": m["mean_cosine"], "steer_jumps": pose_jumps(truth, np.asarray(session.sample))}
 
 
 def say(r: dict) -> dict:
     """Print a row as soon as it is measured (the runs take minutes), return it."""
     print("   ", json.dumps(r, ensure_ascii=False), flush=True)
     return r
+
+
+def estimate_row(creature: str, n: int, tests: int, runs: list[dict], seconds: float) -> dict:
+    """The estimator route's row over the label seeds: mean and worst of each measure."""
+    def pct(key: str) -> str:
+        v = [100 * r[key] for r in runs]
+        return f"{' / '.join(f'{x:.1f}' for x in v)} % (mean {np.mean(v):.1f}, max {max(v):.1f})"
+
+    auc = [r["auc"] for r in runs]
+    own = [r["report"]["held_out"]["learned"]["auc"] for r in runs]
+    done = sum(bool(r["finished"]) for r in runs)
+    alive = " / ".join(f"{100 * r['alive']:.0f}" for r in runs)
+    return row(STAGE, f"{creature}: estimator route (label --estimate, train), N={n}, label seeds "
+                      f"{ESTIMATE_SEEDS[0]}–{ESTIMATE_SEEDS[-1]}",
+               f"AUC {np.mean(auc):.3f} vs true pose (min {min(auc):.3f})", f"L2 alone {runs[0]['auc_l2']:.3f}",
+               f"{np.mean(auc) - runs[0]['auc_l2']:+.3f}",
+               notes=f"test: {tests} truth labels, half near pairs; metric.json's AUC {min(own):.3f}–{max(own):.3f} "
+                     f"is against its own labels; alive {alive} %, "
+                     f"path completed in {done} of {len(runs)}, steering cos min {min(r['cosine'] for r in runs):.2f}; "
+                     f"true-pose jumps per seed: path {pct('path_jumps')}, steering {pct('steer_jumps')} "
+                     f"of transitions (targets AUC ≥ 0.93, ≤ 3 % as the mean over seeds); {seconds:.0f} s")
+
+
+def jump_cost_row(creature: str, runs: list[dict], tries: list[dict]) -> dict:
+    """The estimator route's figure-eight again on the same graphs with the path
+    jump cost JUMP_COST_TRY: true-pose jumps, deviation and natural run per seed."""
+    def cells(rs: list[dict]) -> str:
+        v = [100 * r["path_jumps"] for r in rs]
+        return (f"path {' / '.join(f'{x:.1f}' for x in v)} % (mean {np.mean(v):.1f}, max {max(v):.1f}), "
+                f"max deviation {max(r['max_deviation'] for r in rs):.2f} bl, natural run "
+                f"{np.mean([r['natural_run'] for r in rs]):.1f}, completed {sum(bool(r['finished']) for r in rs)} "
+                f"of {len(rs)}")
+
+    mean = np.mean([100 * r["path_jumps"] for r in tries])
+    return row(STAGE, f"{creature}: estimator route, figure-eight with --jump-cost {JUMP_COST_TRY:g} "
+                      f"(default 2), label seeds {ESTIMATE_SEEDS[0]}–{ESTIMATE_SEEDS[-1]}",
+               f"path jumps mean {mean:.1f} %",
+               f"default: mean {np.mean([100 * r['path_jumps'] for r in runs]):.1f} %", "",
+               notes=f"same graphs; --jump-cost {JUMP_COST_TRY:g}: {cells(tries)}; default: {cells(runs)}")
 
 
 def creature_rows(creature: str, root: Path) -> list[dict]:
@@ -191,20 +246,17 @@ def creature_rows(creature: str, root: Path) -> list[dict]:
     test = truth.draw(TEST_LABELS, None, seed=99)
     rows = []
     (root / creature).mkdir()
-    est = _use(project, root / creature / "estimate")
-    label_folder(est)
     t0 = time.perf_counter()
-    r = _drive(truth, est)
-    auc, auc_l2 = _auc(truth, test, est)
-    own = r["report"]["held_out"]["learned"]["auc"]
-    rows.append(say(row(STAGE, f"{creature}: estimator route (label --estimate, train), N={truth.lib.n}",
-                    f"AUC {auc:.3f} vs true pose", f"L2 alone {auc_l2:.3f}", f"{auc - auc_l2:+.3f}",
-                    notes=f"test: {test.size} truth labels, half near pairs; metric.json's AUC {own:.3f} is "
-                          f"against its own labels; alive {100 * r['alive']:.0f} %, path "
-                          f"{'completed' if r['finished'] else 'NOT completed'}, steering cos {r['cosine']:.2f}; "
-                          f"true-pose jumps: path {100 * r['path_jumps']:.1f} %, steering "
-                          f"{100 * r['steer_jumps']:.1f} % of transitions (targets AUC ≥ 0.93, ≤ 3 %); "
-                          f"{time.perf_counter() - t0:.0f} s")))
+    runs = []
+    for seed in ESTIMATE_SEEDS:
+        est = _use(project, root / creature / f"estimate{seed}")
+        label_folder(est, seed=seed)
+        r = _drive(truth, est)
+        r["auc"], r["auc_l2"] = _auc(truth, test, est)
+        runs.append(r)
+    rows.append(say(estimate_row(creature, truth.lib.n, test.size, runs, time.perf_counter() - t0)))
+    tries = [_path(truth, root / creature / f"estimate{seed}", jump_cost=JUMP_COST_TRY) for seed in ESTIMATE_SEEDS]
+    rows.append(say(jump_cost_row(creature, runs, tries)))
     for share in SHARES:
         folder = _use(project, root / creature / f"truth{int(100 * share)}")
         pick = truth.draw(TRAIN_LABELS, share, seed=5)
