@@ -18,6 +18,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from videosprites.similarity.graph import JUMP_COST_TAU
+
 from ._harness import DATA, fmt_mem, in_child, median_time, row
 
 #: The project, or the folder named by $VSPRITES_BENCH_MOUSE (a project made by
@@ -29,9 +31,9 @@ MAZE = "120,120 420,120 420,220 220,220 220,340 480,340"
 QUICK_MAZE = "120,120 420,120 420,220"
 REPEAT = 3  # timed searches per selection; the median is reported
 #: (jump cost, turn cost per radian, revisit cost), in τ, of the trade-off rows;
-#: a jump cost of None: the trained graph as it is. The last but one is the default.
+#: a jump cost of None: the trained graph as it is. (JUMP_COST_TAU, 4, 6) is the default.
 TRADE_OFF = ((None, 0.0, 0.0), (0.0, 0.0, 0.0), (2.0, 0.0, 0.0), (4.0, 0.0, 0.0), (2.0, 0.0, 6.0),
-             (2.0, 4.0, 3.0), (2.0, 4.0, 6.0), (2.0, 8.0, 6.0))
+             (2.0, 4.0, 3.0), (2.0, 4.0, 6.0), (4.0, 4.0, 6.0), (8.0, 4.0, 6.0), (2.0, 8.0, 6.0))
 BLENDS = (0, 1, 2, 3, 4, 6, 8)
 NATURAL = ("repeated_share", "longest_frozen", "loop_frame_share", "back_step_share",
            "mean_natural_run", "distinct_samples", "progress", "revisit_share", "turning_jump_share",
@@ -60,7 +62,7 @@ def naturalness_text(m: dict) -> str:
             f"{100 * m['turning_jump_share']:.0f} %, visible jumps {100 * m['jump_visibility']:.0f} %")
 
 
-def search(folder: str, maze: str, beam: int, selection: str, jump_cost: float | None = 2.0,
+def search(folder: str, maze: str, beam: int, selection: str, jump_cost: float | None = JUMP_COST_TAU,
            turn_cost: float = 4.0, revisit: float = 6.0, repeat: int = REPEAT,
            threads: int | None = 1) -> dict:
     """``repeat`` searches (run in a child process, on ``threads`` numba threads,
@@ -152,7 +154,7 @@ def trade_off_rows(folder: Path, maze: str, beam: int) -> list[dict]:
                            selection="threshold", jump_cost=cost, turn_cost=turn, revisit=revisit, repeat=1)
         name = "trained graph as it is (i→i and small jumps offered)" if cost is None else \
             f"synthesis graph, jump cost {cost:g}τ, turn cost {turn:g}τ/rad"
-        name += f", revisit cost {revisit:g}τ" + (" (default)" if (cost, turn, revisit) == (2.0, 4.0, 6.0) else "")
+        name += f", revisit cost {revisit:g}τ" + (" (default)" if (cost, turn, revisit) == (JUMP_COST_TAU, 4.0, 6.0) else "")
         out.append(row("beam", f"trade-off, beam {beam:,}: {name}",
                        f"max deviation {r['max_dev']:.2f} (mean {r['mean_dev']:.2f}) body lengths, "
                        f"finished {r['finished']}, progress {100 * r['progress']:.0f} %",

@@ -46,9 +46,10 @@ SHARES = (0.10, 0.25, 0.50)
 BEAM, STEER_FRAMES = 5000, 2000
 #: Label seeds of the estimator route (``vsprite label --estimate --seed``).
 ESTIMATE_SEEDS = (0, 1, 2, 3)
-#: A path jump cost (τ, ``vsprite path --jump-cost``) measured beside the default on
-#: the estimator route's graphs: fewer jumps, so fewer that break the true pose.
-JUMP_COST_TRY = 8.0
+#: The path jump cost before issue 12 (τ, ``vsprite path --jump-cost``), measured
+#: beside the default (8τ) on the estimator route's graphs: more jumps, so more
+#: that break the true pose.
+JUMP_COST_TRY = 2.0
 
 
 def _cli(*args, env=None) -> subprocess.CompletedProcess:
@@ -221,7 +222,7 @@ def estimate_row(creature: str, n: int, tests: int, runs: list[dict], seconds: f
 
 def jump_cost_row(creature: str, runs: list[dict], tries: list[dict]) -> dict:
     """The estimator route's figure-eight again on the same graphs with the path
-    jump cost JUMP_COST_TRY: true-pose jumps, deviation and natural run per seed."""
+    jump cost JUMP_COST_TRY (the old default): true-pose jumps, deviation and natural run per seed."""
     def cells(rs: list[dict]) -> str:
         v = [100 * r["path_jumps"] for r in rs]
         return (f"path {' / '.join(f'{x:.1f}' for x in v)} % (mean {np.mean(v):.1f}, max {max(v):.1f}), "
@@ -230,11 +231,12 @@ def jump_cost_row(creature: str, runs: list[dict], tries: list[dict]) -> dict:
                 f"of {len(rs)}")
 
     mean = np.mean([100 * r["path_jumps"] for r in tries])
-    return row(STAGE, f"{creature}: estimator route, figure-eight with --jump-cost {JUMP_COST_TRY:g} "
-                      f"(default 2), label seeds {ESTIMATE_SEEDS[0]}–{ESTIMATE_SEEDS[-1]}",
-               f"path jumps mean {mean:.1f} %",
-               f"default: mean {np.mean([100 * r['path_jumps'] for r in runs]):.1f} %", "",
-               notes=f"same graphs; --jump-cost {JUMP_COST_TRY:g}: {cells(tries)}; default: {cells(runs)}")
+    return row(STAGE, f"{creature}: estimator route, figure-eight at the default jump cost against "
+                      f"--jump-cost {JUMP_COST_TRY:g} (the default before issue 12), label seeds "
+                      f"{ESTIMATE_SEEDS[0]}–{ESTIMATE_SEEDS[-1]}",
+               f"default: path jumps mean {np.mean([100 * r['path_jumps'] for r in runs]):.1f} %",
+               f"--jump-cost {JUMP_COST_TRY:g}: mean {mean:.1f} %", "",
+               notes=f"same graphs; default: {cells(runs)}; --jump-cost {JUMP_COST_TRY:g}: {cells(tries)}")
 
 
 def creature_rows(creature: str, root: Path) -> list[dict]:

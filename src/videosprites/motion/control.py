@@ -60,8 +60,8 @@ NEUTRAL_ANGLE = math.pi / 2
 #: on the mouse check (8 × 45 frames) w1 = 6τ gave cosine 0.99 but a natural
 #: run of 7.5 frames, 1.5τ gives cosine 0.98 and a run of 12 (docs/how-it-works.md).
 W1_PER_MEDIAN_T = 1.5
-#: Cost of each jump of the steering graph, in τ (path synthesis keeps
-#: ``graph.JUMP_COST_TAU`` = 2). Value iteration weighs a one-off jump against
+#: Cost of each jump of the steering graph, in τ (path synthesis has
+#: ``graph.JUMP_COST_TAU`` = 8). Value iteration weighs a one-off jump against
 #: the angle term w1·A paid every frame over a horizon of 1/(1 − α) ≈ 33
 #: frames, so at 2τ leaving footage that drifts 20° off the command for
 #: better-aimed footage paid after about four frames: the mouse's 8 × 45-frame

@@ -23,7 +23,7 @@ from ..motion.revisit import PATH_REVISIT_COST_TAU
 from ..motion.turns import library_graph
 from ..plots import path_figure
 from ..render.compose import source_size
-from ..similarity.graph import JUMP_COST_TAU, TransitionGraph, synthesis_graph
+from ..similarity.graph import TransitionGraph, synthesis_graph
 
 #: Warn when the trajectory strays farther than this from the path (the paper's maze).
 WARN_DEVIATION_BL = 0.5
@@ -78,7 +78,7 @@ def path_warnings(result: Result, measures: dict) -> list[str]:
 
 def script_path(folder: str | pathlib.Path, spec: str | pathlib.Path, out: str | pathlib.Path, *,
                 beam: int = 50_000, w1: float | None = None, w2: float | None = None,
-                max_steps: int | None = None, merge: float = MERGE_PX, jump_cost: float = JUMP_COST_TAU,
+                max_steps: int | None = None, merge: float = MERGE_PX, jump_cost: float | None = None,
                 revisit_cost: float = PATH_REVISIT_COST_TAU, quiet: bool = True) -> dict:
     """``vsprite path``: follow a path with the project's sprites (§3 of the paper).
 
@@ -91,7 +91,8 @@ def script_path(folder: str | pathlib.Path, spec: str | pathlib.Path, out: str |
     beam, max_steps, merge : see :func:`~videosprites.motion.beam.beam_search`.
     w1 : cost per radian; w2 : cost per px² (defaults: :func:`~videosprites.motion.beam.default_weights`).
     jump_cost : cost per non-natural transition in units of τ
-        (:func:`~videosprites.similarity.graph.synthesis_graph`, which the search runs on).
+        (:func:`~videosprites.similarity.graph.synthesis_graph`, which the search runs on;
+        None: ``graph.JUMP_COST_TAU``).
     revisit_cost : ρ in units of τ, the cost of each frame that shows a sample
         already shown in the last ``quality.REVISIT_SECONDS`` (:mod:`videosprites.motion.revisit`).
 

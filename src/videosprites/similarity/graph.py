@@ -141,10 +141,14 @@ def remove_dead_ends(graph: TransitionGraph) -> TransitionGraph:
 #: are not offered for synthesis (self-transitions and back-steps of 1–3 frames
 #: included): they look like a stutter, not like a new piece of footage.
 NEAR_BAND = 4
-#: Cost added to every non-natural transition for synthesis, in units of τ, so
-#: that long runs of original footage win (Video Textures §3.3 favours them the
-#: same way); chosen on the mouse trade-off curve (docs/how-it-works.md).
-JUMP_COST_TAU = 2.0
+#: Cost added to every non-natural transition for path synthesis, in units of
+#: τ, so that long runs of original footage win (Video Textures §3.3 favours
+#: them the same way). 8τ (was 2τ): about 70 % of the jumps a path takes break
+#: the true pose on the legged synthetic creature whatever their cost, so fewer
+#: jumps are fewer bad ones (2.7 % of transitions against 3.7 %, over 4 label
+#: seeds); the mouse maze keeps its path (largest deviation 0.11 body lengths)
+#: with 10 jumps instead of 18 (docs/how-it-works.md, issue 12).
+JUMP_COST_TAU = 8.0
 
 
 def synthesis_graph(graph: TransitionGraph, has_next: np.ndarray, *, band: int = NEAR_BAND,
