@@ -114,13 +114,9 @@ def _runs(mask, value):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, nogil=True)
-def _label_runs(mask, value, eight):  # pragma: no cover - numba
-    """Connected components of the pixels equal to ``value`` (8- or 4-connected)
-    by union-find over runs; labels 1..n in raster order of each component's
-    first pixel (as scipy.ndimage.label). Returns labels (h, w) int32, pixel
-    counts (n+1,) and boxes (n+1, 4) = (y0, x0, y1, x1) inclusive."""
-    h, w = mask.shape
-    runs = _runs(mask, value)
+def _union_runs(runs, eight):  # pragma: no cover - numba
+    """Union-find forest (R,) over ``runs`` (:func:`_runs`): runs of adjacent
+    rows that touch (8- or 4-connected) share a root, the lowest run index."""
     n = len(runs)
     parent = np.arange(n)
     reach = 1 if eight else 0
@@ -135,6 +131,19 @@ def _label_runs(mask, value, eight):  # pragma: no cover - numba
             a, b = _find_root(parent, q), _find_root(parent, r)
             parent[max(a, b)] = min(a, b)
             q += 1
+    return parent
+
+
+@numba.njit(cache=True, nogil=True)
+def _label_runs(mask, value, eight):  # pragma: no cover - numba
+    """Connected components of the pixels equal to ``value`` (8- or 4-connected)
+    by union-find over runs; labels 1..n in raster order of each component's
+    first pixel (as scipy.ndimage.label). Returns labels (h, w) int32, pixel
+    counts (n+1,) and boxes (n+1, 4) = (y0, x0, y1, x1) inclusive."""
+    h, w = mask.shape
+    runs = _runs(mask, value)
+    n = len(runs)
+    parent = _union_runs(runs, eight)
     labels = np.zeros((h, w), np.int32)
     final = np.zeros(n, np.int32)
     sizes, boxes = np.zeros(n + 1, np.int64), np.zeros((n + 1, 4), np.int64)
@@ -284,19 +293,24 @@ def keep_and_shadow(grown: np.ndarray, strong: np.ndarray, core: np.ndarray, edg
 @numba.njit(cache=True, nogil=True)
 def _flood(mask, seeds):  # pragma: no cover - numba
     """(h, w) bool: the pixels of ``mask`` 8-connected within it to a pixel of
-    ``seeds & mask``, by labelling the mask's runs (:func:`_label_runs`; a
-    pixel-by-pixel flood fill took 5–10× longer on the mouse's 40 k-px box)."""
-    labels = _label_runs(mask, True, True)[0]
+    ``seeds & mask``, on the mask's runs (:func:`_union_runs`): a run holding a
+    seed marks its root, the runs of marked roots are written out. (A
+    pixel-by-pixel flood fill took 5–10× longer on the mouse's 40 k-px box;
+    a labels image scattered and gathered pixel by pixel 2×.)"""
     h, w = mask.shape
-    hit = np.zeros(labels.max() + 1, np.bool_)
-    for y in range(h):
-        for x in range(w):
-            hit[labels[y, x]] |= seeds[y, x]
-    hit[0] = False
-    out = np.empty((h, w), np.bool_)
-    for y in range(h):
-        for x in range(w):
-            out[y, x] = hit[labels[y, x]]
+    runs = _runs(mask, True)
+    parent = _union_runs(runs, True)
+    hit = np.zeros(len(runs), np.bool_)
+    for r in range(len(runs)):
+        y, x0, x1 = runs[r, 0], runs[r, 1], runs[r, 2]
+        for x in range(x0, x1):
+            if seeds[y, x]:
+                hit[_find_root(parent, r)] = True
+                break
+    out = np.zeros((h, w), np.bool_)
+    for r in range(len(runs)):
+        if hit[_find_root(parent, r)]:
+            out[runs[r, 0], runs[r, 1]:runs[r, 2]] = True
     return out
 
 
