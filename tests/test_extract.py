@@ -650,6 +650,33 @@ def test_checksums_xxh3_and_older_sha256_files_verify(tmp_path):
             _store.verify(f, path)
 
 
+def test_seal_from_the_written_arrays_equals_reading_them_back(tmp_path):
+    """seal's digests of arrays hashed from memory (the ones just written)
+    equal those read back from the file, for every dtype and shape sprites.h5
+    stores; an array of another dtype or shape is not trusted (read back)."""
+    from videosprites import _store
+
+    rng = np.random.default_rng(3)
+    data = {"crops": rng.integers(0, 256, 70_000, dtype=np.uint8), "area": rng.random(9),
+            "flags": rng.integers(0, 32, 9).astype(np.uint8), "light": rng.random(9).astype(np.float32),
+            "crop_shapes": rng.integers(1, 90, (9, 2)).astype(np.int32), "variant": rng.random(9) < 0.5,
+            "stack": rng.integers(0, 256, (9, 8, 8, 4), dtype=np.uint8), "none": np.zeros((0, 2)),
+            "run": rng.integers(0, 3, 9)}
+    sums = []
+    for given in (None, data, {"crops": data["crops"][:-1], "area": data["area"].astype(np.float32)}):
+        with h5py.File(tmp_path / "s.h5", "w") as f:
+            for name, a in data.items():
+                f[name] = a
+            _store.seal(f, given)
+            sums.append(f.attrs["checksums"])
+    assert sums[0] == sums[1] == sums[2]
+    with h5py.File(tmp_path / "s.h5", "w") as f:
+        for name, a in data.items():
+            f[name] = a
+        _store.seal(f, {**data, "crops": data["crops"] + 1})  # a wrong array is hashed as given
+        assert f.attrs["checksums"] != sums[0]
+
+
 def test_core_and_strong_and_keep_kernels_match_numpy():
     """The numba core/strong split (histogram median) and the flood-fill
     shadow cut against their numpy/scipy forms on random masks, including
@@ -659,11 +686,14 @@ def test_core_and_strong_and_keep_kernels_match_numpy():
     for _ in range(300):
         h, w = rng.integers(1, 50, 2)
         d = ndimage.uniform_filter(rng.random((h, w)) * 255, int(rng.integers(1, 6))).astype(np.uint8)
-        labels, ids, _, _ = _morph.components(d >= rng.uniform(60, 160), 1)
+        labels, ids, _, boxes = _morph.components(d >= rng.uniform(60, 160), 1)
         if len(ids) == 0:
             continue
-        k = int(rng.choice(ids))
+        i = int(rng.integers(len(ids)))
+        k = int(ids[i])
         core, strong = _matte.core_and_strong(labels, k, d, 70.0, 0.5)
+        boxed = _matte.core_and_strong(labels, k, d, 70.0, 0.5, boxes[i])  # the component's box only
+        assert np.array_equal(boxed[0], core) and np.array_equal(boxed[1], strong)
         want = labels == k
         assert np.array_equal(core, want)
         assert np.array_equal(strong, want & (d >= max(70.0, 0.5 * float(np.median(d[want])))))
@@ -673,6 +703,28 @@ def test_core_and_strong_and_keep_kernels_match_numpy():
         assert np.array_equal(got, _morph.keep_edges_and_thin_parts_reference(grown, strong, core, e, b))
         dropped += int((grown & ~got).any())
     assert dropped > 30
+
+
+def test_choose_matches_numpy():
+    """The numba nearest-component pick against its np.isin twin on random
+    labellings, subsets of the ids and points inside, outside and on ties
+    (integer and half-integer points)."""
+    rng = np.random.default_rng(8)
+    picked = set()
+    for _ in range(300):
+        h, w = rng.integers(1, 40, 2)
+        labels, ids, sizes, _ = _morph.components(rng.random((h, w)) < rng.uniform(0.05, 0.6), 1)
+        if len(ids) == 0:
+            continue
+        keep = rng.random(len(ids)) < 0.7
+        keep[rng.integers(len(ids))] = True
+        ids, sizes = ids[keep], sizes[keep]
+        near = (float(rng.integers(-5, w + 5)) / rng.choice([1, 2]), float(rng.integers(-5, h + 5)) / rng.choice([1, 2]))
+        for point in (near, None):
+            got = _matte.choose(labels, ids, sizes, point)
+            assert got == _matte.choose_reference(labels, ids, sizes, point)
+            picked.add(got)
+    assert len(picked) > 5
 
 
 def test_mask_stats_look_and_histogram_median_match_numpy():

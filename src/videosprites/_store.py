@@ -202,14 +202,18 @@ def h5_output(path: str | os.PathLike) -> Iterator[h5py.File]:
 XXH3 = "xxh3-128:"  # prefix of the checksums :func:`seal` writes; unprefixed ones are SHA-256
 
 
-def _digest(ds: h5py.Dataset, kind: str = XXH3) -> str:
+def _digest(ds: h5py.Dataset, kind: str = XXH3, values: np.ndarray | None = None) -> str:
     """Digest of a dataset's dtype, shape and values (read in ~16 MB slices):
     XXH3-128 (``kind`` = :data:`XXH3`, prefixed) or SHA-256 (``kind`` = "", the
     checksums of files sealed before). A damage check, not a signature: XXH3
-    hashes the mouse's 234 MB of crops in 0.09 s where SHA-256 took 2.4–3.5 s."""
+    hashes the mouse's 234 MB of crops in 0.09 s where SHA-256 took 2.4–3.5 s.
+    ``values``: the array just written to ``ds``, hashed from memory instead
+    of read back (used when it has the dataset's dtype and shape)."""
     h = xxhash.xxh3_128(f"{ds.dtype.str}{ds.shape}".encode()) if kind == XXH3 else \
         hashlib.sha256(f"{ds.dtype.str}{ds.shape}".encode())
-    if ds.shape == () or ds.size == 0:
+    if values is not None and values.dtype == ds.dtype and values.shape == ds.shape:
+        h.update(np.ascontiguousarray(values).data)  # the bytes the slices below would give, in one call
+    elif ds.shape == () or ds.size == 0:
         h.update(np.asarray(ds[()]).tobytes())
     else:
         rows = max(1, (16 << 20) // max(1, ds.dtype.itemsize * (ds.size // ds.shape[0])))
@@ -224,10 +228,15 @@ def _datasets(f: h5py.File) -> list[str]:
     return names
 
 
-def seal(f: h5py.File) -> None:
+def seal(f: h5py.File, written: dict[str, np.ndarray] | None = None) -> None:
     """Record the :func:`_digest` of every dataset in the ``checksums`` attribute
-    (JSON name → hex), checked by :func:`open_checked`."""
-    f.attrs["checksums"] = json.dumps({name: _digest(f[name]) for name in _datasets(f)}, sort_keys=True)
+    (JSON name → hex), checked by :func:`open_checked`. ``written``: name →
+    the array just written to that dataset, hashed from memory instead of read
+    back through h5py (which holds the GIL: the mouse's 260 MB of crops read
+    back slowed the figure drawn meanwhile)."""
+    known = written or {}
+    f.attrs["checksums"] = json.dumps({name: _digest(f[name], values=known.get(name)) for name in _datasets(f)},
+                                      sort_keys=True)
 
 
 _VERIFIED: set[tuple] = set()

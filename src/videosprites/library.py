@@ -202,7 +202,7 @@ class SpritesWriter:
         f.attrs["stack_scale"] = float(lib.stack_scale)
         f.attrs["fps"] = float(lib.fps)
         f.attrs["source"] = json.dumps(lib.source)
-        _store.seal(f)
+        _store.seal(f, {name: getattr(lib, name) for name in ("crops", "background", "stack", *_PER_SAMPLE, *_ADDED)})
 
 
 def natural_successors(run: np.ndarray, frame: np.ndarray) -> np.ndarray:

@@ -78,7 +78,20 @@ def difference_reference(image: np.ndarray, plate: np.ndarray, keep: np.ndarray 
 
 def choose(labels: np.ndarray, ids: np.ndarray, sizes: np.ndarray, near: tuple[float, float] | None) -> int:
     """Index into ``ids`` of the largest component, or with ``near`` = (x, y) of
-    the one with a pixel closest to that point."""
+    the one with a pixel closest to that point (the first such pixel in raster
+    order), in one numba pass (:func:`choose_reference`'s ``np.isin`` and
+    ``np.nonzero`` took 2–3× longer on the mouse's search box).
+
+    labels : (h, w) int32; ids : (K,) int64 labels; sizes : (K,)."""
+    if near is None or len(ids) == 1:
+        return int(np.argmax(sizes))
+    table = np.zeros(int(ids.max()) + 1, np.int64)  # label → 1 + its index into ids, 0 for the others
+    table[ids] = np.arange(1, len(ids) + 1)
+    return int(_nearest(np.ascontiguousarray(labels, dtype=np.int32), table, float(near[0]), float(near[1])))
+
+
+def choose_reference(labels: np.ndarray, ids: np.ndarray, sizes: np.ndarray, near: tuple[float, float] | None) -> int:
+    """numpy twin of :func:`choose` (the test oracle)."""
     if near is None or len(ids) == 1:
         return int(np.argmax(sizes))
     y, x = np.nonzero(np.isin(labels, ids))
@@ -86,8 +99,29 @@ def choose(labels: np.ndarray, ids: np.ndarray, sizes: np.ndarray, near: tuple[f
     return int(np.flatnonzero(ids == labels[y, x][np.argmin(d2)])[0])
 
 
+@numba.njit(cache=True, nogil=True)
+def _nearest(labels, table, px, py):  # pragma: no cover - numba
+    """Index into the ids of the label of the pixel nearest (px, py) among those
+    ``table`` (label → 1 + index, 0) marks: squared distance (x − px)² + (y − py)²
+    as numpy sums it, the first in raster order on a tie; rows no nearer than
+    the best so far are skipped."""
+    h, w = labels.shape
+    best, pick = np.inf, -1
+    for y in range(h):
+        dy = (y - py) * (y - py)
+        if dy >= best:
+            continue
+        for x in range(w):
+            lab = labels[y, x]
+            if 0 < lab < len(table) and table[lab] > 0:
+                d2 = (x - px) * (x - px) + dy
+                if d2 < best:
+                    best, pick = d2, table[lab] - 1
+    return pick
+
+
 def core_and_strong(labels: np.ndarray, label: int, d: np.ndarray, threshold: float,
-                    fraction: float) -> tuple[np.ndarray, np.ndarray]:
+                    fraction: float, box: tuple[slice, slice] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The component ``label`` of ``labels`` and its strong pixels, those with
     ``d`` ≥ max(``threshold``, ``fraction`` × the component's median ``d``), in
     one numba pass (the median from a 256-bin histogram, as ``np.median``:
@@ -97,10 +131,14 @@ def core_and_strong(labels: np.ndarray, label: int, d: np.ndarray, threshold: fl
     beyond a few px of them may be dropped as a shadow
     (:func:`videosprites.extraction.morph.keep_edges_and_thin_parts`).
 
-    labels : (h, w) int32; d : (h, w) uint8 → two (h, w) bool ndarrays (core, strong).
+    labels : (h, w) int32; d : (h, w) uint8; box : the component's bounding
+    box (rows, columns) as :func:`videosprites.extraction.morph.segment` gives
+    it, or None (the whole array; on the mouse's search box the component's
+    box is a sixth of it) → two (h, w) bool ndarrays (core, strong).
     """
+    rows, cols = (slice(0, d.shape[0]), slice(0, d.shape[1])) if box is None else box
     return _core_kernel(np.ascontiguousarray(labels, dtype=np.int32), int(label), np.ascontiguousarray(d),
-                        float(threshold), float(fraction))
+                        float(threshold), float(fraction), rows.start, rows.stop, cols.start, cols.stop)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -117,18 +155,19 @@ def histogram_median(counts):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, nogil=True)
-def _core_kernel(labels, label, d, threshold, fraction):  # pragma: no cover - numba
+def _core_kernel(labels, label, d, threshold, fraction, y0, y1, x0, x1):  # pragma: no cover - numba
+    """:func:`core_and_strong` with the component inside rows y0:y1, columns x0:x1."""
     h, w = d.shape
-    core = np.empty((h, w), np.bool_)
+    core = np.zeros((h, w), np.bool_)
     counts = np.zeros(256, np.int64)
-    for y in range(h):
-        for x in range(w):
+    for y in range(y0, y1):
+        for x in range(x0, x1):
             core[y, x] = labels[y, x] == label
             counts[d[y, x]] += core[y, x]
     cut = max(threshold, fraction * histogram_median(counts))
-    strong = np.empty((h, w), np.bool_)
-    for y in range(h):
-        for x in range(w):
+    strong = np.zeros((h, w), np.bool_)
+    for y in range(y0, y1):
+        for x in range(x0, x1):
             strong[y, x] = core[y, x] and d[y, x] >= cut
     return core, strong
 

@@ -188,8 +188,15 @@ def _box_sum3(d):  # pragma: no cover - numba
 def _grow_kernel(d, labels, seed, low9):  # pragma: no cover - numba
     """Flood fill (8-connected) from the pixels labelled ``seed`` through pixels
     whose 3×3 sum of ``d`` is ≥ ``low9`` and that no other component owns."""
-    own = labels == seed
-    return _flood(((_box_sum3(d) >= low9) & (labels == 0)) | own, own)
+    h, w = d.shape
+    sums = _box_sum3(d)
+    own, allowed = np.empty((h, w), np.bool_), np.empty((h, w), np.bool_)
+    for y in range(h):  # one pass, no temporaries
+        for x in range(w):
+            lab = labels[y, x]
+            own[y, x] = lab == seed
+            allowed[y, x] = ((sums[y, x] >= low9) & (lab == 0)) | own[y, x]
+    return _flood(allowed, own)
 
 
 def grow(d: np.ndarray, labels: np.ndarray, seed: int, low: float) -> np.ndarray:

@@ -208,7 +208,7 @@ class Tracker:
         j = self._choose(region, labels, ids, sizes, (x0, y0))
         if j is None:
             return None
-        core, strong = _matte.core_and_strong(labels, ids[j], d, self.threshold, STRONG)
+        core, strong = _matte.core_and_strong(labels, ids[j], d, self.threshold, STRONG, boxes[j])
         mask, shadow, thin = _morph.keep_and_shadow(_morph.grow(d, labels, ids[j], self.low), strong, core,
                                               self.feather, BROAD)
         ref = self.reference
