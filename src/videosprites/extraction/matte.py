@@ -158,17 +158,18 @@ def histogram_median(counts):  # pragma: no cover - numba
 def _core_kernel(labels, label, d, threshold, fraction, y0, y1, x0, x1):  # pragma: no cover - numba
     """:func:`core_and_strong` with the component inside rows y0:y1, columns x0:x1."""
     h, w = d.shape
-    core = np.zeros((h, w), np.bool_)
+    core, strong = np.zeros((h, w), np.bool_), np.zeros((h, w), np.bool_)
     counts = np.zeros(256, np.int64)
-    for y in range(y0, y1):
-        for x in range(x0, x1):
-            core[y, x] = labels[y, x] == label
-            counts[d[y, x]] += core[y, x]
+    for y in range(y0, y1):  # rows of the box as views: plain indices (no wraparound checks)
+        lab, dif, out = labels[y, x0:x1], d[y, x0:x1], core[y, x0:x1]
+        for x in range(x1 - x0):
+            out[x] = lab[x] == label
+            counts[dif[x]] += out[x]
     cut = max(threshold, fraction * histogram_median(counts))
-    strong = np.zeros((h, w), np.bool_)
     for y in range(y0, y1):
-        for x in range(x0, x1):
-            strong[y, x] = core[y, x] and d[y, x] >= cut
+        dif, inside, out = d[y, x0:x1], core[y, x0:x1], strong[y, x0:x1]
+        for x in range(x1 - x0):
+            out[x] = inside[x] and dif[x] >= cut
     return core, strong
 
 

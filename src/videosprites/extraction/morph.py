@@ -16,42 +16,73 @@ _SQUARE = np.ones((3, 3), bool)
 
 
 @numba.njit(cache=True, nogil=True)
-def _three(src, dst, dilate):  # pragma: no cover - numba
-    """dst = 3×3 dilation or erosion (outside counts as 0) of src, separable,
-    branch-free inner loops (vectorised)."""
-    h, w = src.shape
-    tmp = np.empty_like(src)
-    for y in range(h):
-        row, out = src[y], tmp[y]
+def _rows3(a, out, w, dilate):  # pragma: no cover - numba
+    """out = the 3-pixel OR (``dilate``) or AND along the rows of the flat
+    (h·w,) mask ``a`` of rows ``w`` long, outside counting 0: one loop over
+    the whole array on shifted views (plain indices, so it is vectorised),
+    then each row's first and last pixel set apart."""
+    n = a.size
+    left, mid, right, dst = a[:n - 2], a[1:n - 1], a[2:], out[1:n - 1]
+    if dilate:
+        for i in range(n - 2):
+            dst[i] = left[i] | mid[i] | right[i]
+        for s in range(0, n, w):
+            e = s + w - 1
+            out[s], out[e] = a[s] | a[min(s + 1, e)], a[e] | a[max(e - 1, s)]
+    else:
+        for i in range(n - 2):
+            dst[i] = left[i] & mid[i] & right[i]
+        for s in range(0, n, w):
+            out[s] = out[s + w - 1] = False
+
+
+@numba.njit(cache=True, nogil=True)
+def _cols3(a, out, w, dilate):  # pragma: no cover - numba
+    """:func:`_rows3` down the columns: rows y − 1, y and y + 1 of the flat mask."""
+    n = a.size
+    if n <= w:  # one row
         if dilate:
-            for x in range(1, w - 1):
-                out[x] = row[x - 1] | row[x] | row[x + 1]
-            out[0], out[w - 1] = row[0] | row[min(1, w - 1)], row[w - 1] | row[max(w - 2, 0)]
-        else:
-            for x in range(1, w - 1):
-                out[x] = row[x - 1] & row[x] & row[x + 1]
-            out[0] = out[w - 1] = False
-    for y in range(h):
-        up, mid, down, out = tmp[max(y - 1, 0)], tmp[y], tmp[min(y + 1, h - 1)], dst[y]
-        if dilate:
-            for x in range(w):
-                out[x] = up[x] | mid[x] | down[x]
-        elif 0 < y < h - 1:
-            for x in range(w):
-                out[x] = up[x] & mid[x] & down[x]
+            out[:] = a
         else:
             out[:] = False
+        return
+    up, mid, down, dst = a[:n - 2 * w], a[w:n - w], a[2 * w:], out[w:n - w]
+    if dilate:
+        for i in range(n - 2 * w):
+            dst[i] = up[i] | mid[i] | down[i]
+        first, second, top = a[:w], a[w:2 * w], out[:w]
+        for i in range(w):
+            top[i] = first[i] | second[i]
+        last, before, bottom = a[n - w:], a[n - 2 * w:n - w], out[n - w:]
+        for i in range(w):
+            bottom[i] = last[i] | before[i]
+    else:
+        for i in range(n - 2 * w):
+            dst[i] = up[i] & mid[i] & down[i]
+        out[:w] = False
+        out[n - w:] = False
 
 
 @numba.njit(cache=True, nogil=True)
 def _square(mask, radius, dilate):  # pragma: no cover - numba
-    """(2r+1)² square dilation or erosion of an (h, w) bool mask as r 3×3 steps
-    (a (2r+1)² square is the r-fold Minkowski sum of the 3×3 one)."""
-    out = mask
+    """(2r+1)² square dilation or erosion of an (h, w) bool mask, outside
+    counting 0 (a (2r+1)² square is the r-fold Minkowski sum of the 3×3 one,
+    and that of a row of 3 and a column of 3): r passes along the rows, then
+    r down the columns, between two flat buffers. ``mask`` itself for r = 0.
+    (Per-row loops indexed x − 1, x + 1 were not vectorised: 3.5–6× slower
+    on the mouse's 244×137 box.)"""
+    if radius == 0:
+        return mask
+    h, w = mask.shape
+    a, b = np.empty(h * w, np.bool_), np.empty(h * w, np.bool_)
+    _rows3(mask.ravel(), a, w, dilate)
+    for _ in range(radius - 1):
+        _rows3(a, b, w, dilate)
+        a, b = b, a
     for _ in range(radius):
-        src, out = out, np.empty_like(mask)
-        _three(src, out, dilate)
-    return out
+        _cols3(a, b, w, dilate)
+        a, b = b, a
+    return a.reshape(h, w)
 
 
 def square_filter(mask: np.ndarray, radius: int, *, dilate: bool) -> np.ndarray:
@@ -66,8 +97,11 @@ def square_filter(mask: np.ndarray, radius: int, *, dilate: bool) -> np.ndarray:
 @numba.njit(cache=True, nogil=True)
 def _clean_kernel(mask):  # pragma: no cover - numba
     opened = _square(_square(mask, 1, False), 1, True)
-    closed = _square(_square(opened, 1, True), 1, False)
-    return closed | opened
+    closed, flat = _square(_square(opened, 1, True), 1, False).ravel(), opened.ravel()
+    out = np.empty(flat.size, np.bool_)
+    for i in range(flat.size):  # closed | opened, as a flat loop (see _keep_kernel)
+        out[i] = closed[i] | flat[i]
+    return out.reshape(mask.shape)
 
 
 def clean(mask: np.ndarray) -> np.ndarray:
@@ -245,7 +279,11 @@ def components(mask: np.ndarray, min_area: int) -> tuple[np.ndarray, np.ndarray,
 
 @numba.njit(cache=True, nogil=True)
 def _segment(d, threshold):  # pragma: no cover - numba
-    return _label_runs(_clean_kernel(d >= threshold), True, True)
+    flat = d.ravel()
+    over = np.empty(flat.size, np.bool_)
+    for i in range(flat.size):
+        over[i] = flat[i] >= threshold
+    return _label_runs(_clean_kernel(over.reshape(d.shape)), True, True)
 
 
 def segment(d: np.ndarray, threshold: float, min_area: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
@@ -322,6 +360,51 @@ def _flood(mask, seeds):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, nogil=True)
+def _box_of(mask):  # pragma: no cover - numba
+    """Inclusive box (y0, x0, y1, x1) of an (h, w) bool mask, y1 = −1 when
+    empty: each row ORed into a column mask (vectorised), then two scans
+    (a branch per pixel took 10×)."""
+    h, w = mask.shape
+    cols = np.zeros(w, np.bool_)
+    y0, y1 = h, -1
+    for y in range(h):
+        row, hit = mask[y], False
+        for x in range(w):
+            cols[x] |= row[x]
+            hit |= row[x]
+        if hit:
+            y0, y1 = min(y0, y), y
+    x0, x1 = w, -1
+    for x in range(w):
+        if cols[x]:
+            x0, x1 = min(x0, x), x
+    return y0, x0, y1, x1
+
+
+@numba.njit(cache=True, nogil=True)
+def _crop(mask, y0, y1, x0, x1):  # pragma: no cover - numba
+    """C-contiguous copy of mask[y0:y1, x0:x1], row by row (``.copy()`` of the
+    strided view, like assigning one, goes element by element through numba's
+    n-d iterator)."""
+    out = np.empty((y1 - y0, x1 - x0), mask.dtype)
+    for y in range(y1 - y0):
+        src, dst = mask[y0 + y, x0:x1], out[y]
+        for x in range(x1 - x0):
+            dst[x] = src[x]
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _paste(dst, y0, x0, src):  # pragma: no cover - numba
+    """dst[y0:y0 + h, x0:x0 + w] = the (h, w) ``src``, row by row."""
+    h, w = src.shape
+    for y in range(h):
+        row, out = src[y], dst[y0 + y, x0:x0 + w]
+        for x in range(w):
+            out[x] = row[x]
+
+
+@numba.njit(cache=True, nogil=True)
 def _keep_kernel(grown, strong, core, edge, broad):  # pragma: no cover - numba
     """:func:`keep_edges_and_thin_parts` on the box of ``grown`` plus 2 px (all
     three masks are empty outside it, so the square filters, whose outside
@@ -329,29 +412,42 @@ def _keep_kernel(grown, strong, core, edge, broad):  # pragma: no cover - numba
     faint bands with a broad part open to the outside are flood-filled from
     those broad pixels next to a pixel outside ``grown`` (a broad component
     touching the outside lies inside one band), and what stays is flood-filled
-    from the core."""
+    from the core. The pixelwise steps are loops over the flat box (numba's
+    2-d bool array expressions are not vectorised: this kernel took 3.7× as
+    long written with them)."""
     h, w = grown.shape
     out, shadow, thin = np.zeros((h, w), np.bool_), np.zeros((h, w), np.bool_), np.zeros((h, w), np.bool_)
-    y0, x0, y1, x1 = h, w, -1, -1
-    for y in range(h):
-        for x in range(w):
-            if grown[y, x]:
-                y0, x0, y1, x1 = min(y0, y), min(x0, x), max(y1, y), max(x1, x)
+    y0, x0, y1, x1 = _box_of(grown)
     if y1 < 0:
         return out, shadow, thin
     y0, y1, x0, x1 = max(y0 - 2, 0), min(y1 + 3, h), max(x0 - 2, 0), min(x1 + 3, w)
-    g, st, c = grown[y0:y1, x0:x1].copy(), strong[y0:y1, x0:x1].copy(), core[y0:y1, x0:x1].copy()
-    thin_core = c & ~(_square(_square(c, broad, False), broad, True) & c)
-    thin[y0:y1, x0:x1] = thin_core
-    faint = g & ~_square(st, edge, True) & ~thin_core
-    wide = _square(_square(faint, broad, False), broad, True) & faint
-    if not wide.any():
-        out[y0:y1, x0:x1] = g
+    g, c = _crop(grown, y0, y1, x0, x1), _crop(core, y0, y1, x0, x1)
+    shape, n = g.shape, g.size
+    gf, cf = g.ravel(), c.ravel()
+    opened = _square(_square(c, broad, False), broad, True).ravel()
+    near = _square(_crop(strong, y0, y1, x0, x1), edge, True).ravel()
+    thin_core, faint, outside = np.empty(n, np.bool_), np.empty(n, np.bool_), np.empty(n, np.bool_)
+    for i in range(n):
+        thin_core[i] = cf[i] & ~opened[i]
+        faint[i] = gf[i] & ~near[i] & ~thin_core[i]
+        outside[i] = ~gf[i]
+    _paste(thin, y0, x0, thin_core.reshape(shape))
+    wide = _square(_square(faint.reshape(shape), broad, False), broad, True).ravel()
+    border = _square(outside.reshape(shape), 1, True).ravel()
+    seeds, any_wide = np.empty(n, np.bool_), False
+    for i in range(n):
+        broad_here = wide[i] & faint[i]
+        any_wide |= broad_here
+        seeds[i] = broad_here & border[i]
+    if not any_wide:
+        _paste(out, y0, x0, g)
         return out, shadow, thin
-    drop = _flood(faint, wide & _square(~g, 1, True))
-    keep = g & ~drop
-    out[y0:y1, x0:x1] = _flood(keep, c)
-    shadow[y0:y1, x0:x1] = drop
+    drop = _flood(faint.reshape(shape), seeds.reshape(shape))
+    kept, dropped = np.empty(n, np.bool_), drop.ravel()
+    for i in range(n):
+        kept[i] = gf[i] & ~dropped[i]
+    _paste(out, y0, x0, _flood(kept.reshape(shape), c))
+    _paste(shadow, y0, x0, drop)
     return out, shadow, thin
 
 
