@@ -37,6 +37,13 @@ def test_square_filter_matches_scipy():
         assert np.array_equal(_morph.square_filter(mask, r, dilate=True), ndimage.binary_dilation(mask, square))
         assert np.array_equal(_morph.square_filter(mask, r, dilate=False), ndimage.binary_erosion(mask, square))
         assert np.array_equal(_morph.clean(mask), _morph.clean_reference(mask))
+    rng = np.random.default_rng(9)  # radii past the box (the rim's 7), one-row and one-column masks
+    for shape in ((1, 30), (30, 1), (2, 17), (17, 2), (12, 40), (40, 12)):
+        mask = rng.random(shape) < rng.uniform(0.3, 0.9)
+        for r in (4, 7, 12):
+            square = np.ones((2 * r + 1,) * 2, bool)
+            assert np.array_equal(_morph.square_filter(mask, r, dilate=True), ndimage.binary_dilation(mask, square))
+            assert np.array_equal(_morph.square_filter(mask, r, dilate=False), ndimage.binary_erosion(mask, square))
 
 
 def test_grow_matches_scipy_twin():

@@ -68,10 +68,10 @@ def _square(mask, radius, dilate):  # pragma: no cover - numba
     """(2r+1)² square dilation or erosion of an (h, w) bool mask, outside
     counting 0 (a (2r+1)² square is the r-fold Minkowski sum of the 3×3 one,
     and that of a row of 3 and a column of 3): r passes along the rows, then
-    r down the columns, between two flat buffers. ``mask`` itself for r = 0.
-    (Per-row loops indexed x − 1, x + 1 were not vectorised: 3.5–6× slower
-    on the mouse's 244×137 box.)"""
-    if radius == 0:
+    r down the columns, between two flat buffers. ``mask`` itself for r = 0
+    or an empty mask. (Per-row loops indexed x − 1, x + 1 were not
+    vectorised: 3.5–6× slower on the mouse's 244×137 box.)"""
+    if radius == 0 or mask.size == 0:
         return mask
     h, w = mask.shape
     a, b = np.empty(h * w, np.bool_), np.empty(h * w, np.bool_)
