@@ -236,13 +236,13 @@ def _unmix_kernel(image, plate, alpha, lut, x0, y0, out):  # pragma: no cover - 
     """out (bh, bw, 4) uint8 = straight RGBA of :func:`unmix` for the
     ``alpha`` pixels from (x0, y0) on; ``lut`` maps ``image`` first."""
     bh, bw = out.shape[:2]
-    for v in range(bh):
-        y = y0 + v
+    for v in range(bh):  # rows of the box as views: plain indices (no wraparound checks)
+        img, ref, row, dst = image[y0 + v, x0:x0 + bw], plate[y0 + v, x0:x0 + bw], alpha[y0 + v, x0:x0 + bw], out[v]
         for u in range(bw):
-            x, a = x0 + u, alpha[y0 + v, x0 + u]
-            out[v, u, 3] = np.uint8(np.rint(a * 255.0))
+            a = row[u]
+            dst[u, 3] = np.uint8(np.rint(a * 255.0))
             for c in range(3):
-                out[v, u, c] = _unmixed(lut[image[y, x, c]], plate[y, x, c], a)
+                dst[u, c] = _unmixed(lut[img[u, c]], ref[u, c], a)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -258,10 +258,10 @@ def _unmix_gray(image, plate, alpha, lut, x0, y0, out):  # pragma: no cover - nu
     """Gray case of :func:`_unmix_kernel` on (h, w) image and plate: F to R, G and B."""
     bh, bw = out.shape[:2]
     for v in range(bh):
-        img, ref, row, dst = image[y0 + v], plate[y0 + v], alpha[y0 + v], out[v]
+        img, ref, row, dst = image[y0 + v, x0:x0 + bw], plate[y0 + v, x0:x0 + bw], alpha[y0 + v, x0:x0 + bw], out[v]
         for u in range(bw):
-            a = row[x0 + u]
-            f = _unmixed(lut[img[x0 + u]], ref[x0 + u], a)
+            a = row[u]
+            f = _unmixed(lut[img[u]], ref[u], a)
             dst[u, 0] = dst[u, 1] = dst[u, 2] = f
             dst[u, 3] = np.uint8(np.rint(a * 255.0))
 
