@@ -55,7 +55,7 @@ def check_frames(frames, option: str = "--blend") -> int:
 
 
 def blend_plan(lib, samples: np.ndarray, frames: int, *, max_turn: float | None = BLEND_MAX_TURN,
-               min_overlap: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+               min_overlap: float | None = None, heads: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The ghost of each output frame: the footage a jump left, fading out.
 
     Parameters
@@ -64,12 +64,15 @@ def blend_plan(lib, samples: np.ndarray, frames: int, *, max_turn: float | None 
     samples : (L,) int sample shown at each output frame.
     frames : N ≥ 0, cross-fade length (0: no fade).
     max_turn : radians; a jump a → b whose heading turns more than this from
-        a + 1 to b (:mod:`videosprites.motion.turns`, from ``lib.crop`` and
-        ``lib.velocity``) is not faded; None: fade every jump.
+        a + 1 to b (:func:`videosprites.motion.turns.body_headings`, from
+        ``lib.crop``, ``lib.stack`` and ``lib.velocity``) is not faded; None:
+        fade every jump.
     min_overlap : with ``max_turn``, neither is a jump whose sprites overlap
         less than this (:func:`alpha_overlap` of a + 1 and b; rendered files
         and the web player (:func:`overlap_cuts`) use :data:`BLEND_MIN_OVERLAP`);
         None: no such test.
+    heads : (N,) headings of the library's samples, None: computed for the
+        runs these jumps involve.
 
     Returns
     -------
@@ -94,7 +97,8 @@ def blend_plan(lib, samples: np.ndarray, frames: int, *, max_turn: float | None 
     jumps = np.flatnonzero(~natural_steps(lib, samples))
     if max_turn is not None and jumps.size:
         would, to = jump_samples(lib, samples)
-        heads = body_headings(lib, np.r_[would, to])
+        if heads is None:
+            heads = body_headings(lib, np.r_[would, to])
         cut = heading_difference(heads[would], heads[to]) > max_turn
         if min_overlap is not None:
             cut |= np.array([alpha_overlap(lib, a, b) < min_overlap for a, b in zip(would, to)])

@@ -22,6 +22,7 @@ from scipy import ndimage
 
 from .._progress import bar
 from .blend import BLEND_MIN_OVERLAP, add_at, blend_plan
+from ..motion.turns import body_headings
 from .ease import ease_plan
 from .placing import feather_edges, placed
 from ..errors import ParameterError
@@ -393,8 +394,9 @@ def render_sequence(lib: SpriteLibrary, samples, positions, out_path: str | os.P
     size = tuple(size) if size is not None else source_size(lib)
     path = None if overlay_path is None else np.asarray(overlay_path, np.float64).reshape(-1, 2)
     stage = _Stage(make_background(background, lib, size), path)
-    ghost, weight = blend_plan(lib, samples, blend, min_overlap=BLEND_MIN_OVERLAP)
-    spin = ease_plan(lib, samples, ease)
+    heads = body_headings(lib, samples) if blend or ease else None  # once for both plans
+    ghost, weight = blend_plan(lib, samples, blend, min_overlap=BLEND_MIN_OVERLAP, heads=heads)
+    spin = ease_plan(lib, samples, ease, heads=heads)
     with VideoWriter(out_path, fps=fps or lib.fps, width=size[0], height=size[1], crf=MP4_CRF) as out:
         for k in bar(range(len(samples)), desc="render", unit="frame", quiet=quiet):
             if path is not None:
