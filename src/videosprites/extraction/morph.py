@@ -244,13 +244,13 @@ def _kept(labels, sizes, boxes, min_area):
 
 
 def keep_edges_and_thin_parts(grown: np.ndarray, strong: np.ndarray, core: np.ndarray, edge: int,
-                              broad: int) -> np.ndarray:
+                              broad: int, ridge: np.ndarray | None = None) -> np.ndarray:
     """:func:`keep_and_shadow`'s mask alone."""
-    return keep_and_shadow(grown, strong, core, edge, broad)[0]
+    return keep_and_shadow(grown, strong, core, edge, broad, ridge)[0]
 
 
 def keep_and_shadow(grown: np.ndarray, strong: np.ndarray, core: np.ndarray, edge: int,
-                    broad: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                    broad: int, ridge: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Limit a hysteresis-grown mask to what the object can be: its strong
     pixels, a soft edge of ``edge`` px around them, thin parts (a tail, a leg)
     and low-contrast patches the object encloses — but not a *broad* faint
@@ -262,7 +262,10 @@ def keep_and_shadow(grown: np.ndarray, strong: np.ndarray, core: np.ndarray, edg
     a (2·broad+1)² square, i.e. lies in a faint region at least that wide. Broad regions that touch a pixel
     outside ``grown`` are dropped, with whatever is then cut off from the
     confident ``core`` (a tail over the threshold whose base lies in the
-    shadow stays; the tail's own fainter shadow goes).
+    shadow stays; the tail's own fainter shadow goes). The ``ridge`` pixels
+    (:func:`videosprites.extraction.thin.ridge`: a tail standing above the
+    shadow it crosses, where tail and shadow together are broad) are thin
+    parts too.
 
     Parameters
     ----------
@@ -270,15 +273,17 @@ def keep_and_shadow(grown: np.ndarray, strong: np.ndarray, core: np.ndarray, edg
     strong : (h, w) bool ndarray, the object's high-contrast pixels (⊂ core).
     core : (h, w) bool ndarray, its pixels over the mask threshold (⊂ grown).
     edge, broad : radii in px.
+    ridge : (h, w) bool ndarray or None (none), more thin parts.
 
     Returns
     -------
     mask : (h, w) bool ndarray ⊂ grown, ⊇ strong.
     shadow : (h, w) bool ndarray, the dropped broad bands (⊂ grown, disjoint from mask).
-    thin : (h, w) bool ndarray, the thin parts of ``core`` (narrower than 2·broad+1).
+    thin : (h, w) bool ndarray, the thin parts of ``core`` (narrower than 2·broad+1) and the ``ridge`` in ``grown``.
     """
-    grown, strong, core = (np.ascontiguousarray(m, dtype=bool) for m in (grown, strong, core))
-    return _keep_kernel(grown, strong, core, int(edge), int(broad))
+    extra = np.zeros(grown.shape, bool) if ridge is None else ridge
+    grown, strong, core, extra = (np.ascontiguousarray(m, dtype=bool) for m in (grown, strong, core, extra))
+    return _keep_kernel(grown, strong, core, extra, int(edge), int(broad))
 
 
 @numba.njit(cache=True, nogil=True)
@@ -301,7 +306,7 @@ def _flood(mask, seeds):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, nogil=True)
-def _keep_kernel(grown, strong, core, edge, broad):  # pragma: no cover - numba
+def _keep_kernel(grown, strong, core, ridge, edge, broad):  # pragma: no cover - numba
     """:func:`keep_edges_and_thin_parts` on the box of ``grown`` plus 2 px (all
     three masks are empty outside it, so the square filters, whose outside
     counts as 0, and the flood fills give the whole array's answer): the
@@ -320,7 +325,7 @@ def _keep_kernel(grown, strong, core, edge, broad):  # pragma: no cover - numba
         return out, shadow, thin
     y0, y1, x0, x1 = max(y0 - 2, 0), min(y1 + 3, h), max(x0 - 2, 0), min(x1 + 3, w)
     g, st, c = grown[y0:y1, x0:x1].copy(), strong[y0:y1, x0:x1].copy(), core[y0:y1, x0:x1].copy()
-    thin_core = c & ~(_square(_square(c, broad, False), broad, True) & c)
+    thin_core = (c & ~(_square(_square(c, broad, False), broad, True) & c)) | (ridge[y0:y1, x0:x1] & g)
     thin[y0:y1, x0:x1] = thin_core
     faint = g & ~_square(st, edge, True) & ~thin_core
     wide = _square(_square(faint, broad, False), broad, True) & faint
@@ -335,13 +340,14 @@ def _keep_kernel(grown, strong, core, edge, broad):  # pragma: no cover - numba
 
 
 def keep_edges_and_thin_parts_reference(grown: np.ndarray, strong: np.ndarray, core: np.ndarray, edge: int,
-                              broad: int) -> np.ndarray:
+                                        broad: int, ridge: np.ndarray | None = None) -> np.ndarray:
     """numpy/scipy twin of :func:`keep_edges_and_thin_parts` (the test oracle):
     labellings and ``np.isin`` instead of flood fills."""
     def opened(mask):
         return square_filter(square_filter(mask, broad, dilate=False), broad, dilate=True) & mask
 
-    faint = grown & ~square_filter(strong, edge, dilate=True) & ~(core & ~opened(core))  # thin core parts stay
+    thin = (core & ~opened(core)) | (grown & (False if ridge is None else ridge))  # thin core parts stay
+    faint = grown & ~square_filter(strong, edge, dilate=True) & ~thin
     wide = opened(faint)
     if not wide.any():
         return grown

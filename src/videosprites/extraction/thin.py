@@ -74,3 +74,137 @@ def refine(image: np.ndarray, alpha: np.ndarray, core: np.ndarray, thin: np.ndar
     unknown = trimap == 0.5
     out[sl][unknown] = solved[unknown]
     return out
+
+
+RIDGE = 7   # px: a ridge of the difference narrower than a line of 2·RIDGE + 1 px across it is a thin part
+            # (the mouse's tail, 8–12 px across its two dark edges and the shadow between at its base; a
+            # 7 px line or an 11×11 square left 82 % of the crops with the tail cut off a few px from the body)
+
+
+def ridge(d: np.ndarray, grown: np.ndarray, radius: int, margin: float) -> np.ndarray:
+    """(h, w) bool: the pixels of ``grown`` where the difference stands at least
+    ``margin`` above its grey opening by a line of 2r+1 px, in whichever of the
+    four directions (0°, 90°, 45°, 135°) gives the lowest opening: d − min_θ
+    (d ⊖ L_θ) ⊕ L_θ, the white top-hat by lines. A ridge narrower than the
+    line across it (a tail lying on the shadow it crosses) stands above it; a
+    ramp (the shadow falling off from the body, however strong) does not, since
+    the line from the pixel up the ramp fits under it, and neither does a
+    plateau wider than the line in every direction (the body).
+
+    d : (h, w) uint8 (outside the array counts as 0); grown : (h, w) bool.
+    Computed on the box of ``grown`` padded by 2r (the opening there reads d
+    no farther): the whole array's answer.
+    """
+    return _ridge_kernel(np.ascontiguousarray(d), np.ascontiguousarray(grown, dtype=bool), int(radius),
+                         float(margin))
+
+
+def ridge_reference(d: np.ndarray, grown: np.ndarray, radius: int, margin: float) -> np.ndarray:
+    """scipy twin of :func:`ridge` (the test oracle): ``ndimage.grey_opening`` by the four
+    line footprints on the whole array."""
+    from scipy import ndimage
+
+    n = 2 * radius + 1
+    lines = (np.ones((1, n), bool), np.ones((n, 1), bool), np.eye(n, dtype=bool), np.eye(n, dtype=bool)[::-1])
+    v = d.astype(np.int16)
+    opened = np.min([ndimage.grey_opening(v, footprint=f, mode="constant", cval=0) for f in lines], axis=0)
+    return grown & (v - opened >= margin)
+
+
+@numba.njit(cache=True, nogil=True)
+def _columns(src, radius, lowest):  # pragma: no cover - numba
+    """(h, w) uint8: the min (``lowest``) or max of ``src`` over the 2r+1 rows around
+    each row, outside counting 0, by van Herk/Gil-Werman: running extremes forward
+    and backward within blocks of 2r+1 padded rows, three row operations a row
+    whatever r (whole rows at a time, so the loops vectorise)."""
+    h, w = src.shape
+    k, n = 2 * radius + 1, h + 2 * radius
+    fwd = np.zeros((n, w), np.uint8)
+    fwd[radius:radius + h] = src
+    bwd = fwd.copy()
+    out = np.empty((h, w), np.uint8)
+    if lowest:
+        for i in range(1, n):
+            if i % k:
+                a, b = fwd[i], fwd[i - 1]
+                for x in range(w):
+                    a[x] = min(a[x], b[x])
+        for i in range(n - 2, -1, -1):
+            if i % k != k - 1:
+                a, b = bwd[i], bwd[i + 1]
+                for x in range(w):
+                    a[x] = min(a[x], b[x])
+        for y in range(h):
+            a, b, o = bwd[y], fwd[y + 2 * radius], out[y]
+            for x in range(w):
+                o[x] = min(a[x], b[x])
+    else:
+        for i in range(1, n):
+            if i % k:
+                a, b = fwd[i], fwd[i - 1]
+                for x in range(w):
+                    a[x] = max(a[x], b[x])
+        for i in range(n - 2, -1, -1):
+            if i % k != k - 1:
+                a, b = bwd[i], bwd[i + 1]
+                for x in range(w):
+                    a[x] = max(a[x], b[x])
+        for y in range(h):
+            a, b, o = bwd[y], fwd[y + 2 * radius], out[y]
+            for x in range(w):
+                o[x] = max(a[x], b[x])
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _column_opening(src, radius):  # pragma: no cover - numba
+    """Grey opening of ``src`` by a vertical line of 2r+1 px, outside counting 0."""
+    return _columns(_columns(src, radius, True), radius, False)
+
+
+@numba.njit(cache=True, nogil=True)
+def _sheared(src, step):  # pragma: no cover - numba
+    """(h, w + h − 1) uint8 with row y of ``src`` moved right by y (``step`` 1) or by
+    h − 1 − y (−1), zeros elsewhere: the 45° (135°) diagonals become columns."""
+    h, w = src.shape
+    out = np.zeros((h, w + h - 1), np.uint8)
+    for y in range(h):
+        s = y if step > 0 else h - 1 - y
+        out[y, s:s + w] = src[y]
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _line_opening(src, radius):  # pragma: no cover - numba
+    """(h, w) uint8: the least grey opening of ``src`` by a line of 2r+1 px at 0°, 90°,
+    45° and 135° (outside counting 0; a sheared diagonal's padding is 0 too)."""
+    h, w = src.shape
+    low = np.minimum(_column_opening(src, radius), _column_opening(np.ascontiguousarray(src.T), radius).T)
+    for step in (1, -1):
+        diag = _column_opening(_sheared(src, step), radius)
+        for y in range(h):
+            s = y if step > 0 else h - 1 - y
+            for x in range(w):
+                low[y, x] = min(low[y, x], diag[y, s + x])
+    return low
+
+
+@numba.njit(cache=True, nogil=True)
+def _ridge_kernel(d, grown, radius, margin):  # pragma: no cover - numba
+    h, w = d.shape
+    out = np.zeros((h, w), np.bool_)
+    y0, x0, y1, x1 = h, w, -1, -1
+    for y in range(h):
+        for x in range(w):
+            if grown[y, x]:
+                y0, x0, y1, x1 = min(y0, y), min(x0, x), max(y1, y), max(x1, x)
+    if y1 < 0:
+        return out
+    pad = 2 * radius
+    y0, x0, y1, x1 = max(0, y0 - pad), max(0, x0 - pad), min(h, y1 + pad + 1), min(w, x1 + pad + 1)
+    box = d[y0:y1, x0:x1].copy()
+    opened = _line_opening(box, radius)
+    for y in range(y1 - y0):
+        for x in range(x1 - x0):
+            out[y0 + y, x0 + x] = grown[y0 + y, x0 + x] and box[y, x] - float(opened[y, x]) >= margin
+    return out

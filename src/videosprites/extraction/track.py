@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from . import matte as _matte, morph as _morph
+from . import matte as _matte, morph as _morph, thin as _thin
 from .plate import fit_light
 
 MIN_AREA = 10        # px; smaller components are noise
@@ -209,8 +209,9 @@ class Tracker:
         if j is None:
             return None
         core, strong = _matte.core_and_strong(labels, ids[j], d, self.threshold, STRONG)
-        mask, shadow, thin = _morph.keep_and_shadow(_morph.grow(d, labels, ids[j], self.low), strong, core,
-                                              self.feather, BROAD)
+        grown = _morph.grow(d, labels, ids[j], self.low)
+        ridge = _thin.ridge(d, grown, _thin.RIDGE, self.lo) if self.shadowed else None  # a tail on the shadow
+        mask, shadow, _ = _morph.keep_and_shadow(grown, strong, core, self.feather, BROAD, ridge)
         ref = self.reference
         n, (ya, yb, xa, xb), kept, body = mask_stats(mask, strong, core, d)
         if n > (self.max_area if ref is None else IMPLAUSIBLE * ref[0]):
@@ -222,7 +223,7 @@ class Tracker:
               slice(max(0, xa - pad), min(d.shape[1], xb + 1 + pad)))
         cut = _matte.matte(region[sl], plate[sl], d[sl], mask[sl], self.lo, self.hi, self.feather,
                            (x0 + sl[1].start, y0 + sl[0].start), lut=self.lut, out=self.out,
-                           noise=self.noise, seed=strong[sl], shadow=self._near(shadow, mask[sl], thin[sl]),
+                           noise=self.noise, seed=strong[sl], shadow=self._near(shadow, mask[sl], None if ridge is None else ridge[sl]),
                            body=body)
         return cut, self._look(region[sl], labels[sl], ids[j]), kept
 
@@ -233,7 +234,7 @@ class Tracker:
         C-start fish and the legged synth: 2 of 111 and of 300)."""
         return self.banded >= SHADOWED and 2 * self.banded >= self.searched
 
-    def _near(self, shadow: np.ndarray | None, mask: np.ndarray, thin: np.ndarray) -> np.ndarray | None:
+    def _near(self, shadow: np.ndarray | None, mask: np.ndarray, ridge: np.ndarray | None) -> np.ndarray | None:
         """(h, w) bool: the object's rim, where :func:`videosprites.extraction.alpha.soft_alpha`
         un-mixes against the shadowed floor, once the object has been seen to
         cast a shadow (broad faint bands cut off, in this frame or earlier
@@ -242,14 +243,21 @@ class Tracker:
         :attr:`shadowed`). The rim: the
         pixels within 2·``feather`` + 1 px of the outside of ``mask`` (the
         shadow beside the body passes the strong threshold that far in), but
-        not within 1 px of the ``thin`` parts of the core (a tail as faint as
-        the shadow stays). None for an object without a shadow."""
+        not within 1 px of the ``ridge`` (:func:`videosprites.extraction.thin.ridge`;
+        None when it was not made, in the frame where the object is first seen
+        to cast a shadow: a tail as faint as
+        the shadow, or fainter, standing above it stays; exempting the core's
+        thin parts instead left the tail's base cut where tail and shadow
+        together are broad, and kept bits of shadow over the threshold as
+        opaque specks). None for an object without a shadow."""
         self.banded += shadow is not None and bool(shadow.any())
         self.searched += 1
         if not self.shadowed:
             return None
         rim = ~_morph.square_filter(mask, 2 * self.feather + 1, dilate=False)
-        return rim & ~_morph.square_filter(thin, 1, dilate=True)
+        if ridge is None:
+            return rim
+        return rim & ~_morph.square_filter(ridge, 1, dilate=True)
 
     def touches(self, cut: _matte.Cutout, box, *, inner: bool) -> bool:
         """True when the crop reaches an edge of ``box`` = (x0, y0, x1, y1); with
