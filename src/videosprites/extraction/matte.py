@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from . import thin as _thin
+from . import pieces as _pieces, thin as _thin
 from .alpha import soft_alpha_moments
 
 
@@ -249,7 +249,10 @@ def matte(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.ndarray,
     seed : (h, w) bool ndarray or None (``core``): the confident part, whose
         erosion is opaque (:func:`videosprites.extraction.alpha.soft_alpha`).
     shadow : (h, w) bool ndarray or None: where the object borders a cut-off
-        shadow, and ``body`` its contrast (:func:`videosprites.extraction.alpha.soft_alpha`).
+        shadow, and ``body`` its contrast (:func:`videosprites.extraction.alpha.soft_alpha`);
+        with one, α pieces not joined to the body under
+        :data:`videosprites.extraction.pieces.SPECK` px are dropped
+        (:func:`videosprites.extraction.pieces.without_specks`).
     """
     core = np.ascontiguousarray(core, dtype=bool)
     seed = core if seed is None else np.ascontiguousarray(seed, dtype=bool)
@@ -259,6 +262,10 @@ def matte(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.ndarray,
     plate, d = np.ascontiguousarray(plate), np.ascontiguousarray(d)
     alpha, (area, mx, my), (x0, y0, x1, y1) = soft_alpha_moments(image, plate, d, core, seed, lo, hi, feather, lut,
                                                                 shadow, body)
+    if shadow is not None:  # bits of the shadow over the threshold beside the body: specks
+        alpha, dropped = _pieces.without_specks(alpha)
+        if dropped:
+            (area, mx, my), (x0, y0, x1, y1) = _moments(alpha)
     if noise > 0:
         thin = _thin.thin_pixels(core, seed, feather)
         if _thin.needed(d, thin, noise):

@@ -7,8 +7,13 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
+from .morph import _label_runs
+
 #: Pieces smaller than this (px) are not counted as pieces (their pixels still are).
 MIN_PIECE = 10
+#: Pieces not joined to the body smaller than this (px) are specks, dropped beside a shadow
+#: (:func:`without_specks`): bits of the shadow just over the threshold, 10–30 px, opaque.
+SPECK = 30
 _EIGHT = np.ones((3, 3), bool)
 
 
@@ -36,3 +41,21 @@ def library_pieces(lib, step: int = 1, min_px: int = MIN_PIECE) -> dict:
     got = np.array([detached(lib.crop(i)[..., 3], min_px) for i in range(0, lib.n, step)] or [(0, 0)], np.int64)
     return {"crops": len(range(0, lib.n, step)), "share": float(np.mean(got[:, 0] > 0)),
             "mean_pieces": float(got[:, 0].mean()), "median_px": float(np.median(got[:, 1]))}
+
+
+def without_specks(alpha: np.ndarray, min_px: int = SPECK) -> tuple[np.ndarray, bool]:
+    """``alpha`` with its specks at 0: the 8-connected components of α > 0 other
+    than the largest (the body) with fewer than ``min_px`` pixels; and whether
+    any was dropped (the same array when none was).
+
+    alpha : (h, w) float64 ndarray → (h, w) float64 ndarray, bool.
+    """
+    labels, sizes, _ = _label_runs(np.ascontiguousarray(alpha > 0), True, True)
+    if len(sizes) <= 2:
+        return alpha, False
+    speck = sizes < min_px
+    speck[0] = False
+    speck[1 + int(np.argmax(sizes[1:]))] = False
+    if not speck.any():
+        return alpha, False
+    return np.where(speck[labels], 0.0, alpha), True
