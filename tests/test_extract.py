@@ -79,6 +79,8 @@ def test_segment_is_components_of_the_cleaned_threshold():
 
 
 def test_difference_and_fused_matte_match_numpy_twins():
+    from videosprites.extraction.pieces import without_specks
+
     rng = np.random.default_rng(2)
     tested = 0
     for t in range(40):
@@ -101,11 +103,13 @@ def test_difference_and_fused_matte_match_numpy_twins():
         for shadow in (None, zone):
             got = _matte.matte(image, plate, d, core, 45, 90, 2, (3, 4), shadow=shadow, body=body)
             alpha = _alpha.soft_alpha(image, plate, d, core, 45, 90, 2, shadow=shadow, body=body)
+            if shadow is not None:  # beside a shadow, specks are dropped
+                alpha = without_specks(alpha)[0]
             ref = _matte.cutout(image, plate, alpha, (3, 4))
             assert got.origin == ref.origin and got.rgba.shape == ref.rgba.shape
             assert np.abs(got.rgba.astype(int) - ref.rgba).max() <= 1
             assert np.allclose(got.centroid, ref.centroid) and np.isclose(got.area, ref.area, rtol=1e-5)
-        inner = zone & core & (d > 0)
+        inner = zone & core & (d > 0) & (alpha > 0)
         assert np.allclose(alpha[inner], np.clip((np.minimum(1.0, d / body) - 0.5) / 0.5, 0, 1)[inner])
     assert tested > 10
 

@@ -91,35 +91,38 @@ def ridge(d: np.ndarray, grown: np.ndarray, radius: int, margin: float) -> np.nd
     the line from the pixel up the ramp fits under it, and neither does a
     plateau wider than the line in every direction (the body).
 
-    d : (h, w) uint8 (outside the array counts as 0); grown : (h, w) bool.
-    Computed on the box of ``grown`` padded by 2r (the opening there reads d
-    no farther): the whole array's answer.
+    d : (h, w) uint8; grown : (h, w) bool. The lines see only the array (the
+    erosion and the dilation take their extreme over the part of the line
+    inside it: an outside counted 0 made the up-ramp end of a shadow cut by
+    the array's edge a ridge). Computed on the box of ``grown`` padded by 2r
+    (the opening there reads d no farther), except at the array's edges.
     """
     return _ridge_kernel(np.ascontiguousarray(d), np.ascontiguousarray(grown, dtype=bool), int(radius),
                          float(margin))
 
 
 def ridge_reference(d: np.ndarray, grown: np.ndarray, radius: int, margin: float) -> np.ndarray:
-    """scipy twin of :func:`ridge` (the test oracle): ``ndimage.grey_opening`` by the four
-    line footprints on the whole array."""
+    """scipy twin of :func:`ridge` (the test oracle): ``ndimage.grey_erosion`` (outside
+    255) then ``grey_dilation`` (outside 0) by the four line footprints on the whole array."""
     from scipy import ndimage
 
     n = 2 * radius + 1
     lines = (np.ones((1, n), bool), np.ones((n, 1), bool), np.eye(n, dtype=bool), np.eye(n, dtype=bool)[::-1])
-    v = d.astype(np.int16)
-    opened = np.min([ndimage.grey_opening(v, footprint=f, mode="constant", cval=0) for f in lines], axis=0)
-    return grown & (v - opened >= margin)
+    opened = np.min([ndimage.grey_dilation(ndimage.grey_erosion(d, footprint=f, mode="constant", cval=255),
+                                           footprint=f, mode="constant", cval=0) for f in lines], axis=0)
+    return grown & (d.astype(np.int16) - opened >= margin)
 
 
 @numba.njit(cache=True, nogil=True)
 def _columns(src, radius, lowest):  # pragma: no cover - numba
     """(h, w) uint8: the min (``lowest``) or max of ``src`` over the 2r+1 rows around
-    each row, outside counting 0, by van Herk/Gil-Werman: running extremes forward
-    and backward within blocks of 2r+1 padded rows, three row operations a row
-    whatever r (whole rows at a time, so the loops vectorise)."""
+    each row that lie in the array, by van Herk/Gil-Werman: running extremes
+    forward and backward within blocks of 2r+1 rows padded with 255 (min) or 0
+    (max), three row operations a row whatever r (whole rows at a time, so the
+    loops vectorise)."""
     h, w = src.shape
     k, n = 2 * radius + 1, h + 2 * radius
-    fwd = np.zeros((n, w), np.uint8)
+    fwd = np.full((n, w), 255 if lowest else 0, np.uint8)
     fwd[radius:radius + h] = src
     bwd = fwd.copy()
     out = np.empty((h, w), np.uint8)
@@ -157,17 +160,11 @@ def _columns(src, radius, lowest):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, nogil=True)
-def _column_opening(src, radius):  # pragma: no cover - numba
-    """Grey opening of ``src`` by a vertical line of 2r+1 px, outside counting 0."""
-    return _columns(_columns(src, radius, True), radius, False)
-
-
-@numba.njit(cache=True, nogil=True)
-def _sheared(src, step):  # pragma: no cover - numba
+def _sheared(src, step, fill):  # pragma: no cover - numba
     """(h, w + h − 1) uint8 with row y of ``src`` moved right by y (``step`` 1) or by
-    h − 1 − y (−1), zeros elsewhere: the 45° (135°) diagonals become columns."""
+    h − 1 − y (−1), ``fill`` elsewhere: the 45° (135°) diagonals become columns."""
     h, w = src.shape
-    out = np.zeros((h, w + h - 1), np.uint8)
+    out = np.full((h, w + h - 1), fill, np.uint8)
     for y in range(h):
         s = y if step > 0 else h - 1 - y
         out[y, s:s + w] = src[y]
@@ -175,17 +172,27 @@ def _sheared(src, step):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, nogil=True)
+def _unsheared(sheared, step, w):  # pragma: no cover - numba
+    """The (h, w) array that :func:`_sheared` moved."""
+    h = sheared.shape[0]
+    out = np.empty((h, w), np.uint8)
+    for y in range(h):
+        s = y if step > 0 else h - 1 - y
+        out[y] = sheared[y, s:s + w]
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
 def _line_opening(src, radius):  # pragma: no cover - numba
     """(h, w) uint8: the least grey opening of ``src`` by a line of 2r+1 px at 0°, 90°,
-    45° and 135° (outside counting 0; a sheared diagonal's padding is 0 too)."""
+    45° and 135°, each line seeing only the array."""
     h, w = src.shape
-    low = np.minimum(_column_opening(src, radius), _column_opening(np.ascontiguousarray(src.T), radius).T)
+    low = _columns(_columns(src, radius, True), radius, False)
+    across = np.ascontiguousarray(src.T)
+    low = np.minimum(low, _columns(_columns(across, radius, True), radius, False).T)
     for step in (1, -1):
-        diag = _column_opening(_sheared(src, step), radius)
-        for y in range(h):
-            s = y if step > 0 else h - 1 - y
-            for x in range(w):
-                low[y, x] = min(low[y, x], diag[y, s + x])
+        eroded = _unsheared(_columns(_sheared(src, step, 255), radius, True), step, w)
+        low = np.minimum(low, _unsheared(_columns(_sheared(eroded, step, 0), radius, False), step, w))
     return low
 
 
