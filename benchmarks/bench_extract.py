@@ -17,7 +17,7 @@ import time
 import numpy as np
 
 from videosprites.extraction.extract import extract
-from videosprites.extraction.pieces import MIN_PIECE, library_pieces
+from videosprites.extraction.pieces import LARGE_PIECE, MIN_PIECE, library_pieces
 from videosprites.video import iter_frames
 
 from ._harness import DATA, in_child, row
@@ -160,9 +160,11 @@ def pieces_row() -> dict:
     return row("extract quality", f"{MOUSE[0]} --ignore 0,0,640,45: alpha pieces not joined to the body "
                f"(8-connected, ≥ {MIN_PIECE} px), all {pc['crops']} crops",
                f"{100 * pc['share']:.0f} % of crops with a piece, {pc['mean_pieces']:.1f} per crop, "
-               f"median {pc['median_px']:.0f} px detached",
-               notes="the tail cut where it crosses the mouse's shadow, and specks: a loose bar beside "
-                     "the body in renders (docs/how-it-works.md)")
+               f"median {pc['median_px']:.0f} px detached; {100 * pc['share_large']:.0f} % with one "
+               f"≥ {LARGE_PIECE} px", "before the tail ridge (50bb8ed): 93 %, 2.7, 550 px; 76 % ≥ 100 px",
+               "target ≤ 36 % (before the shadow-rim un-mixing)",
+               notes="what is left: tails whose base is as light as the shadow beside the body "
+                     "(docs/how-it-works.md, the tail on the shadow)")
 
 
 def quality_rows(quick: bool) -> list[dict]:

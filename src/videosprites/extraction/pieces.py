@@ -11,6 +11,8 @@ from .morph import _label_runs
 
 #: Pieces smaller than this (px) are not counted as pieces (their pixels still are).
 MIN_PIECE = 10
+#: Pieces of at least this (px) are counted apart: a tail segment rather than a speck.
+LARGE_PIECE = 100
 #: Pieces not joined to the body smaller than this (px) are specks, dropped beside a shadow
 #: (:func:`without_specks`): bits of the shadow just over the threshold, 10–30 px, opaque.
 SPECK = 30
@@ -34,13 +36,17 @@ def detached(alpha: np.ndarray, min_px: int = MIN_PIECE) -> tuple[int, int]:
     return int((others >= min_px).sum()), int(others.sum())
 
 
-def library_pieces(lib, step: int = 1, min_px: int = MIN_PIECE) -> dict:
+def library_pieces(lib, step: int = 1, min_px: int = MIN_PIECE, large: int = LARGE_PIECE) -> dict:
     """:func:`detached` over every ``step``-th sample of a
     :class:`~videosprites.library.SpriteLibrary`: the share of crops with a
-    piece, the mean number of pieces per crop and the median detached px."""
-    got = np.array([detached(lib.crop(i)[..., 3], min_px) for i in range(0, lib.n, step)] or [(0, 0)], np.int64)
+    piece, the mean number of pieces per crop, the median detached px, and
+    the share of crops with a piece of at least ``large`` px (a tail, not a
+    speck)."""
+    got = np.array([detached(lib.crop(i)[..., 3], min_px) + detached(lib.crop(i)[..., 3], large)[:1]
+                    for i in range(0, lib.n, step)] or [(0, 0, 0)], np.int64)
     return {"crops": len(range(0, lib.n, step)), "share": float(np.mean(got[:, 0] > 0)),
-            "mean_pieces": float(got[:, 0].mean()), "median_px": float(np.median(got[:, 1]))}
+            "mean_pieces": float(got[:, 0].mean()), "median_px": float(np.median(got[:, 1])),
+            "share_large": float(np.mean(got[:, 2] > 0))}
 
 
 def without_specks(alpha: np.ndarray, min_px: int = SPECK) -> tuple[np.ndarray, bool]:

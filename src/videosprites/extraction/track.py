@@ -210,7 +210,9 @@ class Tracker:
             return None
         core, strong = _matte.core_and_strong(labels, ids[j], d, self.threshold, STRONG)
         grown = _morph.grow(d, labels, ids[j], self.low)
-        ridge = _thin.ridge(d, grown, _thin.RIDGE, self.lo) if self.shadowed else None  # a tail on the shadow
+        # a tail on the shadow: made where this frame may be (or be the first) seen to cast one
+        casting = self.banded + 1 >= SHADOWED and 2 * (self.banded + 1) >= self.searched + 1
+        ridge = _thin.ridge(d, grown, _thin.RIDGE, self.lo) if casting else None
         mask, shadow, _ = _morph.keep_and_shadow(grown, strong, core, self.feather, BROAD, ridge)
         ref = self.reference
         n, (ya, yb, xa, xb), kept, body = mask_stats(mask, strong, core, d)
@@ -243,9 +245,8 @@ class Tracker:
         :attr:`shadowed`). The rim: the
         pixels within 2·``feather`` + 1 px of the outside of ``mask`` (the
         shadow beside the body passes the strong threshold that far in), but
-        not within 1 px of the ``ridge`` (:func:`videosprites.extraction.thin.ridge`;
-        None when it was not made, in the frame where the object is first seen
-        to cast a shadow: a tail as faint as
+        not within 1 px of the ``ridge`` (:func:`videosprites.extraction.thin.ridge`,
+        made wherever the object may cast a shadow: a tail as faint as
         the shadow, or fainter, standing above it stays; exempting the core's
         thin parts instead left the tail's base cut where tail and shadow
         together are broad, and kept bits of shadow over the threshold as
@@ -255,8 +256,6 @@ class Tracker:
         if not self.shadowed:
             return None
         rim = ~_morph.square_filter(mask, 2 * self.feather + 1, dilate=False)
-        if ridge is None:
-            return rim
         return rim & ~_morph.square_filter(ridge, 1, dilate=True)
 
     def touches(self, cut: _matte.Cutout, box, *, inner: bool) -> bool:
