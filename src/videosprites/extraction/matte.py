@@ -263,8 +263,10 @@ def matte(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.ndarray,
     alpha, (area, mx, my), (x0, y0, x1, y1) = soft_alpha_moments(image, plate, d, core, seed, lo, hi, feather, lut,
                                                                 shadow, body)
     if shadow is not None:  # bits of the shadow over the threshold beside the body: specks
-        alpha, dropped = _pieces.without_specks(alpha)
+        box = np.s_[int(y0):int(y1) + 1, int(x0):int(x1) + 1]
+        kept, dropped = _pieces.without_specks(alpha[box])
         if dropped:
+            alpha[box] = kept
             (area, mx, my), (x0, y0, x1, y1) = _moments(alpha)
     if noise > 0:
         thin = _thin.thin_pixels(core, seed, feather)

@@ -185,14 +185,19 @@ def _unsheared(sheared, step, w):  # pragma: no cover - numba
 @numba.njit(cache=True, nogil=True)
 def _line_opening(src, radius):  # pragma: no cover - numba
     """(h, w) uint8: the least grey opening of ``src`` by a line of 2r+1 px at 0°, 90°,
-    45° and 135°, each line seeing only the array."""
+    45° and 135°, each line seeing only the array (a sheared diagonal's padding is
+    255 for the erosion, then 0 for the dilation)."""
     h, w = src.shape
     low = _columns(_columns(src, radius, True), radius, False)
     across = np.ascontiguousarray(src.T)
     low = np.minimum(low, _columns(_columns(across, radius, True), radius, False).T)
     for step in (1, -1):
-        eroded = _unsheared(_columns(_sheared(src, step, 255), radius, True), step, w)
-        low = np.minimum(low, _unsheared(_columns(_sheared(eroded, step, 0), radius, False), step, w))
+        eroded = _columns(_sheared(src, step, 255), radius, True)
+        for y in range(h):
+            s = y if step > 0 else h - 1 - y
+            eroded[y, :s] = 0
+            eroded[y, s + w:] = 0
+        low = np.minimum(low, _unsheared(_columns(eroded, radius, False), step, w))
     return low
 
 
