@@ -113,49 +113,43 @@ def ridge_reference(d: np.ndarray, grown: np.ndarray, radius: int, margin: float
     return grown & (d.astype(np.int16) - opened >= margin)
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _extreme_rows(a, b, out, lowest):  # pragma: no cover - numba
+    """out = min(a, b) (``lowest``) or max(a, b), element-wise, of three (w,) rows."""
+    if lowest:
+        for x in range(len(out)):
+            out[x] = min(a[x], b[x])
+    else:
+        for x in range(len(out)):
+            out[x] = max(a[x], b[x])
+
+
 @numba.njit(cache=True, nogil=True)
 def _columns(src, radius, lowest):  # pragma: no cover - numba
     """(h, w) uint8: the min (``lowest``) or max of ``src`` over the 2r+1 rows around
     each row that lie in the array, by van Herk/Gil-Werman: running extremes
-    forward and backward within blocks of 2r+1 rows padded with 255 (min) or 0
-    (max), three row operations a row whatever r (whole rows at a time, so the
-    loops vectorise)."""
+    forward and backward within blocks of 2r+1 rows of ``src`` padded by r rows
+    of 255 (min) or 0 (max) each side, three row operations a row whatever r
+    (whole rows at a time, so the loops vectorise; the padding is not copied)."""
     h, w = src.shape
     k, n = 2 * radius + 1, h + 2 * radius
-    fwd = np.full((n, w), 255 if lowest else 0, np.uint8)
-    fwd[radius:radius + h] = src
-    bwd = fwd.copy()
+    neutral = np.full(w, 255 if lowest else 0, np.uint8)
+    fwd, bwd = np.empty((n, w), np.uint8), np.empty((n, w), np.uint8)
+    for i in range(n):
+        row = src[i - radius] if radius <= i < radius + h else neutral
+        if i % k:
+            _extreme_rows(fwd[i - 1], row, fwd[i], lowest)
+        else:
+            fwd[i] = row
+    for i in range(n - 1, -1, -1):
+        row = src[i - radius] if radius <= i < radius + h else neutral
+        if i % k != k - 1 and i < n - 1:
+            _extreme_rows(bwd[i + 1], row, bwd[i], lowest)
+        else:
+            bwd[i] = row
     out = np.empty((h, w), np.uint8)
-    if lowest:
-        for i in range(1, n):
-            if i % k:
-                a, b = fwd[i], fwd[i - 1]
-                for x in range(w):
-                    a[x] = min(a[x], b[x])
-        for i in range(n - 2, -1, -1):
-            if i % k != k - 1:
-                a, b = bwd[i], bwd[i + 1]
-                for x in range(w):
-                    a[x] = min(a[x], b[x])
-        for y in range(h):
-            a, b, o = bwd[y], fwd[y + 2 * radius], out[y]
-            for x in range(w):
-                o[x] = min(a[x], b[x])
-    else:
-        for i in range(1, n):
-            if i % k:
-                a, b = fwd[i], fwd[i - 1]
-                for x in range(w):
-                    a[x] = max(a[x], b[x])
-        for i in range(n - 2, -1, -1):
-            if i % k != k - 1:
-                a, b = bwd[i], bwd[i + 1]
-                for x in range(w):
-                    a[x] = max(a[x], b[x])
-        for y in range(h):
-            a, b, o = bwd[y], fwd[y + 2 * radius], out[y]
-            for x in range(w):
-                o[x] = max(a[x], b[x])
+    for y in range(h):
+        _extreme_rows(bwd[y], fwd[y + 2 * radius], out[y], lowest)
     return out
 
 
@@ -189,8 +183,8 @@ def _line_opening(src, radius):  # pragma: no cover - numba
     255 for the erosion, then 0 for the dilation)."""
     h, w = src.shape
     low = _columns(_columns(src, radius, True), radius, False)
-    across = np.ascontiguousarray(src.T)
-    low = np.minimum(low, _columns(_columns(across, radius, True), radius, False).T)
+    across = _columns(_columns(np.ascontiguousarray(src.T), radius, True), radius, False)
+    low = np.minimum(low, np.ascontiguousarray(across.T))  # contiguous: a strided minimum took 4× longer
     for step in (1, -1):
         eroded = _columns(_sheared(src, step, 255), radius, True)
         for y in range(h):
@@ -210,13 +204,15 @@ def _ridge_kernel(d, grown, radius, margin):  # pragma: no cover - numba
         for x in range(w):
             if grown[y, x]:
                 y0, x0, y1, x1 = min(y0, y), min(x0, x), max(y1, y), max(x1, x)
-    if y1 < 0:
+    if y1 < 0 or margin > 255:
         return out
     pad = 2 * radius
     y0, x0, y1, x1 = max(0, y0 - pad), max(0, x0 - pad), min(h, y1 + pad + 1), min(w, x1 + pad + 1)
     box = d[y0:y1, x0:x1].copy()
-    opened = _line_opening(box, radius)
+    top = box - _line_opening(box, radius)  # ≥ 0: an opening lies under d
+    least = np.uint8(min(max(np.ceil(margin), 0.0), 255.0))  # t ≥ margin for integer t
     for y in range(y1 - y0):
+        row, keep, dst = top[y], grown[y0 + y, x0:x1], out[y0 + y, x0:x1]
         for x in range(x1 - x0):
-            out[y0 + y, x0 + x] = grown[y0 + y, x0 + x] and box[y, x] - float(opened[y, x]) >= margin
+            dst[x] = keep[x] & (row[x] >= least)
     return out
