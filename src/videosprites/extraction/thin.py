@@ -82,10 +82,13 @@ RIDGE = 7   # px: a ridge of the difference narrower than a line of 2·RIDGE + 1
 
 
 def ridge(d: np.ndarray, grown: np.ndarray, radius: int, margin: float) -> np.ndarray:
-    """(h, w) bool: the pixels of ``grown`` where the difference stands at least
-    ``margin`` above its grey opening by a line of 2r+1 px, in whichever of the
-    four directions (0°, 90°, 45°, 135°) gives the lowest opening: d − min_θ
-    (d ⊖ L_θ) ⊕ L_θ, the white top-hat by lines. A ridge narrower than the
+    """(h, w) bool: the pixels of ``grown`` where the difference stands above its
+    grey opening by a line of 2r+1 px, in whichever of the four directions
+    (0°, 90°, 45°, 135°) gives the lowest opening — the white top-hat by lines
+    t = d − min_θ (d ⊖ L_θ) ⊕ L_θ — by hysteresis: t ≥ ``margin``, or t ≥ ¾
+    ``margin`` within r px of such a pixel through such pixels (r steps of a
+    3×3 dilation; the tail's base, where it meets the body's shadow, stands
+    only 15–20 levels above it). A ridge narrower than the
     line across it (a tail lying on the shadow it crosses) stands above it; a
     ramp (the shadow falling off from the body, however strong) does not, since
     the line from the pixel up the ramp fits under it, and neither does a
@@ -110,7 +113,12 @@ def ridge_reference(d: np.ndarray, grown: np.ndarray, radius: int, margin: float
     lines = (np.ones((1, n), bool), np.ones((n, 1), bool), np.eye(n, dtype=bool), np.eye(n, dtype=bool)[::-1])
     opened = np.min([ndimage.grey_dilation(ndimage.grey_erosion(d, footprint=f, mode="constant", cval=255),
                                            footprint=f, mode="constant", cval=0) for f in lines], axis=0)
-    return grown & (d.astype(np.int16) - opened >= margin)
+    top = d.astype(np.int16) - opened
+    weak = grown & (top >= 0.75 * margin)
+    out = weak & (top >= margin)
+    for _ in range(radius):
+        out = ndimage.binary_dilation(out, np.ones((3, 3), bool)) & weak
+    return out
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -211,8 +219,15 @@ def _ridge_kernel(d, grown, radius, margin):  # pragma: no cover - numba
     box = d[y0:y1, x0:x1].copy()
     top = box - _line_opening(box, radius)  # ≥ 0: an opening lies under d
     least = np.uint8(min(max(np.ceil(margin), 0.0), 255.0))  # t ≥ margin for integer t
+    weak_least = np.uint8(min(max(np.ceil(0.75 * margin), 0.0), 255.0))
+    weak = np.zeros(box.shape, np.bool_)
+    sure = np.zeros(box.shape, np.bool_)
     for y in range(y1 - y0):
-        row, keep, dst = top[y], grown[y0 + y, x0:x1], out[y0 + y, x0:x1]
+        row, keep = top[y], grown[y0 + y, x0:x1]
         for x in range(x1 - x0):
-            dst[x] = keep[x] & (row[x] >= least)
+            weak[y, x] = keep[x] & (row[x] >= weak_least)
+            sure[y, x] = keep[x] & (row[x] >= least)
+    for _ in range(radius):
+        sure = _square(sure, 1, True) & weak
+    out[y0:y1, x0:x1] = sure
     return out
