@@ -298,13 +298,13 @@ def _kept(labels, sizes, boxes, min_area):
 
 
 def keep_edges_and_thin_parts(grown: np.ndarray, strong: np.ndarray, core: np.ndarray, edge: int,
-                              broad: int) -> np.ndarray:
+                              broad: int, ridge: np.ndarray | None = None) -> np.ndarray:
     """:func:`keep_and_shadow`'s mask alone."""
-    return keep_and_shadow(grown, strong, core, edge, broad)[0]
+    return keep_and_shadow(grown, strong, core, edge, broad, ridge)[0]
 
 
 def keep_and_shadow(grown: np.ndarray, strong: np.ndarray, core: np.ndarray, edge: int,
-                    broad: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                    broad: int, ridge: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Limit a hysteresis-grown mask to what the object can be: its strong
     pixels, a soft edge of ``edge`` px around them, thin parts (a tail, a leg)
     and low-contrast patches the object encloses — but not a *broad* faint
@@ -316,7 +316,10 @@ def keep_and_shadow(grown: np.ndarray, strong: np.ndarray, core: np.ndarray, edg
     a (2·broad+1)² square, i.e. lies in a faint region at least that wide. Broad regions that touch a pixel
     outside ``grown`` are dropped, with whatever is then cut off from the
     confident ``core`` (a tail over the threshold whose base lies in the
-    shadow stays; the tail's own fainter shadow goes).
+    shadow stays; the tail's own fainter shadow goes). The ``ridge`` pixels
+    (:func:`videosprites.extraction.thin.ridge`: a tail standing above the
+    shadow it crosses, where tail and shadow together are broad) are thin
+    parts too.
 
     Parameters
     ----------
@@ -324,15 +327,17 @@ def keep_and_shadow(grown: np.ndarray, strong: np.ndarray, core: np.ndarray, edg
     strong : (h, w) bool ndarray, the object's high-contrast pixels (⊂ core).
     core : (h, w) bool ndarray, its pixels over the mask threshold (⊂ grown).
     edge, broad : radii in px.
+    ridge : (h, w) bool ndarray or None (none), more thin parts.
 
     Returns
     -------
     mask : (h, w) bool ndarray ⊂ grown, ⊇ strong.
     shadow : (h, w) bool ndarray, the dropped broad bands (⊂ grown, disjoint from mask).
-    thin : (h, w) bool ndarray, the thin parts of ``core`` (narrower than 2·broad+1).
+    thin : (h, w) bool ndarray, the thin parts of ``core`` (narrower than 2·broad+1) and the ``ridge`` in ``grown``.
     """
-    grown, strong, core = (np.ascontiguousarray(m, dtype=bool) for m in (grown, strong, core))
-    return _keep_kernel(grown, strong, core, int(edge), int(broad))
+    extra = np.zeros(grown.shape, bool) if ridge is None else ridge
+    grown, strong, core, extra = (np.ascontiguousarray(m, dtype=bool) for m in (grown, strong, core, extra))
+    return _keep_kernel(grown, strong, core, extra, int(edge), int(broad))
 
 
 @numba.njit(cache=True, nogil=True)
@@ -405,7 +410,7 @@ def _paste(dst, y0, x0, src):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, nogil=True)
-def _keep_kernel(grown, strong, core, edge, broad):  # pragma: no cover - numba
+def _keep_kernel(grown, strong, core, ridge, edge, broad):  # pragma: no cover - numba
     """:func:`keep_edges_and_thin_parts` on the box of ``grown`` plus 2 px (all
     three masks are empty outside it, so the square filters, whose outside
     counts as 0, and the flood fills give the whole array's answer): the
@@ -423,12 +428,12 @@ def _keep_kernel(grown, strong, core, edge, broad):  # pragma: no cover - numba
     y0, y1, x0, x1 = max(y0 - 2, 0), min(y1 + 3, h), max(x0 - 2, 0), min(x1 + 3, w)
     g, c = _crop(grown, y0, y1, x0, x1), _crop(core, y0, y1, x0, x1)
     shape, n = g.shape, g.size
-    gf, cf = g.ravel(), c.ravel()
+    gf, cf, rf = g.ravel(), c.ravel(), _crop(ridge, y0, y1, x0, x1).ravel()
     opened = _square(_square(c, broad, False), broad, True).ravel()
     near = _square(_crop(strong, y0, y1, x0, x1), edge, True).ravel()
     thin_core, faint, outside = np.empty(n, np.bool_), np.empty(n, np.bool_), np.empty(n, np.bool_)
     for i in range(n):
-        thin_core[i] = cf[i] & ~opened[i]
+        thin_core[i] = (cf[i] & ~opened[i]) | (rf[i] & gf[i])
         faint[i] = gf[i] & ~near[i] & ~thin_core[i]
         outside[i] = ~gf[i]
     _paste(thin, y0, x0, thin_core.reshape(shape))
@@ -452,13 +457,14 @@ def _keep_kernel(grown, strong, core, edge, broad):  # pragma: no cover - numba
 
 
 def keep_edges_and_thin_parts_reference(grown: np.ndarray, strong: np.ndarray, core: np.ndarray, edge: int,
-                              broad: int) -> np.ndarray:
+                                        broad: int, ridge: np.ndarray | None = None) -> np.ndarray:
     """numpy/scipy twin of :func:`keep_edges_and_thin_parts` (the test oracle):
     labellings and ``np.isin`` instead of flood fills."""
     def opened(mask):
         return square_filter(square_filter(mask, broad, dilate=False), broad, dilate=True) & mask
 
-    faint = grown & ~square_filter(strong, edge, dilate=True) & ~(core & ~opened(core))  # thin core parts stay
+    thin = (core & ~opened(core)) | (grown & (False if ridge is None else ridge))  # thin core parts stay
+    faint = grown & ~square_filter(strong, edge, dilate=True) & ~thin
     wide = opened(faint)
     if not wide.any():
         return grown
