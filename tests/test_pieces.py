@@ -11,7 +11,7 @@ from videosprites.extraction.pieces import SPECK, detached, without_specks
 
 
 def test_ridge_matches_the_scipy_line_openings_on_random_data():
-    """thin.ridge (van Herk openings on the box of ``grown``) against
+    """thin.ridge (flat doubling passes on the padded box of ``grown``, a breadth-first hysteresis) against
     ndimage.grey_opening by the four line footprints on the whole array."""
     rng = np.random.default_rng(7)
     found = 0

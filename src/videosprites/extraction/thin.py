@@ -17,7 +17,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from .morph import _square, square_filter
+from .morph import _box_of, _crop, _square, square_filter
 
 MIN_THIN = 10   # thin pixels below which no solve is worth it
 SNR = 4.0       # median thin-pixel difference over the noise σ below which the part is "faint"
@@ -123,7 +123,7 @@ def ridge_reference(d: np.ndarray, grown: np.ndarray, radius: int, margin: float
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def _extreme_rows(a, b, out, lowest):  # pragma: no cover - numba
-    """out = min(a, b) (``lowest``) or max(a, b), element-wise, of three (w,) rows."""
+    """out = min(a, b) (``lowest``) or max(a, b), element-wise, of three 1-d views."""
     if lowest:
         for x in range(len(out)):
             out[x] = min(a[x], b[x])
@@ -133,73 +133,58 @@ def _extreme_rows(a, b, out, lowest):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, nogil=True)
-def _columns(src, radius, lowest):  # pragma: no cover - numba
-    """(h, w) uint8: the min (``lowest``) or max of ``src`` over the 2r+1 rows around
-    each row that lie in the array, by van Herk/Gil-Werman: running extremes
-    forward and backward within blocks of 2r+1 rows of ``src`` padded by r rows
-    of 255 (min) or 0 (max) each side, three row operations a row whatever r
-    (whole rows at a time, so the loops vectorise; the padding is not copied)."""
-    h, w = src.shape
-    k, n = 2 * radius + 1, h + 2 * radius
-    neutral = np.full(w, 255 if lowest else 0, np.uint8)
-    fwd, bwd = np.empty((n, w), np.uint8), np.empty((n, w), np.uint8)
-    for i in range(n):
-        row = src[i - radius] if radius <= i < radius + h else neutral
-        if i % k:
-            _extreme_rows(fwd[i - 1], row, fwd[i], lowest)
-        else:
-            fwd[i] = row
-    for i in range(n - 1, -1, -1):
-        row = src[i - radius] if radius <= i < radius + h else neutral
-        if i % k != k - 1 and i < n - 1:
-            _extreme_rows(bwd[i + 1], row, bwd[i], lowest)
-        else:
-            bwd[i] = row
-    out = np.empty((h, w), np.uint8)
-    for y in range(h):
-        _extreme_rows(bwd[y], fwd[y + 2 * radius], out[y], lowest)
-    return out
-
-
-@numba.njit(cache=True, nogil=True)
-def _sheared(src, step, fill):  # pragma: no cover - numba
-    """(h, w + h − 1) uint8 with row y of ``src`` moved right by y (``step`` 1) or by
-    h − 1 − y (−1), ``fill`` elsewhere: the 45° (135°) diagonals become columns."""
-    h, w = src.shape
-    out = np.full((h, w + h - 1), fill, np.uint8)
-    for y in range(h):
-        s = y if step > 0 else h - 1 - y
-        out[y, s:s + w] = src[y]
-    return out
-
-
-@numba.njit(cache=True, nogil=True)
-def _unsheared(sheared, step, w):  # pragma: no cover - numba
-    """The (h, w) array that :func:`_sheared` moved."""
-    h = sheared.shape[0]
-    out = np.empty((h, w), np.uint8)
-    for y in range(h):
-        s = y if step > 0 else h - 1 - y
-        out[y] = sheared[y, s:s + w]
-    return out
+def _along(p, step, n, lowest):  # pragma: no cover - numba
+    """Flat uint8: the min (``lowest``) or max of p[j], p[j + step], …, p[j + (n − 1)·step],
+    valid for j < len(p) − (n − 1)·step (garbage beyond), by doubling: the extreme over 2L
+    is that of two over L, L·step apart, so ⌈log₂ n⌉ + 1 flat passes on shifted views
+    (4 for n = 15) that vectorise, whatever the line's direction in the padded image."""
+    size, cur, length = len(p), p, 1
+    while length < n:
+        reach = min(length, n - length)  # the last pass overlaps the previous extent
+        m = max(size - (length + reach - 1) * step, 0)
+        nxt = np.empty(size, np.uint8)
+        _extreme_rows(cur[:m], cur[reach * step:reach * step + m], nxt[:m], lowest)
+        cur, length = nxt, length + reach
+    return cur
 
 
 @numba.njit(cache=True, nogil=True)
 def _line_opening(src, radius):  # pragma: no cover - numba
     """(h, w) uint8: the least grey opening of ``src`` by a line of 2r+1 px at 0°, 90°,
-    45° and 135°, each line seeing only the array (a sheared diagonal's padding is
-    255 for the erosion, then 0 for the dilation)."""
+    45° and 135°, each line seeing only the array. The image is padded by r px of 255
+    (the erosion's neutral), flattened, and each direction is one flat step (1, W, W + 1,
+    W − 1 for a padded width W: the padding keeps a line from wrapping into the next
+    row); the eroded image is pasted into padding of 0 (the dilation's neutral)."""
     h, w = src.shape
-    low = _columns(_columns(src, radius, True), radius, False)
-    across = _columns(_columns(np.ascontiguousarray(src.T), radius, True), radius, False)
-    low = np.minimum(low, np.ascontiguousarray(across.T))  # contiguous: a strided minimum took 4× longer
-    for step in (1, -1):
-        eroded = _columns(_sheared(src, step, 255), radius, True)
+    pad, n = radius, 2 * radius + 1
+    wide = w + 2 * pad
+    size = (h + 2 * pad) * wide
+    padded, eroded = np.full(size, 255, np.uint8), np.zeros(size, np.uint8)
+    for y in range(h):
+        row, at = src[y], padded[(y + pad) * wide + pad:(y + pad) * wide + pad + w]
+        for x in range(w):
+            at[x] = row[x]
+    low = np.empty((h, w), np.uint8)
+    first = True
+    for step in (1, wide, wide + 1, wide - 1):
+        back = radius * step  # the line's start from its centre
+        e = _along(padded, step, n, True)
         for y in range(h):
-            s = y if step > 0 else h - 1 - y
-            eroded[y, :s] = 0
-            eroded[y, s + w:] = 0
-        low = np.minimum(low, _unsheared(_columns(eroded, radius, False), step, w))
+            c = (y + pad) * wide + pad
+            got, at = e[c - back:c - back + w], eroded[c:c + w]
+            for x in range(w):
+                at[x] = got[x]
+        opened = _along(eroded, step, n, False)
+        for y in range(h):
+            c = (y + pad) * wide + pad - back
+            got, row = opened[c:c + w], low[y]
+            if first:
+                for x in range(w):
+                    row[x] = got[x]
+            else:
+                for x in range(w):
+                    row[x] = min(row[x], got[x])
+        first = False
     return low
 
 
@@ -207,27 +192,46 @@ def _line_opening(src, radius):  # pragma: no cover - numba
 def _ridge_kernel(d, grown, radius, margin):  # pragma: no cover - numba
     h, w = d.shape
     out = np.zeros((h, w), np.bool_)
-    y0, x0, y1, x1 = h, w, -1, -1
-    for y in range(h):
-        for x in range(w):
-            if grown[y, x]:
-                y0, x0, y1, x1 = min(y0, y), min(x0, x), max(y1, y), max(x1, x)
+    y0, x0, y1, x1 = _box_of(grown)
     if y1 < 0 or margin > 255:
         return out
     pad = 2 * radius
     y0, x0, y1, x1 = max(0, y0 - pad), max(0, x0 - pad), min(h, y1 + pad + 1), min(w, x1 + pad + 1)
-    box = d[y0:y1, x0:x1].copy()
-    top = box - _line_opening(box, radius)  # ≥ 0: an opening lies under d
+    bh, bw = y1 - y0, x1 - x0
+    box = _crop(d, y0, y1, x0, x1)
+    low = _line_opening(box, radius)
     least = np.uint8(min(max(np.ceil(margin), 0.0), 255.0))  # t ≥ margin for integer t
     weak_least = np.uint8(min(max(np.ceil(0.75 * margin), 0.0), 255.0))
-    weak = np.zeros(box.shape, np.bool_)
-    sure = np.zeros(box.shape, np.bool_)
-    for y in range(y1 - y0):
-        row, keep = top[y], grown[y0 + y, x0:x1]
-        for x in range(x1 - x0):
-            weak[y, x] = keep[x] & (row[x] >= weak_least)
-            sure[y, x] = keep[x] & (row[x] >= least)
+    # hysteresis: r steps of a 3×3 dilation inside ``weak`` reach the weak pixels at an
+    # 8-connected distance ≤ r through weak pixels from a sure one: a breadth-first search
+    weak, sure = np.zeros(bh * bw, np.bool_), np.zeros(bh * bw, np.bool_)
+    queue, tail = np.empty(bh * bw, np.int64), 0
+    for y in range(bh):
+        row, opened, keep = box[y], low[y], grown[y0 + y, x0:x1]
+        for x in range(bw):
+            top = row[x] - opened[x]  # ≥ 0: an opening lies under d
+            if keep[x] and top >= weak_least:
+                weak[y * bw + x] = True
+                if top >= least:
+                    sure[y * bw + x] = True
+                    queue[tail] = y * bw + x
+                    tail += 1
+    head = 0
     for _ in range(radius):
-        sure = _square(sure, 1, True) & weak
-    out[y0:y1, x0:x1] = sure
+        end = tail
+        while head < end:
+            i = queue[head]
+            head += 1
+            y, x = i // bw, i % bw
+            for yy in range(max(y - 1, 0), min(y + 2, bh)):
+                for xx in range(max(x - 1, 0), min(x + 2, bw)):
+                    j = yy * bw + xx
+                    if weak[j] and not sure[j]:
+                        sure[j] = True
+                        queue[tail] = j
+                        tail += 1
+    for y in range(bh):
+        row, got = out[y0 + y, x0:x1], sure[y * bw:(y + 1) * bw]
+        for x in range(bw):
+            row[x] = got[x]
     return out
