@@ -4,10 +4,11 @@ the area, IoU and PSNR figures do not (a matte can score well on all three
 and still show the mouse's tail as a loose bar beside its body)."""
 from __future__ import annotations
 
+import numba
 import numpy as np
 from scipy import ndimage
 
-from .morph import _label_runs
+from .morph import _find_root, _runs, _union_runs
 
 #: Pieces smaller than this (px) are not counted as pieces (their pixels still are).
 MIN_PIECE = 10
@@ -56,12 +57,37 @@ def without_specks(alpha: np.ndarray, min_px: int = SPECK) -> tuple[np.ndarray, 
 
     alpha : (h, w) float64 ndarray → (h, w) float64 ndarray, bool.
     """
-    labels, sizes, _ = _label_runs(np.ascontiguousarray(alpha > 0), True, True)
-    if len(sizes) <= 2:
+    drop, any_speck = _speck_kernel(np.ascontiguousarray(alpha > 0), int(min_px))
+    if not any_speck:
         return alpha, False
-    speck = sizes < min_px
-    speck[0] = False
-    speck[1 + int(np.argmax(sizes[1:]))] = False
-    if not speck.any():
-        return alpha, False
-    return np.where(speck[labels], 0.0, alpha), True
+    return np.where(drop, 0.0, alpha), True
+
+
+@numba.njit(cache=True, nogil=True)
+def _speck_kernel(mask, min_px):  # pragma: no cover - numba
+    """((h, w) bool, bool): the pixels of the 8-connected components of ``mask``
+    under ``min_px`` other than the largest (the first in raster order among
+    equals, as ``np.argmax`` over scipy's labels), and whether there are any.
+    Sizes are summed over the runs' union-find roots (:func:`videosprites.extraction.morph._union_runs`)
+    and only the dropped runs are written: no labels image (its scatter and the
+    gather through it were most of the labelling's time)."""
+    runs = _runs(mask, True)
+    parent = _union_runs(runs, True)
+    n = len(runs)
+    sizes = np.zeros(n, np.int64)
+    for r in range(n):
+        sizes[_find_root(parent, r)] += runs[r, 2] - runs[r, 1]
+    body = -1
+    for r in range(n):  # roots in raster order of their first pixel; the first largest
+        if parent[r] == r and (body < 0 or sizes[r] > sizes[body]):
+            body = r
+    drop = np.zeros(mask.shape, np.bool_)
+    found = False
+    for r in range(n):
+        root = _find_root(parent, r)
+        if root != body and sizes[root] < min_px:
+            found = True
+            row = drop[runs[r, 0], runs[r, 1]:runs[r, 2]]
+            for x in range(len(row)):
+                row[x] = True
+    return drop, found
