@@ -36,3 +36,23 @@ def test_warm_up_gray_clip_takes_extracts_gray_path(tmp_path):
     warmup.gray_copy(tmp_path / "fish.mp4", tmp_path / "gray.mp4")
     assert extract(tmp_path / "gray.mp4", tmp_path / "g").params["gray"] is True
     assert extract(tmp_path / "fish.mp4", tmp_path / "c").params["gray"] is False
+
+
+def test_warm_up_shadow_path_compiles_what_a_shadowed_object_needs():
+    """After the warm-up's shadow path, a tracker on a shadow-casting object (a
+    box of the frame in a bigger plate) compiles no new specialisation of the
+    shadow-only kernels (the ridge, the rim's square filter, the speck drop)."""
+    from videosprites.extraction import morph, pieces, thin
+    from videosprites.extraction.track import SHADOWED, Tracker
+
+    kernels = (thin._ridge_kernel, morph._square, pieces._speck_kernel)
+    warmup.shadow_path()
+    before = [len(k.signatures) for k in kernels]
+    assert min(before) >= 1
+    frame = np.full((260, 360), 180, np.uint8)
+    frame[10:250, 20:340] = warmup.shadowed_frame()
+    tracker = Tracker(np.full(frame.shape, 180, np.uint8), threshold=40, noise=1.5, feather=3)
+    for _ in range(SHADOWED + 2):
+        tracker.step(frame)
+    assert tracker.shadowed
+    assert [len(k.signatures) for k in kernels] == before

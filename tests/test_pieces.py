@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
+from videosprites import warmup
 from videosprites.extraction import morph, thin
 from videosprites.extraction.pieces import SPECK, detached, without_specks
 
@@ -103,11 +104,8 @@ def test_a_tail_crossing_its_body_s_shadow_stays_joined():
     yy, xx = np.mgrid[:240, :320].astype(float)
     r = np.hypot((yy - 100) / 22, (xx - 100) / 34)   # body: r ≤ 1
     out = (r - 1) * 28                                # ≈ px outside the body
-    floor = 180 * np.clip(0.55 + 0.45 * out / 16, 0.55, 1.0)
     tail = (np.abs(yy - 100) <= 2) & (xx > 125) & (xx < 200)
-    frame = np.where(tail, np.minimum(floor - 25, 120), floor)
-    frame[r <= 1] = 20
-    frame = np.rint(frame).astype(np.uint8)
+    frame = warmup.shadowed_frame()  # the warm-up's shadow path steps a tracker over it too
     tr = Tracker(np.full((240, 320), 180, np.uint8), threshold=40, noise=1.5, feather=3)
     for _ in range(12):  # a shadow is taken for one after SHADOWED frames with it
         step = tr.step(frame)
