@@ -117,3 +117,19 @@ def test_a_tail_crossing_its_body_s_shadow_stays_joined():
     assert a[tail & (xx > 160) & (np.abs(yy - 100) <= 1)].min() > 0.9
     away = (out > 2) & (np.abs(yy - 100) > 6)
     assert not (a[away] > 0.2).any() and a[r <= 0.95].min() == 1.0
+
+
+def test_thin_pixels_against_scipy_on_random_masks():
+    """thin.thin_pixels (flat loops around the square filters) against its
+    definition: core pixels with no interior pixel (seed & core eroded by 1 px,
+    or core eroded by 2 px) within feather + 1 px (scipy, outside 0)."""
+    rng = np.random.default_rng(11)
+    for _ in range(100):
+        h, w = rng.integers(1, 50, 2)
+        core = ndimage.uniform_filter(rng.random((h, w)), 3) < rng.uniform(0.3, 0.8)
+        seed = rng.random((h, w)) < 0.8
+        feather = int(rng.integers(0, 5))
+        sq = lambda r: np.ones((2 * r + 1,) * 2, bool)
+        interior = ndimage.binary_erosion(seed & core, sq(1)) | ndimage.binary_erosion(core, sq(2))
+        want = core & ~ndimage.binary_dilation(interior, sq(feather + 1))
+        assert np.array_equal(thin.thin_pixels(core, seed, feather), want)

@@ -32,8 +32,23 @@ def thin_pixels(core: np.ndarray, seed: np.ndarray, feather: int) -> np.ndarray:
 
 @numba.njit(cache=True, nogil=True)
 def _thin_kernel(core, seed, feather):  # pragma: no cover - numba
-    interior = _square(seed & core, 1, False) | _square(core, 2, False)
-    return core & ~_square(interior, feather + 1, True)
+    """The pixelwise steps as flat loops over the C-contiguous masks (numba does
+    not vectorise 2-d bool expressions such as ``core & ~grown``)."""
+    n = core.size
+    cf, sf = core.ravel(), seed.ravel()
+    both = np.empty(core.shape, np.bool_)
+    bf = both.ravel()
+    for i in range(n):
+        bf[i] = sf[i] & cf[i]
+    eroded, wide = _square(both, 1, False).ravel(), _square(core, 2, False).ravel()
+    for i in range(n):
+        bf[i] = eroded[i] | wide[i]  # the interior
+    near = _square(both, feather + 1, True).ravel()
+    out = np.empty(core.shape, np.bool_)
+    of = out.ravel()
+    for i in range(n):
+        of[i] = cf[i] > near[i]  # core and not near the interior
+    return out
 
 
 def needed(d: np.ndarray, thin: np.ndarray, noise: float) -> bool:
