@@ -219,20 +219,37 @@ def _ridge_kernel(d, grown, radius, margin):  # pragma: no cover - numba
     weak_least = np.uint8(min(max(np.ceil(0.75 * margin), 0.0), 255.0))
     # hysteresis: r steps of a 3×3 dilation inside ``weak`` reach the weak pixels at an
     # 8-connected distance ≤ r through weak pixels from a sure one: a breadth-first search
-    weak, sure = np.zeros(bh * bw, np.bool_), np.zeros(bh * bw, np.bool_)
-    queue, tail = np.empty(bh * bw, np.int64), 0
+    # over the weak pixels that are not sure (the first step: those beside a sure one)
+    weak, sure = np.empty(bh * bw, np.bool_), np.empty(bh * bw, np.bool_)
     for y in range(bh):
         row, opened, keep = box[y], low[y], grown[y0 + y, x0:x1]
+        wr, sr = weak[y * bw:(y + 1) * bw], sure[y * bw:(y + 1) * bw]
         for x in range(bw):
             top = row[x] - opened[x]  # ≥ 0: an opening lies under d
-            if keep[x] and top >= weak_least:
-                weak[y * bw + x] = True
-                if top >= least:
-                    sure[y * bw + x] = True
-                    queue[tail] = y * bw + x
-                    tail += 1
+            wr[x] = keep[x] & (top >= weak_least)
+            sr[x] = keep[x] & (top >= least)
+    pending = np.empty(bh * bw, np.int64)
+    k = 0
+    for i in range(bh * bw):
+        if weak[i] > sure[i]:
+            pending[k] = i
+            k += 1
+    queue, tail = np.empty(k, np.int64), 0
+    if radius > 0:
+        for p in range(k):
+            i = pending[p]
+            y, x = i // bw, i % bw
+            found = False
+            for yy in range(max(y - 1, 0), min(y + 2, bh)):
+                for xx in range(max(x - 1, 0), min(x + 2, bw)):
+                    found |= sure[yy * bw + xx]
+            if found:
+                queue[tail] = i
+                tail += 1
+        for p in range(tail):
+            sure[queue[p]] = True
     head = 0
-    for _ in range(radius):
+    for _ in range(radius - 1):
         end = tail
         while head < end:
             i = queue[head]
