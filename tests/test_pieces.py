@@ -6,12 +6,13 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
+from videosprites import warmup
 from videosprites.extraction import morph, thin
 from videosprites.extraction.pieces import SPECK, detached, without_specks
 
 
 def test_ridge_matches_the_scipy_line_openings_on_random_data():
-    """thin.ridge (van Herk openings on the box of ``grown``) against
+    """thin.ridge (flat doubling passes on the padded box of ``grown``, a breadth-first hysteresis) against
     ndimage.grey_opening by the four line footprints on the whole array."""
     rng = np.random.default_rng(7)
     found = 0
@@ -103,11 +104,8 @@ def test_a_tail_crossing_its_body_s_shadow_stays_joined():
     yy, xx = np.mgrid[:240, :320].astype(float)
     r = np.hypot((yy - 100) / 22, (xx - 100) / 34)   # body: r ≤ 1
     out = (r - 1) * 28                                # ≈ px outside the body
-    floor = 180 * np.clip(0.55 + 0.45 * out / 16, 0.55, 1.0)
     tail = (np.abs(yy - 100) <= 2) & (xx > 125) & (xx < 200)
-    frame = np.where(tail, np.minimum(floor - 25, 120), floor)
-    frame[r <= 1] = 20
-    frame = np.rint(frame).astype(np.uint8)
+    frame = warmup.shadowed_frame()  # the warm-up's shadow path steps a tracker over it too
     tr = Tracker(np.full((240, 320), 180, np.uint8), threshold=40, noise=1.5, feather=3)
     for _ in range(12):  # a shadow is taken for one after SHADOWED frames with it
         step = tr.step(frame)
@@ -119,3 +117,19 @@ def test_a_tail_crossing_its_body_s_shadow_stays_joined():
     assert a[tail & (xx > 160) & (np.abs(yy - 100) <= 1)].min() > 0.9
     away = (out > 2) & (np.abs(yy - 100) > 6)
     assert not (a[away] > 0.2).any() and a[r <= 0.95].min() == 1.0
+
+
+def test_thin_pixels_against_scipy_on_random_masks():
+    """thin.thin_pixels (flat loops around the square filters) against its
+    definition: core pixels with no interior pixel (seed & core eroded by 1 px,
+    or core eroded by 2 px) within feather + 1 px (scipy, outside 0)."""
+    rng = np.random.default_rng(11)
+    for _ in range(100):
+        h, w = rng.integers(1, 50, 2)
+        core = ndimage.uniform_filter(rng.random((h, w)), 3) < rng.uniform(0.3, 0.8)
+        seed = rng.random((h, w)) < 0.8
+        feather = int(rng.integers(0, 5))
+        sq = lambda r: np.ones((2 * r + 1,) * 2, bool)
+        interior = ndimage.binary_erosion(seed & core, sq(1)) | ndimage.binary_erosion(core, sq(2))
+        want = core & ~ndimage.binary_dilation(interior, sq(feather + 1))
+        assert np.array_equal(thin.thin_pixels(core, seed, feather), want)
