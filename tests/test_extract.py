@@ -62,6 +62,45 @@ def test_grow_matches_scipy_twin():
     assert grew > 10
 
 
+def _join_pieces_reference(over, labels, seed, fraction):
+    sizes = np.bincount(labels.ravel())
+    own = labels == seed
+    large = [k for k in range(1, len(sizes)) if k != seed and sizes[k] >= fraction * sizes[seed]]
+    other = ndimage.binary_dilation(np.isin(labels, large), np.ones((3, 3)))
+    lab, _ = ndimage.label(((over | (labels > 0)) & ~other) | own, np.ones((3, 3)))
+    reach = np.isin(lab, np.unique(lab[own]))
+    small = [k for k in np.unique(labels[reach]) if k not in (0, seed) and k not in large]
+    out = labels.copy()
+    out[np.isin(labels, small)] = seed
+    return out
+
+
+def test_join_pieces_matches_scipy_twin_and_keeps_other_creatures_legs():
+    rng = np.random.default_rng(11)
+    joined = 0
+    for _ in range(60):
+        d = ndimage.uniform_filter(rng.integers(0, 200, rng.integers(3, 40, 2)), 2).astype(np.uint8)
+        labels, ids, _, _ = _morph.segment(d, 90, 1)
+        if not len(ids):
+            continue
+        seed, fraction = int(rng.choice(ids)), float(rng.uniform(0.2, 0.6))
+        got, any_joined = _morph.join_pieces(d >= 90, labels, seed, fraction)
+        ref = _join_pieces_reference(d >= 90, labels, seed, fraction)
+        assert np.array_equal(got, ref) and any_joined == (not np.array_equal(ref, labels))
+        joined += any_joined
+    assert joined > 5
+    # known answer: a body (1) whose leg (2) the opening cut off, joined through a 1-px neck; another
+    # creature (3) whose own cut-off leg (4) the body's raw mask reaches only past that creature
+    over, labels = np.zeros((30, 40), bool), np.zeros((30, 40), np.int32)
+    labels[2:14, 2:14], labels[16:19, 4:8], labels[2:16, 24:38], labels[20:23, 30:34] = 1, 2, 3, 4
+    over[labels > 0] = True
+    over[14:16, 5], over[8, 14:24], over[16:20, 31] = True, True, True  # raw necks: leg, creature, its leg
+    got, any_joined = _morph.join_pieces(over, labels, 1, 1 / 3)
+    assert any_joined and (got[16:19, 4:8] == 1).all() and (got[2:16, 24:38] == 3).all()
+    assert (got[20:23, 30:34] == 4).all()
+    assert np.array_equal(_morph.join_pieces(over, labels, 1, 0.0)[0], labels)  # fraction 0: nothing is smaller
+
+
 def test_components_match_scipy():
     for mask, min_area in _masks(1):
         labels, ids, sizes, boxes = _morph.components(mask, min_area)

@@ -99,12 +99,17 @@ def test_tail_and_drift_in_the_alpha_and_light(crossing):
 def test_holes_between_legs_stay_transparent(tmp_path):
     csv = synth.synthesize(tmp_path / "b.mp4", frames=200, size=(240, 180), seed=1, creature="legged")
     lib = extract(tmp_path / "b.mp4", tmp_path / "p")
-    false_fg = []
+    false_fg, ious = [], []
     for i in range(0, lib.n, 4):
         true = synth.true_alpha(csv, int(lib.frame[i]))
         hole = ndimage.binary_fill_holes(true > 0.02) & (true < 0.02)  # floor enclosed by legs
-        false_fg.append(int((hole & (_ours(lib, i, true.shape) > 0.5)).sum()))
+        ours = _ours(lib, i, true.shape) > 0.5
+        false_fg.append(int((hole & ours).sum()))
+        if lib.flags[i] == 0:
+            ious.append(((true > 0.5) & ours).sum() / ((true > 0.5) | ours).sum())
     assert np.percentile(false_fg, 95) <= 5
+    # the legs the opening cuts off the body are grown into (without: median 0.892, p5 0.843)
+    assert np.median(ious) >= 0.895 and np.percentile(ious, 5) >= 0.855
 
 
 def test_flagged_samples_leave_the_graph_and_old_files_read(tmp_path):

@@ -264,6 +264,35 @@ def grow_reference(d: np.ndarray, labels: np.ndarray, seed: int, low: float) -> 
     return np.isin(lab, np.unique(lab[labels == seed]))
 
 
+def join_pieces(over: np.ndarray, labels: np.ndarray, seed: int, fraction: float) -> tuple[np.ndarray, bool]:
+    """The object's own pieces that the 3×3 opening of :func:`clean` cut off
+    (2–3 px legs): every labelled component smaller than ``fraction`` × the
+    component ``seed`` that the raw mask ``over`` (``d`` ≥ the threshold,
+    before the opening) connects to it (8-connected) is relabelled ``seed``,
+    so that :func:`grow` may enter it and the merge judgement counts it. The
+    path may not pass within 1 px of a larger component (another creature:
+    its own cut-off legs stay its own).
+
+    over : (h, w) bool; labels : (h, w) int32 (:func:`segment`) →
+    (labels with the joined pieces set to ``seed``, whether any was joined).
+    """
+    sizes = np.bincount(labels.ravel())
+    own = labels == seed
+    large = sizes >= fraction * sizes[seed]
+    large[0] = False
+    large[seed] = False
+    other = square_filter(large[labels], 1, dilate=True)
+    reach = _flood(np.ascontiguousarray((over | (labels > 0)) & ~other | own), own)
+    small = ~large
+    small[0] = small[seed] = False
+    joined = reach & small[labels]
+    if not joined.any():
+        return labels, False
+    out = labels.copy()
+    out[joined] = seed
+    return out, True
+
+
 def components(mask: np.ndarray, min_area: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
     """8-connected components of at least ``min_area`` pixels.
 

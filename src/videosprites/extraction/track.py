@@ -21,6 +21,7 @@ from . import matte as _matte, morph as _morph, thin as _thin
 from .plate import fit_light
 
 MIN_AREA = 10        # px; smaller components are noise
+PIECE_FRACTION = 1 / 3  # components smaller than this × the object, joined to it before the opening, are its own
 ROI_MARGIN = 8       # px searched around the predicted crop, plus 3 × the last displacement
 MERGE_RATIO = 1.4    # area (Σα) over the reference above which another object has joined (a mouse
                      # stretching reaches 1.3) ...
@@ -240,8 +241,9 @@ class Tracker:
         j = self._choose(region, labels, ids, sizes, (x0, y0))
         if j is None:
             return None
-        core, strong = _matte.core_and_strong(labels, ids[j], d, self.threshold, STRONG, boxes[j])
-        grown = _morph.grow(d, labels, ids[j], self.low)
+        own, joined = _morph.join_pieces(d >= self.threshold, labels, ids[j], PIECE_FRACTION)
+        core, strong = _matte.core_and_strong(own, ids[j], d, self.threshold, STRONG, None if joined else boxes[j])
+        grown = _morph.grow(d, own, ids[j], self.low)
         # a tail on the shadow: made where this frame may be (or be the first) seen to cast one
         casting = self.banded + 1 >= SHADOWED and 2 * (self.banded + 1) >= self.searched + 1
         ridge = _thin.ridge(d, grown, _thin.RIDGE, self.lo) if casting else None
