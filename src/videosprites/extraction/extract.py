@@ -37,8 +37,8 @@ from .._progress import bar
 from .runs import AREA_FAR, SHAPE_FAR, VELOCITY_HALF, far_from_run, runs, summary, velocity
 from .symmetry import add_variants, check_symmetry
 from .track import (ADDED, BROAD, FLAG_AREA, FLAG_SHAPE, GROW_FRACTION, GROW_SIGMA, JUMP, JUMP_RATIO, MERGE_RATIO,
-                    MERGE_SETTLED, MERGE_SPREAD, MIN_AREA, SETTLE_SPREAD, SPLIT_RATIO, STRONG, Step, Tracker,
-                    keep_mask)
+                    MERGE_SETTLED, MERGE_SPREAD, MIN_AREA, PIECE_FRACTION, SETTLE_SPREAD, SPLIT_RATIO, STRONG, Step,
+                    Tracker, keep_mask)
 from ..errors import ExtractionError
 from ..library import SpriteLibrary, SpritesWriter
 from ..video import VideoInfo, iter_frames, luma_lut, probe
@@ -313,6 +313,7 @@ def _params(opts: Options, threshold: float, noise: float, plate_frames: int, gr
     return dict(background=opts.background or ("key" if opts.key else "median"),
                 key=opts.key, threshold=threshold, pick=opts.pick, ignore=opts.ignore, canvas=opts.canvas,
                 feather=opts.feather, plate_frames=plate_frames, gray=gray, min_area=MIN_AREA,
+                piece_fraction=PIECE_FRACTION,
                 keep_flagged=opts.keep_flagged, noise=noise,
                 grow_low=max(GROW_SIGMA * noise, GROW_FRACTION * threshold), merge_ratio=MERGE_RATIO,
                 merge_spread=MERGE_SPREAD, jump_ratio=JUMP_RATIO, jump=JUMP, merge_added=ADDED,
