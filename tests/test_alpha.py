@@ -102,3 +102,21 @@ def test_legged_creature_alpha_against_the_truth(tmp_path):
         ours[y0:y0 + c.shape[0], x0:x0 + c.shape[1]] = c[..., 3] > 127
         ious.append((true & ours).sum() / (true | ours).sum())
     assert np.median(ious) >= 0.885 and np.percentile(ious, 5) >= 0.855
+
+
+def test_floor_between_converging_legs_is_not_opaque():
+    """Two legs 3 px wide with the floor in a 1-px gap between them: the
+    growth's 3×3 mean bridges the gap, so the grown mask is solid and its
+    erosion by two covers the gap; only pixels with d ≥ lo may be opaque
+    there (the old rule made the floor opaque: α = 1)."""
+    plate = np.full((15, 15), 200, np.int16)
+    image = np.full((15, 15), 200, np.uint8)
+    image[2:13, 4:7] = image[2:13, 8:11] = 60          # the legs; column 7 is floor
+    d = np.abs(image.astype(np.int16) - plate).astype(np.uint8)
+    core = np.zeros((15, 15), bool)
+    core[1:14, 3:12] = True                             # grown: legs + the bridged gap + their edge
+    seed = d >= 70
+    for alpha in (_alpha.soft_alpha(image, plate, d, core, 35.0, 70.0, 3, seed=seed),
+                  _alpha.soft_alpha_moments(image, plate, d, core, seed, 35.0, 70.0, 3)[0]):
+        assert np.all(alpha[3:12, 7] == 0.0)             # the floor in the gap
+        assert np.all(alpha[3:12, 5] == 1.0) and np.all(alpha[3:12, 9] == 1.0)  # the legs' middles

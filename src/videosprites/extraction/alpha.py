@@ -172,7 +172,9 @@ def soft_alpha(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.nda
     from ``lo`` to ``hi``, so that noise stays transparent. The interior is
     opaque: the confident ``seed`` mask (default ``core``) eroded by one pixel,
     and the grown mask eroded by two (its 3×3 mean reaches a pixel past the
-    edge; eroding it by one would make the partly covered edge opaque). Holes
+    edge; eroding it by one would make the partly covered edge opaque) where
+    d ≥ ``lo`` (the 3×3 mean bridges the 1–2 px of floor between converging
+    legs, which that erosion alone made opaque). Holes
     are not filled, so background seen between legs stays transparent, while
     a low-contrast patch inside the body (a stripe close to the floor's
     colour) is opaque once it is two pixels inside.
@@ -201,7 +203,7 @@ def soft_alpha(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.nda
     (h, w) float64 ndarray in [0, 1].
     """
     interior = square_filter(core if seed is None else seed & core, 1, dilate=False) \
-        | square_filter(core, 2, dilate=False)
+        | (square_filter(core, 2, dilate=False) & (d >= lo))
     pairs = [(image, plate)]  # the channels un-mixed in, first to last
     if image.ndim == 3:
         pairs.insert(0, (luma(image), luma(plate)))
@@ -410,11 +412,11 @@ def _sampled_at(image, plate, lut, interior, yi, yb, y, x, radius, least):  # pr
 def _alpha_kernel(d, image, plate, lut, core, seed, shadow, body, lo, hi, feather):  # pragma: no cover - numba
     """Soft alpha (h, w) float64 of :func:`soft_alpha` with its moments
     (Σα, Σαx, Σαy) and the box (x0, y0, x1, y1) inclusive of α > 0; the band
-    (core dilated by ``feather``) and the interior (seed eroded by 1, core by 2)
+    (core dilated by ``feather``) and the interior (seed eroded by 1, core by 2 where d ≥ lo)
     are made here. ``image`` and ``plate`` are (h, w, C); with C = 3 the luma
     planes and their tables are made too (for C = 1, unused 1×1 zeros)."""
     band, radius = _square(core, feather, True), feather + 1
-    interior = _square(seed & core, 1, False) | _square(core, 2, False)
+    interior = _square(seed & core, 1, False) | (_square(core, 2, False) & (d >= lo))
     h, w = d.shape
     total, count = _integral(d, interior)
     colour = _colour_integral(image, lut, interior)
