@@ -80,14 +80,14 @@ def test_join_pieces_matches_scipy_twin_and_keeps_other_creatures_legs():
     joined = 0
     for _ in range(60):
         d = ndimage.uniform_filter(rng.integers(0, 200, rng.integers(3, 40, 2)), 2).astype(np.uint8)
-        labels, ids, _, _ = _morph.segment(d, 90, 1)
+        labels, ids, _, boxes = _morph.segment(d, 90, 1)
         if not len(ids):
             continue
-        seed, fraction = int(rng.choice(ids)), float(rng.uniform(0.2, 0.6))
-        got, any_joined = _morph.join_pieces(d >= 90, labels, seed, fraction)
-        ref = _join_pieces_reference(d >= 90, labels, seed, fraction)
-        assert np.array_equal(got, ref) and any_joined == (not np.array_equal(ref, labels))
-        joined += any_joined
+        k, fraction = int(rng.integers(len(ids))), float(rng.uniform(0.2, 0.6))
+        got, box = _morph.join_pieces(d, 90, labels, int(ids[k]), fraction, boxes[k])
+        ref = _join_pieces_reference(d >= 90, labels, int(ids[k]), fraction)
+        assert np.array_equal(got, ref) and box == ndimage.find_objects((ref == ids[k]).astype(int))[0]
+        joined += not np.array_equal(ref, labels)
     assert joined > 5
     # known answer: a body (1) whose leg (2) the opening cut off, joined through a 1-px neck; another
     # creature (3) whose own cut-off leg (4) the body's raw mask reaches only past that creature
@@ -95,10 +95,12 @@ def test_join_pieces_matches_scipy_twin_and_keeps_other_creatures_legs():
     labels[2:14, 2:14], labels[16:19, 4:8], labels[2:16, 24:38], labels[20:23, 30:34] = 1, 2, 3, 4
     over[labels > 0] = True
     over[14:16, 5], over[8, 14:24], over[16:20, 31] = True, True, True  # raw necks: leg, creature, its leg
-    got, any_joined = _morph.join_pieces(over, labels, 1, 1 / 3)
-    assert any_joined and (got[16:19, 4:8] == 1).all() and (got[2:16, 24:38] == 3).all()
+    d = over.astype(np.uint8) * 100
+    got, box = _morph.join_pieces(d, 50, labels, 1, 1 / 3, np.s_[2:14, 2:14])
+    assert box == np.s_[2:19, 2:14] and (got[16:19, 4:8] == 1).all() and (got[2:16, 24:38] == 3).all()
     assert (got[20:23, 30:34] == 4).all()
-    assert np.array_equal(_morph.join_pieces(over, labels, 1, 0.0)[0], labels)  # fraction 0: nothing is smaller
+    nothing = _morph.join_pieces(d, 50, labels, 1, 0.0, np.s_[2:14, 2:14])  # fraction 0: nothing is smaller
+    assert np.array_equal(nothing[0], labels) and nothing[1] == np.s_[2:14, 2:14]
 
 
 def test_components_match_scipy():

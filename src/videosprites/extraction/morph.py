@@ -264,33 +264,55 @@ def grow_reference(d: np.ndarray, labels: np.ndarray, seed: int, low: float) -> 
     return np.isin(lab, np.unique(lab[labels == seed]))
 
 
-def join_pieces(over: np.ndarray, labels: np.ndarray, seed: int, fraction: float) -> tuple[np.ndarray, bool]:
+def join_pieces(d: np.ndarray, threshold: float, labels: np.ndarray, seed: int, fraction: float,
+                box: tuple[slice, slice]) -> tuple[np.ndarray, tuple[slice, slice]]:
     """The object's own pieces that the 3×3 opening of :func:`clean` cut off
     (2–3 px legs): every labelled component smaller than ``fraction`` × the
-    component ``seed`` that the raw mask ``over`` (``d`` ≥ the threshold,
-    before the opening) connects to it (8-connected) is relabelled ``seed``,
-    so that :func:`grow` may enter it and the merge judgement counts it. The
-    path may not pass within 1 px of a larger component (another creature:
-    its own cut-off legs stay its own).
+    component ``seed`` that the raw mask (``d`` ≥ ``threshold``, before the
+    opening) connects to it (8-connected) is relabelled ``seed``, so that
+    :func:`grow` may enter it and the merge judgement counts it. The path may
+    not pass within 1 px of a larger component (another creature: its own
+    cut-off legs stay its own). One numba pass.
 
-    over : (h, w) bool; labels : (h, w) int32 (:func:`segment`) →
-    (labels with the joined pieces set to ``seed``, whether any was joined).
+    d : (h, w) uint8; labels : (h, w) int32 (:func:`segment`); box : the
+    seed's (rows, columns) box as :func:`segment` gives it →
+    (labels with the joined pieces set to ``seed``, the box of the joined
+    object: ``box`` itself when nothing was joined).
     """
-    sizes = np.bincount(labels.ravel())
-    own = labels == seed
+    out, (y0, x0, y1, x1) = _join_kernel(np.ascontiguousarray(d), float(threshold),
+                                         np.ascontiguousarray(labels, dtype=np.int32), int(seed), float(fraction))
+    if y1 < 0:
+        return out, box
+    return out, np.s_[min(y0, box[0].start):max(y1 + 1, box[0].stop), min(x0, box[1].start):max(x1 + 1, box[1].stop)]
+
+
+@numba.njit(cache=True, nogil=True)
+def _join_kernel(d, threshold, labels, seed, fraction):  # pragma: no cover - numba
+    h, w = labels.shape
+    flat, df = labels.ravel(), d.ravel()
+    sizes = np.zeros(flat.max() + 1 if flat.size else 1, np.int64)
+    for i in range(flat.size):
+        sizes[flat[i]] += 1
     large = sizes >= fraction * sizes[seed]
-    large[0] = False
-    large[seed] = False
-    other = square_filter(large[labels], 1, dilate=True)
-    reach = _flood(np.ascontiguousarray((over | (labels > 0)) & ~other | own), own)
-    small = ~large
-    small[0] = small[seed] = False
-    joined = reach & small[labels]
-    if not joined.any():
-        return labels, False
+    large[0] = large[seed] = False
+    big, own = np.empty(flat.size, np.bool_), np.empty(flat.size, np.bool_)
+    for i in range(flat.size):
+        big[i], own[i] = large[flat[i]], flat[i] == seed
+    other = _square(big.reshape(h, w), 1, True).ravel()
+    passable = np.empty(flat.size, np.bool_)
+    for i in range(flat.size):
+        passable[i] = ((df[i] >= threshold) | (flat[i] > 0)) & ~other[i] | own[i]
+    reach = _flood(passable.reshape(h, w), own.reshape(h, w)).ravel()
     out = labels.copy()
-    out[joined] = seed
-    return out, True
+    of = out.ravel()
+    y0, x0, y1, x1 = h, w, -1, -1  # the joined pixels' box, y1 = -1 when none
+    for i in range(flat.size):
+        lab = flat[i]
+        if reach[i] and lab > 0 and lab != seed and not large[lab]:
+            of[i] = seed
+            y, x = i // w, i % w
+            y0, x0, y1, x1 = min(y0, y), min(x0, x), max(y1, y), max(x1, x)
+    return out, (y0, x0, y1, x1)
 
 
 def components(mask: np.ndarray, min_area: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:

@@ -241,8 +241,8 @@ class Tracker:
         j = self._choose(region, labels, ids, sizes, (x0, y0))
         if j is None:
             return None
-        own, joined = _morph.join_pieces(d >= self.threshold, labels, ids[j], PIECE_FRACTION)
-        core, strong = _matte.core_and_strong(own, ids[j], d, self.threshold, STRONG, None if joined else boxes[j])
+        own, box = _morph.join_pieces(d, self.threshold, labels, ids[j], PIECE_FRACTION, boxes[j])
+        core, strong = _matte.core_and_strong(own, ids[j], d, self.threshold, STRONG, box)
         grown = _morph.grow(d, own, ids[j], self.low)
         # a tail on the shadow: made where this frame may be (or be the first) seen to cast one
         casting = self.banded + 1 >= SHADOWED and 2 * (self.banded + 1) >= self.searched + 1
