@@ -62,6 +62,47 @@ def test_grow_matches_scipy_twin():
     assert grew > 10
 
 
+def _join_pieces_reference(over, labels, seed, fraction):
+    sizes = np.bincount(labels.ravel())
+    own = labels == seed
+    large = [k for k in range(1, len(sizes)) if k != seed and sizes[k] >= fraction * sizes[seed]]
+    other = ndimage.binary_dilation(np.isin(labels, large), np.ones((3, 3)))
+    lab, _ = ndimage.label(((over | (labels > 0)) & ~other) | own, np.ones((3, 3)))
+    reach = np.isin(lab, np.unique(lab[own]))
+    small = [k for k in np.unique(labels[reach]) if k not in (0, seed) and k not in large]
+    out = labels.copy()
+    out[np.isin(labels, small)] = seed
+    return out
+
+
+def test_join_pieces_matches_scipy_twin_and_keeps_other_creatures_legs():
+    rng = np.random.default_rng(11)
+    joined = 0
+    for _ in range(60):
+        d = ndimage.uniform_filter(rng.integers(0, 200, rng.integers(3, 40, 2)), 2).astype(np.uint8)
+        labels, ids, _, boxes = _morph.segment(d, 90, 1)
+        if not len(ids):
+            continue
+        k, fraction = int(rng.integers(len(ids))), float(rng.uniform(0.2, 0.6))
+        got, box = _morph.join_pieces(d, 90, labels, int(ids[k]), fraction, boxes[k])
+        ref = _join_pieces_reference(d >= 90, labels, int(ids[k]), fraction)
+        assert np.array_equal(got, ref) and box == ndimage.find_objects((ref == ids[k]).astype(int))[0]
+        joined += not np.array_equal(ref, labels)
+    assert joined > 5
+    # known answer: a body (1) whose leg (2) the opening cut off, joined through a 1-px neck; another
+    # creature (3) whose own cut-off leg (4) the body's raw mask reaches only past that creature
+    over, labels = np.zeros((30, 40), bool), np.zeros((30, 40), np.int32)
+    labels[2:14, 2:14], labels[16:19, 4:8], labels[2:16, 24:38], labels[20:23, 30:34] = 1, 2, 3, 4
+    over[labels > 0] = True
+    over[14:16, 5], over[8, 14:24], over[16:20, 31] = True, True, True  # raw necks: leg, creature, its leg
+    d = over.astype(np.uint8) * 100
+    got, box = _morph.join_pieces(d, 50, labels, 1, 1 / 3, np.s_[2:14, 2:14])
+    assert box == np.s_[2:19, 2:14] and (got[16:19, 4:8] == 1).all() and (got[2:16, 24:38] == 3).all()
+    assert (got[20:23, 30:34] == 4).all()
+    nothing = _morph.join_pieces(d, 50, labels, 1, 0.0, np.s_[2:14, 2:14])  # fraction 0: nothing is smaller
+    assert np.array_equal(nothing[0], labels) and nothing[1] == np.s_[2:14, 2:14]
+
+
 def test_components_match_scipy():
     for mask, min_area in _masks(1):
         labels, ids, sizes, boxes = _morph.components(mask, min_area)
