@@ -56,3 +56,19 @@ def test_warm_up_shadow_path_compiles_what_a_shadowed_object_needs():
         tracker.step(frame)
     assert tracker.shadowed
     assert [len(k.signatures) for k in kernels] == before
+
+
+def test_warm_up_turn_check_compiles_the_eased_turns_image_check():
+    """After the warm-up's turn check, the image check of eased turns on a
+    library-sized stack (rows picked by fancy indexing, as rendering does)
+    compiles no new specialisation."""
+    from videosprites.render import ease
+
+    warmup.turn_check()
+    before = len(ease._flip_kernel.signatures)
+    assert before >= 1
+    rng = np.random.default_rng(1)
+    stack = rng.integers(0, 256, (30, 16, 16, 4), dtype=np.uint8)
+    heads = rng.uniform(0, 2 * np.pi, 30)
+    ease.flipped_jumps(stack, heads, rng.integers(0, 30, 12), rng.integers(0, 30, 12))
+    assert len(ease._flip_kernel.signatures) == before

@@ -19,7 +19,10 @@ thin faint tail and drifting light. With the 160 px clips alone, the first
 32.7 s against 13 s warm on a quiet machine.) No synthetic clip casts a
 shadow, so the kernels only a shadow-casting object reaches (the tail ridge,
 the square filters of its rim, the speck drop) are compiled by stepping a
-tracker over :func:`shadowed_frame` (:func:`shadow_path`).
+tracker over :func:`shadowed_frame` (:func:`shadow_path`), and the eased
+turns' image check, which the tiny clips' paths seldom reach, by
+:func:`turn_check`. (Checked: a fresh cache, the warm-up, then the mouse's
+extract, path, render, steer and export compile nothing.)
 
 ``make`` runs ``vsprite warmup`` after ``pip install``; a second run only loads
 the cache.
@@ -88,6 +91,20 @@ def shadow_path() -> None:
         tracker.step(frame)
 
 
+def turn_check() -> None:
+    """Run the eased turns' image check once (:func:`videosprites.render.ease.flipped_jumps`)
+    with the types rendering and the player export pass it: the warm-up's tiny
+    clips seldom make a jump that turns the body more than 30°, so no command
+    reaches it (a fresh cache, the warm-up and the mouse's path, render, steer
+    and export compiled it, and nothing else)."""
+    import numpy as np
+
+    from .render.ease import flipped_jumps
+
+    stack = np.random.default_rng(0).integers(0, 256, (4, 8, 8, 4), dtype=np.uint8)
+    flipped_jumps(stack, np.zeros(4), np.array([0, 1]), np.array([2, 3]))
+
+
 def commands(work: Path) -> list[list[str]]:
     """The ``vsprite`` command lines of the warm-up, in order, inside ``work``."""
     colour, gray, cand = work / "colour", work / "gray", work / "candidates"
@@ -138,5 +155,6 @@ def warm_up(run: Callable[[list[str]], int]) -> float:
             if rc:
                 raise VideoSpritesError(f"warm-up: vsprite {' '.join(argv)} failed: {err.getvalue()}")
     shadow_path()
+    turn_check()
     return time.perf_counter() - t0
 
