@@ -63,7 +63,7 @@ def _path_args(p: argparse.ArgumentParser) -> None:
                    "median speed + 100)")
     p.add_argument("--merge", type=real(0, MAX_SIDE), default=2.0, help="merge partial sequences showing the "
                    "same sample within this many px (default 2; 0 = the paper's plain beam)")
-    p.add_argument("--jump-cost", type=float, help="cost of each jump between "
+    p.add_argument("--jump-cost", type=real(0, 1e6), help="cost of each jump between "
                    "non-consecutive frames, in τ (default 8; higher: longer runs of footage)")
     p.add_argument("--revisit-cost", type=real(0, 1e6), default=3.0, help="cost of each frame that "
                    "shows a sample already shown in the last 5 s, in τ (default 3; 0 = off: cycles "
