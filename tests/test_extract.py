@@ -777,18 +777,25 @@ def test_seal_from_the_written_arrays_equals_reading_them_back(tmp_path):
         assert f.attrs["checksums"] != sums[0]
 
 
+def random_objects(rng, n: int, min_side: int):
+    """Up to ``n`` random smooth (h, w) uint8 difference images (sides
+    min_side..49 px), each with its components over a random threshold:
+    yields (d, labels, ids, boxes) of those that have any."""
+    for _ in range(n):
+        h, w = rng.integers(min_side, 50, 2)
+        d = ndimage.uniform_filter(rng.random((h, w)) * 255, int(rng.integers(1, 6))).astype(np.uint8)
+        labels, ids, _, boxes = _morph.components(d >= rng.uniform(60, 160), 1)
+        if len(ids):
+            yield d, labels, ids, boxes
+
+
 def test_core_and_strong_and_keep_kernels_match_numpy():
     """The numba core/strong split (histogram median) and the flood-fill
     shadow cut against their numpy/scipy forms on random masks, including
     cases where broad open bands are dropped."""
     rng = np.random.default_rng(5)
     dropped = 0
-    for _ in range(300):
-        h, w = rng.integers(1, 50, 2)
-        d = ndimage.uniform_filter(rng.random((h, w)) * 255, int(rng.integers(1, 6))).astype(np.uint8)
-        labels, ids, _, boxes = _morph.components(d >= rng.uniform(60, 160), 1)
-        if len(ids) == 0:
-            continue
+    for d, labels, ids, boxes in random_objects(rng, 300, 1):
         i = int(rng.integers(len(ids)))
         k = int(ids[i])
         core, strong = _matte.core_and_strong(labels, k, d, 70.0, 0.5)

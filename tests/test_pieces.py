@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
+from test_extract import random_objects
 from videosprites import warmup
 from videosprites.extraction import morph, thin
 from videosprites.extraction.pieces import SPECK, detached, without_specks
@@ -47,12 +48,7 @@ def test_keep_with_a_ridge_matches_numpy_and_keeps_the_ridge():
     random masks: ridge pixels are never dropped as a shadow."""
     rng = np.random.default_rng(11)
     dropped = saved = 0
-    for _ in range(600):
-        h, w = rng.integers(8, 50, 2)
-        d = ndimage.uniform_filter(rng.random((h, w)) * 255, int(rng.integers(1, 6))).astype(np.uint8)
-        labels, ids, _, _ = morph.components(d >= rng.uniform(60, 160), 1)
-        if len(ids) == 0:
-            continue
+    for d, labels, ids, _ in random_objects(rng, 600, 8):
         core = labels == int(rng.choice(ids))
         strong = core & (d >= max(70.0, 0.5 * float(np.median(d[core]))))
         grown = (d >= rng.uniform(20, 60)) | core
