@@ -110,12 +110,13 @@ def revisits(samples: np.ndarray, window: int) -> np.ndarray:
     return out
 
 
-def turning_jump_share(lib: SpriteLibrary, samples: np.ndarray) -> float:
+def turning_jump_share(lib: SpriteLibrary, samples: np.ndarray, heads: np.ndarray | None = None) -> float:
     """Share of the jumps of ``samples`` that turn the body axis by more than
-    ``turns.BLEND_MAX_TURN`` (:func:`videosprites.motion.turns.jump_turns`; 0 without jumps)."""
+    ``turns.BLEND_MAX_TURN`` (:func:`videosprites.motion.turns.jump_turns`; 0 without jumps);
+    ``heads`` : (N,) body headings when the caller has them (else computed for these jumps' runs)."""
     from .turns import BLEND_MAX_TURN, jump_turns
 
-    turns = jump_turns(lib, samples)
+    turns = jump_turns(lib, samples, heads)
     return float((turns > BLEND_MAX_TURN).mean()) if turns.size else 0.0
 
 
@@ -134,7 +135,8 @@ def back_steps(lib: SpriteLibrary, samples: np.ndarray, *, most: int = BACK_STEP
     return (run[a] == run[b]) & (a - b >= 1) & (a - b <= most)
 
 
-def naturalness(lib: SpriteLibrary, samples: np.ndarray, *, pose: dict | None = None) -> dict:
+def naturalness(lib: SpriteLibrary, samples: np.ndarray, *, pose: dict | None = None,
+                heads: np.ndarray | None = None) -> dict:
     """Whether a sequence looks like the animal rather than a flip-book stuck on
     a few pages (issue 11; one definition for the code, the benchmarks and the docs).
 
@@ -142,6 +144,7 @@ def naturalness(lib: SpriteLibrary, samples: np.ndarray, *, pose: dict | None = 
     ----------
     lib : the library (``has_next``).
     samples : (L,) int sample shown at each output frame.
+    heads : (N,) float64 body headings (:func:`videosprites.motion.turns.body_headings`) or None.
 
     Returns
     -------
@@ -164,7 +167,7 @@ def naturalness(lib: SpriteLibrary, samples: np.ndarray, *, pose: dict | None = 
             "back_step_share": round(float(np.count_nonzero(back_steps(lib, samples))) / steps, 4),
             "mean_natural_run": round(samples.shape[0] / (jumps + 1), 3), "jumps": jumps,
             "revisit_share": round(float(revisits(samples, revisit_window(lib)).mean()) if samples.size else 0.0, 4),
-            "turning_jump_share": round(turning_jump_share(lib, samples), 4),
+            "turning_jump_share": round(turning_jump_share(lib, samples, heads), 4),
             "distinct_samples": int(np.unique(samples).size),
             **({} if pose is None else
                {"pose_jump_share": round(float(np.count_nonzero(pose_jumps(lib, pose, samples))) / steps, 4)})}
@@ -319,7 +322,7 @@ def jump_visibility(lib: SpriteLibrary, samples: np.ndarray, *, threshold: float
 
 
 def path_measures(lib: SpriteLibrary, path: Path, frames: dict, *, finished: bool,
-                  body: float | None = None) -> dict:
+                  body: float | None = None, heads: np.ndarray | None = None) -> dict:
     """Measures of a path-following sequence (§3; the paper's maze: deviation
     within half a body length).
 
@@ -332,6 +335,7 @@ def path_measures(lib: SpriteLibrary, path: Path, frames: dict, *, finished: boo
         plus ``sample``.
     finished : whether the sequence reached the path's end.
     body : body length in px (default :func:`body_length`).
+    heads : (N,) body headings, or None (:func:`naturalness`).
 
     Returns
     -------
@@ -351,7 +355,7 @@ def path_measures(lib: SpriteLibrary, path: Path, frames: dict, *, finished: boo
     vis = jump_visibility(lib, samples)
     reached = progress(path, np.c_[frames["x"], frames["y"]], frames["segment"], finished=finished)
     return {"frames": int(samples.size), "finished": bool(finished), "progress": round(reached, 4),
-            **naturalness(lib, samples, pose=source_pose(lib)),
+            **naturalness(lib, samples, pose=source_pose(lib), heads=heads),
             "path_length_px": round(path.length, 3), "body_length_px": round(body, 3),
             "max_deviation_bl": round(float(dev.max()), 4), "mean_deviation_bl": round(float(dev.mean()), 4),
             "heading_error_deg": round(float(heading), 3), "non_natural": int(jumps.size),

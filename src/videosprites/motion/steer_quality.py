@@ -106,7 +106,8 @@ def segment_progress(disp: np.ndarray, command: np.ndarray, unit: np.ndarray, st
 
 
 def steering_measures(lib, graph, samples: np.ndarray, positions: np.ndarray, command: np.ndarray,
-                      unit: np.ndarray, *, canvas, names=None, delay: int = FIXED_DELAY) -> dict:
+                      unit: np.ndarray, *, canvas, names=None, delay: int = FIXED_DELAY,
+                      heads: np.ndarray | None = None) -> dict:
     """Measures of a steering session (§4 of the paper), JSON-ready.
 
     Parameters
@@ -119,6 +120,7 @@ def steering_measures(lib, graph, samples: np.ndarray, positions: np.ndarray, co
     unit : (D, 2) float64 unit vectors (x, y), y down.
     canvas : (W, H) of the wrap; names : D direction names.
     delay : the fixed response delay (frames) after which a segment is measured.
+    heads : (N,) body headings, or None (:func:`~videosprites.motion.quality.naturalness`).
 
     Returns
     -------
@@ -157,7 +159,7 @@ def steering_measures(lib, graph, samples: np.ndarray, positions: np.ndarray, co
             "response_delay_median": float(np.median(delays)) if delays.size else None,
             "response_delay_max": int(delays.max()) if delays.size else None,
             "dead_ends": int((np.diff(graph.indptr)[samples] == 0).sum()),
-            **naturalness(lib, samples, pose=source_pose(lib)), "jump_visibility": jump_visibility(lib, samples)["share"],
+            **naturalness(lib, samples, pose=source_pose(lib), heads=heads), "jump_visibility": jump_visibility(lib, samples)["share"],
             "mean_T": float(np.nanmean(cost)) if np.isfinite(cost).any() else None,
             "mean_T_after_change": float(np.nanmean(cost[switching])) if np.isfinite(cost[switching]).any() else None}
 

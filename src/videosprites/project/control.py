@@ -16,7 +16,7 @@ from ..motion.quality import naturalness_warnings, revisit_window
 from ..motion.revisit import REVISIT_COST_TAU
 from ..motion.session import parse_commands, run_commands, sequence_json
 from ..motion.steer_quality import steering_measures, steering_warnings
-from ..motion.turns import library_graph
+from ..motion.turns import body_headings, library_graph
 from ..render.blend import DEFAULT_BLEND
 from ..render.ease import DEFAULT_EASE
 from ..render.compose import render_sequence
@@ -67,13 +67,14 @@ def steer(folder: str | Path, commands: str, *, sampling: str = "greedy", temper
     tables = load_tables(folder)
     script = parse_commands(commands, tables)
     lib, trained = load_scripting_project(folder, stack=True)  # jump visibility compares aligned sprites
-    graph = library_graph(trained, lib, jump_cost=STEER_JUMP_COST_TAU)
+    heads = body_headings(lib)  # once, for the turn costs and the measures
+    graph = library_graph(trained, lib, jump_cost=STEER_JUMP_COST_TAU, heads=heads)
     tables.check_graph(graph, Path(folder) / "control.h5")
     ctl = Controller(lib, graph, tables, start=start, sampling=sampling, temperature=temperature,
                      seed=seed, revisit=revisit_cost * graph.tau, window=revisit_window(lib))
     session = run_commands(ctl, script)
     measures = steering_measures(lib, trained, session.sample, session.position, session.command,
-                                 tables.unit, canvas=ctl.canvas, names=tables.directions)  # T as trained
+                                 tables.unit, canvas=ctl.canvas, names=tables.directions, heads=heads)  # T as trained
     seq = sequence_json(session, tables, canvas=ctl.canvas, fps=lib.fps)
     seq.update(commands=commands, start=ctl.start, measures=measures,
                warnings=naturalness_warnings(measures) + steering_warnings(measures))

@@ -20,7 +20,7 @@ from ..motion.path_files import load_path
 from ..motion.quality import body_length, naturalness_warnings, path_measures, revisit_window
 from ..motion.replace import objective_beam, optimise
 from ..motion.revisit import PATH_REVISIT_COST_TAU
-from ..motion.turns import library_graph
+from ..motion.turns import body_headings, library_graph
 from ..plots import path_figure
 from ..render.compose import source_size
 from ..similarity.graph import TransitionGraph, synthesis_graph
@@ -103,7 +103,8 @@ def script_path(folder: str | pathlib.Path, spec: str | pathlib.Path, out: str |
     """
     folder = pathlib.Path(folder)
     lib, trained = load_scripting_project(folder)
-    graph = library_graph(trained, lib, jump_cost=jump_cost)
+    heads = body_headings(lib)  # once, for the turn costs and the measures
+    graph = library_graph(trained, lib, jump_cost=jump_cost, heads=heads)
     path = load_path(spec, canvas=source_size(lib))
     body = body_length(lib)
     d1, d2 = default_weights(graph, body)
@@ -114,7 +115,7 @@ def script_path(folder: str | pathlib.Path, spec: str | pathlib.Path, out: str |
     result = beam_search(graph, lib.velocity, path, w1=w1, w2=w2, beam=beam, max_steps=max_steps,
                          merge=merge, revisit=rho, window=window, quiet=quiet)
     measures = path_measures(lib, path, dict(result.frames, sample=result.samples),
-                             finished=result.finished, body=body)
+                             finished=result.finished, body=body, heads=heads)
     params = {"beam": beam, "merge_px": merge, "w1": w1, "w2": w2, "w2_body_length2": w2 * body ** 2,
               "jump_cost": graph.info["jump_cost"], "band": graph.info["band"],
               "turn_cost": graph.info["turn_cost"], "revisit_cost": rho, "revisit_window": window,
