@@ -7,6 +7,7 @@ import numpy as np
 
 from videosprites.extraction import matte as _matte
 from videosprites import warmup
+from videosprites.extraction import preload
 
 
 def test_difference_compiles_once_for_a_frame_and_a_box_of_it():
@@ -46,11 +47,11 @@ def test_warm_up_shadow_path_compiles_what_a_shadowed_object_needs():
     from videosprites.extraction.track import SHADOWED, Tracker
 
     kernels = (thin._ridge_kernel, morph._square, pieces._speck_kernel)
-    warmup.shadow_path()
+    preload.step_shadowed()
     before = [len(k.signatures) for k in kernels]
     assert min(before) >= 1
     frame = np.full((260, 360), 180, np.uint8)
-    frame[10:250, 20:340] = warmup.shadowed_frame()
+    frame[10:250, 20:340] = preload.shadowed_frame()
     tracker = Tracker(np.full(frame.shape, 180, np.uint8), threshold=40, noise=1.5, feather=3)
     for _ in range(SHADOWED + 2):
         tracker.step(frame)
@@ -72,3 +73,41 @@ def test_warm_up_turn_check_compiles_the_eased_turns_image_check():
     heads = rng.uniform(0, 2 * np.pi, 30)
     ease.flipped_jumps(stack, heads, rng.integers(0, 30, 12), rng.integers(0, 30, 12))
     assert len(ease._flip_kernel.signatures) == before
+
+
+_PRELOAD_CHECK = """
+import numpy as np, numba
+from videosprites.extraction import alpha, matte, morph, pieces, preload, thin, track
+
+def signatures():
+    return {f"{m.__name__}.{n}": len(k.signatures) for m in (alpha, matte, morph, pieces, thin, track)
+            for n, k in vars(m).items() if isinstance(k, numba.core.registry.CPUDispatcher)}
+
+preload.step_shadowed(raw=True, ignore=True, feather=3)
+before = signatures()
+padded = np.full((260, 384), 180, np.uint8)   # a decoder's padded rows: the frame is a strided view
+padded[10:250, 20:340] = preload.shadowed_frame()
+frame = padded[:, :360]
+tracker = track.Tracker(np.full(frame.shape, 180, np.uint8), threshold=40, noise=1.5, feather=3,
+                        ignore=(0, 0, 360, 4), lut=np.arange(256, dtype=np.uint8))
+for _ in range(track.SHADOWED + 2):
+    tracker.step(frame)
+assert tracker.shadowed
+after = signatures()
+print(sum(before.values()), [k for k in after if after[k] != before[k]])
+"""
+
+
+def test_extraction_preload_makes_the_matting_threads_kernels():
+    """In a fresh process, extraction's preload for a gray video read as raw
+    luma with an ignored region (``extraction.preload.step_shadowed``) makes every
+    kernel specialisation that tracking a shadow-casting object in such a video
+    (a strided frame, a luma table, a keep mask) then uses: the stream's
+    matting thread loads nothing new."""
+    import subprocess
+    import sys
+
+    got = subprocess.run([sys.executable, "-c", _PRELOAD_CHECK], capture_output=True, text=True, timeout=600)
+    assert got.returncode == 0, got.stderr
+    count, new = got.stdout.split(" ", 1)
+    assert int(count) >= 10 and new.strip() == "[]", got.stdout

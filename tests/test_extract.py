@@ -611,6 +611,8 @@ def test_matting_thread_error_reaches_the_caller(tmp_path, monkeypatch):
     calls = []
 
     def failing(self, image, light=None):
+        if image.shape[:2] != frames[0].shape:  # the kernels' preload (extraction.preload) steps its own frame
+            return original(self, image, light)
         calls.append(1)
         if len(calls) == 5:
             raise RuntimeError("matting failed")

@@ -7,7 +7,7 @@ import numpy as np
 from scipy import ndimage
 
 from test_extract import random_objects
-from videosprites import warmup
+from videosprites.extraction import preload
 from videosprites.extraction import morph, thin
 from videosprites.extraction.pieces import SPECK, detached, without_specks
 
@@ -101,7 +101,7 @@ def test_a_tail_crossing_its_body_s_shadow_stays_joined():
     r = np.hypot((yy - 100) / 22, (xx - 100) / 34)   # body: r ≤ 1
     out = (r - 1) * 28                                # ≈ px outside the body
     tail = (np.abs(yy - 100) <= 2) & (xx > 125) & (xx < 200)
-    frame = warmup.shadowed_frame()  # the warm-up's shadow path steps a tracker over it too
+    frame = preload.shadowed_frame()  # the warm-up's shadow path steps a tracker over it too
     tr = Tracker(np.full((240, 320), 180, np.uint8), threshold=40, noise=1.5, feather=3)
     for _ in range(12):  # a shadow is taken for one after SHADOWED frames with it
         step = tr.step(frame)

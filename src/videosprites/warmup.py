@@ -19,7 +19,8 @@ thin faint tail and drifting light. With the 160 px clips alone, the first
 32.7 s against 13 s warm on a quiet machine.) No synthetic clip casts a
 shadow, so the kernels only a shadow-casting object reaches (the tail ridge,
 the square filters of its rim, the speck drop) are compiled by stepping a
-tracker over :func:`shadowed_frame` (:func:`shadow_path`), and the eased
+tracker over a shadow-casting object
+(:func:`videosprites.extraction.preload.step_shadowed`), and the eased
 turns' image check, which the tiny clips' paths seldom reach, by
 :func:`turn_check`. (Checked: a fresh cache, the warm-up, then the mouse's
 extract, path, render, steer and export compile nothing.)
@@ -59,36 +60,6 @@ def gray_copy(video: Path, out: Path) -> Path:
         for _, gray in iter_frames(video, gray=True):
             writer.write(np.dstack([gray, gray, gray, np.full_like(gray, 255)]))
     return out
-
-
-def shadowed_frame() -> "np.ndarray":
-    """(240, 320) uint8: a dark body (20 on a floor of 180) casting a soft shadow
-    (the floor lit 0.55 beside it, back to 1 over 16 px) crossed by a pale 5-px
-    tail: the mouse's case (tests/test_pieces.py steps a tracker over it)."""
-    import numpy as np
-
-    yy, xx = np.mgrid[:240, :320].astype(float)
-    r = np.hypot((yy - 100) / 22, (xx - 100) / 34)  # body: r ≤ 1
-    floor = 180 * np.clip(0.55 + 0.45 * (r - 1) * 28 / 16, 0.55, 1.0)
-    tail = (np.abs(yy - 100) <= 2) & (xx > 125) & (xx < 200)
-    frame = np.where(tail, np.minimum(floor - 25, 120), floor)
-    frame[r <= 1] = 20
-    return np.rint(frame).astype(np.uint8)
-
-
-def shadow_path() -> None:
-    """Step a tracker over :func:`shadowed_frame` until its object is taken to
-    cast a shadow (:data:`videosprites.extraction.track.SHADOWED` frames, and
-    two more), so the shadow-only kernels compile with the types extraction
-    passes them."""
-    import numpy as np
-
-    from .extraction.track import SHADOWED, Tracker
-
-    frame = shadowed_frame()
-    tracker = Tracker(np.full(frame.shape, 180, np.uint8), threshold=40, noise=1.5, feather=3)
-    for _ in range(SHADOWED + 2):
-        tracker.step(frame)
 
 
 def turn_check() -> None:
@@ -154,7 +125,9 @@ def warm_up(run: Callable[[list[str]], int]) -> float:
                 rc = run([*argv, "-q"])
             if rc:
                 raise VideoSpritesError(f"warm-up: vsprite {' '.join(argv)} failed: {err.getvalue()}")
-    shadow_path()
+    from .extraction.preload import step_shadowed
+
+    step_shadowed()
     turn_check()
     return time.perf_counter() - t0
 

@@ -7,7 +7,8 @@ Positions are screen coordinates (x, y) with y down, in source-video pixels; a
 pixel's centre is at integer coordinates.
 
 The video is streamed twice at most: a few frames (key frames when the codec has
-them) for the plate, then every frame once: the main thread pulls frames from
+them) for the plate, while another thread loads numba's kernels and the figure
+module (:mod:`videosprites.extraction.preload`), then every frame once: the main thread pulls frames from
 PyAV (FFmpeg's frame threads decode ahead) while a worker thread mattes them
 (the numba kernels release the GIL) and appends the finished crops to the
 temporary sprites.h5 every few megabytes, so that little is left to write at
@@ -32,7 +33,8 @@ import numpy as np
 from . import canvas as _canvas
 from .. import _disk, _store
 from .options import Options, check_options
-from .plate import auto_threshold, background_plate, is_gray, noise_level, sample_differences
+from .plate import auto_threshold, background_plate, is_gray, noise_level, plate_samples, sample_differences
+from .preload import step_shadowed
 from .._progress import bar
 from .runs import AREA_FAR, SHAPE_FAR, VELOCITY_HALF, far_from_run, runs, summary, velocity
 from .symmetry import add_variants, check_symmetry
@@ -118,43 +120,30 @@ SPILL = 8 << 20   # bytes of crops written to sprites.h5 at a time while streami
 
 
 def _stream(path, tracker: Tracker, *, gray: bool, total: int, quiet: bool,
-            spill: Callable[[np.ndarray], None] | None = None,
-            meanwhile: Callable[[], None] | None = None) -> _Samples:
+            spill: Callable[[np.ndarray], None] | None = None) -> _Samples:
     """Track the object through every frame, matting on a worker thread while
     this one decodes; the worker hands finished crops to ``spill`` as they add
-    up (see :class:`_Samples`). ``meanwhile`` (start-up work of later stages)
-    runs on a third thread from the moment the first frame is matted, so that
-    it does not hold numba's compiler lock while the matting kernels load.
-    Gray video is read as raw luma planes, mapped to gray only inside the
-    search box."""
+    up (see :class:`_Samples`). Gray video is read as raw luma planes (when
+    the tracker has a luma table), mapped to gray only inside the search box."""
     out = _Samples(total, spill)
-    tracker.lut, tracker.out = (luma_lut(path) if gray else None), out.reserve
+    tracker.out = out.reserve
     frames = iter_frames(path, gray=gray, raw=tracker.lut is not None)
     waiting = queue.Queue(maxsize=QUEUED)
     with bar(total=total or None, desc="extract", unit="frame", quiet=quiet) as progress, \
-            ThreadPoolExecutor(2) as pool:
-        started = (lambda: pool.submit(meanwhile)) if meanwhile else None
-        matting = pool.submit(_matte_all, waiting, tracker, out, progress, started)
+            ThreadPoolExecutor(1) as pool:
+        matting = pool.submit(_matte_all, waiting, tracker, out, progress)
         _feed(frames, waiting, matting, tracker.light_of)
-        side = matting.result()
-        if side is not None:
-            side.result()
+        matting.result()
     return out
 
 
-def _matte_all(waiting: queue.Queue, tracker: Tracker, out: _Samples, progress,
-               started: Callable[[], Future] | None) -> Future | None:
-    """Worker: step the tracker on each (index, frame, light) until None
-    arrives; call ``started`` after the first frame and return what it returned."""
-    side = None
+def _matte_all(waiting: queue.Queue, tracker: Tracker, out: _Samples, progress) -> None:
+    """Worker: step the tracker on each (index, frame, light) until None arrives."""
     while (item := waiting.get()) is not None:
         index, image, light = item
         out.add(index, tracker.step(image, light))
         out.total = index + 1
         progress.update()
-        if side is None and started is not None:
-            side = started()
-    return side
 
 
 def _feed(frames, waiting: queue.Queue, matting, light: Callable[[np.ndarray], float]) -> None:
@@ -288,23 +277,31 @@ def extract(video: str | os.PathLike, out_dir: str | os.PathLike, *, background:
                          ignore=ignore, canvas=canvas, feather=feather, plate_frames=plate_frames,
                          keep_flagged=keep_flagged)
     check_symmetry(symmetry)
-    plate, samples = background_plate(video, info, key=opts.key, background=opts.background,
-                                      count=opts.plate_frames)
-    gray = opts.key is None and is_gray(plate, samples)
-    work = (plate[..., 0], samples[..., 0]) if gray else (plate, samples)
-    diffs = sample_differences(work[1], work[0], keep_mask(opts.ignore, info.height, info.width))
-    thr = opts.threshold or auto_threshold(diffs)
-    tracker = Tracker(work[0], threshold=thr, noise=noise_level(diffs), feather=opts.feather,
-                      ignore=opts.ignore, pick=opts.pick)
-    with _outputs(Path(out_dir)) as (h5_tmp, png_tmp), h5py.File(h5_tmp, "w") as f:
-        writer = SpritesWriter(f)
-        got = _stream(video, tracker, gray=gray, total=info.frames, quiet=quiet, spill=writer.append,
-                      meanwhile=_preload)
-        _check_found(got, video)
-        lib, fill_stack = _library(got, plate, info, opts, _params(opts, thr, noise_level(diffs), len(samples), gray),
-                                   _source(video, info, got))
-        lib, fill_stack = add_variants(lib, symmetry, fill_stack=fill_stack)
-        _write(lib, fill_stack, writer, h5_tmp, png_tmp)
+    with ThreadPoolExecutor(1) as early:  # start-up work off the stream's matting thread (:mod:`.preload`)
+        loaded = [early.submit(_preload)]
+        samples = plate_samples(video, info, opts.plate_frames)
+        gray = opts.key is None and is_gray(samples)
+        lut = luma_lut(video) if gray else None
+        loaded.append(early.submit(step_shadowed, colour=not gray, raw=lut is not None,
+                                   ignore=opts.ignore is not None, feather=opts.feather))
+        plate = background_plate(samples, info, key=opts.key, background=opts.background)
+        gray = gray and is_gray(plate)
+        work = (plate[..., 0], samples[..., 0]) if gray else (plate, samples)
+        diffs = sample_differences(work[1], work[0], keep_mask(opts.ignore, info.height, info.width))
+        thr = opts.threshold or auto_threshold(diffs)
+        tracker = Tracker(work[0], threshold=thr, noise=noise_level(diffs), feather=opts.feather,
+                          ignore=opts.ignore, pick=opts.pick, lut=lut if gray else None)
+        with _outputs(Path(out_dir)) as (h5_tmp, png_tmp), h5py.File(h5_tmp, "w") as f:
+            writer = SpritesWriter(f)
+            got = _stream(video, tracker, gray=gray, total=info.frames, quiet=quiet, spill=writer.append)
+            for done in loaded:
+                done.result()
+            _check_found(got, video)
+            lib, fill_stack = _library(got, plate, info, opts,
+                                       _params(opts, thr, noise_level(diffs), len(samples), gray),
+                                       _source(video, info, got))
+            lib, fill_stack = add_variants(lib, symmetry, fill_stack=fill_stack)
+            _write(lib, fill_stack, writer, h5_tmp, png_tmp)
     return lib
 
 

@@ -81,32 +81,35 @@ def key_plate(frames: np.ndarray, key: tuple[int, int, int]) -> np.ndarray:
     return np.broadcast_to(colour.astype(np.uint8), frames.shape[1:]).copy()
 
 
-def background_plate(path, info: VideoInfo, *, key: tuple[int, int, int] | None = None,
-                     background: str | None = None, count: int = 60) -> tuple[np.ndarray, np.ndarray]:
-    """The background plate and the frames it was judged on.
+def plate_samples(path: str | os.PathLike, info: VideoInfo, count: int = 60) -> np.ndarray:
+    """(K, H, W, 3) uint8 RGB: the frames the plate is judged on, up to ``count``
+    spread over the video (:func:`sample_frames`) and at most ~400 MB of them
+    (60 at 640×480, 16 at 3840×2160)."""
+    return sample_frames(path, min(count, max(9, int(4e8 // (3 * info.width * info.height)))))
 
-    Temporal median of up to ``count`` sampled frames (default), a uniform chroma-key
-    colour (``key`` RGB), or the image file ``background`` of the video's size.
+
+def background_plate(samples: np.ndarray, info: VideoInfo, *, key: tuple[int, int, int] | None = None,
+                     background: str | None = None) -> np.ndarray:
+    """The background plate of the sampled frames ``samples`` (:func:`plate_samples`):
+    their temporal median (default), a uniform chroma-key colour (``key`` RGB),
+    or the image file ``background`` of the video's size.
 
     Returns
     -------
-    plate : (H, W, 3) uint8 ndarray
-    samples : (K, H, W, 3) uint8 ndarray, the sampled frames.
+    (H, W, 3) uint8 ndarray.
     """
-    # at most ~400 MB of sampled RGB frames (60 at 640×480, 16 at 3840×2160)
-    samples = sample_frames(path, min(count, max(9, int(4e8 // (3 * info.width * info.height)))))
     if key is not None:
-        return key_plate(samples, key), samples
+        return key_plate(samples, key)
     if background not in (None, "median"):
         plate = read_image(background)
         if plate.shape[:2] != (info.height, info.width):
             raise InputError(f"background plate {background} is {plate.shape[1]}×{plate.shape[0]} "
                              f"but the video is {info.width}×{info.height}: give a plate of the same size")
-        return plate, samples
+        return plate
     gray = is_gray(samples)
     work = samples[..., :1] if gray else samples  # one channel's median, a third of the work
     plate = mode_plate(work, np.median(work, axis=0).round().astype(np.uint8))
-    return (np.repeat(plate, 3, axis=2) if gray else plate), samples
+    return np.repeat(plate, 3, axis=2) if gray else plate
 
 
 MODE_SIGMA = 3.0   # half-width, in noise σ, of the window of values taken as one background value ...
