@@ -11,8 +11,8 @@ import pytest
 
 from conftest import assert_clean_error, run_cli
 from videosprites.motion.bellman import lead_in, sweep, sweep_numpy, value_iteration
-from videosprites.motion.control import (ControlTables, Controller, angle_cost, build_tables, compass,
-                                         unit_vector, wrap)
+from videosprites.motion.control import (BODY_FREE, ControlTables, Controller, angle_cost, body_cost, build_tables,
+                                         compass, unit_vector, wrap)
 from videosprites.motion.session import parse_commands, random_commands, run_commands
 from videosprites.errors import InputError, ParameterError
 from videosprites.similarity.graph import TransitionGraph, remove_dead_ends, synthesis_graph
@@ -271,6 +271,7 @@ def test_cli_bad_input_gives_one_line_errors(project, tmp_path, capsys):
     assert_clean_error(run_cli("control", tmp_path), "transitions.h5", "vsprite train")
     _main_error(capsys, "control", project, "--alpha", "1.5", words=("alpha", "(0, 1)"))
     _main_error(capsys, "control", project, "--directions", "6", words=("directions",))
+    _main_error(capsys, "control", project, "--body-weight", "-1", words=("--body-weight",))
     _main_error(capsys, "control", project, "--alpha", "0.999", "--max-sweeps", "3",
                 words=("did not converge",))
     for script, word in (("Q:10", "unknown direction"), ("", "empty"), ("E:x,N:3", "bad command"),
@@ -474,3 +475,32 @@ def test_revisit_cost_stops_the_controller_cycling_on_a_few_samples():
     for s in (1, 2, 3):
         recent.push(s)
     assert recent.shown(np.arange(5)).tolist() == [False, False, True, True, False]
+
+
+# ---------------------------------------------------------------- the body heading term
+
+def test_body_cost_is_the_heading_excess_beyond_the_free_angle():
+    heads = np.array([0.0, math.pi / 2, math.pi, -math.pi / 3 - 0.2, math.pi])
+    v = np.array([[1.0, 0.0], [1.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.01, 0.0]])
+    got = body_cost(heads, v, unit_vector("E"), min_speed=0.1)
+    np.testing.assert_allclose(got, [0.0, math.pi / 2 - BODY_FREE, math.pi - BODY_FREE, 0.2 + math.pi / 3 - BODY_FREE,
+                                     0.0], atol=1e-12)
+    with pytest.raises(ValueError, match="heads"):
+        build_tables(toy_graph(), toy_library().velocity, body_weight=1.0)
+    with pytest.raises(ParameterError, match="body weight"):
+        build_tables(toy_graph(), toy_library().velocity, body_weight=-1.0, heads=np.zeros(48))
+
+
+def test_body_weight_steers_toward_samples_facing_the_command(toy):
+    """The toy's odd samples sidle (body 90° off their motion): with a body
+    weight the East command shows fewer of them, and their heading excess drops."""
+    lib, graph, tables = toy
+    theta = np.arctan2(lib.velocity[:, 1], lib.velocity[:, 0])
+    heads = theta + np.where(np.arange(lib.n) % 2, math.pi / 2, 0.0)
+    excess = []
+    for b in (0.0, 3.0):
+        t = build_tables(graph, lib.velocity, w1=1.0, alpha=0.9, body_weight=b, heads=heads)
+        shown = run_commands(Controller(lib, graph, t), [(0, 200)]).sample[20:]
+        excess.append(body_cost(heads[shown], lib.velocity[shown], unit_vector("E"), min_speed=0.1).mean())
+        assert t.params["body_weight"] == b
+    assert excess[1] < 0.5 * excess[0], excess

@@ -19,6 +19,9 @@ def _control_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--alpha", type=real(0, 1, low_open=True, high_open=True), default=0.97, help="discount α in (0, 1) (default 0.97)")
     p.add_argument("--lead-in", type=whole(0, 300), default=5,
                    help="response delay K: free transitions after a change of direction (default 5)")
+    p.add_argument("--body-weight", type=real(0, 1e6), default=0.0,
+                   help="weight of the body heading's angle to the command beyond 60°, against the velocity's "
+                   "(default 0: velocity alone, as the paper)")
     p.add_argument("--tol", type=real(0, 1, low_open=True), default=1e-9, help="relative change that ends value iteration")
     p.add_argument("--max-sweeps", type=whole(1, 1_000_000), default=10_000, help="sweep limit (default 10000)")
 
@@ -30,7 +33,7 @@ def _control(args) -> int:
 
     tables = make_tables(args.project, directions=args.directions, w1=args.w1, alpha=args.alpha,
                          lead_steps=args.lead_in, tol=args.tol, max_sweeps=args.max_sweeps,
-                         quiet=args.quiet)
+                         body_weight=args.body_weight, quiet=args.quiet)
     sweeps = tables.info["sweeps"].values()
     _say(args, f"wrote {Path(args.project) / 'control.h5'}: {len(tables.directions)} directions × "
                f"{tables.lead_in + 1} vectors + the unconstrained table; value iteration converged "

@@ -7,7 +7,9 @@ Screen coordinates are (x, y) in source pixels with y down, so north is (0, −1
 Tables store vectors, not N×N matrices (DESIGN.md):
 
 * constrained, direction d:  F_d(i, j) = T_ij + w1·A_d(j) + α·V_d(j),
-  V_d(j) = min_k F_d(j, k), where A_d(j) = |angle(v(j), l_d)| ∈ [0, π];
+  V_d(j) = min_k F_d(j, k), where A_d(j) = |angle(v(j), l_d)| ∈ [0, π]
+  (optionally plus b·max(0, |angle(h(j), l_d)| − :data:`BODY_FREE`), the body
+  heading h's excess, :func:`body_cost`: an addition to the paper);
 * unconstrained (no command): the same with w1 = 0;
 * lead-in (response delay): V_d^(0) = V_d,
   V_d^(n)(j) = min_k [T_jk + α·V_d^(n−1)(k)], the cost-to-go from j when the next
@@ -72,6 +74,8 @@ W1_PER_MEDIAN_T = 1.5
 #: below the 0.8 cosine target (0.796); 6τ, 8τ: runs 17–18, cosine 0.90–0.92,
 #: every jump visible (docs/how-it-works.md, "Steering jump cost").
 STEER_JUMP_COST_TAU = 3.0
+#: Angle between the body heading and the command that :func:`body_cost` leaves free.
+BODY_FREE = math.radians(60)
 
 
 def compass(count: int = 8) -> tuple[str, ...]:
@@ -108,6 +112,26 @@ def angle_cost(velocity: np.ndarray, unit: np.ndarray, *, min_speed: float) -> n
     return out
 
 
+def body_cost(heads: np.ndarray, velocity: np.ndarray, unit: np.ndarray, *, min_speed: float,
+              free: float = BODY_FREE) -> np.ndarray:
+    """B(j) = max(0, |angle(h(j), l)| − ``free``): how far the body heading h
+    (:func:`videosprites.motion.turns.body_headings`) points away from the
+    command l beyond ``free`` radians; 0 for samples slower than ``min_speed``
+    (the velocity's neutral cost covers them). An addition to eq. (2): the
+    velocity alone lets the tables pick a mouse sidling at 60–90° to its body
+    when its motion is well aimed (docs/how-it-works.md, "Steering and the body heading").
+
+    heads : (N,) float64 radians (x right, y down); velocity : (N, 2) px/frame;
+    unit : (2,) unit direction l → (N,) float64 in [0, π − free].
+    """
+    from .turns import heading_difference
+
+    v = np.asarray(velocity, np.float64)
+    out = np.maximum(heading_difference(heads, math.atan2(unit[1], unit[0])) - free, 0.0)
+    out[np.hypot(v[:, 0], v[:, 1]) < min_speed] = 0.0
+    return out
+
+
 # ---------------------------------------------------------------- tables
 
 @dataclass
@@ -120,7 +144,7 @@ class ControlTables:
     unit : (D, 2) float64 ndarray, unit vectors (x, y), y down.
     value : (D, K + 1, N) float64 ndarray, ``value[d, n]`` = V_d^(n); n = 0 is V_d.
     free : (N,) float64 ndarray, the unconstrained V (w1 = 0).
-    angle : (D, N) float64 ndarray, A_d(j).
+    angle : (D, N) float64 ndarray, A_d(j) (with the body term when ``params["body_weight"]`` > 0).
     params : dict with alpha, w1, lead_in (K), tol, max_sweeps, min_speed.
     info : dict with sweeps per table and the last relative changes.
     """
@@ -225,8 +249,8 @@ def _solved(graph, bias, name, *, alpha, tol, max_sweeps, info):
 
 def build_tables(graph: TransitionGraph, velocity: np.ndarray, *, directions: int = 8,
                  w1: float | None = None, alpha: float = 0.97, lead_steps: int = 5, tol: float = 1e-9,
-                 max_sweeps: int = 10_000, min_speed: float = 0.25,
-                 quiet: bool = True) -> ControlTables:
+                 max_sweeps: int = 10_000, min_speed: float = 0.25, body_weight: float = 0.0,
+                 heads: np.ndarray | None = None, quiet: bool = True) -> ControlTables:
     """Value tables for each compass direction, their lead-in vectors and the
     unconstrained table.
 
@@ -240,6 +264,8 @@ def build_tables(graph: TransitionGraph, velocity: np.ndarray, *, directions: in
     lead_steps : K, the response delay in free transitions.
     tol, max_sweeps : convergence of value iteration; not converging raises ParameterError.
     min_speed : px/frame below which a sample's angle cost is neutral (π/2).
+    body_weight : b, the weight of :func:`body_cost` against the angle (0: the
+        paper's eq. 2, velocity alone); ``heads`` : (N,) body headings, needed when b > 0.
 
     References
     ----------
@@ -247,16 +273,22 @@ def build_tables(graph: TransitionGraph, velocity: np.ndarray, *, directions: in
     """
     w1 = auto_w1(graph) if w1 is None else float(w1)
     _check_params(alpha, w1, lead_steps, tol, max_sweeps)
+    if not (math.isfinite(body_weight) and body_weight >= 0):
+        raise ParameterError(f"the body weight must be a number ≥ 0, got {body_weight!r}")
+    if body_weight > 0 and heads is None:
+        raise ValueError("a body weight needs the body headings (heads)")
     names = compass(directions)
     unit = np.stack([unit_vector(n) for n in names])
     angle = np.stack([angle_cost(velocity, u, min_speed=min_speed) for u in unit])
+    if body_weight > 0:
+        angle += body_weight * np.stack([body_cost(heads, velocity, u, min_speed=min_speed) for u in unit])
     info = {"sweeps": {}, "change": {}}
     opts = dict(alpha=alpha, tol=tol, max_sweeps=max_sweeps, info=info)
     free = _solved(graph, np.zeros(graph.n), "free", **opts)
     value = np.stack([lead_in(graph, _solved(graph, w1 * angle[d], name, **opts), alpha=alpha,
                               steps=lead_steps) for d, name in enumerate(bar(names, desc="tables", quiet=quiet))])
     params = dict(alpha=alpha, w1=w1, lead_in=lead_steps, tol=tol, max_sweeps=max_sweeps,
-                  min_speed=min_speed, directions=directions,
+                  min_speed=min_speed, directions=directions, body_weight=body_weight, body_free=BODY_FREE,
                   jump_cost=float(graph.info.get("jump_cost", 0.0)))  # T units, see check_graph
     return ControlTables(names, unit, value, free, angle, params, info)
 

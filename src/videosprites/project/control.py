@@ -53,7 +53,8 @@ def make_tables(folder: str | Path, *, quiet: bool = True, **options) -> Control
     """Build the tables of a project (``build_tables`` options) and write ``DIR/control.h5``."""
     folder = Path(folder)
     lib, graph = load_project(folder)
-    tables = build_tables(graph, lib.velocity, quiet=quiet, **options)
+    heads = body_headings(lib) if options.get("body_weight") else None
+    tables = build_tables(graph, lib.velocity, quiet=quiet, heads=heads, **options)
     tables.save(folder / "control.h5", inputs=control_inputs(folder))
     return tables
 
