@@ -106,8 +106,11 @@ def replay_psnr(path: str) -> dict:
 
 def scene_truth(kind: str) -> dict:
     """Synthetic targets against ground truth: identity switches (unflagged
-    samples > 4 px from the first creature's true centroid), alpha IoU (α > ½)
-    of unflagged samples, false foreground in the floor enclosed by legs."""
+    samples > 4 px from the first creature's true centroid), alpha IoU of
+    unflagged samples — binary (α > ½ against true α > ½, where an exactly
+    half-covered pixel is a coin toss) and soft (Σ min(α, α_true) / Σ max(α,
+    α_true), every partly covered pixel counted by its error) — and false
+    foreground in the floor enclosed by legs."""
     from scipy import ndimage
 
     from videosprites import synth
@@ -120,7 +123,7 @@ def scene_truth(kind: str) -> dict:
         t = synth.load_pose(csv)
         good = lib.flags == 0
         err = np.hypot(lib.position[:, 0] - t["cx"][lib.frame], lib.position[:, 1] - t["cy"][lib.frame])
-        ious, holes = [], []
+        ious, soft, holes = [], [], []
         for i in range(0, lib.n, 3):
             true = synth.true_alpha(csv, int(lib.frame[i]))
             ours = np.zeros_like(true)
@@ -129,10 +132,12 @@ def scene_truth(kind: str) -> dict:
             a, b = true > 0.5, ours > 0.5
             if good[i]:
                 ious.append((a & b).sum() / (a | b).sum())
+                soft.append(np.minimum(true, ours).sum() / np.maximum(true, ours).sum())
             holes.append(int((ndimage.binary_fill_holes(true > 0.02) & (true < 0.02) & b).sum()))
         return {"switches": int(((err > 4) & good).sum()), "unflagged": int(good.sum()), "n": lib.n,
                 "merges": sum(e == "merge" for _, e in lib.events), "iou": float(np.median(ious)),
-                "iou_p5": float(np.percentile(ious, 5)), "holes_p95": float(np.percentile(holes, 95)),
+                "iou_p5": float(np.percentile(ious, 5)), "soft_iou": float(np.median(soft)),
+                "soft_iou_p5": float(np.percentile(soft, 5)), "holes_p95": float(np.percentile(holes, 95)),
                 "runs": int(len(np.unique(lib.run)))}
 
 
@@ -167,6 +172,19 @@ def pieces_row() -> dict:
                      "(docs/how-it-works.md, the tail on the shadow)")
 
 
+def scene_row(kind: str) -> dict:
+    """The row of :func:`scene_truth` (run in a fresh process) for ``kind`` "crossing" or "legged"."""
+    got, _, _ = in_child("benchmarks.bench_extract:scene_truth", kind=kind)
+    what = "fish + crossing second creature + thin faint tail + drift 0.3" if kind == "crossing" else "legged creature"
+    return row("extract quality", f"synth {what}, 300 frames 240×180",
+               f"{got['switches']} identity switches; IoU median {got['iou']:.3f} (p5 {got['iou_p5']:.3f}), "
+               f"soft {got['soft_iou']:.3f} (p5 {got['soft_iou_p5']:.3f}); "
+               f"false fg in enclosed holes p95 {got['holes_p95']:.0f} px",
+               "truth: pose CSV + true_alpha", "targets: 0 switches, IoU ≥ 0.95, holes p95 ≤ 5 px",
+               notes=f"{got['unflagged']}/{got['n']} unflagged, {got['merges']} merges, {got['runs']} runs; "
+                     "IoU: α > ½ against true α > ½; soft: Σ min(α, α_true) / Σ max")
+
+
 def quality_rows(quick: bool) -> list[dict]:
     """The issue-13 targets: C-start replay PSNR, synthetic truth, the spider."""
     psnr, _, _ = in_child("benchmarks.bench_extract:replay_psnr", path=str(DATA / FISH[0]))
@@ -175,15 +193,7 @@ def quality_rows(quick: bool) -> list[dict]:
                 f"{psnr['all']:.1f} dB over all {psnr['px']['all']} px", "target ≥ 28 dB (was 17.7)",
                 notes="sensor noise σ ≈ 12.6 puts isolated background px over 40 that no sprite "
                       "copies: they cap the all-pixel figure near 19 dB")]
-    for kind in ("crossing", "legged"):
-        got, _, _ = in_child("benchmarks.bench_extract:scene_truth", kind=kind)
-        what = ("fish + crossing second creature + thin faint tail + drift 0.3" if kind == "crossing"
-                else "legged creature")
-        rows.append(row("extract quality", f"synth {what}, 300 frames 240×180",
-                        f"{got['switches']} identity switches; IoU median {got['iou']:.3f} (p5 {got['iou_p5']:.3f}); "
-                        f"false fg in enclosed holes p95 {got['holes_p95']:.0f} px",
-                        "truth: pose CSV + true_alpha", "targets: 0 switches, IoU ≥ 0.95, holes p95 ≤ 5 px",
-                        notes=f"{got['unflagged']}/{got['n']} unflagged, {got['merges']} merges, {got['runs']} runs"))
+    rows += [scene_row(kind) for kind in ("crossing", "legged")]
     if not quick:
         rows.append(pieces_row())
         sp, seconds, peak = in_child("benchmarks.bench_extract:spider_once", path=str(DATA / "spider_web_tracktor.mp4"))
