@@ -137,3 +137,45 @@ def test_an_output_is_refused_before_the_work(full):
         with pytest.raises(DiskFullError, match="no space left.*nothing was changed"):
             check(folder / "new" / "deeper")
     assert not (folder / "new").exists()
+
+
+def test_writeback_flushes_as_it_goes_and_reports_a_failed_flush(tmp_path, monkeypatch):
+    """_disk.Writeback: kicks while a flush runs start no second one; leaving
+    waits for the flush; a failed flush is raised on leaving (or at the next
+    kick), and does not hide an error already on its way."""
+    import threading
+
+    from videosprites import _disk
+
+    path = tmp_path / "grow.bin"
+    path.write_bytes(b"")
+    started, release, calls = threading.Event(), threading.Event(), []
+    real = os.fdatasync
+
+    def slow(fd):
+        calls.append(fd)
+        started.set()
+        release.wait(5)
+        real(fd)
+
+    monkeypatch.setattr(os, "fdatasync", slow)
+    with _disk.Writeback(path) as flushing, open(path, "ab") as f:
+        f.write(b"x" * 4096)
+        f.flush()
+        flushing.kick()
+        started.wait(5)
+        flushing.kick()  # one is running: no second flush
+        release.set()
+    assert len(calls) == 1
+
+    def failing(fd):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "fdatasync", failing)
+    with pytest.raises(OSError, match="No space"):
+        with _disk.Writeback(path) as flushing:
+            flushing.kick()
+    with pytest.raises(ValueError, match="the first error"):
+        with _disk.Writeback(path) as flushing:
+            flushing.kick()
+            raise ValueError("the first error")
