@@ -103,6 +103,26 @@ def test_join_pieces_matches_scipy_twin_and_keeps_other_creatures_legs():
     assert np.array_equal(nothing[0], labels) and nothing[1] == np.s_[2:14, 2:14]
 
 
+def test_runs_match_a_numpy_twin_on_long_runs():
+    # runs of 1–40 px, so that whole aligned words of the flat mask lie in gaps and in runs,
+    # and rows of any width (words straddle the rows)
+    rng = np.random.default_rng(12)
+    for _ in range(200):
+        h, w = int(rng.integers(1, 30)), int(rng.integers(1, 90))
+        mask = np.zeros((h, w), bool)
+        for y in range(h):
+            x, on = 0, bool(rng.random() < 0.5)
+            while x < w:
+                n = int(rng.integers(1, 41))
+                mask[y, x:x + n] = on
+                x, on = x + n, not on
+        for value in (True, False):
+            edges = np.diff(np.pad(mask == value, ((0, 0), (1, 1))).astype(np.int8), axis=1)
+            starts, stops = np.nonzero(edges == 1), np.nonzero(edges == -1)
+            ref = np.stack([starts[0], starts[1], stops[1]], axis=1) if len(starts[0]) else np.zeros((0, 3), int)
+            assert np.array_equal(_morph._runs(mask, value), ref)
+
+
 def test_components_match_scipy():
     for mask, min_area in _masks(1):
         labels, ids, sizes, boxes = _morph.components(mask, min_area)

@@ -164,7 +164,9 @@ def _core_kernel(labels, label, d, threshold, fraction, y0, y1, x0, x1):  # prag
         lab, dif, out = labels[y, x0:x1], d[y, x0:x1], core[y, x0:x1]
         for x in range(x1 - x0):
             out[x] = lab[x] == label
-            counts[dif[x]] += out[x]
+        for x in range(x1 - x0):  # apart and only where set: the increments of one bin are serial
+            if out[x]:
+                counts[dif[x]] += 1
     cut = max(threshold, fraction * histogram_median(counts))
     for y in range(y0, y1):
         dif, inside, out = d[y, x0:x1], core[y, x0:x1], strong[y, x0:x1]

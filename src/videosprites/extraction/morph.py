@@ -127,22 +127,48 @@ def _find_root(parent, r):  # pragma: no cover - numba
     return r
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _skip(flat, words, i, e, v, word):  # pragma: no cover - numba
+    """The first index from ``i`` (before ``e``) whose byte in ``flat`` is ``v``, else ``e``;
+    the aligned words of ``words`` (the uint64 view of ``flat``) equal to ``word`` (eight
+    bytes other than ``v``) are passed whole."""
+    last = e >> 3  # words 8k..8k + 7 wholly before e
+    while i < e and flat[i] != v:
+        if i & 7 == 0:
+            k = i >> 3
+            while k < last and words[k] == word:
+                k += 1
+            if k > i >> 3:
+                i = k << 3
+                continue
+        i += 1
+    return i
+
+
 @numba.njit(cache=True, nogil=True)
 def _runs(mask, value):  # pragma: no cover - numba
-    """Horizontal runs of pixels equal to ``value``: (R, 3) int32 rows (y, x0, x1), x1 exclusive."""
+    """Horizontal runs of pixels equal to ``value``: (R, 3) int32 rows (y, x0, x1), x1 exclusive,
+    of a C-contiguous (h, w) bool mask. The flat mask is read 8 pixels at a time
+    (a uint64 view) wherever an aligned word lies in one row and is all outside or all
+    inside a run, pixel by pixel elsewhere."""
     h, w = mask.shape
     runs = np.empty((h * ((w + 1) // 2) + 1, 3), np.int32)
+    flat = mask.ravel().view(np.uint8)
+    words = flat[:flat.size - flat.size % 8].view(np.uint64)
+    v = np.uint8(1 if value else 0)
+    ones = np.uint64(0x0101010101010101)
+    gap, full = (np.uint64(0), ones) if value else (ones, np.uint64(0))
     n = 0
     for y in range(h):
-        x = 0
-        while x < w:
-            if mask[y, x] != value:
-                x += 1
-                continue
-            x0 = x
-            while x < w and mask[y, x] == value:
-                x += 1
-            runs[n, 0], runs[n, 1], runs[n, 2] = y, x0, x
+        s, e = y * w, (y + 1) * w
+        i = s
+        while i < e:
+            i = _skip(flat, words, i, e, v, gap)
+            if i == e:
+                break
+            x0 = i
+            i = _skip(flat, words, i, e, 1 - v, full)
+            runs[n, 0], runs[n, 1], runs[n, 2] = y, x0 - s, i - s
             n += 1
     return runs[:n]
 
@@ -265,53 +291,70 @@ def grow_reference(d: np.ndarray, labels: np.ndarray, seed: int, low: float) -> 
 
 
 def join_pieces(d: np.ndarray, threshold: float, labels: np.ndarray, seed: int, fraction: float,
-                box: tuple[slice, slice]) -> tuple[np.ndarray, tuple[slice, slice]]:
+                box: tuple[slice, slice], counts: np.ndarray | None = None) -> tuple[np.ndarray, tuple[slice, slice]]:
     """The object's own pieces that the 3×3 opening of :func:`clean` cut off
     (2–3 px legs): every labelled component smaller than ``fraction`` × the
     component ``seed`` that the raw mask (``d`` ≥ ``threshold``, before the
     opening) connects to it (8-connected) is relabelled ``seed``, so that
     :func:`grow` may enter it and the merge judgement counts it. The path may
     not pass within 1 px of a larger component (another creature: its own
-    cut-off legs stay its own). One numba pass.
+    cut-off legs stay its own). One numba pass, none when no component is
+    smaller (most of the mouse's frames: ``labels`` itself is returned).
 
     d : (h, w) uint8; labels : (h, w) int32 (:func:`segment`); box : the
-    seed's (rows, columns) box as :func:`segment` gives it →
-    (labels with the joined pieces set to ``seed``, the box of the joined
-    object: ``box`` itself when nothing was joined).
+    seed's (rows, columns) box as :func:`segment` gives it; counts : (n+1,)
+    int64 pixel counts of every label (:func:`foreground`), or None (counted
+    here) → (labels with the joined pieces set to ``seed`` (a new array), or
+    ``labels`` when nothing was joined; the box of the joined object: ``box``
+    itself when nothing was joined).
     """
-    out, (y0, x0, y1, x1) = _join_kernel(np.ascontiguousarray(d), float(threshold),
-                                         np.ascontiguousarray(labels, dtype=np.int32), int(seed), float(fraction))
+    labels = np.ascontiguousarray(labels, dtype=np.int32)
+    if counts is None:
+        counts = np.bincount(labels.ravel(), minlength=1)
+    large = counts >= fraction * counts[seed]
+    large[0] = large[seed] = False
+    if np.all(large[1:] | (np.arange(1, len(counts)) == seed) | (counts[1:] == 0)):
+        return labels, box   # no smaller piece to join
+    out, (y0, x0, y1, x1) = _join_kernel(np.ascontiguousarray(d), float(threshold), labels, int(seed), large)
     if y1 < 0:
-        return out, box
+        return labels, box
     return out, np.s_[min(y0, box[0].start):max(y1 + 1, box[0].stop), min(x0, box[1].start):max(x1 + 1, box[1].stop)]
 
 
 @numba.njit(cache=True, nogil=True)
-def _join_kernel(d, threshold, labels, seed, fraction):  # pragma: no cover - numba
+def _join_kernel(d, threshold, labels, seed, large):  # pragma: no cover - numba
+    """:func:`join_pieces` given ``large`` (n+1,) bool: the labels whose path is
+    blocked (not 0, not ``seed``). Passable and own are one flat pass, the ring
+    round the large components is dilated only when there are any, and only
+    the pixels of the flood's runs are relabelled."""
     h, w = labels.shape
     flat, df = labels.ravel(), d.ravel()
-    sizes = np.zeros(flat.max() + 1 if flat.size else 1, np.int64)
-    for i in range(flat.size):
-        sizes[flat[i]] += 1
-    large = sizes >= fraction * sizes[seed]
-    large[0] = large[seed] = False
-    big, own = np.empty(flat.size, np.bool_), np.empty(flat.size, np.bool_)
-    for i in range(flat.size):
-        big[i], own[i] = large[flat[i]], flat[i] == seed
-    other = _square(big.reshape(h, w), 1, True).ravel()
-    passable = np.empty(flat.size, np.bool_)
-    for i in range(flat.size):
-        passable[i] = ((df[i] >= threshold) | (flat[i] > 0)) & ~other[i] | own[i]
-    reach = _flood(passable.reshape(h, w), own.reshape(h, w)).ravel()
-    out = labels.copy()
-    of = out.ravel()
-    y0, x0, y1, x1 = h, w, -1, -1  # the joined pixels' box, y1 = -1 when none
-    for i in range(flat.size):
+    n = flat.size
+    passable, own = np.empty(n, np.bool_), np.empty(n, np.bool_)
+    for i in range(n):
         lab = flat[i]
-        if reach[i] and lab > 0 and lab != seed and not large[lab]:
-            of[i] = seed
-            y, x = i // w, i % w
-            y0, x0, y1, x1 = min(y0, y), min(x0, x), max(y1, y), max(x1, x)
+        own[i] = lab == seed
+        passable[i] = (df[i] >= threshold) | (lab > 0)
+    if large.any():
+        big = np.empty(n, np.bool_)
+        for i in range(n):
+            big[i] = large[flat[i]]
+        other = _square(big.reshape(h, w), 1, True).ravel()
+        for i in range(n):
+            passable[i] = passable[i] & ~other[i] | own[i]
+    runs, parent, hit = _seeded_runs(passable.reshape(h, w), own.reshape(h, w))
+    out = labels.copy()
+    y0, x0, y1, x1 = h, w, -1, -1  # the joined pixels' box, y1 = -1 when none
+    for r in range(len(runs)):
+        if not hit[_find_root(parent, r)]:
+            continue
+        y = runs[r, 0]
+        src, dst = labels[y], out[y]
+        for x in range(runs[r, 1], runs[r, 2]):
+            lab = src[x]
+            if lab > 0 and lab != seed and not large[lab]:
+                dst[x] = seed
+                y0, x0, y1, x1 = min(y0, y), min(x0, x), max(y1, y), max(x1, x)
     return out, (y0, x0, y1, x1)
 
 
@@ -340,7 +383,15 @@ def _segment(d, threshold):  # pragma: no cover - numba
 def segment(d: np.ndarray, threshold: float, min_area: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
     """``components(clean(d >= threshold), min_area)`` in one numba call: the
     per-frame foreground of :mod:`videosprites.extraction.track`. d : (h, w) uint8."""
-    return _kept(*_segment(np.ascontiguousarray(d), float(threshold)), min_area)
+    return foreground(d, threshold, min_area)[:4]
+
+
+def foreground(d: np.ndarray, threshold: float, min_area: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, list,
+                                                                          np.ndarray]:
+    """:func:`segment`'s (labels, ids, sizes, slices) and the (n+1,) int64 pixel
+    counts of every label, the small ones too (:func:`join_pieces`'s ``counts``)."""
+    labels, counts, boxes = _segment(np.ascontiguousarray(d), float(threshold))
+    return (*_kept(labels, counts, boxes, min_area), counts)
 
 
 def _kept(labels, sizes, boxes, min_area):
@@ -392,22 +443,33 @@ def keep_and_shadow(grown: np.ndarray, strong: np.ndarray, core: np.ndarray, edg
 
 
 @numba.njit(cache=True, nogil=True)
-def _flood(mask, seeds):  # pragma: no cover - numba
-    """(h, w) bool: the pixels of ``mask`` 8-connected within it to a pixel of
-    ``seeds & mask``, on the mask's runs (:func:`_union_runs`): a run holding a
-    seed marks its root, the runs of marked roots are written out. (A
-    pixel-by-pixel flood fill took 5–10× longer on the mouse's 40 k-px box;
-    a labels image scattered and gathered pixel by pixel 2×.)"""
-    h, w = mask.shape
+def _seeded_runs(mask, seeds):  # pragma: no cover - numba
+    """The runs of ``mask`` (:func:`_runs`), their union-find forest
+    (:func:`_union_runs`, 8-connected) and (R,) bool marking the roots whose
+    component holds a pixel of ``seeds``: :func:`_flood`'s pixels are the runs
+    of marked roots."""
     runs = _runs(mask, True)
     parent = _union_runs(runs, True)
     hit = np.zeros(len(runs), np.bool_)
     for r in range(len(runs)):
         y, x0, x1 = runs[r, 0], runs[r, 1], runs[r, 2]
+        row = seeds[y]
         for x in range(x0, x1):
-            if seeds[y, x]:
+            if row[x]:
                 hit[_find_root(parent, r)] = True
                 break
+    return runs, parent, hit
+
+
+@numba.njit(cache=True, nogil=True)
+def _flood(mask, seeds):  # pragma: no cover - numba
+    """(h, w) bool: the pixels of ``mask`` 8-connected within it to a pixel of
+    ``seeds & mask``, on the mask's runs (:func:`_seeded_runs`): a run holding a
+    seed marks its root, the runs of marked roots are written out. (A
+    pixel-by-pixel flood fill took 5–10× longer on the mouse's 40 k-px box;
+    a labels image scattered and gathered pixel by pixel 2×.)"""
+    h, w = mask.shape
+    runs, parent, hit = _seeded_runs(mask, seeds)
     out = np.zeros((h, w), np.bool_)
     for r in range(len(runs)):
         if hit[_find_root(parent, r)]:

@@ -235,13 +235,13 @@ class Tracker:
         x0, y0, x1, y1 = box
         region, plate = image[y0:y1, x0:x1], self._plate(y0, y1, x0, x1)
         d = _matte.difference(region, plate, None if self.keep is None else self.keep[y0:y1, x0:x1], self.lut)
-        labels, ids, sizes, boxes = _morph.segment(d, self.threshold, MIN_AREA)
+        labels, ids, sizes, boxes, counts = _morph.foreground(d, self.threshold, MIN_AREA)
         if len(ids) == 0:
             return None
         j = self._choose(region, labels, ids, sizes, (x0, y0))
         if j is None:
             return None
-        own, box = _morph.join_pieces(d, self.threshold, labels, ids[j], PIECE_FRACTION, boxes[j])
+        own, box = _morph.join_pieces(d, self.threshold, labels, ids[j], PIECE_FRACTION, boxes[j], counts)
         core, strong = _matte.core_and_strong(own, ids[j], d, self.threshold, STRONG, box)
         grown = _morph.grow(d, own, ids[j], self.low)
         # a tail on the shadow: made where this frame may be (or be the first) seen to cast one
@@ -399,7 +399,8 @@ def _stats_kernel(mask, strong, core, d):  # pragma: no cover - numba
     y0, y1, x0, x1 = h, -1, w, -1
     for y in range(h):
         for x in range(w):
-            counts[d[y, x]] += strong[y, x]
+            if strong[y, x]:  # only where set: the increments of one bin are serial
+                counts[d[y, x]] += 1
             if mask[y, x]:
                 n += 1
                 kept += core[y, x]
