@@ -103,6 +103,18 @@ def test_join_pieces_matches_scipy_twin_and_keeps_other_creatures_legs():
     assert np.array_equal(nothing[0], labels) and nothing[1] == np.s_[2:14, 2:14]
 
 
+def test_rim_is_the_box_outside_the_erosion_away_from_the_exempt_pixels():
+    rng = np.random.default_rng(13)
+    for mask, r in _masks(5, 60):
+        h, w = mask.shape
+        exempt = rng.random((h, w)) < 0.05
+        y0, x0 = int(rng.integers(h)), int(rng.integers(w))
+        box = np.s_[y0:int(rng.integers(y0 + 1, h + 1)), x0:int(rng.integers(x0 + 1, w + 1))]
+        square = np.ones((2 * r + 1,) * 2, bool)
+        want = ~ndimage.binary_erosion(mask[box], square) & ~ndimage.binary_dilation(exempt[box], np.ones((3, 3)))
+        assert np.array_equal(_morph.rim(mask, r, exempt, box), want)
+
+
 def test_runs_match_a_numpy_twin_on_long_runs():
     # runs of 1–40 px, so that whole aligned words of the flat mask lie in gaps and in runs,
     # and rows of any width (words straddle the rows)
@@ -883,7 +895,16 @@ def test_mask_stats_look_and_histogram_median_match_numpy():
             strided = np.concatenate([image, image], axis=1)[:, :w]  # a box of a frame is a strided view
             assert np.array_equal(tracker._look(strided, labels, 1), want)
             assert np.array_equal(tracker._look(image, labels, 1), want)
+            plate = rng.integers(0, 256, image.shape).astype(np.uint8)  # the plate under the light
+            lit = _track.Tracker(plate, threshold=40, feather=2)
+            lit.light = tracker.light
+            lit._lit = np.clip(np.rint(lit.light * np.arange(256)), 0, 255).astype(np.int16)
+            y0, x0 = int(rng.integers(h)), int(rng.integers(w))
+            y1, x1 = int(rng.integers(y0, h + 1)), int(rng.integers(x0, w + 1))
+            got = lit._plate(y0, y1, x0, x1)
+            assert got.dtype == np.int16 and np.array_equal(got, np.take(lit._lit, plate[y0:y1, x0:x1]))
     assert len(_track._label_sums.signatures) == 1 and len(_track._stats_kernel.signatures) == 1
+    assert len(_track._lit_rows.signatures) == 1
 
 
 def test_detached_pieces_against_a_plain_flood_fill():

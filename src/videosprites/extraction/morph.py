@@ -223,11 +223,14 @@ def _label_runs(mask, value, eight):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, nogil=True)
-def _box_sum3(d):  # pragma: no cover - numba
-    """(h, w) int32 sum of ``d`` over each pixel's 3×3 window (outside counts as 0):
-    row sums into a zero-padded table, then three rows added (branch-free loops)."""
+def _grow_kernel(d, labels, seed, low9):  # pragma: no cover - numba
+    """Flood fill (8-connected) from the pixels labelled ``seed`` through pixels
+    whose 3×3 sum of ``d`` is ≥ ``low9`` and that no other component owns. The
+    3×3 sums: 3-px row sums (uint16) into a zero-padded table, then three rows
+    added in the pass that writes the allowed and own masks, on row views (a
+    2-d indexed pass with an int32 table of sums took ~1.4× as long)."""
     h, w = d.shape
-    rows = np.zeros((h + 2, w), np.int32)
+    rows = np.zeros((h + 2, w), np.uint16)
     for y in range(h):
         src, row = d[y], rows[y + 1]
         for x in range(w):
@@ -236,26 +239,13 @@ def _box_sum3(d):  # pragma: no cover - numba
             row[x] += src[x - 1]
         for x in range(w - 1):
             row[x] += src[x + 1]
-    out = np.empty((h, w), np.int32)
-    for y in range(h):
-        up, mid, down, dst = rows[y], rows[y + 1], rows[y + 2], out[y]
-        for x in range(w):
-            dst[x] = up[x] + mid[x] + down[x]
-    return out
-
-
-@numba.njit(cache=True, nogil=True)
-def _grow_kernel(d, labels, seed, low9):  # pragma: no cover - numba
-    """Flood fill (8-connected) from the pixels labelled ``seed`` through pixels
-    whose 3×3 sum of ``d`` is ≥ ``low9`` and that no other component owns."""
-    h, w = d.shape
-    sums = _box_sum3(d)
     own, allowed = np.empty((h, w), np.bool_), np.empty((h, w), np.bool_)
-    for y in range(h):  # one pass, no temporaries
+    for y in range(h):
+        up, mid, down, lab, mine, ok = rows[y], rows[y + 1], rows[y + 2], labels[y], own[y], allowed[y]
         for x in range(w):
-            lab = labels[y, x]
-            own[y, x] = lab == seed
-            allowed[y, x] = ((sums[y, x] >= low9) & (lab == 0)) | own[y, x]
+            here = lab[x] == seed
+            mine[x] = here
+            ok[x] = ((np.int32(up[x]) + mid[x] + down[x] >= low9) & (lab[x] == 0)) | here
     return _flood(allowed, own)
 
 
@@ -397,6 +387,26 @@ def foreground(d: np.ndarray, threshold: float, min_area: int) -> tuple[np.ndarr
 def _kept(labels, sizes, boxes, min_area):
     ids = np.flatnonzero(sizes[1:] >= min_area) + 1
     return labels, ids, sizes[ids], [np.s_[b[0]:b[2] + 1, b[1]:b[3] + 1] for b in boxes[ids]]
+
+
+def rim(mask: np.ndarray, radius: int, exempt: np.ndarray, box: tuple[slice, slice]) -> np.ndarray:
+    """``~square_filter(mask[box], radius, dilate=False) & ~square_filter(exempt[box], 1, dilate=True)``
+    in one numba call, cropping the box there: the pixels of the box within ``radius``
+    px of its outside of ``mask`` (outside the box counts as outside) and not within 1 px
+    of ``exempt``. mask, exempt : (h, w) bool; box : (rows, columns) slices with
+    starts and stops → (rows, columns) bool."""
+    return _rim_kernel(np.ascontiguousarray(mask, dtype=bool), np.ascontiguousarray(exempt, dtype=bool),
+                       int(radius), box[0].start, box[0].stop, box[1].start, box[1].stop)
+
+
+@numba.njit(cache=True, nogil=True)
+def _rim_kernel(mask, exempt, radius, y0, y1, x0, x1):  # pragma: no cover - numba
+    inner = _square(_crop(mask, y0, y1, x0, x1), radius, False).ravel()
+    near = _square(_crop(exempt, y0, y1, x0, x1), 1, True).ravel()
+    out = np.empty(inner.size, np.bool_)
+    for i in range(out.size):
+        out[i] = ~(inner[i] | near[i])
+    return out.reshape(y1 - y0, x1 - x0)
 
 
 def keep_edges_and_thin_parts(grown: np.ndarray, strong: np.ndarray, core: np.ndarray, edge: int,

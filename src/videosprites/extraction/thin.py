@@ -204,6 +204,27 @@ def _line_opening(src, radius):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, nogil=True)
+def _set_indices(flags, out):  # pragma: no cover - numba
+    """Write the indices of the set pixels of the 1-d bool ``flags`` into ``out`` in
+    order and return their count, reading 8 pixels at a time (a uint64 view) and
+    only the words with one set (a branch per pixel over the box took ~25 µs)."""
+    b = flags.view(np.uint8)
+    words = b[:b.size - b.size % 8].view(np.uint64)
+    k = 0
+    for j in range(len(words)):
+        if words[j]:
+            for i in range(8 * j, 8 * j + 8):
+                if b[i]:
+                    out[k] = i
+                    k += 1
+    for i in range(8 * len(words), b.size):
+        if b[i]:
+            out[k] = i
+            k += 1
+    return k
+
+
+@numba.njit(cache=True, nogil=True)
 def _ridge_kernel(d, grown, radius, margin):  # pragma: no cover - numba
     h, w = d.shape
     out = np.zeros((h, w), np.bool_)
@@ -228,24 +249,16 @@ def _ridge_kernel(d, grown, radius, margin):  # pragma: no cover - numba
             top = row[x] - opened[x]  # ≥ 0: an opening lies under d
             wr[x] = keep[x] & (top >= weak_least)
             sr[x] = keep[x] & (top >= least)
-    pending = np.empty(bh * bw, np.int64)
-    k = 0
+    pend, count = np.empty(bh * bw, np.bool_), 0  # weak, not sure
     for i in range(bh * bw):
-        if weak[i] > sure[i]:
-            pending[k] = i
-            k += 1
-    queue, tail = np.empty(k, np.int64), 0
-    if radius > 0:
-        for p in range(k):
-            i = pending[p]
-            y, x = i // bw, i % bw
-            found = False
-            for yy in range(max(y - 1, 0), min(y + 2, bh)):
-                for xx in range(max(x - 1, 0), min(x + 2, bw)):
-                    found |= sure[yy * bw + xx]
-            if found:
-                queue[tail] = i
-                tail += 1
+        pend[i] = weak[i] > sure[i]
+        count += pend[i]
+    queue, tail = np.empty(count, np.int64), 0
+    if radius > 0 and count > 0:
+        near = _square(sure.reshape(bh, bw), 1, True).ravel()  # within 1 px of a sure pixel
+        for i in range(bh * bw):
+            pend[i] = pend[i] & near[i]
+        tail = _set_indices(pend, queue)
         for p in range(tail):
             sure[queue[p]] = True
     head = 0

@@ -104,7 +104,7 @@ class Tracker:
                  ignore=None, pick=None, lut: np.ndarray | None = None, out=None):
         self.lut, self.out = lut, out
         self.plate = plate.astype(np.int16)
-        self._plate8 = np.ascontiguousarray(plate, np.uint8)   # indices into the lit table (np.take)
+        self._plate8 = np.ascontiguousarray(plate, np.uint8).reshape(self.plate.shape[0], -1)  # (H, W·C): the lit table's indices
         self.height, self.width = plate.shape[:2]
         self.full = (0, 0, self.width, self.height)
         self.threshold, self.feather = threshold, feather
@@ -195,7 +195,9 @@ class Tracker:
         """The plate region under this frame's light, int16."""
         if abs(self.light - 1.0) < 2e-3:
             return self.plate[y0:y1, x0:x1]
-        return np.take(self._lit, self._plate8[y0:y1, x0:x1])  # the plate's 256 values under the light
+        c = self._plate8.shape[1] // self.width
+        lit = _lit_rows(self._lit, self._plate8, y0, y1, c * x0, c * x1)  # the plate's 256 values under the light
+        return lit if c == 1 else lit.reshape(y1 - y0, x1 - x0, c)
 
     def _look(self, region: np.ndarray, labels: np.ndarray, label: int) -> np.ndarray:
         """(C,) mean colour of ``region`` where ``labels`` == ``label``, undone for the frame's light."""
@@ -259,9 +261,10 @@ class Tracker:
               slice(max(0, xa - pad), min(d.shape[1], xb + 1 + pad)))
         cut = _matte.matte(region[sl], plate[sl], d[sl], mask[sl], self.lo, self.hi, self.feather,
                            (x0 + sl[1].start, y0 + sl[0].start), lut=self.lut, out=self.out,
-                           noise=self.noise, seed=strong[sl], shadow=self._near(shadow, mask[sl], None if ridge is None else ridge[sl]),
+                           noise=self.noise, seed=strong[sl], shadow=self._near(shadow, mask, ridge, sl),
                            body=body)
-        return cut, self._look(region[sl], labels[sl], ids[j]), kept
+        seen = tuple(slice(max(a.start, b.start), min(a.stop, b.stop)) for a, b in zip(sl, boxes[j]))  # its pixels in sl
+        return cut, self._look(region[seen], labels[seen], ids[j]), kept
 
     @property
     def shadowed(self) -> bool:
@@ -270,9 +273,11 @@ class Tracker:
         C-start fish and the legged synth: 2 of 111 and of 300)."""
         return self.banded >= SHADOWED and 2 * self.banded >= self.searched
 
-    def _near(self, shadow: np.ndarray | None, mask: np.ndarray, ridge: np.ndarray | None) -> np.ndarray | None:
-        """(h, w) bool: the object's rim, where :func:`videosprites.extraction.alpha.soft_alpha`
-        un-mixes against the shadowed floor, once the object has been seen to
+    def _near(self, shadow: np.ndarray | None, mask: np.ndarray, ridge: np.ndarray | None,
+              box: tuple[slice, slice]) -> np.ndarray | None:
+        """(h, w) bool over ``box`` (rows, columns) of the search box's ``mask``
+        and ``ridge``: the object's rim, where
+        :func:`videosprites.extraction.alpha.soft_alpha` un-mixes against the shadowed floor, once the object has been seen to
         cast a shadow (broad faint bands cut off, in this frame or earlier
         ones: a shadow that is narrower in some frames must not come back as a
         grey rim there, which made 29 false merges on the mouse; see
@@ -289,8 +294,7 @@ class Tracker:
         self.searched += 1
         if not self.shadowed:
             return None
-        rim = ~_morph.square_filter(mask, 2 * self.feather + 1, dilate=False)
-        return rim & ~_morph.square_filter(ridge, 1, dilate=True)
+        return _morph.rim(mask, 2 * self.feather + 1, ridge, box)  # shadowed: this frame was casting, a ridge made
 
     def touches(self, cut: _matte.Cutout, box, *, inner: bool) -> bool:
         """True when the crop reaches an edge of ``box`` = (x0, y0, x1, y1); with
@@ -376,6 +380,18 @@ class Tracker:
 
 
 @numba.njit(cache=True, nogil=True)
+def _lit_rows(table, plate, y0, y1, a, b):  # pragma: no cover - numba
+    """(y1 − y0, b − a) int16 ``table[plate[y0:y1, a:b]]`` of a (H, W·C) uint8 plate, row
+    by row (``np.take`` first widened the 37 k uint8 indices of the mouse's box to intp: 77 µs)."""
+    out = np.empty((y1 - y0, b - a), np.int16)
+    for y in range(y1 - y0):
+        src, dst = plate[y0 + y, a:b], out[y]
+        for x in range(b - a):
+            dst[x] = table[src[x]]
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
 def _label_sums(image, labels, label, lut):  # pragma: no cover - numba
     """(C,) int64 sums of lut[image] over the pixels labelled ``label`` of an
     (h, w, C) image, and their count (integer sums: their mean is exactly numpy's)."""
@@ -393,18 +409,20 @@ def _label_sums(image, labels, label, lut):  # pragma: no cover - numba
 
 @numba.njit(cache=True, nogil=True)
 def _stats_kernel(mask, strong, core, d):  # pragma: no cover - numba
-    h, w = mask.shape
-    counts = np.zeros(256, np.int64)
+    """Flat loops over the C-contiguous arrays (the counts vectorise; the
+    histogram only where ``strong`` is set: increments of one bin are serial),
+    the box from row and column ORs (:func:`videosprites.extraction.morph._box_of`)."""
+    mf, sf, cf, df = mask.ravel(), strong.ravel(), core.ravel(), d.ravel()
     n = kept = 0
-    y0, y1, x0, x1 = h, -1, w, -1
-    for y in range(h):
-        for x in range(w):
-            if strong[y, x]:  # only where set: the increments of one bin are serial
-                counts[d[y, x]] += 1
-            if mask[y, x]:
-                n += 1
-                kept += core[y, x]
-                y0, y1, x0, x1 = min(y0, y), max(y1, y), min(x0, x), max(x1, x)
+    for i in range(mf.size):
+        n += mf[i]
+        kept += mf[i] & cf[i]
+    four = np.zeros((4, 256), np.int64)
+    for i in range(sf.size):
+        if sf[i]:
+            four[i & 3, df[i]] += 1
+    counts = four[0] + four[1] + four[2] + four[3]
+    y0, x0, y1, x1 = _morph._box_of(mask)
     return n, y0, y1, x0, x1, kept, _matte.histogram_median(counts) if counts.sum() else 255.0
 
 
