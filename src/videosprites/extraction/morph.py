@@ -416,7 +416,7 @@ def keep_edges_and_thin_parts(grown: np.ndarray, strong: np.ndarray, core: np.nd
 
 
 def keep_and_shadow(grown: np.ndarray, strong: np.ndarray, core: np.ndarray, edge: int,
-                    broad: int, ridge: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                    broad: int, ridge: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Limit a hysteresis-grown mask to what the object can be: its strong
     pixels, a soft edge of ``edge`` px around them, thin parts (a tail, a leg)
     and low-contrast patches the object encloses — but not a *broad* faint
@@ -445,7 +445,6 @@ def keep_and_shadow(grown: np.ndarray, strong: np.ndarray, core: np.ndarray, edg
     -------
     mask : (h, w) bool ndarray ⊂ grown, ⊇ strong.
     shadow : (h, w) bool ndarray, the dropped broad bands (⊂ grown, disjoint from mask).
-    thin : (h, w) bool ndarray, the thin parts of ``core`` (narrower than 2·broad+1) and the ``ridge`` in ``grown``.
     """
     extra = np.zeros(grown.shape, bool) if ridge is None else ridge
     grown, strong, core, extra = (np.ascontiguousarray(m, dtype=bool) for m in (grown, strong, core, extra))
@@ -544,10 +543,10 @@ def _keep_kernel(grown, strong, core, ridge, edge, broad):  # pragma: no cover -
     2-d bool array expressions are not vectorised: this kernel took 3.7× as
     long written with them)."""
     h, w = grown.shape
-    out, shadow, thin = np.zeros((h, w), np.bool_), np.zeros((h, w), np.bool_), np.zeros((h, w), np.bool_)
+    out, shadow = np.zeros((h, w), np.bool_), np.zeros((h, w), np.bool_)
     y0, x0, y1, x1 = _box_of(grown)
     if y1 < 0:
-        return out, shadow, thin
+        return out, shadow
     y0, y1, x0, x1 = max(y0 - 2, 0), min(y1 + 3, h), max(x0 - 2, 0), min(x1 + 3, w)
     g, c = _crop(grown, y0, y1, x0, x1), _crop(core, y0, y1, x0, x1)
     shape, n = g.shape, g.size
@@ -559,7 +558,6 @@ def _keep_kernel(grown, strong, core, ridge, edge, broad):  # pragma: no cover -
         thin_core[i] = (cf[i] & ~opened[i]) | (rf[i] & gf[i])
         faint[i] = gf[i] & ~near[i] & ~thin_core[i]
         outside[i] = ~gf[i]
-    _paste(thin, y0, x0, thin_core.reshape(shape))
     wide = _square(_square(faint.reshape(shape), broad, False), broad, True).ravel()
     border = _square(outside.reshape(shape), 1, True).ravel()
     seeds, any_wide = np.empty(n, np.bool_), False
@@ -569,14 +567,14 @@ def _keep_kernel(grown, strong, core, ridge, edge, broad):  # pragma: no cover -
         seeds[i] = broad_here & border[i]
     if not any_wide:
         _paste(out, y0, x0, g)
-        return out, shadow, thin
+        return out, shadow
     drop = _flood(faint.reshape(shape), seeds.reshape(shape))
     kept, dropped = np.empty(n, np.bool_), drop.ravel()
     for i in range(n):
         kept[i] = gf[i] & ~dropped[i]
     _paste(out, y0, x0, _flood(kept.reshape(shape), c))
     _paste(shadow, y0, x0, drop)
-    return out, shadow, thin
+    return out, shadow
 
 
 def keep_edges_and_thin_parts_reference(grown: np.ndarray, strong: np.ndarray, core: np.ndarray, edge: int,

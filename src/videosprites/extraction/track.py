@@ -116,7 +116,7 @@ class Tracker:
         self.last: _matte.Cutout | None = None   # last sample of the current run
         self.shift = (0.0, 0.0)
         self.areas: deque = deque(maxlen=REFERENCE)
-        self.looks: deque = deque(maxlen=REFERENCE)
+        self.looks: np.ndarray | None = None   # (REFERENCE, C) their looks, oldest first (the first len(areas) rows)
         self.sizes: deque = deque(maxlen=REFERENCE)   # their kept confident pixel counts
         self._reference: tuple | None = None   # cached reference and (merge, settle) ratios of those
         self._ratio: tuple[float, float] | None = None
@@ -136,14 +136,21 @@ class Tracker:
         if len(self.areas) < 3:
             return None
         if self._reference is None:  # statistics.median: no array made of the deques
-            self._reference = (float(statistics.median(self.areas)), np.mean(self.looks, axis=0),
+            self._reference = (float(statistics.median(self.areas)), np.mean(self.looks[:len(self.areas)], axis=0),
                                float(statistics.median(self.sizes)))
         return self._reference
 
     def _learn(self, area: float, look: np.ndarray, size: int) -> None:
-        """Add one unflagged sample to the reference."""
+        """Add one unflagged sample to the reference. The looks are rows of one array
+        (``np.mean`` of a deque of 45 small arrays first stacked them: 38 vs 15 µs)."""
+        if self.looks is None:
+            self.looks = np.empty((REFERENCE, len(look)))
+        n = len(self.areas)
+        if n == REFERENCE:  # the oldest goes, as from the deques
+            self.looks[:-1] = self.looks[1:]
+            n -= 1
+        self.looks[n] = look
         self.areas.append(area)
-        self.looks.append(look)
         self.sizes.append(size)
         self._reference = self._ratio = None
 
@@ -210,6 +217,8 @@ class Tracker:
         """Index into ``ids`` of the object: nearest the prediction while
         tracking; nearest ``pick`` (else largest) at the start; after a loss the
         one whose size and look match the reference, nearest where it was seen."""
+        if len(ids) == 1 and self.last is not None:  # tracking, one component: no numpy on one element
+            return 0 if sizes[0] <= self.max_area else None
         ok = sizes <= self.max_area
         if not ok.any():
             return None
@@ -249,7 +258,7 @@ class Tracker:
         # a tail on the shadow: made where this frame may be (or be the first) seen to cast one
         casting = self.banded + 1 >= SHADOWED and 2 * (self.banded + 1) >= self.searched + 1
         ridge = _thin.ridge(d, grown, _thin.RIDGE, self.lo) if casting else None
-        mask, shadow, _ = _morph.keep_and_shadow(grown, strong, core, self.feather, BROAD, ridge)
+        mask, shadow = _morph.keep_and_shadow(grown, strong, core, self.feather, BROAD, ridge)
         ref = self.reference
         n, (ya, yb, xa, xb), kept, body = mask_stats(mask, strong, core, d)
         if n > (self.max_area if ref is None else IMPLAUSIBLE * ref[0]):
