@@ -171,7 +171,7 @@ def _core_kernel(labels, label, d, threshold, fraction, y0, y1, x0, x1):  # prag
     for y in range(y0, y1):
         dif, inside, out = d[y, x0:x1], core[y, x0:x1], strong[y, x0:x1]
         for x in range(x1 - x0):
-            out[x] = inside[x] and dif[x] >= cut
+            out[x] = inside[x] & (dif[x] >= cut)  # not ``and``: a branch per pixel
     return core, strong
 
 

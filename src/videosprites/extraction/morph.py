@@ -301,6 +301,8 @@ def join_pieces(d: np.ndarray, threshold: float, labels: np.ndarray, seed: int, 
     labels = np.ascontiguousarray(labels, dtype=np.int32)
     if counts is None:
         counts = np.bincount(labels.ravel(), minlength=1)
+    if len(counts) <= 2:  # the seed is the only component
+        return labels, box
     large = counts >= fraction * counts[seed]
     large[0] = large[seed] = False
     if np.all(large[1:] | (np.arange(1, len(counts)) == seed) | (counts[1:] == 0)):
