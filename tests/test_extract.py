@@ -903,6 +903,8 @@ def test_mask_stats_look_and_histogram_median_match_numpy():
             y1, x1 = int(rng.integers(y0, h + 1)), int(rng.integers(x0, w + 1))
             got = lit._plate(y0, y1, x0, x1)
             assert got.dtype == np.int16 and np.array_equal(got, np.take(lit._lit, plate[y0:y1, x0:x1]))
+            lit.light = 1.0 + float(rng.uniform(-1.9e-3, 1.9e-3))  # the unlit plate
+            assert np.array_equal(lit._plate(y0, y1, x0, x1), plate[y0:y1, x0:x1])
     assert len(_track._label_sums.signatures) == 1 and len(_track._stats_kernel.signatures) == 1
     assert len(_track._lit_rows.signatures) == 1
 

@@ -49,6 +49,8 @@ STRONG = 0.5         # strong pixels: difference ≥ this × the core's median d
 BROAD = 3            # px: a faint band open to the outside wider than 2·BROAD+1 is a shadow, not the object
 SHADOWED = 10        # objects with such a band cut off (and half of all) before the object is taken to cast one
 
+_UNLIT = np.arange(256, dtype=np.int16)   # the plate's values under a light within 2e-3 of 1 (Tracker._plate)
+
 #: Sample quality flags (bits of ``sprites.h5``'s ``flags``).
 FLAG_AREA, FLAG_SHAPE, FLAG_BORDER, FLAG_MERGED, FLAG_PARTIAL = 1, 2, 4, 8, 16
 FLAG_NAMES = {FLAG_AREA: "area", FLAG_SHAPE: "shape", FLAG_BORDER: "border",
@@ -199,11 +201,12 @@ class Tracker:
                 min(self.height, int(y0 + h + 2 * m) + 1))
 
     def _plate(self, y0: int, y1: int, x0: int, x1: int) -> np.ndarray:
-        """The plate region under this frame's light, int16."""
-        if abs(self.light - 1.0) < 2e-3:
-            return self.plate[y0:y1, x0:x1]
+        """The plate region under this frame's light, int16 and C-contiguous: gathered through
+        the lit table, or the identity table for a light within 2e-3 of 1 (one kernel whatever
+        the light, so that extraction's preload loads it)."""
+        table = _UNLIT if abs(self.light - 1.0) < 2e-3 else self._lit  # the plate's 256 values under the light
         c = self._plate8.shape[1] // self.width
-        lit = _lit_rows(self._lit, self._plate8, y0, y1, c * x0, c * x1)  # the plate's 256 values under the light
+        lit = _lit_rows(table, self._plate8, y0, y1, c * x0, c * x1)
         return lit if c == 1 else lit.reshape(y1 - y0, x1 - x0, c)
 
     def _look(self, region: np.ndarray, labels: np.ndarray, label: int) -> np.ndarray:
