@@ -228,7 +228,7 @@ def _grow_kernel(d, labels, seed, low9):  # pragma: no cover - numba
     whose 3×3 sum of ``d`` is ≥ ``low9`` and that no other component owns. The
     3×3 sums: 3-px row sums (uint16) into a zero-padded table, then three rows
     added in the pass that writes the allowed and own masks, on row views (a
-    2-d indexed pass with an int32 table of sums took ~1.4× as long)."""
+    2-d indexed pass over an int32 table of sums took ~1.2× as long)."""
     h, w = d.shape
     rows = np.zeros((h + 2, w), np.uint16)
     for y in range(h):

@@ -106,7 +106,8 @@ class Tracker:
                  ignore=None, pick=None, lut: np.ndarray | None = None, out=None):
         self.lut, self.out = lut, out
         self.plate = plate.astype(np.int16)
-        self._plate8 = np.ascontiguousarray(plate, np.uint8).reshape(self.plate.shape[0], -1)  # (H, W·C): the lit table's indices
+        # (H, W·C): the lit table's indices (Tracker._plate)
+        self._plate8 = np.ascontiguousarray(plate, np.uint8).reshape(self.plate.shape[0], -1)
         self.height, self.width = plate.shape[:2]
         self.full = (0, 0, self.width, self.height)
         self.threshold, self.feather = threshold, feather
@@ -275,7 +276,7 @@ class Tracker:
                            (x0 + sl[1].start, y0 + sl[0].start), lut=self.lut, out=self.out,
                            noise=self.noise, seed=strong[sl], shadow=self._near(shadow, mask, ridge, sl),
                            body=body)
-        seen = tuple(slice(max(a.start, b.start), min(a.stop, b.stop)) for a, b in zip(sl, boxes[j]))  # its pixels in sl
+        seen = tuple(slice(max(a.start, b.start), min(a.stop, b.stop)) for a, b in zip(sl, boxes[j]))  # seed ∩ sl
         return cut, self._look(region[seen], labels[seen], ids[j]), kept
 
     @property
@@ -289,11 +290,11 @@ class Tracker:
               box: tuple[slice, slice]) -> np.ndarray | None:
         """(h, w) bool over ``box`` (rows, columns) of the search box's ``mask``
         and ``ridge``: the object's rim, where
-        :func:`videosprites.extraction.alpha.soft_alpha` un-mixes against the shadowed floor, once the object has been seen to
-        cast a shadow (broad faint bands cut off, in this frame or earlier
-        ones: a shadow that is narrower in some frames must not come back as a
-        grey rim there, which made 29 false merges on the mouse; see
-        :attr:`shadowed`). The rim: the
+        :func:`videosprites.extraction.alpha.soft_alpha` un-mixes against the
+        shadowed floor, once the object has been seen to cast a shadow (broad
+        faint bands cut off, in this frame or earlier ones: a shadow that is
+        narrower in some frames must not come back as a grey rim there, which
+        made 29 false merges on the mouse; see :attr:`shadowed`). The rim: the
         pixels within 2·``feather`` + 1 px of the outside of ``mask`` (the
         shadow beside the body passes the strong threshold that far in), but
         not within 1 px of the ``ridge`` (:func:`videosprites.extraction.thin.ridge`,
