@@ -103,6 +103,38 @@ def test_join_pieces_matches_scipy_twin_and_keeps_other_creatures_legs():
     assert np.array_equal(nothing[0], labels) and nothing[1] == np.s_[2:14, 2:14]
 
 
+def test_rim_is_the_box_outside_the_erosion_away_from_the_exempt_pixels():
+    rng = np.random.default_rng(13)
+    for mask, r in _masks(5, 60):
+        h, w = mask.shape
+        exempt = rng.random((h, w)) < 0.05
+        y0, x0 = int(rng.integers(h)), int(rng.integers(w))
+        box = np.s_[y0:int(rng.integers(y0 + 1, h + 1)), x0:int(rng.integers(x0 + 1, w + 1))]
+        square = np.ones((2 * r + 1,) * 2, bool)
+        want = ~ndimage.binary_erosion(mask[box], square) & ~ndimage.binary_dilation(exempt[box], np.ones((3, 3)))
+        assert np.array_equal(_morph.rim(mask, r, exempt, box), want)
+
+
+def test_runs_match_a_numpy_twin_on_long_runs():
+    # runs of 1–40 px, so that whole aligned words of the flat mask lie in gaps and in runs,
+    # and rows of any width (words straddle the rows)
+    rng = np.random.default_rng(12)
+    for _ in range(200):
+        h, w = int(rng.integers(1, 30)), int(rng.integers(1, 90))
+        mask = np.zeros((h, w), bool)
+        for y in range(h):
+            x, on = 0, bool(rng.random() < 0.5)
+            while x < w:
+                n = int(rng.integers(1, 41))
+                mask[y, x:x + n] = on
+                x, on = x + n, not on
+        for value in (True, False):
+            edges = np.diff(np.pad(mask == value, ((0, 0), (1, 1))).astype(np.int8), axis=1)
+            starts, stops = np.nonzero(edges == 1), np.nonzero(edges == -1)
+            ref = np.stack([starts[0], starts[1], stops[1]], axis=1) if len(starts[0]) else np.zeros((0, 3), int)
+            assert np.array_equal(_morph._runs(mask, value), ref)
+
+
 def test_components_match_scipy():
     for mask, min_area in _masks(1):
         labels, ids, sizes, boxes = _morph.components(mask, min_area)
@@ -865,7 +897,18 @@ def test_mask_stats_look_and_histogram_median_match_numpy():
             strided = np.concatenate([image, image], axis=1)[:, :w]  # a box of a frame is a strided view
             assert np.array_equal(tracker._look(strided, labels, 1), want)
             assert np.array_equal(tracker._look(image, labels, 1), want)
+            plate = rng.integers(0, 256, image.shape).astype(np.uint8)  # the plate under the light
+            lit = _track.Tracker(plate, threshold=40, feather=2)
+            lit.light = tracker.light
+            lit._lit = np.clip(np.rint(lit.light * np.arange(256)), 0, 255).astype(np.int16)
+            y0, x0 = int(rng.integers(h)), int(rng.integers(w))
+            y1, x1 = int(rng.integers(y0, h + 1)), int(rng.integers(x0, w + 1))
+            got = lit._plate(y0, y1, x0, x1)
+            assert got.dtype == np.int16 and np.array_equal(got, np.take(lit._lit, plate[y0:y1, x0:x1]))
+            lit.light = 1.0 + float(rng.uniform(-1.9e-3, 1.9e-3))  # the unlit plate
+            assert np.array_equal(lit._plate(y0, y1, x0, x1), plate[y0:y1, x0:x1])
     assert len(_track._label_sums.signatures) == 1 and len(_track._stats_kernel.signatures) == 1
+    assert len(_track._lit_rows.signatures) == 1
 
 
 def test_detached_pieces_against_a_plain_flood_fill():

@@ -127,22 +127,48 @@ def _find_root(parent, r):  # pragma: no cover - numba
     return r
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _skip(flat, words, i, e, v, word):  # pragma: no cover - numba
+    """The first index from ``i`` (before ``e``) whose byte in ``flat`` is ``v``, else ``e``;
+    the aligned words of ``words`` (the uint64 view of ``flat``) equal to ``word`` (eight
+    bytes other than ``v``) are passed whole."""
+    last = e >> 3  # words 8k..8k + 7 wholly before e
+    while i < e and flat[i] != v:
+        if i & 7 == 0:
+            k = i >> 3
+            while k < last and words[k] == word:
+                k += 1
+            if k > i >> 3:
+                i = k << 3
+                continue
+        i += 1
+    return i
+
+
 @numba.njit(cache=True, nogil=True)
 def _runs(mask, value):  # pragma: no cover - numba
-    """Horizontal runs of pixels equal to ``value``: (R, 3) int32 rows (y, x0, x1), x1 exclusive."""
+    """Horizontal runs of pixels equal to ``value``: (R, 3) int32 rows (y, x0, x1), x1 exclusive,
+    of a C-contiguous (h, w) bool mask. The flat mask is read 8 pixels at a time
+    (a uint64 view) wherever an aligned word lies in one row and is all outside or all
+    inside a run, pixel by pixel elsewhere."""
     h, w = mask.shape
     runs = np.empty((h * ((w + 1) // 2) + 1, 3), np.int32)
+    flat = mask.ravel().view(np.uint8)
+    words = flat[:flat.size - flat.size % 8].view(np.uint64)
+    v = np.uint8(1 if value else 0)
+    ones = np.uint64(0x0101010101010101)
+    gap, full = (np.uint64(0), ones) if value else (ones, np.uint64(0))
     n = 0
     for y in range(h):
-        x = 0
-        while x < w:
-            if mask[y, x] != value:
-                x += 1
-                continue
-            x0 = x
-            while x < w and mask[y, x] == value:
-                x += 1
-            runs[n, 0], runs[n, 1], runs[n, 2] = y, x0, x
+        s, e = y * w, (y + 1) * w
+        i = s
+        while i < e:
+            i = _skip(flat, words, i, e, v, gap)
+            if i == e:
+                break
+            x0 = i
+            i = _skip(flat, words, i, e, 1 - v, full)
+            runs[n, 0], runs[n, 1], runs[n, 2] = y, x0 - s, i - s
             n += 1
     return runs[:n]
 
@@ -197,11 +223,14 @@ def _label_runs(mask, value, eight):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, nogil=True)
-def _box_sum3(d):  # pragma: no cover - numba
-    """(h, w) int32 sum of ``d`` over each pixel's 3×3 window (outside counts as 0):
-    row sums into a zero-padded table, then three rows added (branch-free loops)."""
+def _grow_kernel(d, labels, seed, low9):  # pragma: no cover - numba
+    """Flood fill (8-connected) from the pixels labelled ``seed`` through pixels
+    whose 3×3 sum of ``d`` is ≥ ``low9`` and that no other component owns. The
+    3×3 sums: 3-px row sums (uint16) into a zero-padded table, then three rows
+    added in the pass that writes the allowed and own masks, on row views (a
+    2-d indexed pass over an int32 table of sums took ~1.2× as long)."""
     h, w = d.shape
-    rows = np.zeros((h + 2, w), np.int32)
+    rows = np.zeros((h + 2, w), np.uint16)
     for y in range(h):
         src, row = d[y], rows[y + 1]
         for x in range(w):
@@ -210,26 +239,13 @@ def _box_sum3(d):  # pragma: no cover - numba
             row[x] += src[x - 1]
         for x in range(w - 1):
             row[x] += src[x + 1]
-    out = np.empty((h, w), np.int32)
-    for y in range(h):
-        up, mid, down, dst = rows[y], rows[y + 1], rows[y + 2], out[y]
-        for x in range(w):
-            dst[x] = up[x] + mid[x] + down[x]
-    return out
-
-
-@numba.njit(cache=True, nogil=True)
-def _grow_kernel(d, labels, seed, low9):  # pragma: no cover - numba
-    """Flood fill (8-connected) from the pixels labelled ``seed`` through pixels
-    whose 3×3 sum of ``d`` is ≥ ``low9`` and that no other component owns."""
-    h, w = d.shape
-    sums = _box_sum3(d)
     own, allowed = np.empty((h, w), np.bool_), np.empty((h, w), np.bool_)
-    for y in range(h):  # one pass, no temporaries
+    for y in range(h):
+        up, mid, down, lab, mine, ok = rows[y], rows[y + 1], rows[y + 2], labels[y], own[y], allowed[y]
         for x in range(w):
-            lab = labels[y, x]
-            own[y, x] = lab == seed
-            allowed[y, x] = ((sums[y, x] >= low9) & (lab == 0)) | own[y, x]
+            here = lab[x] == seed
+            mine[x] = here
+            ok[x] = ((np.int32(up[x]) + mid[x] + down[x] >= low9) & (lab[x] == 0)) | here
     return _flood(allowed, own)
 
 
@@ -265,53 +281,72 @@ def grow_reference(d: np.ndarray, labels: np.ndarray, seed: int, low: float) -> 
 
 
 def join_pieces(d: np.ndarray, threshold: float, labels: np.ndarray, seed: int, fraction: float,
-                box: tuple[slice, slice]) -> tuple[np.ndarray, tuple[slice, slice]]:
+                box: tuple[slice, slice], counts: np.ndarray | None = None) -> tuple[np.ndarray, tuple[slice, slice]]:
     """The object's own pieces that the 3×3 opening of :func:`clean` cut off
     (2–3 px legs): every labelled component smaller than ``fraction`` × the
     component ``seed`` that the raw mask (``d`` ≥ ``threshold``, before the
     opening) connects to it (8-connected) is relabelled ``seed``, so that
     :func:`grow` may enter it and the merge judgement counts it. The path may
     not pass within 1 px of a larger component (another creature: its own
-    cut-off legs stay its own). One numba pass.
+    cut-off legs stay its own). One numba pass, none when no component is
+    smaller (most of the mouse's frames: ``labels`` itself is returned).
 
     d : (h, w) uint8; labels : (h, w) int32 (:func:`segment`); box : the
-    seed's (rows, columns) box as :func:`segment` gives it →
-    (labels with the joined pieces set to ``seed``, the box of the joined
-    object: ``box`` itself when nothing was joined).
+    seed's (rows, columns) box as :func:`segment` gives it; counts : (n+1,)
+    int64 pixel counts of every label (:func:`foreground`), or None (counted
+    here) → (labels with the joined pieces set to ``seed`` (a new array), or
+    ``labels`` when nothing was joined; the box of the joined object: ``box``
+    itself when nothing was joined).
     """
-    out, (y0, x0, y1, x1) = _join_kernel(np.ascontiguousarray(d), float(threshold),
-                                         np.ascontiguousarray(labels, dtype=np.int32), int(seed), float(fraction))
+    labels = np.ascontiguousarray(labels, dtype=np.int32)
+    if counts is None:
+        counts = np.bincount(labels.ravel(), minlength=1)
+    if len(counts) <= 2:  # the seed is the only component
+        return labels, box
+    large = counts >= fraction * counts[seed]
+    large[0] = large[seed] = False
+    if np.all(large[1:] | (np.arange(1, len(counts)) == seed) | (counts[1:] == 0)):
+        return labels, box   # no smaller piece to join
+    out, (y0, x0, y1, x1) = _join_kernel(np.ascontiguousarray(d), float(threshold), labels, int(seed), large)
     if y1 < 0:
-        return out, box
+        return labels, box
     return out, np.s_[min(y0, box[0].start):max(y1 + 1, box[0].stop), min(x0, box[1].start):max(x1 + 1, box[1].stop)]
 
 
 @numba.njit(cache=True, nogil=True)
-def _join_kernel(d, threshold, labels, seed, fraction):  # pragma: no cover - numba
+def _join_kernel(d, threshold, labels, seed, large):  # pragma: no cover - numba
+    """:func:`join_pieces` given ``large`` (n+1,) bool: the labels whose path is
+    blocked (not 0, not ``seed``). Passable and own are one flat pass, the ring
+    round the large components is dilated only when there are any, and only
+    the pixels of the flood's runs are relabelled."""
     h, w = labels.shape
     flat, df = labels.ravel(), d.ravel()
-    sizes = np.zeros(flat.max() + 1 if flat.size else 1, np.int64)
-    for i in range(flat.size):
-        sizes[flat[i]] += 1
-    large = sizes >= fraction * sizes[seed]
-    large[0] = large[seed] = False
-    big, own = np.empty(flat.size, np.bool_), np.empty(flat.size, np.bool_)
-    for i in range(flat.size):
-        big[i], own[i] = large[flat[i]], flat[i] == seed
-    other = _square(big.reshape(h, w), 1, True).ravel()
-    passable = np.empty(flat.size, np.bool_)
-    for i in range(flat.size):
-        passable[i] = ((df[i] >= threshold) | (flat[i] > 0)) & ~other[i] | own[i]
-    reach = _flood(passable.reshape(h, w), own.reshape(h, w)).ravel()
-    out = labels.copy()
-    of = out.ravel()
-    y0, x0, y1, x1 = h, w, -1, -1  # the joined pixels' box, y1 = -1 when none
-    for i in range(flat.size):
+    n = flat.size
+    passable, own = np.empty(n, np.bool_), np.empty(n, np.bool_)
+    for i in range(n):
         lab = flat[i]
-        if reach[i] and lab > 0 and lab != seed and not large[lab]:
-            of[i] = seed
-            y, x = i // w, i % w
-            y0, x0, y1, x1 = min(y0, y), min(x0, x), max(y1, y), max(x1, x)
+        own[i] = lab == seed
+        passable[i] = (df[i] >= threshold) | (lab > 0)
+    if large.any():
+        big = np.empty(n, np.bool_)
+        for i in range(n):
+            big[i] = large[flat[i]]
+        other = _square(big.reshape(h, w), 1, True).ravel()
+        for i in range(n):
+            passable[i] = passable[i] & ~other[i] | own[i]
+    runs, parent, hit = _seeded_runs(passable.reshape(h, w), own.reshape(h, w))
+    out = labels.copy()
+    y0, x0, y1, x1 = h, w, -1, -1  # the joined pixels' box, y1 = -1 when none
+    for r in range(len(runs)):
+        if not hit[_find_root(parent, r)]:
+            continue
+        y = runs[r, 0]
+        src, dst = labels[y], out[y]
+        for x in range(runs[r, 1], runs[r, 2]):
+            lab = src[x]
+            if lab > 0 and lab != seed and not large[lab]:
+                dst[x] = seed
+                y0, x0, y1, x1 = min(y0, y), min(x0, x), max(y1, y), max(x1, x)
     return out, (y0, x0, y1, x1)
 
 
@@ -340,12 +375,40 @@ def _segment(d, threshold):  # pragma: no cover - numba
 def segment(d: np.ndarray, threshold: float, min_area: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
     """``components(clean(d >= threshold), min_area)`` in one numba call: the
     per-frame foreground of :mod:`videosprites.extraction.track`. d : (h, w) uint8."""
-    return _kept(*_segment(np.ascontiguousarray(d), float(threshold)), min_area)
+    return foreground(d, threshold, min_area)[:4]
+
+
+def foreground(d: np.ndarray, threshold: float, min_area: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, list,
+                                                                          np.ndarray]:
+    """:func:`segment`'s (labels, ids, sizes, slices) and the (n+1,) int64 pixel
+    counts of every label, the small ones too (:func:`join_pieces`'s ``counts``)."""
+    labels, counts, boxes = _segment(np.ascontiguousarray(d), float(threshold))
+    return (*_kept(labels, counts, boxes, min_area), counts)
 
 
 def _kept(labels, sizes, boxes, min_area):
     ids = np.flatnonzero(sizes[1:] >= min_area) + 1
     return labels, ids, sizes[ids], [np.s_[b[0]:b[2] + 1, b[1]:b[3] + 1] for b in boxes[ids]]
+
+
+def rim(mask: np.ndarray, radius: int, exempt: np.ndarray, box: tuple[slice, slice]) -> np.ndarray:
+    """``~square_filter(mask[box], radius, dilate=False) & ~square_filter(exempt[box], 1, dilate=True)``
+    in one numba call, cropping the box there: the pixels of the box within ``radius``
+    px of its outside of ``mask`` (outside the box counts as outside) and not within 1 px
+    of ``exempt``. mask, exempt : (h, w) bool; box : (rows, columns) slices with
+    starts and stops → (rows, columns) bool."""
+    return _rim_kernel(np.ascontiguousarray(mask, dtype=bool), np.ascontiguousarray(exempt, dtype=bool),
+                       int(radius), box[0].start, box[0].stop, box[1].start, box[1].stop)
+
+
+@numba.njit(cache=True, nogil=True)
+def _rim_kernel(mask, exempt, radius, y0, y1, x0, x1):  # pragma: no cover - numba
+    inner = _square(_crop(mask, y0, y1, x0, x1), radius, False).ravel()
+    near = _square(_crop(exempt, y0, y1, x0, x1), 1, True).ravel()
+    out = np.empty(inner.size, np.bool_)
+    for i in range(out.size):
+        out[i] = ~(inner[i] | near[i])
+    return out.reshape(y1 - y0, x1 - x0)
 
 
 def keep_edges_and_thin_parts(grown: np.ndarray, strong: np.ndarray, core: np.ndarray, edge: int,
@@ -355,7 +418,7 @@ def keep_edges_and_thin_parts(grown: np.ndarray, strong: np.ndarray, core: np.nd
 
 
 def keep_and_shadow(grown: np.ndarray, strong: np.ndarray, core: np.ndarray, edge: int,
-                    broad: int, ridge: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                    broad: int, ridge: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Limit a hysteresis-grown mask to what the object can be: its strong
     pixels, a soft edge of ``edge`` px around them, thin parts (a tail, a leg)
     and low-contrast patches the object encloses — but not a *broad* faint
@@ -384,7 +447,6 @@ def keep_and_shadow(grown: np.ndarray, strong: np.ndarray, core: np.ndarray, edg
     -------
     mask : (h, w) bool ndarray ⊂ grown, ⊇ strong.
     shadow : (h, w) bool ndarray, the dropped broad bands (⊂ grown, disjoint from mask).
-    thin : (h, w) bool ndarray, the thin parts of ``core`` (narrower than 2·broad+1) and the ``ridge`` in ``grown``.
     """
     extra = np.zeros(grown.shape, bool) if ridge is None else ridge
     grown, strong, core, extra = (np.ascontiguousarray(m, dtype=bool) for m in (grown, strong, core, extra))
@@ -392,22 +454,33 @@ def keep_and_shadow(grown: np.ndarray, strong: np.ndarray, core: np.ndarray, edg
 
 
 @numba.njit(cache=True, nogil=True)
-def _flood(mask, seeds):  # pragma: no cover - numba
-    """(h, w) bool: the pixels of ``mask`` 8-connected within it to a pixel of
-    ``seeds & mask``, on the mask's runs (:func:`_union_runs`): a run holding a
-    seed marks its root, the runs of marked roots are written out. (A
-    pixel-by-pixel flood fill took 5–10× longer on the mouse's 40 k-px box;
-    a labels image scattered and gathered pixel by pixel 2×.)"""
-    h, w = mask.shape
+def _seeded_runs(mask, seeds):  # pragma: no cover - numba
+    """The runs of ``mask`` (:func:`_runs`), their union-find forest
+    (:func:`_union_runs`, 8-connected) and (R,) bool marking the roots whose
+    component holds a pixel of ``seeds``: :func:`_flood`'s pixels are the runs
+    of marked roots."""
     runs = _runs(mask, True)
     parent = _union_runs(runs, True)
     hit = np.zeros(len(runs), np.bool_)
     for r in range(len(runs)):
         y, x0, x1 = runs[r, 0], runs[r, 1], runs[r, 2]
+        row = seeds[y]
         for x in range(x0, x1):
-            if seeds[y, x]:
+            if row[x]:
                 hit[_find_root(parent, r)] = True
                 break
+    return runs, parent, hit
+
+
+@numba.njit(cache=True, nogil=True)
+def _flood(mask, seeds):  # pragma: no cover - numba
+    """(h, w) bool: the pixels of ``mask`` 8-connected within it to a pixel of
+    ``seeds & mask``, on the mask's runs (:func:`_seeded_runs`): a run holding a
+    seed marks its root, the runs of marked roots are written out. (A
+    pixel-by-pixel flood fill took 5–10× longer on the mouse's 40 k-px box;
+    a labels image scattered and gathered pixel by pixel 2×.)"""
+    h, w = mask.shape
+    runs, parent, hit = _seeded_runs(mask, seeds)
     out = np.zeros((h, w), np.bool_)
     for r in range(len(runs)):
         if hit[_find_root(parent, r)]:
@@ -472,10 +545,10 @@ def _keep_kernel(grown, strong, core, ridge, edge, broad):  # pragma: no cover -
     2-d bool array expressions are not vectorised: this kernel took 3.7× as
     long written with them)."""
     h, w = grown.shape
-    out, shadow, thin = np.zeros((h, w), np.bool_), np.zeros((h, w), np.bool_), np.zeros((h, w), np.bool_)
+    out, shadow = np.zeros((h, w), np.bool_), np.zeros((h, w), np.bool_)
     y0, x0, y1, x1 = _box_of(grown)
     if y1 < 0:
-        return out, shadow, thin
+        return out, shadow
     y0, y1, x0, x1 = max(y0 - 2, 0), min(y1 + 3, h), max(x0 - 2, 0), min(x1 + 3, w)
     g, c = _crop(grown, y0, y1, x0, x1), _crop(core, y0, y1, x0, x1)
     shape, n = g.shape, g.size
@@ -487,7 +560,6 @@ def _keep_kernel(grown, strong, core, ridge, edge, broad):  # pragma: no cover -
         thin_core[i] = (cf[i] & ~opened[i]) | (rf[i] & gf[i])
         faint[i] = gf[i] & ~near[i] & ~thin_core[i]
         outside[i] = ~gf[i]
-    _paste(thin, y0, x0, thin_core.reshape(shape))
     wide = _square(_square(faint.reshape(shape), broad, False), broad, True).ravel()
     border = _square(outside.reshape(shape), 1, True).ravel()
     seeds, any_wide = np.empty(n, np.bool_), False
@@ -497,14 +569,14 @@ def _keep_kernel(grown, strong, core, ridge, edge, broad):  # pragma: no cover -
         seeds[i] = broad_here & border[i]
     if not any_wide:
         _paste(out, y0, x0, g)
-        return out, shadow, thin
+        return out, shadow
     drop = _flood(faint.reshape(shape), seeds.reshape(shape))
     kept, dropped = np.empty(n, np.bool_), drop.ravel()
     for i in range(n):
         kept[i] = gf[i] & ~dropped[i]
     _paste(out, y0, x0, _flood(kept.reshape(shape), c))
     _paste(shadow, y0, x0, drop)
-    return out, shadow, thin
+    return out, shadow
 
 
 def keep_edges_and_thin_parts_reference(grown: np.ndarray, strong: np.ndarray, core: np.ndarray, edge: int,

@@ -49,6 +49,8 @@ STRONG = 0.5         # strong pixels: difference ≥ this × the core's median d
 BROAD = 3            # px: a faint band open to the outside wider than 2·BROAD+1 is a shadow, not the object
 SHADOWED = 10        # objects with such a band cut off (and half of all) before the object is taken to cast one
 
+_UNLIT = np.arange(256, dtype=np.int16)   # the plate's values under a light within 2e-3 of 1 (Tracker._plate)
+
 #: Sample quality flags (bits of ``sprites.h5``'s ``flags``).
 FLAG_AREA, FLAG_SHAPE, FLAG_BORDER, FLAG_MERGED, FLAG_PARTIAL = 1, 2, 4, 8, 16
 FLAG_NAMES = {FLAG_AREA: "area", FLAG_SHAPE: "shape", FLAG_BORDER: "border",
@@ -104,7 +106,8 @@ class Tracker:
                  ignore=None, pick=None, lut: np.ndarray | None = None, out=None):
         self.lut, self.out = lut, out
         self.plate = plate.astype(np.int16)
-        self._plate8 = np.ascontiguousarray(plate, np.uint8)   # indices into the lit table (np.take)
+        # (H, W·C): the lit table's indices (Tracker._plate)
+        self._plate8 = np.ascontiguousarray(plate, np.uint8).reshape(self.plate.shape[0], -1)
         self.height, self.width = plate.shape[:2]
         self.full = (0, 0, self.width, self.height)
         self.threshold, self.feather = threshold, feather
@@ -116,7 +119,7 @@ class Tracker:
         self.last: _matte.Cutout | None = None   # last sample of the current run
         self.shift = (0.0, 0.0)
         self.areas: deque = deque(maxlen=REFERENCE)
-        self.looks: deque = deque(maxlen=REFERENCE)
+        self.looks: np.ndarray | None = None   # (REFERENCE, C) their looks, oldest first (the first len(areas) rows)
         self.sizes: deque = deque(maxlen=REFERENCE)   # their kept confident pixel counts
         self._reference: tuple | None = None   # cached reference and (merge, settle) ratios of those
         self._ratio: tuple[float, float] | None = None
@@ -136,14 +139,21 @@ class Tracker:
         if len(self.areas) < 3:
             return None
         if self._reference is None:  # statistics.median: no array made of the deques
-            self._reference = (float(statistics.median(self.areas)), np.mean(self.looks, axis=0),
+            self._reference = (float(statistics.median(self.areas)), np.mean(self.looks[:len(self.areas)], axis=0),
                                float(statistics.median(self.sizes)))
         return self._reference
 
     def _learn(self, area: float, look: np.ndarray, size: int) -> None:
-        """Add one unflagged sample to the reference."""
+        """Add one unflagged sample to the reference. The looks are rows of one array
+        (``np.mean`` of a deque of 45 small arrays first stacked them: 38 vs 15 µs)."""
+        if self.looks is None:
+            self.looks = np.empty((REFERENCE, len(look)))
+        n = len(self.areas)
+        if n == REFERENCE:  # the oldest goes, as from the deques
+            self.looks[:-1] = self.looks[1:]
+            n -= 1
+        self.looks[n] = look
         self.areas.append(area)
-        self.looks.append(look)
         self.sizes.append(size)
         self._reference = self._ratio = None
 
@@ -192,10 +202,13 @@ class Tracker:
                 min(self.height, int(y0 + h + 2 * m) + 1))
 
     def _plate(self, y0: int, y1: int, x0: int, x1: int) -> np.ndarray:
-        """The plate region under this frame's light, int16."""
-        if abs(self.light - 1.0) < 2e-3:
-            return self.plate[y0:y1, x0:x1]
-        return np.take(self._lit, self._plate8[y0:y1, x0:x1])  # the plate's 256 values under the light
+        """The plate region under this frame's light, int16 and C-contiguous: gathered through
+        the lit table, or the identity table for a light within 2e-3 of 1 (one kernel whatever
+        the light, so that extraction's preload loads it)."""
+        table = _UNLIT if abs(self.light - 1.0) < 2e-3 else self._lit  # the plate's 256 values under the light
+        c = self._plate8.shape[1] // self.width
+        lit = _lit_rows(table, self._plate8, y0, y1, c * x0, c * x1)
+        return lit if c == 1 else lit.reshape(y1 - y0, x1 - x0, c)
 
     def _look(self, region: np.ndarray, labels: np.ndarray, label: int) -> np.ndarray:
         """(C,) mean colour of ``region`` where ``labels`` == ``label``, undone for the frame's light."""
@@ -208,6 +221,8 @@ class Tracker:
         """Index into ``ids`` of the object: nearest the prediction while
         tracking; nearest ``pick`` (else largest) at the start; after a loss the
         one whose size and look match the reference, nearest where it was seen."""
+        if len(ids) == 1 and self.last is not None:  # tracking, one component: no numpy on one element
+            return 0 if sizes[0] <= self.max_area else None
         ok = sizes <= self.max_area
         if not ok.any():
             return None
@@ -235,19 +250,19 @@ class Tracker:
         x0, y0, x1, y1 = box
         region, plate = image[y0:y1, x0:x1], self._plate(y0, y1, x0, x1)
         d = _matte.difference(region, plate, None if self.keep is None else self.keep[y0:y1, x0:x1], self.lut)
-        labels, ids, sizes, boxes = _morph.segment(d, self.threshold, MIN_AREA)
+        labels, ids, sizes, boxes, counts = _morph.foreground(d, self.threshold, MIN_AREA)
         if len(ids) == 0:
             return None
         j = self._choose(region, labels, ids, sizes, (x0, y0))
         if j is None:
             return None
-        own, box = _morph.join_pieces(d, self.threshold, labels, ids[j], PIECE_FRACTION, boxes[j])
+        own, box = _morph.join_pieces(d, self.threshold, labels, ids[j], PIECE_FRACTION, boxes[j], counts)
         core, strong = _matte.core_and_strong(own, ids[j], d, self.threshold, STRONG, box)
         grown = _morph.grow(d, own, ids[j], self.low)
         # a tail on the shadow: made where this frame may be (or be the first) seen to cast one
         casting = self.banded + 1 >= SHADOWED and 2 * (self.banded + 1) >= self.searched + 1
         ridge = _thin.ridge(d, grown, _thin.RIDGE, self.lo) if casting else None
-        mask, shadow, _ = _morph.keep_and_shadow(grown, strong, core, self.feather, BROAD, ridge)
+        mask, shadow = _morph.keep_and_shadow(grown, strong, core, self.feather, BROAD, ridge)
         ref = self.reference
         n, (ya, yb, xa, xb), kept, body = mask_stats(mask, strong, core, d)
         if n > (self.max_area if ref is None else IMPLAUSIBLE * ref[0]):
@@ -259,9 +274,10 @@ class Tracker:
               slice(max(0, xa - pad), min(d.shape[1], xb + 1 + pad)))
         cut = _matte.matte(region[sl], plate[sl], d[sl], mask[sl], self.lo, self.hi, self.feather,
                            (x0 + sl[1].start, y0 + sl[0].start), lut=self.lut, out=self.out,
-                           noise=self.noise, seed=strong[sl], shadow=self._near(shadow, mask[sl], None if ridge is None else ridge[sl]),
+                           noise=self.noise, seed=strong[sl], shadow=self._near(shadow, mask, ridge, sl),
                            body=body)
-        return cut, self._look(region[sl], labels[sl], ids[j]), kept
+        seen = tuple(slice(max(a.start, b.start), min(a.stop, b.stop)) for a, b in zip(sl, boxes[j]))  # seed ∩ sl
+        return cut, self._look(region[seen], labels[seen], ids[j]), kept
 
     @property
     def shadowed(self) -> bool:
@@ -270,13 +286,15 @@ class Tracker:
         C-start fish and the legged synth: 2 of 111 and of 300)."""
         return self.banded >= SHADOWED and 2 * self.banded >= self.searched
 
-    def _near(self, shadow: np.ndarray | None, mask: np.ndarray, ridge: np.ndarray | None) -> np.ndarray | None:
-        """(h, w) bool: the object's rim, where :func:`videosprites.extraction.alpha.soft_alpha`
-        un-mixes against the shadowed floor, once the object has been seen to
-        cast a shadow (broad faint bands cut off, in this frame or earlier
-        ones: a shadow that is narrower in some frames must not come back as a
-        grey rim there, which made 29 false merges on the mouse; see
-        :attr:`shadowed`). The rim: the
+    def _near(self, shadow: np.ndarray | None, mask: np.ndarray, ridge: np.ndarray | None,
+              box: tuple[slice, slice]) -> np.ndarray | None:
+        """(h, w) bool over ``box`` (rows, columns) of the search box's ``mask``
+        and ``ridge``: the object's rim, where
+        :func:`videosprites.extraction.alpha.soft_alpha` un-mixes against the
+        shadowed floor, once the object has been seen to cast a shadow (broad
+        faint bands cut off, in this frame or earlier ones: a shadow that is
+        narrower in some frames must not come back as a grey rim there, which
+        made 29 false merges on the mouse; see :attr:`shadowed`). The rim: the
         pixels within 2·``feather`` + 1 px of the outside of ``mask`` (the
         shadow beside the body passes the strong threshold that far in), but
         not within 1 px of the ``ridge`` (:func:`videosprites.extraction.thin.ridge`,
@@ -289,8 +307,7 @@ class Tracker:
         self.searched += 1
         if not self.shadowed:
             return None
-        rim = ~_morph.square_filter(mask, 2 * self.feather + 1, dilate=False)
-        return rim & ~_morph.square_filter(ridge, 1, dilate=True)
+        return _morph.rim(mask, 2 * self.feather + 1, ridge, box)  # shadowed: this frame was casting, a ridge made
 
     def touches(self, cut: _matte.Cutout, box, *, inner: bool) -> bool:
         """True when the crop reaches an edge of ``box`` = (x0, y0, x1, y1); with
@@ -376,6 +393,18 @@ class Tracker:
 
 
 @numba.njit(cache=True, nogil=True)
+def _lit_rows(table, plate, y0, y1, a, b):  # pragma: no cover - numba
+    """(y1 − y0, b − a) int16 ``table[plate[y0:y1, a:b]]`` of a (H, W·C) uint8 plate, row
+    by row (``np.take`` first widened the 37 k uint8 indices of the mouse's box to intp: 77 µs)."""
+    out = np.empty((y1 - y0, b - a), np.int16)
+    for y in range(y1 - y0):
+        src, dst = plate[y0 + y, a:b], out[y]
+        for x in range(b - a):
+            dst[x] = table[src[x]]
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
 def _label_sums(image, labels, label, lut):  # pragma: no cover - numba
     """(C,) int64 sums of lut[image] over the pixels labelled ``label`` of an
     (h, w, C) image, and their count (integer sums: their mean is exactly numpy's)."""
@@ -393,17 +422,20 @@ def _label_sums(image, labels, label, lut):  # pragma: no cover - numba
 
 @numba.njit(cache=True, nogil=True)
 def _stats_kernel(mask, strong, core, d):  # pragma: no cover - numba
-    h, w = mask.shape
-    counts = np.zeros(256, np.int64)
+    """Flat loops over the C-contiguous arrays (the counts vectorise; the
+    histogram only where ``strong`` is set: increments of one bin are serial),
+    the box from row and column ORs (:func:`videosprites.extraction.morph._box_of`)."""
+    mf, sf, cf, df = mask.ravel(), strong.ravel(), core.ravel(), d.ravel()
     n = kept = 0
-    y0, y1, x0, x1 = h, -1, w, -1
-    for y in range(h):
-        for x in range(w):
-            counts[d[y, x]] += strong[y, x]
-            if mask[y, x]:
-                n += 1
-                kept += core[y, x]
-                y0, y1, x0, x1 = min(y0, y), max(y1, y), min(x0, x), max(x1, x)
+    for i in range(mf.size):
+        n += mf[i]
+        kept += mf[i] & cf[i]
+    four = np.zeros((4, 256), np.int64)
+    for i in range(sf.size):
+        if sf[i]:
+            four[i & 3, df[i]] += 1
+    counts = four[0] + four[1] + four[2] + four[3]
+    y0, x0, y1, x1 = _morph._box_of(mask)
     return n, y0, y1, x0, x1, kept, _matte.histogram_median(counts) if counts.sum() else 255.0
 
 
