@@ -93,6 +93,9 @@ tracker = track.Tracker(np.full(frame.shape, 180, np.uint8), threshold=40, noise
 for _ in range(track.SHADOWED + 2):
     tracker.step(frame)
 assert tracker.shadowed
+padded[10:250, 20:340] = preload.with_piece(preload.shadowed_frame())
+tracker.step(frame)
+assert len(morph._join_kernel.signatures) >= 1
 after = signatures()
 print(sum(before.values()), [k for k in after if after[k] != before[k]])
 """
@@ -102,8 +105,8 @@ def test_extraction_preload_makes_the_matting_threads_kernels():
     """In a fresh process, extraction's preload for a gray video read as raw
     luma with an ignored region (``extraction.preload.step_shadowed``) makes every
     kernel specialisation that tracking a shadow-casting object in such a video
-    (a strided frame, a luma table, a keep mask) then uses: the stream's
-    matting thread loads nothing new."""
+    (a strided frame, a luma table, a keep mask; a piece cut off, which
+    join_pieces joins back) then uses: the stream's matting thread loads nothing new."""
     import subprocess
     import sys
 

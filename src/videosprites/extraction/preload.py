@@ -30,13 +30,25 @@ def shadowed_frame() -> np.ndarray:
     return np.rint(frame).astype(np.uint8)
 
 
+def with_piece(frame: np.ndarray) -> np.ndarray:
+    """A copy of (240, 320) ``frame`` (:func:`shadowed_frame`) with a 5×5 px piece past its tail's tip,
+    joined by a 1-px neck that segmentation's opening cuts: a leg cut off, which
+    :func:`videosprites.extraction.morph.join_pieces` joins back (its kernel runs
+    only in frames that have such a piece)."""
+    out = frame.copy()
+    out[98:103, 202:207] = 20   # past the tail's tip (x = 199), inside the search box ...
+    out[100, 200:202] = 20      # ... and a neck to it
+    return out
+
+
 def step_shadowed(*, colour: bool = False, raw: bool = False, ignore: bool = False, feather: int = 3) -> None:
     """Step a tracker over :func:`shadowed_frame` until its object is taken to
     cast a shadow (:data:`videosprites.extraction.track.SHADOWED` frames, and
     two more), with the argument types extraction passes its kernels: an
     (H, W, 3) frame and plate when ``colour``, a luma table when ``raw`` (gray
     video read as raw luma planes), a keep mask when ``ignore`` (a 1-px
-    ignored corner here), the given ``feather``."""
+    ignored corner here), the given ``feather``; then once more with a piece cut
+    off (:func:`with_piece`)."""
     frame = shadowed_frame()
     plate = np.full(frame.shape, 180, np.uint8)
     if colour:
@@ -45,3 +57,5 @@ def step_shadowed(*, colour: bool = False, raw: bool = False, ignore: bool = Fal
                       lut=np.arange(256, dtype=np.uint8) if raw else None)
     for _ in range(SHADOWED + 2):
         tracker.step(frame)
+    pieced = with_piece(shadowed_frame())
+    tracker.step(np.repeat(pieced[..., None], 3, axis=2) if colour else pieced)
