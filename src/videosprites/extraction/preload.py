@@ -36,8 +36,8 @@ def with_piece(frame: np.ndarray) -> np.ndarray:
     :func:`videosprites.extraction.morph.join_pieces` joins back (its kernel runs
     only in frames that have such a piece)."""
     out = frame.copy()
-    out[98:103, 202:207] = 20   # past the tail's tip (x = 199), inside the search box ...
-    out[100, 200:202] = 20      # ... and a neck to it
+    out[98:103, 204:209] = 20   # past the tail's tip (x = 199), inside the search box ...
+    out[100, 200:204] = 20      # ... and a neck to it, too long for the closing to bridge
     return out
 
 
