@@ -42,11 +42,11 @@ def test_warm_up_gray_clip_takes_extracts_gray_path(tmp_path):
 def test_warm_up_shadow_path_compiles_what_a_shadowed_object_needs():
     """After the warm-up's shadow path, a tracker on a shadow-casting object (a
     box of the frame in a bigger plate) compiles no new specialisation of the
-    shadow-only kernels (the ridge, the rim's square filter, the speck drop)."""
+    shadow-only kernels (the ridge, the rim, the speck drop)."""
     from videosprites.extraction import morph, pieces, thin
     from videosprites.extraction.track import SHADOWED, Tracker
 
-    kernels = (thin._ridge_kernel, morph._square, pieces._speck_kernel)
+    kernels = (thin._ridge_kernel, morph._rim_kernel, pieces._speck_kernel)
     preload.step_shadowed()
     before = [len(k.signatures) for k in kernels]
     assert min(before) >= 1
