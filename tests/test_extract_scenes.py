@@ -47,6 +47,10 @@ def test_one_identity_through_crossings(crossing):
     d12 = np.hypot(first["cx"] - other["cx"], first["cy"] - other["cy"])
     assert good.sum() >= 0.6 * 300
     assert err[good].max() < 4.0  # every unflagged sample is the first creature: 0 identity switches
+    alone = np.hypot(*(lib.position - np.stack([other["cx"][f], other["cy"][f]], 1)).T)
+    # nor does a flagged one follow the second creature alone (after a merge the nearest part was
+    # as often the other one, then followed flagged partial for 80 frames)
+    assert not ((alone < 2) & (err > 10)).any()
     touching = f[(lib.flags & (FLAG_MERGED | FLAG_PARTIAL)) != 0]
     assert len(touching) and np.median(d12[touching]) < 25  # flags only where they touch
     assert any(e == "merge" for _, e in lib.events)

@@ -219,8 +219,12 @@ class Tracker:
 
     def _choose(self, region, labels, ids, sizes, origin) -> int | None:
         """Index into ``ids`` of the object: nearest the prediction while
-        tracking; nearest ``pick`` (else largest) at the start; after a loss the
-        one whose size and look match the reference, nearest where it was seen."""
+        tracking (after a merged sample, whose prediction is the merged blob's,
+        among the components whose size and look match the reference, if any:
+        where the two part, the nearest was as often the other creature — the
+        crossing synth followed it, flagged partial, for 80 frames); nearest
+        ``pick`` (else largest) at the start; after a loss the one whose size
+        and look match the reference, nearest where it was seen."""
         if len(ids) == 1 and self.last is not None:  # tracking, one component: no numpy on one element
             return 0 if sizes[0] <= self.max_area else None
         ok = sizes <= self.max_area
@@ -230,18 +234,28 @@ class Tracker:
         ref = self.reference
         if self.last is not None:
             p = (self.last.centroid[0] + self.shift[0] - origin[0], self.last.centroid[1] + self.shift[1] - origin[1])
+            if self.flags & FLAG_MERGED and ref is not None:
+                same = self._same(region, labels, ids, sizes, ref)
+                if same.any():
+                    ids, sizes, index = ids[same], sizes[same], index[same]
             return int(index[_matte.choose(labels, ids, sizes, p)])
         if ref is None:
             near = None if self.pick is None else (self.pick[0] - origin[0], self.pick[1] - origin[1])
             return int(index[_matte.choose(labels, ids, sizes, near)])
-        same = np.abs(np.log(sizes / ref[2])) < np.log(REFIND_RATIO)
-        for k in np.flatnonzero(same):
-            same[k] = np.abs(self._look(region, labels, ids[k]) - ref[1]).max() <= LOOK_TOL
+        same = self._same(region, labels, ids, sizes, ref)
         if not same.any():
             return None
         ids, sizes, index = ids[same], sizes[same], index[same]
         near = None if self.seen is None else (self.seen[0] - origin[0], self.seen[1] - origin[1])
         return int(index[_matte.choose(labels, ids, sizes, near)])
+
+    def _same(self, region, labels, ids, sizes, ref) -> np.ndarray:
+        """(K,) bool: the components whose size is within REFIND_RATIO of the
+        reference's confident size and whose look is within LOOK_TOL of its look."""
+        same = np.abs(np.log(sizes / ref[2])) < np.log(REFIND_RATIO)
+        for k in np.flatnonzero(same):
+            same[k] = np.abs(self._look(region, labels, ids[k]) - ref[1]).max() <= LOOK_TOL
+        return same
 
     def _find(self, image: np.ndarray, box) -> tuple[_matte.Cutout, np.ndarray, int] | None:
         """The object's cutout in ``box``, its mean look and its kept confident
