@@ -129,3 +129,22 @@ def test_thin_pixels_against_scipy_on_random_masks():
         interior = ndimage.binary_erosion(seed & core, sq(1)) | ndimage.binary_erosion(core, sq(2))
         want = core & ~ndimage.binary_dilation(interior, sq(feather + 1))
         assert np.array_equal(thin.thin_pixels(core, seed, feather), want)
+
+
+def test_needed_against_numpy_on_random_masks():
+    """thin.needed (one numba pass) against its definition in numpy: at least
+    MIN_THIN thin pixels whose median difference is below SNR × the noise,
+    near both edges of the count and of the median (even and odd counts)."""
+    rng = np.random.default_rng(12)
+    seen = set()
+    for _ in range(300):
+        h, w = rng.integers(1, 30, 2)
+        d = rng.integers(0, 256, (h, w)).astype(np.uint8)
+        mask = rng.random((h, w)) < rng.uniform(0, 0.2)
+        noise = float(rng.choice([0.0, rng.uniform(1, 70)]))
+        if mask.sum() >= thin.MIN_THIN and rng.random() < 0.5:  # the median exactly at the bound
+            noise = float(np.median(d[mask])) / thin.SNR
+        want = noise > 0 and mask.sum() >= thin.MIN_THIN and np.median(d[mask]) < thin.SNR * noise
+        assert thin.needed(d, mask, noise) == want
+        seen.add(bool(want))
+    assert seen == {True, False}

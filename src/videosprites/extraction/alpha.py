@@ -253,20 +253,20 @@ def soft_alpha_moments(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core
 
 
 @numba.njit(cache=True, nogil=True)
-def _integral(values, interior):  # pragma: no cover - numba
-    """Summed-area tables (h+1, w+1) int64 of values·interior and of interior."""
-    h, w = values.shape
-    total = np.zeros((h + 1, w + 1), np.int64)
-    count = np.zeros((h + 1, w + 1), np.int64)
-    for y in range(h):
-        run_t = run_c = 0
-        for x in range(w):
-            inside = interior[y, x]
-            run_t += values[y, x] * inside
-            run_c += inside
-            total[y + 1, x + 1] = total[y, x + 1] + run_t
-            count[y + 1, x + 1] = count[y, x + 1] + run_c
-    return total, count
+def _interior(core, seed, d, lo):  # pragma: no cover - numba
+    """(h, w) bool: the pixels :func:`soft_alpha` makes opaque by rule, ``seed`` ∧ ``core``
+    eroded by 1 px, or ``core`` eroded by 2 px where ``d`` ≥ ``lo``, by flat loops over
+    the C-contiguous (h, w) masks and ``d`` (numba does not vectorise 2-d bool expressions)."""
+    both = np.empty(core.shape, np.bool_)
+    bf, cf, sf = both.ravel(), core.ravel(), seed.ravel()
+    for i in range(core.size):
+        bf[i] = sf[i] & cf[i]
+    out = _square(both, 1, False)
+    of, wide, df = out.ravel(), _square(core, 2, False).ravel(), d.ravel()
+    least = int(min(max(np.ceil(lo), 0.0), 256.0))  # d ≥ lo for integer d
+    for i in range(core.size):
+        of[i] |= wide[i] & (df[i] >= least)
+    return out
 
 
 @numba.njit(cache=True, nogil=True)
@@ -295,36 +295,47 @@ def _luma_planes(image, plate, lut):  # pragma: no cover - numba
     return yi, yb
 
 
-@numba.njit(cache=True, nogil=True)
-def _colour_integral(image, lut, interior):  # pragma: no cover - numba
-    """Summed-area table (h+1, w+1, C) int64 of the (lut-mapped) colour of the interior pixels."""
-    h, w, nc = image.shape
-    total = np.zeros((h + 1, w + 1, nc), np.int64)
-    run = np.zeros(nc, np.int64)
-    for y in range(h):
-        run[:] = 0
-        for x in range(w):
-            if interior[y, x]:
-                for c in range(nc):
-                    run[c] += lut[image[y, x, c]]
-            for c in range(nc):
-                total[y + 1, x + 1, c] = total[y, x + 1, c] + run[c]
-    return total
-
-
 @numba.njit(cache=True, nogil=True, inline="always")
 def _box(table, y0, y1, x0, x1):  # pragma: no cover - numba
     return table[y1, x1] - table[y0, x1] - table[y1, x0] + table[y0, x0]
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _window(h, w, y, x, radius):  # pragma: no cover - numba
+    """Rows y0:y1 and columns x0:x1 of the (2r+1)² window at (y, x) inside an (h, w) array."""
+    return max(0, y - radius), min(h, y + radius + 1), max(0, x - radius), min(w, x + radius + 1)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _interior_sum(values, c, lut, interior, y0, y1, x0, x1):  # pragma: no cover - numba
+    """(n, Σ lut[values[·, ·, c]]) over the ``interior`` pixels of rows y0:y1, columns x0:x1
+    (int64: exact, as a summed-area table's box; summed in place, since on the mouse
+    ~850 band pixels a frame read a window, of the ~28,000 the tables covered)."""
+    n = total = 0
+    for yy in range(y0, y1):
+        inside, row = interior[yy], values[yy]
+        for xx in range(x0, x1):
+            if inside[xx]:
+                n += 1
+                total += lut[row[xx, c]]
+    return n, total
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _count(interior, y0, y1, x0, x1):  # pragma: no cover - numba
+    """The number of ``interior`` pixels in rows y0:y1, columns x0:x1."""
+    n = 0
+    for yy in range(y0, y1):
+        inside = interior[yy]
+        for xx in range(x0, x1):
+            n += inside[xx]
+    return n
+
+
 @numba.njit(cache=True, nogil=True)
-def _contrast_at(total, count, d, mask, y, x, radius):  # pragma: no cover - numba
-    """:func:`local_contrast` at (y, x) from the summed-area tables."""
-    h, w = total.shape[0] - 1, total.shape[1] - 1
-    y0, y1, x0, x1 = max(0, y - radius), min(h, y + radius + 1), max(0, x - radius), min(w, x + radius + 1)
-    n = _box(count, y0, y1, x0, x1)
-    if n > 0:
-        return max(_box(total, y0, y1, x0, x1) / n, 1.0)
+def _peak_at(d, mask, y, x):  # pragma: no cover - numba
+    """The largest ``d`` of the ``mask`` pixels in the 3×3 window at (y, x), at least 1."""
+    h, w = d.shape
     peak = 1.0
     for yy in range(max(0, y - 1), min(h, y + 2)):
         for xx in range(max(0, x - 1), min(w, x + 2)):
@@ -334,19 +345,41 @@ def _contrast_at(total, count, d, mask, y, x, radius):  # pragma: no cover - num
 
 
 @numba.njit(cache=True, nogil=True)
-def _projected_at(colour, count, image, plate, lut, y, x, radius, least):  # pragma: no cover - numba
+def _contrast_at(d, lut, interior, mask, y, x, radius):  # pragma: no cover - numba
+    """:func:`local_contrast` at (y, x) of the (h, w, 1) integer ``d`` (``lut``: the identity)."""
+    h, w = interior.shape
+    y0, y1, x0, x1 = _window(h, w, y, x, radius)
+    n, total = _interior_sum(d, 0, lut, interior, y0, y1, x0, x1)
+    if n > 0:
+        return max(total / n, 1.0)
+    return _peak_at(d[:, :, 0], mask, y, x)
+
+
+@numba.njit(cache=True, nogil=True)
+def _luma_contrast_at(ytotal, interior, dy, mask, y, x, radius):  # pragma: no cover - numba
+    """:func:`local_contrast` at (y, x) of the float ``dy`` from its interior summed-area table ``ytotal``."""
+    h, w = interior.shape
+    y0, y1, x0, x1 = _window(h, w, y, x, radius)
+    n = _count(interior, y0, y1, x0, x1)
+    if n > 0:
+        return max(_box(ytotal, y0, y1, x0, x1) / n, 1.0)
+    return _peak_at(dy, mask, y, x)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _projected_at(image, plate, lut, interior, y, x, radius, least):  # pragma: no cover - numba
     """:func:`projected_alpha` at (y, x): α = (I − B)·(F − B) / |F − B|² with F
     the mean interior colour within ``radius``, clipped to [0, 1]; −1 where
     there is no interior pixel or |F − B|² < ``least``."""
-    h, w = count.shape[0] - 1, count.shape[1] - 1
-    y0, y1, x0, x1 = max(0, y - radius), min(h, y + radius + 1), max(0, x - radius), min(w, x + radius + 1)
-    n = _box(count, y0, y1, x0, x1)
-    if n == 0:
-        return -1.0
+    h, w = interior.shape
+    y0, y1, x0, x1 = _window(h, w, y, x, radius)
     num = den = 0.0
     for c in range(image.shape[2]):
+        n, total = _interior_sum(image, c, lut, interior, y0, y1, x0, x1)
+        if n == 0:
+            return -1.0
         b = float(plate[y, x, c])
-        f = _box(colour[:, :, c], y0, y1, x0, x1) / n - b
+        f = total / n - b
         num += (lut[image[y, x, c]] - b) * f
         den += f * f
     if den < least:
@@ -355,11 +388,11 @@ def _projected_at(colour, count, image, plate, lut, y, x, radius, least):  # pra
 
 
 @numba.njit(cache=True, nogil=True)
-def _luma_at(ysum, count, yi, yb, y, x, radius, least):  # pragma: no cover - numba
+def _luma_at(ysum, interior, yi, yb, y, x, radius, least):  # pragma: no cover - numba
     """:func:`_projected_at` on the luma planes ``yi``, ``yb`` (``ysum``: the interior's luma table)."""
-    h, w = count.shape[0] - 1, count.shape[1] - 1
-    y0, y1, x0, x1 = max(0, y - radius), min(h, y + radius + 1), max(0, x - radius), min(w, x + radius + 1)
-    n = _box(count, y0, y1, x0, x1)
+    h, w = interior.shape
+    y0, y1, x0, x1 = _window(h, w, y, x, radius)
+    n = _count(interior, y0, y1, x0, x1)
     if n == 0:
         return -1.0
     f = _box(ysum, y0, y1, x0, x1) / n - yb[y, x]
@@ -369,13 +402,13 @@ def _luma_at(ysum, count, yi, yb, y, x, radius, least):  # pragma: no cover - nu
 
 
 @numba.njit(cache=True, nogil=True)
-def _unmix_at(colour, ysum, count, image, plate, yi, yb, lut, y, x, radius, least, use_luma):  # pragma: no cover
+def _unmix_at(ysum, image, plate, interior, yi, yb, lut, y, x, radius, least, use_luma):  # pragma: no cover
     """The projected α at (y, x): in luma first (``use_luma``), else in all channels; −1 when neither has it."""
     if use_luma:
-        a = _luma_at(ysum, count, yi, yb, y, x, radius, least)
+        a = _luma_at(ysum, interior, yi, yb, y, x, radius, least)
         if a >= 0.0:
             return a
-    return _projected_at(colour, count, image, plate, lut, y, x, radius, least)
+    return _projected_at(image, plate, lut, interior, y, x, radius, least)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -412,14 +445,15 @@ def _sampled_at(image, plate, lut, interior, yi, yb, y, x, radius, least):  # pr
 def _alpha_kernel(d, image, plate, lut, core, seed, shadow, body, lo, hi, feather):  # pragma: no cover - numba
     """Soft alpha (h, w) float64 of :func:`soft_alpha` with its moments
     (Σα, Σαx, Σαy) and the box (x0, y0, x1, y1) inclusive of α > 0; the band
-    (core dilated by ``feather``) and the interior (seed eroded by 1, core by 2 where d ≥ lo)
-    are made here. ``image`` and ``plate`` are (h, w, C); with C = 3 the luma
-    planes and their tables are made too (for C = 1, unused 1×1 zeros)."""
+    (core dilated by ``feather``) and the interior (:func:`_interior`) are made
+    here. ``image`` and ``plate`` are (h, w, C); with C = 3 the luma planes and
+    their summed-area tables are made too (for C = 1, unused 1×1 zeros). The
+    windows of the interior's colour and difference are summed in place
+    (:func:`_interior_sum`) for the pixels that read them; the moments are summed
+    in raster order."""
     band, radius = _square(core, feather, True), feather + 1
-    interior = _square(seed & core, 1, False) | (_square(core, 2, False) & (d >= lo))
+    interior = _interior(core, seed, d, lo)
     h, w = d.shape
-    total, count = _integral(d, interior)
-    colour = _colour_integral(image, lut, interior)
     use_luma = image.shape[2] == 3
     if use_luma:
         yi, yb = _luma_planes(image, plate, lut)
@@ -427,46 +461,48 @@ def _alpha_kernel(d, image, plate, lut, core, seed, shadow, body, lo, hi, feathe
         yi = yb = np.zeros((1, 1))  # unused: nothing made for gray
     dy = np.abs(yi - yb)
     ysum, ytotal = _float_integral(yi, interior), _float_integral(dy, interior)
+    d3, identity = d.reshape(h, w, 1), np.arange(256).astype(np.uint8)
     least = lo * lo
     alpha = np.zeros((h, w))
-    moments = np.zeros(3)
-    box = np.array([w, h, -1, -1])
+    m0 = m1 = m2 = 0.0
+    bx0, by0, bx1, by1 = w, h, -1, -1
     for y in range(h):
+        opaque, zone, mask, near, dif, out = interior[y], shadow[y], core[y], band[y], d[y], alpha[y]
         for x in range(w):
-            if interior[y, x] and not shadow[y, x]:
+            if opaque[x] and not zone[x]:
                 a = 1.0
             else:
-                inside = core[y, x] and d[y, x] > 0
-                if not inside and not (band[y, x] and d[y, x] > lo):
+                inside = mask[x] and dif[x] > 0
+                if not inside and not (near[x] and dif[x] > lo):
                     continue
-                if shadow[y, x]:  # against the body's contrast, the shadowed floor
-                    a = max(min(d[y, x] / body, 1.0) - SHADOW, 0.0) / (1.0 - SHADOW)
+                if zone[x]:  # against the body's contrast, the shadowed floor
+                    a = max(min(dif[x] / body, 1.0) - SHADOW, 0.0) / (1.0 - SHADOW)
                 elif use_luma:
                     a = _sampled_at(image, plate, lut, interior, yi, yb, y, x, NEAR[0], least)
                     if a < 0.0:
                         a = _sampled_at(image, plate, lut, interior, yi, yb, y, x, NEAR[1], least)
                 else:
-                    a = _projected_at(colour, count, image, plate, lut, y, x, NEAR[0], least)
+                    a = _projected_at(image, plate, lut, interior, y, x, NEAR[0], least)
                     if a < 0.0:
-                        a = _projected_at(colour, count, image, plate, lut, y, x, NEAR[1], least)
+                        a = _projected_at(image, plate, lut, interior, y, x, NEAR[1], least)
                 if a < 0.0 and not inside:
-                    a = _unmix_at(colour, ysum, count, image, plate, yi, yb, lut, y, x, radius, least, use_luma)
+                    a = _unmix_at(ysum, image, plate, interior, yi, yb, lut, y, x, radius, least, use_luma)
                 if a < 0.0:  # thin part (in the mask) or F ≈ B: the contrast of the part itself
                     r = 0 if inside else radius
-                    a = min(1.0, d[y, x] / _contrast_at(total, count, d, core, y, x, r))
+                    a = min(1.0, dif[x] / _contrast_at(d3, identity, interior, core, y, x, r))
                     if use_luma:
-                        c = _contrast_at(ytotal, count, dy, core, y, x, r)
+                        c = _luma_contrast_at(ytotal, interior, dy, core, y, x, r)
                         if c >= lo:
                             a = min(1.0, dy[y, x] / c)
                 if not inside:
-                    t = min((d[y, x] - lo) / (hi - lo), 1.0)
+                    t = min((dif[x] - lo) / (hi - lo), 1.0)
                     a *= t * t * (3.0 - 2.0 * t)
                 if a <= 0.0:
                     continue
-            alpha[y, x] = a
-            moments[0] += a
-            moments[1] += a * x
-            moments[2] += a * y
-            box[0], box[1] = min(box[0], x), min(box[1], y)
-            box[2], box[3] = max(box[2], x), max(box[3], y)
-    return alpha, moments, box
+            out[x] = a
+            m0 += a
+            m1 += a * x
+            m2 += a * y
+            bx0, by0 = min(bx0, x), min(by0, y)
+            bx1, by1 = max(bx1, x), max(by1, y)
+    return alpha, np.array([m0, m1, m2]), np.array([bx0, by0, bx1, by1])

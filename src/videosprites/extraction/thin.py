@@ -52,8 +52,29 @@ def _thin_kernel(core, seed, feather):  # pragma: no cover - numba
 
 
 def needed(d: np.ndarray, thin: np.ndarray, noise: float) -> bool:
-    """True when the thin part is large and faint enough to solve (module docstring)."""
-    return noise > 0 and int(thin.sum()) >= MIN_THIN and float(np.median(d[thin])) < SNR * noise
+    """True when the thin part is large and faint enough to solve (module docstring): at
+    least :data:`MIN_THIN` ``thin`` pixels, the median of their (h, w) uint8 ``d`` below
+    :data:`SNR` × ``noise``, in one numba pass (``thin.sum()``, ``d[thin]`` and
+    ``np.median`` took 0.03 ms a frame on the mouse)."""
+    return noise > 0 and bool(_faint(np.ascontiguousarray(d), np.ascontiguousarray(thin, dtype=bool), MIN_THIN,
+                                     SNR * noise))
+
+
+@numba.njit(cache=True, nogil=True)
+def _faint(d, thin, least, below):  # pragma: no cover - numba
+    """At least ``least`` ``thin`` pixels and the median of their ``d`` (as ``np.median``) below ``below``."""
+    df, tf = d.ravel(), thin.ravel()
+    n = 0
+    for i in range(tf.size):
+        n += tf[i]
+    if n < least:
+        return False
+    values, k = np.empty(n), 0
+    for i in range(tf.size):
+        if tf[i]:
+            values[k] = df[i]
+            k += 1
+    return np.median(values) < below
 
 
 def refine(image: np.ndarray, alpha: np.ndarray, core: np.ndarray, thin: np.ndarray) -> np.ndarray:
