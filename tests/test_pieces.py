@@ -148,3 +148,32 @@ def test_needed_against_numpy_on_random_masks():
         assert thin.needed(d, mask, noise) == want
         seen.add(bool(want))
     assert seen == {True, False}
+
+
+def test_faint_part_is_the_thin_pixels_when_needed():
+    """thin.faint_part (which skips making the thin pixels when too few core
+    pixels are faint) against thin_pixels and needed, on random objects with
+    a faint rim and a noise chosen around the faint core pixels' count."""
+    rng = np.random.default_rng(13)
+    seen = set()
+    for _ in range(200):
+        h, w = rng.integers(3, 40, 2)
+        core = ndimage.uniform_filter(rng.random((h, w)), 3) < rng.uniform(0.2, 0.6)
+        lines = np.zeros((h, w), bool)  # thin parts: 1-px rows and columns
+        lines[rng.integers(0, h, 2), :] = lines[:, rng.integers(0, w, 2)] = True
+        lines &= rng.random((h, w)) < 0.9
+        core |= lines
+        seed = core & (rng.random((h, w)) < 0.8)
+        d = np.where(core, rng.integers(20, 256, (h, w)), rng.integers(0, 20, (h, w))).astype(np.uint8)
+        faint = core & (lines | (rng.random((h, w)) < 0.1)) & (rng.random((h, w)) < rng.uniform(0, 1))
+        d[faint] = rng.integers(0, 30, faint.sum())
+        noise = float(rng.uniform(0.5, 8))
+        feather = int(rng.integers(0, 4))
+        thin_px = thin.thin_pixels(core, seed, feather)
+        got = thin.faint_part(d, core, seed, feather, noise)
+        if thin.needed(d, thin_px, noise):
+            assert got is not None and np.array_equal(got, thin_px)
+        else:
+            assert got is None
+        seen.add((got is not None, int((core & (d < thin.SNR * noise)).sum()) >= 5))
+    assert seen == {(True, True), (False, True), (False, False)}

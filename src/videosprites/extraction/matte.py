@@ -308,11 +308,10 @@ def matte(image: np.ndarray, plate: np.ndarray, d: np.ndarray, core: np.ndarray,
         if dropped:
             alpha[box] = kept
             (area, mx, my), (x0, y0, x1, y1) = _moments(alpha)
-    if noise > 0:
-        thin = _thin.thin_pixels(core, seed, feather)
-        if _thin.needed(d, thin, noise):
-            alpha = _thin.refine(image if lut is None else lut[image], alpha, core, thin)
-            (area, mx, my), (x0, y0, x1, y1) = _moments(alpha)
+    thin = _thin.faint_part(d, core, seed, feather, noise)
+    if thin is not None:
+        alpha = _thin.refine(image if lut is None else lut[image], alpha, core, thin)
+        (area, mx, my), (x0, y0, x1, y1) = _moments(alpha)
     shape = (int(y1 - y0 + 1), int(x1 - x0 + 1))
     rgba = np.empty((*shape, 4), np.uint8) if out is None else out(*shape)
     unmix_kernel = _unmix_gray if image.ndim == 2 else _unmix_kernel

@@ -51,6 +51,31 @@ def _thin_kernel(core, seed, feather):  # pragma: no cover - numba
     return out
 
 
+def faint_part(d: np.ndarray, core: np.ndarray, seed: np.ndarray, feather: int, noise: float) -> np.ndarray | None:
+    """The :func:`thin_pixels` of the object when they are :func:`needed`, else None.
+    Their median difference can only be below :data:`SNR` × ``noise`` if half of at
+    least :data:`MIN_THIN` of them, ⌈MIN_THIN / 2⌉ pixels of ``core``, are (the
+    lower of the two middle values is); when fewer core pixels are, the thin
+    pixels are not made (the mouse: 97 % of frames, 0.03 ms each).
+
+    d : (h, w) uint8; core, seed : (h, w) bool."""
+    if noise <= 0 or _below(np.ascontiguousarray(d), np.ascontiguousarray(core, dtype=bool),
+                            SNR * noise) < -(-MIN_THIN // 2):
+        return None
+    thin = thin_pixels(core, seed, feather)
+    return thin if needed(d, thin, noise) else None
+
+
+@numba.njit(cache=True, nogil=True)
+def _below(d, mask, bound):  # pragma: no cover - numba
+    """The number of ``mask`` pixels whose ``d`` is below ``bound``."""
+    df, mf = d.ravel(), mask.ravel()
+    n = 0
+    for i in range(mf.size):
+        n += mf[i] & (df[i] < bound)
+    return n
+
+
 def needed(d: np.ndarray, thin: np.ndarray, noise: float) -> bool:
     """True when the thin part is large and faint enough to solve (module docstring): at
     least :data:`MIN_THIN` ``thin`` pixels, the median of their (h, w) uint8 ``d`` below
