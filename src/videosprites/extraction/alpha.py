@@ -447,7 +447,8 @@ def _alpha_kernel(d, image, plate, lut, core, seed, shadow, body, lo, hi, feathe
     (Σα, Σαx, Σαy) and the box (x0, y0, x1, y1) inclusive of α > 0; the band
     (core dilated by ``feather``) and the interior (:func:`_interior`) are made
     here. ``image`` and ``plate`` are (h, w, C); with C = 3 the luma planes and
-    their summed-area tables are made too (for C = 1, unused 1×1 zeros). The
+    their summed-area tables are made too (for C = 1, unused 1×1 zeros). Each
+    pixel's case (opaque, an α to find, nothing) is marked in one flat pass; the
     windows of the interior's colour and difference are summed in place
     (:func:`_interior_sum`) for the pixels that read them; the moments are summed
     in raster order."""
@@ -466,15 +467,24 @@ def _alpha_kernel(d, image, plate, lut, core, seed, shadow, body, lo, hi, feathe
     alpha = np.zeros((h, w))
     m0 = m1 = m2 = 0.0
     bx0, by0, bx1, by1 = w, h, -1, -1
+    # each pixel's case in one flat pass: 1 opaque by rule, 2 an α to find (in the mask with d > 0,
+    # or in the band with d > lo), 0 neither
+    kind = np.empty((h, w), np.uint8)
+    kf, of, zf, cf, nf, df = kind.ravel(), interior.ravel(), shadow.ravel(), core.ravel(), band.ravel(), d.ravel()
+    above = int(min(max(np.floor(lo), -1.0), 255.0))  # d > lo for integer d
+    for i in range(h * w):
+        opaque = of[i] > zf[i]
+        kf[i] = opaque + 2 * (opaque < ((cf[i] & (df[i] > 0)) | (nf[i] & (df[i] > above))))
     for y in range(h):
-        opaque, zone, mask, near, dif, out = interior[y], shadow[y], core[y], band[y], d[y], alpha[y]
+        todo, zone, mask, dif, out = kind[y], shadow[y], core[y], d[y], alpha[y]
         for x in range(w):
-            if opaque[x] and not zone[x]:
+            k = todo[x]
+            if k == 0:
+                continue
+            if k == 1:
                 a = 1.0
             else:
                 inside = mask[x] and dif[x] > 0
-                if not inside and not (near[x] and dif[x] > lo):
-                    continue
                 if zone[x]:  # against the body's contrast, the shadowed floor
                     a = max(min(dif[x] / body, 1.0) - SHADOW, 0.0) / (1.0 - SHADOW)
                 elif use_luma:
