@@ -33,7 +33,7 @@ def test_sampled_alpha_matches_a_loop_over_the_window():
         img, b = image.astype(float), plate.astype(float)
         for y in range(h):
             for x in range(w):
-                best_e, want = np.inf, np.nan
+                best_e, best_f, want = np.inf, 0.0, np.nan
                 for yy in range(max(0, y - radius), min(h, y + radius + 1)):
                     for xx in range(max(0, x - radius), min(w, x + radius + 1)):
                         if (yy, xx) == (y, x) or not interior[yy, xx]:
@@ -46,7 +46,11 @@ def test_sampled_alpha_matches_a_loop_over_the_window():
                         if e < best_e:
                             fy = _alpha.luma(img[yy, xx]) - _alpha.luma(b[y, x])
                             iy = _alpha.luma(img[y, x]) - _alpha.luma(b[y, x])
-                            best_e, want = e, (np.clip(iy * fy / fy ** 2, 0, 1) if fy ** 2 >= least else a)
+                            best_e, best_f = e, fb @ fb
+                            want = np.clip(iy * fy / fy ** 2, 0, 1) if fy ** 2 >= least else a
+                ib, strong = img[y, x] - b[y, x], _alpha.STRONG ** 2 * least
+                if best_e < np.inf and best_e > _alpha.UNEXPLAINED * (ib @ ib) and min(ib @ ib, best_f) >= strong:
+                    want = 1.0  # a strong colour the strong best candidate leaves unexplained: its own F
                 assert np.isnan(got[y, x]) == np.isnan(want) and (np.isnan(want) or np.isclose(got[y, x], want))
 
 
@@ -86,6 +90,25 @@ def test_an_edge_is_unmixed_against_the_interior_colour_that_explains_it():
     interior = _morph.square_filter(core, 1, dilate=False)  # soft_alpha's, the seed being the core
     assert abs(_alpha.projected_alpha(image, plate, interior, 1, 400.0)[6, 11] - 0.5) > 0.1
     assert np.allclose(_kernel(image, plate, d, core, 20, 40, 2), twin)
+
+
+def test_a_strong_colour_no_interior_pixel_explains_is_opaque():
+    """A white eye column at the edge of a red head on the sand floor (white is
+    brighter than the floor, red darker: un-mixed against the red interior its α
+    was 0) is opaque; the same column at a weak difference from the floor keeps
+    the un-mixed α; kernel and twin agree."""
+    floor, red = np.array([176, 166, 136]), np.array([200, 50, 40])
+    image = np.broadcast_to(floor, (12, 14, 3)).copy()
+    image[3:9, 3:8] = red
+    image[3:6, 8], image[6:9, 8] = (240, 240, 230), (190, 178, 150)  # strong white, faint pale
+    image = image.astype(np.uint8)
+    plate = np.broadcast_to(floor, (12, 14, 3)).astype(np.int16)
+    d = _matte.difference(image, plate)
+    core = _morph.clean(d >= 10)
+    twin = _alpha.soft_alpha(image, plate, d, core, 10, 20, 2)  # |I − B|: white 136, pale 23 (< 4·10)
+    assert np.all(twin[4:6, 8] == 1.0)
+    assert np.all(twin[6:8, 8] < 0.5)
+    assert np.allclose(_kernel(image, plate, d, core, 10, 20, 2), twin)
 
 
 @pytest.mark.slow

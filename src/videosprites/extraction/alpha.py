@@ -24,6 +24,12 @@ LUMA = (0.299, 0.587, 0.114)  # BT.601 luma weights: Y of the RGB a decoder make
                               # full-resolution Y whatever the half-resolution chroma did (the weights cancel
                               # Cb and Cr), so colour video is un-mixed in Y where the object's luma differs
 
+UNEXPLAINED, STRONG = 0.8, 4.0  # a colour that the best interior candidate leaves unexplained (residual over
+                                # UNEXPLAINED of |I − B|²), both differing from the plate by ≥ STRONG·lo, is
+                                # opaque: F = I (the legged creature's yellow bands and white eye beside a
+                                # blue-green or red interior came out transparent; a weak candidate is the
+                                # floor the grown mask took in between a spider's legs, not a colour of it)
+
 SHADOW = 0.5  # where a shadow band was cut off next to the object, α (of the object over the
               # plate) up to this is the shadow's darkening, not the object: α' = (α − s)/(1 − s)
 
@@ -111,7 +117,13 @@ def sampled_alpha(image: np.ndarray, plate: np.ndarray, interior: np.ndarray, ra
     and its residual ‖(I_p − B) − α(F − B)‖²; the candidate of least residual
     (first in raster order on a tie) is taken. Its α is then taken in luma,
     (Y_p − Y_B)(Y_F − Y_B)/(Y_F − Y_B)², where (Y_F − Y_B)² ≥ ``least``
-    (:data:`LUMA`). Sampling (as in sampling-based matting, here with the
+    (:data:`LUMA`). Where even that least residual is over :data:`UNEXPLAINED`
+    of ‖I_p − B‖² (no candidate's colour lies within ≈ 63° of I_p − B as seen
+    from the plate) while both ‖I_p − B‖² and the candidate's ‖F − B‖² are ≥
+    :data:`STRONG`² · ``least``, the pixel has a colour the interior near it
+    lacks and is taken as its own foreground colour, α = 1 (the low-confidence
+    sample of robust matting, Wang & Cohen 2007, resolved towards the object
+    since the difference is strong). Sampling (as in sampling-based matting, here with the
     background given) instead of the window's mean colour keeps a pale edge
     beside a dark stripe, or a red head beside a dark thorax, from being
     un-mixed against a colour it does not have.
@@ -121,7 +133,8 @@ def sampled_alpha(image: np.ndarray, plate: np.ndarray, interior: np.ndarray, ra
     """
     img, b = image.astype(np.float64), plate.astype(np.float64)
     ib, yi, yb = img - b, luma(img), luma(b)
-    best_e, best = np.full(interior.shape, np.inf), np.full(interior.shape, np.nan)
+    ib2 = (ib * ib).sum(-1)
+    best_e, best, best_f = np.full(interior.shape, np.inf), np.full(interior.shape, np.nan), np.zeros(interior.shape)
     for dy in range(-radius, radius + 1):
         for dx in range(-radius, radius + 1):
             if dy == dx == 0:
@@ -133,9 +146,11 @@ def sampled_alpha(image: np.ndarray, plate: np.ndarray, interior: np.ndarray, ra
             fy = _shifted(yi, dy, dx, 0.0) - yb
             ay = np.clip((yi - yb) * fy / np.maximum(fy * fy, 1e-9), 0.0, 1.0)
             take = _shifted(interior, dy, dx, False) & (den >= least) & (e < best_e)
-            best_e = np.where(take, e, best_e)
+            best_e, best_f = np.where(take, e, best_e), np.where(take, den, best_f)
             best = np.where(take, np.where(fy * fy >= least, ay, a), best)
-    return best
+    strong = STRONG * STRONG * least
+    unexplained = (best_e < np.inf) & (best_e > UNEXPLAINED * ib2) & (ib2 >= strong) & (best_f >= strong)
+    return np.where(unexplained, 1.0, best)
 
 
 def luma(image: np.ndarray) -> np.ndarray:
@@ -382,7 +397,11 @@ def _unmix_at(colour, ysum, count, image, plate, yi, yb, lut, y, x, radius, leas
 def _sampled_at(image, plate, lut, interior, yi, yb, y, x, radius, least):  # pragma: no cover - numba
     """:func:`sampled_alpha` at (y, x) of the (h, w, 3) image; −1 where there is no candidate."""
     h, w = interior.shape
-    best_e, best = np.inf, -1.0
+    best_e, best, best_f = np.inf, -1.0, 0.0
+    ib2 = 0.0
+    for c in range(3):
+        r = lut[image[y, x, c]] - float(plate[y, x, c])
+        ib2 += r * r
     for yy in range(max(0, y - radius), min(h, y + radius + 1)):
         for xx in range(max(0, x - radius), min(w, x + radius + 1)):
             if (yy == y and xx == x) or not interior[yy, xx]:
@@ -402,9 +421,12 @@ def _sampled_at(image, plate, lut, interior, yi, yb, y, x, radius, least):  # pr
                 r = (lut[image[y, x, c]] - b) - a * (lut[image[yy, xx, c]] - b)
                 e += r * r
             if e < best_e:
-                best_e = e
+                best_e, best_f = e, den
                 fy = yi[yy, xx] - yb[y, x]
                 best = min(max((yi[y, x] - yb[y, x]) * fy / (fy * fy), 0.0), 1.0) if fy * fy >= least else a
+    strong = STRONG * STRONG * least
+    if best >= 0.0 and best_e > UNEXPLAINED * ib2 and ib2 >= strong and best_f >= strong:
+        return 1.0
     return best
 
 
