@@ -5,7 +5,6 @@ from __future__ import annotations
 import errno
 import os
 import shutil
-from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 from .errors import DiskFullError
@@ -19,40 +18,6 @@ def fsync_file(path: str | os.PathLike) -> None:
     """Flush a file's data to disk (it may be open elsewhere, e.g. by h5py)."""
     with open(path, "rb+") as f:
         os.fsync(f.fileno())
-
-
-class Writeback:
-    """Writes a growing file's data to disk while it is still being written:
-    each :meth:`kick` starts an fdatasync on a thread of its own unless one is
-    running, so the final :func:`fsync_file` waits for the last bytes only (the
-    mouse's 250 MB sprites.h5: 0.33–0.38 s of fsync at the end of extraction,
-    measured at load 5). A context manager: leaving it waits for the running
-    flush and raises its error (unless another error is already on its way)."""
-
-    def __init__(self, path: str | os.PathLike):
-        self._fd = os.open(path, os.O_RDONLY)
-        self._pool = ThreadPoolExecutor(1)
-        self._running: Future | None = None
-
-    def kick(self) -> None:
-        """Start flushing what has been written so far, unless a flush is running
-        (an earlier flush's error is raised here)."""
-        if self._running is not None:
-            if not self._running.done():
-                return
-            self._running.result()
-        self._running = self._pool.submit(os.fdatasync, self._fd)
-
-    def __enter__(self) -> "Writeback":
-        return self
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        try:
-            if self._running is not None and exc_type is None:
-                self._running.result()
-        finally:
-            self._pool.shutdown(wait=True)
-            os.close(self._fd)
 
 
 def fsync_dir(folder: str | os.PathLike) -> None:

@@ -291,15 +291,9 @@ def extract(video: str | os.PathLike, out_dir: str | os.PathLike, *, background:
         thr = opts.threshold or auto_threshold(diffs)
         tracker = Tracker(work[0], threshold=thr, noise=noise_level(diffs), feather=opts.feather,
                           ignore=opts.ignore, pick=opts.pick, lut=lut if gray else None)
-        with _outputs(Path(out_dir)) as (h5_tmp, png_tmp), h5py.File(h5_tmp, "w") as f, \
-                _disk.Writeback(h5_tmp) as flushing:
+        with _outputs(Path(out_dir)) as (h5_tmp, png_tmp), h5py.File(h5_tmp, "w") as f:
             writer = SpritesWriter(f)
-
-            def spill(data: np.ndarray) -> None:  # on the matting thread; the disk catches up meanwhile
-                writer.append(data)
-                flushing.kick()
-
-            got = _stream(video, tracker, gray=gray, total=info.frames, quiet=quiet, spill=spill)
+            got = _stream(video, tracker, gray=gray, total=info.frames, quiet=quiet, spill=writer.append)
             for done in loaded:
                 done.result()
             _check_found(got, video)
