@@ -159,7 +159,8 @@ def steering_measures(lib, graph, samples: np.ndarray, positions: np.ndarray, co
             "response_delay_median": float(np.median(delays)) if delays.size else None,
             "response_delay_max": int(delays.max()) if delays.size else None,
             "dead_ends": int((np.diff(graph.indptr)[samples] == 0).sum()),
-            **naturalness(lib, samples, pose=source_pose(lib), heads=heads), "jump_visibility": jump_visibility(lib, samples)["share"],
+            **naturalness(lib, samples, pose=source_pose(lib), heads=heads),
+            "jump_visibility": jump_visibility(lib, samples)["share"],
             "mean_T": float(np.nanmean(cost)) if np.isfinite(cost).any() else None,
             "mean_T_after_change": float(np.nanmean(cost[switching])) if np.isfinite(cost[switching]).any() else None}
 
