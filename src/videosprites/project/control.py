@@ -52,8 +52,9 @@ def load_tables(folder: str | Path) -> ControlTables:
 def make_tables(folder: str | Path, *, quiet: bool = True, **options) -> ControlTables:
     """Build the tables of a project (``build_tables`` options) and write ``DIR/control.h5``."""
     folder = Path(folder)
-    lib, graph = load_project(folder)
-    heads = body_headings(lib) if options.get("body_weight") else None
+    lib, trained = load_scripting_project(folder)
+    heads = body_headings(lib)  # once, for the turn costs and a body weight (--body-weight)
+    graph = library_graph(trained, lib, jump_cost=STEER_JUMP_COST_TAU, heads=heads)
     tables = build_tables(graph, lib.velocity, quiet=quiet, heads=heads, **options)
     tables.save(folder / "control.h5", inputs=control_inputs(folder))
     return tables
