@@ -280,11 +280,12 @@ def extract(video: str | os.PathLike, out_dir: str | os.PathLike, *, background:
     with ThreadPoolExecutor(1) as early:  # start-up work off the stream's matting thread (:mod:`.preload`)
         loaded = [early.submit(_preload)]
         samples = plate_samples(video, info, opts.plate_frames)
-        gray = opts.key is None and is_gray(samples)
+        gray_samples = is_gray(samples)
+        gray = opts.key is None and gray_samples
         lut = luma_lut(video) if gray else None
         loaded.append(early.submit(step_shadowed, colour=not gray, raw=lut is not None,
                                    ignore=opts.ignore is not None, feather=opts.feather))
-        plate = background_plate(samples, info, key=opts.key, background=opts.background)
+        plate = background_plate(samples, info, key=opts.key, background=opts.background, gray=gray_samples)
         gray = gray and is_gray(plate)
         work = (plate[..., 0], samples[..., 0]) if gray else (plate, samples)
         diffs = sample_differences(work[1], work[0], keep_mask(opts.ignore, info.height, info.width))

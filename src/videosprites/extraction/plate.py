@@ -89,10 +89,11 @@ def plate_samples(path: str | os.PathLike, info: VideoInfo, count: int = 60) -> 
 
 
 def background_plate(samples: np.ndarray, info: VideoInfo, *, key: tuple[int, int, int] | None = None,
-                     background: str | None = None) -> np.ndarray:
+                     background: str | None = None, gray: bool | None = None) -> np.ndarray:
     """The background plate of the sampled frames ``samples`` (:func:`plate_samples`):
     their temporal median (default), a uniform chroma-key colour (``key`` RGB),
-    or the image file ``background`` of the video's size.
+    or the image file ``background`` of the video's size. ``gray``: whether the
+    samples are gray (:func:`is_gray`), when the caller knows; None tests them.
 
     Returns
     -------
@@ -106,7 +107,7 @@ def background_plate(samples: np.ndarray, info: VideoInfo, *, key: tuple[int, in
             raise InputError(f"background plate {background} is {plate.shape[1]}×{plate.shape[0]} "
                              f"but the video is {info.width}×{info.height}: give a plate of the same size")
         return plate
-    gray = is_gray(samples)
+    gray = is_gray(samples) if gray is None else gray
     work = samples[..., :1] if gray else samples  # one channel's median, a third of the work
     plate = mode_plate(work, np.median(work, axis=0).round().astype(np.uint8))
     return np.repeat(plate, 3, axis=2) if gray else plate

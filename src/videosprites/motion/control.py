@@ -46,6 +46,7 @@ from ..errors import InputError, ParameterError, StaleError
 from ..similarity.graph import TransitionGraph
 from .bellman import lead_in, value_iteration
 from .revisit import RecentSamples
+from .turns import heading_difference
 
 FORMAT_VERSION = 1
 #: Compass names counter-clockwise on screen from east, 22.5° apart.
@@ -124,8 +125,6 @@ def body_cost(heads: np.ndarray, velocity: np.ndarray, unit: np.ndarray, *, min_
     heads : (N,) float64 radians (x right, y down); velocity : (N, 2) px/frame;
     unit : (2,) unit direction l → (N,) float64 in [0, π − free].
     """
-    from .turns import heading_difference
-
     v = np.asarray(velocity, np.float64)
     out = np.maximum(heading_difference(heads, math.atan2(unit[1], unit[0])) - free, 0.0)
     out[np.hypot(v[:, 0], v[:, 1]) < min_speed] = 0.0
@@ -275,12 +274,12 @@ def build_tables(graph: TransitionGraph, velocity: np.ndarray, *, directions: in
     _check_params(alpha, w1, lead_steps, tol, max_sweeps)
     if not (math.isfinite(body_weight) and body_weight >= 0):
         raise ParameterError(f"the body weight must be a number ≥ 0, got {body_weight!r}")
-    if body_weight > 0 and heads is None:
-        raise ValueError("a body weight needs the body headings (heads)")
     names = compass(directions)
     unit = np.stack([unit_vector(n) for n in names])
     angle = np.stack([angle_cost(velocity, u, min_speed=min_speed) for u in unit])
     if body_weight > 0:
+        if heads is None:
+            raise ValueError("a body weight needs the body headings (heads)")
         angle += body_weight * np.stack([body_cost(heads, velocity, u, min_speed=min_speed) for u in unit])
     info = {"sweeps": {}, "change": {}}
     opts = dict(alpha=alpha, tol=tol, max_sweeps=max_sweeps, info=info)
