@@ -191,12 +191,21 @@ def blend_row(folder: Path, samples: list) -> dict:
                f"N={BLENDS[int(np.argmin(visible))]}; default N={DEFAULT_BLEND}")
 
 
-def run(quick: bool) -> list[dict]:
+def maze_setup(bench: str, quick: bool) -> tuple[Path, str, int] | None:
+    """(mouse project folder, maze, beam width) for ``bench``'s runs on the maze
+    (the short maze at beam 5,000 when ``quick``), or None, said on stdout, when
+    the project cannot be made."""
     folder = mouse_project()
     if folder is None:
-        print("bench_beam: ../shared/data/mouse_openfield_dlc.mp4 is missing or `vsprite make` failed; skipped")
+        print(f"{bench}: ../shared/data/mouse_openfield_dlc.mp4 is missing or `vsprite make` failed; skipped")
+        return None
+    return (folder, QUICK_MAZE, 5_000) if quick else (folder, MAZE, 50_000)
+
+
+def run(quick: bool) -> list[dict]:
+    if (setup := maze_setup("bench_beam", quick)) is None:
         return []
-    maze, beam = (QUICK_MAZE, 5_000) if quick else (MAZE, 50_000)
+    folder, maze, beam = setup
     load = os.getloadavg()[0]
     ours, _, mem = in_child("benchmarks.bench_beam:search", folder=str(folder), maze=maze, beam=beam,
                             selection="threshold")

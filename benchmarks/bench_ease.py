@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ._harness import row
-from .bench_beam import MAZE, QUICK_MAZE, mouse_project
+from .bench_beam import maze_setup
 
 EASES = (0, 2, 3, 4, 6)
 NATURAL_SAMPLE = 300  # natural steps measured for the reference
@@ -73,11 +73,9 @@ def _timed(cmd: list[str]) -> float:
 def run(quick: bool) -> list[dict]:
     from videosprites.render.ease import DEFAULT_EASE
 
-    folder = mouse_project()
-    if folder is None:
-        print("bench_ease: ../shared/data/mouse_openfield_dlc.mp4 is missing or `vsprite make` failed; skipped")
+    if (setup := maze_setup("bench_ease", quick)) is None:
         return []
-    maze, beam = (QUICK_MAZE, 5_000) if quick else (MAZE, 50_000)
+    folder, maze, beam = setup
     vsprite = [sys.executable, "-m", "videosprites"]
     with tempfile.TemporaryDirectory(prefix="bench-ease-") as tmp:
         seq = Path(tmp) / "maze.json"
